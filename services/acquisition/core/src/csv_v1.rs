@@ -1,0 +1,1 @@
+//! CSV v1 recordings (see ../shared/DESIGN.md §5).

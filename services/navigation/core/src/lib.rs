@@ -1,0 +1,1 @@
+//! pns-navigation-core
