@@ -1,1 +1,520 @@
-//! pns-msgs
+//! Wire layouts of every PNS topic.
+//!
+//! One shape for every sample: `#[repr(C)]`, `Copy`, fixed size, no
+//! pointers, `ZeroCopySend` with a versioned type name (`pns::Imu/v1`), the
+//! [`Header`] first, flags as `u32` bit fields, explicit padding and a
+//! compile-time size assert. A reader built against another layout fails to
+//! open the service instead of misreading bytes: bump the `/vN` of a type
+//! whenever its layout changes.
+//!
+//! Units and frames are in the field names (`gyro_radps`, `mag_ut`,
+//! `east_m`); angles on the wire are radians, azimuths clockwise from north
+//! in [0, 2π). Timestamps are `u64` nanoseconds: `sensor_time_ns` on the
+//! sensor's own timeline, the others on CLOCK_MONOTONIC.
+
+use core::fmt::Debug;
+use core::mem::{align_of, size_of};
+use iceoryx2::prelude::ZeroCopySend;
+
+mod topic;
+pub use topic::{Message, Topic};
+
+/// Header flag: the stream ends here; the sample carries no data.
+pub const FLAG_END_OF_STREAM: u32 = 1 << 0;
+
+/// First field of every sample.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, ZeroCopySend)]
+pub struct Header {
+    /// Per-publisher sequence number, from 0, without gaps.
+    pub seq: u64,
+    /// Time of the measurement on the sensor's timeline, ns from the start of the run.
+    pub sensor_time_ns: u64,
+    /// CLOCK_MONOTONIC when acquisition read the raw sample this one derives from.
+    pub origin_ns: u64,
+    /// CLOCK_MONOTONIC when this sample was published.
+    pub publish_ns: u64,
+    /// `FLAG_*` bits.
+    pub flags: u32,
+    /// Explicit padding.
+    pub reserved: u32,
+}
+
+impl Header {
+    /// True on the end-of-stream marker.
+    pub fn is_end_of_stream(&self) -> bool {
+        self.flags & FLAG_END_OF_STREAM != 0
+    }
+}
+
+/// `Imu::status` bits: a sample that fails a plausibility check keeps its
+/// slot in the stream and says what is wrong with it.
+pub mod imu_status {
+    /// The accelerometer reading is missing, non-finite or implausible.
+    pub const ACC_INVALID: u32 = 1 << 0;
+    /// The gyroscope reading is missing, non-finite or implausible.
+    pub const GYRO_INVALID: u32 = 1 << 1;
+    /// The magnetometer reading is missing, non-finite or implausible.
+    pub const MAG_INVALID: u32 = 1 << 2;
+    /// A sensor reached its measurement range.
+    pub const SATURATED: u32 = 1 << 3;
+    /// The sample follows a gap in the sensor time (dropped packets).
+    pub const TIME_GAP: u32 = 1 << 4;
+}
+
+/// Accelerometer, gyroscope and magnetometer sample, body frame FRD.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[type_name("pns::Imu/v1")]
+pub struct Imu {
+    /// Common header.
+    pub header: Header,
+    /// Specific force, m/s²; at rest and level (0, 0, -9.81).
+    pub acc_mps2: [f64; 3],
+    /// Angular rate, rad/s.
+    pub gyro_radps: [f64; 3],
+    /// Magnetic field, µT.
+    pub mag_ut: [f64; 3],
+    /// Sensor temperature, °C (NaN when unknown).
+    pub temperature_c: f64,
+    /// `imu_status` bits.
+    pub status: u32,
+    /// Explicit padding.
+    pub reserved: u32,
+}
+
+/// `Baro::status` and `Gnss::status` bits.
+pub mod aiding_status {
+    /// The reading is non-finite or outside the physical range.
+    pub const INVALID: u32 = 1 << 0;
+}
+
+/// Barometer sample.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[type_name("pns::Baro/v1")]
+pub struct Baro {
+    /// Common header.
+    pub header: Header,
+    /// Static pressure, Pa.
+    pub pressure_pa: f64,
+    /// Sensor temperature, °C (NaN when unknown).
+    pub temperature_c: f64,
+    /// `aiding_status` bits.
+    pub status: u32,
+    /// Explicit padding.
+    pub reserved: u32,
+}
+
+/// `Gnss::fix_type` values.
+pub mod fix_type {
+    /// No fix.
+    pub const NONE: u32 = 0;
+    /// Horizontal fix only.
+    pub const FIX_2D: u32 = 2;
+    /// Horizontal and vertical fix.
+    pub const FIX_3D: u32 = 3;
+}
+
+/// GNSS fix.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[type_name("pns::Gnss/v1")]
+pub struct Gnss {
+    /// Common header.
+    pub header: Header,
+    /// WGS84 latitude, degrees.
+    pub lat_deg: f64,
+    /// WGS84 longitude, degrees.
+    pub lon_deg: f64,
+    /// Height, m.
+    pub alt_m: f64,
+    /// Horizontal accuracy (1-sigma), m.
+    pub hacc_m: f64,
+    /// Vertical accuracy (1-sigma), m; NaN when unknown.
+    pub vacc_m: f64,
+    /// Ground speed, m/s; NaN when unknown.
+    pub speed_mps: f64,
+    /// Course over ground, degrees clockwise from true north; NaN when unknown.
+    pub course_deg: f64,
+    /// `fix_type` value.
+    pub fix_type: u32,
+    /// Satellites used (0 when unknown).
+    pub satellites: u32,
+    /// `aiding_status` bits.
+    pub status: u32,
+    /// Explicit padding.
+    pub reserved: u32,
+}
+
+/// `Heading::mode`, `Step::mode` and `Nav::mode` values: which source carries the azimuth.
+pub mod heading_mode {
+    /// No azimuth yet (standstill at start, calibration in progress).
+    pub const INITIALISING: u32 = 0;
+    /// Compass azimuth, gyro bias kept calibrated by it.
+    pub const COMPASS: u32 = 1;
+    /// Compass disturbed: the gyroscope bridges from the last good azimuth.
+    pub const GYRO_BRIDGE: u32 = 2;
+    /// GNSS course in use.
+    pub const GNSS: u32 = 3;
+
+    /// Lower-case name used in text outputs (`track.csv`, `pns echo`).
+    pub fn name(mode: u32) -> &'static str {
+        match mode {
+            INITIALISING => "init",
+            COMPASS => "compass",
+            GYRO_BRIDGE => "gyro",
+            GNSS => "gnss",
+            _ => "unknown",
+        }
+    }
+}
+
+/// `Heading::flags` and `Step::flags` bits.
+pub mod heading_flags {
+    /// The magnetic field is disturbed (field RMS over three steps above the
+    /// threshold, or compass and gyro rates disagree).
+    pub const DISTURBED: u32 = 1 << 0;
+    /// The unit stands still.
+    pub const STANDSTILL: u32 = 1 << 1;
+    /// A turn on the spot is in progress (calibration turn); steps in it do not advance the position.
+    pub const TURNING_ON_SPOT: u32 = 1 << 2;
+    /// The compass calibration in use was fitted on this run.
+    pub const CALIBRATED: u32 = 1 << 3;
+    /// The input sample was invalid; the output holds the last good state.
+    pub const INPUT_INVALID: u32 = 1 << 4;
+}
+
+/// Fused heading, per IMU sample.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[type_name("pns::Heading/v1")]
+pub struct Heading {
+    /// Common header.
+    pub header: Header,
+    /// Fused azimuth of the unit, rad, clockwise from true north.
+    pub azimuth_rad: f64,
+    /// 1-sigma of the fused azimuth, rad.
+    pub sigma_azimuth_rad: f64,
+    /// Tilt-compensated compass azimuth, rad, true north (declination applied).
+    pub compass_azimuth_rad: f64,
+    /// 1-sigma of the compass azimuth, rad.
+    pub compass_sigma_rad: f64,
+    /// Gyro-integrated azimuth, rad.
+    pub gyro_azimuth_rad: f64,
+    /// 1-sigma of the gyro azimuth, rad.
+    pub gyro_sigma_rad: f64,
+    /// Estimated bias of the vertical gyro, rad/s.
+    pub gyro_bias_radps: f64,
+    /// 1-sigma of the bias, rad/s.
+    pub gyro_bias_sigma_radps: f64,
+    /// Pitch, rad (positive nose up).
+    pub pitch_rad: f64,
+    /// Roll, rad (positive right side down).
+    pub roll_rad: f64,
+    /// Magnitude of the measured field (calibrated), µT.
+    pub field_norm_ut: f64,
+    /// RMS of the field magnitude over the last three steps, µT.
+    pub field_rms_ut: f64,
+    /// Seconds since the last gyro bias update.
+    pub since_bias_update_s: f64,
+    /// Redundancy number of the azimuth (paper, Table 1), %.
+    pub redundancy_pct: f64,
+    /// `heading_mode` value.
+    pub mode: u32,
+    /// `heading_flags` bits.
+    pub flags: u32,
+}
+
+/// One detected step; `header.sensor_time_ns` is the time of the step.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[type_name("pns::Step/v1")]
+pub struct Step {
+    /// Common header.
+    pub header: Header,
+    /// Step number, from 0.
+    pub index: u64,
+    /// Time since the previous step, s.
+    pub duration_s: f64,
+    /// Step frequency, Hz.
+    pub frequency_hz: f64,
+    /// Variance of the vertical specific force over the step, (m/s²)².
+    pub acc_variance_m2ps4: f64,
+    /// Peak-to-peak vertical specific force over the step, m/s².
+    pub acc_peak_to_peak_mps2: f64,
+    /// Azimuth of walk for this step, rad, clockwise from true north.
+    pub azimuth_rad: f64,
+    /// 1-sigma of the azimuth of walk, rad.
+    pub sigma_azimuth_rad: f64,
+    /// Mean pitch over the step, rad.
+    pub pitch_rad: f64,
+    /// Mean roll over the step, rad.
+    pub roll_rad: f64,
+    /// Redundancy number of the azimuth at this step, %.
+    pub redundancy_pct: f64,
+    /// `heading_mode` value at this step.
+    pub mode: u32,
+    /// `heading_flags` bits at this step.
+    pub flags: u32,
+}
+
+/// `Nav::flags` bits.
+pub mod nav_flags {
+    /// `lat_deg`/`lon_deg`/`alt_m` are valid (a reference position is known).
+    pub const LATLON_VALID: u32 = 1 << 0;
+    /// A GNSS fix was fused since the previous sample.
+    pub const GNSS_UPDATED: u32 = 1 << 1;
+    /// The azimuth was disturbed at this step.
+    pub const DISTURBED: u32 = 1 << 2;
+    /// The altitude comes from a calibrated barometer.
+    pub const BARO_ALTITUDE: u32 = 1 << 3;
+}
+
+/// `Nav::health_flags` bits, folded from the supervisor's `health` topic.
+pub mod health_flags {
+    /// Acquisition is late, stalled, dead or restarting.
+    pub const ACQUISITION_DEGRADED: u32 = 1 << 0;
+    /// Heading fusion is late, stalled, dead or restarting.
+    pub const HEADING_DEGRADED: u32 = 1 << 1;
+    /// Navigation itself was late or stalled.
+    pub const NAVIGATION_DEGRADED: u32 = 1 << 2;
+    /// Input samples were lost upstream (sequence gaps).
+    pub const INPUT_GAP: u32 = 1 << 3;
+    /// No supervisor is watching (no `health` sample recently).
+    pub const UNSUPERVISED: u32 = 1 << 4;
+}
+
+/// Navigation solution, per step.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[type_name("pns::Nav/v1")]
+pub struct Nav {
+    /// Common header.
+    pub header: Header,
+    /// Steps counted so far.
+    pub steps: u64,
+    /// East of the start point, m.
+    pub east_m: f64,
+    /// North of the start point, m.
+    pub north_m: f64,
+    /// Up from the start point, m.
+    pub up_m: f64,
+    /// WGS84 latitude, degrees (valid with `nav_flags::LATLON_VALID`).
+    pub lat_deg: f64,
+    /// WGS84 longitude, degrees.
+    pub lon_deg: f64,
+    /// Height, m.
+    pub alt_m: f64,
+    /// 1-sigma east, m.
+    pub sigma_east_m: f64,
+    /// 1-sigma north, m.
+    pub sigma_north_m: f64,
+    /// 1-sigma up, m.
+    pub sigma_up_m: f64,
+    /// Distance walked, m.
+    pub distance_m: f64,
+    /// Azimuth of walk used for the last step, rad, true north.
+    pub azimuth_rad: f64,
+    /// 1-sigma of that azimuth, rad.
+    pub sigma_azimuth_rad: f64,
+    /// Length of the last step, m.
+    pub step_length_m: f64,
+    /// Redundancy number of the azimuth (Table 1), %.
+    pub redundancy_pct: f64,
+    /// Planimetric reliability indicator (Table 2), %.
+    pub reliability_plan_pct: f64,
+    /// Altimetric reliability indicator (Table 2), %.
+    pub reliability_alt_pct: f64,
+    /// External reliability: horizontal effect of the largest undetectable disturbance, m.
+    pub external_reliability_m: f64,
+    /// `heading_mode` value.
+    pub mode: u32,
+    /// `nav_flags` bits.
+    pub flags: u32,
+    /// `health_flags` bits.
+    pub health_flags: u32,
+    /// Explicit padding.
+    pub reserved: u32,
+}
+
+/// The PNS processes, as indices into `Health` arrays and `Heartbeat::process`.
+pub mod process {
+    /// Sensor acquisition.
+    pub const ACQUISITION: u32 = 0;
+    /// Heading fusion.
+    pub const HEADING: u32 = 1;
+    /// Navigation.
+    pub const NAVIGATION: u32 = 2;
+    /// Supervisor.
+    pub const SUPERVISOR: u32 = 3;
+    /// Number of processes.
+    pub const COUNT: usize = 4;
+    /// All processes, in index order.
+    pub const ALL: [u32; COUNT] = [ACQUISITION, HEADING, NAVIGATION, SUPERVISOR];
+
+    /// Process name, as in `summary.json` and service node names.
+    pub fn name(process: u32) -> &'static str {
+        match process {
+            ACQUISITION => "acquisition",
+            HEADING => "heading",
+            NAVIGATION => "navigation",
+            SUPERVISOR => "supervisor",
+            _ => "unknown",
+        }
+    }
+}
+
+/// `Heartbeat::state` values: what a process says of itself.
+pub mod run_state {
+    /// Opening its services.
+    pub const STARTING: u32 = 0;
+    /// Processing samples.
+    pub const RUNNING: u32 = 1;
+    /// End of stream reached and every output published; about to exit.
+    pub const FINISHED: u32 = 2;
+    /// Stopping on a termination request.
+    pub const STOPPING: u32 = 3;
+}
+
+/// Liveness and counters of one process, a few times a second.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, ZeroCopySend)]
+#[type_name("pns::Heartbeat/v1")]
+pub struct Heartbeat {
+    /// Common header (`sensor_time_ns`: the last input sample's sensor time).
+    pub header: Header,
+    /// `process` value.
+    pub process: u32,
+    /// OS process id.
+    pub pid: u32,
+    /// `run_state` value.
+    pub state: u32,
+    /// Explicit padding.
+    pub reserved: u32,
+    /// Main-loop iterations so far.
+    pub loop_count: u64,
+    /// Input samples taken (acquisition: samples read from its source).
+    pub samples_in: u64,
+    /// Samples published.
+    pub samples_out: u64,
+    /// Input samples lost (sequence gaps, overflow) or output samples that could not be delivered.
+    pub samples_dropped: u64,
+    /// Input rows rejected as invalid (acquisition).
+    pub rows_rejected: u64,
+    /// Median end-to-end latency (origin → this process's publish) over the run, ns.
+    pub latency_p50_ns: u64,
+    /// 99th percentile of that latency, ns.
+    pub latency_p99_ns: u64,
+    /// 99.9th percentile of that latency, ns.
+    pub latency_p999_ns: u64,
+    /// Largest latency over the run, ns.
+    pub latency_max_ns: u64,
+    /// Largest latency since the previous heartbeat, ns.
+    pub latency_window_max_ns: u64,
+}
+
+/// `Health::states` values: what the supervisor says of each process.
+pub mod health_state {
+    /// Not started yet, or starting.
+    pub const STARTING: u32 = 0;
+    /// Keeping up.
+    pub const OK: u32 = 1;
+    /// A deadline missed or latency above threshold.
+    pub const LATE: u32 = 2;
+    /// No output for too long while alive (e.g. SIGSTOP).
+    pub const STALLED: u32 = 3;
+    /// The process or its iceoryx2 node died.
+    pub const DEAD: u32 = 4;
+    /// Restarted after a death, not yet back to ok.
+    pub const RESTARTED: u32 = 5;
+    /// Crashed repeatedly; given up on after back-off.
+    pub const FAILED: u32 = 6;
+    /// Finished its stream and exited normally.
+    pub const FINISHED: u32 = 7;
+    /// Number of states.
+    pub const COUNT: usize = 8;
+
+    /// State name, as in `summary.json`.
+    pub fn name(state: u32) -> &'static str {
+        match state {
+            STARTING => "starting",
+            OK => "ok",
+            LATE => "late",
+            STALLED => "stalled",
+            DEAD => "dead",
+            RESTARTED => "restarted",
+            FAILED => "failed",
+            FINISHED => "finished",
+            _ => "unknown",
+        }
+    }
+}
+
+/// Per-process health as the supervisor sees it.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, ZeroCopySend)]
+#[type_name("pns::Health/v1")]
+pub struct Health {
+    /// Common header.
+    pub header: Header,
+    /// `health_state` per process, indexed by `process` value.
+    pub states: [u32; process::COUNT],
+    /// Restarts so far per process.
+    pub restarts: [u32; process::COUNT],
+    /// `health_flags` bits for the system as a whole.
+    pub flags: u32,
+    /// Explicit padding.
+    pub reserved: u32,
+}
+
+/// Every layout is exactly the sum of its fields (no hidden padding) and
+/// 8-byte aligned; a change here is a wire change: bump the type's `/vN`.
+const _: () = {
+    assert!(size_of::<Header>() == 40);
+    assert!(size_of::<Imu>() == 128);
+    assert!(size_of::<Baro>() == 64);
+    assert!(size_of::<Gnss>() == 112);
+    assert!(size_of::<Heading>() == 160);
+    assert!(size_of::<Step>() == 128);
+    assert!(size_of::<Nav>() == 200);
+    assert!(size_of::<Heartbeat>() == 136);
+    assert!(size_of::<Health>() == 80);
+    assert!(align_of::<Imu>() == 8 && align_of::<Nav>() == 8 && align_of::<Health>() == 8);
+};
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn every_topic_has_a_versioned_pns_type_name() {
+        for topic in Topic::ALL {
+            let name = topic.type_name();
+            assert!(name.starts_with("pns::"), "{name}");
+            assert!(name.ends_with("/v1"), "{name}");
+        }
+    }
+
+    #[test]
+    fn header_is_the_first_field() {
+        let imu = Imu {
+            header: Header {
+                seq: 7,
+                ..Header::default()
+            },
+            ..Imu::default()
+        };
+        let base = core::ptr::addr_of!(imu) as usize;
+        assert_eq!(core::ptr::addr_of!(imu.header) as usize, base);
+        assert_eq!(imu.header().seq, 7);
+    }
+
+    #[test]
+    fn end_of_stream_flag_round_trips() {
+        let mut h = Header::default();
+        assert!(!h.is_end_of_stream());
+        h.flags |= FLAG_END_OF_STREAM;
+        assert!(h.is_end_of_stream());
+    }
+}

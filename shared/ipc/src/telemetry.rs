@@ -1,0 +1,200 @@
+//! What a process tells the supervisor about itself: counters and the
+//! end-to-end latency of what it publishes (origin acquisition stamp →
+//! its own publish stamp), as a histogram filled without allocating.
+
+use hdrhistogram::Histogram;
+use pns_msgs::{Header, Heartbeat};
+
+/// Latencies above this are clamped into the top bucket.
+const MAX_TRACKED_NS: u64 = 60_000_000_000;
+
+/// Latency percentiles, ns.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct Percentiles {
+    /// Samples recorded.
+    pub count: u64,
+    /// Median.
+    pub p50_ns: u64,
+    /// 99th percentile.
+    pub p99_ns: u64,
+    /// 99.9th percentile.
+    pub p999_ns: u64,
+    /// Largest.
+    pub max_ns: u64,
+}
+
+/// A latency histogram (1 µs .. 60 s, 3 significant digits).
+#[derive(Debug, Clone)]
+pub struct LatencyHistogram {
+    histogram: Option<Histogram<u64>>,
+}
+
+impl Default for LatencyHistogram {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+impl LatencyHistogram {
+    /// An empty histogram; all memory is allocated here, none when recording.
+    pub fn new() -> Self {
+        Self {
+            histogram: Histogram::new_with_bounds(1, MAX_TRACKED_NS, 3).ok(),
+        }
+    }
+
+    /// Records one latency.
+    pub fn record(&mut self, latency_ns: u64) {
+        if let Some(h) = self.histogram.as_mut() {
+            h.saturating_record(latency_ns.clamp(1, MAX_TRACKED_NS));
+        }
+    }
+
+    /// Percentiles so far.
+    pub fn percentiles(&self) -> Percentiles {
+        match &self.histogram {
+            Some(h) if !h.is_empty() => Percentiles {
+                count: h.len(),
+                p50_ns: h.value_at_quantile(0.5),
+                p99_ns: h.value_at_quantile(0.99),
+                p999_ns: h.value_at_quantile(0.999),
+                max_ns: h.max(),
+            },
+            _ => Percentiles::default(),
+        }
+    }
+
+    /// Forgets everything recorded.
+    pub fn reset(&mut self) {
+        if let Some(h) = self.histogram.as_mut() {
+            h.reset();
+        }
+    }
+}
+
+/// Counters of one process, turned into heartbeats.
+#[derive(Debug, Clone)]
+pub struct ProcessStats {
+    process: u32,
+    pid: u32,
+    /// Main-loop iterations.
+    pub loop_count: u64,
+    /// Input samples taken.
+    pub samples_in: u64,
+    /// Samples published.
+    pub samples_out: u64,
+    /// Samples lost or undeliverable.
+    pub samples_dropped: u64,
+    /// Input rows rejected (acquisition).
+    pub rows_rejected: u64,
+    /// Sensor time of the last input.
+    pub last_sensor_time_ns: u64,
+    latency: LatencyHistogram,
+    window_max_ns: u64,
+}
+
+impl ProcessStats {
+    /// Counters for `process` (a `pns_msgs::process` value) running as `pid`.
+    pub fn new(process: u32, pid: u32) -> Self {
+        Self {
+            process,
+            pid,
+            loop_count: 0,
+            samples_in: 0,
+            samples_out: 0,
+            samples_dropped: 0,
+            rows_rejected: 0,
+            last_sensor_time_ns: 0,
+            latency: LatencyHistogram::new(),
+            window_max_ns: 0,
+        }
+    }
+
+    /// Records a published sample: its end-to-end latency and the output count.
+    pub fn published(&mut self, header: &Header) {
+        self.samples_out += 1;
+        if header.origin_ns != 0 && header.publish_ns >= header.origin_ns {
+            let latency = header.publish_ns - header.origin_ns;
+            self.latency.record(latency);
+            self.window_max_ns = self.window_max_ns.max(latency);
+        }
+    }
+
+    /// Latency percentiles over the run.
+    pub fn latency(&self) -> Percentiles {
+        self.latency.percentiles()
+    }
+
+    /// A heartbeat with the counters so far; starts a new latency window.
+    pub fn heartbeat(&mut self, state: u32) -> Heartbeat {
+        let p = self.latency.percentiles();
+        let hb = Heartbeat {
+            header: Header {
+                sensor_time_ns: self.last_sensor_time_ns,
+                ..Header::default()
+            },
+            process: self.process,
+            pid: self.pid,
+            state,
+            reserved: 0,
+            loop_count: self.loop_count,
+            samples_in: self.samples_in,
+            samples_out: self.samples_out,
+            samples_dropped: self.samples_dropped,
+            rows_rejected: self.rows_rejected,
+            latency_p50_ns: p.p50_ns,
+            latency_p99_ns: p.p99_ns,
+            latency_p999_ns: p.p999_ns,
+            latency_max_ns: p.max_ns,
+            latency_window_max_ns: self.window_max_ns,
+        };
+        self.window_max_ns = 0;
+        hb
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn percentiles_follow_the_recorded_latencies() {
+        let mut h = LatencyHistogram::new();
+        for us in 1..=1000u64 {
+            h.record(us * 1000);
+        }
+        let p = h.percentiles();
+        assert_eq!(p.count, 1000);
+        // 3 significant digits: within 0.1 %.
+        assert!((p.p50_ns as f64 - 500_000.0).abs() < 1_000.0, "{p:?}");
+        assert!((p.p99_ns as f64 - 990_000.0).abs() < 1_000.0, "{p:?}");
+        assert!((p.max_ns as f64 - 1_000_000.0).abs() < 1_000.0, "{p:?}");
+    }
+
+    #[test]
+    fn heartbeat_window_max_resets_but_run_max_stays() {
+        let mut stats = ProcessStats::new(pns_msgs::process::HEADING, 42);
+        let h = |origin: u64, publish: u64| Header {
+            origin_ns: origin,
+            publish_ns: publish,
+            ..Header::default()
+        };
+        stats.published(&h(1_000, 51_000));
+        let first = stats.heartbeat(pns_msgs::run_state::RUNNING);
+        assert_eq!(first.samples_out, 1);
+        assert!(first.latency_window_max_ns >= 50_000);
+        stats.published(&h(1_000, 11_000));
+        let second = stats.heartbeat(pns_msgs::run_state::RUNNING);
+        assert!(second.latency_window_max_ns < 20_000);
+        assert!(second.latency_max_ns >= 50_000 - 50);
+        assert_eq!(second.pid, 42);
+    }
+
+    #[test]
+    fn samples_without_origin_are_not_timed() {
+        let mut stats = ProcessStats::new(0, 1);
+        stats.published(&Header::default());
+        assert_eq!(stats.samples_out, 1);
+        assert_eq!(stats.latency().count, 0);
+    }
+}

@@ -1,0 +1,232 @@
+//! Every topic's layout makes a round trip through iceoryx2, on both the
+//! inter-process and the in-process service variants.
+
+use pns_ipc::{Delivery, Domain, Service, ipc, load_iceoryx2_config, local};
+use pns_msgs::*;
+use std::time::Duration;
+
+fn domain(test: &str, delivery: Delivery) -> Domain {
+    let unique = format!("pnst{}{test}_", std::process::id());
+    let config = load_iceoryx2_config(None, Some(&unique)).unwrap();
+    Domain::new(config, &format!("{unique}/"), delivery, Duration::from_millis(200)).unwrap()
+}
+
+fn filled<M: Message>(mut m: M, seq_marker: u64) -> M {
+    m.header_mut().sensor_time_ns = 1_000 + seq_marker;
+    m.header_mut().origin_ns = 7;
+    m
+}
+
+fn round_trip<S: Service, M: Message>(domain: &Domain, node: &pns_ipc::Node<S>, sample: M) {
+    let service = domain.open::<S, M>(node).unwrap();
+    assert_eq!(service.registered_type_name(), M::TYPE_NAME);
+    let mut subscriber = service.subscriber().unwrap();
+    let mut publisher = service.publisher().unwrap();
+    for i in 0..3 {
+        publisher.publish(filled(sample, i)).unwrap();
+    }
+    for i in 0..3 {
+        let got = subscriber.receive().expect("sample");
+        assert_eq!(got.header().seq, i);
+        assert_eq!(got.header().sensor_time_ns, 1_000 + i);
+        assert!(got.header().publish_ns > 0);
+        let mut expected = filled(sample, i);
+        *expected.header_mut() = *got.header();
+        assert_eq!(got, expected, "{}", M::TOPIC);
+    }
+    assert!(subscriber.receive().is_none());
+    assert_eq!(subscriber.lost(), 0);
+}
+
+fn every_topic<S: Service>(domain: &Domain) {
+    let node = domain.node::<S>("roundtrip").unwrap();
+    round_trip(
+        domain,
+        &node,
+        Imu {
+            acc_mps2: [0.1, -0.2, -9.81],
+            gyro_radps: [0.01, 0.02, -0.03],
+            mag_ut: [20.0, -3.0, 42.0],
+            temperature_c: 24.5,
+            status: imu_status::TIME_GAP,
+            ..Imu::default()
+        },
+    );
+    round_trip(
+        domain,
+        &node,
+        Baro {
+            pressure_pa: 96_000.5,
+            temperature_c: 20.0,
+            ..Baro::default()
+        },
+    );
+    round_trip(
+        domain,
+        &node,
+        Gnss {
+            lat_deg: 46.5,
+            lon_deg: 6.56,
+            alt_m: 400.0,
+            hacc_m: 3.0,
+            vacc_m: f64::NAN.max(4.0),
+            speed_mps: 1.4,
+            course_deg: 90.0,
+            fix_type: fix_type::FIX_3D,
+            satellites: 9,
+            ..Gnss::default()
+        },
+    );
+    round_trip(
+        domain,
+        &node,
+        Heading {
+            azimuth_rad: 1.0,
+            sigma_azimuth_rad: 0.05,
+            mode: heading_mode::GYRO_BRIDGE,
+            flags: heading_flags::DISTURBED,
+            redundancy_pct: 25.0,
+            ..Heading::default()
+        },
+    );
+    round_trip(
+        domain,
+        &node,
+        Step {
+            index: 12,
+            duration_s: 0.55,
+            azimuth_rad: 3.0,
+            ..Step::default()
+        },
+    );
+    round_trip(
+        domain,
+        &node,
+        Nav {
+            steps: 12,
+            east_m: 3.0,
+            north_m: -4.0,
+            health_flags: health_flags::HEADING_DEGRADED,
+            ..Nav::default()
+        },
+    );
+    round_trip(
+        domain,
+        &node,
+        Heartbeat {
+            process: process::NAVIGATION,
+            pid: 1234,
+            state: run_state::RUNNING,
+            samples_in: 99,
+            ..Heartbeat::default()
+        },
+    );
+    round_trip(
+        domain,
+        &node,
+        Health {
+            states: [health_state::OK, health_state::DEAD, health_state::OK, health_state::OK],
+            restarts: [0, 1, 0, 0],
+            ..Health::default()
+        },
+    );
+}
+
+#[test]
+fn every_topic_round_trips_between_processes_variant() {
+    every_topic::<ipc::Service>(&domain("ipc", Delivery::Lossless));
+}
+
+#[test]
+fn every_topic_round_trips_in_process_variant() {
+    every_topic::<local::Service>(&domain("local", Delivery::Live));
+}
+
+#[test]
+fn live_reader_that_falls_behind_counts_the_gap() {
+    let domain = domain("gap", Delivery::Live);
+    let node = domain.node::<ipc::Service>("gap").unwrap();
+    let service = domain.open::<ipc::Service, Step>(&node).unwrap();
+    let mut subscriber = service.subscriber_with_buffer(4).unwrap();
+    subscriber.expect_from_start();
+    let mut publisher = service.publisher().unwrap();
+    for _ in 0..10 {
+        publisher.publish(Step::default()).unwrap();
+    }
+    let mut seen = 0;
+    while subscriber.receive().is_some() {
+        seen += 1;
+    }
+    assert_eq!(seen, 4, "safe overflow keeps the newest 4");
+    assert_eq!(subscriber.lost(), 6);
+    assert_eq!(publisher.undelivered(), 0);
+}
+
+#[test]
+fn lossless_publisher_skips_a_stuck_reader_after_the_budget_and_counts_it() {
+    let domain = domain("stuck", Delivery::Lossless);
+    let node = domain.node::<ipc::Service>("stuck").unwrap();
+    let service = domain.open::<ipc::Service, Step>(&node).unwrap();
+    let mut subscriber = service.subscriber_with_buffer(2).unwrap();
+    let mut publisher = service.publisher().unwrap();
+    // A lossless publisher waits only for a reader that has connected to it.
+    subscriber.connect().unwrap();
+    let start = std::time::Instant::now();
+    for _ in 0..3 {
+        publisher.publish(Step::default()).unwrap();
+    }
+    // The third sample waited for the 200 ms budget, then was skipped.
+    assert!(start.elapsed() >= Duration::from_millis(200));
+    assert_eq!(publisher.undelivered(), 1);
+    assert!(subscriber.receive().is_some());
+    assert!(subscriber.receive().is_some());
+    assert!(subscriber.receive().is_none());
+}
+
+#[test]
+fn a_lossless_reader_that_never_connected_loses_samples_silently() {
+    // The pitfall the pipeline's start-up handshake exists for: without
+    // `connect()` the publisher neither waits nor can count the loss.
+    let domain = domain("unconnected", Delivery::Lossless);
+    let node = domain.node::<ipc::Service>("unconnected").unwrap();
+    let service = domain.open::<ipc::Service, Step>(&node).unwrap();
+    let mut subscriber = service.subscriber_with_buffer(2).unwrap();
+    let mut publisher = service.publisher().unwrap();
+    for _ in 0..5 {
+        publisher.publish(Step::default()).unwrap();
+    }
+    let mut received = 0;
+    while subscriber.receive().is_some() {
+        received += 1;
+    }
+    assert_eq!(received, 2);
+    assert_eq!(publisher.undelivered(), 0);
+}
+
+#[test]
+fn tools_attach_without_knowing_the_delivery_mode() {
+    let domain_lossless = domain("attach", Delivery::Lossless);
+    let node = domain_lossless.node::<ipc::Service>("system").unwrap();
+    let _service = domain_lossless.open::<ipc::Service, Nav>(&node).unwrap();
+    // A tool configured for live delivery still attaches.
+    let tool_domain = Domain::new(
+        domain_lossless.config().clone(),
+        domain_lossless.prefix(),
+        Delivery::Live,
+        Duration::from_millis(10),
+    )
+    .unwrap();
+    let tool = tool_domain.node::<ipc::Service>("tool").unwrap();
+    let attached = tool_domain.attach::<ipc::Service, Nav>(&tool).unwrap();
+    assert!(!attached.settings().safe_overflow);
+    // Nothing runs under another prefix.
+    let nobody = Domain::new(
+        domain_lossless.config().clone(),
+        "nobody/",
+        Delivery::Live,
+        Duration::from_millis(10),
+    )
+    .unwrap();
+    let err = nobody.attach::<ipc::Service, Nav>(&tool).unwrap_err();
+    assert!(err.to_string().contains("nobody/nav"), "{err}");
+}
