@@ -59,6 +59,8 @@ pub const TOOL_SUBSCRIBERS: usize = 6;
 pub fn service_settings(topic: Topic, delivery: Delivery) -> ServiceSettings {
     // (buffer, history, publishers, pipeline subscribers)
     let (subscriber_max_buffer, history, max_publishers, pipeline_subscribers) = match topic {
+        // Published once; history 1 so a (re)started process still gets it.
+        Topic::Session => (4, 1, 2, 2),
         // 2.5 s at 100 Hz: a reader may be descheduled that long in live mode.
         Topic::Imu => (256, 0, 2, 1),
         Topic::Baro => (128, 0, 2, 2),

@@ -5,10 +5,12 @@ use pns_ipc::{Delivery, Domain, Service, ipc, load_iceoryx2_config, local};
 use pns_msgs::*;
 use std::time::Duration;
 
+/// Tests share one iceoryx2 domain, apart from any running system, and
+/// keep out of each other's way with a service prefix of their own.
 fn domain(test: &str, delivery: Delivery) -> Domain {
-    let unique = format!("pnst{}{test}_", std::process::id());
-    let config = load_iceoryx2_config(None, Some(&unique)).unwrap();
-    Domain::new(config, &format!("{unique}/"), delivery, Duration::from_millis(200)).unwrap()
+    let config = load_iceoryx2_config(None, Some("pnstest_")).unwrap();
+    let prefix = format!("test{}/{test}/", std::process::id());
+    Domain::new(config, &prefix, delivery, Duration::from_millis(200)).unwrap()
 }
 
 fn filled<M: Message>(mut m: M, seq_marker: u64) -> M {
@@ -43,6 +45,19 @@ fn every_topic<S: Service>(domain: &Domain) {
     round_trip(
         domain,
         &node,
+        Session {
+            declination_deg: 2.5,
+            reference_lat_deg: 46.5,
+            reference_lon_deg: 6.5,
+            reference_alt_m: 400.0,
+            imu_rate_hz: 100.0,
+            source: source_kind::SIMULATOR,
+            ..Session::default()
+        },
+    );
+    round_trip(
+        domain,
+        &node,
         Imu {
             acc_mps2: [0.1, -0.2, -9.81],
             gyro_radps: [0.01, 0.02, -0.03],
@@ -69,7 +84,7 @@ fn every_topic<S: Service>(domain: &Domain) {
             lon_deg: 6.56,
             alt_m: 400.0,
             hacc_m: 3.0,
-            vacc_m: f64::NAN.max(4.0),
+            vacc_m: 4.0,
             speed_mps: 1.4,
             course_deg: 90.0,
             fix_type: fix_type::FIX_3D,

@@ -47,6 +47,41 @@ impl Header {
     }
 }
 
+/// `Session::source` values.
+pub mod source_kind {
+    /// The built-in walk simulator.
+    pub const SIMULATOR: u32 = 0;
+    /// A recording (CSV v1 or `.pnsrec`).
+    pub const RECORDING: u32 = 1;
+    /// Live sensors.
+    pub const LIVE: u32 = 2;
+}
+
+/// What the running source says about itself, published once before the
+/// first sample (history 1: a process that starts or restarts later still
+/// gets it). NaN where unknown.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[type_name("pns::Session/v1")]
+pub struct Session {
+    /// Common header (`sensor_time_ns`: the first sample's time).
+    pub header: Header,
+    /// Magnetic declination, degrees east.
+    pub declination_deg: f64,
+    /// Latitude of the start point, degrees.
+    pub reference_lat_deg: f64,
+    /// Longitude of the start point, degrees.
+    pub reference_lon_deg: f64,
+    /// Height of the start point, m.
+    pub reference_alt_m: f64,
+    /// Nominal IMU sample rate, Hz.
+    pub imu_rate_hz: f64,
+    /// `source_kind` value.
+    pub source: u32,
+    /// Explicit padding.
+    pub reserved: u32,
+}
+
 /// `Imu::status` bits: a sample that fails a plausibility check keeps its
 /// slot in the stream and says what is wrong with it.
 pub mod imu_status {
@@ -451,6 +486,14 @@ pub mod health_state {
     }
 }
 
+/// `Health::flags` bits.
+pub mod system_flags {
+    /// Every pipeline stage is connected to its inputs: acquisition may start.
+    pub const PIPELINE_READY: u32 = 1 << 0;
+    /// The supervisor is shutting the system down.
+    pub const SHUTTING_DOWN: u32 = 1 << 1;
+}
+
 /// Per-process health as the supervisor sees it.
 #[repr(C)]
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, ZeroCopySend)]
@@ -462,7 +505,7 @@ pub struct Health {
     pub states: [u32; process::COUNT],
     /// Restarts so far per process.
     pub restarts: [u32; process::COUNT],
-    /// `health_flags` bits for the system as a whole.
+    /// `system_flags` bits.
     pub flags: u32,
     /// Explicit padding.
     pub reserved: u32,
@@ -472,6 +515,7 @@ pub struct Health {
 /// 8-byte aligned; a change here is a wire change: bump the type's `/vN`.
 const _: () = {
     assert!(size_of::<Header>() == 40);
+    assert!(size_of::<Session>() == 88);
     assert!(size_of::<Imu>() == 128);
     assert!(size_of::<Baro>() == 64);
     assert!(size_of::<Gnss>() == 112);

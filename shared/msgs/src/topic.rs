@@ -1,12 +1,14 @@
 //! The topic registry: every topic's name and payload type, in one place.
 
-use crate::{Baro, Gnss, Header, Heading, Health, Heartbeat, Imu, Nav, Step};
+use crate::{Baro, Gnss, Header, Heading, Health, Heartbeat, Imu, Nav, Session, Step};
 use core::fmt::Debug;
 use iceoryx2::prelude::ZeroCopySend;
 
 /// The PNS topics (`../shared/DESIGN.md` §3).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
 pub enum Topic {
+    /// What the source says about itself (declination, reference point, rate).
+    Session,
     /// Raw accelerometer, gyroscope and magnetometer samples.
     Imu,
     /// Barometer samples.
@@ -27,7 +29,8 @@ pub enum Topic {
 
 impl Topic {
     /// Every topic, in pipeline order.
-    pub const ALL: [Topic; 8] = [
+    pub const ALL: [Topic; 9] = [
+        Topic::Session,
         Topic::Imu,
         Topic::Baro,
         Topic::Gnss,
@@ -41,6 +44,7 @@ impl Topic {
     /// Topic name; the service name is the configured prefix followed by it.
     pub fn name(self) -> &'static str {
         match self {
+            Topic::Session => "session",
             Topic::Imu => "imu",
             Topic::Baro => "baro",
             Topic::Gnss => "gnss",
@@ -60,6 +64,7 @@ impl Topic {
     /// Versioned type name of the payload, as given to `#[type_name]`.
     pub fn type_name(self) -> &'static str {
         match self {
+            Topic::Session => Session::TYPE_NAME,
             Topic::Imu => Imu::TYPE_NAME,
             Topic::Baro => Baro::TYPE_NAME,
             Topic::Gnss => Gnss::TYPE_NAME,
@@ -74,6 +79,7 @@ impl Topic {
     /// Payload size in bytes.
     pub fn payload_size(self) -> usize {
         match self {
+            Topic::Session => size_of::<Session>(),
             Topic::Imu => size_of::<Imu>(),
             Topic::Baro => size_of::<Baro>(),
             Topic::Gnss => size_of::<Gnss>(),
@@ -120,6 +126,7 @@ macro_rules! message {
     };
 }
 
+message!(Session, Topic::Session, "pns::Session/v1");
 message!(Imu, Topic::Imu, "pns::Imu/v1");
 message!(Baro, Topic::Baro, "pns::Baro/v1");
 message!(Gnss, Topic::Gnss, "pns::Gnss/v1");

@@ -1,0 +1,577 @@
+//! The three code-defined walks and what each place is like (GNSS sky,
+//! magnetic dipoles).
+
+use super::SimError;
+use super::settings::SimSettings;
+use super::smooth::plateau;
+use std::f64::consts::PI;
+use std::fmt;
+use std::str::FromStr;
+
+/// A code-defined walk.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize), serde(rename_all = "lowercase"))]
+pub enum Scenario {
+    /// Laps of a 400 m athletics track (lane 1), open sky, magnetically clean.
+    Stadium,
+    /// ~1.3 km out and back through streets: 90° corners, a U-turn, parked
+    /// cars and street furniture, GNSS noisier than open sky with an urban
+    /// canyon (~60 s) and an arcade (~150 s) without fixes.
+    Urban,
+    /// Corridors, one floor up a staircase and back, strongly disturbed
+    /// field, no GNSS at all.
+    Indoor,
+}
+
+impl Scenario {
+    /// Every scenario, in a stable order.
+    pub const ALL: [Scenario; 3] = [Scenario::Stadium, Scenario::Urban, Scenario::Indoor];
+
+    /// The lower-case name used on command lines and in metadata.
+    pub fn name(self) -> &'static str {
+        match self {
+            Scenario::Stadium => "stadium",
+            Scenario::Urban => "urban",
+            Scenario::Indoor => "indoor",
+        }
+    }
+}
+
+impl fmt::Display for Scenario {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+impl FromStr for Scenario {
+    type Err = SimError;
+
+    fn from_str(text: &str) -> Result<Self, Self::Err> {
+        let wanted = text.trim();
+        Scenario::ALL
+            .into_iter()
+            .find(|s| s.name().eq_ignore_ascii_case(wanted))
+            .ok_or_else(|| SimError::UnknownScenario {
+                name: text.to_string(),
+                valid: Scenario::ALL.map(Scenario::name).join(", "),
+            })
+    }
+}
+
+/// What a piece of path is.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(crate) enum LegKind {
+    /// Straight street or corridor.
+    Straight,
+    /// Walking corner (smooth curvature bump).
+    Corner,
+    /// Walking U-turn (smooth curvature bump).
+    UTurn,
+    /// Long constant-radius bend with smooth ends (the track).
+    Bend,
+    /// Flight of stairs up.
+    StairsUp,
+    /// Flight of stairs down.
+    StairsDown,
+}
+
+/// One piece of path walked without stopping.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(crate) struct Leg {
+    pub kind: LegKind,
+    /// Horizontal length, m.
+    pub length_m: f64,
+    /// Heading change, degrees, clockwise (right) positive.
+    pub turn_deg: f64,
+    /// Length of each curvature ramp inside the leg, m (<= length / 2).
+    pub turn_ramp_m: f64,
+    /// Height change, m.
+    pub rise_m: f64,
+    /// Length of each slope ramp inside the leg, m (<= length / 2).
+    pub rise_ramp_m: f64,
+    /// Number of steps (stairs only).
+    pub steps: u32,
+}
+
+impl Leg {
+    fn straight(length_m: f64) -> Self {
+        Self {
+            kind: LegKind::Straight,
+            length_m,
+            turn_deg: 0.0,
+            turn_ramp_m: 0.5 * length_m,
+            rise_m: 0.0,
+            rise_ramp_m: 0.5 * length_m,
+            steps: 0,
+        }
+    }
+
+    fn bump(kind: LegKind, length_m: f64, turn_deg: f64) -> Self {
+        Self {
+            kind,
+            length_m,
+            turn_deg,
+            turn_ramp_m: 0.5 * length_m,
+            rise_m: 0.0,
+            rise_ramp_m: 0.5 * length_m,
+            steps: 0,
+        }
+    }
+
+    fn stairs(steps: u32, going_m: f64, rise_m: f64, up: bool) -> Self {
+        let n = f64::from(steps);
+        Self {
+            kind: if up { LegKind::StairsUp } else { LegKind::StairsDown },
+            length_m: n * going_m,
+            turn_deg: 0.0,
+            turn_ramp_m: 0.5 * n * going_m,
+            rise_m: if up { n * rise_m } else { -n * rise_m },
+            rise_ramp_m: going_m.min(0.5 * n * going_m),
+            steps,
+        }
+    }
+
+    /// The same leg walked the other way.
+    fn reversed(self) -> Self {
+        let kind = match self.kind {
+            LegKind::StairsUp => LegKind::StairsDown,
+            LegKind::StairsDown => LegKind::StairsUp,
+            other => other,
+        };
+        Self {
+            kind,
+            turn_deg: -self.turn_deg,
+            rise_m: -self.rise_m,
+            ..self
+        }
+    }
+}
+
+/// One thing the walker does.
+#[derive(Debug, Clone, PartialEq)]
+pub(crate) enum Action {
+    /// Stand still, s.
+    Stand(f64),
+    /// Turn on the spot with small steps in place.
+    TurnInPlace {
+        angle_deg: f64,
+        rate_dps: f64,
+        ramp_s: f64,
+        step_rate_hz: f64,
+    },
+    /// Walk these legs without stopping.
+    Walk(Vec<Leg>),
+}
+
+/// GNSS sky view.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(crate) enum Sky {
+    /// Open sky.
+    Open,
+    /// Streets: multipath, larger errors.
+    Urban,
+    /// No fix (canyon, arcade, indoors).
+    Outage,
+}
+
+/// Sky view over a stretch of path.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(crate) struct SkyZone {
+    pub s0_m: f64,
+    pub s1_m: f64,
+    pub sky: Sky,
+}
+
+/// How to scatter magnetic dipoles along a stretch of path.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(crate) struct DipoleRule {
+    /// Stretch of path (route distance), m.
+    pub s0_m: f64,
+    pub s1_m: f64,
+    /// Distance between consecutive dipoles along the path, m (uniform).
+    pub spacing_m: (f64, f64),
+    /// Offset to the right of the path, m (uniform; negative = left).
+    pub lateral_m: (f64, f64),
+    /// Mirror the offset to a random side.
+    pub both_sides: bool,
+    /// Height relative to the unit, m (uniform).
+    pub dz_m: (f64, f64),
+    /// Moment, A·m² (log-uniform).
+    pub moment_am2: (f64, f64),
+    /// Weight of the Earth-field direction against a random direction
+    /// (induced magnetisation of steel).
+    pub alignment: f64,
+}
+
+/// A scenario laid out with the settings' sizes.
+#[derive(Debug, Clone, PartialEq)]
+pub(crate) struct Plan {
+    pub start_heading_deg: f64,
+    pub actions: Vec<Action>,
+    pub sky_default: Sky,
+    pub sky_zones: Vec<SkyZone>,
+    pub dipoles: Vec<DipoleRule>,
+}
+
+/// Lateral and forward displacement of a smooth 180° U-turn of this length
+/// (curvature bump), m: (to the side of the turn, forward).
+fn uturn_offset(length_m: f64) -> (f64, f64) {
+    let n = 2000;
+    let dx = length_m / f64::from(n);
+    let norm = PI / (length_m - 0.5 * length_m);
+    let mut side = 0.0;
+    let mut forward = 0.0;
+    for i in 0..n {
+        let x = (f64::from(i) + 0.5) * dx;
+        let psi = norm * plateau(x, length_m, 0.5 * length_m)[0];
+        side += psi.sin() * dx;
+        forward += psi.cos() * dx;
+    }
+    (side, forward)
+}
+
+/// Builds a walk plan: the start of every scenario (standstill and optional
+/// calibration turns), its walk, and the final standstill.
+struct Builder {
+    actions: Vec<Action>,
+    s_m: f64,
+}
+
+impl Builder {
+    fn new(settings: &SimSettings) -> Self {
+        let route = &settings.route;
+        let mut actions = vec![Action::Stand(route.start_standstill_s)];
+        if route.calibration_turn {
+            for _ in 0..2 {
+                actions.push(Action::TurnInPlace {
+                    angle_deg: 360.0,
+                    rate_dps: route.calibration_turn_rate_dps,
+                    ramp_s: 1.5,
+                    step_rate_hz: settings.gait.turn_step_rate_hz,
+                });
+                actions.push(Action::Stand(route.calibration_pause_s));
+            }
+        }
+        Self { actions, s_m: 0.0 }
+    }
+
+    fn walk(&mut self, legs: Vec<Leg>) {
+        self.s_m += legs.iter().map(|l| l.length_m).sum::<f64>();
+        self.actions.push(Action::Walk(legs));
+    }
+
+    fn finish(mut self, settings: &SimSettings) -> Vec<Action> {
+        self.actions.push(Action::Stand(settings.route.end_standstill_s));
+        self.actions
+    }
+}
+
+/// Starts of each leg along the route, m.
+fn leg_starts(start_m: f64, legs: &[Leg]) -> Vec<f64> {
+    let mut s = start_m;
+    legs.iter()
+        .map(|l| {
+            let here = s;
+            s += l.length_m;
+            here
+        })
+        .collect()
+}
+
+impl Scenario {
+    /// Lays the scenario out with the settings' sizes.
+    pub(crate) fn plan(self, settings: &SimSettings) -> Plan {
+        match self {
+            Scenario::Stadium => stadium(settings),
+            Scenario::Urban => urban(settings),
+            Scenario::Indoor => indoor(settings),
+        }
+    }
+}
+
+fn stadium(settings: &SimSettings) -> Plan {
+    let route = &settings.route;
+    let mut b = Builder::new(settings);
+    let bend_len = PI * route.stadium_radius_m;
+    let bend = Leg {
+        kind: LegKind::Bend,
+        length_m: bend_len,
+        turn_deg: -180.0,
+        turn_ramp_m: 3.0_f64.min(0.25 * bend_len),
+        rise_m: 0.0,
+        rise_ramp_m: 0.5 * bend_len,
+        steps: 0,
+    };
+    let mut legs = Vec::new();
+    for _ in 0..route.stadium_laps {
+        legs.push(Leg::straight(route.stadium_straight_m));
+        legs.push(bend);
+        legs.push(Leg::straight(route.stadium_straight_m));
+        legs.push(bend);
+    }
+    let lap = 2.0 * (route.stadium_straight_m + bend_len);
+    b.walk(legs);
+    // Floodlight masts and a few steel objects well off the lane: weak
+    // (< 1 µT) fields at the path. Placed along the first lap only, so every
+    // lap passes the same ones.
+    let dipoles = vec![
+        DipoleRule {
+            s0_m: 0.0,
+            s1_m: lap,
+            spacing_m: (80.0, 120.0),
+            lateral_m: (11.0, 15.0),
+            both_sides: true,
+            dz_m: (-1.0, 1.0),
+            moment_am2: (400.0, 1200.0),
+            alignment: 1.5,
+        },
+        DipoleRule {
+            s0_m: 0.0,
+            s1_m: lap,
+            spacing_m: (60.0, 140.0),
+            lateral_m: (-9.0, -6.0),
+            both_sides: false,
+            dz_m: (-1.0, -0.5),
+            moment_am2: (30.0, 120.0),
+            alignment: 0.8,
+        },
+    ];
+    Plan {
+        start_heading_deg: 15.0,
+        actions: b.finish(settings),
+        sky_default: Sky::Open,
+        sky_zones: Vec::new(),
+        dipoles,
+    }
+}
+
+fn urban(settings: &SimSettings) -> Plan {
+    let route = &settings.route;
+    let k = route.urban_scale;
+    let c = route.corner_length_m;
+    let (d, f) = uturn_offset(route.uturn_length_m);
+    // The way back is the way out offset by the U-turn's width d to the
+    // right: a corner turning right on the way out is on the outside there
+    // (longer by d·π/2), and on the inside on the way back.
+    let outer = c + d * 0.5 * PI;
+    let lines = [200.0 * k, 150.0 * k, 170.0 * k, 139.2 * k];
+    let turns = [90.0, -90.0, 90.0];
+    let corner_out = |turn: f64| {
+        Leg::bump(LegKind::Corner, if turn > 0.0 { outer } else { c }, turn)
+    };
+    let corner_back = |turn: f64| {
+        Leg::bump(LegKind::Corner, if turn > 0.0 { c } else { outer }, -turn)
+    };
+    let [l1, l2, l3, l4] = lines;
+    let [t1, t2, t3] = turns;
+    let mut legs = vec![
+        Leg::straight(l1),
+        corner_out(t1),
+        Leg::straight(l2),
+        corner_out(t2),
+        Leg::straight(l3),
+        corner_out(t3),
+        Leg::straight(l4),
+        Leg::bump(LegKind::UTurn, route.uturn_length_m, 180.0),
+        Leg::straight(l4 + f),
+        corner_back(t3),
+        Leg::straight(l3),
+        corner_back(t2),
+        Leg::straight(l2),
+        corner_back(t1),
+        Leg::straight(l1),
+    ];
+    legs.retain(|l| l.length_m > 0.0);
+    let mut b = Builder::new(settings);
+    let s0 = b.s_m;
+    let starts = leg_starts(s0, &legs);
+    let start = |i: usize| starts.get(i).copied().unwrap_or(s0);
+    let len = |i: usize| legs.get(i).map_or(0.0, |l| l.length_m);
+    // Urban canyon on the second street (~60 s), arcade on the way back
+    // along the third street and into the second (~150 s).
+    let sky_zones = vec![
+        SkyZone {
+            s0_m: start(2) + 0.25 * len(2),
+            s1_m: start(2) + 0.81 * len(2),
+            sky: Sky::Outage,
+        },
+        SkyZone {
+            s0_m: start(10),
+            s1_m: start(12) + 0.27 * len(12),
+            sky: Sky::Outage,
+        },
+    ];
+    let s_uturn = start(7);
+    let dipoles = vec![
+        // Parked cars on the outer side of the way out.
+        DipoleRule {
+            s0_m: s0,
+            s1_m: s_uturn,
+            spacing_m: (12.0, 40.0),
+            lateral_m: (-3.0, -1.5),
+            both_sides: false,
+            dz_m: (-0.5, -0.3),
+            moment_am2: (100.0, 1000.0),
+            alignment: 0.6,
+        },
+        // Parked cars on the outer side of the way back.
+        DipoleRule {
+            s0_m: s0,
+            s1_m: s_uturn,
+            spacing_m: (15.0, 45.0),
+            lateral_m: (d + 1.5, d + 3.0),
+            both_sides: false,
+            dz_m: (-0.5, -0.3),
+            moment_am2: (100.0, 1000.0),
+            alignment: 0.6,
+        },
+        // Manhole covers, grates, posts between the two passes.
+        DipoleRule {
+            s0_m: s0,
+            s1_m: s_uturn,
+            spacing_m: (40.0, 90.0),
+            lateral_m: (0.0, d),
+            both_sides: false,
+            dz_m: (-1.1, -0.8),
+            moment_am2: (20.0, 120.0),
+            alignment: 0.5,
+        },
+    ];
+    b.walk(legs);
+    Plan {
+        start_heading_deg: 35.0,
+        actions: b.finish(settings),
+        sky_default: Sky::Urban,
+        sky_zones,
+        dipoles,
+    }
+}
+
+fn indoor(settings: &SimSettings) -> Plan {
+    let route = &settings.route;
+    let gait = &settings.gait;
+    let k = route.indoor_scale;
+    let c = route.corner_length_m;
+    let corner = |turn: f64| Leg::bump(LegKind::Corner, c, turn);
+    let stairs = Leg::stairs(route.indoor_stair_steps, route.stair_going_m, route.stair_rise_m, true);
+    let mut out = vec![
+        Leg::straight(30.0 * k),
+        corner(90.0),
+        Leg::straight(45.0 * k),
+        corner(-90.0),
+        Leg::straight(20.0 * k),
+        corner(-90.0),
+        Leg::straight(25.0 * k),
+    ];
+    let stair_index = out.len();
+    out.push(stairs);
+    out.extend([
+        Leg::straight(2.0),
+        corner(90.0),
+        Leg::straight(40.0 * k),
+        corner(-90.0),
+        Leg::straight(30.0 * k),
+    ]);
+    let back: Vec<Leg> = out.iter().rev().map(|l| l.reversed()).collect();
+    let mut b = Builder::new(settings);
+    let s0 = b.s_m;
+    let starts = leg_starts(s0, &out);
+    let stairs_s0 = starts.get(stair_index).copied().unwrap_or(s0);
+    let stairs_s1 = stairs_s0 + stairs.length_m;
+    b.walk(out);
+    let s_turn = b.s_m;
+    b.actions.push(Action::Stand(3.0));
+    b.actions.push(Action::TurnInPlace {
+        angle_deg: 180.0,
+        rate_dps: 90.0,
+        ramp_s: 0.8,
+        step_rate_hz: 0.8 * gait.cadence_hz,
+    });
+    b.actions.push(Action::Stand(2.0));
+    b.walk(back);
+    let dipoles = vec![
+        // Steel-reinforced pillars on both sides of the corridors.
+        DipoleRule {
+            s0_m: s0,
+            s1_m: s_turn,
+            spacing_m: (5.0, 8.0),
+            lateral_m: (1.0, 2.0),
+            both_sides: true,
+            dz_m: (-0.2, 0.4),
+            moment_am2: (150.0, 600.0),
+            alignment: 2.0,
+        },
+        // Radiators on one wall.
+        DipoleRule {
+            s0_m: s0,
+            s1_m: s_turn,
+            spacing_m: (8.0, 15.0),
+            lateral_m: (0.8, 1.2),
+            both_sides: false,
+            dz_m: (-0.6, -0.3),
+            moment_am2: (50.0, 200.0),
+            alignment: 1.0,
+        },
+        // Rebar in the floor slab under the walker.
+        DipoleRule {
+            s0_m: s0,
+            s1_m: s_turn,
+            spacing_m: (2.0, 4.0),
+            lateral_m: (-0.6, 0.6),
+            both_sides: false,
+            dz_m: (-1.2, -1.0),
+            moment_am2: (20.0, 80.0),
+            alignment: 1.0,
+        },
+        // Stair stringers and the lift shaft beside the staircase.
+        DipoleRule {
+            s0_m: stairs_s0,
+            s1_m: stairs_s1,
+            spacing_m: (1.0, 2.0),
+            lateral_m: (0.7, 0.9),
+            both_sides: true,
+            dz_m: (-0.8, 0.0),
+            moment_am2: (50.0, 150.0),
+            alignment: 1.0,
+        },
+        DipoleRule {
+            s0_m: stairs_s0,
+            s1_m: stairs_s0 + 0.1,
+            spacing_m: (1.0, 1.0),
+            lateral_m: (-3.5, -3.0),
+            both_sides: false,
+            dz_m: (0.0, 1.0),
+            moment_am2: (3000.0, 5000.0),
+            alignment: 2.0,
+        },
+    ];
+    Plan {
+        start_heading_deg: 80.0,
+        actions: b.finish(settings),
+        sky_default: Sky::Outage,
+        sky_zones: Vec::new(),
+        dipoles,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn uturn_is_about_as_wide_as_a_semicircle_of_the_same_length() {
+        let (side, forward) = uturn_offset(3.4);
+        // A semicircle of length 3.4 m is 2.16 m wide; the smooth turn is
+        // tighter in the middle and wider at the ends.
+        assert!(side > 1.0 && side < 2.2, "{side}");
+        assert!(forward > 0.0 && forward < 1.5, "{forward}");
+    }
+
+    #[test]
+    fn reversed_stairs_go_down() {
+        let up = Leg::stairs(18, 0.28, 0.17, true);
+        let down = up.reversed();
+        assert_eq!(down.kind, LegKind::StairsDown);
+        assert!((down.rise_m + 3.06).abs() < 1e-9);
+    }
+}

@@ -1,0 +1,271 @@
+//! Step detection on the vertical specific force: heel strikes are the
+//! largest upward accelerations of a step.
+
+/// Step detector settings.
+#[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+#[cfg_attr(feature = "serde", serde(deny_unknown_fields, default))]
+pub struct StepSettings {
+    /// Time constant of each of the two low-pass stages smoothing the vertical specific force, s.
+    pub smoothing_tau_s: f64,
+    /// Smallest heel-strike peak accepted, m/s² above gravity.
+    pub min_peak_mps2: f64,
+    /// A peak must also exceed this fraction of the recent average peak.
+    pub adaptive_fraction: f64,
+    /// Shortest time between steps, s (also the detection latency).
+    pub min_interval_s: f64,
+    /// Longest time between steps of one walking bout, s.
+    pub max_interval_s: f64,
+}
+
+impl Default for StepSettings {
+    fn default() -> Self {
+        Self {
+            smoothing_tau_s: 0.02,
+            min_peak_mps2: 0.6,
+            adaptive_fraction: 0.4,
+            min_interval_s: 0.3,
+            max_interval_s: 2.0,
+        }
+    }
+}
+
+impl StepSettings {
+    /// Checks ranges.
+    pub fn validate(&self) -> Result<(), crate::SettingsError> {
+        use crate::SettingsError::OutOfRange;
+        if !(self.smoothing_tau_s >= 0.0 && self.smoothing_tau_s < 0.5) {
+            return Err(OutOfRange("steps.smoothing_tau_s", "0 <= tau < 0.5 s"));
+        }
+        if !(self.min_peak_mps2 > 0.0) {
+            return Err(OutOfRange("steps.min_peak_mps2", "> 0"));
+        }
+        if !(0.0..1.0).contains(&self.adaptive_fraction) {
+            return Err(OutOfRange("steps.adaptive_fraction", "0 <= f < 1"));
+        }
+        if !(self.min_interval_s > 0.05 && self.max_interval_s > self.min_interval_s) {
+            return Err(OutOfRange(
+                "steps.min_interval_s/max_interval_s",
+                "0.05 s < min < max",
+            ));
+        }
+        Ok(())
+    }
+}
+
+/// A detected step.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct DetectedStep {
+    /// Step number, from 0.
+    pub index: u64,
+    /// Time of the heel strike, ns.
+    pub t_ns: u64,
+    /// Time since the previous step of the bout, s; 0 for the first step of a bout.
+    pub duration_s: f64,
+    /// Variance of the vertical specific force since the previous step, (m/s²)².
+    pub variance_m2ps4: f64,
+    /// Peak-to-peak vertical specific force since the previous step, m/s².
+    pub peak_to_peak_mps2: f64,
+    /// Height of the heel-strike peak, m/s².
+    pub peak_mps2: f64,
+}
+
+#[derive(Debug, Clone, Copy, Default)]
+struct Accumulator {
+    count: u32,
+    sum: f64,
+    sum_sq: f64,
+    min: f64,
+    max: f64,
+}
+
+impl Accumulator {
+    fn add(&mut self, v: f64) {
+        if self.count == 0 {
+            self.min = v;
+            self.max = v;
+        }
+        self.count += 1;
+        self.sum += v;
+        self.sum_sq += v * v;
+        self.min = self.min.min(v);
+        self.max = self.max.max(v);
+    }
+
+    fn variance(&self) -> f64 {
+        if self.count < 2 {
+            return 0.0;
+        }
+        let n = f64::from(self.count);
+        let mean = self.sum / n;
+        (self.sum_sq / n - mean * mean).max(0.0)
+    }
+}
+
+/// Peak detector with an adaptive threshold and a refractory interval.
+#[derive(Debug, Clone)]
+pub struct StepDetector {
+    settings: StepSettings,
+    stage1: Option<f64>,
+    stage2: Option<f64>,
+    previous: [f64; 2],
+    previous_t_ns: u64,
+    samples: u64,
+    candidate: Option<(u64, f64)>,
+    last_step_ns: Option<u64>,
+    peak_average: f64,
+    next_index: u64,
+    accumulator: Accumulator,
+}
+
+impl StepDetector {
+    /// A detector with `settings`.
+    pub fn new(settings: StepSettings) -> Self {
+        Self {
+            settings,
+            stage1: None,
+            stage2: None,
+            previous: [0.0; 2],
+            previous_t_ns: 0,
+            samples: 0,
+            candidate: None,
+            last_step_ns: None,
+            peak_average: 0.0,
+            next_index: 0,
+            accumulator: Accumulator::default(),
+        }
+    }
+
+    /// Steps detected so far.
+    pub fn count(&self) -> u64 {
+        self.next_index
+    }
+
+    /// The smoothed vertical specific force of the last sample, m/s².
+    pub fn smoothed(&self) -> f64 {
+        self.stage2.unwrap_or(0.0)
+    }
+
+    fn smooth(&mut self, v: f64, dt_s: f64) -> f64 {
+        let alpha = if self.settings.smoothing_tau_s > 0.0 {
+            dt_s / (self.settings.smoothing_tau_s + dt_s)
+        } else {
+            1.0
+        };
+        let s1 = match self.stage1 {
+            None => v,
+            Some(s) => s + (v - s) * alpha,
+        };
+        let s2 = match self.stage2 {
+            None => s1,
+            Some(s) => s + (s1 - s) * alpha,
+        };
+        self.stage1 = Some(s1);
+        self.stage2 = Some(s2);
+        s2
+    }
+
+    /// Feeds the vertical specific force above gravity (m/s², positive up)
+    /// at `t_ns`, `dt_s` after the previous sample. Returns a step once its
+    /// heel strike is confirmed, `min_interval_s` after it.
+    pub fn update(&mut self, t_ns: u64, up_accel_mps2: f64, dt_s: f64) -> Option<DetectedStep> {
+        let v = self.smooth(up_accel_mps2, dt_s);
+        self.accumulator.add(v);
+        let [before, last] = self.previous;
+        let last_t_ns = self.previous_t_ns;
+        self.previous = [last, v];
+        self.previous_t_ns = t_ns;
+        self.samples += 1;
+
+        let min_interval_ns = (self.settings.min_interval_s * 1e9) as u64;
+        if self.samples >= 3 && last > before && last >= v {
+            self.consider_peak(last_t_ns, last, min_interval_ns);
+        }
+        match self.candidate {
+            Some((peak_t, _)) if t_ns.saturating_sub(peak_t) >= min_interval_ns => self.confirm(),
+            _ => None,
+        }
+    }
+
+    fn consider_peak(&mut self, t_ns: u64, value: f64, min_interval_ns: u64) {
+        let threshold = self
+            .settings
+            .min_peak_mps2
+            .max(self.settings.adaptive_fraction * self.peak_average);
+        if value < threshold {
+            return;
+        }
+        if let Some(last) = self.last_step_ns
+            && t_ns.saturating_sub(last) < min_interval_ns
+        {
+            return;
+        }
+        match self.candidate {
+            Some((_, best)) if best >= value => {}
+            _ => self.candidate = Some((t_ns, value)),
+        }
+    }
+
+    fn confirm(&mut self) -> Option<DetectedStep> {
+        let (t_ns, peak) = self.candidate.take()?;
+        let max_interval_ns = (self.settings.max_interval_s * 1e9) as u64;
+        let duration_s = match self.last_step_ns {
+            Some(last) if t_ns - last <= max_interval_ns => (t_ns - last) as f64 * 1e-9,
+            _ => 0.0,
+        };
+        self.peak_average = if self.next_index == 0 || duration_s == 0.0 {
+            peak
+        } else {
+            0.8 * self.peak_average + 0.2 * peak
+        };
+        let step = DetectedStep {
+            index: self.next_index,
+            t_ns,
+            duration_s,
+            variance_m2ps4: self.accumulator.variance(),
+            peak_to_peak_mps2: (self.accumulator.max - self.accumulator.min).max(0.0),
+            peak_mps2: peak,
+        };
+        self.next_index += 1;
+        self.last_step_ns = Some(t_ns);
+        self.accumulator = Accumulator::default();
+        Some(step)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A gait-like vertical signal: a sharp heel-strike pulse per step, a
+    /// mid-stance dip, noise-free.
+    fn gait(t: f64, period: f64) -> f64 {
+        let phase = (t / period).fract();
+        let pulse = |c: f64, w: f64| (-((phase - c) / w).powi(2) / 2.0).exp();
+        3.5 * pulse(0.05, 0.04) + 1.0 * pulse(0.2, 0.06) - 1.8 * pulse(0.55, 0.15)
+    }
+
+    fn run(signal: impl Fn(f64) -> f64, seconds: f64) -> Vec<DetectedStep> {
+        let mut d = StepDetector::new(StepSettings::default());
+        let dt = 0.01;
+        (0..(seconds / dt) as u64)
+            .filter_map(|k| d.update(k * 10_000_000, signal(k as f64 * dt), dt))
+            .collect()
+    }
+
+    #[test]
+    fn one_step_per_heel_strike() {
+        let steps = run(|t| gait(t, 0.55), 11.0);
+        assert_eq!(steps.len(), 20, "{steps:?}");
+        for pair in steps.windows(2) {
+            assert!((pair[1].duration_s - 0.55).abs() < 0.02, "{pair:?}");
+        }
+        assert_eq!(steps[0].duration_s, 0.0);
+    }
+
+    #[test]
+    fn standing_still_gives_no_steps() {
+        let steps = run(|t| 0.05 * (t * 37.0).sin() + 0.03 * (t * 91.0).cos(), 30.0);
+        assert!(steps.is_empty());
+    }
+}
