@@ -1,1 +1,233 @@
-//! pns
+//! The `pns` command line: every tool of the system behind one binary.
+//!
+//! `pns run` is the supervisor of a multi-process system (it starts
+//! `pns service acquisition|heading|navigation` as children) or, with
+//! `--in-process`, the same stages as threads over crossbeam channels.
+
+pub mod cli;
+pub mod inprocess;
+mod launch;
+
+use cli::{Cli, Command, ConfigArgs, DeliveryArg, ReplayArgs, RunArgs, ServiceArgs, ServiceName, SimArgs, SystemArgs};
+use pns_acquisition::{SourceSpec, Speed};
+use pns_config::LoadedConfig;
+use pns_ipc::{Delivery, Domain, ipc, load_iceoryx2_config};
+use std::path::{Path, PathBuf};
+use std::time::Duration;
+
+/// A command failed; the message names the file, topic or setting.
+#[derive(Debug, thiserror::Error)]
+#[error("{0}")]
+pub struct CliError(pub String);
+
+impl CliError {
+    fn from<E: std::fmt::Display>(e: E) -> Self {
+        CliError(e.to_string())
+    }
+}
+
+/// Initialises logging to stderr (`RUST_LOG` overrides the default).
+pub fn init_logging() {
+    let filter = tracing_subscriber::EnvFilter::try_from_default_env()
+        .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info,iceoryx2=warn"));
+    let _ = tracing_subscriber::fmt()
+        .with_env_filter(filter)
+        .with_writer(std::io::stderr)
+        .with_target(false)
+        .try_init();
+}
+
+/// Runs a parsed command line; the process exit code on success.
+pub fn execute(cli: Cli) -> Result<i32, CliError> {
+    match cli.command {
+        Command::Run(args) => run(&args),
+        Command::Replay(args) => replay(&args),
+        Command::Sim(args) => sim(&args),
+        Command::Config(args) => config(&args),
+        Command::Service(args) => service(&args),
+    }
+}
+
+/// The configuration and IPC domain of a system.
+pub struct System {
+    /// Settings and where they came from.
+    pub loaded: LoadedConfig,
+    /// The iceoryx2 domain.
+    pub domain: Domain,
+}
+
+/// Loads the configuration and builds the domain; CLI flags win over the file.
+pub fn system(args: &SystemArgs, delivery: Delivery) -> Result<System, CliError> {
+    let mut loaded = LoadedConfig::load(args.config.as_deref()).map_err(CliError::from)?;
+    if let Some(prefix) = &args.prefix {
+        loaded.config.ipc.service_prefix = prefix.clone();
+    }
+    if let Some(domain) = &args.domain {
+        loaded.config.ipc.domain = domain.clone();
+    }
+    let ipc_settings = &loaded.config.ipc;
+    let iceoryx2 = load_iceoryx2_config(
+        loaded.iceoryx2_config_path().as_deref(),
+        Some(ipc_settings.domain.as_str()),
+    )
+    .map_err(CliError::from)?;
+    let domain = Domain::new(
+        iceoryx2,
+        &ipc_settings.service_prefix,
+        delivery,
+        Duration::from_millis(ipc_settings.lossless_budget_ms),
+    )
+    .map_err(CliError::from)?;
+    Ok(System { loaded, domain })
+}
+
+fn delivery_for(arg: DeliveryArg, source: &SourceSpec, speed: Speed) -> Delivery {
+    match arg {
+        DeliveryArg::Live => Delivery::Live,
+        DeliveryArg::Lossless => Delivery::Lossless,
+        DeliveryArg::Auto if source.is_recording() || speed == Speed::Max => Delivery::Lossless,
+        DeliveryArg::Auto => Delivery::Live,
+    }
+}
+
+fn prepare_out(dir: &Path) -> Result<(), CliError> {
+    std::fs::create_dir_all(dir).map_err(|e| CliError(format!("{}: {e}", dir.display())))
+}
+
+fn default_out(source: &SourceSpec) -> PathBuf {
+    let name = match source {
+        SourceSpec::Sim { scenario, .. } => scenario.to_string(),
+        SourceSpec::Replay { path } => path
+            .file_stem()
+            .map_or_else(|| "replay".to_owned(), |s| s.to_string_lossy().into_owned()),
+    };
+    PathBuf::from("out").join(name)
+}
+
+fn run(args: &RunArgs) -> Result<i32, CliError> {
+    let source = SourceSpec::parse(&args.source, args.seed).map_err(CliError::from)?;
+    let speed = Speed::parse(&args.speed).map_err(CliError)?;
+    let delivery = delivery_for(args.delivery, &source, speed);
+    let out = args.out.clone().unwrap_or_else(|| default_out(&source));
+    prepare_out(&out)?;
+    let system = system(&args.system, delivery)?;
+    let summary = if args.in_process {
+        inprocess::run(&system.loaded.config, &source, args.duration, &out).map_err(CliError::from)?
+    } else {
+        let outcome = launch::supervise(&system, args, &source, delivery, &out)?;
+        if let Some(failure) = &outcome.failure {
+            tracing::error!("{failure}");
+            report(&outcome.summary, &out);
+            return Ok(1);
+        }
+        outcome.summary
+    };
+    report(&summary, &out);
+    Ok(0)
+}
+
+fn report(summary: &pns_formats::Summary, out: &Path) {
+    eprintln!(
+        "pns: {} steps, {:.1} m, end at E {:.1} m N {:.1} m; {} samples in, {} dropped, {} rows rejected; wrote {}",
+        summary.steps,
+        summary.distance_m,
+        summary.end_east_m,
+        summary.end_north_m,
+        summary.samples_in,
+        summary.samples_dropped,
+        summary.rows_rejected,
+        out.display()
+    );
+}
+
+fn replay(args: &ReplayArgs) -> Result<i32, CliError> {
+    if !args.file.is_file() {
+        return Err(CliError(format!("{}: no such file", args.file.display())));
+    }
+    let run_args = RunArgs {
+        system: args.system.clone(),
+        source: format!("replay:{}", args.file.display()),
+        seed: 0,
+        duration: None,
+        speed: "max".to_owned(),
+        out: Some(args.out.clone()),
+        in_process: args.in_process,
+        delivery: DeliveryArg::Lossless,
+    };
+    run(&run_args)
+}
+
+fn sim(args: &SimArgs) -> Result<i32, CliError> {
+    use pns_acquisition_core::sim::{Scenario, Simulator, TruthWriter};
+    let loaded = LoadedConfig::load(args.config.as_deref()).map_err(CliError::from)?;
+    let scenario: Scenario = args.scenario.parse().map_err(CliError::from)?;
+    let sim = Simulator::new(scenario, &loaded.config.sim, args.seed).map_err(CliError::from)?;
+    prepare_out(&args.out)?;
+    let create = |name: &str| {
+        let path = args.out.join(name);
+        std::fs::File::create(&path)
+            .map(std::io::BufWriter::new)
+            .map_err(|e| CliError(format!("{}: {e}", path.display())))
+    };
+    let io = |e: std::io::Error| CliError(format!("{}: {e}", args.out.display()));
+    let mut input = pns_acquisition_core::csv_v1::Writer::new(create("input.csv")?, &sim.metadata())
+        .map_err(io)?;
+    let mut truth = TruthWriter::new(create("truth.csv")?, create("truth-steps.csv")?);
+    let limit_ns = args.duration.map(|d| (d.max(0.0) * 1e9) as u64);
+    let mut rows = 0u64;
+    for output in sim {
+        if limit_ns.is_some_and(|l| output.sample.t_ns > l) {
+            break;
+        }
+        input.write(&output.sample).map_err(io)?;
+        truth.push(&output).map_err(io)?;
+        rows += 1;
+    }
+    input.finish().map_err(io)?;
+    truth.finish().map_err(io)?;
+    eprintln!("pns sim: {rows} samples of {scenario} (seed {}) in {}", args.seed, args.out.display());
+    Ok(0)
+}
+
+fn config(args: &ConfigArgs) -> Result<i32, CliError> {
+    let loaded = LoadedConfig::load(args.config.as_deref()).map_err(CliError::from)?;
+    print!("{}", loaded.config.to_toml());
+    Ok(0)
+}
+
+fn service(args: &ServiceArgs) -> Result<i32, CliError> {
+    // A pipeline process never outlives its supervisor.
+    if args.supervised {
+        let _ = nix::sys::prctl::set_pdeathsig(nix::sys::signal::Signal::SIGTERM);
+    }
+    let delivery = match args.delivery {
+        DeliveryArg::Lossless => Delivery::Lossless,
+        _ => Delivery::Live,
+    };
+    let system = system(&args.system, delivery)?;
+    let config = &system.loaded.config;
+    let domain = &system.domain;
+    match args.name {
+        ServiceName::Acquisition => {
+            let options = pns_acquisition::RunOptions {
+                source: SourceSpec::parse(&args.source, args.seed).map_err(CliError::from)?,
+                speed: Speed::parse(&args.speed).map_err(CliError)?,
+                duration_s: args.duration,
+                supervised: args.supervised,
+                out_dir: args.out.clone(),
+            };
+            pns_acquisition::run::<ipc::Service>(domain, config, &options).map_err(CliError::from)?;
+        }
+        ServiceName::Heading => {
+            pns_heading::run::<ipc::Service>(domain, config, args.supervised).map_err(CliError::from)?;
+        }
+        ServiceName::Navigation => {
+            let options = pns_navigation::RunOptions {
+                out_dir: args.out.clone(),
+                supervised: args.supervised,
+            };
+            pns_navigation::run::<ipc::Service>(domain, config, &options).map_err(CliError::from)?;
+        }
+    }
+    Ok(0)
+}

@@ -1,1 +1,254 @@
-//! pns-config
+//! PNS configuration (`config/pns.toml`): every knob in human units with
+//! its default, loaded and validated at start-up. Unknown keys are errors,
+//! so a typo fails at boot with the file and line, not in the field.
+//!
+//! The algorithm settings are the cores' own settings structs; this crate
+//! gathers them with the process-level ones.
+
+pub use pns_acquisition_core::csv_v1::BadRows;
+pub use pns_acquisition_core::sim::SimSettings;
+pub use pns_heading_core::HeadingSettings;
+pub use pns_navigation_core::NavSettings;
+pub use pns_supervisor_core::SupervisorSettings;
+use serde::{Deserialize, Serialize};
+use std::path::{Path, PathBuf};
+
+/// The project's `config/pns.toml`, compiled in: the defaults when no file is given.
+pub const EMBEDDED_PNS_CONFIG: &str = include_str!("../../../config/pns.toml");
+
+/// Inter-process communication.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct IpcSettings {
+    /// Prefix of every service name (`pns/` → `pns/imu`, `pns/heading`, ...).
+    pub service_prefix: String,
+    /// iceoryx2 configuration file, relative to this file; empty: the embedded `config/iceoryx2.toml`.
+    pub iceoryx2_config: String,
+    /// iceoryx2 domain (file prefix); empty: the one in the iceoryx2 configuration.
+    pub domain: String,
+    /// How long a lossless publisher waits for a full reader before skipping it, ms.
+    pub lossless_budget_ms: u64,
+    /// Period of every process's heartbeat, ms.
+    pub heartbeat_period_ms: u64,
+}
+
+impl Default for IpcSettings {
+    fn default() -> Self {
+        Self {
+            service_prefix: "pns/".to_owned(),
+            iceoryx2_config: String::new(),
+            domain: String::new(),
+            lossless_budget_ms: 10_000,
+            heartbeat_period_ms: 100,
+        }
+    }
+}
+
+/// Sensor acquisition.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct AcquisitionSettings {
+    /// Bad rows in a recording: `skip` (count and report them) or `reject` (refuse the file).
+    pub bad_rows: BadRows,
+    /// A sample more than this many nominal periods after the previous one is flagged as following a gap.
+    pub gap_periods: f64,
+}
+
+impl Default for AcquisitionSettings {
+    fn default() -> Self {
+        Self {
+            bad_rows: BadRows::Skip,
+            gap_periods: 1.5,
+        }
+    }
+}
+
+/// Everything in `pns.toml`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
+#[serde(deny_unknown_fields, default)]
+pub struct PnsConfig {
+    /// Inter-process communication.
+    pub ipc: IpcSettings,
+    /// Sensor acquisition.
+    pub acquisition: AcquisitionSettings,
+    /// The built-in walk simulator.
+    pub sim: SimSettings,
+    /// Heading fusion.
+    pub heading: HeadingSettings,
+    /// Navigation.
+    pub navigation: NavSettings,
+    /// Supervisor.
+    pub supervisor: SupervisorSettings,
+}
+
+/// Why a configuration cannot be used.
+#[derive(Debug, thiserror::Error)]
+pub enum ConfigError {
+    /// The file cannot be read.
+    #[error("{path}: {source}")]
+    Read {
+        /// File.
+        path: String,
+        /// I/O error.
+        source: std::io::Error,
+    },
+    /// The file is not valid TOML or has unknown keys or wrong types.
+    #[error("{origin}: {message}")]
+    Parse {
+        /// File.
+        origin: String,
+        /// The parser's message (with line and column).
+        message: String,
+    },
+    /// A value is out of range.
+    #[error("{origin}: {message}")]
+    Invalid {
+        /// File.
+        origin: String,
+        /// Which setting and why.
+        message: String,
+    },
+}
+
+/// A loaded, validated configuration and where it came from.
+#[derive(Debug, Clone, PartialEq)]
+pub struct LoadedConfig {
+    /// The settings.
+    pub config: PnsConfig,
+    /// The file it came from; None for the embedded defaults.
+    pub path: Option<PathBuf>,
+}
+
+impl LoadedConfig {
+    /// Reads `path`, or the embedded defaults when None.
+    pub fn load(path: Option<&Path>) -> Result<Self, ConfigError> {
+        let (text, origin) = match path {
+            Some(p) => (
+                std::fs::read_to_string(p).map_err(|source| ConfigError::Read {
+                    path: p.display().to_string(),
+                    source,
+                })?,
+                p.display().to_string(),
+            ),
+            None => (
+                EMBEDDED_PNS_CONFIG.to_owned(),
+                "embedded config/pns.toml".to_owned(),
+            ),
+        };
+        let config = PnsConfig::parse(&text, &origin)?;
+        Ok(Self {
+            config,
+            path: path.map(Path::to_path_buf),
+        })
+    }
+
+    /// Human name of the origin, for messages.
+    pub fn origin(&self) -> String {
+        self.path
+            .as_ref()
+            .map_or_else(|| "embedded config/pns.toml".to_owned(), |p| p.display().to_string())
+    }
+
+    /// The iceoryx2 configuration file to load, resolved against this
+    /// file's directory; None for the embedded one.
+    pub fn iceoryx2_config_path(&self) -> Option<PathBuf> {
+        let name = &self.config.ipc.iceoryx2_config;
+        if name.is_empty() {
+            return None;
+        }
+        let p = Path::new(name);
+        if p.is_absolute() {
+            return Some(p.to_path_buf());
+        }
+        let base = self
+            .path
+            .as_ref()
+            .and_then(|f| f.parent().map(Path::to_path_buf))
+            .unwrap_or_default();
+        Some(base.join(p))
+    }
+}
+
+impl PnsConfig {
+    /// Parses and validates `text`; `origin` names it in errors.
+    pub fn parse(text: &str, origin: &str) -> Result<Self, ConfigError> {
+        let config: PnsConfig = toml::from_str(text).map_err(|e| ConfigError::Parse {
+            origin: origin.to_owned(),
+            message: e.to_string(),
+        })?;
+        config.validate().map_err(|message| ConfigError::Invalid {
+            origin: origin.to_owned(),
+            message,
+        })?;
+        Ok(config)
+    }
+
+    /// Checks every section.
+    pub fn validate(&self) -> Result<(), String> {
+        if self.ipc.service_prefix.is_empty() {
+            return Err("ipc.service_prefix must not be empty".to_owned());
+        }
+        if self.ipc.heartbeat_period_ms == 0 || self.ipc.heartbeat_period_ms > 10_000 {
+            return Err("ipc.heartbeat_period_ms must be within 1..10000".to_owned());
+        }
+        if !(self.acquisition.gap_periods > 1.0) {
+            return Err("acquisition.gap_periods must be above 1".to_owned());
+        }
+        self.sim.validate().map_err(|e| format!("sim: {e}"))?;
+        self.heading.validate().map_err(|e| e.to_string())?;
+        self.navigation.validate().map_err(|e| e.to_string())?;
+        self.supervisor.validate().map_err(|e| e.to_string())?;
+        Ok(())
+    }
+
+    /// The whole configuration as TOML (`pns config` prints it).
+    pub fn to_toml(&self) -> String {
+        toml::to_string_pretty(self).unwrap_or_default()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_shipped_file_is_exactly_the_defaults() {
+        // config/pns.toml documents every knob; it must not drift from the code.
+        let shipped = LoadedConfig::load(None).unwrap();
+        assert_eq!(shipped.config, PnsConfig::default());
+    }
+
+    #[test]
+    fn an_unknown_key_names_the_file_and_line() {
+        let err = PnsConfig::parse("[heading]\ndeclination_dge = 2.0\n", "my.toml").unwrap_err();
+        let message = err.to_string();
+        assert!(message.starts_with("my.toml:"), "{message}");
+        assert!(message.contains("declination_dge"), "{message}");
+        assert!(message.contains("line 2"), "{message}");
+    }
+
+    #[test]
+    fn an_out_of_range_value_is_refused() {
+        let err = PnsConfig::parse("[heading]\nattitude_tau_s = -1.0\n", "my.toml").unwrap_err();
+        assert!(err.to_string().contains("attitude_tau_s"), "{err}");
+    }
+
+    #[test]
+    fn iceoryx2_path_is_relative_to_the_config_file() {
+        let mut loaded = LoadedConfig::load(None).unwrap();
+        assert_eq!(loaded.iceoryx2_config_path(), None);
+        loaded.config.ipc.iceoryx2_config = "iceoryx2.toml".to_owned();
+        loaded.path = Some(PathBuf::from("/etc/pns/pns.toml"));
+        assert_eq!(
+            loaded.iceoryx2_config_path(),
+            Some(PathBuf::from("/etc/pns/iceoryx2.toml"))
+        );
+    }
+
+    #[test]
+    fn a_partial_file_keeps_the_other_defaults() {
+        let c = PnsConfig::parse("[ipc]\nservice_prefix = \"walk/\"\n", "x").unwrap();
+        assert_eq!(c.ipc.service_prefix, "walk/");
+        assert_eq!(c.heading, HeadingSettings::default());
+    }
+}

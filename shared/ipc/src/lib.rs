@@ -16,14 +16,92 @@ pub use domain::{Domain, EMBEDDED_ICEORYX2_CONFIG, load_iceoryx2_config};
 pub use ports::{PublishError, Publisher, Subscriber, TopicService};
 pub use topics::{Delivery, ServiceSettings, service_settings};
 
+/// Waits at most `timeout` until every service in `services` has a
+/// publisher: a stage connects to its inputs only once they exist, since a
+/// lossless publisher waits only for connected readers. Between checks it
+/// calls `idle`, which waits a little (heartbeats, signals) and returns
+/// false to give up. Returns false on timeout or when `idle` gave up.
+pub fn wait_for_publishers(
+    services: &[&dyn HasPublishers],
+    timeout: std::time::Duration,
+    mut idle: impl FnMut() -> bool,
+) -> bool {
+    let start = std::time::Instant::now();
+    loop {
+        if services.iter().all(|s| s.publishers() > 0) {
+            return true;
+        }
+        if start.elapsed() >= timeout || !idle() {
+            return false;
+        }
+    }
+}
+
+/// After its end of stream a stage keeps its publishers alive until its
+/// consumer (`consumer`, a `pns_msgs::process` value) has finished, died,
+/// or the supervisor shuts down, at most `limit`; it keeps beating
+/// `FINISHED` meanwhile. Returns early on a termination request.
+pub fn linger<S: Service>(
+    health: &Subscriber<S, pns_msgs::Health>,
+    consumer: u32,
+    waitset: &WaitSet<S>,
+    heartbeats: &mut telemetry::Heartbeats<S>,
+    stats: &mut telemetry::ProcessStats,
+    limit: std::time::Duration,
+) {
+    use pns_msgs::{health_state, run_state, system_flags};
+    let start = std::time::Instant::now();
+    let period = heartbeats.period();
+    loop {
+        if let Some(h) = health.latest() {
+            let state = h.states.get(consumer as usize).copied();
+            if h.flags & system_flags::SHUTTING_DOWN != 0
+                || matches!(
+                    state,
+                    Some(health_state::FINISHED | health_state::DEAD | health_state::FAILED)
+                )
+            {
+                return;
+            }
+        }
+        if !idle(waitset, period) || start.elapsed() > limit {
+            return;
+        }
+        heartbeats.beat_if_due(stats, run_state::FINISHED);
+    }
+}
+
+/// Anything that can tell how many publishers it has.
+pub trait HasPublishers {
+    /// Publishers registered.
+    fn publishers(&self) -> usize;
+}
+
+impl<S: Service, M: pns_msgs::Message> HasPublishers for TopicService<S, M> {
+    fn publishers(&self) -> usize {
+        self.publisher_count()
+    }
+}
+
 /// The iceoryx2 items services need next to this crate's, so that apps
 /// depend on one IPC crate.
 pub use iceoryx2::node::{Node, NodeState, NodeView};
 pub use iceoryx2::port::listener::Listener;
 pub use iceoryx2::prelude::{
-    CallbackProgression, WaitSet, WaitSetAttachmentId, WaitSetBuilder, WaitSetGuard, ipc, local,
+    CallbackProgression, SynchronousMultiplexing, WaitSet, WaitSetAttachmentId, WaitSetBuilder, WaitSetGuard, ipc, local,
 };
 pub use iceoryx2::service::Service;
+pub use iceoryx2::waitset::WaitSetRunResult;
+
+/// Waits on `waitset` up to `timeout` (handling nothing: callers drain
+/// their ports afterwards); false when a termination request (SIGINT,
+/// SIGTERM) arrived or the WaitSet failed.
+pub fn idle<S: Service>(waitset: &WaitSet<S>, timeout: std::time::Duration) -> bool {
+    !matches!(
+        waitset.wait_and_process_once_with_timeout(|_| CallbackProgression::Continue, timeout),
+        Ok(WaitSetRunResult::TerminationRequest | WaitSetRunResult::Interrupt) | Err(_)
+    )
+}
 
 /// Errors naming the service, node or configuration they concern.
 #[derive(Debug, thiserror::Error)]

@@ -11,6 +11,7 @@ use iceoryx2::prelude::EventId;
 use iceoryx2::service::Service;
 use iceoryx2::service::port_factory::{event, publish_subscribe};
 use pns_msgs::Message;
+use std::cell::Cell;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::time::Duration;
@@ -143,9 +144,9 @@ impl<S: Service, M: Message> TopicService<S, M> {
             name: self.name.clone(),
             subscriber,
             listener,
-            expected_seq: None,
-            received: 0,
-            lost: 0,
+            expected_seq: Cell::new(None),
+            received: Cell::new(0),
+            lost: Cell::new(0),
         })
     }
 
@@ -232,14 +233,16 @@ impl<S: Service, M: Message> Publisher<S, M> {
     }
 }
 
-/// Typed subscriber with its listener; counts sequence gaps of a single publisher.
+/// Typed subscriber with its listener; counts sequence gaps of a single
+/// publisher. Receiving takes `&self` (the counters are cells), so the
+/// listener can stay attached to a WaitSet while samples are taken.
 pub struct Subscriber<S: Service, M: Message> {
     name: String,
     subscriber: iceoryx2::port::subscriber::Subscriber<S, M, ()>,
     listener: Listener<S>,
-    expected_seq: Option<u64>,
-    received: u64,
-    lost: u64,
+    expected_seq: Cell<Option<u64>>,
+    received: Cell<u64>,
+    lost: Cell<u64>,
 }
 
 impl<S: Service, M: Message> Subscriber<S, M> {
@@ -251,8 +254,8 @@ impl<S: Service, M: Message> Subscriber<S, M> {
     /// Counts samples missing before the first one received as lost (a
     /// pipeline stage that exists before its publisher starts); by default
     /// the first sample received sets the baseline (a tool attaching late).
-    pub fn expect_from_start(&mut self) {
-        self.expected_seq = Some(0);
+    pub fn expect_from_start(&self) {
+        self.expected_seq.set(Some(0));
     }
 
     /// The listener, to attach to a WaitSet.
@@ -281,30 +284,40 @@ impl<S: Service, M: Message> Subscriber<S, M> {
     }
 
     /// The oldest pending sample, copied out of shared memory.
-    pub fn receive(&mut self) -> Option<M> {
+    pub fn receive(&self) -> Option<M> {
         let sample = match self.subscriber.receive() {
             Ok(Some(sample)) => *sample.payload(),
             _ => return None,
         };
-        self.received += 1;
+        self.received.set(self.received.get() + 1);
         let seq = sample.header().seq;
-        if let Some(expected) = self.expected_seq
+        if let Some(expected) = self.expected_seq.get()
             && seq > expected
         {
-            self.lost += seq - expected;
+            self.lost.set(self.lost.get() + (seq - expected));
         }
         // A lower sequence number means the publisher restarted: not a loss.
-        self.expected_seq = Some(seq.wrapping_add(1));
+        self.expected_seq.set(Some(seq.wrapping_add(1)));
         Some(sample)
+    }
+
+    /// Drains every pending sample and wake-up; returns the newest sample.
+    pub fn latest(&self) -> Option<M> {
+        self.drain_events();
+        let mut newest = None;
+        while let Some(sample) = self.receive() {
+            newest = Some(sample);
+        }
+        newest
     }
 
     /// Samples received so far.
     pub fn received(&self) -> u64 {
-        self.received
+        self.received.get()
     }
 
     /// Samples missed (sequence gaps), when the topic has one publisher.
     pub fn lost(&self) -> u64 {
-        self.lost
+        self.lost.get()
     }
 }

@@ -153,6 +153,50 @@ impl ProcessStats {
     }
 }
 
+/// A process's heartbeat publisher, beating at a fixed period.
+pub struct Heartbeats<S: iceoryx2::service::Service> {
+    publisher: crate::Publisher<S, Heartbeat>,
+    period_ns: u64,
+    next_ns: u64,
+}
+
+impl<S: iceoryx2::service::Service> Heartbeats<S> {
+    /// Heartbeats every `period` on `service`.
+    pub fn new(
+        service: &crate::TopicService<S, Heartbeat>,
+        period: std::time::Duration,
+    ) -> Result<Self, crate::IpcError> {
+        Ok(Self {
+            publisher: service.publisher()?,
+            period_ns: u64::try_from(period.as_nanos()).unwrap_or(u64::MAX),
+            next_ns: 0,
+        })
+    }
+
+    /// The heartbeat period.
+    pub fn period(&self) -> std::time::Duration {
+        std::time::Duration::from_nanos(self.period_ns)
+    }
+
+    /// Beats now.
+    pub fn beat(&mut self, stats: &mut ProcessStats, state: u32) {
+        let now = crate::clock::monotonic_ns();
+        let mut hb = stats.heartbeat(state);
+        hb.header.origin_ns = now;
+        // A heartbeat that cannot be sent is itself the symptom the
+        // supervisor watches for; nothing else to do here.
+        let _ = self.publisher.publish(hb);
+        self.next_ns = now.saturating_add(self.period_ns);
+    }
+
+    /// Beats if a period has passed since the last beat.
+    pub fn beat_if_due(&mut self, stats: &mut ProcessStats, state: u32) {
+        if crate::clock::monotonic_ns() >= self.next_ns {
+            self.beat(stats, state);
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

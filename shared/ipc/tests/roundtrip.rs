@@ -22,7 +22,7 @@ fn filled<M: Message>(mut m: M, seq_marker: u64) -> M {
 fn round_trip<S: Service, M: Message>(domain: &Domain, node: &pns_ipc::Node<S>, sample: M) {
     let service = domain.open::<S, M>(node).unwrap();
     assert_eq!(service.registered_type_name(), M::TYPE_NAME);
-    let mut subscriber = service.subscriber().unwrap();
+    let subscriber = service.subscriber().unwrap();
     let mut publisher = service.publisher().unwrap();
     for i in 0..3 {
         publisher.publish(filled(sample, i)).unwrap();
@@ -162,7 +162,7 @@ fn live_reader_that_falls_behind_counts_the_gap() {
     let domain = domain("gap", Delivery::Live);
     let node = domain.node::<ipc::Service>("gap").unwrap();
     let service = domain.open::<ipc::Service, Step>(&node).unwrap();
-    let mut subscriber = service.subscriber_with_buffer(4).unwrap();
+    let subscriber = service.subscriber_with_buffer(4).unwrap();
     subscriber.expect_from_start();
     let mut publisher = service.publisher().unwrap();
     for _ in 0..10 {
@@ -182,7 +182,7 @@ fn lossless_publisher_skips_a_stuck_reader_after_the_budget_and_counts_it() {
     let domain = domain("stuck", Delivery::Lossless);
     let node = domain.node::<ipc::Service>("stuck").unwrap();
     let service = domain.open::<ipc::Service, Step>(&node).unwrap();
-    let mut subscriber = service.subscriber_with_buffer(2).unwrap();
+    let subscriber = service.subscriber_with_buffer(2).unwrap();
     let mut publisher = service.publisher().unwrap();
     // A lossless publisher waits only for a reader that has connected to it.
     subscriber.connect().unwrap();
@@ -205,7 +205,7 @@ fn a_lossless_reader_that_never_connected_loses_samples_silently() {
     let domain = domain("unconnected", Delivery::Lossless);
     let node = domain.node::<ipc::Service>("unconnected").unwrap();
     let service = domain.open::<ipc::Service, Step>(&node).unwrap();
-    let mut subscriber = service.subscriber_with_buffer(2).unwrap();
+    let subscriber = service.subscriber_with_buffer(2).unwrap();
     let mut publisher = service.publisher().unwrap();
     for _ in 0..5 {
         publisher.publish(Step::default()).unwrap();

@@ -3,6 +3,7 @@
 //! status bit. No IPC, no clocks, no files: readers take `std::io` streams
 //! and time is data.
 
+pub mod checks;
 pub mod csv_v1;
 pub mod sample;
 pub mod sim;

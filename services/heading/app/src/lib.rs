@@ -1,1 +1,9 @@
-//! pns-heading
+//! The heading-fusion service: a thin shell around `pns-heading-core`.
+//! [`HeadingStage`] is transport-free; [`run`] wires it to iceoryx2.
+
+mod convert;
+mod run;
+mod stage;
+
+pub use run::{RunError, run};
+pub use stage::{HeadingOutputs, HeadingStage};

@@ -324,6 +324,13 @@ impl HeadingEstimator {
         &self.settings
     }
 
+    /// Replaces the magnetic declination (e.g. with the recording's own), degrees east.
+    pub fn set_declination_deg(&mut self, declination_deg: f64) {
+        if declination_deg.is_finite() && declination_deg.abs() <= 180.0 {
+            self.settings.declination_deg = declination_deg;
+        }
+    }
+
     /// The horizontal calibration in use.
     pub fn calibration(&self) -> HorizontalCalibration {
         self.calibration

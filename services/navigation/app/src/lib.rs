@@ -1,1 +1,10 @@
-//! pns-navigation
+//! The navigation service: a thin shell around `pns-navigation-core`.
+//! [`NavigationStage`] is transport-free; [`run`] wires it to iceoryx2 and
+//! writes `track.csv`/`track.geojson` when given an output directory.
+
+mod convert;
+mod run;
+mod stage;
+
+pub use run::{RunError, RunOptions, run};
+pub use stage::NavigationStage;

@@ -161,6 +161,12 @@ impl Navigator {
         Ok(nav)
     }
 
+    /// Sets the reference point that gives latitude and longitude.
+    pub fn set_reference(&mut self, reference: Option<Reference>) {
+        self.reference = reference;
+        self.update_geodetic();
+    }
+
     /// The current solution.
     pub fn state(&self) -> &NavState {
         &self.state

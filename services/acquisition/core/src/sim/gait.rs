@@ -88,7 +88,7 @@ impl Series {
     fn from_pulses(stride_s: f64, pulses: &[(Pulse, f64, f64)]) -> Self {
         let mut cos = [0.0; HARMONICS];
         let mut sin = [0.0; HARMONICS];
-        for (&(Pulse(amp, at, sigma), offset, gain)) in pulses {
+        for &(Pulse(amp, at, sigma), offset, gain) in pulses {
             let c = at + offset;
             // Fourier coefficients of a periodised Gaussian, exact.
             let g0 = gain * amp * sigma * (TAU).sqrt() / stride_s;
@@ -217,6 +217,7 @@ pub(crate) struct Gait {
     yaw_sway_rad: f64,
     pitch_sway_rad: f64,
     roll_sway_rad: f64,
+    walking_pitch_rad: f64,
 }
 
 /// One episode of stepping (a walking bout or a turn on the spot): the
@@ -338,6 +339,7 @@ impl Gait {
             yaw_sway_rad: gait.yaw_sway_deg.to_radians(),
             pitch_sway_rad: gait.pitch_sway_deg.to_radians(),
             roll_sway_rad: gait.roll_sway_deg.to_radians(),
+            walking_pitch_rad: gait.walking_pitch_deg.to_radians(),
         }
     }
 
@@ -360,6 +362,9 @@ impl Gait {
             out.sway[0] -= self.yaw_sway_rad * sway_gain * (PI * phi).cos();
             out.sway[1] += self.pitch_sway_rad * sway_gain * (TAU * phi - 1.0).cos();
             out.sway[2] += self.roll_sway_rad * sway_gain * (PI * phi - 0.6).sin();
+            // Posture change while walking (not while stepping in place).
+            let walking: f64 = weights.iter().take(StepClass::InPlace.index()).map(|w| w[0]).sum();
+            out.sway[1] += self.walking_pitch_rad * walking;
             if !translation {
                 continue;
             }

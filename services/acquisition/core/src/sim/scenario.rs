@@ -319,10 +319,10 @@ fn stadium(settings: &SimSettings) -> Plan {
             s0_m: 0.0,
             s1_m: lap,
             spacing_m: (80.0, 120.0),
-            lateral_m: (11.0, 15.0),
+            lateral_m: (8.0, 12.0),
             both_sides: true,
             dz_m: (-1.0, 1.0),
-            moment_am2: (400.0, 1200.0),
+            moment_am2: (500.0, 1500.0),
             alignment: 1.5,
         },
         DipoleRule {
@@ -354,7 +354,7 @@ fn urban(settings: &SimSettings) -> Plan {
     // right: a corner turning right on the way out is on the outside there
     // (longer by d·π/2), and on the inside on the way back.
     let outer = c + d * 0.5 * PI;
-    let lines = [200.0 * k, 150.0 * k, 170.0 * k, 139.2 * k];
+    let lines = [200.0 * k, 150.0 * k, 170.0 * k, 133.1 * k];
     let turns = [90.0, -90.0, 90.0];
     let corner_out = |turn: f64| {
         Leg::bump(LegKind::Corner, if turn > 0.0 { outer } else { c }, turn)
@@ -392,12 +392,12 @@ fn urban(settings: &SimSettings) -> Plan {
     let sky_zones = vec![
         SkyZone {
             s0_m: start(2) + 0.25 * len(2),
-            s1_m: start(2) + 0.81 * len(2),
+            s1_m: start(2) + 0.75 * len(2),
             sky: Sky::Outage,
         },
         SkyZone {
-            s0_m: start(10),
-            s1_m: start(12) + 0.27 * len(12),
+            s0_m: start(10) + 0.1 * len(10),
+            s1_m: start(12) + 0.2 * len(12),
             sky: Sky::Outage,
         },
     ];
@@ -498,7 +498,7 @@ fn indoor(settings: &SimSettings) -> Plan {
             lateral_m: (1.0, 2.0),
             both_sides: true,
             dz_m: (-0.2, 0.4),
-            moment_am2: (150.0, 600.0),
+            moment_am2: (250.0, 900.0),
             alignment: 2.0,
         },
         // Radiators on one wall.
@@ -520,7 +520,7 @@ fn indoor(settings: &SimSettings) -> Plan {
             lateral_m: (-0.6, 0.6),
             both_sides: false,
             dz_m: (-1.2, -1.0),
-            moment_am2: (20.0, 80.0),
+            moment_am2: (30.0, 120.0),
             alignment: 1.0,
         },
         // Stair stringers and the lift shaft beside the staircase.
@@ -562,9 +562,10 @@ mod tests {
     fn uturn_is_about_as_wide_as_a_semicircle_of_the_same_length() {
         let (side, forward) = uturn_offset(3.4);
         // A semicircle of length 3.4 m is 2.16 m wide; the smooth turn is
-        // tighter in the middle and wider at the ends.
+        // tighter in the middle, so a little narrower. It is symmetric, so
+        // it ends where it started along the street.
         assert!(side > 1.0 && side < 2.2, "{side}");
-        assert!(forward > 0.0 && forward < 1.5, "{forward}");
+        assert!(forward.abs() < 1e-9, "{forward}");
     }
 
     #[test]

@@ -179,6 +179,9 @@ pub struct GaitSettings {
     pub standing_sway_deg: f64,
     /// Fraction of the balance lean atan(a_c/g) into walking turns (0 = upright). Default 0.5.
     pub turn_lean: f64,
+    /// Pitch change of the pelvis while walking compared with standing,
+    /// degrees (negative = leaning forward). Default -1.0.
+    pub walking_pitch_deg: f64,
 }
 
 impl Default for GaitSettings {
@@ -205,6 +208,7 @@ impl Default for GaitSettings {
             pitch_sway_deg: 2.0,
             standing_sway_deg: 0.2,
             turn_lean: 0.5,
+            walking_pitch_deg: -1.0,
         }
     }
 }
@@ -304,10 +308,13 @@ impl Default for AccelSettings {
 }
 
 /// Magnetic field and magnetometer. Measurement model (body frame FRD):
-/// `m_meas = soft_iron · m_body + hard_iron + noise`, where `m_body` is the
-/// Earth field plus the environment dipoles rotated into the body. A
-/// calibration recovers exactly `soft_iron` (symmetric by default) and
-/// `hard_iron`.
+/// `m_meas = soft_iron · Mᵀ · m_body + hard_iron + noise`, where `m_body`
+/// is the Earth field plus the environment dipoles rotated into the body
+/// and M the rotation of the magnetometer axes against the accelerometer
+/// and gyro axes (`misalignment_deg`, identity by default). A calibration
+/// recovers exactly `soft_iron` (symmetric by default) and `hard_iron`; a
+/// misalignment is only observable with attitude information (it is what
+/// the paper's "dynamic calibration" pitch/roll corrections absorb).
 #[derive(Debug, Clone, PartialEq)]
 #[cfg_attr(
     feature = "serde",
@@ -326,6 +333,9 @@ pub struct MagSettings {
     /// Soft iron: 3×3 matrix, rows, applied to the body-frame field.
     /// Default a few % scale and ~2 % cross terms, symmetric.
     pub soft_iron: [[f64; 3]; 3],
+    /// Rotation of the magnetometer axes relative to the body axes, as
+    /// (roll, pitch, yaw) degrees. Default (0, 0, 0).
+    pub misalignment_deg: [f64; 3],
     /// White noise per sample and axis (1σ), µT. Default 0.3.
     pub noise_ut: f64,
     /// Place the scenario's magnetic dipoles (cars, pillars...). Default true.
@@ -344,6 +354,7 @@ impl Default for MagSettings {
             declination_deg: 2.5,
             hard_iron_ut: [8.0, -5.0, 3.0],
             soft_iron: [[1.03, 0.02, -0.01], [0.02, 0.97, 0.015], [-0.01, 0.015, 1.01]],
+            misalignment_deg: [0.0; 3],
             noise_ut: 0.3,
             disturbances: true,
             disturbance_scale: 1.0,
@@ -557,7 +568,8 @@ impl GaitSettings {
         in_range("gait.roll_sway_deg", self.roll_sway_deg, 0.0, 20.0)?;
         in_range("gait.pitch_sway_deg", self.pitch_sway_deg, 0.0, 20.0)?;
         in_range("gait.standing_sway_deg", self.standing_sway_deg, 0.0, 5.0)?;
-        in_range("gait.turn_lean", self.turn_lean, 0.0, 1.5)
+        in_range("gait.turn_lean", self.turn_lean, 0.0, 1.5)?;
+        in_range("gait.walking_pitch_deg", self.walking_pitch_deg, -20.0, 20.0)
     }
 }
 
@@ -612,6 +624,9 @@ impl MagSettings {
                 name: "mag.soft_iron",
                 reason: format!("determinant {det} is outside [0.2, 5] (singular or mirrored)"),
             });
+        }
+        for value in self.misalignment_deg {
+            in_range("mag.misalignment_deg", value, -10.0, 10.0)?;
         }
         in_range("mag.noise_ut", self.noise_ut, 0.0, 20.0)?;
         in_range("mag.disturbance_scale", self.disturbance_scale, 0.0, 100.0)

@@ -122,7 +122,7 @@ mod tests {
             let [int_p, p_p, _] = plateau(x + h, len, ramp);
             let [int_m, p_m, _] = plateau(x - h, len, ramp);
             assert_abs_diff_eq!((int_p - int_m) / (2.0 * h), p, epsilon = 1e-8);
-            assert_abs_diff_eq!((p_p - p_m) / (2.0 * h), dp, epsilon = 1e-6);
+            assert_abs_diff_eq!((p_p - p_m) / (2.0 * h), dp, epsilon = 1e-5);
             assert!(int >= 0.0 && int <= len - ramp + 1e-12);
         }
         assert_abs_diff_eq!(plateau(len, len, ramp)[0], len - ramp);

@@ -1,0 +1,91 @@
+//! Which source a run reads: `sim:NAME`, `replay:FILE` (a CSV v1 file).
+
+use pns_acquisition_core::sim::Scenario;
+use std::path::PathBuf;
+
+/// A sensor source.
+#[derive(Debug, Clone, PartialEq)]
+pub enum SourceSpec {
+    /// The walk simulator.
+    Sim {
+        /// Scenario.
+        scenario: Scenario,
+        /// Seed of every random draw.
+        seed: u64,
+    },
+    /// A CSV v1 recording.
+    Replay {
+        /// The file.
+        path: PathBuf,
+    },
+}
+
+/// An unusable `--source`.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("--source {given:?}: {reason}")]
+pub struct SourceSpecError {
+    /// What was given.
+    pub given: String,
+    /// Why it is unusable.
+    pub reason: String,
+}
+
+impl SourceSpec {
+    /// Parses `sim:NAME` or `replay:FILE`; `seed` applies to the simulator.
+    pub fn parse(text: &str, seed: u64) -> Result<Self, SourceSpecError> {
+        let err = |reason: String| SourceSpecError {
+            given: text.to_owned(),
+            reason,
+        };
+        match text.split_once(':') {
+            Some(("sim", name)) => {
+                let scenario = name.parse::<Scenario>().map_err(|e| err(e.to_string()))?;
+                Ok(SourceSpec::Sim { scenario, seed })
+            }
+            Some(("replay", path)) if !path.is_empty() => Ok(SourceSpec::Replay {
+                path: PathBuf::from(path),
+            }),
+            _ => Err(err(
+                "expected sim:NAME (stadium, urban, indoor) or replay:FILE".to_owned(),
+            )),
+        }
+    }
+
+    /// The text form, as in `summary.json`.
+    pub fn describe(&self) -> String {
+        match self {
+            SourceSpec::Sim { scenario, .. } => format!("sim:{scenario}"),
+            SourceSpec::Replay { path } => format!("replay:{}", path.display()),
+        }
+    }
+
+    /// True for a recording (lossless by nature).
+    pub fn is_recording(&self) -> bool {
+        matches!(self, SourceSpec::Replay { .. })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn parses_the_two_forms() {
+        assert_eq!(
+            SourceSpec::parse("sim:stadium", 3).unwrap(),
+            SourceSpec::Sim {
+                scenario: Scenario::Stadium,
+                seed: 3
+            }
+        );
+        assert_eq!(
+            SourceSpec::parse("replay:/tmp/a.csv", 0).unwrap(),
+            SourceSpec::Replay {
+                path: PathBuf::from("/tmp/a.csv")
+            }
+        );
+        let err = SourceSpec::parse("sim:moon", 0).unwrap_err();
+        assert!(err.to_string().contains("moon"), "{err}");
+        assert!(SourceSpec::parse("file.csv", 0).is_err());
+    }
+}

@@ -1,0 +1,250 @@
+//! The transport-free acquisition stage: source rows in, wire samples out.
+
+use crate::convert;
+use crate::source::SourceSpec;
+use pns_acquisition_core::csv_v1::{self, CsvError};
+use pns_acquisition_core::sim::{SimError, Simulator};
+use pns_acquisition_core::{Metadata, RawSample};
+use pns_config::PnsConfig;
+use pns_msgs::{Baro, Gnss, Header, Imu, Session, source_kind};
+use std::fs::File;
+use std::io::BufReader;
+
+/// Why acquisition cannot go on.
+#[derive(Debug, thiserror::Error)]
+pub enum AcquisitionError {
+    /// The recording cannot be opened.
+    #[error("{path}: {source}")]
+    Open {
+        /// The file.
+        path: String,
+        /// The I/O error.
+        source: std::io::Error,
+    },
+    /// The recording is unusable (header, a rejected row, I/O).
+    #[error(transparent)]
+    Csv(#[from] CsvError),
+    /// The simulator refused its settings.
+    #[error("simulator: {0}")]
+    Sim(#[from] SimError),
+}
+
+/// One row as wire samples; headers carry sensor time only (the runtime
+/// stamps origin and publish times).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SourceRow {
+    /// Sensor time, ns.
+    pub t_ns: u64,
+    /// The IMU sample.
+    pub imu: Imu,
+    /// A barometer sample that arrived with it.
+    pub baro: Option<Baro>,
+    /// A GNSS fix that arrived with it.
+    pub gnss: Option<Gnss>,
+}
+
+enum Source {
+    Sim(Box<Simulator>),
+    Csv(Box<csv_v1::Reader<BufReader<File>>>),
+}
+
+/// Reads a source and turns its rows into wire samples.
+pub struct AcquisitionStage {
+    source: Source,
+    describe: String,
+    metadata: Metadata,
+    kind: u32,
+    nominal_rate_hz: f64,
+    gap_periods: f64,
+    duration_ns: Option<u64>,
+    first_t_ns: Option<u64>,
+    last_t_ns: Option<u64>,
+    mean_dt_ns: f64,
+    samples: u64,
+    finished: bool,
+}
+
+impl AcquisitionStage {
+    /// Opens the source; with `duration_s`, stops after that much sensor time.
+    pub fn open(
+        spec: &SourceSpec,
+        config: &PnsConfig,
+        duration_s: Option<f64>,
+    ) -> Result<Self, AcquisitionError> {
+        let (source, metadata, kind, nominal_rate_hz) = match spec {
+            SourceSpec::Sim { scenario, seed } => {
+                let sim = Simulator::new(*scenario, &config.sim, *seed)?;
+                let metadata = sim.metadata();
+                let rate = 1e9 / sim.sample_period_ns() as f64;
+                (Source::Sim(Box::new(sim)), metadata, source_kind::SIMULATOR, rate)
+            }
+            SourceSpec::Replay { path } => {
+                let shown = path.display().to_string();
+                let file = File::open(path).map_err(|source| AcquisitionError::Open {
+                    path: shown.clone(),
+                    source,
+                })?;
+                let reader =
+                    csv_v1::Reader::new(BufReader::new(file), &shown, config.acquisition.bad_rows)?;
+                let metadata = reader.metadata().clone();
+                let rate = metadata
+                    .entries
+                    .iter()
+                    .find(|(k, _)| k == "rate_hz")
+                    .and_then(|(_, v)| v.parse::<f64>().ok())
+                    .unwrap_or(f64::NAN);
+                (Source::Csv(Box::new(reader)), metadata, source_kind::RECORDING, rate)
+            }
+        };
+        Ok(Self {
+            source,
+            describe: spec.describe(),
+            metadata,
+            kind,
+            nominal_rate_hz,
+            gap_periods: config.acquisition.gap_periods,
+            duration_ns: duration_s.map(|d| (d.max(0.0) * 1e9) as u64),
+            first_t_ns: None,
+            last_t_ns: None,
+            mean_dt_ns: if nominal_rate_hz.is_finite() {
+                1e9 / nominal_rate_hz
+            } else {
+                0.0
+            },
+            samples: 0,
+            finished: false,
+        })
+    }
+
+    /// The source, as in `summary.json`.
+    pub fn describe(&self) -> &str {
+        &self.describe
+    }
+
+    /// The source's metadata.
+    pub fn metadata(&self) -> &Metadata {
+        &self.metadata
+    }
+
+    /// The `session` sample describing the source (NaN where unknown).
+    pub fn session(&self) -> Session {
+        let m = &self.metadata;
+        let nan = f64::NAN;
+        Session {
+            header: Header::default(),
+            declination_deg: m.declination_deg.unwrap_or(nan),
+            reference_lat_deg: m.reference_lat_deg.unwrap_or(nan),
+            reference_lon_deg: m.reference_lon_deg.unwrap_or(nan),
+            reference_alt_m: m.reference_alt_m.unwrap_or(nan),
+            imu_rate_hz: self.nominal_rate_hz,
+            source: self.kind,
+            reserved: 0,
+        }
+    }
+
+    /// IMU samples read so far.
+    pub fn samples_read(&self) -> u64 {
+        self.samples
+    }
+
+    /// Sensor time from the first to the last sample read, ns.
+    pub fn span_ns(&self) -> u64 {
+        match (self.first_t_ns, self.last_t_ns) {
+            (Some(a), Some(b)) => b.saturating_sub(a),
+            _ => 0,
+        }
+    }
+
+    /// Time of the first sample, once read.
+    pub fn first_t_ns(&self) -> Option<u64> {
+        self.first_t_ns
+    }
+
+    /// Rows of a recording skipped as bad.
+    pub fn rows_rejected(&self) -> u64 {
+        match &self.source {
+            Source::Csv(r) => r.rejected_count(),
+            Source::Sim(_) => 0,
+        }
+    }
+
+    /// The first rejected rows, as `file:line: reason`.
+    pub fn rejected_rows(&self) -> Vec<String> {
+        match &self.source {
+            Source::Csv(r) => r
+                .rejected()
+                .iter()
+                .map(|e| format!("{}:{}: {}", self.describe.trim_start_matches("replay:"), e.line, e.kind))
+                .collect(),
+            Source::Sim(_) => Vec::new(),
+        }
+    }
+
+    /// Lists the rejected rows in `dir`/`rejected-rows.txt` (nothing when
+    /// there are none); a failure is logged, not fatal.
+    pub fn write_rejected_rows(&self, dir: &std::path::Path) {
+        let rows = self.rejected_rows();
+        if rows.is_empty() {
+            return;
+        }
+        for row in rows.iter().take(10) {
+            tracing::warn!("rejected {row}");
+        }
+        let path = dir.join(pns_formats::REJECTED_ROWS_FILE);
+        let text = rows.join("\n") + "\n";
+        if let Err(e) = std::fs::write(&path, text) {
+            tracing::warn!("{}: {e}", path.display());
+        }
+    }
+
+    fn next_raw(&mut self) -> Result<Option<RawSample>, AcquisitionError> {
+        match &mut self.source {
+            Source::Sim(sim) => Ok(sim.next().map(|o| o.sample)),
+            Source::Csv(reader) => reader.next_sample().transpose().map_err(Into::into),
+        }
+    }
+
+    /// The next row, or None at the end of the source (or of the duration).
+    pub fn next_row(&mut self) -> Result<Option<SourceRow>, AcquisitionError> {
+        if self.finished {
+            return Ok(None);
+        }
+        let Some(raw) = self.next_raw()? else {
+            self.finished = true;
+            return Ok(None);
+        };
+        let first = *self.first_t_ns.get_or_insert(raw.t_ns);
+        if let Some(limit) = self.duration_ns
+            && raw.t_ns.saturating_sub(first) > limit
+        {
+            self.finished = true;
+            return Ok(None);
+        }
+        let gap = match self.last_t_ns {
+            Some(last) => {
+                let dt = raw.t_ns.saturating_sub(last) as f64;
+                let gap = self.mean_dt_ns > 0.0 && dt > self.gap_periods * self.mean_dt_ns;
+                if !gap {
+                    // Follow a drifting rate (recordings without a nominal one).
+                    self.mean_dt_ns = if self.mean_dt_ns > 0.0 {
+                        0.99 * self.mean_dt_ns + 0.01 * dt
+                    } else {
+                        dt
+                    };
+                }
+                gap
+            }
+            None => false,
+        };
+        self.last_t_ns = Some(raw.t_ns);
+        self.samples += 1;
+        Ok(Some(SourceRow {
+            t_ns: raw.t_ns,
+            imu: convert::imu(&raw, gap),
+            baro: raw
+                .pressure_pa
+                .map(|p| convert::baro(raw.t_ns, p, raw.temperature_c)),
+            gnss: raw.gnss.as_ref().map(|f| convert::gnss(raw.t_ns, f)),
+        }))
+    }
+}

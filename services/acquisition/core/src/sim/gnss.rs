@@ -1,0 +1,142 @@
+//! GNSS receiver model and the ENU ↔ WGS84 mapping around the start point.
+
+use super::rng::{GaussMarkov, Rng};
+use super::scenario::Sky;
+use super::settings::GnssSettings;
+use super::smooth::wrap_deg;
+use crate::sample::GnssFix;
+
+/// WGS84 semi-major axis, m.
+const WGS84_A: f64 = 6_378_137.0;
+/// WGS84 first eccentricity squared.
+const WGS84_E2: f64 = 6.694_379_990_14e-3;
+
+/// Local tangent plane at the reference point: ENU metres to WGS84
+/// degrees with the meridian and prime-vertical radii of curvature.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(crate) struct LocalFrame {
+    lat0_deg: f64,
+    lon0_deg: f64,
+    alt0_m: f64,
+    m_plus_h: f64,
+    n_plus_h_cos: f64,
+}
+
+impl LocalFrame {
+    pub(crate) fn new(lat_deg: f64, lon_deg: f64, alt_m: f64) -> Self {
+        let (s, c) = lat_deg.to_radians().sin_cos();
+        let w = (1.0 - WGS84_E2 * s * s).sqrt();
+        let m = WGS84_A * (1.0 - WGS84_E2) / (w * w * w);
+        let n = WGS84_A / w;
+        Self {
+            lat0_deg: lat_deg,
+            lon0_deg: lon_deg,
+            alt0_m: alt_m,
+            m_plus_h: m + alt_m,
+            n_plus_h_cos: (n + alt_m) * c,
+        }
+    }
+
+    /// (lat°, lon°, alt m) of an ENU point.
+    pub(crate) fn to_lla(&self, east_m: f64, north_m: f64, up_m: f64) -> (f64, f64, f64) {
+        (
+            self.lat0_deg + (north_m / self.m_plus_h).to_degrees(),
+            self.lon0_deg + (east_m / self.n_plus_h_cos).to_degrees(),
+            self.alt0_m + up_m,
+        )
+    }
+}
+
+/// The receiver: correlated + white position errors, honest accuracies,
+/// outages with re-acquisition.
+#[derive(Debug, Clone)]
+pub(crate) struct Receiver {
+    settings: GnssSettings,
+    frame: LocalFrame,
+    walk: [GaussMarkov; 3],
+    rng: Rng,
+    last_outage_s: Option<f64>,
+}
+
+impl Receiver {
+    pub(crate) fn new(settings: &GnssSettings, frame: LocalFrame, rng: Rng) -> Self {
+        let mut rng = rng;
+        let dt = 1.0 / settings.rate_hz;
+        let tau = settings.correlation_time_s;
+        let walk = [
+            GaussMarkov::new(&mut rng, tau, dt),
+            GaussMarkov::new(&mut rng, tau, dt),
+            GaussMarkov::new(&mut rng, tau, dt),
+        ];
+        Self {
+            settings: settings.clone(),
+            frame,
+            walk,
+            rng,
+            last_outage_s: None,
+        }
+    }
+
+    /// Tracks the sky at every sample; true when the receiver has a fix.
+    pub(crate) fn track(&mut self, t_s: f64, sky: Sky) -> bool {
+        if !self.settings.enabled || sky == Sky::Outage {
+            self.last_outage_s = Some(t_s);
+            return false;
+        }
+        self.last_outage_s.is_none_or(|t| t_s - t >= self.settings.reacquisition_s)
+    }
+
+    /// One fix epoch: advances the error processes and returns a fix when
+    /// `available`. `pos` and `vel` are the true ENU position (m) and
+    /// velocity (m/s).
+    pub(crate) fn epoch(&mut self, available: bool, sky: Sky, pos: [f64; 3], vel: [f64; 2]) -> Option<GnssFix> {
+        for w in &mut self.walk {
+            w.step(&mut self.rng);
+        }
+        let sigma_h = match sky {
+            Sky::Urban => self.settings.urban_sigma_m,
+            Sky::Open | Sky::Outage => self.settings.open_sky_sigma_m,
+        };
+        let white_h = self.settings.white_sigma_m;
+        let vf = self.settings.vertical_factor;
+        let axis = std::f64::consts::FRAC_1_SQRT_2;
+        let [we, wn, wu] = self.walk.each_ref().map(GaussMarkov::value);
+        let (ge, gn, gu) = (self.rng.gauss(), self.rng.gauss(), self.rng.gauss());
+        let err_e = axis * (sigma_h * we + white_h * ge);
+        let err_n = axis * (sigma_h * wn + white_h * gn);
+        let err_u = vf * (sigma_h * wu + white_h * gu);
+        let jitter = (1.0 + self.settings.hacc_jitter_pct / 100.0 * self.rng.gauss()).clamp(0.6, 1.4);
+        let hacc = sigma_h.hypot(white_h) * jitter;
+        let ve = vel[0] + self.settings.speed_noise_mps * self.rng.gauss();
+        let vn = vel[1] + self.settings.speed_noise_mps * self.rng.gauss();
+        if !available {
+            return None;
+        }
+        let (lat, lon, alt) = self.frame.to_lla(pos[0] + err_e, pos[1] + err_n, pos[2] + err_u);
+        let speed = ve.hypot(vn);
+        Some(GnssFix {
+            lat_deg: lat,
+            lon_deg: lon,
+            alt_m: alt,
+            hacc_m: hacc,
+            vacc_m: vf * hacc,
+            speed_mps: speed,
+            course_deg: if speed < 0.3 { f64::NAN } else { wrap_deg(ve.atan2(vn).to_degrees()) },
+        })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn one_degree_of_latitude_is_about_111_km() {
+        let f = LocalFrame::new(46.5, 6.5, 0.0);
+        let (lat, lon, _) = f.to_lla(0.0, 111_150.0, 0.0);
+        assert!((lat - 47.5).abs() < 0.01, "{lat}");
+        assert!((lon - 6.5).abs() < 1e-12);
+        let (_, lon, _) = f.to_lla(76_700.0, 0.0, 0.0);
+        assert!((lon - 7.5).abs() < 0.01, "{lon}");
+    }
+}

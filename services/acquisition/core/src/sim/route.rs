@@ -1,0 +1,652 @@
+//! The route as geometry (heading, position and height as smooth
+//! functions of the distance walked) and as a timeline (the step schedule,
+//! distance and turns on the spot as smooth functions of time).
+
+use super::SimError;
+use super::gait::{Episode, StepClass};
+use super::rng::Rng;
+use super::scenario::{Action, LegKind, Plan};
+use super::settings::{GaitSettings, SimSettings};
+use super::smooth::{Jet, Node, curve, plateau};
+
+/// Spacing of the precomputed position nodes, m.
+const GRID_M: f64 = 0.1;
+
+/// Gauss–Legendre, 4 points on [-1, 1]: (abscissa, weight).
+const GL4: [(f64, f64); 4] = [
+    (-0.861_136_311_594_052_6, 0.347_854_845_137_453_8),
+    (-0.339_981_043_584_856_3, 0.652_145_154_862_546_1),
+    (0.339_981_043_584_856_3, 0.652_145_154_862_546_1),
+    (0.861_136_311_594_052_6, 0.347_854_845_137_453_8),
+];
+
+/// One leg laid on the ground.
+#[derive(Debug, Clone)]
+pub(crate) struct Element {
+    /// Route distance at the start, m.
+    pub s0: f64,
+    /// Horizontal length, m.
+    pub len: f64,
+    /// Heading at the start (turns on the spot before it included), rad.
+    heading0: f64,
+    /// Sum of the turns on the spot before this element, rad.
+    spot_before: f64,
+    /// Heading change over the element, rad (clockwise positive).
+    turn: f64,
+    turn_ramp: f64,
+    /// Height at the start, m.
+    up0: f64,
+    rise: f64,
+    rise_ramp: f64,
+    pub kind: LegKind,
+    grid0: usize,
+    grid_n: usize,
+    grid_h: f64,
+}
+
+impl Element {
+    /// Heading (with the spot turns before), curvature, curvature rate at
+    /// local distance `x`.
+    fn heading(&self, x: f64) -> Jet {
+        if self.turn == 0.0 {
+            return [self.heading0, 0.0, 0.0];
+        }
+        let k = self.turn / (self.len - self.turn_ramp);
+        let [int, p, dp] = plateau(x, self.len, self.turn_ramp);
+        [self.heading0 + k * int, k * p, k * dp]
+    }
+
+    fn up(&self, x: f64) -> Jet {
+        if self.rise == 0.0 {
+            return [self.up0, 0.0, 0.0];
+        }
+        let k = self.rise / (self.len - self.rise_ramp);
+        let [int, p, dp] = plateau(x, self.len, self.rise_ramp);
+        [self.up0 + k * int, k * p, k * dp]
+    }
+
+    /// ∫ (sin ψ, cos ψ) dx over [a, b] (east, north).
+    fn integrate(&self, a: f64, b: f64) -> [f64; 2] {
+        let half = 0.5 * (b - a);
+        let mid = 0.5 * (a + b);
+        GL4.iter().fold([0.0, 0.0], |[e, n], &(x, w)| {
+            let psi = self.heading(mid + half * x)[0];
+            [e + w * half * psi.sin(), n + w * half * psi.cos()]
+        })
+    }
+
+    pub(crate) fn is_stairs(&self) -> bool {
+        matches!(self.kind, LegKind::StairsUp | LegKind::StairsDown)
+    }
+}
+
+/// The path: heading, horizontal position (ENU) and height as functions of
+/// the horizontal distance s walked from the start.
+#[derive(Debug, Clone)]
+pub(crate) struct Geometry {
+    elements: Vec<Element>,
+    grid: Vec<[f64; 2]>,
+    start_heading: f64,
+    /// Total horizontal length, m.
+    pub length_m: f64,
+}
+
+/// The path at one distance.
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct PathPoint {
+    /// East, north, m.
+    pub en: [f64; 2],
+    /// Height and its first two derivatives in s.
+    pub up: Jet,
+    /// Heading without the turns on the spot (rad), curvature (rad/m) and
+    /// its derivative in s.
+    pub heading: Jet,
+    /// Direction of travel along the path (turns on the spot before it
+    /// included), rad.
+    pub course: f64,
+}
+
+impl Geometry {
+    fn new(plan: &Plan) -> Self {
+        let start_heading = plan.start_heading_deg.to_radians();
+        let mut heading = start_heading;
+        let mut spot = 0.0;
+        let mut s = 0.0;
+        let mut up = 0.0;
+        let mut elements = Vec::new();
+        let mut grid = Vec::new();
+        let mut pos = [0.0, 0.0];
+        for action in &plan.actions {
+            match action {
+                Action::Stand(_) => {}
+                Action::TurnInPlace { angle_deg, .. } => {
+                    heading += angle_deg.to_radians();
+                    spot += angle_deg.to_radians();
+                }
+                Action::Walk(legs) => {
+                    for leg in legs {
+                        let grid_n = ((leg.length_m / GRID_M).ceil() as usize).max(1);
+                        let e = Element {
+                            s0: s,
+                            len: leg.length_m,
+                            heading0: heading,
+                            spot_before: spot,
+                            turn: leg.turn_deg.to_radians(),
+                            turn_ramp: leg.turn_ramp_m,
+                            up0: up,
+                            rise: leg.rise_m,
+                            rise_ramp: leg.rise_ramp_m,
+                            kind: leg.kind,
+                            grid0: grid.len(),
+                            grid_n,
+                            grid_h: leg.length_m / grid_n as f64,
+                        };
+                        grid.push(pos);
+                        for j in 0..grid_n {
+                            let a = j as f64 * e.grid_h;
+                            let [de, dn] = e.integrate(a, a + e.grid_h);
+                            pos = [pos[0] + de, pos[1] + dn];
+                            grid.push(pos);
+                        }
+                        heading += e.turn;
+                        up += e.rise;
+                        s += e.len;
+                        elements.push(e);
+                    }
+                }
+            }
+        }
+        Self {
+            elements,
+            grid,
+            start_heading,
+            length_m: s,
+        }
+    }
+
+    /// The element containing s, and the local distance.
+    fn locate(&self, s: f64) -> Option<(&Element, f64)> {
+        let i = self.elements.partition_point(|e| e.s0 <= s).saturating_sub(1);
+        let e = self.elements.get(i)?;
+        Some((e, (s - e.s0).clamp(0.0, e.len)))
+    }
+
+    /// Elements in order.
+    pub(crate) fn elements(&self) -> &[Element] {
+        &self.elements
+    }
+
+    /// Position, height and heading at route distance s.
+    pub(crate) fn at(&self, s: f64) -> PathPoint {
+        let Some((e, x)) = self.locate(s) else {
+            return PathPoint {
+                en: [0.0, 0.0],
+                up: [0.0, 0.0, 0.0],
+                heading: [self.start_heading, 0.0, 0.0],
+                course: self.start_heading,
+            };
+        };
+        let j = ((x / e.grid_h).floor() as usize).min(e.grid_n.saturating_sub(1));
+        let node = self.grid.get(e.grid0 + j).copied().unwrap_or([0.0, 0.0]);
+        let [de, dn] = e.integrate(j as f64 * e.grid_h, x);
+        let [psi, k, dk] = e.heading(x);
+        PathPoint {
+            en: [node[0] + de, node[1] + dn],
+            up: e.up(x),
+            heading: [psi - e.spot_before, k, dk],
+            course: psi,
+        }
+    }
+
+    /// What kind of leg is under route distance s.
+    pub(crate) fn kind(&self, s: f64) -> Option<LegKind> {
+        self.locate(s).map(|(e, _)| e.kind)
+    }
+}
+
+/// A walking bout: the distance walked as a C2 function of time through
+/// the heel strikes.
+#[derive(Debug, Clone)]
+struct Bout {
+    t0: f64,
+    t1: f64,
+    s1: f64,
+    nodes: Vec<Node>,
+}
+
+/// A turn on the spot: heading change with a smooth rate profile.
+#[derive(Debug, Clone)]
+struct SpotTurn {
+    t0: f64,
+    dur: f64,
+    ramp: f64,
+    angle: f64,
+}
+
+impl SpotTurn {
+    fn angle_at(&self, t: f64) -> Jet {
+        let k = self.angle / (self.dur - self.ramp);
+        let [int, p, dp] = plateau(t - self.t0, self.dur, self.ramp);
+        [k * int, k * p, k * dp]
+    }
+}
+
+/// One heel strike of the schedule.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(crate) struct PlannedStep {
+    /// Time, s.
+    pub t: f64,
+    /// Route distance of the waist, m.
+    pub s: f64,
+    /// Distance since the previous heel strike (0 in place), m.
+    pub length: f64,
+    pub in_place: bool,
+}
+
+/// What the walker is doing, as the timeline knows it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(crate) enum Doing {
+    Standing,
+    TurningOnSpot,
+    Walking,
+}
+
+/// Everything that happens in time.
+#[derive(Debug, Clone)]
+pub(crate) struct Timeline {
+    bouts: Vec<Bout>,
+    spots: Vec<SpotTurn>,
+    /// Stepping episodes sorted by start.
+    pub episodes: Vec<Episode>,
+    /// Every heel strike, in time order.
+    pub steps: Vec<PlannedStep>,
+    /// End of the last action, s.
+    pub end_t: f64,
+}
+
+impl Timeline {
+    /// Distance walked and its time derivatives.
+    pub(crate) fn s_at(&self, t: f64) -> Jet {
+        let i = self.bouts.partition_point(|b| b.t0 <= t);
+        match i.checked_sub(1).and_then(|i| self.bouts.get(i)) {
+            None => [0.0, 0.0, 0.0],
+            Some(b) if t >= b.t1 => [b.s1, 0.0, 0.0],
+            Some(b) => curve(&b.nodes, t),
+        }
+    }
+
+    /// Heading turned on the spot so far, rad, with time derivatives.
+    pub(crate) fn spot_at(&self, t: f64) -> Jet {
+        self.spots.iter().fold([0.0, 0.0, 0.0], |acc, sp| {
+            let [a, b, c] = sp.angle_at(t);
+            [acc[0] + a, acc[1] + b, acc[2] + c]
+        })
+    }
+
+    /// What the walker is doing at t.
+    pub(crate) fn doing(&self, t: f64) -> Doing {
+        if self.spots.iter().any(|sp| t >= sp.t0 && t <= sp.t0 + sp.dur) {
+            return Doing::TurningOnSpot;
+        }
+        if self.bouts.iter().any(|b| t > b.t0 && t < b.t1) {
+            return Doing::Walking;
+        }
+        Doing::Standing
+    }
+}
+
+/// Leg speeds (straights and bends drawn, turns slower than the leg before).
+fn leg_speeds(elements: &[Element], gait: &GaitSettings, rng: &mut Rng) -> Vec<f64> {
+    let mut last = rng.uniform(gait.speed_min_mps, gait.speed_max_mps);
+    elements
+        .iter()
+        .map(|e| match e.kind {
+            LegKind::Straight | LegKind::Bend => {
+                last = rng.uniform(gait.speed_min_mps, gait.speed_max_mps);
+                last
+            }
+            LegKind::Corner => last * gait.corner_speed_factor,
+            LegKind::UTurn => last * gait.uturn_speed_factor,
+            LegKind::StairsUp | LegKind::StairsDown => last,
+        })
+        .collect()
+}
+
+/// One drawn step: duration, length, class.
+type Draft = (f64, f64, StepClass);
+
+/// Steps of a level run between rest or stairs: speeds from the legs, a
+/// ramp up at the start and a taper at the end, lengths scaled to cover the
+/// run exactly.
+fn walking_run(
+    elements: &[(&Element, f64)],
+    s0: f64,
+    s1: f64,
+    from_rest: bool,
+    to_rest: bool,
+    gait: &GaitSettings,
+    rng: &mut Rng,
+) -> Vec<Draft> {
+    let dist = s1 - s0;
+    let v_mid = 0.5 * (gait.speed_min_mps + gait.speed_max_mps);
+    let ramp: &[f64] = if from_rest { &[0.45, 0.75, 0.92] } else { &[0.6, 0.85] };
+    // Length factors of the last and the second-to-last step.
+    let taper: [f64; 2] = if to_rest { [0.5, 0.8] } else { [0.7, 0.85] };
+    let sd_t = gait.step_duration_std_pct / 100.0;
+    let sd_l = gait.step_length_std_pct / 100.0;
+    let speed_at = |s: f64| -> f64 {
+        let i = elements.partition_point(|(e, _)| e.s0 <= s).saturating_sub(1);
+        elements.get(i).map_or(v_mid, |(_, v)| *v)
+    };
+    let mut drafts: Vec<Draft> = Vec::new();
+    let mut x = 0.0;
+    let mut i = 0;
+    let reach = dist + 2.0 * v_mid / gait.cadence_hz;
+    while x < reach {
+        let v = speed_at(s0 + x + 0.35);
+        let f = gait.cadence_hz * (v / v_mid).powf(gait.cadence_speed_exponent);
+        let r = ramp.get(i).copied().unwrap_or(1.0);
+        let len = (r * v / f * (1.0 + sd_l * rng.gauss())).max(0.05);
+        let dur = (1.0 + sd_t * rng.gauss()).clamp(0.7, 1.3) / f;
+        drafts.push((dur, len, StepClass::Walk));
+        x += len;
+        i += 1;
+    }
+    // Choose the number of steps whose tapered sum best covers the run.
+    let tapered = |drafts: &[Draft], n: usize| -> f64 {
+        drafts
+            .iter()
+            .take(n)
+            .enumerate()
+            .map(|(k, d)| {
+                let from_end = n - 1 - k;
+                d.1 * taper.get(from_end).copied().unwrap_or(1.0)
+            })
+            .sum()
+    };
+    let mut best = (1, f64::INFINITY);
+    let mut prefix = 0.0;
+    let mut prev = 0.0;
+    for (k, d) in drafts.iter().enumerate() {
+        // With n = k + 1 steps, step k is the last and k - 1 the one before.
+        let sum = prefix - prev + prev * taper[1] + d.1 * taper[0];
+        let miss = (sum - dist).abs();
+        if miss < best.1 {
+            best = (k + 1, miss);
+        }
+        prefix += d.1;
+        prev = d.1;
+    }
+    let best = best.0;
+    drafts.truncate(best);
+    let n = drafts.len();
+    let total = tapered(&drafts, n);
+    let scale = if total > 0.0 { dist / total } else { 1.0 };
+    for (k, d) in drafts.iter_mut().enumerate() {
+        let from_end = n - 1 - k;
+        d.1 *= taper.get(from_end).copied().unwrap_or(1.0) * scale;
+        // Starting from rest and stopping take a little longer.
+        if k == 0 && from_rest {
+            d.0 *= 1.15;
+        }
+        if from_end == 0 && to_rest {
+            d.0 *= 1.25;
+        }
+    }
+    drafts
+}
+
+/// Steps of a flight of stairs: one tread per step.
+fn stairs_run(e: &Element, gait: &GaitSettings, rng: &mut Rng, steps: u32) -> Vec<Draft> {
+    let (class, cadence) = if e.kind == LegKind::StairsUp {
+        (StepClass::StairsUp, gait.stairs_up_cadence_hz)
+    } else {
+        (StepClass::StairsDown, gait.stairs_down_cadence_hz)
+    };
+    let n = steps.max(1);
+    let sd_t = gait.step_duration_std_pct / 100.0;
+    let going = e.len / f64::from(n);
+    (0..n)
+        .map(|_| {
+            let dur = (1.0 + sd_t * rng.gauss()).clamp(0.7, 1.3) / cadence;
+            (dur, going, class)
+        })
+        .collect()
+}
+
+/// Builds the geometry and the timeline of a plan.
+pub(crate) fn build(
+    plan: &Plan,
+    settings: &SimSettings,
+    route_rng: &mut Rng,
+    amp_rng: &mut Rng,
+) -> Result<(Geometry, Timeline), SimError> {
+    let geometry = Geometry::new(plan);
+    let gait = &settings.gait;
+    let sd_a = gait.amplitude_std_pct / 100.0;
+    let mut t = 0.0;
+    let mut s = 0.0;
+    let mut element = 0usize;
+    let mut bouts = Vec::new();
+    let mut spots = Vec::new();
+    let mut episodes = Vec::new();
+    let mut steps = Vec::new();
+    for action in &plan.actions {
+        match action {
+            Action::Stand(d) => t += d,
+            Action::TurnInPlace {
+                angle_deg,
+                rate_dps,
+                ramp_s,
+                step_rate_hz,
+            } => {
+                let dur = angle_deg.abs() / rate_dps + ramp_s;
+                let ramp = ramp_s.min(0.5 * dur);
+                spots.push(SpotTurn {
+                    t0: t,
+                    dur,
+                    ramp,
+                    angle: angle_deg.to_radians(),
+                });
+                let n = ((dur * step_rate_hz).round() as usize).max(1);
+                let every = dur / n as f64;
+                let sd_t = gait.step_duration_std_pct / 100.0;
+                let strikes: Vec<(f64, StepClass, f64)> = (1..=n)
+                    .map(|k| {
+                        let jitter = if k < n { (sd_t * route_rng.gauss()).clamp(-0.3, 0.3) } else { 0.0 };
+                        let amp = (1.0 + sd_a * amp_rng.gauss()).max(0.3);
+                        (t + every * (k as f64 + jitter), StepClass::InPlace, amp)
+                    })
+                    .collect();
+                for &(ts, _, _) in &strikes {
+                    steps.push(PlannedStep {
+                        t: ts,
+                        s,
+                        length: 0.0,
+                        in_place: true,
+                    });
+                }
+                episodes.push(Episode::new(t, &strikes));
+                t += dur;
+            }
+            Action::Walk(legs) => {
+                let els = geometry.elements().get(element..element + legs.len()).ok_or_else(|| {
+                    SimError::InvalidRoute {
+                        reason: "route legs and geometry disagree".into(),
+                    }
+                })?;
+                element += legs.len();
+                let speeds = leg_speeds(els, gait, route_rng);
+                let mut drafts: Vec<Draft> = Vec::new();
+                let mut run_ends: Vec<(usize, f64)> = Vec::new();
+                // Split into level runs and flights of stairs.
+                let mut i = 0;
+                while let Some(e) = els.get(i) {
+                    let stairs_before = i > 0 && els.get(i - 1).is_some_and(Element::is_stairs);
+                    if e.is_stairs() {
+                        let n = legs.get(i).map_or(1, |l| l.steps);
+                        drafts.extend(stairs_run(e, gait, route_rng, n));
+                        run_ends.push((drafts.len(), e.s0 + e.len));
+                        i += 1;
+                        continue;
+                    }
+                    let mut j = i;
+                    while els.get(j).is_some_and(|e| !e.is_stairs()) {
+                        j += 1;
+                    }
+                    let run: Vec<(&Element, f64)> = els
+                        .get(i..j)
+                        .unwrap_or(&[])
+                        .iter()
+                        .zip(speeds.get(i..j).unwrap_or(&[]))
+                        .map(|(e, v)| (e, *v))
+                        .collect();
+                    let (a, b) = match (run.first(), run.last()) {
+                        (Some(f), Some(l)) => (f.0.s0, l.0.s0 + l.0.len),
+                        _ => break,
+                    };
+                    let to_rest = els.get(j).is_none();
+                    drafts.extend(walking_run(&run, a, b, !stairs_before, to_rest, gait, route_rng));
+                    run_ends.push((drafts.len(), b));
+                    i = j;
+                }
+                let t0 = t;
+                let s0 = s;
+                let mut nodes = vec![Node {
+                    t: t0,
+                    value: s0,
+                    d1: 0.0,
+                    d2: 0.0,
+                }];
+                let mut strikes = Vec::with_capacity(drafts.len());
+                let mut ends = run_ends.iter().peekable();
+                for (k, &(dur, len, class)) in drafts.iter().enumerate() {
+                    t += dur;
+                    s += len;
+                    if let Some(&&(end_k, end_s)) = ends.peek()
+                        && end_k == k + 1
+                    {
+                        s = end_s;
+                        ends.next();
+                    }
+                    nodes.push(Node {
+                        t,
+                        value: s,
+                        d1: 0.0,
+                        d2: 0.0,
+                    });
+                    let amp = (1.0 + sd_a * amp_rng.gauss()).max(0.3);
+                    strikes.push((t, class, amp));
+                    steps.push(PlannedStep {
+                        t,
+                        s,
+                        length: len,
+                        in_place: false,
+                    });
+                }
+                // Node speeds and accelerations from the neighbouring steps.
+                let mean_speed = |k: usize| drafts.get(k).map(|d| d.1 / d.0);
+                let last = nodes.len().saturating_sub(1);
+                for k in 1..last {
+                    let (Some(&(ta, la, _)), Some(&(tb, lb, _))) = (drafts.get(k - 1), drafts.get(k)) else {
+                        continue;
+                    };
+                    let (Some(va), Some(vb)) = (mean_speed(k - 1), mean_speed(k)) else {
+                        continue;
+                    };
+                    if let Some(node) = nodes.get_mut(k) {
+                        node.d1 = (la + lb) / (ta + tb);
+                        node.d2 = (vb - va) / (0.5 * (ta + tb));
+                    }
+                }
+                let s1 = s;
+                bouts.push(Bout { t0, t1: t, s1, nodes });
+                episodes.push(Episode::new(t0, &strikes));
+            }
+        }
+    }
+    if !(t.is_finite() && t > 0.0 && t < 86_400.0) {
+        return Err(SimError::InvalidRoute {
+            reason: format!("the walk lasts {t} s; it must be between 0 and 24 h"),
+        });
+    }
+    let end_t = episodes.iter().map(|e| e.t_end).fold(t, f64::max);
+    Ok((
+        geometry,
+        Timeline {
+            bouts,
+            spots,
+            episodes,
+            steps,
+            end_t,
+        },
+    ))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::sim::rng::{Stream, stream};
+    use crate::sim::scenario::Scenario;
+
+    fn built(scenario: Scenario, seed: u64) -> (Geometry, Timeline) {
+        let settings = SimSettings::default();
+        let plan = scenario.plan(&settings);
+        let mut a = stream(seed, Stream::Route);
+        let mut b = stream(seed, Stream::GaitAmplitude);
+        build(&plan, &settings, &mut a, &mut b).unwrap()
+    }
+
+    #[test]
+    fn distance_never_goes_backwards_and_accelerations_are_human() {
+        for scenario in Scenario::ALL {
+            for seed in 0..6 {
+                let (geometry, timeline) = built(scenario, seed);
+                let mut t = 0.0;
+                let mut max_acc: f64 = 0.0;
+                let mut max_speed: f64 = 0.0;
+                while t < timeline.end_t {
+                    let [s, v, a] = timeline.s_at(t);
+                    assert!(v >= -1e-9, "{scenario} seed {seed}: speed {v} at {t}");
+                    assert!(s <= geometry.length_m + 1e-9);
+                    max_acc = max_acc.max(a.abs());
+                    max_speed = max_speed.max(v);
+                    t += 0.005;
+                }
+                assert!(max_acc < 4.0, "{scenario} seed {seed}: {max_acc} m/s²");
+                assert!(max_speed < 2.2, "{scenario} seed {seed}: {max_speed} m/s");
+            }
+        }
+    }
+
+    #[test]
+    fn heel_strikes_are_in_time_order_and_cover_the_route() {
+        for scenario in Scenario::ALL {
+            let (geometry, timeline) = built(scenario, 3);
+            let total: f64 = timeline.steps.iter().map(|s| s.length).sum();
+            assert!((total - geometry.length_m).abs() < 1e-6 * geometry.length_m);
+            for w in timeline.steps.windows(2) {
+                let [a, b] = w else { unreachable!() };
+                assert!(b.t > a.t + 0.25, "{scenario}: steps {a:?} {b:?}");
+            }
+        }
+    }
+
+    #[test]
+    fn position_is_the_integral_of_the_heading() {
+        let (geometry, _) = built(Scenario::Urban, 1);
+        let h = 1e-4;
+        let mut s = 0.05;
+        while s < geometry.length_m - 0.1 {
+            let p = geometry.at(s);
+            let a = geometry.at(s - h);
+            let b = geometry.at(s + h);
+            let de = (b.en[0] - a.en[0]) / (2.0 * h);
+            let dn = (b.en[1] - a.en[1]) / (2.0 * h);
+            assert!((de - p.course.sin()).abs() < 1e-6 && (dn - p.course.cos()).abs() < 1e-6, "at {s}");
+            let dk = (b.heading[0] - a.heading[0]) / (2.0 * h);
+            assert!((dk - p.heading[1]).abs() < 1e-5, "curvature at {s}");
+            s += 0.37;
+        }
+    }
+}

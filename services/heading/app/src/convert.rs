@@ -1,0 +1,96 @@
+//! Wire samples to core types and back: the one place heading fusion maps
+//! `pns-msgs` onto `pns-heading-core`.
+
+use pns_heading_core::{Flags, HeadingState, ImuInput, Mode, StepOutput};
+use pns_msgs::{Header, Heading, Imu, Step, heading_flags, heading_mode, imu_status};
+
+/// The core's input from an `imu` sample.
+pub fn imu_input(imu: &Imu) -> ImuInput {
+    let invalid = imu_status::ACC_INVALID | imu_status::GYRO_INVALID | imu_status::MAG_INVALID;
+    ImuInput {
+        t_ns: imu.header.sensor_time_ns,
+        acc_mps2: imu.acc_mps2,
+        gyro_radps: imu.gyro_radps,
+        mag_ut: imu.mag_ut,
+        valid: imu.status & invalid == 0,
+    }
+}
+
+/// Wire code of a mode.
+pub fn mode(m: Mode) -> u32 {
+    match m {
+        Mode::Initialising => heading_mode::INITIALISING,
+        Mode::Compass => heading_mode::COMPASS,
+        Mode::GyroBridge => heading_mode::GYRO_BRIDGE,
+        Mode::Gnss => heading_mode::GNSS,
+    }
+}
+
+/// Wire bits of the flags.
+pub fn flags(f: &Flags) -> u32 {
+    [
+        (f.disturbed, heading_flags::DISTURBED),
+        (f.standstill, heading_flags::STANDSTILL),
+        (f.turning_on_spot, heading_flags::TURNING_ON_SPOT),
+        (f.calibrated, heading_flags::CALIBRATED),
+        (f.input_invalid, heading_flags::INPUT_INVALID),
+    ]
+    .iter()
+    .filter(|(set, _)| *set)
+    .fold(0, |bits, (_, bit)| bits | bit)
+}
+
+/// A `heading` sample; `from` is the header of the imu sample it derives from.
+pub fn heading(s: &HeadingState, from: &Header) -> Heading {
+    Heading {
+        header: derived_header(from),
+        azimuth_rad: s.azimuth_rad,
+        sigma_azimuth_rad: s.sigma_azimuth_rad,
+        compass_azimuth_rad: s.compass_azimuth_rad,
+        compass_sigma_rad: s.compass_sigma_rad,
+        gyro_azimuth_rad: s.gyro_azimuth_rad,
+        gyro_sigma_rad: s.gyro_sigma_rad,
+        gyro_bias_radps: s.gyro_bias_radps,
+        gyro_bias_sigma_radps: s.gyro_bias_sigma_radps,
+        pitch_rad: s.pitch_rad,
+        roll_rad: s.roll_rad,
+        field_norm_ut: s.field_norm_ut,
+        field_rms_ut: s.field_rms_ut,
+        since_bias_update_s: s.since_bias_update_s,
+        redundancy_pct: s.redundancy_pct,
+        mode: mode(s.mode),
+        flags: flags(&s.flags),
+    }
+}
+
+/// A `steps` sample; its sensor time is the step's, its origin the
+/// confirming imu sample's.
+pub fn step(s: &StepOutput, from: &Header) -> Step {
+    let d = &s.step;
+    Step {
+        header: Header {
+            sensor_time_ns: d.t_ns,
+            ..derived_header(from)
+        },
+        index: d.index,
+        duration_s: d.duration_s,
+        frequency_hz: if d.duration_s > 0.0 { 1.0 / d.duration_s } else { 0.0 },
+        acc_variance_m2ps4: d.variance_m2ps4,
+        acc_peak_to_peak_mps2: d.peak_to_peak_mps2,
+        azimuth_rad: s.azimuth_rad,
+        sigma_azimuth_rad: s.sigma_azimuth_rad,
+        pitch_rad: s.pitch_rad,
+        roll_rad: s.roll_rad,
+        redundancy_pct: s.redundancy_pct,
+        mode: mode(s.mode),
+        flags: flags(&s.flags),
+    }
+}
+
+fn derived_header(from: &Header) -> Header {
+    Header {
+        sensor_time_ns: from.sensor_time_ns,
+        origin_ns: from.origin_ns,
+        ..Header::default()
+    }
+}

@@ -1,0 +1,82 @@
+//! The transport-free heading stage.
+
+use crate::convert;
+use pns_heading_core::{HeadingEstimator, HeadingSettings, SettingsError};
+use pns_msgs::{Gnss, Heading, Imu, Session, Step};
+use std::collections::VecDeque;
+
+/// GNSS fixes waiting for the imu stream to reach their time.
+const GNSS_PENDING: usize = 64;
+
+/// What one imu sample produced.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct HeadingOutputs {
+    /// The heading for the sample.
+    pub heading: Heading,
+    /// A step confirmed by the sample.
+    pub step: Option<Step>,
+}
+
+/// Heading fusion on wire samples. Inputs must arrive in the order the
+/// acquisition published them (a fix before the imu sample of its row);
+/// the stage then processes everything in sensor-time order, so that the
+/// result does not depend on the transport.
+pub struct HeadingStage {
+    estimator: HeadingEstimator,
+    gnss: VecDeque<Gnss>,
+    gnss_overflow: u64,
+}
+
+impl HeadingStage {
+    /// A stage with `settings`.
+    pub fn new(settings: HeadingSettings) -> Result<Self, SettingsError> {
+        Ok(Self {
+            estimator: HeadingEstimator::new(settings)?,
+            gnss: VecDeque::with_capacity(GNSS_PENDING),
+            gnss_overflow: 0,
+        })
+    }
+
+    /// The core estimator (for telemetry and tests).
+    pub fn estimator(&self) -> &HeadingEstimator {
+        &self.estimator
+    }
+
+    /// Fixes that arrived faster than the imu stream could consume them.
+    pub fn gnss_overflow(&self) -> u64 {
+        self.gnss_overflow
+    }
+
+    /// The source's description: its declination wins over the configuration.
+    pub fn on_session(&mut self, session: &Session) {
+        self.estimator.set_declination_deg(session.declination_deg);
+    }
+
+    /// A GNSS fix; used once the imu stream reaches its time.
+    pub fn on_gnss(&mut self, gnss: &Gnss) {
+        if self.gnss.len() == GNSS_PENDING {
+            self.gnss.pop_front();
+            self.gnss_overflow += 1;
+        }
+        self.gnss.push_back(*gnss);
+    }
+
+    /// One imu sample.
+    pub fn on_imu(&mut self, imu: &Imu) -> HeadingOutputs {
+        let t = imu.header.sensor_time_ns;
+        while self
+            .gnss
+            .front()
+            .is_some_and(|g| g.header.sensor_time_ns <= t)
+        {
+            // GNSS course and bias aiding come with the heading issue; the
+            // fix is consumed in time order already.
+            self.gnss.pop_front();
+        }
+        let update = self.estimator.update(&convert::imu_input(imu));
+        HeadingOutputs {
+            heading: convert::heading(&update.heading, &imu.header),
+            step: update.step.map(|s| convert::step(&s, &imu.header)),
+        }
+    }
+}

@@ -1,0 +1,239 @@
+//! The navigation process: the stage wired to iceoryx2, writing the track.
+
+use crate::stage::NavigationStage;
+use pns_config::PnsConfig;
+use pns_formats::TrackWriter;
+use pns_ipc::telemetry::{Heartbeats, ProcessStats};
+use pns_ipc::{Domain, IpcError, Publisher, Service, WaitSetBuilder, idle, wait_for_publishers};
+use pns_msgs::{
+    Baro, FLAG_END_OF_STREAM, Gnss, Header, Heading, Health, Heartbeat, Nav, Session, Step,
+    process, run_state,
+};
+use std::path::PathBuf;
+use std::time::Duration;
+
+/// What the navigation process is asked to do.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct RunOptions {
+    /// Write `track.csv` and `track.geojson` here.
+    pub out_dir: Option<PathBuf>,
+    /// After the end of stream, wait for the supervisor to shut down.
+    pub supervised: bool,
+}
+
+/// Why the process stopped with an error.
+#[derive(Debug, thiserror::Error)]
+pub enum RunError {
+    /// IPC set-up failed.
+    #[error(transparent)]
+    Ipc(#[from] IpcError),
+    /// The navigation settings are invalid.
+    #[error(transparent)]
+    Settings(#[from] pns_navigation_core::SettingsError),
+    /// The track cannot be written.
+    #[error("track: {0}")]
+    Track(#[from] std::io::Error),
+    /// The inputs did not appear.
+    #[error("navigation: no publisher on heading/steps/gnss/baro/session within {0:?}")]
+    StartTimeout(Duration),
+}
+
+/// The nav publisher and the track files, fed by the stage.
+struct Output<S: Service> {
+    publisher: Publisher<S, Nav>,
+    dir: Option<PathBuf>,
+    track: Option<TrackWriter>,
+    error: Option<std::io::Error>,
+}
+
+impl<S: Service> Output<S> {
+    fn open_track(&mut self, geodetic: bool) {
+        if self.track.is_some() {
+            return;
+        }
+        if let Some(dir) = &self.dir {
+            match TrackWriter::create(dir, geodetic) {
+                Ok(w) => self.track = Some(w),
+                Err(e) => self.error = Some(e),
+            }
+        }
+    }
+
+    fn emit(&mut self, nav: Nav, stats: &mut ProcessStats) {
+        self.open_track(false);
+        if let Some(track) = self.track.as_mut()
+            && let Err(e) = track.write(&nav)
+        {
+            self.error.get_or_insert(e);
+        }
+        match self.publisher.publish(nav) {
+            Ok(sent) => stats.published(&sent.header),
+            Err(_) => stats.samples_dropped += 1,
+        }
+    }
+
+    fn finish(&mut self) -> Result<(), std::io::Error> {
+        self.open_track(false);
+        if let Some(track) = self.track.take() {
+            track.finish()?;
+        }
+        match self.error.take() {
+            Some(e) => Err(e),
+            None => Ok(()),
+        }
+    }
+}
+
+/// Runs navigation until its input ends or a termination request arrives.
+pub fn run<S: Service>(
+    domain: &Domain,
+    config: &PnsConfig,
+    options: &RunOptions,
+) -> Result<(), RunError>
+where
+    pns_ipc::Listener<S>: pns_ipc::SynchronousMultiplexing,
+{
+    let node = domain.node::<S>(&format!("{}navigation", domain.prefix()))?;
+    let period = Duration::from_millis(config.ipc.heartbeat_period_ms);
+    let session_service = domain.open::<S, Session>(&node)?;
+    let heading_service = domain.open::<S, Heading>(&node)?;
+    let steps_service = domain.open::<S, Step>(&node)?;
+    let gnss_service = domain.open::<S, Gnss>(&node)?;
+    let baro_service = domain.open::<S, Baro>(&node)?;
+    let nav_service = domain.open::<S, Nav>(&node)?;
+    let heartbeat_service = domain.open::<S, Heartbeat>(&node)?;
+    let health_service = domain.open::<S, Health>(&node)?;
+
+    let session_sub = session_service.subscriber()?;
+    let heading_sub = heading_service.subscriber()?;
+    let steps_sub = steps_service.subscriber()?;
+    let gnss_sub = gnss_service.subscriber()?;
+    let baro_sub = baro_service.subscriber()?;
+    let health_sub = health_service.subscriber()?;
+    let mut heartbeats = Heartbeats::new(&heartbeat_service, period)?;
+    let mut stats = ProcessStats::new(process::NAVIGATION, std::process::id());
+    let mut stage = NavigationStage::new(config.navigation)?;
+    let mut output = Output {
+        publisher: nav_service.publisher()?,
+        dir: options.out_dir.clone(),
+        track: None,
+        error: None,
+    };
+
+    let waitset = WaitSetBuilder::new()
+        .create::<S>()
+        .map_err(|e| IpcError::WaitSet(format!("{e:?}")))?;
+    let _heading_guard = waitset
+        .attach_notification(heading_sub.listener())
+        .map_err(|e| IpcError::WaitSet(format!("{e:?}")))?;
+    let _tick = waitset
+        .attach_interval(period)
+        .map_err(|e| IpcError::WaitSet(format!("{e:?}")))?;
+
+    heartbeats.beat(&mut stats, run_state::STARTING);
+    let timeout = Duration::from_secs_f64(config.supervisor.start_timeout_s);
+    let mut stopped = false;
+    let inputs: [&dyn pns_ipc::HasPublishers; 5] = [
+        &session_service,
+        &heading_service,
+        &steps_service,
+        &gnss_service,
+        &baro_service,
+    ];
+    let connected = wait_for_publishers(&inputs, timeout, || {
+        heartbeats.beat_if_due(&mut stats, run_state::STARTING);
+        stopped = !idle(&waitset, Duration::from_millis(10));
+        !stopped
+    });
+    if stopped {
+        return Ok(());
+    }
+    if !connected {
+        return Err(RunError::StartTimeout(timeout));
+    }
+    for result in [
+        session_sub.connect(),
+        heading_sub.connect(),
+        steps_sub.connect(),
+        gnss_sub.connect(),
+        baro_sub.connect(),
+    ] {
+        result?;
+    }
+    heartbeats.beat(&mut stats, run_state::RUNNING);
+
+    let mut watermark = 0u64;
+    let mut end_of_stream = false;
+    while !end_of_stream {
+        if !idle(&waitset, period) {
+            output.finish()?;
+            heartbeats.beat(&mut stats, run_state::STOPPING);
+            return Ok(());
+        }
+        heading_sub.drain_events();
+        if let Some(session) = session_sub.latest() {
+            stage.on_session(&session);
+            output.open_track(has_reference(&session));
+        }
+        if let Some(health) = health_sub.latest() {
+            stage.on_health(&health);
+        }
+        // The watermark first: every step and fix up to its time was
+        // published before it, so draining them afterwards gets them all.
+        while let Some(heading) = heading_sub.receive() {
+            stats.samples_in += 1;
+            if heading.header.is_end_of_stream() {
+                end_of_stream = true;
+            } else {
+                watermark = watermark.max(heading.header.sensor_time_ns);
+                stats.last_sensor_time_ns = watermark;
+            }
+        }
+        let mut emit = |nav: Nav| output.emit(nav, &mut stats);
+        while let Some(step) = steps_sub.receive() {
+            if !step.header.is_end_of_stream() {
+                stage.on_step(&step, &mut emit);
+            }
+        }
+        while let Some(gnss) = gnss_sub.receive() {
+            if !gnss.header.is_end_of_stream() {
+                stage.on_gnss(&gnss);
+            }
+        }
+        while let Some(baro) = baro_sub.receive() {
+            if !baro.header.is_end_of_stream() {
+                stage.on_baro(&baro);
+            }
+        }
+        stage.advance(watermark, &mut emit);
+        if end_of_stream {
+            stage.finish(&mut emit);
+        }
+        stats.samples_dropped = heading_sub.lost() + steps_sub.lost() + output.publisher.undelivered();
+        heartbeats.beat_if_due(&mut stats, run_state::RUNNING);
+    }
+    let header = Header {
+        sensor_time_ns: watermark,
+        flags: FLAG_END_OF_STREAM,
+        ..Header::default()
+    };
+    let _ = output.publisher.publish(Nav { header, ..Nav::default() });
+    output.finish()?;
+    heartbeats.beat(&mut stats, run_state::FINISHED);
+    tracing::info!(steps = stats.samples_out, "navigation: end of stream");
+    if options.supervised {
+        pns_ipc::linger(
+            &health_sub,
+            process::SUPERVISOR,
+            &waitset,
+            &mut heartbeats,
+            &mut stats,
+            config.supervisor.linger_limit(),
+        );
+    }
+    Ok(())
+}
+
+fn has_reference(session: &Session) -> bool {
+    crate::convert::reference(session).is_some()
+}

@@ -1,0 +1,113 @@
+//! `summary.json`: the run in numbers.
+
+use serde::Serialize;
+use std::collections::BTreeMap;
+use std::path::Path;
+
+/// Latency percentiles of one stage, µs.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize)]
+pub struct LatencySummary {
+    /// Samples timed.
+    pub count: u64,
+    /// Median.
+    pub p50_us: f64,
+    /// 99th percentile.
+    pub p99_us: f64,
+    /// 99.9th percentile.
+    pub p999_us: f64,
+    /// Largest.
+    pub max_us: f64,
+}
+
+/// A stretch of time a process spent in one health state.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct StateSpan {
+    /// Start, s from the supervisor's start.
+    pub t_s: f64,
+    /// The state (`ok`, `late`, `stalled`, `dead`, `restarted`, ...).
+    pub state: String,
+}
+
+/// One process of the run.
+#[derive(Debug, Clone, Default, PartialEq, Serialize)]
+pub struct ProcessSummary {
+    /// OS process id (the last one, after restarts).
+    pub pid: u32,
+    /// Every pid it ran as.
+    pub pids: Vec<u32>,
+    /// Restarts.
+    pub restarts: u32,
+    /// Exit status of the last instance (None: still running when the run ended, or killed).
+    pub exit_code: Option<i32>,
+    /// Final health state.
+    pub final_state: String,
+    /// State changes over the run.
+    pub states: Vec<StateSpan>,
+    /// Seconds spent in each state.
+    pub time_in_state_s: BTreeMap<String, f64>,
+    /// Times the process was seen in each state (health counts).
+    pub state_counts: BTreeMap<String, u64>,
+    /// Deadline misses.
+    pub deadline_misses: u64,
+    /// Input samples taken.
+    pub samples_in: u64,
+    /// Samples published.
+    pub samples_out: u64,
+    /// Samples lost or undeliverable.
+    pub samples_dropped: u64,
+    /// End-to-end latency of what it publishes.
+    pub latency: LatencySummary,
+}
+
+/// `summary.json`.
+#[derive(Debug, Clone, Default, PartialEq, Serialize)]
+pub struct Summary {
+    /// Format identifier.
+    pub format: String,
+    /// The source (`sim:stadium`, `replay:FILE`, `live`).
+    pub source: String,
+    /// `multi-process` or `in-process`.
+    pub pipeline: String,
+    /// `lossless` or `live`.
+    pub delivery: String,
+    /// Distance walked, m.
+    pub distance_m: f64,
+    /// Steps counted.
+    pub steps: u64,
+    /// Sensor time covered, s.
+    pub duration_s: f64,
+    /// Final east, m.
+    pub end_east_m: f64,
+    /// Final north, m.
+    pub end_north_m: f64,
+    /// Final up, m.
+    pub end_up_m: f64,
+    /// IMU samples read from the source.
+    pub samples_in: u64,
+    /// Samples lost anywhere in the pipeline.
+    pub samples_dropped: u64,
+    /// Input rows rejected as bad.
+    pub rows_rejected: u64,
+    /// The first rejected rows, with file and line.
+    pub rejected_rows: Vec<String>,
+    /// Per process.
+    pub processes: BTreeMap<String, ProcessSummary>,
+    /// End-to-end latency per stage (origin acquisition stamp → the stage's publish).
+    pub latency: BTreeMap<String, LatencySummary>,
+    /// Wall-clock duration of the run, s.
+    pub wall_time_s: f64,
+}
+
+impl Summary {
+    /// The format this writer produces.
+    pub const FORMAT: &'static str = "pns-summary/1";
+
+    /// Writes `summary.json` into `dir`.
+    pub fn write(&self, dir: &Path) -> std::io::Result<()> {
+        let path = dir.join("summary.json");
+        let text = serde_json::to_string_pretty(self)
+            .map_err(|e| std::io::Error::other(format!("{}: {e}", path.display())))?;
+        std::fs::write(&path, text + "\n")
+            .map_err(|e| std::io::Error::new(e.kind(), format!("{}: {e}", path.display())))
+    }
+}

@@ -1,0 +1,217 @@
+//! `track.csv` and `track.geojson`, written step by step.
+
+use pns_acquisition_core::csv_v1::format_ns_as_seconds;
+use pns_msgs::{Nav, heading_mode, nav_flags};
+use std::fs::File;
+use std::io::{BufWriter, Write};
+use std::path::Path;
+
+/// The `track.csv` header (the contract).
+pub const TRACK_HEADER: &str = "t_s,east_m,north_m,up_m,lat_deg,lon_deg,alt_m,azimuth_deg,sigma_azimuth_deg,sigma_east_m,sigma_north_m,steps,distance_m,mode,disturbed,redundancy_pct,reliability_plan_pct,reliability_alt_pct,external_reliability_m,health_flags";
+
+/// −0.0 prints as "-0.000"; a track should not.
+fn no_negative_zero(v: f64) -> f64 {
+    v + 0.0
+}
+
+/// Writes `track.csv` and `track.geojson` into a directory.
+pub struct TrackWriter {
+    csv: BufWriter<File>,
+    geojson: BufWriter<File>,
+    with_coordinates: bool,
+    points: u64,
+    first: Option<(f64, f64, f64)>,
+    last: Option<(f64, f64, f64)>,
+    line: String,
+}
+
+fn create(dir: &Path, name: &str) -> std::io::Result<BufWriter<File>> {
+    let path = dir.join(name);
+    File::create(&path)
+        .map(BufWriter::new)
+        .map_err(|e| std::io::Error::new(e.kind(), format!("{}: {e}", path.display())))
+}
+
+impl TrackWriter {
+    /// Creates both files in `dir` (which must exist). `geodetic`: the
+    /// track has latitude and longitude (a reference point is known);
+    /// without, the GeoJSON carries no geometry.
+    pub fn create(dir: &Path, geodetic: bool) -> std::io::Result<Self> {
+        let mut csv = create(dir, "track.csv")?;
+        writeln!(csv, "{TRACK_HEADER}")?;
+        let mut geojson = create(dir, "track.geojson")?;
+        write!(
+            geojson,
+            "{{\"type\":\"FeatureCollection\",\"features\":[{{\"type\":\"Feature\",\"properties\":{{\"name\":\"pns track\"{}}},\"geometry\":",
+            if geodetic {
+                ""
+            } else {
+                ",\"note\":\"no reference position: the track is in track.csv east_m/north_m only\""
+            }
+        )?;
+        if geodetic {
+            write!(geojson, "{{\"type\":\"LineString\",\"coordinates\":[")?;
+        } else {
+            write!(geojson, "null")?;
+        }
+        Ok(Self {
+            csv,
+            geojson,
+            with_coordinates: geodetic,
+            points: 0,
+            first: None,
+            last: None,
+            line: String::with_capacity(256),
+        })
+    }
+
+    /// Appends one step's solution.
+    pub fn write(&mut self, nav: &Nav) -> std::io::Result<()> {
+        use std::fmt::Write as _;
+        let geodetic = nav.flags & nav_flags::LATLON_VALID != 0;
+        let line = &mut self.line;
+        line.clear();
+        let _ = write!(
+            line,
+            "{},{:.3},{:.3},{:.3},",
+            format_ns_as_seconds(nav.header.sensor_time_ns),
+            no_negative_zero(nav.east_m),
+            no_negative_zero(nav.north_m),
+            no_negative_zero(nav.up_m)
+        );
+        if geodetic {
+            let _ = write!(line, "{:.8},{:.8},{:.3},", nav.lat_deg, nav.lon_deg, nav.alt_m);
+        } else {
+            line.push_str(",,,");
+        }
+        let _ = writeln!(
+            line,
+            "{:.3},{:.3},{:.3},{:.3},{},{:.3},{},{},{:.1},{:.1},{:.1},{:.3},{}",
+            nav.azimuth_rad.to_degrees(),
+            nav.sigma_azimuth_rad.to_degrees(),
+            nav.sigma_east_m,
+            nav.sigma_north_m,
+            nav.steps,
+            nav.distance_m,
+            heading_mode::name(nav.mode),
+            u8::from(nav.flags & nav_flags::DISTURBED != 0),
+            nav.redundancy_pct,
+            nav.reliability_plan_pct,
+            nav.reliability_alt_pct,
+            nav.external_reliability_m,
+            nav.health_flags
+        );
+        self.csv.write_all(line.as_bytes())?;
+        if self.with_coordinates && geodetic {
+            let point = (nav.lon_deg, nav.lat_deg, nav.alt_m);
+            let separator = if self.points == 0 { "" } else { "," };
+            write!(
+                self.geojson,
+                "{separator}[{:.8},{:.8},{:.3}]",
+                point.0, point.1, point.2
+            )?;
+            self.points += 1;
+            self.first.get_or_insert(point);
+            self.last = Some(point);
+        }
+        Ok(())
+    }
+
+    /// Closes the GeoJSON (start and end points added) and flushes both files.
+    pub fn finish(mut self) -> std::io::Result<()> {
+        if self.with_coordinates {
+            write!(self.geojson, "]}}}}")?;
+            for (name, point) in [("start", self.first), ("end", self.last)] {
+                if let Some((lon, lat, alt)) = point {
+                    write!(
+                        self.geojson,
+                        ",{{\"type\":\"Feature\",\"properties\":{{\"name\":\"{name}\"}},\"geometry\":{{\"type\":\"Point\",\"coordinates\":[{lon:.8},{lat:.8},{alt:.3}]}}}}"
+                    )?;
+                }
+            }
+        } else {
+            write!(self.geojson, "}}")?;
+        }
+        writeln!(self.geojson, "]}}")?;
+        self.geojson.flush()?;
+        self.csv.flush()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use pns_msgs::Header;
+
+    fn nav(k: u64, geodetic: bool) -> Nav {
+        Nav {
+            header: Header {
+                sensor_time_ns: 1_000_000_000 + k * 550_000_000,
+                ..Header::default()
+            },
+            steps: k + 1,
+            east_m: k as f64 * 0.7,
+            north_m: -(k as f64) * 0.1,
+            lat_deg: 46.5 + k as f64 * 1e-6,
+            lon_deg: 6.5,
+            alt_m: 400.0,
+            azimuth_rad: 1.5,
+            sigma_azimuth_rad: 0.05,
+            distance_m: (k + 1) as f64 * 0.75,
+            mode: heading_mode::COMPASS,
+            flags: if geodetic { nav_flags::LATLON_VALID } else { 0 } | nav_flags::DISTURBED,
+            redundancy_pct: 50.0,
+            health_flags: 2,
+            ..Nav::default()
+        }
+    }
+
+    fn temp_dir(name: &str) -> std::path::PathBuf {
+        let dir = std::env::temp_dir().join(format!("pns-formats-{}-{name}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        dir
+    }
+
+    #[test]
+    fn track_csv_has_the_contract_header_and_one_row_per_step() {
+        let dir = temp_dir("csv");
+        let mut w = TrackWriter::create(&dir, true).unwrap();
+        for k in 0..3 {
+            w.write(&nav(k, true)).unwrap();
+        }
+        w.finish().unwrap();
+        let text = std::fs::read_to_string(dir.join("track.csv")).unwrap();
+        let mut reader = csv::Reader::from_reader(text.as_bytes());
+        let header: Vec<String> = reader.headers().unwrap().iter().map(String::from).collect();
+        assert_eq!(header.join(","), TRACK_HEADER);
+        let rows: Vec<csv::StringRecord> = reader.records().map(Result::unwrap).collect();
+        assert_eq!(rows.len(), 3);
+        assert_eq!(&rows[1][0], "1.55");
+        assert_eq!(&rows[1][1], "0.700");
+        assert_eq!(&rows[1][13], "compass");
+        assert_eq!(&rows[1][14], "1");
+        assert_eq!(&rows[1][19], "2");
+        let geojson: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(dir.join("track.geojson")).unwrap()).unwrap();
+        let features = geojson["features"].as_array().unwrap();
+        assert_eq!(features.len(), 3);
+        assert_eq!(features[0]["geometry"]["coordinates"].as_array().unwrap().len(), 3);
+        assert_eq!(features[2]["properties"]["name"], "end");
+        std::fs::remove_dir_all(dir).unwrap();
+    }
+
+    #[test]
+    fn without_a_reference_lat_lon_are_empty_and_geojson_has_no_geometry() {
+        let dir = temp_dir("local");
+        let mut w = TrackWriter::create(&dir, false).unwrap();
+        w.write(&nav(0, false)).unwrap();
+        w.finish().unwrap();
+        let text = std::fs::read_to_string(dir.join("track.csv")).unwrap();
+        let row = text.lines().nth(1).unwrap();
+        assert!(row.contains(",0.000,0.000,0.000,,,,"), "{row}");
+        let geojson: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(dir.join("track.geojson")).unwrap()).unwrap();
+        assert!(geojson["features"][0]["geometry"].is_null());
+        std::fs::remove_dir_all(dir).unwrap();
+    }
+}

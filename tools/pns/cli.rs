@@ -1,0 +1,171 @@
+//! The command line.
+
+use clap::{Args, Parser, Subcommand, ValueEnum};
+use std::path::PathBuf;
+
+/// PNS, a pedestrian navigation system: tilt-compensated compass and
+/// gyroscope, step-based dead reckoning, GNSS and barometer aiding, as
+/// separate processes over iceoryx2.
+#[derive(Debug, Parser)]
+#[command(name = "pns", version, about, propagate_version = true)]
+pub struct Cli {
+    /// What to do.
+    #[command(subcommand)]
+    pub command: Command,
+}
+
+/// The subcommands.
+#[derive(Debug, Subcommand)]
+pub enum Command {
+    /// Run the whole system (supervisor + acquisition + heading fusion + navigation).
+    Run(RunArgs),
+    /// Replay a CSV v1 recording through the pipeline, lossless, as fast as possible.
+    Replay(ReplayArgs),
+    /// Simulate a walk: writes input.csv (CSV v1), truth.csv and truth-steps.csv.
+    Sim(SimArgs),
+    /// Print the effective configuration (every knob with its value).
+    Config(ConfigArgs),
+    /// Run one pipeline process (the supervisor starts these; also for systemd units).
+    Service(ServiceArgs),
+}
+
+/// Options every process of a system shares.
+#[derive(Debug, Clone, Args)]
+pub struct SystemArgs {
+    /// Configuration file (default: the built-in config/pns.toml).
+    #[arg(long, value_name = "FILE")]
+    pub config: Option<PathBuf>,
+    /// Service-name prefix (overrides [ipc] service_prefix), e.g. `walk2/`.
+    #[arg(long, value_name = "PREFIX")]
+    pub prefix: Option<String>,
+    /// iceoryx2 domain (file prefix; overrides [ipc] domain): a separate system.
+    #[arg(long, value_name = "NAME")]
+    pub domain: Option<String>,
+}
+
+/// How samples travel when a reader falls behind.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum DeliveryArg {
+    /// Lossless for recordings and `--speed max`, live otherwise.
+    Auto,
+    /// Never block on a slow reader; count what is overwritten.
+    Live,
+    /// Publishers wait for readers; nothing is lost.
+    Lossless,
+}
+
+/// `pns run`.
+#[derive(Debug, Clone, Args)]
+pub struct RunArgs {
+    /// Shared options.
+    #[command(flatten)]
+    pub system: SystemArgs,
+    /// Sensor source: sim:stadium | sim:urban | sim:indoor | replay:FILE.
+    #[arg(long, default_value = "sim:stadium")]
+    pub source: String,
+    /// Seed of the simulator.
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// Stop after this much sensor time, s.
+    #[arg(long, value_name = "S")]
+    pub duration: Option<f64>,
+    /// Pacing: realtime, Nx (e.g. 4x) or max.
+    #[arg(long, default_value = "realtime")]
+    pub speed: String,
+    /// Output directory (track.csv, track.geojson, summary.json).
+    #[arg(long, value_name = "DIR")]
+    pub out: Option<PathBuf>,
+    /// Run the stages as threads of this process over crossbeam channels.
+    #[arg(long)]
+    pub in_process: bool,
+    /// Delivery mode.
+    #[arg(long, value_enum, default_value_t = DeliveryArg::Auto)]
+    pub delivery: DeliveryArg,
+}
+
+/// `pns replay`.
+#[derive(Debug, Clone, Args)]
+pub struct ReplayArgs {
+    /// The CSV v1 recording.
+    pub file: PathBuf,
+    /// Output directory.
+    #[arg(long, value_name = "DIR")]
+    pub out: PathBuf,
+    /// Shared options.
+    #[command(flatten)]
+    pub system: SystemArgs,
+    /// Run the stages as threads of this process.
+    #[arg(long)]
+    pub in_process: bool,
+}
+
+/// `pns sim`.
+#[derive(Debug, Clone, Args)]
+pub struct SimArgs {
+    /// stadium, urban or indoor.
+    #[arg(long)]
+    pub scenario: String,
+    /// Output directory.
+    #[arg(long, value_name = "DIR")]
+    pub out: PathBuf,
+    /// Seed.
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// Stop after this much sensor time, s.
+    #[arg(long, value_name = "S")]
+    pub duration: Option<f64>,
+    /// Configuration file ([sim] section).
+    #[arg(long, value_name = "FILE")]
+    pub config: Option<PathBuf>,
+}
+
+/// `pns config`.
+#[derive(Debug, Clone, Args)]
+pub struct ConfigArgs {
+    /// Configuration file (default: the built-in one).
+    #[arg(long, value_name = "FILE")]
+    pub config: Option<PathBuf>,
+}
+
+/// The pipeline processes.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum ServiceName {
+    /// Sensor acquisition.
+    Acquisition,
+    /// Heading fusion.
+    Heading,
+    /// Navigation.
+    Navigation,
+}
+
+/// `pns service`.
+#[derive(Debug, Clone, Args)]
+pub struct ServiceArgs {
+    /// Which process.
+    #[arg(value_enum)]
+    pub name: ServiceName,
+    /// Shared options.
+    #[command(flatten)]
+    pub system: SystemArgs,
+    /// Delivery mode the supervisor chose.
+    #[arg(long, value_enum, default_value_t = DeliveryArg::Live)]
+    pub delivery: DeliveryArg,
+    /// Acquisition: sensor source.
+    #[arg(long, default_value = "sim:stadium")]
+    pub source: String,
+    /// Acquisition: simulator seed.
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// Acquisition: stop after this much sensor time, s.
+    #[arg(long, value_name = "S")]
+    pub duration: Option<f64>,
+    /// Acquisition: pacing.
+    #[arg(long, default_value = "realtime")]
+    pub speed: String,
+    /// Output directory (navigation: the track; acquisition: rejected rows).
+    #[arg(long, value_name = "DIR")]
+    pub out: Option<PathBuf>,
+    /// Started by a supervisor: wait for it at start and at the end.
+    #[arg(long)]
+    pub supervised: bool,
+}
