@@ -138,6 +138,17 @@ pub enum ServiceName {
     Navigation,
 }
 
+impl ServiceName {
+    /// The process name.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            ServiceName::Acquisition => "acquisition",
+            ServiceName::Heading => "heading",
+            ServiceName::Navigation => "navigation",
+        }
+    }
+}
+
 /// `pns service`.
 #[derive(Debug, Clone, Args)]
 pub struct ServiceArgs {

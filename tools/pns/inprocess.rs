@@ -10,7 +10,9 @@ use pns_formats::{LatencySummary, ProcessSummary, StateSpan, Summary, TrackWrite
 use pns_heading::HeadingStage;
 use pns_ipc::clock::monotonic_ns;
 use pns_ipc::telemetry::ProcessStats;
-use pns_msgs::{Baro, FLAG_END_OF_STREAM, Gnss, Header, Heading, Imu, Message, Nav, Session, Step, process};
+use pns_msgs::{
+    Baro, FLAG_END_OF_STREAM, Gnss, Header, Heading, Imu, Message, Nav, Session, Step, process,
+};
 use pns_navigation::NavigationStage;
 use std::path::Path;
 
@@ -71,13 +73,19 @@ fn acquisition(
             let mut session = stage.session();
             session.header.sensor_time_ns = row.t_ns;
             session.header.origin_ns = origin;
-            heading.send(HeadingIn::Session(session)).map_err(|_| broken())?;
+            heading
+                .send(HeadingIn::Session(session))
+                .map_err(|_| broken())?;
             nav.send(NavIn::Session(session)).map_err(|_| broken())?;
         }
-        let origin_of = |h: Header| Header { origin_ns: origin, ..h };
+        let origin_of = |h: Header| Header {
+            origin_ns: origin,
+            ..h
+        };
         if let Some(mut b) = row.baro {
             b.header = origin_of(b.header);
-            nav.send(NavIn::Baro(stamp(b, &mut stats))).map_err(|_| broken())?;
+            nav.send(NavIn::Baro(stamp(b, &mut stats)))
+                .map_err(|_| broken())?;
         }
         if let Some(mut g) = row.gnss {
             g.header = origin_of(g.header);
@@ -87,7 +95,9 @@ fn acquisition(
         }
         let mut imu = row.imu;
         imu.header = origin_of(imu.header);
-        heading.send(HeadingIn::Imu(stamp(imu, &mut stats))).map_err(|_| broken())?;
+        heading
+            .send(HeadingIn::Imu(stamp(imu, &mut stats)))
+            .map_err(|_| broken())?;
         stats.samples_in += 1;
         last_t = row.t_ns;
     }
@@ -98,7 +108,10 @@ fn acquisition(
         ..Header::default()
     };
     heading
-        .send(HeadingIn::Imu(Imu { header: eos, ..Imu::default() }))
+        .send(HeadingIn::Imu(Imu {
+            header: eos,
+            ..Imu::default()
+        }))
         .map_err(|_| broken())?;
     stats.rows_rejected = stage.rows_rejected();
     stats.last_sensor_time_ns = last_t;
@@ -128,14 +141,17 @@ fn heading(
                 }
                 let out = stage.on_imu(&imu);
                 if let Some(step) = out.step {
-                    nav.send(NavIn::Step(stamp(step, &mut stats))).map_err(|_| broken())?;
+                    nav.send(NavIn::Step(stamp(step, &mut stats)))
+                        .map_err(|_| broken())?;
                 }
                 nav.send(NavIn::Heading(stamp(out.heading, &mut stats)))
                     .map_err(|_| broken())?;
             }
         }
     }
-    Err(InProcessError::Pipeline("heading: input ended without end of stream"))
+    Err(InProcessError::Pipeline(
+        "heading: input ended without end of stream",
+    ))
 }
 
 fn navigation(
@@ -168,7 +184,8 @@ fn navigation(
             NavIn::Session(s) => {
                 stage.on_session(&s);
                 if track.is_none() {
-                    let geodetic = s.reference_lat_deg.is_finite() && s.reference_lon_deg.is_finite();
+                    let geodetic =
+                        s.reference_lat_deg.is_finite() && s.reference_lon_deg.is_finite();
                     track = Some(TrackWriter::create(out, geodetic)?);
                 }
             }
@@ -191,11 +208,15 @@ fn navigation(
                     return Ok((stats, last));
                 }
                 stats.last_sensor_time_ns = h.header.sensor_time_ns;
-                stage.advance(h.header.sensor_time_ns, &mut |n| emit(n, &mut track, &mut stats));
+                stage.advance(h.header.sensor_time_ns, &mut |n| {
+                    emit(n, &mut track, &mut stats)
+                });
             }
         }
     }
-    Err(InProcessError::Pipeline("navigation: input ended without end of stream"))
+    Err(InProcessError::Pipeline(
+        "navigation: input ended without end of stream",
+    ))
 }
 
 fn process_summary(stats: &ProcessStats) -> ProcessSummary {
@@ -235,21 +256,23 @@ pub fn run(
     let acquisition_stage = AcquisitionStage::open(source, config, duration_s)?;
     let heading_stage =
         HeadingStage::new(config.heading).map_err(|e| InProcessError::Settings(e.to_string()))?;
-    let nav_stage =
-        NavigationStage::new(config.navigation).map_err(|e| InProcessError::Settings(e.to_string()))?;
+    let nav_stage = NavigationStage::new(config.navigation)
+        .map_err(|e| InProcessError::Settings(e.to_string()))?;
     let (to_heading, heading_in) = bounded(CHANNEL);
     let (to_nav, nav_in) = bounded(CHANNEL);
     let to_nav_from_acquisition = to_nav.clone();
     let (acq, head, nav) = std::thread::scope(|scope| {
-        let acq = scope.spawn(move || acquisition(acquisition_stage, to_heading, to_nav_from_acquisition));
+        let acq = scope
+            .spawn(move || acquisition(acquisition_stage, to_heading, to_nav_from_acquisition));
         let head = scope.spawn(move || heading(heading_stage, heading_in, to_nav));
         let nav = scope.spawn(move || navigation(nav_stage, nav_in, out));
         (acq.join(), head.join(), nav.join())
     });
+    // Upstream first: a source error is the cause of the downstream ones.
     let panicked = |_| InProcessError::Pipeline("a stage thread panicked");
-    let (nav_stats, last) = nav.map_err(panicked)??;
-    let head_stats = head.map_err(panicked)??;
     let (acq_stats, stage) = acq.map_err(panicked)??;
+    let head_stats = head.map_err(panicked)??;
+    let (nav_stats, last) = nav.map_err(panicked)??;
     stage.write_rejected_rows(out);
 
     let mut summary = Summary {
@@ -277,7 +300,9 @@ pub fn run(
         (process::NAVIGATION, &nav_stats),
     ] {
         let entry = process_summary(stats);
-        summary.latency.insert(process::name(p).to_owned(), entry.latency);
+        summary
+            .latency
+            .insert(process::name(p).to_owned(), entry.latency);
         summary.samples_dropped += entry.samples_dropped;
         summary.processes.insert(process::name(p).to_owned(), entry);
     }

@@ -16,7 +16,8 @@ pub fn supervise(
     delivery: Delivery,
     out: &Path,
 ) -> Result<Outcome, CliError> {
-    let program = std::env::current_exe().map_err(|e| CliError(format!("cannot find the pns binary: {e}")))?;
+    let program = std::env::current_exe()
+        .map_err(|e| CliError(format!("cannot find the pns binary: {e}")))?;
     let mut common = vec![
         "--supervised".to_owned(),
         "--delivery".to_owned(),

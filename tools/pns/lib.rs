@@ -8,7 +8,10 @@ pub mod cli;
 pub mod inprocess;
 mod launch;
 
-use cli::{Cli, Command, ConfigArgs, DeliveryArg, ReplayArgs, RunArgs, ServiceArgs, ServiceName, SimArgs, SystemArgs};
+use cli::{
+    Cli, Command, ConfigArgs, DeliveryArg, ReplayArgs, RunArgs, ServiceArgs, ServiceName, SimArgs,
+    SystemArgs,
+};
 use pns_acquisition::{SourceSpec, Speed};
 use pns_config::LoadedConfig;
 use pns_ipc::{Delivery, Domain, ipc, load_iceoryx2_config};
@@ -30,8 +33,10 @@ impl CliError {
 pub fn init_logging() {
     let filter = tracing_subscriber::EnvFilter::try_from_default_env()
         .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info,iceoryx2=warn"));
+    use std::io::IsTerminal as _;
     let _ = tracing_subscriber::fmt()
         .with_env_filter(filter)
+        .with_ansi(std::io::stderr().is_terminal())
         .with_writer(std::io::stderr)
         .with_target(false)
         .try_init();
@@ -112,13 +117,20 @@ fn run(args: &RunArgs) -> Result<i32, CliError> {
     prepare_out(&out)?;
     let system = system(&args.system, delivery)?;
     let summary = if args.in_process {
-        inprocess::run(&system.loaded.config, &source, args.duration, &out).map_err(CliError::from)?
+        inprocess::run(&system.loaded.config, &source, args.duration, &out)
+            .map_err(CliError::from)?
     } else {
         let outcome = launch::supervise(&system, args, &source, delivery, &out)?;
         if let Some(failure) = &outcome.failure {
             tracing::error!("{failure}");
             report(&outcome.summary, &out);
-            return Ok(1);
+            // A process that refused its input (exit 2) makes the run a usage error too.
+            let bad_input = outcome
+                .summary
+                .processes
+                .values()
+                .any(|p| p.exit_code == Some(2));
+            return Ok(if bad_input { 2 } else { 1 });
         }
         outcome.summary
     };
@@ -170,8 +182,9 @@ fn sim(args: &SimArgs) -> Result<i32, CliError> {
             .map_err(|e| CliError(format!("{}: {e}", path.display())))
     };
     let io = |e: std::io::Error| CliError(format!("{}: {e}", args.out.display()));
-    let mut input = pns_acquisition_core::csv_v1::Writer::new(create("input.csv")?, &sim.metadata())
-        .map_err(io)?;
+    let mut input =
+        pns_acquisition_core::csv_v1::Writer::new(create("input.csv")?, &sim.metadata())
+            .map_err(io)?;
     let mut truth = TruthWriter::new(create("truth.csv")?, create("truth-steps.csv")?);
     let limit_ns = args.duration.map(|d| (d.max(0.0) * 1e9) as u64);
     let mut rows = 0u64;
@@ -185,7 +198,11 @@ fn sim(args: &SimArgs) -> Result<i32, CliError> {
     }
     input.finish().map_err(io)?;
     truth.finish().map_err(io)?;
-    eprintln!("pns sim: {rows} samples of {scenario} (seed {}) in {}", args.seed, args.out.display());
+    eprintln!(
+        "pns sim: {rows} samples of {scenario} (seed {}) in {}",
+        args.seed,
+        args.out.display()
+    );
     Ok(0)
 }
 
@@ -216,17 +233,20 @@ fn service(args: &ServiceArgs) -> Result<i32, CliError> {
                 supervised: args.supervised,
                 out_dir: args.out.clone(),
             };
-            pns_acquisition::run::<ipc::Service>(domain, config, &options).map_err(CliError::from)?;
+            pns_acquisition::run::<ipc::Service>(domain, config, &options)
+                .map_err(CliError::from)?;
         }
         ServiceName::Heading => {
-            pns_heading::run::<ipc::Service>(domain, config, args.supervised).map_err(CliError::from)?;
+            pns_heading::run::<ipc::Service>(domain, config, args.supervised)
+                .map_err(CliError::from)?;
         }
         ServiceName::Navigation => {
             let options = pns_navigation::RunOptions {
                 out_dir: args.out.clone(),
                 supervised: args.supervised,
             };
-            pns_navigation::run::<ipc::Service>(domain, config, &options).map_err(CliError::from)?;
+            pns_navigation::run::<ipc::Service>(domain, config, &options)
+                .map_err(CliError::from)?;
         }
     }
     Ok(0)

@@ -5,10 +5,14 @@ use clap::Parser;
 fn main() {
     pns::init_logging();
     let cli = pns::cli::Cli::parse();
+    let who = match &cli.command {
+        pns::cli::Command::Service(s) => format!("pns service {}", s.name.as_str()),
+        _ => "pns".to_owned(),
+    };
     let code = match pns::execute(cli) {
         Ok(code) => code,
         Err(e) => {
-            eprintln!("pns: {e}");
+            eprintln!("{who}: {e}");
             2
         }
     };

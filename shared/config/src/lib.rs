@@ -144,9 +144,10 @@ impl LoadedConfig {
 
     /// Human name of the origin, for messages.
     pub fn origin(&self) -> String {
-        self.path
-            .as_ref()
-            .map_or_else(|| "embedded config/pns.toml".to_owned(), |p| p.display().to_string())
+        self.path.as_ref().map_or_else(
+            || "embedded config/pns.toml".to_owned(),
+            |p| p.display().to_string(),
+        )
     }
 
     /// The iceoryx2 configuration file to load, resolved against this

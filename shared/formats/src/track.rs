@@ -80,7 +80,11 @@ impl TrackWriter {
             no_negative_zero(nav.up_m)
         );
         if geodetic {
-            let _ = write!(line, "{:.8},{:.8},{:.3},", nav.lat_deg, nav.lon_deg, nav.alt_m);
+            let _ = write!(
+                line,
+                "{:.8},{:.8},{:.3},",
+                nav.lat_deg, nav.lon_deg, nav.alt_m
+            );
         } else {
             line.push_str(",,,");
         }
@@ -192,10 +196,17 @@ mod tests {
         assert_eq!(&rows[1][14], "1");
         assert_eq!(&rows[1][19], "2");
         let geojson: serde_json::Value =
-            serde_json::from_str(&std::fs::read_to_string(dir.join("track.geojson")).unwrap()).unwrap();
+            serde_json::from_str(&std::fs::read_to_string(dir.join("track.geojson")).unwrap())
+                .unwrap();
         let features = geojson["features"].as_array().unwrap();
         assert_eq!(features.len(), 3);
-        assert_eq!(features[0]["geometry"]["coordinates"].as_array().unwrap().len(), 3);
+        assert_eq!(
+            features[0]["geometry"]["coordinates"]
+                .as_array()
+                .unwrap()
+                .len(),
+            3
+        );
         assert_eq!(features[2]["properties"]["name"], "end");
         std::fs::remove_dir_all(dir).unwrap();
     }
@@ -210,7 +221,8 @@ mod tests {
         let row = text.lines().nth(1).unwrap();
         assert!(row.contains(",0.000,0.000,0.000,,,,"), "{row}");
         let geojson: serde_json::Value =
-            serde_json::from_str(&std::fs::read_to_string(dir.join("track.geojson")).unwrap()).unwrap();
+            serde_json::from_str(&std::fs::read_to_string(dir.join("track.geojson")).unwrap())
+                .unwrap();
         assert!(geojson["features"][0]["geometry"].is_null());
         std::fs::remove_dir_all(dir).unwrap();
     }

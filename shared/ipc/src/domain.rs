@@ -37,11 +37,10 @@ pub fn load_iceoryx2_config(path: Option<&Path>, domain: Option<&str>) -> Result
         reason: e.to_string(),
     })?;
     if let Some(domain) = domain.filter(|d| !d.is_empty()) {
-        config.global.prefix =
-            FileName::new(domain.as_bytes()).map_err(|e| IpcError::Config {
-                origin,
-                reason: format!("domain {domain:?} is not a valid file-name prefix ({e:?})"),
-            })?;
+        config.global.prefix = FileName::new(domain.as_bytes()).map_err(|e| IpcError::Config {
+            origin,
+            reason: format!("domain {domain:?} is not a valid file-name prefix ({e:?})"),
+        })?;
     }
     Ok(config)
 }

@@ -88,7 +88,8 @@ impl<S: Service, M: pns_msgs::Message> HasPublishers for TopicService<S, M> {
 pub use iceoryx2::node::{Node, NodeState, NodeView};
 pub use iceoryx2::port::listener::Listener;
 pub use iceoryx2::prelude::{
-    CallbackProgression, SynchronousMultiplexing, WaitSet, WaitSetAttachmentId, WaitSetBuilder, WaitSetGuard, ipc, local,
+    CallbackProgression, SynchronousMultiplexing, WaitSet, WaitSetAttachmentId, WaitSetBuilder,
+    WaitSetGuard, ipc, local,
 };
 pub use iceoryx2::service::Service;
 pub use iceoryx2::waitset::WaitSetRunResult;

@@ -140,7 +140,12 @@ fn every_topic<S: Service>(domain: &Domain) {
         domain,
         &node,
         Health {
-            states: [health_state::OK, health_state::DEAD, health_state::OK, health_state::OK],
+            states: [
+                health_state::OK,
+                health_state::DEAD,
+                health_state::OK,
+                health_state::OK,
+            ],
             restarts: [0, 1, 0, 0],
             ..Health::default()
         },

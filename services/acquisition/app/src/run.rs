@@ -113,15 +113,35 @@ impl<S: Service> Ports<S> {
             flags: FLAG_END_OF_STREAM,
             ..pns_msgs::Header::default()
         };
-        Self::publish(&mut self.baro, &mut self.stats, Baro { header, ..Baro::default() });
-        Self::publish(&mut self.gnss, &mut self.stats, Gnss { header, ..Gnss::default() });
-        Self::publish(&mut self.imu, &mut self.stats, Imu { header, ..Imu::default() });
+        Self::publish(
+            &mut self.baro,
+            &mut self.stats,
+            Baro {
+                header,
+                ..Baro::default()
+            },
+        );
+        Self::publish(
+            &mut self.gnss,
+            &mut self.stats,
+            Gnss {
+                header,
+                ..Gnss::default()
+            },
+        );
+        Self::publish(
+            &mut self.imu,
+            &mut self.stats,
+            Imu {
+                header,
+                ..Imu::default()
+            },
+        );
     }
 
     fn undelivered(&self) -> u64 {
         self.imu.undelivered() + self.baro.undelivered() + self.gnss.undelivered()
     }
-
 }
 
 /// Runs the acquisition process until the source ends or a termination
@@ -179,7 +199,9 @@ where
             if !idle(&waitset, period) {
                 return Ok(());
             }
-            ports.heartbeats.beat_if_due(&mut ports.stats, run_state::RUNNING);
+            ports
+                .heartbeats
+                .beat_if_due(&mut ports.stats, run_state::RUNNING);
             if start.elapsed() > timeout {
                 return Err(RunError::StartTimeout(timeout));
             }
@@ -246,17 +268,21 @@ fn stream<S: Service>(
                 if !idle(waitset, Duration::from_nanos(due - now)) {
                     return Ok(true);
                 }
-                ports.heartbeats.beat_if_due(&mut ports.stats, run_state::RUNNING);
+                ports
+                    .heartbeats
+                    .beat_if_due(&mut ports.stats, run_state::RUNNING);
             }
-        } else if rows % 64 == 0 && !idle(waitset, Duration::ZERO) {
+        } else if rows.is_multiple_of(64) && !idle(waitset, Duration::ZERO) {
             return Ok(true);
         }
         ports.publish_row(&row);
         rows += 1;
-        if rows % 16 == 0 {
+        if rows.is_multiple_of(16) {
             ports.stats.rows_rejected = stage.rows_rejected();
             ports.stats.samples_dropped = ports.undelivered();
-            ports.heartbeats.beat_if_due(&mut ports.stats, run_state::RUNNING);
+            ports
+                .heartbeats
+                .beat_if_due(&mut ports.stats, run_state::RUNNING);
         }
     }
     Ok(false)

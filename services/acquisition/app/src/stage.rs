@@ -76,7 +76,12 @@ impl AcquisitionStage {
                 let sim = Simulator::new(*scenario, &config.sim, *seed)?;
                 let metadata = sim.metadata();
                 let rate = 1e9 / sim.sample_period_ns() as f64;
-                (Source::Sim(Box::new(sim)), metadata, source_kind::SIMULATOR, rate)
+                (
+                    Source::Sim(Box::new(sim)),
+                    metadata,
+                    source_kind::SIMULATOR,
+                    rate,
+                )
             }
             SourceSpec::Replay { path } => {
                 let shown = path.display().to_string();
@@ -93,7 +98,12 @@ impl AcquisitionStage {
                     .find(|(k, _)| k == "rate_hz")
                     .and_then(|(_, v)| v.parse::<f64>().ok())
                     .unwrap_or(f64::NAN);
-                (Source::Csv(Box::new(reader)), metadata, source_kind::RECORDING, rate)
+                (
+                    Source::Csv(Box::new(reader)),
+                    metadata,
+                    source_kind::RECORDING,
+                    rate,
+                )
             }
         };
         Ok(Self {
@@ -174,7 +184,14 @@ impl AcquisitionStage {
             Source::Csv(r) => r
                 .rejected()
                 .iter()
-                .map(|e| format!("{}:{}: {}", self.describe.trim_start_matches("replay:"), e.line, e.kind))
+                .map(|e| {
+                    format!(
+                        "{}:{}: {}",
+                        self.describe.trim_start_matches("replay:"),
+                        e.line,
+                        e.kind
+                    )
+                })
                 .collect(),
             Source::Sim(_) => Vec::new(),
         }

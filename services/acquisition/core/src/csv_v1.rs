@@ -455,7 +455,7 @@ pub fn parse_seconds_to_ns(text: &str) -> Option<u64> {
             .checked_add(frac_ns + u64::from(round_up));
     }
     let seconds: f64 = text.parse().ok()?;
-    if !seconds.is_finite() || seconds < 0.0 || seconds > 1.8e10 {
+    if !(0.0..=1.8e10).contains(&seconds) {
         return None;
     }
     Some((seconds * 1e9).round() as u64)

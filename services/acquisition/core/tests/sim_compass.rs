@@ -2,6 +2,16 @@
 //! simulated data recovers the magnetic azimuth of the unit's x axis: the
 //! simulator's frames and signs agree with the formula.
 
+// Test code (helpers outside #[test] functions too): unwrap, index, and
+// tweak default settings field by field.
+#![allow(
+    clippy::unwrap_used,
+    clippy::expect_used,
+    clippy::panic,
+    clippy::indexing_slicing,
+    clippy::field_reassign_with_default
+)]
+
 use pns_acquisition_core::sim::{Activity, Scenario, SimOutput, SimSettings, Simulator};
 
 /// Iron-free, disturbance-free, noise-free sensors (mounting offsets and
@@ -49,7 +59,9 @@ fn mean(rows: &[SimOutput], f: impl Fn(&SimOutput) -> [f64; 3]) -> [f64; 3] {
 
 /// Circular mean of angles in degrees.
 fn mean_angle_deg(angles: impl Iterator<Item = f64>) -> f64 {
-    let (s, c) = angles.fold((0.0, 0.0), |(s, c), a: f64| (s + a.to_radians().sin(), c + a.to_radians().cos()));
+    let (s, c) = angles.fold((0.0, 0.0), |(s, c), a: f64| {
+        (s + a.to_radians().sin(), c + a.to_radians().cos())
+    });
     s.atan2(c).to_degrees()
 }
 
@@ -61,7 +73,11 @@ fn tilt_compensation_gives_the_magnetic_azimuth_sample_by_sample_with_true_attit
     let mut worst: f64 = 0.0;
     for out in sim.step_by(7) {
         let t = &out.truth;
-        let az = compass_deg(out.sample.mag_ut, t.pitch_deg.to_radians(), t.roll_deg.to_radians());
+        let az = compass_deg(
+            out.sample.mag_ut,
+            t.pitch_deg.to_radians(),
+            t.roll_deg.to_radians(),
+        );
         worst = worst.max(angle_diff_deg(az, t.yaw_deg - decl).abs());
     }
     assert!(worst < 1e-6, "worst error {worst}°");
@@ -81,11 +97,22 @@ fn at_rest_with_mounting_offsets_the_accelerometer_tilt_gives_the_azimuth_within
             .collect();
         assert!(rest.iter().all(|o| o.truth.activity == Activity::Standing));
         let (p, r) = tilt(mean(&rest, |o| o.sample.acc_mps2));
-        assert!((p.to_degrees() - pitch).abs() < 0.3, "pitch {}", p.to_degrees());
-        assert!((r.to_degrees() - roll).abs() < 0.3, "roll {}", r.to_degrees());
+        assert!(
+            (p.to_degrees() - pitch).abs() < 0.3,
+            "pitch {}",
+            p.to_degrees()
+        );
+        assert!(
+            (r.to_degrees() - roll).abs() < 0.3,
+            "roll {}",
+            r.to_degrees()
+        );
         let az = compass_deg(mean(&rest, |o| o.sample.mag_ut), p, r);
         let truth = mean_angle_deg(rest.iter().map(|o| o.truth.yaw_deg)) - decl;
-        assert!(angle_diff_deg(az, truth).abs() < 1.0, "azimuth {az} vs {truth}");
+        assert!(
+            angle_diff_deg(az, truth).abs() < 1.0,
+            "azimuth {az} vs {truth}"
+        );
     }
 }
 
@@ -93,7 +120,9 @@ fn at_rest_with_mounting_offsets_the_accelerometer_tilt_gives_the_azimuth_within
 fn while_walking_low_pass_tilt_compensation_tracks_the_azimuth_within_a_few_degrees() {
     let settings = clean();
     let decl = settings.mag.declination_deg;
-    let rows: Vec<SimOutput> = Simulator::new(Scenario::Stadium, &settings, 3).unwrap().collect();
+    let rows: Vec<SimOutput> = Simulator::new(Scenario::Stadium, &settings, 3)
+        .unwrap()
+        .collect();
     // 2.2 s windows (two strides) while walking.
     let mut errors = Vec::new();
     for w in rows.chunks(220) {

@@ -2,6 +2,16 @@
 //! consistent with the truth (the accelerometer integrates to the true
 //! trajectory, the gyroscope to the true attitude).
 
+// Test code (helpers outside #[test] functions too): unwrap, index, and
+// tweak default settings field by field.
+#![allow(
+    clippy::unwrap_used,
+    clippy::expect_used,
+    clippy::panic,
+    clippy::indexing_slicing,
+    clippy::field_reassign_with_default
+)]
+
 use nalgebra::{Rotation3, UnitQuaternion, Vector3};
 use pns_acquisition_core::sim::{Activity, Scenario, SimOutput, SimSettings, Simulator};
 
@@ -36,7 +46,11 @@ fn vertical(o: &SimOutput, g: f64) -> f64 {
 
 #[test]
 fn every_walking_step_has_its_heel_strike_peak_near_the_true_step() {
-    for (scenario, seed) in [(Scenario::Stadium, 1), (Scenario::Urban, 2), (Scenario::Indoor, 3)] {
+    for (scenario, seed) in [
+        (Scenario::Stadium, 1),
+        (Scenario::Urban, 2),
+        (Scenario::Indoor, 3),
+    ] {
         let sim = Simulator::new(scenario, &SimSettings::default(), seed).unwrap();
         let g = sim.sensor_truth().gravity_mps2;
         let period = sim.sample_period_ns();
@@ -47,15 +61,23 @@ fn every_walking_step_has_its_heel_strike_peak_near_the_true_step() {
         let mut in_place_peaks = Vec::new();
         let mut walking_peaks = Vec::new();
         for w in steps.windows(3) {
-            let [prev, step, next] = w else { unreachable!() };
+            let [prev, step, next] = w else {
+                unreachable!()
+            };
             let k = at(step.t_ns);
             let activity = rows[k].truth.activity;
             // Step window: half-way to the neighbours.
             let lo = at(step.t_ns - (step.t_ns - prev.t_ns) / 2);
             let hi = at(step.t_ns + (next.t_ns - step.t_ns) / 2);
             let near = at(step.t_ns - 100_000_000)..=at(step.t_ns + 100_000_000);
-            let peak = rows[near].iter().map(|o| vertical(o, g)).fold(f64::MIN, f64::max);
-            let window = rows[lo..=hi].iter().map(|o| vertical(o, g)).fold(f64::MIN, f64::max);
+            let peak = rows[near]
+                .iter()
+                .map(|o| vertical(o, g))
+                .fold(f64::MIN, f64::max);
+            let window = rows[lo..=hi]
+                .iter()
+                .map(|o| vertical(o, g))
+                .fold(f64::MIN, f64::max);
             if step.in_place {
                 in_place_peaks.push(peak);
                 continue;
@@ -73,7 +95,11 @@ fn every_walking_step_has_its_heel_strike_peak_near_the_true_step() {
             }
             walking_peaks.push(peak);
             assert!(peak > 2.0, "{scenario}: step {} peak {peak}", step.index);
-            assert!(peak >= window, "{scenario}: step {} peak {peak} < window max {window}", step.index);
+            assert!(
+                peak >= window,
+                "{scenario}: step {} peak {peak} < window max {window}",
+                step.index
+            );
             checked += 1;
         }
         assert!(checked > 400, "{scenario}: {checked} steps checked");
@@ -87,8 +113,18 @@ fn every_walking_step_has_its_heel_strike_peak_near_the_true_step() {
             );
         }
         let wp = mean(&walking_peaks);
-        println!("{scenario}: {checked} steps, mean peak {wp:.2}, in place {:.2}", if in_place_peaks.is_empty() { 0.0 } else { mean(&in_place_peaks) });
-        assert!(wp > 3.0 && wp < 7.0, "{scenario}: mean heel-strike peak {wp}");
+        println!(
+            "{scenario}: {checked} steps, mean peak {wp:.2}, in place {:.2}",
+            if in_place_peaks.is_empty() {
+                0.0
+            } else {
+                mean(&in_place_peaks)
+            }
+        );
+        assert!(
+            wp > 3.0 && wp < 7.0,
+            "{scenario}: mean heel-strike peak {wp}"
+        );
     }
 }
 
@@ -97,10 +133,21 @@ fn stairs_up_push_harder_than_level_walking_and_stairs_down_land_harder() {
     let sim = Simulator::new(Scenario::Indoor, &SimSettings::default(), 4).unwrap();
     let g = sim.sensor_truth().gravity_mps2;
     let rows: Vec<SimOutput> = sim.collect();
-    let stairs: Vec<&SimOutput> = rows.iter().filter(|o| o.truth.activity == Activity::Stairs).collect();
+    let stairs: Vec<&SimOutput> = rows
+        .iter()
+        .filter(|o| o.truth.activity == Activity::Stairs)
+        .collect();
     assert!(stairs.len() > 2 * 18 * 50, "{} stair samples", stairs.len());
-    let up_max = stairs.iter().filter(|o| o.truth.t_ns < 200_000_000_000).map(|o| vertical(o, g)).fold(f64::MIN, f64::max);
-    let down_max = stairs.iter().filter(|o| o.truth.t_ns > 200_000_000_000).map(|o| vertical(o, g)).fold(f64::MIN, f64::max);
+    let up_max = stairs
+        .iter()
+        .filter(|o| o.truth.t_ns < 200_000_000_000)
+        .map(|o| vertical(o, g))
+        .fold(f64::MIN, f64::max);
+    let down_max = stairs
+        .iter()
+        .filter(|o| o.truth.t_ns > 200_000_000_000)
+        .map(|o| vertical(o, g))
+        .fold(f64::MIN, f64::max);
     println!("stairs up max {up_max:.2} down max {down_max:.2}");
     assert!(up_max > 3.0, "{up_max}");
     assert!(down_max > 4.5, "{down_max}");
@@ -150,9 +197,14 @@ fn the_accelerometer_integrates_to_the_true_trajectory() {
         let last = window.last().unwrap();
         (last.truth.east_m - first.truth.east_m).hypot(last.truth.north_m - first.truth.north_m)
     };
-    println!("accel integration: walked {walked:.1} m, horizontal {worst_h:.4} m, vertical {worst_v:.4} m");
+    println!(
+        "accel integration: walked {walked:.1} m, horizontal {worst_h:.4} m, vertical {worst_v:.4} m"
+    );
     assert!(walked > 40.0, "walked {walked} m");
-    assert!(worst_h < 0.01, "horizontal error {worst_h} m after {walked} m");
+    assert!(
+        worst_h < 0.01,
+        "horizontal error {worst_h} m after {walked} m"
+    );
     assert!(worst_v < 0.01, "vertical error {worst_v} m");
 }
 
@@ -192,5 +244,9 @@ fn the_waist_oscillates_a_few_centimetres_around_the_level_path() {
     let max = ups.iter().copied().fold(f64::MIN, f64::max);
     let min = ups.iter().copied().fold(f64::MAX, f64::min);
     println!("vertical span {:.3}", max - min);
-    assert!(max - min > 0.02 && max - min < 0.10, "vertical span {}", max - min);
+    assert!(
+        max - min > 0.02 && max - min < 0.10,
+        "vertical span {}",
+        max - min
+    );
 }

@@ -1,5 +1,15 @@
 //! At rest: gravity, gyro bias, and the Earth field through the iron model.
 
+// Test code (helpers outside #[test] functions too): unwrap, index, and
+// tweak default settings field by field.
+#![allow(
+    clippy::unwrap_used,
+    clippy::expect_used,
+    clippy::panic,
+    clippy::indexing_slicing,
+    clippy::field_reassign_with_default
+)]
+
 use nalgebra::{Matrix3, Vector3};
 use pns_acquisition_core::sim::{Activity, Scenario, SimOutput, SimSettings, Simulator};
 
@@ -13,7 +23,9 @@ fn rest(scenario: Scenario, settings: &SimSettings, seed: u64) -> (Simulator, Ve
 }
 
 fn mean3(rows: &[SimOutput], f: impl Fn(&SimOutput) -> [f64; 3]) -> Vector3<f64> {
-    rows.iter().fold(Vector3::zeros(), |acc, r| acc + Vector3::from(f(r))) / rows.len() as f64
+    rows.iter()
+        .fold(Vector3::zeros(), |acc, r| acc + Vector3::from(f(r)))
+        / rows.len() as f64
 }
 
 #[test]
@@ -27,7 +39,10 @@ fn at_rest_the_accelerometer_measures_gravity() {
                 .map(|r| Vector3::from(r.sample.acc_mps2).norm())
                 .sum::<f64>()
                 / rows.len() as f64;
-            assert!((mean_norm - 9.81).abs() < 0.05, "{scenario}: |acc| {mean_norm}");
+            assert!(
+                (mean_norm - 9.81).abs() < 0.05,
+                "{scenario}: |acc| {mean_norm}"
+            );
             let g = sim.sensor_truth().gravity_mps2;
             assert!((mean_norm - g).abs() < 0.05);
             // level-ish and pointing up the body z axis (FRD: z down, f = −g)
@@ -87,7 +102,10 @@ fn at_rest_the_calibrated_magnetometer_has_the_configured_inclination_and_intens
         let down = -mean3(&rows, |r| r.sample.acc_mps2).normalize();
         let inclination = (m.dot(&down) / m.norm()).asin().to_degrees();
         // indoors the start is in a disturbed building: compare with the total field there
-        let dist = rows.iter().map(|r| r.truth.disturbance_ut).fold(0.0, f64::max);
+        let dist = rows
+            .iter()
+            .map(|r| r.truth.disturbance_ut)
+            .fold(0.0, f64::max);
         if dist < 0.5 {
             assert!(
                 (inclination - settings.mag.inclination_deg).abs() < 0.5,

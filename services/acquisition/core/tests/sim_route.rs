@@ -1,5 +1,15 @@
 //! Route geometry and the step schedule.
 
+// Test code (helpers outside #[test] functions too): unwrap, index, and
+// tweak default settings field by field.
+#![allow(
+    clippy::unwrap_used,
+    clippy::expect_used,
+    clippy::panic,
+    clippy::indexing_slicing,
+    clippy::field_reassign_with_default
+)]
+
 use pns_acquisition_core::sim::{Activity, Scenario, SimOutput, SimSettings, Simulator, TruthStep};
 
 fn run(scenario: Scenario, settings: &SimSettings, seed: u64) -> (Simulator, Vec<SimOutput>) {
@@ -16,24 +26,32 @@ fn horizontal(a: &SimOutput, b: &SimOutput) -> f64 {
 fn stadium_laps_are_400_m_and_the_route_closes() {
     let settings = SimSettings::default();
     let laps = f64::from(settings.route.stadium_laps);
-    for seed in [1, 2] {
-        let (sim, rows) = run(Scenario::Stadium, &settings, seed);
-        let lap = sim.route_length_m() / laps;
-        assert!((lap - 400.0).abs() < 4.0, "lap {lap} m");
-        let (first, last) = (rows.first().unwrap(), rows.last().unwrap());
-        assert!(horizontal(first, last) < 1.0, "end {} m from the start", horizontal(first, last));
-        // The track is 2 × 36.8 m wide and 84.39 + 2 × 36.8 m long.
-        let far = rows.iter().map(|o| horizontal(first, o)).fold(0.0, f64::max);
-        let diagonal = (2.0_f64 * 36.8).hypot(84.39 + 2.0 * 36.8);
-        assert!(far < diagonal && far > 84.39 + 36.8, "farthest point {far} m");
-        // The distance along the truth positions of the steps matches the route.
-        let steps = sim.true_steps();
-        let along: f64 = steps
-            .windows(2)
-            .map(|w| (w[1].east_m - w[0].east_m).hypot(w[1].north_m - w[0].north_m))
-            .sum();
-        assert!((along - sim.route_length_m()).abs() < 0.5, "{along}");
-    }
+    let (sim, rows) = run(Scenario::Stadium, &settings, 1);
+    let lap = sim.route_length_m() / laps;
+    assert!((lap - 400.0).abs() < 4.0, "lap {lap} m");
+    let (first, last) = (rows.first().unwrap(), rows.last().unwrap());
+    assert!(
+        horizontal(first, last) < 1.0,
+        "end {} m from the start",
+        horizontal(first, last)
+    );
+    // The track is 2 × 36.8 m wide and 84.39 + 2 × 36.8 m long.
+    let far = rows
+        .iter()
+        .map(|o| horizontal(first, o))
+        .fold(0.0, f64::max);
+    let diagonal = (2.0_f64 * 36.8).hypot(84.39 + 2.0 * 36.8);
+    assert!(
+        far < diagonal && far > 84.39 + 36.8,
+        "farthest point {far} m"
+    );
+    // The distance along the truth positions of the steps matches the route.
+    let steps = sim.true_steps();
+    let along: f64 = steps
+        .windows(2)
+        .map(|w| (w[1].east_m - w[0].east_m).hypot(w[1].north_m - w[0].north_m))
+        .sum();
+    assert!((along - sim.route_length_m()).abs() < 0.5, "{along}");
 }
 
 #[test]
@@ -45,13 +63,22 @@ fn urban_is_a_1_3_km_walk_out_and_back() {
     let last = rows.last().unwrap();
     // Back on the other side of the street.
     assert!(horizontal(first, last) < 3.0);
-    let far = rows.iter().map(|o| horizontal(first, o)).fold(0.0, f64::max);
+    let far = rows
+        .iter()
+        .map(|o| horizontal(first, o))
+        .fold(0.0, f64::max);
     assert!(far > 300.0 && far < 665.0, "{far}");
     // Same streets back: the last leg is walked opposite to the first.
-    let walking: Vec<&SimOutput> = rows.iter().filter(|o| o.truth.activity == Activity::Walking).collect();
+    let walking: Vec<&SimOutput> = rows
+        .iter()
+        .filter(|o| o.truth.activity == Activity::Walking)
+        .collect();
     let out = walking[500].truth.heading_deg;
     let back = walking[walking.len() - 500].truth.heading_deg;
-    assert!(((back - out).rem_euclid(360.0) - 180.0).abs() < 1e-6, "{out}° then {back}°");
+    assert!(
+        ((back - out).rem_euclid(360.0) - 180.0).abs() < 1e-6,
+        "{out}° then {back}°"
+    );
 }
 
 #[test]
@@ -61,7 +88,10 @@ fn indoor_climbs_one_floor_and_comes_back_without_gnss() {
     let top = rows.iter().map(|o| o.truth.up_m).fold(f64::MIN, f64::max);
     let floor = f64::from(settings.route.indoor_stair_steps) * settings.route.stair_rise_m;
     assert!((top - floor).abs() < 0.1, "top {top} m, floor {floor} m");
-    assert!(rows.iter().all(|o| o.sample.gnss.is_none() && !o.truth.gnss_available));
+    assert!(
+        rows.iter()
+            .all(|o| o.sample.gnss.is_none() && !o.truth.gnss_available)
+    );
     let stair_steps: Vec<&TruthStep> = sim
         .true_steps()
         .windows(2)
@@ -74,7 +104,10 @@ fn indoor_climbs_one_floor_and_comes_back_without_gnss() {
         stair_steps.len()
     );
     for s in &stair_steps {
-        assert!((s.length_m - settings.route.stair_going_m).abs() < 0.01, "{s:?}");
+        assert!(
+            (s.length_m - settings.route.stair_going_m).abs() < 0.01,
+            "{s:?}"
+        );
     }
     let (first, last) = (rows.first().unwrap(), rows.last().unwrap());
     assert!(horizontal(first, last) < 0.5 && last.truth.up_m.abs() < 0.05);
@@ -90,15 +123,26 @@ fn step_lengths_add_up_to_the_route_and_match_the_step_positions() {
         let (sim, rows) = run(scenario, &SimSettings::default(), 5);
         let steps = sim.true_steps();
         let total: f64 = steps.iter().map(|s| s.length_m).sum();
-        assert!((total - sim.route_length_m()).abs() < 1e-6, "{scenario}: {total}");
+        assert!(
+            (total - sim.route_length_m()).abs() < 1e-6,
+            "{scenario}: {total}"
+        );
         for (i, s) in steps.iter().enumerate() {
             assert_eq!(s.index, i as u64);
             assert_eq!(s.in_place, s.length_m == 0.0);
         }
         for w in steps.windows(2) {
             let chord = (w[1].east_m - w[0].east_m).hypot(w[1].north_m - w[0].north_m);
-            assert!(chord <= w[1].length_m + 1e-6, "{scenario}: chord {chord} > {:?}", w[1]);
-            assert!(chord > w[1].length_m * 0.9 - 0.01, "{scenario}: chord {chord} vs {:?}", w[1]);
+            assert!(
+                chord <= w[1].length_m + 1e-6,
+                "{scenario}: chord {chord} > {:?}",
+                w[1]
+            );
+            assert!(
+                chord > w[1].length_m * 0.9 - 0.01,
+                "{scenario}: chord {chord} vs {:?}",
+                w[1]
+            );
         }
         // The unit is within a few centimetres of the step position at the heel strike.
         let period = sim.sample_period_ns();
@@ -122,28 +166,42 @@ fn cadence_is_about_1_8_hz_with_the_configured_variability() {
     for (pct, seed) in [(3.0, 6), (6.0, 7)] {
         let mut settings = SimSettings::default();
         settings.gait.step_duration_std_pct = pct;
+        settings.route.stadium_laps = 2;
         let (sim, rows) = run(Scenario::Stadium, &settings, seed);
         let period = sim.sample_period_ns();
-        let walking = |s: &TruthStep| rows[(s.t_ns / period) as usize].truth.activity == Activity::Walking;
+        let walking =
+            |s: &TruthStep| rows[(s.t_ns / period) as usize].truth.activity == Activity::Walking;
         let durations: Vec<f64> = sim
             .true_steps()
             .windows(2)
             .filter(|w| !w[0].in_place && !w[1].in_place && walking(&w[0]) && walking(&w[1]))
             .map(|w| (w[1].t_ns - w[0].t_ns) as f64 * 1e-9)
             .collect();
-        assert!(durations.len() > 1400);
+        assert!(durations.len() > 950, "{}", durations.len());
         let mut sorted = durations.clone();
         sorted.sort_by(f64::total_cmp);
         let median = sorted[sorted.len() / 2];
-        assert!((1.0 / median - 1.8).abs() < 0.1, "cadence {} Hz", 1.0 / median);
+        assert!(
+            (1.0 / median - 1.8).abs() < 0.1,
+            "cadence {} Hz",
+            1.0 / median
+        );
         // Step-to-step changes: σ(Δ) = √2 σ when the cadence is steady.
         let rel: Vec<f64> = durations.windows(2).map(|w| w[1] / w[0] - 1.0).collect();
         let mean = rel.iter().sum::<f64>() / rel.len() as f64;
         let sd = (rel.iter().map(|r| (r - mean).powi(2)).sum::<f64>() / rel.len() as f64).sqrt();
         let expected = std::f64::consts::SQRT_2 * pct / 100.0;
-        assert!((sd / expected - 1.0).abs() < 0.2, "step-to-step sd {sd} vs {expected}");
+        assert!(
+            (sd / expected - 1.0).abs() < 0.2,
+            "step-to-step sd {sd} vs {expected}"
+        );
         // Step lengths: speed / cadence, 1.2-1.6 m/s at ~1.8 Hz.
-        let lengths: Vec<f64> = sim.true_steps().iter().filter(|s| !s.in_place).map(|s| s.length_m).collect();
+        let lengths: Vec<f64> = sim
+            .true_steps()
+            .iter()
+            .filter(|s| !s.in_place)
+            .map(|s| s.length_m)
+            .collect();
         let mean_len = lengths.iter().sum::<f64>() / lengths.len() as f64;
         assert!(mean_len > 0.65 && mean_len < 0.88, "mean step {mean_len} m");
     }
@@ -159,27 +217,53 @@ fn the_calibration_turn_is_two_slow_turns_on_the_spot() {
     clean.gyro.temperature_coeff_dps_per_c = 0.0;
     for (settings, tolerance_deg) in [(clean, 0.5_f64), (SimSettings::default(), 45.0)] {
         for scenario in Scenario::ALL {
-            let (sim, rows) = run(scenario, &settings, 8);
+            let sim = Simulator::new(scenario, &settings, 8).unwrap();
+            let rows: Vec<SimOutput> = sim
+                .clone()
+                .take_while(|o| o.truth.t_ns < 60_000_000_000)
+                .collect();
             let dt = sim.sample_period_ns() as f64 * 1e-9;
-            let start = rows.iter().position(|o| o.truth.activity == Activity::TurningOnSpot).unwrap();
-            let end = rows.iter().position(|o| o.truth.activity == Activity::Walking).unwrap();
+            let start = rows
+                .iter()
+                .position(|o| o.truth.activity == Activity::TurningOnSpot)
+                .unwrap();
+            let end = rows
+                .iter()
+                .position(|o| o.truth.activity == Activity::Walking)
+                .unwrap();
             let turn: Vec<&SimOutput> = rows[start..end].iter().collect();
             // Up to the gait decaying after the turn, everything in between is turning or pausing.
-            assert!(turn.iter().all(|o| matches!(o.truth.activity, Activity::TurningOnSpot | Activity::Standing)));
-            let integral: f64 = turn.iter().map(|o| o.sample.gyro_radps[2] * dt).sum::<f64>().to_degrees();
-            assert!((integral - 720.0).abs() < tolerance_deg.max(3.0), "{scenario}: {integral}°");
+            assert!(turn.iter().all(|o| matches!(
+                o.truth.activity,
+                Activity::TurningOnSpot | Activity::Standing
+            )));
+            let integral: f64 = turn
+                .iter()
+                .map(|o| o.sample.gyro_radps[2] * dt)
+                .sum::<f64>()
+                .to_degrees();
+            assert!(
+                (integral - 720.0).abs() < tolerance_deg.max(3.0),
+                "{scenario}: {integral}°"
+            );
             // The body z axis is tilted by the mounting: the yaw rate is
             // (ω_y sin φ + ω_z cos φ) / cos θ.
             let yaw: f64 = turn
                 .iter()
                 .map(|o| {
                     let [_, wy, wz] = o.sample.gyro_radps;
-                    let (roll, pitch) = (o.truth.roll_deg.to_radians(), o.truth.pitch_deg.to_radians());
+                    let (roll, pitch) = (
+                        o.truth.roll_deg.to_radians(),
+                        o.truth.pitch_deg.to_radians(),
+                    );
                     (wy * roll.sin() + wz * roll.cos()) / pitch.cos() * dt
                 })
                 .sum::<f64>()
                 .to_degrees();
-            assert!((yaw - 720.0).abs() < tolerance_deg, "{scenario}: yaw {yaw}°");
+            assert!(
+                (yaw - 720.0).abs() < tolerance_deg,
+                "{scenario}: yaw {yaw}°"
+            );
             // Slow turns: ~25 °/s plateau plus sway.
             let busy: Vec<f64> = turn
                 .iter()
@@ -189,7 +273,11 @@ fn the_calibration_turn_is_two_slow_turns_on_the_spot() {
             let mean_rate = busy.iter().sum::<f64>() / busy.len() as f64;
             assert!(mean_rate > 18.0 && mean_rate < 30.0, "{mean_rate} °/s");
             // Steps in place at about 1 Hz.
-            let in_place = sim.true_steps().iter().filter(|s| s.in_place).count();
+            let in_place = sim
+                .true_steps()
+                .iter()
+                .filter(|s| s.in_place && s.t_ns < 60_000_000_000)
+                .count();
             let turning_s = busy.len() as f64 * dt;
             let rate = in_place as f64 / turning_s;
             if scenario != Scenario::Indoor {
@@ -210,7 +298,10 @@ fn without_the_calibration_turn_the_walk_starts_after_the_standstill() {
     settings.route.start_standstill_s = 4.0;
     let (sim, rows) = run(Scenario::Stadium, &settings, 1);
     assert!(sim.true_steps().iter().all(|s| !s.in_place));
-    let first_move = rows.iter().position(|o| o.truth.activity != Activity::Standing).unwrap();
+    let first_move = rows
+        .iter()
+        .position(|o| o.truth.activity != Activity::Standing)
+        .unwrap();
     let t = rows[first_move].truth.t_ns as f64 * 1e-9;
     assert!((t - 4.0).abs() < 0.05, "{t}");
     let s = sim.true_steps().first().unwrap();

@@ -1,5 +1,15 @@
 //! Settings validation, scenario names, metadata and the truth files.
 
+// Test code (helpers outside #[test] functions too): unwrap, index, and
+// tweak default settings field by field.
+#![allow(
+    clippy::unwrap_used,
+    clippy::expect_used,
+    clippy::panic,
+    clippy::indexing_slicing,
+    clippy::field_reassign_with_default
+)]
+
 use pns_acquisition_core::sim::{
     STEPS_HEADER, Scenario, SimError, SimOutput, SimSettings, Simulator, TRUTH_HEADER, TruthWriter,
 };
@@ -27,12 +37,21 @@ fn nonsense_settings_are_rejected_with_their_name() {
     rejected(|s| s.truth_rate_hz = 1000.0, "truth_rate_hz");
     rejected(|s| s.gait.cadence_hz = 0.0, "gait.cadence_hz");
     rejected(|s| s.gait.speed_max_mps = 1.0, "gait.speed_max_mps");
-    rejected(|s| s.gait.step_duration_std_pct = -1.0, "gait.step_duration_std_pct");
+    rejected(
+        |s| s.gait.step_duration_std_pct = -1.0,
+        "gait.step_duration_std_pct",
+    );
     rejected(|s| s.route.stadium_laps = 0, "route.stadium_laps");
     rejected(|s| s.route.stair_rise_m = 2.0, "route.stair_rise_m");
     rejected(|s| s.gyro.bias_tau_s = 0.0, "gyro.bias_tau_s");
-    rejected(|s| s.mag.soft_iron = [[1.0, 0.0, 0.0], [0.0, 0.0, 0.0], [0.0, 0.0, 1.0]], "mag.soft_iron");
-    rejected(|s| s.mag.soft_iron = [[-1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]], "mag.soft_iron");
+    rejected(
+        |s| s.mag.soft_iron = [[1.0, 0.0, 0.0], [0.0, 0.0, 0.0], [0.0, 0.0, 1.0]],
+        "mag.soft_iron",
+    );
+    rejected(
+        |s| s.mag.soft_iron = [[-1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]],
+        "mag.soft_iron",
+    );
     rejected(|s| s.mag.inclination_deg = 95.0, "mag.inclination_deg");
     rejected(|s| s.baro.rate_hz = 0.0, "baro.rate_hz");
     rejected(|s| s.gnss.rate_hz = -1.0, "gnss.rate_hz");
@@ -50,7 +69,10 @@ fn scenario_names_parse_and_print() {
     }
     assert_eq!("Stadium".parse::<Scenario>().unwrap(), Scenario::Stadium);
     let err = "moon".parse::<Scenario>().unwrap_err().to_string();
-    assert!(err.contains("moon") && err.contains("stadium, urban, indoor"), "{err}");
+    assert!(
+        err.contains("moon") && err.contains("stadium, urban, indoor"),
+        "{err}"
+    );
 }
 
 #[test]
@@ -61,7 +83,12 @@ fn metadata_names_the_run_and_its_reference() {
     assert_eq!(m.reference_lat_deg, Some(46.5191));
     assert_eq!(m.reference_lon_deg, Some(6.5668));
     assert_eq!(m.reference_alt_m, Some(400.0));
-    let get = |k: &str| m.entries.iter().find(|(key, _)| key == k).map(|(_, v)| v.as_str());
+    let get = |k: &str| {
+        m.entries
+            .iter()
+            .find(|(key, _)| key == k)
+            .map(|(_, v)| v.as_str())
+    };
     assert_eq!(get("source"), Some("pns-sim"));
     assert_eq!(get("scenario"), Some("urban"));
     assert_eq!(get("seed"), Some("17"));
@@ -91,7 +118,7 @@ fn truth_writer_writes_10_hz_truth_and_every_step() {
     let samples = sim.len();
     let mut truth = Vec::new();
     let mut step_file = Vec::new();
-    let mut w = TruthWriter::with_period_ns(&mut truth, &mut step_file, sim.truth_period_ns());
+    let mut w = sim.truth_writer(&mut truth, &mut step_file);
     for o in sim {
         w.push(&o).unwrap();
     }
@@ -102,7 +129,11 @@ fn truth_writer_writes_10_hz_truth_and_every_step() {
     assert_eq!(lines[0], "t_s,east_m,north_m,up_m,heading_deg");
     assert_eq!(lines[0], TRUTH_HEADER);
     assert_eq!(lines.len() - 1, samples.div_ceil(10));
-    assert!(lines[1].starts_with("0.0,0.0000,0.0000,0.0000,15.0000"), "{}", lines[1]);
+    assert!(
+        lines[1].starts_with("0.0,0.0000,0.0000,0.0000,15.0000"),
+        "{}",
+        lines[1]
+    );
     assert!(lines[2].starts_with("0.1,"), "{}", lines[2]);
     let slines: Vec<&str> = step_file.lines().collect();
     assert_eq!(slines[0], "t_s,index,east_m,north_m,up_m,length_m,in_place");
@@ -117,11 +148,41 @@ fn truth_writer_writes_10_hz_truth_and_every_step() {
     let mut a = Vec::new();
     let mut b = Vec::new();
     let mut w = TruthWriter::new(&mut a, &mut b);
-    for o in Simulator::new(Scenario::Stadium, &settings, 2).unwrap().take(25) {
+    for o in Simulator::new(Scenario::Stadium, &settings, 2)
+        .unwrap()
+        .take(25)
+    {
         w.push(&o).unwrap();
     }
     w.finish().unwrap();
     assert_eq!(String::from_utf8(a).unwrap().lines().count(), 1 + 3);
+}
+
+#[test]
+fn the_truth_rate_is_a_setting() {
+    let mut settings = SimSettings::default();
+    settings.truth_rate_hz = 2.0;
+    let sim = Simulator::new(Scenario::Indoor, &settings, 1).unwrap();
+    let mut a = Vec::new();
+    let mut b = Vec::new();
+    let mut w = sim.truth_writer(&mut a, &mut b);
+    for o in sim.take(1000) {
+        w.push(&o).unwrap();
+    }
+    w.finish().unwrap();
+    let text = String::from_utf8(a).unwrap();
+    let times: Vec<&str> = text
+        .lines()
+        .skip(1)
+        .map(|l| l.split(',').next().unwrap())
+        .collect();
+    assert_eq!(
+        times,
+        [
+            "0.0", "0.5", "1.0", "1.5", "2.0", "2.5", "3.0", "3.5", "4.0", "4.5", "5.0", "5.5",
+            "6.0", "6.5", "7.0", "7.5", "8.0", "8.5", "9.0", "9.5"
+        ]
+    );
 }
 
 #[test]
@@ -146,6 +207,10 @@ fn other_rates_work() {
     let n = sim.len();
     let rows: Vec<SimOutput> = sim.collect();
     assert_eq!(rows.len(), n);
-    let acc: f64 = rows[..2000].iter().map(|o| -o.sample.acc_mps2[2]).sum::<f64>() / 2000.0;
+    let acc: f64 = rows[..2000]
+        .iter()
+        .map(|o| -o.sample.acc_mps2[2])
+        .sum::<f64>()
+        / 2000.0;
     assert!((acc - g).abs() < 0.05);
 }

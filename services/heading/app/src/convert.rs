@@ -74,7 +74,11 @@ pub fn step(s: &StepOutput, from: &Header) -> Step {
         },
         index: d.index,
         duration_s: d.duration_s,
-        frequency_hz: if d.duration_s > 0.0 { 1.0 / d.duration_s } else { 0.0 },
+        frequency_hz: if d.duration_s > 0.0 {
+            1.0 / d.duration_s
+        } else {
+            0.0
+        },
         acc_variance_m2ps4: d.variance_m2ps4,
         acc_peak_to_peak_mps2: d.peak_to_peak_mps2,
         azimuth_rad: s.azimuth_rad,

@@ -33,7 +33,11 @@ fn publish<S: Service, M: Message>(p: &mut Publisher<S, M>, stats: &mut ProcessS
 
 /// Runs heading fusion until its input ends or a termination request arrives.
 /// `supervised`: after the end of stream, wait for navigation to finish.
-pub fn run<S: Service>(domain: &Domain, config: &PnsConfig, supervised: bool) -> Result<(), RunError>
+pub fn run<S: Service>(
+    domain: &Domain,
+    config: &PnsConfig,
+    supervised: bool,
+) -> Result<(), RunError>
 where
     pns_ipc::Listener<S>: pns_ipc::SynchronousMultiplexing,
 {
@@ -70,11 +74,15 @@ where
     heartbeats.beat(&mut stats, run_state::STARTING);
     let timeout = Duration::from_secs_f64(config.supervisor.start_timeout_s);
     let mut stopped = false;
-    let connected = wait_for_publishers(&[&imu_service, &gnss_service, &session_service], timeout, || {
-        heartbeats.beat_if_due(&mut stats, run_state::STARTING);
-        stopped = !idle(&waitset, Duration::from_millis(10));
-        !stopped
-    });
+    let connected = wait_for_publishers(
+        &[&imu_service, &gnss_service, &session_service],
+        timeout,
+        || {
+            heartbeats.beat_if_due(&mut stats, run_state::STARTING);
+            stopped = !idle(&waitset, Duration::from_millis(10));
+            !stopped
+        },
+    );
     if stopped {
         return Ok(());
     }
@@ -111,8 +119,22 @@ where
                     flags: FLAG_END_OF_STREAM,
                     ..imu.header
                 };
-                publish(&mut steps_pub, &mut stats, Step { header, ..Step::default() });
-                publish(&mut heading_pub, &mut stats, Heading { header, ..Heading::default() });
+                publish(
+                    &mut steps_pub,
+                    &mut stats,
+                    Step {
+                        header,
+                        ..Step::default()
+                    },
+                );
+                publish(
+                    &mut heading_pub,
+                    &mut stats,
+                    Heading {
+                        header,
+                        ..Heading::default()
+                    },
+                );
                 finished = true;
                 break;
             }
@@ -125,7 +147,8 @@ where
             publish(&mut heading_pub, &mut stats, out.heading);
             heartbeats.beat_if_due(&mut stats, run_state::RUNNING);
         }
-        stats.samples_dropped = imu_sub.lost() + heading_pub.undelivered() + steps_pub.undelivered();
+        stats.samples_dropped =
+            imu_sub.lost() + heading_pub.undelivered() + steps_pub.undelivered();
         heartbeats.beat_if_due(&mut stats, run_state::RUNNING);
     }
     heartbeats.beat(&mut stats, run_state::FINISHED);

@@ -47,7 +47,10 @@ const MIN_COVERAGE_DEG: f64 = 300.0;
 /// Least-squares fit of x² + A y² + B x + C y + D = 0 (an axis-aligned
 /// ellipse), then X_sf = R/a, Y_sf = R/b, X0 = −X_sf·cx, Y0 = −Y_sf·cy with
 /// R = √(ab) so the calibrated horizontal intensity stays the measured one.
-pub fn fit_horizontal(points: &[Horizontal], max_residual: f64) -> Result<CalibrationFit, FitError> {
+pub fn fit_horizontal(
+    points: &[Horizontal],
+    max_residual: f64,
+) -> Result<CalibrationFit, FitError> {
     if points.len() < MIN_SAMPLES {
         return Err(FitError::TooFewSamples(points.len()));
     }
@@ -116,7 +119,10 @@ fn coverage_deg(points: &[Horizontal], cx: f64, cy: f64) -> f64 {
     const BINS: usize = 72;
     let mut occupied = [false; BINS];
     for p in points {
-        let angle = (p.hy_ut - cy).atan2(p.hx_ut - cx).to_degrees().rem_euclid(360.0);
+        let angle = (p.hy_ut - cy)
+            .atan2(p.hx_ut - cx)
+            .to_degrees()
+            .rem_euclid(360.0);
         let bin = ((angle / 360.0 * BINS as f64) as usize).min(BINS - 1);
         if let Some(slot) = occupied.get_mut(bin) {
             *slot = true;

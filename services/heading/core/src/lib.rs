@@ -236,7 +236,13 @@ impl TurnTracker {
 
     /// Feeds the yaw rate and the raw horizontal field; returns the points
     /// of a turn that just ended.
-    fn update(&mut self, yaw_rate: f64, dt_s: f64, h: Horizontal, settings: &HeadingSettings) -> bool {
+    fn update(
+        &mut self,
+        yaw_rate: f64,
+        dt_s: f64,
+        h: Horizontal,
+        settings: &HeadingSettings,
+    ) -> bool {
         let alpha = dt_s / (0.3 + dt_s);
         let rate = match self.rate {
             None => yaw_rate,
@@ -435,12 +441,14 @@ impl HeadingEstimator {
 
     fn finish_turn(&mut self) {
         let full_turn = self.turn.angle_rad.abs() >= 330f64.to_radians();
-        if self.settings.auto_calibration && full_turn {
-            if let Ok(fit) = fit_horizontal(&self.turn.points, self.settings.calibration_max_residual) {
-                self.calibration = fit.calibration;
-                self.calibrated = true;
-                self.last_fit = Some(fit);
-            }
+        if self.settings.auto_calibration
+            && full_turn
+            && let Ok(fit) =
+                fit_horizontal(&self.turn.points, self.settings.calibration_max_residual)
+        {
+            self.calibration = fit.calibration;
+            self.calibrated = true;
+            self.last_fit = Some(fit);
         }
         self.turn.reset();
     }
@@ -508,7 +516,10 @@ mod tests {
         };
         assert_eq!(
             bad.validate(),
-            Err(SettingsError::OutOfRange("attitude_tau_s", "0 < tau < 60 s"))
+            Err(SettingsError::OutOfRange(
+                "attitude_tau_s",
+                "0 < tau < 60 s"
+            ))
         );
     }
 

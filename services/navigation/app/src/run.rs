@@ -209,7 +209,8 @@ where
         if end_of_stream {
             stage.finish(&mut emit);
         }
-        stats.samples_dropped = heading_sub.lost() + steps_sub.lost() + output.publisher.undelivered();
+        stats.samples_dropped =
+            heading_sub.lost() + steps_sub.lost() + output.publisher.undelivered();
         heartbeats.beat_if_due(&mut stats, run_state::RUNNING);
     }
     let header = Header {
@@ -217,7 +218,10 @@ where
         flags: FLAG_END_OF_STREAM,
         ..Header::default()
     };
-    let _ = output.publisher.publish(Nav { header, ..Nav::default() });
+    let _ = output.publisher.publish(Nav {
+        header,
+        ..Nav::default()
+    });
     output.finish()?;
     heartbeats.beat(&mut stats, run_state::FINISHED);
     tracing::info!(steps = stats.samples_out, "navigation: end of stream");

@@ -33,8 +33,8 @@ impl Reference {
         let (m, n) = self.radii();
         let h = self.alt_m;
         let lat = self.lat_deg + (north_m / (m + h)).to_degrees();
-        let lon = self.lon_deg
-            + (east_m / ((n + h) * self.lat_deg.to_radians().cos())).to_degrees();
+        let lon =
+            self.lon_deg + (east_m / ((n + h) * self.lat_deg.to_radians().cos())).to_degrees();
         (lat, lon)
     }
 
@@ -43,7 +43,8 @@ impl Reference {
         let (m, n) = self.radii();
         let h = self.alt_m;
         let north = (lat_deg - self.lat_deg).to_radians() * (m + h);
-        let east = (lon_deg - self.lon_deg).to_radians() * (n + h) * self.lat_deg.to_radians().cos();
+        let east =
+            (lon_deg - self.lon_deg).to_radians() * (n + h) * self.lat_deg.to_radians().cos();
         (east, north)
     }
 }

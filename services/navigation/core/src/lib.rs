@@ -277,7 +277,11 @@ mod tests {
         }
         let s = nav.state();
         // East: 100 steps × 0.75 m × 3° each (independent): √100 · 0.75 · 0.0524.
-        assert_abs_diff_eq!(s.sigma_east_m, 10.0 * 0.75 * 3f64.to_radians(), epsilon = 1e-9);
+        assert_abs_diff_eq!(
+            s.sigma_east_m,
+            10.0 * 0.75 * 3f64.to_radians(),
+            epsilon = 1e-9
+        );
         assert_abs_diff_eq!(s.sigma_north_m, 10.0 * 0.05, epsilon = 1e-9);
     }
 

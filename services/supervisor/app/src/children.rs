@@ -17,8 +17,6 @@ pub struct ChildSpec {
 
 /// A running (or exited) child.
 pub struct Running {
-    /// What it is.
-    pub spec: ChildSpec,
     child: Option<Child>,
     /// Its pid.
     pub pid: u32,
@@ -31,11 +29,13 @@ pub struct Running {
 impl Running {
     /// Starts `spec`.
     pub fn spawn(spec: &ChildSpec) -> std::io::Result<Self> {
-        let child = Command::new(&spec.program).args(&spec.args).spawn().map_err(|e| {
-            std::io::Error::new(e.kind(), format!("{}: {e}", spec.program.display()))
-        })?;
+        let child = Command::new(&spec.program)
+            .args(&spec.args)
+            .spawn()
+            .map_err(|e| {
+                std::io::Error::new(e.kind(), format!("{}: {e}", spec.program.display()))
+            })?;
         Ok(Self {
-            spec: spec.clone(),
             pid: child.id(),
             child: Some(child),
             exit_code: None,

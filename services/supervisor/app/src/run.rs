@@ -156,13 +156,19 @@ where
         .map_err(|e| IpcError::WaitSet(format!("{e:?}")))?;
 
     let start_ns = monotonic_ns();
-    let mut watched: Vec<Watched> = (0..process::COUNT).map(|_| Watched::new(start_ns)).collect();
+    let mut watched: Vec<Watched> = (0..process::COUNT)
+        .map(|_| Watched::new(start_ns))
+        .collect();
     for spec in &options.children {
         let running = Running::spawn(spec).map_err(|source| RunError::Spawn {
             process: process::name(spec.process),
             source,
         })?;
-        tracing::info!(process = process::name(spec.process), pid = running.pid, "started");
+        tracing::info!(
+            process = process::name(spec.process),
+            pid = running.pid,
+            "started"
+        );
         if let Some(w) = watched.get_mut(spec.process as usize) {
             w.pids.push(running.pid);
             w.child = Some(running);
@@ -208,7 +214,8 @@ where
                 if w.pids.last() == Some(&hb.pid) {
                     w.health.on_beat(
                         Beat {
-                            running: hb.state == run_state::RUNNING || hb.state == run_state::FINISHED,
+                            running: hb.state == run_state::RUNNING
+                                || hb.state == run_state::FINISHED,
                             finished: hb.state == run_state::FINISHED,
                             window_latency_ns: hb.latency_window_max_ns,
                         },
@@ -272,13 +279,20 @@ where
                 .get(*p as usize)
                 .is_some_and(|w| matches!(w.health.state(), State::Ok | State::Late))
         });
-        if !ready && shutdown_since.is_none() && wall.elapsed().as_secs_f64() > settings.start_timeout_s {
+        if !ready
+            && shutdown_since.is_none()
+            && wall.elapsed().as_secs_f64() > settings.start_timeout_s
+        {
             failure.get_or_insert_with(|| "the pipeline did not connect in time".to_owned());
         }
-        let all_finished = children
-            .iter()
-            .all(|p| watched.get(*p as usize).is_some_and(|w| w.health.reported_finished()));
-        if shutdown_since.is_none() && ((nav_finished && all_finished) || failure.is_some() || terminated) {
+        let all_finished = children.iter().all(|p| {
+            watched
+                .get(*p as usize)
+                .is_some_and(|w| w.health.reported_finished())
+        });
+        if shutdown_since.is_none()
+            && ((nav_finished && all_finished) || failure.is_some() || terminated)
+        {
             shutdown_since = Some(Instant::now());
             if terminated || failure.is_some() {
                 for w in &watched {
@@ -288,7 +302,11 @@ where
                 }
             }
         }
-        health_seq_flags = if ready { system_flags::PIPELINE_READY } else { 0 };
+        health_seq_flags = if ready {
+            system_flags::PIPELINE_READY
+        } else {
+            0
+        };
         if shutdown_since.is_some() {
             health_seq_flags |= system_flags::SHUTTING_DOWN;
         }
@@ -340,6 +358,19 @@ where
     // Anything that died left its iceoryx2 node behind: clean it up.
     let _ = node.try_cleanup_dead_nodes();
     let end_ns = monotonic_ns();
+    if failure.is_none()
+        && let Some(me) = watched.get_mut(process::SUPERVISOR as usize)
+    {
+        me.health.on_beat(
+            Beat {
+                running: true,
+                finished: true,
+                window_latency_ns: 0,
+            },
+            end_ns,
+        );
+        me.health.on_exit(true, end_ns);
+    }
     for w in &mut watched {
         w.health.close(end_ns);
     }
@@ -364,12 +395,17 @@ where
         };
         let entry = process_summary(&record);
         if p != process::SUPERVISOR {
-            summary.latency.insert(process::name(p).to_owned(), entry.latency);
+            summary
+                .latency
+                .insert(process::name(p).to_owned(), entry.latency);
         }
         summary.samples_dropped += entry.samples_dropped;
         summary.processes.insert(process::name(p).to_owned(), entry);
     }
-    if let Some(hb) = watched.get(process::ACQUISITION as usize).and_then(|w| w.heartbeat) {
+    if let Some(hb) = watched
+        .get(process::ACQUISITION as usize)
+        .and_then(|w| w.heartbeat)
+    {
         summary.samples_in = hb.samples_in;
         summary.rows_rejected = hb.rows_rejected;
         if let Some(first) = first_sensor_ns {

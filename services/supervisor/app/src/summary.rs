@@ -67,7 +67,12 @@ pub fn process_summary(r: &ProcessRecord<'_>) -> ProcessSummary {
         time_in_state_s: State::ALL
             .iter()
             .filter(|s| r.health.time_in(**s) > 0)
-            .map(|s| (state_name(*s).to_owned(), r.health.time_in(*s) as f64 * 1e-9))
+            .map(|s| {
+                (
+                    state_name(*s).to_owned(),
+                    r.health.time_in(*s) as f64 * 1e-9,
+                )
+            })
             .collect(),
         state_counts: r
             .state_counts

@@ -167,7 +167,10 @@ impl ProcessHealth {
 
     /// Time spent in `state` up to the last update, ns.
     pub fn time_in(&self, state: State) -> u64 {
-        self.time_in_state_ns.get(index(state)).copied().unwrap_or(0)
+        self.time_in_state_ns
+            .get(index(state))
+            .copied()
+            .unwrap_or(0)
     }
 
     /// True once the process said it finished its stream.
@@ -185,7 +188,10 @@ impl ProcessHealth {
         self.state = state;
         self.since_ns = now_ns;
         if self.transitions.len() < 10_000 {
-            self.transitions.push(Transition { t_ns: now_ns, state });
+            self.transitions.push(Transition {
+                t_ns: now_ns,
+                state,
+            });
         }
     }
 
@@ -277,7 +283,10 @@ mod tests {
         h.on_beat(beat(true), 400 * MS);
         assert_eq!(h.tick(401 * MS, 300 * MS, 50 * MS), State::Ok);
         let states: Vec<State> = h.transitions().iter().map(|t| t.state).collect();
-        assert_eq!(states, vec![State::Starting, State::Ok, State::Stalled, State::Ok]);
+        assert_eq!(
+            states,
+            vec![State::Starting, State::Ok, State::Stalled, State::Ok]
+        );
     }
 
     #[test]

@@ -53,32 +53,12 @@ const HARMONICS: usize = 48;
 #[derive(Debug, Clone, Copy)]
 struct Pulse(f64, f64, f64);
 
-/// Displacement Fourier series over a stride, in stride phase θ ∈ [0, 1).
+/// Displacement Fourier series over a stride, in stride phase θ ∈ [0, 1):
+/// x(θ) = Σₙ cosₙ·cos(2πnθ) + sinₙ·sin(2πnθ), n = 1..=HARMONICS.
 #[derive(Debug, Clone)]
 struct Series {
     cos: [f64; HARMONICS],
     sin: [f64; HARMONICS],
-}
-
-/// cos(2πnθ), sin(2πnθ) for n = 1..=HARMONICS.
-struct Trig {
-    cos: [f64; HARMONICS],
-    sin: [f64; HARMONICS],
-}
-
-impl Trig {
-    fn new(theta: f64) -> Self {
-        let (s1, c1) = (TAU * theta).sin_cos();
-        let mut cos = [0.0; HARMONICS];
-        let mut sin = [0.0; HARMONICS];
-        let (mut c, mut s) = (c1, s1);
-        for (cn, sn) in cos.iter_mut().zip(sin.iter_mut()) {
-            *cn = c;
-            *sn = s;
-            (c, s) = (c * c1 - s * s1, s * c1 + c * s1);
-        }
-        Self { cos, sin }
-    }
 }
 
 impl Series {
@@ -104,36 +84,44 @@ impl Series {
         }
         Self { cos, sin }
     }
-
-    /// Displacement and its first two derivatives in stride phase θ.
-    fn eval(&self, trig: &Trig) -> Jet {
-        let mut x = 0.0;
-        let mut d = 0.0;
-        let mut dd = 0.0;
-        for (n, ((a, b), (c, s))) in self
-            .cos
-            .iter()
-            .zip(&self.sin)
-            .zip(trig.cos.iter().zip(&trig.sin))
-            .enumerate()
-        {
-            let w = TAU * (n + 1) as f64;
-            let v = a * c + b * s;
-            x += v;
-            d += w * (b * c - a * s);
-            dd -= w * w * v;
-        }
-        [x, d, dd]
-    }
 }
 
-/// The patterns of one step class.
+/// The patterns of one step class: per harmonic, the cos and sin
+/// coefficients of the forward, right and up displacement.
 #[derive(Debug, Clone)]
 struct Template {
-    /// forward, right, up.
-    axes: [Series; 3],
+    coefs: [[f64; 6]; HARMONICS],
     /// Multiplier of the hip sway amplitudes.
     sway: f64,
+}
+
+impl Template {
+    /// Displacements (forward, right, up) and their first two derivatives
+    /// in stride phase θ, given cos(2πθ) and sin(2πθ). One pass over the
+    /// harmonics with the angle-addition recurrence: this runs at every
+    /// sample.
+    fn eval(&self, c1: f64, s1: f64) -> [Jet; 3] {
+        let (mut c, mut s) = (c1, s1);
+        let mut w = TAU;
+        let mut out = [[0.0; 3]; 3];
+        for &[fa, fb, ra, rb, ua, ub] in &self.coefs {
+            let w2 = w * w;
+            let (fv, rv, uv) = (fa * c + fb * s, ra * c + rb * s, ua * c + ub * s);
+            let [f, r, u] = &mut out;
+            f[0] += fv;
+            f[1] += w * (fb * c - fa * s);
+            f[2] -= w2 * fv;
+            r[0] += rv;
+            r[1] += w * (rb * c - ra * s);
+            r[2] -= w2 * rv;
+            u[0] += uv;
+            u[1] += w * (ub * c - ua * s);
+            u[2] -= w2 * uv;
+            (c, s) = (c * c1 - s * s1, s * c1 + c * s1);
+            w += TAU;
+        }
+        out
+    }
 }
 
 /// Pulses of one class: nominal step period (s), (forward, lateral, up)
@@ -150,7 +138,11 @@ const WALK: Design = Design {
     period_s: 1.0 / 1.8,
     forward: &[Pulse(-2.2, 0.035, 0.030), Pulse(1.6, 0.43, 0.075)],
     lateral: &[Pulse(0.9, 0.040, 0.030), Pulse(0.8, 0.20, 0.10)],
-    up: &[Pulse(4.0, 0.030, 0.018), Pulse(2.6, 0.105, 0.040), Pulse(-2.9, 0.30, 0.085)],
+    up: &[
+        Pulse(4.0, 0.030, 0.018),
+        Pulse(2.6, 0.105, 0.040),
+        Pulse(-2.9, 0.30, 0.085),
+    ],
     sway: 1.0,
 };
 
@@ -158,7 +150,11 @@ const STAIRS_UP: Design = Design {
     period_s: 1.0 / 1.5,
     forward: &[Pulse(-1.0, 0.04, 0.03), Pulse(1.2, 0.25, 0.08)],
     lateral: &[Pulse(0.6, 0.05, 0.03), Pulse(0.7, 0.25, 0.12)],
-    up: &[Pulse(1.8, 0.030, 0.025), Pulse(3.6, 0.20, 0.07), Pulse(-3.0, 0.48, 0.10)],
+    up: &[
+        Pulse(1.8, 0.030, 0.025),
+        Pulse(3.6, 0.20, 0.07),
+        Pulse(-3.0, 0.48, 0.10),
+    ],
     sway: 0.8,
 };
 
@@ -166,7 +162,11 @@ const STAIRS_DOWN: Design = Design {
     period_s: 1.0 / 1.7,
     forward: &[Pulse(-1.8, 0.035, 0.03), Pulse(1.0, 0.40, 0.08)],
     lateral: &[Pulse(0.7, 0.04, 0.03), Pulse(0.7, 0.20, 0.10)],
-    up: &[Pulse(5.0, 0.030, 0.020), Pulse(2.2, 0.10, 0.04), Pulse(-2.6, 0.33, 0.10)],
+    up: &[
+        Pulse(5.0, 0.030, 0.020),
+        Pulse(2.2, 0.10, 0.04),
+        Pulse(-2.6, 0.33, 0.10),
+    ],
     sway: 0.8,
 };
 
@@ -174,7 +174,11 @@ const IN_PLACE: Design = Design {
     period_s: 1.0,
     forward: &[Pulse(-0.2, 0.05, 0.04), Pulse(0.2, 0.5, 0.1)],
     lateral: &[Pulse(0.5, 0.10, 0.06), Pulse(0.6, 0.35, 0.15)],
-    up: &[Pulse(1.2, 0.04, 0.03), Pulse(0.6, 0.12, 0.05), Pulse(-0.8, 0.45, 0.15)],
+    up: &[
+        Pulse(1.2, 0.04, 0.03),
+        Pulse(0.6, 0.12, 0.05),
+        Pulse(-0.8, 0.45, 0.15),
+    ],
     sway: 0.5,
 };
 
@@ -199,12 +203,21 @@ impl Template {
             out
         };
         let stride = 2.0 * period_s;
+        let axes = [
+            Series::from_pulses(stride, &scale(design.forward, gait.forward_scale, asym)),
+            Series::from_pulses(stride, &scale(design.lateral, gait.lateral_scale, -1.0)),
+            Series::from_pulses(stride, &scale(design.up, gait.vertical_scale, asym)),
+        ];
+        let mut coefs = [[0.0; 6]; HARMONICS];
+        for (n, row) in coefs.iter_mut().enumerate() {
+            for (pair, series) in row.chunks_exact_mut(2).zip(&axes) {
+                if let (Some(a), Some(b)) = (series.cos.get(n), series.sin.get(n)) {
+                    pair.copy_from_slice(&[*a, *b]);
+                }
+            }
+        }
         Self {
-            axes: [
-                Series::from_pulses(stride, &scale(design.forward, gait.forward_scale, asym)),
-                Series::from_pulses(stride, &scale(design.lateral, gait.lateral_scale, -1.0)),
-                Series::from_pulses(stride, &scale(design.up, gait.vertical_scale, asym)),
-            ],
+            coefs,
             sway: design.sway,
         }
     }
@@ -243,7 +256,9 @@ impl Episode {
     /// `strikes` (strictly increasing, after `t0`) with these classes and
     /// amplitudes.
     pub(crate) fn new(t0: f64, strikes: &[(f64, StepClass, f64)]) -> Self {
-        let times: Vec<f64> = std::iter::once(t0).chain(strikes.iter().map(|s| s.0)).collect();
+        let times: Vec<f64> = std::iter::once(t0)
+            .chain(strikes.iter().map(|s| s.0))
+            .collect();
         let durations: Vec<f64> = times
             .windows(2)
             .map(|w| match w {
@@ -262,7 +277,12 @@ impl Episode {
                 (Some(a), None) => (1.0 / a, 0.0),
                 (None, None) => (1.0, 0.0),
             };
-            nodes.push(Node { t, value: k as f64, d1, d2 });
+            nodes.push(Node {
+                t,
+                value: k as f64,
+                d1,
+                d2,
+            });
         }
         let tail_rate = durations.last().map_or(1.0, |d| 1.0 / d);
         let t_last = times.last().copied().unwrap_or(t0);
@@ -356,25 +376,32 @@ impl Gait {
                 continue;
             };
             let weights = ep.weights(phi);
-            let sway_gain: f64 = weights.iter().zip(&self.templates).map(|(w, tpl)| w[0] * tpl.sway).sum();
+            let sway_gain: f64 = weights
+                .iter()
+                .zip(&self.templates)
+                .map(|(w, tpl)| w[0] * tpl.sway)
+                .sum();
             // Pelvis rotation peaks at heel strike (alternating sides), the
             // obliquity lags it, the tilt follows each step.
             out.sway[0] -= self.yaw_sway_rad * sway_gain * (PI * phi).cos();
             out.sway[1] += self.pitch_sway_rad * sway_gain * (TAU * phi - 1.0).cos();
             out.sway[2] += self.roll_sway_rad * sway_gain * (PI * phi - 0.6).sin();
             // Posture change while walking (not while stepping in place).
-            let walking: f64 = weights.iter().take(StepClass::InPlace.index()).map(|w| w[0]).sum();
+            let walking: f64 = weights
+                .iter()
+                .take(StepClass::InPlace.index())
+                .map(|w| w[0])
+                .sum();
             out.sway[1] += self.walking_pitch_rad * walking;
             if !translation {
                 continue;
             }
-            let trig = Trig::new(0.5 * phi);
+            let (s1, c1) = (PI * phi).sin_cos();
             for (w, tpl) in weights.iter().zip(&self.templates) {
                 if w[0] == 0.0 && w[1] == 0.0 {
                     continue;
                 }
-                for (axis, series) in out.offset.iter_mut().zip(&tpl.axes) {
-                    let [x, xt, xtt] = series.eval(&trig);
+                for (axis, [x, xt, xtt]) in out.offset.iter_mut().zip(tpl.eval(c1, s1)) {
                     // θ = φ / 2
                     let (xp, xpp) = (0.5 * xt, 0.25 * xtt);
                     // product with the weight, in φ
@@ -398,11 +425,21 @@ mod tests {
 
     /// Acceleration of a template along one axis over a stride at the
     /// nominal rate, sampled.
-    fn accel(series: &Series, stride_s: f64, n: usize) -> Vec<f64> {
+    fn accel(tpl: &Template, axis: usize, stride_s: f64, n: usize) -> Vec<f64> {
         (0..n)
             .map(|i| {
                 let theta = i as f64 / n as f64;
-                series.eval(&Trig::new(theta))[2] / (stride_s * stride_s)
+                let (s, c) = (TAU * theta).sin_cos();
+                tpl.eval(c, s)[axis][2] / (stride_s * stride_s)
+            })
+            .collect()
+    }
+
+    fn displacement(tpl: &Template, axis: usize, n: usize) -> Vec<f64> {
+        (0..n)
+            .map(|i| {
+                let (s, c) = (TAU * i as f64 / n as f64).sin_cos();
+                tpl.eval(c, s)[axis][0]
             })
             .collect()
     }
@@ -413,9 +450,12 @@ mod tests {
         let tpl = Template::new(&WALK, 1.0 / 1.8, &gait);
         let stride = 2.0 / 1.8;
         let n = 1000;
-        let a = accel(&tpl.axes[2], stride, n);
+        let a = accel(&tpl, 2, stride, n);
         let dt = stride / n as f64;
-        let (imax, amax) = a.iter().enumerate().fold((0, f64::MIN), |m, (i, &v)| if v > m.1 { (i, v) } else { m });
+        let (imax, amax) = a
+            .iter()
+            .enumerate()
+            .fold((0, f64::MIN), |m, (i, &v)| if v > m.1 { (i, v) } else { m });
         let amin = a.iter().copied().fold(f64::MAX, f64::min);
         let t_peak = imax as f64 * dt;
         assert!(amax > 3.5 && amax < 6.0, "peak {amax}");
@@ -425,8 +465,9 @@ mod tests {
         let mean: f64 = a.iter().sum::<f64>() / n as f64;
         assert!(mean.abs() < 1e-9, "{mean}");
         // vertical excursion of the waist: a few centimetres
-        let x: Vec<f64> = (0..n).map(|i| tpl.axes[2].eval(&Trig::new(i as f64 / n as f64))[0]).collect();
-        let span = x.iter().copied().fold(f64::MIN, f64::max) - x.iter().copied().fold(f64::MAX, f64::min);
+        let x = displacement(&tpl, 2, n);
+        let span =
+            x.iter().copied().fold(f64::MIN, f64::max) - x.iter().copied().fold(f64::MAX, f64::min);
         assert!(span > 0.015 && span < 0.07, "span {span}");
     }
 
@@ -435,7 +476,7 @@ mod tests {
         let gait = GaitSettings::default();
         let tpl = Template::new(&WALK, 1.0 / 1.8, &gait);
         let stride = 2.0 / 1.8;
-        let a = accel(&tpl.axes[1], stride, 1000);
+        let a = accel(&tpl, 1, stride, 1000);
         let first: f64 = a.get(0..500).unwrap().iter().sum();
         let second: f64 = a.get(500..).unwrap().iter().sum();
         assert!(first > 0.0 && second < 0.0);
@@ -444,7 +485,11 @@ mod tests {
 
     #[test]
     fn episode_phase_is_integer_at_heel_strikes_and_weights_vanish_at_the_ends() {
-        let strikes = [(1.5, StepClass::Walk, 1.0), (2.1, StepClass::Walk, 1.1), (2.66, StepClass::Walk, 0.9)];
+        let strikes = [
+            (1.5, StepClass::Walk, 1.0),
+            (2.1, StepClass::Walk, 1.1),
+            (2.66, StepClass::Walk, 0.9),
+        ];
         let ep = Episode::new(1.0, &strikes);
         for (k, s) in strikes.iter().enumerate() {
             let phi = ep.phase(s.0).unwrap()[0];

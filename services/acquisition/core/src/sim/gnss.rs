@@ -38,7 +38,7 @@ impl LocalFrame {
     }
 
     /// (lat°, lon°, alt m) of an ENU point.
-    pub(crate) fn to_lla(&self, east_m: f64, north_m: f64, up_m: f64) -> (f64, f64, f64) {
+    pub(crate) fn lla(self, east_m: f64, north_m: f64, up_m: f64) -> (f64, f64, f64) {
         (
             self.lat0_deg + (north_m / self.m_plus_h).to_degrees(),
             self.lon0_deg + (east_m / self.n_plus_h_cos).to_degrees(),
@@ -83,13 +83,20 @@ impl Receiver {
             self.last_outage_s = Some(t_s);
             return false;
         }
-        self.last_outage_s.is_none_or(|t| t_s - t >= self.settings.reacquisition_s)
+        self.last_outage_s
+            .is_none_or(|t| t_s - t >= self.settings.reacquisition_s)
     }
 
     /// One fix epoch: advances the error processes and returns a fix when
     /// `available`. `pos` and `vel` are the true ENU position (m) and
     /// velocity (m/s).
-    pub(crate) fn epoch(&mut self, available: bool, sky: Sky, pos: [f64; 3], vel: [f64; 2]) -> Option<GnssFix> {
+    pub(crate) fn epoch(
+        &mut self,
+        available: bool,
+        sky: Sky,
+        pos: [f64; 3],
+        vel: [f64; 2],
+    ) -> Option<GnssFix> {
         for w in &mut self.walk {
             w.step(&mut self.rng);
         }
@@ -105,14 +112,17 @@ impl Receiver {
         let err_e = axis * (sigma_h * we + white_h * ge);
         let err_n = axis * (sigma_h * wn + white_h * gn);
         let err_u = vf * (sigma_h * wu + white_h * gu);
-        let jitter = (1.0 + self.settings.hacc_jitter_pct / 100.0 * self.rng.gauss()).clamp(0.6, 1.4);
+        let jitter =
+            (1.0 + self.settings.hacc_jitter_pct / 100.0 * self.rng.gauss()).clamp(0.6, 1.4);
         let hacc = sigma_h.hypot(white_h) * jitter;
         let ve = vel[0] + self.settings.speed_noise_mps * self.rng.gauss();
         let vn = vel[1] + self.settings.speed_noise_mps * self.rng.gauss();
         if !available {
             return None;
         }
-        let (lat, lon, alt) = self.frame.to_lla(pos[0] + err_e, pos[1] + err_n, pos[2] + err_u);
+        let (lat, lon, alt) = self
+            .frame
+            .lla(pos[0] + err_e, pos[1] + err_n, pos[2] + err_u);
         let speed = ve.hypot(vn);
         Some(GnssFix {
             lat_deg: lat,
@@ -121,7 +131,11 @@ impl Receiver {
             hacc_m: hacc,
             vacc_m: vf * hacc,
             speed_mps: speed,
-            course_deg: if speed < 0.3 { f64::NAN } else { wrap_deg(ve.atan2(vn).to_degrees()) },
+            course_deg: if speed < 0.3 {
+                f64::NAN
+            } else {
+                wrap_deg(ve.atan2(vn).to_degrees())
+            },
         })
     }
 }
@@ -133,10 +147,10 @@ mod tests {
     #[test]
     fn one_degree_of_latitude_is_about_111_km() {
         let f = LocalFrame::new(46.5, 6.5, 0.0);
-        let (lat, lon, _) = f.to_lla(0.0, 111_150.0, 0.0);
+        let (lat, lon, _) = f.lla(0.0, 111_150.0, 0.0);
         assert!((lat - 47.5).abs() < 0.01, "{lat}");
         assert!((lon - 6.5).abs() < 1e-12);
-        let (_, lon, _) = f.to_lla(76_700.0, 0.0, 0.0);
+        let (_, lon, _) = f.lla(76_700.0, 0.0, 0.0);
         assert!((lon - 7.5).abs() < 0.01, "{lon}");
     }
 }

@@ -14,27 +14,45 @@ const MU0_4PI_UT: f64 = 0.1;
 const MIN_RANGE_M: f64 = 0.3;
 
 /// The Earth field in NED from intensity, inclination and declination, µT.
-pub(crate) fn earth_field_ned(intensity_ut: f64, inclination_deg: f64, declination_deg: f64) -> Vector3<f64> {
+pub(crate) fn earth_field_ned(
+    intensity_ut: f64,
+    inclination_deg: f64,
+    declination_deg: f64,
+) -> Vector3<f64> {
     let (si, ci) = inclination_deg.to_radians().sin_cos();
     let (sd, cd) = declination_deg.to_radians().sin_cos();
-    Vector3::new(intensity_ut * ci * cd, intensity_ut * ci * sd, intensity_ut * si)
+    Vector3::new(
+        intensity_ut * ci * cd,
+        intensity_ut * ci * sd,
+        intensity_ut * si,
+    )
 }
 
 /// A magnetic dipole in ENU metres from the start, moment in A·m² (ENU).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub(crate) struct Dipole {
-    pub position_enu_m: Vector3<f64>,
-    pub moment_enu_am2: Vector3<f64>,
+    pub position_enu_m: [f64; 3],
+    pub moment_enu_am2: [f64; 3],
 }
 
 impl Dipole {
-    /// Field of this dipole at `p` (ENU), µT.
-    fn field_at(&self, p: &Vector3<f64>) -> Vector3<f64> {
-        let r = p - self.position_enu_m;
-        let dist = r.norm().max(MIN_RANGE_M);
-        let unit = if r.norm() > 0.0 { r / r.norm() } else { Vector3::z() };
-        let m = &self.moment_enu_am2;
-        (unit * (3.0 * m.dot(&unit)) - m) * (MU0_4PI_UT / (dist * dist * dist))
+    /// Field of this dipole at `p` (ENU), µT. Plain arithmetic: this runs
+    /// for every dipole at every sample.
+    fn field_at(&self, p: [f64; 3]) -> [f64; 3] {
+        let [px, py, pz] = p;
+        let [dx, dy, dz] = self.position_enu_m;
+        let [mx, my, mz] = self.moment_enu_am2;
+        let (rx, ry, rz) = (px - dx, py - dy, pz - dz);
+        let r = (rx * rx + ry * ry + rz * rz).sqrt();
+        let (ux, uy, uz) = if r > 0.0 {
+            (rx / r, ry / r, rz / r)
+        } else {
+            (0.0, 0.0, 1.0)
+        };
+        let dist = r.max(MIN_RANGE_M);
+        let k = MU0_4PI_UT / (dist * dist * dist);
+        let mu = 3.0 * (mx * ux + my * uy + mz * uz);
+        [k * (mu * ux - mx), k * (mu * uy - my), k * (mu * uz - mz)]
     }
 }
 
@@ -61,7 +79,8 @@ impl Environment {
             if span <= 0.0 {
                 continue;
             }
-            let mut s = rule.s0_m + rng.uniform(0.0, 1.0) * rng.uniform(rule.spacing_m.0, rule.spacing_m.1).min(span);
+            let mut s = rule.s0_m
+                + rng.uniform(0.0, 1.0) * rng.uniform(rule.spacing_m.0, rule.spacing_m.1).min(span);
             while s <= rule.s1_m {
                 let point = geometry.at(s);
                 let (sn, cs) = point.course.sin_cos();
@@ -75,15 +94,27 @@ impl Environment {
                     point.en[1] - lateral * sn,
                     point.up[0] + dz,
                 );
-                let (lo, hi) = (rule.moment_am2.0.max(1e-3).ln(), rule.moment_am2.1.max(1e-3).ln());
+                let (lo, hi) = (
+                    rule.moment_am2.0.max(1e-3).ln(),
+                    rule.moment_am2.1.max(1e-3).ln(),
+                );
                 let magnitude = rng.uniform(lo, hi).exp() * scale;
                 let random = Vector3::new(rng.gauss(), rng.gauss(), rng.gauss());
-                let random = if random.norm() > 0.0 { random / random.norm() } else { Vector3::z() };
+                let random = if random.norm() > 0.0 {
+                    random / random.norm()
+                } else {
+                    Vector3::z()
+                };
                 let dir = earth_dir_enu * rule.alignment + random;
-                let dir = if dir.norm() > 0.0 { dir / dir.norm() } else { Vector3::z() };
+                let dir = if dir.norm() > 0.0 {
+                    dir / dir.norm()
+                } else {
+                    Vector3::z()
+                };
+                let moment = dir * magnitude;
                 dipoles.push(Dipole {
-                    position_enu_m: position,
-                    moment_enu_am2: dir * magnitude,
+                    position_enu_m: [position.x, position.y, position.z],
+                    moment_enu_am2: [moment.x, moment.y, moment.z],
                 });
                 s += rng.uniform(rule.spacing_m.0, rule.spacing_m.1).max(0.1);
             }
@@ -92,8 +123,13 @@ impl Environment {
     }
 
     /// Total field of the environment at `p` (ENU), µT, ENU.
-    pub(crate) fn field_enu(&self, p: &Vector3<f64>) -> Vector3<f64> {
-        self.dipoles.iter().fold(Vector3::zeros(), |acc, d| acc + d.field_at(p))
+    pub(crate) fn field_enu(&self, p: [f64; 3]) -> [f64; 3] {
+        let mut b = [0.0; 3];
+        for d in &self.dipoles {
+            let [x, y, z] = d.field_at(p);
+            b = [b[0] + x, b[1] + y, b[2] + z];
+        }
+        b
     }
 }
 
@@ -105,13 +141,14 @@ mod tests {
     #[test]
     fn dipole_on_axis_field_is_two_m_over_r_cubed() {
         let d = Dipole {
-            position_enu_m: Vector3::zeros(),
-            moment_enu_am2: Vector3::new(0.0, 0.0, 500.0),
+            position_enu_m: [0.0; 3],
+            moment_enu_am2: [0.0, 0.0, 500.0],
         };
-        let b = d.field_at(&Vector3::new(0.0, 0.0, 2.0));
-        assert_relative_eq!(b.z, 0.1 * 2.0 * 500.0 / 8.0, epsilon = 1e-12);
-        let side = d.field_at(&Vector3::new(2.0, 0.0, 0.0));
-        assert_relative_eq!(side.z, -0.1 * 500.0 / 8.0, epsilon = 1e-12);
+        let b = d.field_at([0.0, 0.0, 2.0]);
+        assert_relative_eq!(b[2], 0.1 * 2.0 * 500.0 / 8.0, epsilon = 1e-12);
+        let side = d.field_at([2.0, 0.0, 0.0]);
+        assert_relative_eq!(side[2], -0.1 * 500.0 / 8.0, epsilon = 1e-12);
+        assert_relative_eq!(side[0], 0.0, epsilon = 1e-12);
     }
 
     #[test]

@@ -35,8 +35,8 @@ mod truth;
 
 pub use scenario::Scenario;
 pub use settings::{
-    AccelSettings, BaroSettings, GaitSettings, GnssSettings, GyroSettings, MagSettings, MountingSettings,
-    RouteSettings, SimSettings, TemperatureSettings,
+    AccelSettings, BaroSettings, GaitSettings, GnssSettings, GyroSettings, MagSettings,
+    MountingSettings, RouteSettings, SimSettings, TemperatureSettings,
 };
 pub use truth::{Activity, STEPS_HEADER, TRUTH_HEADER, TruthState, TruthStep, TruthWriter};
 
@@ -120,7 +120,8 @@ const RATE_H_S: f64 = 1e-4;
 /// correction for the height, m/s².
 fn gravity(lat_deg: f64, alt_m: f64) -> f64 {
     let s2 = lat_deg.to_radians().sin().powi(2);
-    let g0 = 9.780_325_335_9 * (1.0 + 0.001_931_852_652_41 * s2) / (1.0 - 0.006_694_379_990_13 * s2).sqrt();
+    let g0 = 9.780_325_335_9 * (1.0 + 0.001_931_852_652_41 * s2)
+        / (1.0 - 0.006_694_379_990_13 * s2).sqrt();
     g0 - 3.086e-6 * alt_m
 }
 
@@ -217,7 +218,8 @@ impl World {
         let mut accel = [0.0, 0.0, point.up[2] * ds * ds + point.up[1] * dds + xu[2]];
         for (i, (f, r)) in fwd.iter().zip(&right).enumerate() {
             let p = f * xf[0] + r * xr[0];
-            let a = f * dds + r * kappa * ds * ds
+            let a = f * dds
+                + r * kappa * ds * ds
                 + f * xf[2]
                 + r * xr[2]
                 + 2.0 * dpsi * (r * xf[1] - f * xr[1])
@@ -287,11 +289,22 @@ impl Simulator {
         let mut amp_rng = stream(seed, Stream::GaitAmplitude);
         let (geometry, timeline) = route::build(&plan, settings, &mut route_rng, &mut amp_rng)?;
         let mag = &settings.mag;
-        let earth_field_ned = earth_field_ned(mag.intensity_ut, mag.inclination_deg, mag.declination_deg);
-        let earth_dir_enu = Vector3::new(earth_field_ned.y, earth_field_ned.x, -earth_field_ned.z).normalize();
+        let earth_field_ned =
+            earth_field_ned(mag.intensity_ut, mag.inclination_deg, mag.declination_deg);
+        let earth_dir_enu =
+            Vector3::new(earth_field_ned.y, earth_field_ned.x, -earth_field_ned.z).normalize();
         let environment = if mag.disturbances && mag.disturbance_scale > 0.0 {
-            let mut env_rng = stream(mag.environment_seed ^ (scenario as u64) << 56, Stream::Environment);
-            Environment::generate(&plan.dipoles, &geometry, &earth_dir_enu, mag.disturbance_scale, &mut env_rng)
+            let mut env_rng = stream(
+                mag.environment_seed ^ (scenario as u64) << 56,
+                Stream::Environment,
+            );
+            Environment::generate(
+                &plan.dipoles,
+                &geometry,
+                &earth_dir_enu,
+                mag.disturbance_scale,
+                &mut env_rng,
+            )
         } else {
             Environment::default()
         };
@@ -352,15 +365,26 @@ impl Simulator {
             settings.reference_alt_m,
         );
         let sensors = Sensors {
-            gyro: Gyro::new(&settings.gyro, settings.rate_hz, &mut gyro_params, stream(seed, Stream::GyroNoise)),
-            accel: Accel::new(&settings.accel, &mut accel_params, stream(seed, Stream::AccelNoise)),
+            gyro: Gyro::new(
+                &settings.gyro,
+                settings.rate_hz,
+                &mut gyro_params,
+                stream(seed, Stream::GyroNoise),
+            ),
+            accel: Accel::new(
+                &settings.accel,
+                &mut accel_params,
+                stream(seed, Stream::AccelNoise),
+            ),
             mag: Magnetometer::new(&settings.mag, stream(seed, Stream::MagNoise)),
             baro: Barometer::new(&settings.baro, stream(seed, Stream::Baro)),
             thermometer: Thermometer::new(&settings.temperature, stream(seed, Stream::Temperature)),
             gnss: Receiver::new(&settings.gnss, frame, stream(seed, Stream::Gnss)),
         };
         let period = period_ns(settings.rate_hz);
-        let samples = ((world.timeline.end_t * 1e9) / period as f64).ceil().max(1.0) as u64;
+        let samples = ((world.timeline.end_t * 1e9) / period as f64)
+            .ceil()
+            .max(1.0) as u64;
         Ok(Self {
             scenario,
             seed,
@@ -415,6 +439,11 @@ impl Simulator {
         period_ns(self.settings.truth_rate_hz)
     }
 
+    /// A [`TruthWriter`] with truth rows at this run's `truth_rate_hz`.
+    pub fn truth_writer<W: std::io::Write>(&self, truth: W, steps: W) -> TruthWriter<W> {
+        TruthWriter::with_period_ns(truth, steps, self.truth_period_ns())
+    }
+
     /// The whole precomputed step schedule, in time order.
     pub fn true_steps(&self) -> &[TruthStep] {
         &self.steps
@@ -460,8 +489,7 @@ impl Simulator {
 
     /// Field of the environment (without the Earth), ENU µT, at an ENU point.
     pub fn disturbance_enu_ut(&self, east_m: f64, north_m: f64, up_m: f64) -> [f64; 3] {
-        let b = self.world.environment.field_enu(&Vector3::new(east_m, north_m, up_m));
-        [b.x, b.y, b.z]
+        self.world.environment.field_enu([east_m, north_m, up_m])
     }
 
     fn sample_at(&mut self, t_ns: u64) -> SimOutput {
@@ -477,11 +505,14 @@ impl Simulator {
         let [ae, an, au] = kin.accel_enu;
         let specific_force = rt * Vector3::new(an, ae, -au - w.gravity);
         let [pe, pn, pu] = kin.position_enu;
-        let dip_enu = w.environment.field_enu(&Vector3::new(pe, pn, pu));
+        let dip_enu = Vector3::from(w.environment.field_enu(kin.position_enu));
         let field_ned = w.earth_field_ned + Vector3::new(dip_enu.y, dip_enu.x, -dip_enu.z);
         let field_body = rt * field_ned;
         let doing = w.timeline.doing(t);
-        let stairs = matches!(w.geometry.kind(kin.s), Some(LegKind::StairsUp | LegKind::StairsDown));
+        let stairs = matches!(
+            w.geometry.kind(kin.s),
+            Some(LegKind::StairsUp | LegKind::StairsDown)
+        );
         let activity = match doing {
             Doing::Standing => Activity::Standing,
             Doing::TurningOnSpot => Activity::TurningOnSpot,
@@ -505,7 +536,9 @@ impl Simulator {
         let gnss_available = sensors.gnss.track(t, sky);
         let gnss = if t_ns >= self.next_gnss_ns {
             self.next_gnss_ns = self.next_gnss_ns.saturating_add(self.gnss_period_ns);
-            sensors.gnss.epoch(gnss_available, sky, kin.position_enu, kin.velocity_en)
+            sensors
+                .gnss
+                .epoch(gnss_available, sky, kin.position_enu, kin.velocity_en)
         } else {
             None
         };

@@ -166,7 +166,10 @@ impl Geometry {
 
     /// The element containing s, and the local distance.
     fn locate(&self, s: f64) -> Option<(&Element, f64)> {
-        let i = self.elements.partition_point(|e| e.s0 <= s).saturating_sub(1);
+        let i = self
+            .elements
+            .partition_point(|e| e.s0 <= s)
+            .saturating_sub(1);
         let e = self.elements.get(i)?;
         Some((e, (s - e.s0).clamp(0.0, e.len)))
     }
@@ -285,7 +288,11 @@ impl Timeline {
 
     /// What the walker is doing at t.
     pub(crate) fn doing(&self, t: f64) -> Doing {
-        if self.spots.iter().any(|sp| t >= sp.t0 && t <= sp.t0 + sp.dur) {
+        if self
+            .spots
+            .iter()
+            .any(|sp| t >= sp.t0 && t <= sp.t0 + sp.dur)
+        {
             return Doing::TurningOnSpot;
         }
         if self.bouts.iter().any(|b| t > b.t0 && t < b.t1) {
@@ -329,13 +336,19 @@ fn walking_run(
 ) -> Vec<Draft> {
     let dist = s1 - s0;
     let v_mid = 0.5 * (gait.speed_min_mps + gait.speed_max_mps);
-    let ramp: &[f64] = if from_rest { &[0.45, 0.75, 0.92] } else { &[0.6, 0.85] };
+    let ramp: &[f64] = if from_rest {
+        &[0.45, 0.75, 0.92]
+    } else {
+        &[0.6, 0.85]
+    };
     // Length factors of the last and the second-to-last step.
-    let taper: [f64; 2] = if to_rest { [0.5, 0.8] } else { [0.7, 0.85] };
+    let taper: [f64; 2] = if to_rest { [0.35, 0.75] } else { [0.7, 0.85] };
     let sd_t = gait.step_duration_std_pct / 100.0;
     let sd_l = gait.step_length_std_pct / 100.0;
     let speed_at = |s: f64| -> f64 {
-        let i = elements.partition_point(|(e, _)| e.s0 <= s).saturating_sub(1);
+        let i = elements
+            .partition_point(|(e, _)| e.s0 <= s)
+            .saturating_sub(1);
         elements.get(i).map_or(v_mid, |(_, v)| *v)
     };
     let mut drafts: Vec<Draft> = Vec::new();
@@ -387,10 +400,10 @@ fn walking_run(
         d.1 *= taper.get(from_end).copied().unwrap_or(1.0) * scale;
         // Starting from rest and stopping take a little longer.
         if k == 0 && from_rest {
-            d.0 *= 1.15;
+            d.0 *= 1.3;
         }
         if from_end == 0 && to_rest {
-            d.0 *= 1.25;
+            d.0 *= 1.4;
         }
     }
     drafts
@@ -453,7 +466,11 @@ pub(crate) fn build(
                 let sd_t = gait.step_duration_std_pct / 100.0;
                 let strikes: Vec<(f64, StepClass, f64)> = (1..=n)
                     .map(|k| {
-                        let jitter = if k < n { (sd_t * route_rng.gauss()).clamp(-0.3, 0.3) } else { 0.0 };
+                        let jitter = if k < n {
+                            (sd_t * route_rng.gauss()).clamp(-0.3, 0.3)
+                        } else {
+                            0.0
+                        };
                         let amp = (1.0 + sd_a * amp_rng.gauss()).max(0.3);
                         (t + every * (k as f64 + jitter), StepClass::InPlace, amp)
                     })
@@ -470,11 +487,12 @@ pub(crate) fn build(
                 t += dur;
             }
             Action::Walk(legs) => {
-                let els = geometry.elements().get(element..element + legs.len()).ok_or_else(|| {
-                    SimError::InvalidRoute {
+                let els = geometry
+                    .elements()
+                    .get(element..element + legs.len())
+                    .ok_or_else(|| SimError::InvalidRoute {
                         reason: "route legs and geometry disagree".into(),
-                    }
-                })?;
+                    })?;
                 element += legs.len();
                 let speeds = leg_speeds(els, gait, route_rng);
                 let mut drafts: Vec<Draft> = Vec::new();
@@ -506,7 +524,15 @@ pub(crate) fn build(
                         _ => break,
                     };
                     let to_rest = els.get(j).is_none();
-                    drafts.extend(walking_run(&run, a, b, !stairs_before, to_rest, gait, route_rng));
+                    drafts.extend(walking_run(
+                        &run,
+                        a,
+                        b,
+                        !stairs_before,
+                        to_rest,
+                        gait,
+                        route_rng,
+                    ));
                     run_ends.push((drafts.len(), b));
                     i = j;
                 }
@@ -548,7 +574,9 @@ pub(crate) fn build(
                 let mean_speed = |k: usize| drafts.get(k).map(|d| d.1 / d.0);
                 let last = nodes.len().saturating_sub(1);
                 for k in 1..last {
-                    let (Some(&(ta, la, _)), Some(&(tb, lb, _))) = (drafts.get(k - 1), drafts.get(k)) else {
+                    let (Some(&(ta, la, _)), Some(&(tb, lb, _))) =
+                        (drafts.get(k - 1), drafts.get(k))
+                    else {
                         continue;
                     };
                     let (Some(va), Some(vb)) = (mean_speed(k - 1), mean_speed(k)) else {
@@ -560,7 +588,12 @@ pub(crate) fn build(
                     }
                 }
                 let s1 = s;
-                bouts.push(Bout { t0, t1: t, s1, nodes });
+                bouts.push(Bout {
+                    t0,
+                    t1: t,
+                    s1,
+                    nodes,
+                });
                 episodes.push(Episode::new(t0, &strikes));
             }
         }
@@ -605,15 +638,18 @@ mod tests {
                 let mut t = 0.0;
                 let mut max_acc: f64 = 0.0;
                 let mut max_speed: f64 = 0.0;
+                let mut at = (0.0, 0.0, 0.0, 0.0);
                 while t < timeline.end_t {
                     let [s, v, a] = timeline.s_at(t);
                     assert!(v >= -1e-9, "{scenario} seed {seed}: speed {v} at {t}");
                     assert!(s <= geometry.length_m + 1e-9);
+                    if a.abs() > max_acc { at = (t, s, v, a); }
                     max_acc = max_acc.max(a.abs());
                     max_speed = max_speed.max(v);
                     t += 0.005;
                 }
-                assert!(max_acc < 4.0, "{scenario} seed {seed}: {max_acc} m/s²");
+                println!("{scenario} seed {seed}: max |s''| {max_acc:.2} m/s² at {at:?}, max speed {max_speed:.2} m/s");
+                assert!(max_acc < 3.0, "{scenario} seed {seed}: {max_acc} m/s²");
                 assert!(max_speed < 2.2, "{scenario} seed {seed}: {max_speed} m/s");
             }
         }
@@ -643,7 +679,10 @@ mod tests {
             let b = geometry.at(s + h);
             let de = (b.en[0] - a.en[0]) / (2.0 * h);
             let dn = (b.en[1] - a.en[1]) / (2.0 * h);
-            assert!((de - p.course.sin()).abs() < 1e-6 && (dn - p.course.cos()).abs() < 1e-6, "at {s}");
+            assert!(
+                (de - p.course.sin()).abs() < 1e-6 && (dn - p.course.cos()).abs() < 1e-6,
+                "at {s}"
+            );
             let dk = (b.heading[0] - a.heading[0]) / (2.0 * h);
             assert!((dk - p.heading[1]).abs() < 1e-5, "curvature at {s}");
             s += 0.37;

@@ -10,7 +10,11 @@ use std::str::FromStr;
 
 /// A code-defined walk.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
-#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize), serde(rename_all = "lowercase"))]
+#[cfg_attr(
+    feature = "serde",
+    derive(serde::Serialize, serde::Deserialize),
+    serde(rename_all = "lowercase")
+)]
 pub enum Scenario {
     /// Laps of a 400 m athletics track (lane 1), open sky, magnetically clean.
     Stadium,
@@ -121,7 +125,11 @@ impl Leg {
     fn stairs(steps: u32, going_m: f64, rise_m: f64, up: bool) -> Self {
         let n = f64::from(steps);
         Self {
-            kind: if up { LegKind::StairsUp } else { LegKind::StairsDown },
+            kind: if up {
+                LegKind::StairsUp
+            } else {
+                LegKind::StairsDown
+            },
             length_m: n * going_m,
             turn_deg: 0.0,
             turn_ramp_m: 0.5 * n * going_m,
@@ -261,7 +269,8 @@ impl Builder {
     }
 
     fn finish(mut self, settings: &SimSettings) -> Vec<Action> {
-        self.actions.push(Action::Stand(settings.route.end_standstill_s));
+        self.actions
+            .push(Action::Stand(settings.route.end_standstill_s));
         self.actions
     }
 }
@@ -356,12 +365,10 @@ fn urban(settings: &SimSettings) -> Plan {
     let outer = c + d * 0.5 * PI;
     let lines = [200.0 * k, 150.0 * k, 170.0 * k, 133.1 * k];
     let turns = [90.0, -90.0, 90.0];
-    let corner_out = |turn: f64| {
-        Leg::bump(LegKind::Corner, if turn > 0.0 { outer } else { c }, turn)
-    };
-    let corner_back = |turn: f64| {
-        Leg::bump(LegKind::Corner, if turn > 0.0 { c } else { outer }, -turn)
-    };
+    let corner_out =
+        |turn: f64| Leg::bump(LegKind::Corner, if turn > 0.0 { outer } else { c }, turn);
+    let corner_back =
+        |turn: f64| Leg::bump(LegKind::Corner, if turn > 0.0 { c } else { outer }, -turn);
     let [l1, l2, l3, l4] = lines;
     let [t1, t2, t3] = turns;
     let mut legs = vec![
@@ -453,7 +460,12 @@ fn indoor(settings: &SimSettings) -> Plan {
     let k = route.indoor_scale;
     let c = route.corner_length_m;
     let corner = |turn: f64| Leg::bump(LegKind::Corner, c, turn);
-    let stairs = Leg::stairs(route.indoor_stair_steps, route.stair_going_m, route.stair_rise_m, true);
+    let stairs = Leg::stairs(
+        route.indoor_stair_steps,
+        route.stair_going_m,
+        route.stair_rise_m,
+        true,
+    );
     let mut out = vec![
         Leg::straight(30.0 * k),
         corner(90.0),

@@ -1,7 +1,9 @@
 //! Sensor error models: what a MEMS unit adds to the true quantities.
 
 use super::rng::{GaussMarkov, Rng};
-use super::settings::{AccelSettings, BaroSettings, GyroSettings, MagSettings, TemperatureSettings};
+use super::settings::{
+    AccelSettings, BaroSettings, GyroSettings, MagSettings, TemperatureSettings,
+};
 use nalgebra::{Matrix3, Vector3};
 
 /// Gyroscope: ω_meas = (I + M)·ω + b(t) + n.
@@ -58,9 +60,14 @@ impl Gyro {
     }
 
     /// One measurement of the true rate; advances the bias process.
-    pub(crate) fn measure(&mut self, rate: &Vector3<f64>, delta_temp_c: f64) -> (Vector3<f64>, Vector3<f64>) {
+    pub(crate) fn measure(
+        &mut self,
+        rate: &Vector3<f64>,
+        delta_temp_c: f64,
+    ) -> (Vector3<f64>, Vector3<f64>) {
         let bias = self.bias(delta_temp_c);
-        let n = Vector3::new(self.noise.gauss(), self.noise.gauss(), self.noise.gauss()) * self.noise_sigma;
+        let n = Vector3::new(self.noise.gauss(), self.noise.gauss(), self.noise.gauss())
+            * self.noise_sigma;
         let out = self.gain * rate + bias + n;
         for w in &mut self.walk {
             w.step(&mut self.noise);
@@ -80,7 +87,8 @@ pub(crate) struct Accel {
 impl Accel {
     pub(crate) fn new(settings: &AccelSettings, params: &mut Rng, noise: Rng) -> Self {
         Self {
-            bias: Vector3::new(params.gauss(), params.gauss(), params.gauss()) * settings.bias_std_mps2,
+            bias: Vector3::new(params.gauss(), params.gauss(), params.gauss())
+                * settings.bias_std_mps2,
             noise_sigma: settings.noise_mps2,
             noise,
         }

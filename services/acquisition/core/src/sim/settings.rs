@@ -353,7 +353,11 @@ impl Default for MagSettings {
             inclination_deg: 63.0,
             declination_deg: 2.5,
             hard_iron_ut: [8.0, -5.0, 3.0],
-            soft_iron: [[1.03, 0.02, -0.01], [0.02, 0.97, 0.015], [-0.01, 0.015, 1.01]],
+            soft_iron: [
+                [1.03, 0.02, -0.01],
+                [0.02, 0.97, 0.015],
+                [-0.01, 0.015, 1.01],
+            ],
             misalignment_deg: [0.0; 3],
             noise_ut: 0.3,
             disturbances: true,
@@ -518,17 +522,37 @@ impl SimSettings {
 
 impl RouteSettings {
     fn validate(&self) -> Result<(), SimError> {
-        in_range("route.start_standstill_s", self.start_standstill_s, 0.0, 3600.0)?;
+        in_range(
+            "route.start_standstill_s",
+            self.start_standstill_s,
+            0.0,
+            3600.0,
+        )?;
         in_range("route.end_standstill_s", self.end_standstill_s, 0.0, 3600.0)?;
-        above("route.calibration_turn_rate_dps", self.calibration_turn_rate_dps, 0.0, 180.0)?;
-        in_range("route.calibration_pause_s", self.calibration_pause_s, 0.0, 600.0)?;
+        above(
+            "route.calibration_turn_rate_dps",
+            self.calibration_turn_rate_dps,
+            0.0,
+            180.0,
+        )?;
+        in_range(
+            "route.calibration_pause_s",
+            self.calibration_pause_s,
+            0.0,
+            600.0,
+        )?;
         if self.stadium_laps == 0 || self.stadium_laps > 100 {
             return Err(SimError::InvalidSetting {
                 name: "route.stadium_laps",
                 reason: format!("{} is outside [1, 100]", self.stadium_laps),
             });
         }
-        above("route.stadium_straight_m", self.stadium_straight_m, 0.0, 1000.0)?;
+        above(
+            "route.stadium_straight_m",
+            self.stadium_straight_m,
+            0.0,
+            1000.0,
+        )?;
         in_range("route.stadium_radius_m", self.stadium_radius_m, 5.0, 1000.0)?;
         in_range("route.urban_scale", self.urban_scale, 0.1, 10.0)?;
         in_range("route.indoor_scale", self.indoor_scale, 0.3, 10.0)?;
@@ -549,27 +573,72 @@ impl RouteSettings {
 impl GaitSettings {
     fn validate(&self) -> Result<(), SimError> {
         in_range("gait.speed_min_mps", self.speed_min_mps, 0.3, 3.0)?;
-        in_range("gait.speed_max_mps", self.speed_max_mps, self.speed_min_mps, 3.0)?;
+        in_range(
+            "gait.speed_max_mps",
+            self.speed_max_mps,
+            self.speed_min_mps,
+            3.0,
+        )?;
         in_range("gait.cadence_hz", self.cadence_hz, 0.5, 3.5)?;
-        in_range("gait.cadence_speed_exponent", self.cadence_speed_exponent, 0.0, 1.0)?;
-        in_range("gait.step_duration_std_pct", self.step_duration_std_pct, 0.0, 15.0)?;
-        in_range("gait.step_length_std_pct", self.step_length_std_pct, 0.0, 15.0)?;
+        in_range(
+            "gait.cadence_speed_exponent",
+            self.cadence_speed_exponent,
+            0.0,
+            1.0,
+        )?;
+        in_range(
+            "gait.step_duration_std_pct",
+            self.step_duration_std_pct,
+            0.0,
+            15.0,
+        )?;
+        in_range(
+            "gait.step_length_std_pct",
+            self.step_length_std_pct,
+            0.0,
+            15.0,
+        )?;
         in_range("gait.amplitude_std_pct", self.amplitude_std_pct, 0.0, 30.0)?;
-        in_range("gait.left_right_asymmetry_pct", self.left_right_asymmetry_pct, 0.0, 50.0)?;
+        in_range(
+            "gait.left_right_asymmetry_pct",
+            self.left_right_asymmetry_pct,
+            0.0,
+            50.0,
+        )?;
         in_range("gait.vertical_scale", self.vertical_scale, 0.0, 5.0)?;
         in_range("gait.forward_scale", self.forward_scale, 0.0, 5.0)?;
         in_range("gait.lateral_scale", self.lateral_scale, 0.0, 5.0)?;
-        in_range("gait.stairs_up_cadence_hz", self.stairs_up_cadence_hz, 0.5, 3.0)?;
-        in_range("gait.stairs_down_cadence_hz", self.stairs_down_cadence_hz, 0.5, 3.0)?;
+        in_range(
+            "gait.stairs_up_cadence_hz",
+            self.stairs_up_cadence_hz,
+            0.5,
+            3.0,
+        )?;
+        in_range(
+            "gait.stairs_down_cadence_hz",
+            self.stairs_down_cadence_hz,
+            0.5,
+            3.0,
+        )?;
         in_range("gait.turn_step_rate_hz", self.turn_step_rate_hz, 0.3, 3.0)?;
-        in_range("gait.corner_speed_factor", self.corner_speed_factor, 0.3, 1.5)?;
+        in_range(
+            "gait.corner_speed_factor",
+            self.corner_speed_factor,
+            0.3,
+            1.5,
+        )?;
         in_range("gait.uturn_speed_factor", self.uturn_speed_factor, 0.3, 1.5)?;
         in_range("gait.yaw_sway_deg", self.yaw_sway_deg, 0.0, 20.0)?;
         in_range("gait.roll_sway_deg", self.roll_sway_deg, 0.0, 20.0)?;
         in_range("gait.pitch_sway_deg", self.pitch_sway_deg, 0.0, 20.0)?;
         in_range("gait.standing_sway_deg", self.standing_sway_deg, 0.0, 5.0)?;
         in_range("gait.turn_lean", self.turn_lean, 0.0, 1.5)?;
-        in_range("gait.walking_pitch_deg", self.walking_pitch_deg, -20.0, 20.0)
+        in_range(
+            "gait.walking_pitch_deg",
+            self.walking_pitch_deg,
+            -20.0,
+            20.0,
+        )
     }
 }
 
@@ -577,18 +646,48 @@ impl MountingSettings {
     fn validate(&self) -> Result<(), SimError> {
         in_range("mounting.pitch_deg", self.pitch_deg, -45.0, 45.0)?;
         in_range("mounting.roll_deg", self.roll_deg, -45.0, 45.0)?;
-        in_range("mounting.yaw_misalignment_deg", self.yaw_misalignment_deg, -180.0, 180.0)
+        in_range(
+            "mounting.yaw_misalignment_deg",
+            self.yaw_misalignment_deg,
+            -180.0,
+            180.0,
+        )
     }
 }
 
 impl GyroSettings {
     fn validate(&self) -> Result<(), SimError> {
-        in_range("gyro.noise_density_dps_per_rthz", self.noise_density_dps_per_rthz, 0.0, 1.0)?;
-        in_range("gyro.turn_on_bias_std_dps", self.turn_on_bias_std_dps, 0.0, 10.0)?;
-        in_range("gyro.bias_instability_dps", self.bias_instability_dps, 0.0, 5.0)?;
+        in_range(
+            "gyro.noise_density_dps_per_rthz",
+            self.noise_density_dps_per_rthz,
+            0.0,
+            1.0,
+        )?;
+        in_range(
+            "gyro.turn_on_bias_std_dps",
+            self.turn_on_bias_std_dps,
+            0.0,
+            10.0,
+        )?;
+        in_range(
+            "gyro.bias_instability_dps",
+            self.bias_instability_dps,
+            0.0,
+            5.0,
+        )?;
         above("gyro.bias_tau_s", self.bias_tau_s, 0.0, 1e7)?;
-        in_range("gyro.scale_factor_std_pct", self.scale_factor_std_pct, 0.0, 10.0)?;
-        in_range("gyro.cross_axis_std_pct", self.cross_axis_std_pct, 0.0, 10.0)?;
+        in_range(
+            "gyro.scale_factor_std_pct",
+            self.scale_factor_std_pct,
+            0.0,
+            10.0,
+        )?;
+        in_range(
+            "gyro.cross_axis_std_pct",
+            self.cross_axis_std_pct,
+            0.0,
+            10.0,
+        )?;
         in_range(
             "gyro.temperature_coeff_dps_per_c",
             self.temperature_coeff_dps_per_c,
@@ -618,7 +717,9 @@ impl MagSettings {
                 in_range("mag.soft_iron", value, -2.0, 2.0)?;
             }
         }
-        let det = nalgebra::Matrix3::from(self.soft_iron).transpose().determinant();
+        let det = nalgebra::Matrix3::from(self.soft_iron)
+            .transpose()
+            .determinant();
         if !(0.2..=5.0).contains(&det) {
             return Err(SimError::InvalidSetting {
                 name: "mag.soft_iron",

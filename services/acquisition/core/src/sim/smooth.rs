@@ -131,8 +131,18 @@ mod tests {
 
     #[test]
     fn hermite_matches_its_end_conditions() {
-        let a = Node { t: 1.0, value: 2.0, d1: 0.5, d2: -0.3 };
-        let b = Node { t: 1.7, value: 2.9, d1: 1.1, d2: 0.8 };
+        let a = Node {
+            t: 1.0,
+            value: 2.0,
+            d1: 0.5,
+            d2: -0.3,
+        };
+        let b = Node {
+            t: 1.7,
+            value: 2.9,
+            d1: 1.1,
+            d2: 0.8,
+        };
         let ja = hermite5(&a, &b, a.t);
         let jb = hermite5(&a, &b, b.t);
         assert_abs_diff_eq!(ja[0], a.value, epsilon = 1e-12);

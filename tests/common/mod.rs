@@ -1,0 +1,163 @@
+//! Shared helpers of the end-to-end tests: each test runs the real `pns`
+//! binary under a service prefix of its own (in one test domain apart from
+//! any running system), kills what it started by PID, and checks that
+//! nothing of its own is left in iceoryx2.
+
+#![allow(
+    dead_code,
+    clippy::unwrap_used,
+    clippy::expect_used,
+    clippy::panic,
+    clippy::indexing_slicing
+)]
+
+use iceoryx2::node::NodeView;
+use iceoryx2::prelude::*;
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Output, Stdio};
+use std::time::{Duration, Instant};
+
+/// The iceoryx2 domain all tests share (not the user's default `iox2_`).
+pub const TEST_DOMAIN: &str = "pnstest_";
+
+/// A test's own corner: service prefix and output directory.
+pub struct Sandbox {
+    /// Service prefix, unique to the test.
+    pub prefix: String,
+    /// A fresh directory for outputs.
+    pub dir: PathBuf,
+}
+
+impl Sandbox {
+    /// A sandbox named after the test.
+    pub fn new(test: &str) -> Self {
+        let prefix = format!("t{}{}/", std::process::id(), test.replace('_', ""));
+        let dir = std::env::temp_dir().join(format!("pns-e2e-{}-{test}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        std::fs::create_dir_all(&dir).unwrap();
+        Self { prefix, dir }
+    }
+
+    /// A path inside the sandbox directory.
+    pub fn path(&self, name: &str) -> PathBuf {
+        self.dir.join(name)
+    }
+
+    /// `pns` with the sandbox's prefix and the test domain.
+    pub fn pns(&self, args: &[&str]) -> Command {
+        let mut c = Command::new(env!("CARGO_BIN_EXE_pns"));
+        c.args(args);
+        if matches!(args.first(), Some(&"run") | Some(&"replay")) {
+            c.args(["--prefix", &self.prefix, "--domain", TEST_DOMAIN]);
+        }
+        c.env("RUST_LOG", "warn");
+        c
+    }
+
+    /// Runs `pns` to completion (killed after `timeout`).
+    pub fn run(&self, args: &[&str], timeout: Duration) -> Output {
+        let child = self
+            .pns(args)
+            .stdout(Stdio::piped())
+            .stderr(Stdio::piped())
+            .spawn()
+            .expect("spawn pns");
+        wait_with_timeout(child, timeout)
+    }
+
+    /// Asserts that no service or node of this sandbox is left.
+    pub fn assert_clean(&self) {
+        let config = test_config();
+        let mut services = Vec::new();
+        ipc::Service::list(&config, |s| {
+            let name = s.static_details.name().to_string();
+            if name.starts_with(&self.prefix) {
+                services.push(name);
+            }
+            CallbackProgression::Continue
+        })
+        .unwrap();
+        assert!(services.is_empty(), "services left behind: {services:?}");
+        let mut nodes = Vec::new();
+        Node::<ipc::Service>::list(&config, |n| {
+            let name = match &n {
+                NodeState::Alive(v) => v.details().as_ref().map(|d| d.name().to_string()),
+                NodeState::Dead(v) => v.details().as_ref().map(|d| d.name().to_string()),
+                NodeState::Inaccessible(_) | NodeState::Undefined(_) => None,
+            };
+            if let Some(name) = name
+                && name.starts_with(&self.prefix)
+            {
+                nodes.push(name);
+            }
+            CallbackProgression::Continue
+        })
+        .unwrap();
+        assert!(nodes.is_empty(), "nodes left behind: {nodes:?}");
+    }
+}
+
+impl Drop for Sandbox {
+    fn drop(&mut self) {
+        if !std::thread::panicking() {
+            let _ = std::fs::remove_dir_all(&self.dir);
+        }
+    }
+}
+
+/// The iceoryx2 configuration of the test domain.
+pub fn test_config() -> iceoryx2::config::Config {
+    pns_ipc::load_iceoryx2_config(None, Some(TEST_DOMAIN)).unwrap()
+}
+
+/// Waits for `child`, killing it (by PID) after `timeout`.
+pub fn wait_with_timeout(mut child: Child, timeout: Duration) -> Output {
+    let start = Instant::now();
+    loop {
+        if child.try_wait().unwrap().is_some() {
+            return child.wait_with_output().unwrap();
+        }
+        if start.elapsed() > timeout {
+            let _ = child.kill();
+            let out = child.wait_with_output().unwrap();
+            panic!(
+                "pns did not finish within {timeout:?}; stderr:\n{}",
+                String::from_utf8_lossy(&out.stderr)
+            );
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    }
+}
+
+/// Asserts success, showing stderr otherwise.
+pub fn assert_success(out: &Output) {
+    assert!(
+        out.status.success(),
+        "pns failed ({:?}):\n{}",
+        out.status,
+        String::from_utf8_lossy(&out.stderr)
+    );
+}
+
+/// `summary.json` of a run.
+pub fn summary(dir: &Path) -> serde_json::Value {
+    let text = std::fs::read_to_string(dir.join("summary.json")).expect("summary.json");
+    serde_json::from_str(&text).unwrap()
+}
+
+/// Rows of a CSV file as string records, with its header.
+pub fn read_csv(path: &Path) -> (Vec<String>, Vec<csv::StringRecord>) {
+    let mut reader =
+        csv::Reader::from_path(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    let header = reader.headers().unwrap().iter().map(String::from).collect();
+    let rows = reader.records().map(Result::unwrap).collect();
+    (header, rows)
+}
+
+/// True when a process with `pid` exists.
+pub fn process_exists(pid: u32) -> bool {
+    Path::new(&format!("/proc/{pid}")).exists()
+        && std::fs::read_to_string(format!("/proc/{pid}/stat"))
+            .map(|s| !s.contains(") Z "))
+            .unwrap_or(false)
+}

@@ -1,0 +1,403 @@
+//! The four processes end to end on the simulator: the contract files,
+//! multi-process = in-process = replay, bad rows, clean shutdown.
+
+#![allow(
+    clippy::unwrap_used,
+    clippy::expect_used,
+    clippy::panic,
+    clippy::indexing_slicing
+)]
+
+mod common;
+
+use common::*;
+use pns_acquisition_core::sim::{Scenario, SimSettings, Simulator};
+use std::time::Duration;
+
+const TRACK_HEADER: &str = "t_s,east_m,north_m,up_m,lat_deg,lon_deg,alt_m,azimuth_deg,sigma_azimuth_deg,sigma_east_m,sigma_north_m,steps,distance_m,mode,disturbed,redundancy_pct,reliability_plan_pct,reliability_alt_pct,external_reliability_m,health_flags";
+
+/// Truth at time `t_ns` of the default stadium walk (seed 1).
+fn stadium_truth_at(t_ns: u64) -> (f64, f64) {
+    let sim = Simulator::new(Scenario::Stadium, &SimSettings::default(), 1).unwrap();
+    let mut last = (0.0, 0.0);
+    for o in sim {
+        if o.truth.t_ns > t_ns {
+            break;
+        }
+        last = (o.truth.east_m, o.truth.north_m);
+    }
+    last
+}
+
+#[test]
+fn pns_run_spawns_four_processes_and_follows_the_stadium() {
+    let sb = Sandbox::new("four");
+    let out = sb.path("run");
+    let args = [
+        "run",
+        "--source",
+        "sim:stadium",
+        "--duration",
+        "120",
+        "--speed",
+        "max",
+        "--out",
+    ];
+    let result = sb.run(
+        &[&args[..], &[out.to_str().unwrap()]].concat(),
+        Duration::from_secs(120),
+    );
+    assert_success(&result);
+
+    let s = summary(&out);
+    let processes = s["processes"].as_object().unwrap();
+    let mut pids: Vec<u64> = ["supervisor", "acquisition", "heading", "navigation"]
+        .iter()
+        .map(|p| {
+            processes[*p]["pid"]
+                .as_u64()
+                .unwrap_or_else(|| panic!("{p} has no pid"))
+        })
+        .collect();
+    pids.sort_unstable();
+    pids.dedup();
+    assert_eq!(pids.len(), 4, "four separate processes: {pids:?}");
+    for p in ["acquisition", "heading", "navigation"] {
+        assert_eq!(
+            processes[p]["final_state"], "finished",
+            "{p}: {:?}",
+            processes[p]
+        );
+    }
+    for key in [
+        "distance_m",
+        "steps",
+        "duration_s",
+        "end_east_m",
+        "end_north_m",
+        "samples_in",
+        "samples_dropped",
+        "rows_rejected",
+    ] {
+        assert!(s.get(key).is_some(), "summary lacks {key}");
+    }
+    assert_eq!(s["samples_in"], 12001);
+    assert_eq!(s["samples_dropped"], 0);
+    assert!(s["latency"]["navigation"]["p99_us"].as_f64().unwrap() > 0.0);
+
+    let (header, rows) = read_csv(&out.join("track.csv"));
+    assert_eq!(header.join(","), TRACK_HEADER);
+    assert_eq!(
+        rows.len() as u64,
+        s["steps"].as_u64().unwrap(),
+        "one row per step"
+    );
+    let geojson: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("track.geojson")).unwrap()).unwrap();
+    assert_eq!(geojson["type"], "FeatureCollection");
+    assert_eq!(
+        geojson["features"][0]["geometry"]["coordinates"]
+            .as_array()
+            .unwrap()
+            .len(),
+        rows.len()
+    );
+
+    // The track follows the stadium: end point within 5 % of the distance.
+    let last = rows.last().unwrap();
+    let t_ns = pns_acquisition_core::csv_v1::parse_seconds_to_ns(&last[0]).unwrap();
+    let (e, n): (f64, f64) = (last[1].parse().unwrap(), last[2].parse().unwrap());
+    let (te, tn) = stadium_truth_at(t_ns);
+    let distance: f64 = s["distance_m"].as_f64().unwrap();
+    let error = (e - te).hypot(n - tn);
+    assert!(distance > 80.0, "walked {distance} m");
+    assert!(
+        error < 0.05 * distance,
+        "end-point error {error:.2} m over {distance:.1} m"
+    );
+    sb.assert_clean();
+}
+
+#[test]
+fn in_process_and_multi_process_tracks_are_identical() {
+    let sb = Sandbox::new("same");
+    let run = |dir: &str, extra: &[&str]| {
+        let out = sb.path(dir);
+        let mut args = vec![
+            "run",
+            "--source",
+            "sim:urban",
+            "--duration",
+            "90",
+            "--speed",
+            "max",
+            "--seed",
+            "7",
+        ];
+        args.extend_from_slice(extra);
+        let out_s = out.to_str().unwrap().to_owned();
+        args.extend_from_slice(&["--out", &out_s]);
+        assert_success(&sb.run(&args, Duration::from_secs(120)));
+        out
+    };
+    let multi = run("multi", &[]);
+    let single = run("single", &["--in-process"]);
+    for file in ["track.csv", "track.geojson"] {
+        let a = std::fs::read(multi.join(file)).unwrap();
+        let b = std::fs::read(single.join(file)).unwrap();
+        assert!(!a.is_empty());
+        assert!(
+            a == b,
+            "{file} differs between multi-process and in-process"
+        );
+    }
+    let (ms, ss) = (summary(&multi), summary(&single));
+    assert_eq!(ms["pipeline"], "multi-process");
+    assert_eq!(ss["pipeline"], "in-process");
+    assert_eq!(ms["steps"], ss["steps"]);
+    sb.assert_clean();
+}
+
+#[test]
+fn sim_then_replay_reproduces_the_run() {
+    let sb = Sandbox::new("replay");
+    let sim_dir = sb.path("sim");
+    let run_dir = sb.path("run");
+    let replay_dir = sb.path("replay");
+    assert_success(&sb.run(
+        &[
+            "sim",
+            "--scenario",
+            "indoor",
+            "--seed",
+            "3",
+            "--duration",
+            "60",
+            "--out",
+            sim_dir.to_str().unwrap(),
+        ],
+        Duration::from_secs(60),
+    ));
+    for f in ["input.csv", "truth.csv", "truth-steps.csv"] {
+        assert!(sim_dir.join(f).is_file(), "pns sim wrote no {f}");
+    }
+    let (truth_header, _) = read_csv(&sim_dir.join("truth.csv"));
+    assert_eq!(
+        truth_header.join(","),
+        "t_s,east_m,north_m,up_m,heading_deg"
+    );
+    assert_success(&sb.run(
+        &[
+            "run",
+            "--source",
+            "sim:indoor",
+            "--seed",
+            "3",
+            "--duration",
+            "60",
+            "--speed",
+            "max",
+            "--out",
+            run_dir.to_str().unwrap(),
+        ],
+        Duration::from_secs(120),
+    ));
+    let input = sim_dir.join("input.csv");
+    assert_success(&sb.run(
+        &[
+            "replay",
+            input.to_str().unwrap(),
+            "--out",
+            replay_dir.to_str().unwrap(),
+        ],
+        Duration::from_secs(120),
+    ));
+    let a = std::fs::read(run_dir.join("track.csv")).unwrap();
+    let b = std::fs::read(replay_dir.join("track.csv")).unwrap();
+    assert!(a.len() > TRACK_HEADER.len() + 100);
+    assert!(a == b, "replaying the simulated input changes the track");
+    assert_eq!(summary(&replay_dir)["delivery"], "lossless");
+    sb.assert_clean();
+}
+
+fn csv_with_a_bad_row(sb: &Sandbox) -> std::path::PathBuf {
+    let sim_dir = sb.path("sim");
+    assert_success(&sb.run(
+        &[
+            "sim",
+            "--scenario",
+            "stadium",
+            "--duration",
+            "20",
+            "--out",
+            sim_dir.to_str().unwrap(),
+        ],
+        Duration::from_secs(60),
+    ));
+    let text = std::fs::read_to_string(sim_dir.join("input.csv")).unwrap();
+    let mut lines: Vec<String> = text.lines().map(String::from).collect();
+    // Line 501 (1-based) becomes a row with a NaN.
+    let fields: Vec<&str> = lines[500].split(',').collect();
+    let mut broken: Vec<String> = fields.iter().map(|s| s.to_string()).collect();
+    broken[3] = "NaN".to_owned();
+    lines[500] = broken.join(",");
+    let path = sb.path("bad.csv");
+    std::fs::write(&path, lines.join("\n") + "\n").unwrap();
+    path
+}
+
+#[test]
+fn a_bad_csv_row_is_skipped_counted_and_reported_with_its_line_number() {
+    let sb = Sandbox::new("badrow");
+    let input = csv_with_a_bad_row(&sb);
+    let out = sb.path("out");
+    assert_success(&sb.run(
+        &[
+            "replay",
+            input.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+        ],
+        Duration::from_secs(60),
+    ));
+    let s = summary(&out);
+    assert_eq!(s["rows_rejected"], 1);
+    let rejected = s["rejected_rows"][0].as_str().unwrap();
+    assert!(rejected.contains("bad.csv:501:"), "{rejected}");
+    assert!(rejected.contains("az"), "{rejected}");
+    sb.assert_clean();
+}
+
+#[test]
+fn a_bad_csv_row_rejects_the_file_when_configured() {
+    let sb = Sandbox::new("reject");
+    let input = csv_with_a_bad_row(&sb);
+    let config = sb.path("strict.toml");
+    std::fs::write(&config, "[acquisition]\nbad_rows = \"reject\"\n").unwrap();
+    let out = sb.path("out");
+    let result = sb.run(
+        &[
+            "replay",
+            input.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+            "--in-process",
+            "--config",
+            config.to_str().unwrap(),
+        ],
+        Duration::from_secs(60),
+    );
+    assert_eq!(result.status.code(), Some(2));
+    let stderr = String::from_utf8_lossy(&result.stderr);
+    assert!(stderr.contains("bad.csv:501:"), "{stderr}");
+}
+
+#[test]
+fn a_missing_recording_is_a_clear_error() {
+    let sb = Sandbox::new("missing");
+    let result = sb.run(
+        &[
+            "replay",
+            "/nonexistent/walk.csv",
+            "--out",
+            sb.path("o").to_str().unwrap(),
+        ],
+        Duration::from_secs(20),
+    );
+    assert_eq!(result.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&result.stderr).contains("/nonexistent/walk.csv"));
+}
+
+fn children_of(pid: u32) -> Vec<u32> {
+    std::fs::read_to_string(format!("/proc/{pid}/task/{pid}/children"))
+        .unwrap_or_default()
+        .split_whitespace()
+        .filter_map(|p| p.parse().ok())
+        .collect()
+}
+
+fn start_realtime(sb: &Sandbox, out: &std::path::Path) -> std::process::Child {
+    let mut cmd = sb.pns(&[
+        "run",
+        "--source",
+        "sim:stadium",
+        "--speed",
+        "realtime",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    use std::os::unix::process::CommandExt;
+    cmd.process_group(0);
+    cmd.stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::piped());
+    cmd.spawn().unwrap()
+}
+
+fn wait_for_children(pid: u32) -> Vec<u32> {
+    let start = std::time::Instant::now();
+    loop {
+        let c = children_of(pid);
+        if c.len() == 3 {
+            return c;
+        }
+        assert!(start.elapsed() < Duration::from_secs(20), "children: {c:?}");
+        std::thread::sleep(Duration::from_millis(50));
+    }
+}
+
+fn assert_shuts_down_cleanly(
+    sb: &Sandbox,
+    child: std::process::Child,
+    children: &[u32],
+    out: &std::path::Path,
+) {
+    let output = wait_with_timeout(child, Duration::from_secs(15));
+    for pid in children {
+        assert!(!process_exists(*pid), "child {pid} still running");
+    }
+    // Stopped by request: not a failure of the system, but not a finished walk either.
+    assert_eq!(
+        output.status.code(),
+        Some(1),
+        "{}",
+        String::from_utf8_lossy(&output.stderr)
+    );
+    let s = summary(out);
+    assert!(s["samples_in"].as_u64().unwrap() > 50, "{s}");
+    let (_, rows) = read_csv(&out.join("track.csv"));
+    assert!(!rows.is_empty() || s["steps"] == 0);
+    sb.assert_clean();
+}
+
+#[test]
+fn sigterm_to_the_supervisor_stops_every_process_and_leaves_nothing_behind() {
+    let sb = Sandbox::new("sigterm");
+    let out = sb.path("out");
+    let child = start_realtime(&sb, &out);
+    let pid = child.id();
+    let children = wait_for_children(pid);
+    std::thread::sleep(Duration::from_millis(1500));
+    nix::sys::signal::kill(
+        nix::unistd::Pid::from_raw(pid as i32),
+        nix::sys::signal::Signal::SIGTERM,
+    )
+    .unwrap();
+    assert_shuts_down_cleanly(&sb, child, &children, &out);
+}
+
+#[test]
+fn ctrl_c_on_the_process_group_stops_every_process_and_leaves_nothing_behind() {
+    let sb = Sandbox::new("sigint");
+    let out = sb.path("out");
+    let child = start_realtime(&sb, &out);
+    let pid = child.id();
+    let children = wait_for_children(pid);
+    std::thread::sleep(Duration::from_millis(1500));
+    // What a terminal does on Ctrl-C: SIGINT to the whole foreground group.
+    nix::sys::signal::killpg(
+        nix::unistd::Pid::from_raw(pid as i32),
+        nix::sys::signal::Signal::SIGINT,
+    )
+    .unwrap();
+    assert_shuts_down_cleanly(&sb, child, &children, &out);
+}
