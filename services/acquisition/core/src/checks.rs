@@ -100,7 +100,13 @@ mod tests {
         assert!(!pressure_plausible(f64::NAN));
         let fix = GnssFix::position_only(46.5, 6.5, 400.0, 3.0);
         assert!(fix_plausible(&fix));
-        assert!(!fix_plausible(&GnssFix { hacc_m: f64::NAN, ..fix }));
-        assert!(!fix_plausible(&GnssFix { lat_deg: 95.0, ..fix }));
+        assert!(!fix_plausible(&GnssFix {
+            hacc_m: f64::NAN,
+            ..fix
+        }));
+        assert!(!fix_plausible(&GnssFix {
+            lat_deg: 95.0,
+            ..fix
+        }));
     }
 }

@@ -13,7 +13,8 @@ use crate::sample::{GnssFix, Metadata, RawSample};
 use std::io::{Read, Write};
 
 /// Columns every CSV v1 file has.
-pub const REQUIRED_COLUMNS: [&str; 10] = ["t_s", "ax", "ay", "az", "gx", "gy", "gz", "mx", "my", "mz"];
+pub const REQUIRED_COLUMNS: [&str; 10] =
+    ["t_s", "ax", "ay", "az", "gx", "gy", "gz", "mx", "my", "mz"];
 
 /// The header PNS writes.
 pub const HEADER: &str = "t_s,ax,ay,az,gx,gy,gz,mx,my,mz,pressure_pa,gnss_lat,gnss_lon,gnss_alt,gnss_hacc,gnss_vacc,gnss_speed,gnss_course,temperature_c";
@@ -354,12 +355,13 @@ impl<R: Read> Reader<R> {
                 Err(RowErrorKind::NotFinite(name))
             }
         };
-        let optional = |index: Option<usize>, name: &'static str| -> Result<Option<f64>, RowErrorKind> {
-            match index {
-                Some(i) if !field(i).is_empty() => number(i, name).map(Some),
-                _ => Ok(None),
-            }
-        };
+        let optional =
+            |index: Option<usize>, name: &'static str| -> Result<Option<f64>, RowErrorKind> {
+                match index {
+                    Some(i) if !field(i).is_empty() => number(i, name).map(Some),
+                    _ => Ok(None),
+                }
+            };
         let [it, iax, iay, iaz, igx, igy, igz, imx, imy, imz] = c.required;
         let t_text = field(it);
         if t_text.is_empty() {
@@ -434,7 +436,11 @@ pub fn parse_seconds_to_ns(text: &str) -> Option<u64> {
         if whole.is_empty() && frac.is_empty() {
             return None;
         }
-        let whole: u64 = if whole.is_empty() { 0 } else { whole.parse().ok()? };
+        let whole: u64 = if whole.is_empty() {
+            0
+        } else {
+            whole.parse().ok()?
+        };
         let mut frac_ns: u64 = 0;
         let mut digits = 0;
         let mut round_up = false;
@@ -540,7 +546,8 @@ mod tests {
         (rows, reader)
     }
 
-    const GOOD: &str = "t_s,ax,ay,az,gx,gy,gz,mx,my,mz,pressure_pa,gnss_lat,gnss_lon,gnss_alt,gnss_hacc
+    const GOOD: &str =
+        "t_s,ax,ay,az,gx,gy,gz,mx,my,mz,pressure_pa,gnss_lat,gnss_lon,gnss_alt,gnss_hacc
 # converted from somewhere, with a comma
 # declination_deg: 4.00
 # reference_lat_deg: 49.461316433
@@ -585,13 +592,22 @@ mod tests {
         assert_eq!(reader.rejected_count(), 4);
         let lines: Vec<u64> = reader.rejected().iter().map(|r| r.line).collect();
         assert_eq!(lines, vec![4, 6, 7, 8]);
-        assert!(matches!(reader.rejected()[0].kind, RowErrorKind::NotFinite("az")));
+        assert!(matches!(
+            reader.rejected()[0].kind,
+            RowErrorKind::NotFinite("az")
+        ));
         assert_eq!(
             reader.rejected()[1].to_string(),
             "line 6: time 0.015 s does not increase (previous good row 0.02 s)"
         );
-        assert!(matches!(reader.rejected()[2].kind, RowErrorKind::MissingFields { .. }));
-        assert!(matches!(reader.rejected()[3].kind, RowErrorKind::NotANumber { column: "gy", .. }));
+        assert!(matches!(
+            reader.rejected()[2].kind,
+            RowErrorKind::MissingFields { .. }
+        ));
+        assert!(matches!(
+            reader.rejected()[3].kind,
+            RowErrorKind::NotANumber { column: "gy", .. }
+        ));
 
         let mut strict = Reader::new(text.as_bytes(), "walk.csv", BadRows::Reject).unwrap();
         let err = strict.find_map(Result::err).unwrap();
@@ -606,10 +622,17 @@ mod tests {
             .err()
             .unwrap();
         assert!(err.to_string().contains("empty.csv"));
-        let err = Reader::new("t_s,ax,ay,az\n0,0,0,0\n".as_bytes(), "short.csv", BadRows::Skip)
-            .err()
-            .unwrap();
-        assert_eq!(err.to_string(), "short.csv:1: header lacks the required column \"gx\"");
+        let err = Reader::new(
+            "t_s,ax,ay,az\n0,0,0,0\n".as_bytes(),
+            "short.csv",
+            BadRows::Skip,
+        )
+        .err()
+        .unwrap();
+        assert_eq!(
+            err.to_string(),
+            "short.csv:1: header lacks the required column \"gx\""
+        );
     }
 
     #[test]

@@ -70,6 +70,15 @@ pub struct DetectedStep {
     pub peak_mps2: f64,
 }
 
+/// A confirmed heel-strike peak with the features of the step it ends.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Peak {
+    t_ns: u64,
+    peak: f64,
+    variance_m2ps4: f64,
+    peak_to_peak_mps2: f64,
+}
+
 #[derive(Debug, Clone, Copy, Default)]
 struct Accumulator {
     count: u32,
@@ -113,6 +122,8 @@ pub struct StepDetector {
     samples: u64,
     candidate: Option<(u64, f64)>,
     last_step_ns: Option<u64>,
+    tentative: Option<Peak>,
+    queued: Option<DetectedStep>,
     peak_average: f64,
     next_index: u64,
     accumulator: Accumulator,
@@ -130,6 +141,8 @@ impl StepDetector {
             samples: 0,
             candidate: None,
             last_step_ns: None,
+            tentative: None,
+            queued: None,
             peak_average: 0.0,
             next_index: 0,
             accumulator: Accumulator::default(),
@@ -167,8 +180,21 @@ impl StepDetector {
 
     /// Feeds the vertical specific force above gravity (m/s², positive up)
     /// at `t_ns`, `dt_s` after the previous sample. Returns a step once its
-    /// heel strike is confirmed, `min_interval_s` after it.
+    /// heel strike is confirmed, `min_interval_s` after it; the first step
+    /// of a walking bout comes with the second (at most one step late).
     pub fn update(&mut self, t_ns: u64, up_accel_mps2: f64, dt_s: f64) -> Option<DetectedStep> {
+        let queued = self.queued.take();
+        let confirmed = self.detect(t_ns, up_accel_mps2, dt_s);
+        match (queued, confirmed) {
+            (Some(q), Some(c)) => {
+                self.queued = Some(c);
+                Some(q)
+            }
+            (q, c) => q.or(c),
+        }
+    }
+
+    fn detect(&mut self, t_ns: u64, up_accel_mps2: f64, dt_s: f64) -> Option<DetectedStep> {
         let v = self.smooth(up_accel_mps2, dt_s);
         self.accumulator.add(v);
         let [before, last] = self.previous;
@@ -206,30 +232,62 @@ impl StepDetector {
         }
     }
 
+    /// The candidate peak, confirmed: a step of the current bout, or the
+    /// first of a new bout, held until the next step shows it was one.
     fn confirm(&mut self) -> Option<DetectedStep> {
         let (t_ns, peak) = self.candidate.take()?;
         let max_interval_ns = (self.settings.max_interval_s * 1e9) as u64;
-        let duration_s = match self.last_step_ns {
-            Some(last) if t_ns - last <= max_interval_ns => (t_ns - last) as f64 * 1e-9,
-            _ => 0.0,
+        let peak = Peak {
+            t_ns,
+            peak,
+            variance_m2ps4: self.accumulator.variance(),
+            peak_to_peak_mps2: (self.accumulator.max - self.accumulator.min).max(0.0),
         };
-        self.peak_average = if self.next_index == 0 || duration_s == 0.0 {
-            peak
+        self.accumulator = Accumulator::default();
+        let in_bout = self
+            .last_step_ns
+            .is_some_and(|last| t_ns - last <= max_interval_ns);
+        let previous = self.last_step_ns;
+        self.last_step_ns = Some(t_ns);
+        if !in_bout {
+            // A lone peak (a weight shift, a bump) is not a step: the first
+            // step of a bout waits for the second. An older tentative one
+            // that never got its second is dropped here.
+            self.tentative = Some(peak);
+            return None;
+        }
+        match self.tentative.take() {
+            Some(first) if first.peak >= self.settings.adaptive_fraction * peak.peak => {
+                let duration = (t_ns - first.t_ns) as f64 * 1e-9;
+                let first = self.emit(first, 0.0);
+                self.queued = Some(self.emit(peak, duration));
+                Some(first)
+            }
+            // Gait initiation: a weak rise before the first heel strike.
+            Some(_) => Some(self.emit(peak, 0.0)),
+            None => {
+                let duration = previous.map_or(0.0, |p| (t_ns - p) as f64 * 1e-9);
+                Some(self.emit(peak, duration))
+            }
+        }
+    }
+
+    fn emit(&mut self, peak: Peak, duration_s: f64) -> DetectedStep {
+        self.peak_average = if duration_s == 0.0 {
+            peak.peak
         } else {
-            0.8 * self.peak_average + 0.2 * peak
+            0.8 * self.peak_average + 0.2 * peak.peak
         };
         let step = DetectedStep {
             index: self.next_index,
-            t_ns,
+            t_ns: peak.t_ns,
             duration_s,
-            variance_m2ps4: self.accumulator.variance(),
-            peak_to_peak_mps2: (self.accumulator.max - self.accumulator.min).max(0.0),
-            peak_mps2: peak,
+            variance_m2ps4: peak.variance_m2ps4,
+            peak_to_peak_mps2: peak.peak_to_peak_mps2,
+            peak_mps2: peak.peak,
         };
         self.next_index += 1;
-        self.last_step_ns = Some(t_ns);
-        self.accumulator = Accumulator::default();
-        Some(step)
+        step
     }
 }
 
@@ -261,6 +319,27 @@ mod tests {
             assert!((pair[1].duration_s - 0.55).abs() < 0.02, "{pair:?}");
         }
         assert_eq!(steps[0].duration_s, 0.0);
+    }
+
+    #[test]
+    fn a_lone_bump_is_not_a_step() {
+        // One strong peak at 5 s, then standing: no bout, no step.
+        let steps = run(|t| 3.0 * (-((t - 5.0) / 0.04).powi(2) / 2.0).exp(), 10.0);
+        assert!(steps.is_empty(), "{steps:?}");
+    }
+
+    #[test]
+    fn a_weak_rise_before_the_first_heel_strike_is_not_a_step() {
+        // Smoothed, the bump peaks at ~0.7 m/s², a third of the heel strikes.
+        let bump = |t: f64| 0.7 * (-((t - 1.6) / 0.08).powi(2) / 2.0).exp();
+        let steps = run(
+            |t| bump(t) + if t > 2.0 { gait(t - 2.0, 0.55) } else { 0.0 },
+            7.5,
+        );
+        assert_eq!(steps.len(), 10, "{steps:?}");
+        assert!(steps[0].t_ns > 2_000_000_000);
+        assert_eq!(steps[0].index, 0);
+        assert_eq!(steps[9].index, 9);
     }
 
     #[test]

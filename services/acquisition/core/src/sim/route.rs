@@ -341,8 +341,11 @@ fn walking_run(
     } else {
         &[0.6, 0.85]
     };
-    // Length factors of the last and the second-to-last step.
-    let taper: [f64; 2] = if to_rest { [0.35, 0.75] } else { [0.7, 0.85] };
+    let taper: [f64; 3] = if to_rest {
+        [0.28, 0.55, 0.8]
+    } else {
+        [0.7, 0.85, 0.95]
+    };
     let sd_t = gait.step_duration_std_pct / 100.0;
     let sd_l = gait.step_length_std_pct / 100.0;
     let speed_at = |s: f64| -> f64 {
@@ -355,8 +358,12 @@ fn walking_run(
     let mut x = 0.0;
     let mut i = 0;
     let reach = dist + 2.0 * v_mid / gait.cadence_hz;
+    // Speed changes spread over a few steps, and slowing down for a turn
+    // starts before it.
+    let mut v = speed_at(s0).min(speed_at(s0 + 2.0));
     while x < reach {
-        let v = speed_at(s0 + x + 0.35);
+        let target = speed_at(s0 + x + 0.35).min(speed_at(s0 + x + 2.0));
+        v += 0.4 * (target - v);
         let f = gait.cadence_hz * (v / v_mid).powf(gait.cadence_speed_exponent);
         let r = ramp.get(i).copied().unwrap_or(1.0);
         let len = (r * v / f * (1.0 + sd_l * rng.gauss())).max(0.05);
@@ -379,16 +386,17 @@ fn walking_run(
     };
     let mut best = (1, f64::INFINITY);
     let mut prefix = 0.0;
-    let mut prev = 0.0;
+    let (mut prev1, mut prev2) = (0.0, 0.0);
     for (k, d) in drafts.iter().enumerate() {
-        // With n = k + 1 steps, step k is the last and k - 1 the one before.
-        let sum = prefix - prev + prev * taper[1] + d.1 * taper[0];
+        // With n = k + 1 steps, step k is the last, k - 1 and k - 2 the
+        // ones before.
+        let sum = prefix - prev1 - prev2 + prev1 * taper[1] + prev2 * taper[2] + d.1 * taper[0];
         let miss = (sum - dist).abs();
         if miss < best.1 {
             best = (k + 1, miss);
         }
         prefix += d.1;
-        prev = d.1;
+        (prev1, prev2) = (d.1, prev1);
     }
     let best = best.0;
     drafts.truncate(best);
@@ -582,8 +590,18 @@ pub(crate) fn build(
                     let (Some(va), Some(vb)) = (mean_speed(k - 1), mean_speed(k)) else {
                         continue;
                     };
+                    // Next to a standstill the step speeds up from (or
+                    // slows down to) zero: the speed at its other end is
+                    // at most about twice its mean.
+                    let mut speed = (la + lb) / (ta + tb);
+                    if k == 1 {
+                        speed = speed.min(1.9 * va);
+                    }
+                    if k + 1 == last {
+                        speed = speed.min(1.9 * vb);
+                    }
                     if let Some(node) = nodes.get_mut(k) {
-                        node.d1 = (la + lb) / (ta + tb);
+                        node.d1 = speed;
                         node.d2 = (vb - va) / (0.5 * (ta + tb));
                     }
                 }
@@ -643,13 +661,17 @@ mod tests {
                     let [s, v, a] = timeline.s_at(t);
                     assert!(v >= -1e-9, "{scenario} seed {seed}: speed {v} at {t}");
                     assert!(s <= geometry.length_m + 1e-9);
-                    if a.abs() > max_acc { at = (t, s, v, a); }
+                    if a.abs() > max_acc {
+                        at = (t, s, v, a);
+                    }
                     max_acc = max_acc.max(a.abs());
                     max_speed = max_speed.max(v);
                     t += 0.005;
                 }
-                println!("{scenario} seed {seed}: max |s''| {max_acc:.2} m/s² at {at:?}, max speed {max_speed:.2} m/s");
-                assert!(max_acc < 3.0, "{scenario} seed {seed}: {max_acc} m/s²");
+                assert!(
+                    max_acc < 3.0,
+                    "{scenario} seed {seed}: {max_acc} m/s² at {at:?}"
+                );
                 assert!(max_speed < 2.2, "{scenario} seed {seed}: {max_speed} m/s");
             }
         }

@@ -1,0 +1,83 @@
+//! The step detector against the simulator's true heel strikes.
+
+#![allow(
+    clippy::unwrap_used,
+    clippy::expect_used,
+    clippy::panic,
+    clippy::indexing_slicing
+)]
+
+use pns_acquisition_core::sim::{Scenario, SimSettings, Simulator};
+use pns_heading_core::{HeadingEstimator, HeadingSettings, ImuInput};
+
+/// Detected step times and the true ones, over the whole scenario.
+fn detect(scenario: Scenario, seed: u64) -> (Vec<u64>, Vec<u64>) {
+    let sim = Simulator::new(scenario, &SimSettings::default(), seed).unwrap();
+    let truth: Vec<u64> = sim.true_steps().iter().map(|s| s.t_ns).collect();
+    let mut est = HeadingEstimator::new(HeadingSettings::default()).unwrap();
+    let mut detected = Vec::new();
+    for o in sim {
+        let s = o.sample;
+        let input = ImuInput {
+            t_ns: s.t_ns,
+            acc_mps2: s.acc_mps2,
+            gyro_radps: s.gyro_radps,
+            mag_ut: s.mag_ut,
+            valid: true,
+        };
+        if let Some(step) = est.update(&input).step {
+            detected.push(step.step.t_ns);
+        }
+    }
+    (detected, truth)
+}
+
+/// Every true step has exactly one detection within 40 % of its step
+/// period (on stairs the vertical peak is the push up, after the foot
+/// lands), and no detection is unmatched.
+fn assert_one_detection_per_true_step(scenario: Scenario, seed: u64) {
+    let (detected, truth) = detect(scenario, seed);
+    let mut unmatched_truth = Vec::new();
+    let mut used = vec![false; detected.len()];
+    for (i, t) in truth.iter().enumerate() {
+        let period = truth
+            .get(i + 1)
+            .map_or(550_000_000, |next| (next - t).min(1_000_000_000));
+        let window = period * 2 / 5;
+        match detected
+            .iter()
+            .enumerate()
+            .find(|(k, d)| !used[*k] && d.abs_diff(*t) <= window)
+        {
+            Some((k, _)) => used[k] = true,
+            None => unmatched_truth.push(*t as f64 * 1e-9),
+        }
+    }
+    let phantom: Vec<f64> = detected
+        .iter()
+        .zip(&used)
+        .filter(|(_, u)| !**u)
+        .map(|(d, _)| *d as f64 * 1e-9)
+        .collect();
+    assert!(
+        unmatched_truth.is_empty() && phantom.is_empty(),
+        "{scenario} seed {seed}: {} true, {} detected; missed at {unmatched_truth:?}; phantom at {phantom:?}",
+        truth.len(),
+        detected.len()
+    );
+}
+
+#[test]
+fn stadium_step_count_equals_the_true_steps() {
+    assert_one_detection_per_true_step(Scenario::Stadium, 1);
+}
+
+#[test]
+fn urban_step_count_equals_the_true_steps() {
+    assert_one_detection_per_true_step(Scenario::Urban, 2);
+}
+
+#[test]
+fn indoor_step_count_with_stairs_equals_the_true_steps() {
+    assert_one_detection_per_true_step(Scenario::Indoor, 3);
+}
