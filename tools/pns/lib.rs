@@ -170,7 +170,7 @@ fn replay(args: &ReplayArgs) -> Result<i32, CliError> {
 }
 
 fn sim(args: &SimArgs) -> Result<i32, CliError> {
-    use pns_acquisition_core::sim::{Scenario, Simulator, TruthWriter};
+    use pns_acquisition_core::sim::{Scenario, Simulator};
     let loaded = LoadedConfig::load(args.config.as_deref()).map_err(CliError::from)?;
     let scenario: Scenario = args.scenario.parse().map_err(CliError::from)?;
     let sim = Simulator::new(scenario, &loaded.config.sim, args.seed).map_err(CliError::from)?;
@@ -185,7 +185,7 @@ fn sim(args: &SimArgs) -> Result<i32, CliError> {
     let mut input =
         pns_acquisition_core::csv_v1::Writer::new(create("input.csv")?, &sim.metadata())
             .map_err(io)?;
-    let mut truth = TruthWriter::new(create("truth.csv")?, create("truth-steps.csv")?);
+    let mut truth = sim.truth_writer(create("truth.csv")?, create("truth-steps.csv")?);
     let limit_ns = args.duration.map(|d| (d.max(0.0) * 1e9) as u64);
     let mut rows = 0u64;
     for output in sim {
