@@ -35,6 +35,9 @@ pub struct SystemArgs {
     /// Configuration file (default: the built-in config/pns.toml).
     #[arg(long, value_name = "FILE")]
     pub config: Option<PathBuf>,
+    /// User profile laid over the configuration (calibrations; `pns calibrate` writes it).
+    #[arg(long, value_name = "FILE")]
+    pub profile: Option<PathBuf>,
     /// Service-name prefix (overrides [ipc] service_prefix), e.g. `walk2/`.
     #[arg(long, value_name = "PREFIX")]
     pub prefix: Option<String>,

@@ -32,6 +32,9 @@ pub fn supervise(
     if let Some(path) = &system.loaded.path {
         common.extend(["--config".to_owned(), path.display().to_string()]);
     }
+    if let Some(path) = &system.loaded.profile {
+        common.extend(["--profile".to_owned(), path.display().to_string()]);
+    }
     let child = |process: u32, name: &str, extra: &[String]| {
         let mut a = vec!["service".to_owned(), name.to_owned()];
         a.extend(common.iter().cloned());

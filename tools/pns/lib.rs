@@ -63,7 +63,9 @@ pub struct System {
 
 /// Loads the configuration and builds the domain; CLI flags win over the file.
 pub fn system(args: &SystemArgs, delivery: Delivery) -> Result<System, CliError> {
-    let mut loaded = LoadedConfig::load(args.config.as_deref()).map_err(CliError::from)?;
+    let mut loaded =
+        LoadedConfig::load_with_profile(args.config.as_deref(), args.profile.as_deref())
+            .map_err(CliError::from)?;
     if let Some(prefix) = &args.prefix {
         loaded.config.ipc.service_prefix = prefix.clone();
     }

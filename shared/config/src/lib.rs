@@ -117,28 +117,74 @@ pub struct LoadedConfig {
     pub config: PnsConfig,
     /// The file it came from; None for the embedded defaults.
     pub path: Option<PathBuf>,
+    /// The user profile laid over it, if any.
+    pub profile: Option<PathBuf>,
+}
+
+fn read(path: &Path) -> Result<String, ConfigError> {
+    std::fs::read_to_string(path).map_err(|source| ConfigError::Read {
+        path: path.display().to_string(),
+        source,
+    })
+}
+
+fn parse_table(text: &str, origin: &str) -> Result<toml::Table, ConfigError> {
+    text.parse::<toml::Table>().map_err(|e| ConfigError::Parse {
+        origin: origin.to_owned(),
+        message: e.to_string(),
+    })
+}
+
+/// Lays `over` onto `base`, table by table; values of `over` win.
+fn overlay(base: &mut toml::Table, over: toml::Table) {
+    for (key, value) in over {
+        match (base.get_mut(&key), value) {
+            (Some(toml::Value::Table(b)), toml::Value::Table(o)) => overlay(b, o),
+            (_, value) => {
+                base.insert(key, value);
+            }
+        }
+    }
 }
 
 impl LoadedConfig {
     /// Reads `path`, or the embedded defaults when None.
     pub fn load(path: Option<&Path>) -> Result<Self, ConfigError> {
+        Self::load_with_profile(path, None)
+    }
+
+    /// Reads `path` (or the embedded defaults) and lays the user profile
+    /// `profile` over it. A profile is a partial configuration holding what
+    /// is personal — compass calibration, attitude offsets, step model — in
+    /// the same sections and keys as `pns.toml`; `pns calibrate` writes it.
+    pub fn load_with_profile(
+        path: Option<&Path>,
+        profile: Option<&Path>,
+    ) -> Result<Self, ConfigError> {
         let (text, origin) = match path {
-            Some(p) => (
-                std::fs::read_to_string(p).map_err(|source| ConfigError::Read {
-                    path: p.display().to_string(),
-                    source,
-                })?,
-                p.display().to_string(),
-            ),
+            Some(p) => (read(p)?, p.display().to_string()),
             None => (
                 EMBEDDED_PNS_CONFIG.to_owned(),
                 "embedded config/pns.toml".to_owned(),
             ),
         };
-        let config = PnsConfig::parse(&text, &origin)?;
+        let config = match profile {
+            None => PnsConfig::parse(&text, &origin)?,
+            Some(profile) => {
+                let shown = profile.display().to_string();
+                let mut table = parse_table(&text, &origin)?;
+                overlay(&mut table, parse_table(&read(profile)?, &shown)?);
+                let merged = toml::to_string(&table).map_err(|e| ConfigError::Parse {
+                    origin: shown.clone(),
+                    message: e.to_string(),
+                })?;
+                PnsConfig::parse(&merged, &format!("{origin} with profile {shown}"))?
+            }
+        };
         Ok(Self {
             config,
             path: path.map(Path::to_path_buf),
+            profile: profile.map(Path::to_path_buf),
         })
     }
 
@@ -208,6 +254,55 @@ impl PnsConfig {
     }
 }
 
+/// Writes `values` into the table `section` (e.g. `["navigation",
+/// "step_model"]`) of the profile at `path`, creating the file or the
+/// table and keeping everything else in it.
+pub fn update_profile(
+    path: &Path,
+    section: &[&str],
+    values: toml::Table,
+) -> Result<(), ConfigError> {
+    let shown = path.display().to_string();
+    let mut root = if path.exists() {
+        parse_table(&read(path)?, &shown)?
+    } else {
+        toml::Table::new()
+    };
+    let mut table = &mut root;
+    for name in section {
+        let entry = table
+            .entry((*name).to_owned())
+            .or_insert_with(|| toml::Value::Table(toml::Table::new()));
+        if !entry.is_table() {
+            *entry = toml::Value::Table(toml::Table::new());
+        }
+        let toml::Value::Table(inner) = entry else {
+            return Err(ConfigError::Invalid {
+                origin: shown,
+                message: format!("{name} is not a table"),
+            });
+        };
+        table = inner;
+    }
+    overlay(table, values);
+    let text = toml::to_string_pretty(&root).map_err(|e| ConfigError::Parse {
+        origin: shown.clone(),
+        message: e.to_string(),
+    })?;
+    // Check that the result still loads as a profile before replacing the file.
+    let mut check = parse_table(EMBEDDED_PNS_CONFIG, "embedded config/pns.toml")?;
+    overlay(&mut check, parse_table(&text, &shown)?);
+    PnsConfig::parse(&toml::to_string(&check).unwrap_or_default(), &shown)?;
+    std::fs::write(
+        path,
+        format!("# PNS user profile (written by pns calibrate)\n{text}"),
+    )
+    .map_err(|source| ConfigError::Read {
+        path: shown,
+        source,
+    })
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -244,6 +339,30 @@ mod tests {
             loaded.iceoryx2_config_path(),
             Some(PathBuf::from("/etc/pns/iceoryx2.toml"))
         );
+    }
+
+    #[test]
+    fn a_profile_overlays_the_configuration_and_keeps_the_rest() {
+        let dir = std::env::temp_dir().join(format!("pns-config-profile-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let profile = dir.join("me.toml");
+        let _ = std::fs::remove_file(&profile);
+        let mut values = toml::Table::new();
+        values.insert("x0_ut".into(), toml::Value::Float(4.5));
+        update_profile(&profile, &["heading", "calibration"], values).unwrap();
+        let mut more = toml::Table::new();
+        more.insert("mounting_yaw_deg".into(), toml::Value::Float(-2.0));
+        update_profile(&profile, &["heading"], more).unwrap();
+        let loaded = LoadedConfig::load_with_profile(None, Some(&profile)).unwrap();
+        assert_eq!(loaded.config.heading.calibration.x0_ut, 4.5);
+        assert_eq!(loaded.config.heading.mounting_yaw_deg, -2.0);
+        assert_eq!(loaded.config.heading.calibration.x_sf, 1.0);
+        assert_eq!(loaded.config.navigation, NavSettings::default());
+        // A bad key in the profile is reported against the profile.
+        std::fs::write(&profile, "[heading]\nmounting_yaw_dge = 1.0\n").unwrap();
+        let err = LoadedConfig::load_with_profile(None, Some(&profile)).unwrap_err();
+        assert!(err.to_string().contains("me.toml"), "{err}");
+        std::fs::remove_dir_all(dir).unwrap();
     }
 
     #[test]

@@ -288,6 +288,11 @@ pub struct Step {
     pub roll_rad: f64,
     /// Redundancy number of the azimuth at this step, %.
     pub redundancy_pct: f64,
+    /// Seconds since the last gyro bias update, at this step.
+    pub since_bias_update_s: f64,
+    /// Largest azimuth error that the disturbance detection would not catch
+    /// at this step, rad (drives the external reliability, Figure 8).
+    pub undetectable_azimuth_rad: f64,
     /// `heading_mode` value at this step.
     pub mode: u32,
     /// `heading_flags` bits at this step.
@@ -520,7 +525,7 @@ const _: () = {
     assert!(size_of::<Baro>() == 64);
     assert!(size_of::<Gnss>() == 112);
     assert!(size_of::<Heading>() == 160);
-    assert!(size_of::<Step>() == 128);
+    assert!(size_of::<Step>() == 144);
     assert!(size_of::<Nav>() == 200);
     assert!(size_of::<Heartbeat>() == 136);
     assert!(size_of::<Health>() == 80);

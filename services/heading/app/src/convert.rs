@@ -86,6 +86,8 @@ pub fn step(s: &StepOutput, from: &Header) -> Step {
         pitch_rad: s.pitch_rad,
         roll_rad: s.roll_rad,
         redundancy_pct: s.redundancy_pct,
+        since_bias_update_s: s.since_bias_update_s,
+        undetectable_azimuth_rad: s.undetectable_azimuth_rad,
         mode: mode(s.mode),
         flags: flags(&s.flags),
     }

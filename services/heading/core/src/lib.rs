@@ -197,6 +197,10 @@ pub struct StepOutput {
     pub roll_rad: f64,
     /// Redundancy number at the step, %.
     pub redundancy_pct: f64,
+    /// Seconds since the last gyro bias update, at the step.
+    pub since_bias_update_s: f64,
+    /// Largest azimuth error the disturbance detection would miss, rad.
+    pub undetectable_azimuth_rad: f64,
     /// Azimuth source at the step.
     pub mode: Mode,
     /// Flags at the step.
@@ -464,6 +468,8 @@ impl HeadingEstimator {
             pitch_rad: self.step_pitch / n,
             roll_rad: self.step_roll / n,
             redundancy_pct: heading.redundancy_pct,
+            since_bias_update_s: heading.since_bias_update_s,
+            undetectable_azimuth_rad: 0.0,
             mode: heading.mode,
             flags: heading.flags,
         };
