@@ -45,13 +45,16 @@ impl Default for IpcSettings {
 }
 
 /// Sensor acquisition.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct AcquisitionSettings {
     /// Bad rows in a recording: `skip` (count and report them) or `reject` (refuse the file).
     pub bad_rows: BadRows,
     /// A sample more than this many nominal periods after the previous one is flagged as following a gap.
     pub gap_periods: f64,
+    /// Date for the World Magnetic Model when a recording gives none
+    /// (`# date: YYYY-MM-DD`), so that a replay gives the same answer every day.
+    pub wmm_date: String,
 }
 
 impl Default for AcquisitionSettings {
@@ -59,6 +62,7 @@ impl Default for AcquisitionSettings {
         Self {
             bad_rows: BadRows::Skip,
             gap_periods: 1.5,
+            wmm_date: "2026-01-01".to_owned(),
         }
     }
 }
@@ -240,6 +244,12 @@ impl PnsConfig {
         }
         if !(self.acquisition.gap_periods > 1.0) {
             return Err("acquisition.gap_periods must be above 1".to_owned());
+        }
+        if pns_acquisition_core::geomag::CalendarDate::parse(&self.acquisition.wmm_date).is_none() {
+            return Err(format!(
+                "acquisition.wmm_date {:?} is not a YYYY-MM-DD date",
+                self.acquisition.wmm_date
+            ));
         }
         self.sim.validate().map_err(|e| format!("sim: {e}"))?;
         self.heading.validate().map_err(|e| e.to_string())?;

@@ -51,6 +51,8 @@ fn every_topic<S: Service>(domain: &Domain) {
             reference_lon_deg: 6.5,
             reference_alt_m: 400.0,
             imu_rate_hz: 100.0,
+            expected_field_ut: 47.8,
+            expected_inclination_deg: 63.3,
             source: source_kind::SIMULATOR,
             ..Session::default()
         },

@@ -76,6 +76,11 @@ pub struct Session {
     pub reference_alt_m: f64,
     /// Nominal IMU sample rate, Hz.
     pub imu_rate_hz: f64,
+    /// Expected Earth field magnitude at the reference point (World
+    /// Magnetic Model), µT.
+    pub expected_field_ut: f64,
+    /// Expected field inclination there, degrees.
+    pub expected_inclination_deg: f64,
     /// `source_kind` value.
     pub source: u32,
     /// Explicit padding.
@@ -255,6 +260,9 @@ pub struct Heading {
     pub since_bias_update_s: f64,
     /// Redundancy number of the azimuth (paper, Table 1), %.
     pub redundancy_pct: f64,
+    /// Every step up to this sensor time (ns, inclusive) has been published
+    /// (the detector confirms a step after it): the watermark downstream.
+    pub steps_complete_ns: u64,
     /// `heading_mode` value.
     pub mode: u32,
     /// `heading_flags` bits.
@@ -307,21 +315,41 @@ pub mod nav_flags {
     pub const GNSS_UPDATED: u32 = 1 << 1;
     /// The azimuth was disturbed at this step.
     pub const DISTURBED: u32 = 1 << 2;
-    /// The altitude comes from a calibrated barometer.
+    /// The altitude comes from the barometer.
     pub const BARO_ALTITUDE: u32 = 1 << 3;
+    /// A GNSS fix was rejected (invalid, impossible jump, outlier) since the previous sample.
+    pub const GNSS_REJECTED: u32 = 1 << 4;
+    /// A pressure was rejected (invalid, spike) since the previous sample.
+    pub const BARO_REJECTED: u32 = 1 << 5;
+    /// The step was on stairs (the barometer saw the climb).
+    pub const STAIRS: u32 = 1 << 6;
+    /// The floor changed at this step.
+    pub const FLOOR_CHANGED: u32 = 1 << 7;
+    /// A step on the spot: counted, no displacement.
+    pub const ON_SPOT: u32 = 1 << 8;
+    /// The step's inputs were not usable (non-finite); fallbacks were used.
+    pub const STEP_INVALID: u32 = 1 << 9;
+    /// The dead-reckoning inputs are not trustworthy (see `health_flags`);
+    /// the reliability indicators are lowered.
+    pub const UNTRUSTED: u32 = 1 << 10;
+    /// GNSS fixes kept disagreeing with the position: it was re-initialised on them.
+    pub const GNSS_RESET: u32 = 1 << 11;
 }
 
-/// `Nav::health_flags` bits, folded from the supervisor's `health` topic.
+/// `Nav::health_flags` bits, folded from the supervisor's `health` topic
+/// and the inputs' sequence numbers. In lossless delivery (replay, `--speed
+/// max`) a late or stalled process delays data but loses none, so only
+/// deaths, restarts and gaps count there.
 pub mod health_flags {
-    /// Acquisition is late, stalled, dead or restarting.
+    /// Acquisition is late, stalled, dead, restarted or failed.
     pub const ACQUISITION_DEGRADED: u32 = 1 << 0;
-    /// Heading fusion is late, stalled, dead or restarting.
+    /// Heading fusion is late, stalled, dead, restarted or failed.
     pub const HEADING_DEGRADED: u32 = 1 << 1;
-    /// Navigation itself was late or stalled.
+    /// Navigation itself was late, stalled or restarted.
     pub const NAVIGATION_DEGRADED: u32 = 1 << 2;
-    /// Input samples were lost upstream (sequence gaps).
+    /// Input samples were lost upstream (sequence gaps), recently.
     pub const INPUT_GAP: u32 = 1 << 3;
-    /// No supervisor is watching (no `health` sample recently).
+    /// No supervisor is watching (no `health` sample recently, live delivery).
     pub const UNSUPERVISED: u32 = 1 << 4;
 }
 
@@ -350,7 +378,7 @@ pub struct Nav {
     pub sigma_east_m: f64,
     /// 1-sigma north, m.
     pub sigma_north_m: f64,
-    /// 1-sigma up, m.
+    /// 1-sigma up, m (NaN without an altitude source).
     pub sigma_up_m: f64,
     /// Distance walked, m.
     pub distance_m: f64,
@@ -366,16 +394,39 @@ pub struct Nav {
     pub reliability_plan_pct: f64,
     /// Altimetric reliability indicator (Table 2), %.
     pub reliability_alt_pct: f64,
-    /// External reliability: horizontal effect of the largest undetectable disturbance, m.
+    /// External reliability: horizontal effect of the largest undetectable
+    /// disturbance since the last absolute fix (Figure 8), m.
     pub external_reliability_m: f64,
+    /// East component of the external reliability, m.
+    pub external_reliability_east_m: f64,
+    /// North component of the external reliability, m.
+    pub external_reliability_north_m: f64,
+    /// Covariance of east and north, m².
+    pub cov_east_north_m2: f64,
+    /// Scale of the step model estimated by GNSS (1: the model as calibrated).
+    pub step_scale: f64,
+    /// 1-sigma of that scale.
+    pub step_scale_sigma: f64,
+    /// Seconds since the last fused GNSS fix (NaN: none yet).
+    pub since_gnss_s: f64,
+    /// Seconds since the barometer was last calibrated (NaN: never).
+    pub since_baro_calibration_s: f64,
     /// `heading_mode` value.
     pub mode: u32,
     /// `nav_flags` bits.
     pub flags: u32,
     /// `health_flags` bits.
     pub health_flags: u32,
-    /// Explicit padding.
-    pub reserved: u32,
+    /// Floor from the barometer, 0 at the start.
+    pub floor: i32,
+    /// GNSS fixes fused so far.
+    pub gnss_accepted: u32,
+    /// GNSS fixes rejected so far (invalid, impossible jumps, outliers).
+    pub gnss_rejected: u32,
+    /// Pressures rejected so far (invalid, spikes).
+    pub baro_rejected: u32,
+    /// Steps with unusable inputs so far.
+    pub steps_invalid: u32,
 }
 
 /// The PNS processes, as indices into `Health` arrays and `Heartbeat::process`.
@@ -440,7 +491,7 @@ pub struct Heartbeat {
     pub samples_out: u64,
     /// Input samples lost (sequence gaps, overflow) or output samples that could not be delivered.
     pub samples_dropped: u64,
-    /// Input rows rejected as invalid (acquisition).
+    /// Input rows rejected as invalid (acquisition), or samples flagged invalid (heading).
     pub rows_rejected: u64,
     /// Median end-to-end latency (origin → this process's publish) over the run, ns.
     pub latency_p50_ns: u64,
@@ -520,13 +571,13 @@ pub struct Health {
 /// 8-byte aligned; a change here is a wire change: bump the type's `/vN`.
 const _: () = {
     assert!(size_of::<Header>() == 40);
-    assert!(size_of::<Session>() == 88);
+    assert!(size_of::<Session>() == 104);
     assert!(size_of::<Imu>() == 128);
     assert!(size_of::<Baro>() == 64);
     assert!(size_of::<Gnss>() == 112);
-    assert!(size_of::<Heading>() == 160);
+    assert!(size_of::<Heading>() == 168);
     assert!(size_of::<Step>() == 144);
-    assert!(size_of::<Nav>() == 200);
+    assert!(size_of::<Nav>() == 272);
     assert!(size_of::<Heartbeat>() == 136);
     assert!(size_of::<Health>() == 80);
     assert!(align_of::<Imu>() == 8 && align_of::<Nav>() == 8 && align_of::<Health>() == 8);

@@ -3,6 +3,7 @@
 use crate::convert;
 use crate::source::SourceSpec;
 use pns_acquisition_core::csv_v1::{self, CsvError};
+use pns_acquisition_core::geomag::{CalendarDate, earth_field};
 use pns_acquisition_core::sim::{SimError, Simulator};
 use pns_acquisition_core::{Metadata, RawSample};
 use pns_config::PnsConfig;
@@ -56,6 +57,7 @@ pub struct AcquisitionStage {
     kind: u32,
     nominal_rate_hz: f64,
     gap_periods: f64,
+    wmm_date: String,
     duration_ns: Option<u64>,
     first_t_ns: Option<u64>,
     last_t_ns: Option<u64>,
@@ -113,6 +115,7 @@ impl AcquisitionStage {
             kind,
             nominal_rate_hz,
             gap_periods: config.acquisition.gap_periods,
+            wmm_date: config.acquisition.wmm_date.clone(),
             duration_ns: duration_s.map(|d| (d.max(0.0) * 1e9) as u64),
             first_t_ns: None,
             last_t_ns: None,
@@ -137,16 +140,35 @@ impl AcquisitionStage {
     }
 
     /// The `session` sample describing the source (NaN where unknown).
+    /// Where the reference point is known, the World Magnetic Model gives
+    /// the expected field and, when the source has none, the declination.
     pub fn session(&self) -> Session {
         let m = &self.metadata;
         let nan = f64::NAN;
+        let earth = match (m.reference_lat_deg, m.reference_lon_deg) {
+            (Some(lat), Some(lon)) => {
+                let date = m
+                    .entries
+                    .iter()
+                    .find(|(k, _)| k == "date")
+                    .and_then(|(_, v)| CalendarDate::parse(v))
+                    .or_else(|| CalendarDate::parse(&self.wmm_date));
+                date.and_then(|d| earth_field(lat, lon, m.reference_alt_m.unwrap_or(0.0), d))
+            }
+            _ => None,
+        };
         Session {
             header: Header::default(),
-            declination_deg: m.declination_deg.unwrap_or(nan),
+            declination_deg: m
+                .declination_deg
+                .or(earth.map(|e| e.declination_deg))
+                .unwrap_or(nan),
             reference_lat_deg: m.reference_lat_deg.unwrap_or(nan),
             reference_lon_deg: m.reference_lon_deg.unwrap_or(nan),
             reference_alt_m: m.reference_alt_m.unwrap_or(nan),
             imu_rate_hz: self.nominal_rate_hz,
+            expected_field_ut: earth.map_or(nan, |e| e.intensity_ut),
+            expected_inclination_deg: earth.map_or(nan, |e| e.inclination_deg),
             source: self.kind,
             reserved: 0,
         }

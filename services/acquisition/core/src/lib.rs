@@ -5,6 +5,7 @@
 
 pub mod checks;
 pub mod csv_v1;
+pub mod geomag;
 pub mod sample;
 pub mod sim;
 

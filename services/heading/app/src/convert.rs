@@ -1,19 +1,38 @@
 //! Wire samples to core types and back: the one place heading fusion maps
 //! `pns-msgs` onto `pns-heading-core`.
 
-use pns_heading_core::{Flags, HeadingState, ImuInput, Mode, StepOutput};
-use pns_msgs::{Header, Heading, Imu, Step, heading_flags, heading_mode, imu_status};
+use pns_heading_core::{CourseInput, Flags, HeadingState, ImuInput, Mode, StepOutput};
+use pns_msgs::{
+    Gnss, Header, Heading, Imu, Step, aiding_status, heading_flags, heading_mode, imu_status,
+};
 
-/// The core's input from an `imu` sample.
+/// The core's input from an `imu` sample. A saturated sample makes the
+/// gyroscope unusable (rates beyond its range are the ones that matter for
+/// the azimuth) but not the accelerometer or magnetometer.
 pub fn imu_input(imu: &Imu) -> ImuInput {
-    let invalid = imu_status::ACC_INVALID | imu_status::GYRO_INVALID | imu_status::MAG_INVALID;
+    let s = imu.status;
     ImuInput {
         t_ns: imu.header.sensor_time_ns,
         acc_mps2: imu.acc_mps2,
         gyro_radps: imu.gyro_radps,
         mag_ut: imu.mag_ut,
-        valid: imu.status & invalid == 0,
+        acc_valid: s & imu_status::ACC_INVALID == 0,
+        gyro_valid: s & (imu_status::GYRO_INVALID | imu_status::SATURATED) == 0,
+        mag_valid: s & imu_status::MAG_INVALID == 0,
+        after_gap: s & imu_status::TIME_GAP != 0,
     }
+}
+
+/// The core's view of a GNSS fix's course, when it has one.
+pub fn course_input(g: &Gnss) -> Option<CourseInput> {
+    let valid = g.status & aiding_status::INVALID == 0
+        && g.course_deg.is_finite()
+        && g.speed_mps.is_finite();
+    valid.then(|| CourseInput {
+        t_ns: g.header.sensor_time_ns,
+        course_rad: g.course_deg.to_radians(),
+        speed_mps: g.speed_mps,
+    })
 }
 
 /// Wire code of a mode.
@@ -58,6 +77,7 @@ pub fn heading(s: &HeadingState, from: &Header) -> Heading {
         field_rms_ut: s.field_rms_ut,
         since_bias_update_s: s.since_bias_update_s,
         redundancy_pct: s.redundancy_pct,
+        steps_complete_ns: s.steps_complete_ns,
         mode: mode(s.mode),
         flags: flags(&s.flags),
     }

@@ -47,9 +47,12 @@ impl HeadingStage {
         self.gnss_overflow
     }
 
-    /// The source's description: its declination wins over the configuration.
+    /// The source's description: its declination wins over the
+    /// configuration, and the expected field feeds the disturbance test.
     pub fn on_session(&mut self, session: &Session) {
         self.estimator.set_declination_deg(session.declination_deg);
+        self.estimator
+            .set_expected_field_ut(session.expected_field_ut);
     }
 
     /// A GNSS fix; used once the imu stream reaches its time.
@@ -69,9 +72,14 @@ impl HeadingStage {
             .front()
             .is_some_and(|g| g.header.sensor_time_ns <= t)
         {
-            // GNSS course and bias aiding come with the heading issue; the
-            // fix is consumed in time order already.
-            self.gnss.pop_front();
+            if let Some(course) = self
+                .gnss
+                .pop_front()
+                .as_ref()
+                .and_then(convert::course_input)
+            {
+                self.estimator.on_course(course);
+            }
         }
         let update = self.estimator.update(&convert::imu_input(imu));
         HeadingOutputs {

@@ -4,7 +4,7 @@
 //! the calibration maps back onto a circle.
 
 use crate::compass::{Horizontal, HorizontalCalibration};
-use nalgebra::{Matrix4, Vector4};
+use nalgebra::{Matrix2, Matrix5, SymmetricEigen, Vector2, Vector5};
 
 /// A fitted calibration and how well it fits.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -44,53 +44,106 @@ pub enum FitError {
 const MIN_SAMPLES: usize = 50;
 const MIN_COVERAGE_DEG: f64 = 300.0;
 
-/// Least-squares fit of x² + A y² + B x + C y + D = 0 (an axis-aligned
-/// ellipse), then X_sf = R/a, Y_sf = R/b, X0 = −X_sf·cx, Y0 = −Y_sf·cy with
-/// R = √(ab) so the calibrated horizontal intensity stays the measured one.
+/// Which horizontal model a fit uses.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+#[cfg_attr(feature = "serde", serde(rename_all = "lowercase"))]
+pub enum HorizontalModel {
+    /// The paper's four parameters (X_sf, Y_sf, X0, Y0): an axis-aligned ellipse.
+    Paper,
+    /// Four parameters and the cross term: any ellipse (soft iron not
+    /// aligned with the unit's axes).
+    #[default]
+    Ellipse,
+}
+
+/// Least-squares fit of the ellipse the measured horizontal field traces:
+/// x² + B·xy + C·y² + D·x + E·y + F = 0 (B = 0 for the paper's model),
+/// then the correction M = √(Q/k)·R (Q the quadratic form, k its level, R
+/// = √(ab) the geometric mean radius, so the calibrated intensity stays the
+/// measured one) and the offsets −M·c of the centre c.
 pub fn fit_horizontal(
     points: &[Horizontal],
     max_residual: f64,
 ) -> Result<CalibrationFit, FitError> {
+    fit_horizontal_with(points, max_residual, HorizontalModel::Ellipse)
+}
+
+/// [`fit_horizontal`] with the model chosen.
+pub fn fit_horizontal_with(
+    points: &[Horizontal],
+    max_residual: f64,
+    model: HorizontalModel,
+) -> Result<CalibrationFit, FitError> {
     if points.len() < MIN_SAMPLES {
         return Err(FitError::TooFewSamples(points.len()));
     }
-    // Normal equations of the linear model, centred for conditioning.
+    // Centred for conditioning.
     let n = points.len() as f64;
     let (mx, my) = points
         .iter()
         .fold((0.0, 0.0), |(x, y), p| (x + p.hx_ut / n, y + p.hy_ut / n));
-    let mut ata = Matrix4::<f64>::zeros();
-    let mut atb = Vector4::<f64>::zeros();
+    let mut ata = Matrix5::<f64>::zeros();
+    let mut atb = Vector5::<f64>::zeros();
     for p in points {
         let (x, y) = (p.hx_ut - mx, p.hy_ut - my);
-        let row = Vector4::new(y * y, x, y, 1.0);
+        let cross = if model == HorizontalModel::Ellipse {
+            x * y
+        } else {
+            0.0
+        };
+        let row = Vector5::new(cross, y * y, x, y, 1.0);
         ata += row * row.transpose();
         atb -= row * (x * x);
     }
+    if model == HorizontalModel::Paper {
+        // The cross term is fixed at zero.
+        ata.m11 = 1.0;
+    }
     let sol = ata.lu().solve(&atb).ok_or(FitError::Degenerate)?;
-    let (a_coef, b_coef, c_coef, d_coef) = (sol.x, sol.y, sol.z, sol.w);
-    if !(a_coef > 0.0) {
+    let [b, c, d, e, f]: [f64; 5] = sol.into();
+    let q = Matrix2::new(1.0, b / 2.0, b / 2.0, c);
+    if !(q.determinant() > 0.0) {
         return Err(FitError::Degenerate);
     }
-    let cx = -b_coef / 2.0;
-    let cy = -c_coef / (2.0 * a_coef);
-    let a_sq = cx * cx + a_coef * cy * cy - d_coef;
-    if !(a_sq > 0.0) {
+    let q_inv = q.try_inverse().ok_or(FitError::Degenerate)?;
+    let centre = -(q_inv * Vector2::new(d / 2.0, e / 2.0));
+    let k = centre.dot(&(q * centre)) - f;
+    if !(k > 0.0) {
         return Err(FitError::Degenerate);
     }
-    let a = a_sq.sqrt();
-    let b = (a_sq / a_coef).sqrt();
-    let radius = (a * b).sqrt();
+    let eigen = SymmetricEigen::new(q / k);
+    if eigen.eigenvalues.iter().any(|l| !(*l > 0.0)) {
+        return Err(FitError::Degenerate);
+    }
+    // Semi-axes 1/√λ; their geometric mean is the radius kept.
+    let radius = eigen
+        .eigenvalues
+        .iter()
+        .map(|l| 1.0 / l.sqrt())
+        .product::<f64>()
+        .sqrt();
+    let m = eigen.eigenvectors
+        * Matrix2::from_diagonal(&eigen.eigenvalues.map(f64::sqrt))
+        * eigen.eigenvectors.transpose()
+        * radius;
+    let centre = centre + Vector2::new(mx, my);
+    let offset = -(m * centre);
     let calibration = HorizontalCalibration {
-        x_sf: radius / a,
-        y_sf: radius / b,
-        x0_ut: -(radius / a) * (cx + mx),
-        y0_ut: -(radius / b) * (cy + my),
+        x_sf: m.m11,
+        y_sf: m.m22,
+        xy: if model == HorizontalModel::Ellipse {
+            0.5 * (m.m12 + m.m21)
+        } else {
+            0.0
+        },
+        x0_ut: offset.x,
+        y0_ut: offset.y,
     };
     if !calibration.is_valid() {
         return Err(FitError::Degenerate);
     }
-    let coverage_deg = coverage_deg(points, cx + mx, cy + my);
+    let coverage_deg = coverage_deg(points, centre.x, centre.y);
     if coverage_deg < MIN_COVERAGE_DEG {
         return Err(FitError::PoorCoverage(coverage_deg));
     }
@@ -165,7 +218,8 @@ mod tests {
     #[test]
     fn recovers_known_scale_factors_and_offsets() {
         let truth = (1.05, 0.93, 6.0, -4.0);
-        let fit = fit_horizontal(&ellipse(truth, 400, 360.0), 0.02).unwrap();
+        let fit =
+            fit_horizontal_with(&ellipse(truth, 400, 360.0), 0.02, HorizontalModel::Paper).unwrap();
         // The fit is defined up to a common scale: compare the ratio and the
         // offsets in calibrated units.
         let c = fit.calibration;
@@ -175,6 +229,40 @@ mod tests {
         assert_relative_eq!(c.y0_ut, truth.3 * k, max_relative = 1e-9);
         assert!(fit.residual < 1e-9);
         assert!(fit.coverage_deg > 350.0);
+    }
+
+    #[test]
+    fn the_ellipse_model_recovers_a_rotated_soft_iron() {
+        // Measured = S⁻¹·(true − h) with a symmetric S that has a cross term.
+        let s = Matrix2::new(1.04, 0.03, 0.03, 0.97);
+        let s_inv = s.try_inverse().unwrap();
+        let h = Vector2::new(5.0, -3.0);
+        let points: Vec<Horizontal> = (0..500)
+            .map(|k| {
+                let a = (k as f64 * 0.72).to_radians();
+                let true_h = Vector2::new(21.6 * a.cos(), -21.6 * a.sin());
+                let m = s_inv * (true_h - h);
+                Horizontal {
+                    hx_ut: m.x,
+                    hy_ut: m.y,
+                }
+            })
+            .collect();
+        let fit = fit_horizontal(&points, 0.02).unwrap();
+        // Every calibrated point is back on a circle of the true radius ratio,
+        // pointing where the true field points.
+        for (k, p) in points.iter().enumerate().step_by(37) {
+            let a = (k as f64 * 0.72).to_radians();
+            let c = fit.calibration.apply(*p);
+            let err = crate::angles::wrap_pi(c.azimuth() - crate::angles::wrap_two_pi(a));
+            assert!(err.abs() < 1e-6, "point {k}: {err}");
+        }
+        assert!(fit.residual < 1e-9);
+        let paper = fit_horizontal_with(&points, 1.0, HorizontalModel::Paper).unwrap();
+        assert!(
+            paper.residual > 100.0 * fit.residual.max(1e-12),
+            "the paper's model cannot fit the cross term"
+        );
     }
 
     #[test]

@@ -37,8 +37,46 @@ pub fn tilt_compensate(b: &Vector3<f64>, attitude: &Attitude) -> Horizontal {
     }
 }
 
-/// The four-parameter horizontal calibration of eq. (1.6):
-/// Hx = X_sf·Hx_mes + X0, Hy = Y_sf·Hy_mes + Y0.
+/// Vertical (down) component of the field in the level frame, µT.
+pub fn vertical(b: &Vector3<f64>, attitude: &Attitude) -> f64 {
+    b.dot(&attitude.down())
+}
+
+/// Eq. (1.5): the azimuth error caused by attitude errors, first order:
+/// Δα = −Δθ·tanδ·cosα − Δφ·tanδ·sinα, with δ the inclination, α the
+/// magnetic azimuth and Δθ (roll), Δφ (pitch) the errors of the attitude
+/// used for the tilt compensation (used − true). The paper's roll is
+/// positive left side down; with FRD's roll (right side down) the roll term
+/// changes sign: Δα = +Δθ·tanδ·cosα − Δφ·tanδ·sinα (a numeric perturbation
+/// test pins this).
+pub fn azimuth_error_from_attitude(
+    roll_error: f64,
+    pitch_error: f64,
+    tan_inclination: f64,
+    azimuth: f64,
+) -> f64 {
+    let (s, c) = azimuth.sin_cos();
+    roll_error * tan_inclination * c - pitch_error * tan_inclination * s
+}
+
+/// 1-sigma of the compass azimuth: eq. (1.5) with independent roll and
+/// pitch errors, plus the field noise across the horizontal field.
+pub fn azimuth_sigma(
+    sigma_roll: f64,
+    sigma_pitch: f64,
+    tan_inclination: f64,
+    azimuth: f64,
+    sigma_noise: f64,
+) -> f64 {
+    let (s, c) = azimuth.sin_cos();
+    let attitude = tan_inclination.powi(2) * ((sigma_roll * c).powi(2) + (sigma_pitch * s).powi(2));
+    (attitude + sigma_noise.powi(2)).sqrt()
+}
+
+/// The horizontal calibration of eq. (1.6): Hx = X_sf·Hx_mes + X0,
+/// Hy = Y_sf·Hy_mes + Y0, with an optional symmetric cross term
+/// (Hx += XY·Hy_mes, Hy += XY·Hx_mes) for the soft iron that is not aligned
+/// with the unit's axes; XY = 0 is the paper's four-parameter model.
 #[derive(Debug, Clone, Copy, PartialEq)]
 #[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 #[cfg_attr(feature = "serde", serde(deny_unknown_fields, default))]
@@ -51,6 +89,8 @@ pub struct HorizontalCalibration {
     pub x0_ut: f64,
     /// Offset of Hy, µT.
     pub y0_ut: f64,
+    /// Cross term of the symmetric soft-iron correction (0: the paper's model).
+    pub xy: f64,
 }
 
 impl Default for HorizontalCalibration {
@@ -66,23 +106,25 @@ impl HorizontalCalibration {
         y_sf: 1.0,
         x0_ut: 0.0,
         y0_ut: 0.0,
+        xy: 0.0,
     };
 
     /// Applies eq. (1.6).
     pub fn apply(&self, h: Horizontal) -> Horizontal {
         Horizontal {
-            hx_ut: self.x_sf * h.hx_ut + self.x0_ut,
-            hy_ut: self.y_sf * h.hy_ut + self.y0_ut,
+            hx_ut: self.x_sf * h.hx_ut + self.xy * h.hy_ut + self.x0_ut,
+            hy_ut: self.xy * h.hx_ut + self.y_sf * h.hy_ut + self.y0_ut,
         }
     }
 
     /// True when every parameter is finite and the scale factors positive.
     pub fn is_valid(&self) -> bool {
-        [self.x_sf, self.y_sf, self.x0_ut, self.y0_ut]
+        [self.x_sf, self.y_sf, self.x0_ut, self.y0_ut, self.xy]
             .iter()
             .all(|v| v.is_finite())
             && self.x_sf > 0.0
             && self.y_sf > 0.0
+            && self.x_sf * self.y_sf > self.xy * self.xy
     }
 }
 
@@ -128,12 +170,65 @@ mod tests {
     }
 
     #[test]
+    fn eq_1_5_matches_a_numeric_perturbation_of_the_attitude() {
+        let incl = 63f64.to_radians();
+        let (theta, phi) = (4f64.to_radians(), -3f64.to_radians());
+        let eps = 1e-5;
+        for psi_deg in [0.0, 30.0, 90.0, 150.0, 240.0, 315.0f64] {
+            let psi = psi_deg.to_radians();
+            let b = body_field(psi, theta, phi, 21.6, incl);
+            let exact = Attitude {
+                pitch_rad: theta,
+                roll_rad: phi,
+            };
+            let az = |a: Attitude| tilt_compensate(&b, &a).azimuth();
+            let a0 = az(exact);
+            let d_roll = crate::angles::wrap_pi(
+                az(Attitude {
+                    roll_rad: phi + eps,
+                    ..exact
+                }) - a0,
+            ) / eps;
+            let d_pitch = crate::angles::wrap_pi(
+                az(Attitude {
+                    pitch_rad: theta + eps,
+                    ..exact
+                }) - a0,
+            ) / eps;
+            // Using roll + ε is a roll error of +ε (used − true).
+            // Eq. (1.5) is first order about level: compare at small tilt.
+            let predicted_roll = azimuth_error_from_attitude(1.0, 0.0, incl.tan(), psi);
+            let predicted_pitch = azimuth_error_from_attitude(0.0, 1.0, incl.tan(), psi);
+            assert_abs_diff_eq!(d_roll, predicted_roll, epsilon = 0.15 * incl.tan());
+            assert_abs_diff_eq!(d_pitch, predicted_pitch, epsilon = 0.15 * incl.tan());
+        }
+    }
+
+    #[test]
+    fn azimuth_sigma_follows_eq_1_5() {
+        let t = 2.0;
+        // Facing north only the roll error matters, facing east only pitch.
+        assert_abs_diff_eq!(
+            azimuth_sigma(0.01, 0.02, t, 0.0, 0.0),
+            0.02,
+            epsilon = 1e-12
+        );
+        assert_abs_diff_eq!(
+            azimuth_sigma(0.01, 0.02, t, core::f64::consts::FRAC_PI_2, 0.0),
+            0.04,
+            epsilon = 1e-12
+        );
+        assert_abs_diff_eq!(azimuth_sigma(0.0, 0.0, t, 1.0, 0.03), 0.03, epsilon = 1e-12);
+    }
+
+    #[test]
     fn calibration_applies_scale_then_offset() {
         let c = HorizontalCalibration {
             x_sf: 2.0,
             y_sf: 0.5,
             x0_ut: 1.0,
             y0_ut: -1.0,
+            xy: 0.0,
         };
         let h = c.apply(Horizontal {
             hx_ut: 3.0,

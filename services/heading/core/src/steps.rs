@@ -1,5 +1,12 @@
 //! Step detection on the vertical specific force: heel strikes are the
 //! largest upward accelerations of a step.
+//!
+//! Robust by method rather than by tuning: the threshold follows an
+//! envelope of the recent peaks that decays with time (so one violent
+//! movement cannot blind the detector), the refractory interval follows
+//! the walker's own step period (so the secondary peaks of a heel strike
+//! are not steps, at any cadence), and the first step of a bout waits for
+//! the second (so a lone bump or a weight shift is not a step).
 
 /// Step detector settings.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -16,16 +23,31 @@ pub struct StepSettings {
     pub min_interval_s: f64,
     /// Longest time between steps of one walking bout, s.
     pub max_interval_s: f64,
+    /// Within a bout, peaks closer than this fraction of the recent step
+    /// period belong to the same step.
+    pub refractory_fraction: f64,
+    /// The first peak of a bout must reach this fraction of the second to
+    /// be a step (a weaker one is the rise before the first heel strike).
+    pub initiation_fraction: f64,
+    /// Longest refractory interval, s: shorter than any walking step, so
+    /// that a missed step cannot lock the detector onto strides.
+    pub max_refractory_s: f64,
+    /// Time constant with which the peak envelope decays, s.
+    pub envelope_tau_s: f64,
 }
 
 impl Default for StepSettings {
     fn default() -> Self {
         Self {
-            smoothing_tau_s: 0.02,
-            min_peak_mps2: 0.6,
-            adaptive_fraction: 0.4,
+            smoothing_tau_s: 0.03,
+            min_peak_mps2: 0.3,
+            adaptive_fraction: 0.3,
             min_interval_s: 0.3,
             max_interval_s: 2.0,
+            refractory_fraction: 0.6,
+            initiation_fraction: 0.4,
+            max_refractory_s: 0.45,
+            envelope_tau_s: 3.0,
         }
     }
 }
@@ -48,6 +70,18 @@ impl StepSettings {
                 "steps.min_interval_s/max_interval_s",
                 "0.05 s < min < max",
             ));
+        }
+        if !(0.0..0.95).contains(&self.refractory_fraction) {
+            return Err(OutOfRange("steps.refractory_fraction", "0 <= f < 0.95"));
+        }
+        if !(0.0..1.0).contains(&self.initiation_fraction) {
+            return Err(OutOfRange("steps.initiation_fraction", "0 <= f < 1"));
+        }
+        if !(self.max_refractory_s >= self.min_interval_s && self.max_refractory_s < 2.0) {
+            return Err(OutOfRange("steps.max_refractory_s", "min_interval_s..2 s"));
+        }
+        if !(self.envelope_tau_s > 0.1 && self.envelope_tau_s < 600.0) {
+            return Err(OutOfRange("steps.envelope_tau_s", "0.1 < tau < 600 s"));
         }
         Ok(())
     }
@@ -125,6 +159,7 @@ pub struct StepDetector {
     tentative: Option<Peak>,
     queued: Option<DetectedStep>,
     peak_average: f64,
+    period_s: Option<f64>,
     next_index: u64,
     accumulator: Accumulator,
 }
@@ -144,9 +179,25 @@ impl StepDetector {
             tentative: None,
             queued: None,
             peak_average: 0.0,
+            period_s: None,
             next_index: 0,
             accumulator: Accumulator::default(),
         }
+    }
+
+    /// Every step whose heel strike is before this time has been returned
+    /// already: the earliest peak still held (a candidate, a tentative
+    /// first step, a queued step), or else the last sample (a peak is seen
+    /// one sample after it). Downstream merges other streams by this time.
+    pub fn complete_before_ns(&self) -> u64 {
+        [
+            self.candidate.map(|(t, _)| t),
+            self.tentative.map(|p| p.t_ns),
+            self.queued.map(|s| s.t_ns),
+        ]
+        .into_iter()
+        .flatten()
+        .fold(self.previous_t_ns, u64::min)
     }
 
     /// Steps detected so far.
@@ -180,7 +231,8 @@ impl StepDetector {
 
     /// Feeds the vertical specific force above gravity (m/s², positive up)
     /// at `t_ns`, `dt_s` after the previous sample. Returns a step once its
-    /// heel strike is confirmed, `min_interval_s` after it; the first step
+    /// heel strike is confirmed, a refractory interval after it (`min_interval_s`,
+    /// or `refractory_fraction` of the step period if longer); the first step
     /// of a walking bout comes with the second (at most one step late).
     pub fn update(&mut self, t_ns: u64, up_accel_mps2: f64, dt_s: f64) -> Option<DetectedStep> {
         let queued = self.queued.take();
@@ -194,26 +246,36 @@ impl StepDetector {
         }
     }
 
+    /// Peaks closer than this to the previous step are part of it, ns.
+    fn refractory_ns(&self) -> u64 {
+        let s = &self.settings;
+        let adaptive = self
+            .period_s
+            .map_or(0.0, |p| (s.refractory_fraction * p).min(s.max_refractory_s));
+        (s.min_interval_s.max(adaptive) * 1e9) as u64
+    }
+
     fn detect(&mut self, t_ns: u64, up_accel_mps2: f64, dt_s: f64) -> Option<DetectedStep> {
         let v = self.smooth(up_accel_mps2, dt_s);
         self.accumulator.add(v);
+        self.peak_average *= (-dt_s / self.settings.envelope_tau_s).exp();
         let [before, last] = self.previous;
         let last_t_ns = self.previous_t_ns;
         self.previous = [last, v];
         self.previous_t_ns = t_ns;
         self.samples += 1;
 
-        let min_interval_ns = (self.settings.min_interval_s * 1e9) as u64;
+        let refractory_ns = self.refractory_ns();
         if self.samples >= 3 && last > before && last >= v {
-            self.consider_peak(last_t_ns, last, min_interval_ns);
+            self.consider_peak(last_t_ns, last, refractory_ns);
         }
         match self.candidate {
-            Some((peak_t, _)) if t_ns.saturating_sub(peak_t) >= min_interval_ns => self.confirm(),
+            Some((peak_t, _)) if t_ns.saturating_sub(peak_t) >= refractory_ns => self.confirm(),
             _ => None,
         }
     }
 
-    fn consider_peak(&mut self, t_ns: u64, value: f64, min_interval_ns: u64) {
+    fn consider_peak(&mut self, t_ns: u64, value: f64, refractory_ns: u64) {
         let threshold = self
             .settings
             .min_peak_mps2
@@ -222,7 +284,7 @@ impl StepDetector {
             return;
         }
         if let Some(last) = self.last_step_ns
-            && t_ns.saturating_sub(last) < min_interval_ns
+            && t_ns.saturating_sub(last) < refractory_ns
         {
             return;
         }
@@ -249,6 +311,26 @@ impl StepDetector {
             .is_some_and(|last| t_ns - last <= max_interval_ns);
         let previous = self.last_step_ns;
         self.last_step_ns = Some(t_ns);
+        // The envelope follows every confirmed peak, steps or not; it
+        // decays between them.
+        self.peak_average = if self.peak_average > 0.0 {
+            0.8 * self.peak_average + 0.2 * peak.peak
+        } else {
+            peak.peak
+        };
+        self.period_s = match (in_bout, previous) {
+            (true, Some(p)) => {
+                let d = (t_ns - p) as f64 * 1e-9;
+                match self.period_s {
+                    None => Some(d),
+                    // An interval much longer than the period is a missed
+                    // step or a pause, not a slower cadence.
+                    Some(old) if d > 1.6 * old => Some(old),
+                    Some(old) => Some(0.7 * old + 0.3 * d),
+                }
+            }
+            _ => None,
+        };
         if !in_bout {
             // A lone peak (a weight shift, a bump) is not a step: the first
             // step of a bout waits for the second. An older tentative one
@@ -257,7 +339,7 @@ impl StepDetector {
             return None;
         }
         match self.tentative.take() {
-            Some(first) if first.peak >= self.settings.adaptive_fraction * peak.peak => {
+            Some(first) if first.peak >= self.settings.initiation_fraction * peak.peak => {
                 let duration = (t_ns - first.t_ns) as f64 * 1e-9;
                 let first = self.emit(first, 0.0);
                 self.queued = Some(self.emit(peak, duration));
@@ -273,11 +355,6 @@ impl StepDetector {
     }
 
     fn emit(&mut self, peak: Peak, duration_s: f64) -> DetectedStep {
-        self.peak_average = if duration_s == 0.0 {
-            peak.peak
-        } else {
-            0.8 * self.peak_average + 0.2 * peak.peak
-        };
         let step = DetectedStep {
             index: self.next_index,
             t_ns: peak.t_ns,

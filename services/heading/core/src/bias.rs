@@ -1,0 +1,879 @@
+//! Gyro bias estimation from the compass, paper §3.2-§3.5: initialisation
+//! (3.5), and three update methods with their error propagation —
+//! unweighted (3.6)-(3.13), exponential (3.14)-(3.19) and a step-indexed
+//! Kalman filter with a first-order Gauss-Markov bias (3.20).
+//!
+//! Conventions: the true yaw rate is the measured one minus the bias,
+//! ω̌ = ω − b (3.2); azimuths are clockwise, radians; biases rad/s. Every
+//! filter carries the gyro azimuth φ* (integrated with its bias estimate
+//! and corrected at updates) and reports σ(φ*) and σ(b).
+
+use crate::angles::{wrap_pi, wrap_two_pi};
+
+/// Which update method.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+#[cfg_attr(feature = "serde", serde(rename_all = "lowercase"))]
+pub enum BiasMethod {
+    /// The compass taken as true at each update, eqs. (3.6)-(3.13).
+    Unweighted,
+    /// Exponentially weighted bias, eqs. (3.14)-(3.19).
+    Exponential,
+    /// Kalman filter on (azimuth, bias), Gauss-Markov bias, per step, eq. (3.20).
+    #[default]
+    Kalman,
+}
+
+/// Bias estimation settings, in human units.
+#[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+#[cfg_attr(feature = "serde", serde(deny_unknown_fields, default))]
+pub struct BiasSettings {
+    /// Update method.
+    pub method: BiasMethod,
+    /// Unweighted and exponential: least time between two updates, s (ΔT).
+    pub update_interval_s: f64,
+    /// Exponential: weight of the previous bias, α in (3.14).
+    pub exponential_alpha: f64,
+    /// Kalman: a, the bias's share of the driving noise (3.20).
+    pub kalman_a: f64,
+    /// Kalman: spectral density of the driving noise, °²/s.
+    pub kalman_driving_noise_deg2ps: f64,
+    /// Kalman: correlation time of the Gauss-Markov bias (1/β), s.
+    pub kalman_correlation_time_s: f64,
+    /// Kalman: update when the predicted azimuth sigma exceeds this, degrees.
+    pub kalman_update_threshold_deg: f64,
+    /// Kalman: least prediction noise added per step, °², so that the gain
+    /// never reaches zero and new measurements are never ignored.
+    pub kalman_noise_floor_deg2: f64,
+    /// Kalman: consecutive gated-out fixes that agree with each other
+    /// (innovations spread less than 6°) after which the filter, not the
+    /// compass, is taken to be wrong, and the next fix is accepted; 0 never
+    /// (a steady disturbance also agrees with itself: the filter then waits
+    /// until its own sigma passes the update threshold).
+    pub kalman_max_rejections: u32,
+    /// Largest plausible bias, °/s: an update that would imply more is an
+    /// outlier (a disturbed fix over a short baseline), not a bias.
+    pub max_bias_dps: f64,
+    /// Initial bias sigma before any initialisation, °/s (paper: 100).
+    pub initial_bias_sigma_dps: f64,
+    /// Initial azimuth sigma, degrees (paper: 3).
+    pub initial_azimuth_sigma_deg: f64,
+    /// Noise of one gyro rate sample, °/s (σ_ω).
+    pub gyro_noise_dps: f64,
+}
+
+impl Default for BiasSettings {
+    fn default() -> Self {
+        Self {
+            method: BiasMethod::Kalman,
+            update_interval_s: 20.0,
+            exponential_alpha: 0.7,
+            kalman_a: 0.05,
+            kalman_driving_noise_deg2ps: 0.05,
+            kalman_correlation_time_s: 60.0,
+            kalman_update_threshold_deg: 4.0,
+            kalman_noise_floor_deg2: 0.001,
+            kalman_max_rejections: 0,
+            max_bias_dps: 10.0,
+            initial_bias_sigma_dps: 100.0,
+            initial_azimuth_sigma_deg: 3.0,
+            gyro_noise_dps: 0.1,
+        }
+    }
+}
+
+impl BiasSettings {
+    /// Checks every range.
+    pub fn validate(&self) -> Result<(), crate::SettingsError> {
+        use crate::SettingsError::OutOfRange;
+        let positive = [
+            (self.update_interval_s, "bias.update_interval_s"),
+            (
+                self.kalman_driving_noise_deg2ps,
+                "bias.kalman_driving_noise_deg2ps",
+            ),
+            (
+                self.kalman_correlation_time_s,
+                "bias.kalman_correlation_time_s",
+            ),
+            (
+                self.kalman_update_threshold_deg,
+                "bias.kalman_update_threshold_deg",
+            ),
+            (self.kalman_noise_floor_deg2, "bias.kalman_noise_floor_deg2"),
+            (self.initial_bias_sigma_dps, "bias.initial_bias_sigma_dps"),
+            (
+                self.initial_azimuth_sigma_deg,
+                "bias.initial_azimuth_sigma_deg",
+            ),
+            (self.gyro_noise_dps, "bias.gyro_noise_dps"),
+            (self.max_bias_dps, "bias.max_bias_dps"),
+        ];
+        for (value, name) in positive {
+            if !(value > 0.0 && value.is_finite()) {
+                return Err(OutOfRange(name, "> 0"));
+            }
+        }
+        if !(0.0..1.0).contains(&self.exponential_alpha) {
+            return Err(OutOfRange("bias.exponential_alpha", "0 <= alpha < 1"));
+        }
+        if !(0.0..=1.0).contains(&self.kalman_a) {
+            return Err(OutOfRange("bias.kalman_a", "0..1"));
+        }
+        Ok(())
+    }
+}
+
+/// Eq. (3.5): bias from a period without rotation: the mean measured rate
+/// (φ_end − φ_begin over ΔT, with φ integrated from the raw rate), and its
+/// sigma σ_ω/√n.
+pub fn initial_bias(mean_rate_radps: f64, samples: u64, rate_noise_radps: f64) -> (f64, f64) {
+    let n = samples.max(1) as f64;
+    (mean_rate_radps, rate_noise_radps / n.sqrt())
+}
+
+/// Eq. (3.12): variance of the unweighted bias after an update over ΔT with
+/// n rate samples: 2σ_c²/ΔT² + σ_ω²/n.
+pub fn unweighted_bias_variance(
+    sigma_compass: f64,
+    dt_update_s: f64,
+    n: f64,
+    sigma_rate: f64,
+) -> f64 {
+    2.0 * sigma_compass.powi(2) / dt_update_s.powi(2) + sigma_rate.powi(2) / n.max(1.0)
+}
+
+/// Eq. (3.13): variance of the gyro azimuth m samples of Δt after an
+/// unweighted update: σ_c² + m·Δt²·σ_ω² + m²·Δt²·σ_b².
+pub fn unweighted_azimuth_variance(
+    sigma_compass: f64,
+    m: f64,
+    dt_s: f64,
+    sigma_rate: f64,
+    sigma_bias: f64,
+) -> f64 {
+    sigma_compass.powi(2)
+        + m * dt_s.powi(2) * sigma_rate.powi(2)
+        + (m * dt_s).powi(2) * sigma_bias.powi(2)
+}
+
+/// Σ_{i=lo}^{hi} x^i.
+fn power_sum(x: f64, lo: u32, hi: u32) -> f64 {
+    (lo..=hi)
+        .map(|i| x.powi(i32::try_from(i).unwrap_or(i32::MAX)))
+        .sum()
+}
+
+/// Eq. (3.18): variance of the exponential bias after j updates spaced ΔT:
+/// 2(1−α)²/ΔT² · Σ_{i=0}^{j+1}(−α)^i · σ_c² + α^{2j}·σ_b0². The alternating
+/// sum is the telescoping of consecutive compass values, each shared by two
+/// successive unweighted estimates.
+pub fn exponential_bias_variance(
+    alpha: f64,
+    j: u32,
+    dt_update_s: f64,
+    sigma_compass: f64,
+    sigma_bias0: f64,
+) -> f64 {
+    let alternating = power_sum(-alpha, 0, j + 1);
+    2.0 * (1.0 - alpha).powi(2) / dt_update_s.powi(2) * alternating * sigma_compass.powi(2)
+        + alpha.powi(2 * i32::try_from(j).unwrap_or(i32::MAX)) * sigma_bias0.powi(2)
+}
+
+/// Eq. (3.19): variance of the exponential gyro azimuth m samples of Δt
+/// after the j-th update:
+/// σ_b0²(ΔT²(Σ_{i=1}^{j} α^i)² + m²Δt²α^j) + σ_c²(2Σ_{i=1}^{2j}(−α)^i + 1
+/// \+ 2m²Δt²(1−α)²/ΔT² · Σ_{i=0}^{j+1}(−α)^i). The angular random walk
+/// m·Δt²·σ_ω² of (3.13) is added, as (3.19) leaves the rate noise out.
+#[allow(clippy::too_many_arguments)]
+pub fn exponential_azimuth_variance(
+    alpha: f64,
+    j: u32,
+    m: f64,
+    dt_s: f64,
+    dt_update_s: f64,
+    sigma_compass: f64,
+    sigma_bias0: f64,
+    sigma_rate: f64,
+) -> f64 {
+    let sum_alpha = power_sum(alpha, 1, j);
+    let ji = i32::try_from(j).unwrap_or(i32::MAX);
+    let bias0 = sigma_bias0.powi(2)
+        * (dt_update_s.powi(2) * sum_alpha.powi(2) + (m * dt_s).powi(2) * alpha.powi(ji));
+    let compass = sigma_compass.powi(2)
+        * (2.0 * power_sum(-alpha, 1, 2 * j)
+            + 1.0
+            + 2.0 * (m * dt_s).powi(2) * (1.0 - alpha).powi(2) / dt_update_s.powi(2)
+                * power_sum(-alpha, 0, j + 1));
+    (bias0 + compass).max(0.0) + m * dt_s.powi(2) * sigma_rate.powi(2)
+}
+
+/// An azimuth measurement for a bias update (compass or GNSS course).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct AzimuthFix {
+    /// The measured azimuth, rad.
+    pub azimuth_rad: f64,
+    /// Its 1-sigma, rad.
+    pub sigma_rad: f64,
+    /// When, ns.
+    pub t_ns: u64,
+}
+
+/// What an update did.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct UpdateOutcome {
+    /// Azimuth innovation (measurement − prediction), rad.
+    pub innovation_rad: f64,
+    /// Bias change, rad/s.
+    pub bias_change_radps: f64,
+}
+
+/// What [`BiasFilter::consider`] did with a fix.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Considered {
+    /// The filter did not want an update now.
+    NotDue,
+    /// The fix disagreed beyond the gate and was left out.
+    Rejected {
+        /// Its innovation, rad.
+        innovation_rad: f64,
+    },
+    /// The filter updated.
+    Updated(UpdateOutcome),
+}
+
+/// The bias filter: one of the three methods behind one interface.
+#[derive(Debug, Clone, Copy)]
+pub struct BiasFilter {
+    settings: BiasSettings,
+    /// Gyro azimuth φ*, rad.
+    azimuth: f64,
+    /// Bias b (b* for the exponential filter), rad/s.
+    bias: f64,
+    /// Kalman covariance [[P_φφ, P_φb], [P_φb, P_bb]] (rad², rad²/s, rad²/s²).
+    p: [[f64; 2]; 2],
+    /// Sigma of the bias right after initialisation or the last update, rad/s.
+    sigma_bias0: f64,
+    /// Sigma of the measurement of the last update, rad.
+    sigma_last_fix: f64,
+    /// Updates since initialisation (j).
+    updates: u32,
+    /// Time of the last update, ns.
+    last_update_ns: Option<u64>,
+    /// Rate samples since the last update (m) and their mean interval.
+    samples_since_update: f64,
+    dt_mean_s: f64,
+    /// Mean update interval (ΔT in 3.18/3.19), s.
+    dt_update_s: f64,
+    initialised: bool,
+    aligned: bool,
+    /// Innovations of the consecutive gated-out fixes: count, min, max.
+    rejected: (u32, f64, f64),
+    /// Exponential: covariance of (azimuth error, bias error) right after
+    /// the last update, propagated exactly through (3.14)-(3.16).
+    exp_c: [[f64; 2]; 2],
+    /// Part of every fix's error that is the same from one fix to the next
+    /// (a compass's calibration residual), rad: the Kalman average cannot
+    /// shrink it, so σ(φ*) keeps it as a consider term.
+    systematic_rad: f64,
+}
+
+impl BiasFilter {
+    /// A filter with `settings`, azimuth unknown until the first alignment.
+    pub fn new(settings: BiasSettings) -> Self {
+        let sigma_b0 = settings.initial_bias_sigma_dps.to_radians();
+        let sigma_a0 = settings.initial_azimuth_sigma_deg.to_radians();
+        Self {
+            settings,
+            azimuth: 0.0,
+            bias: 0.0,
+            p: [[sigma_a0 * sigma_a0, 0.0], [0.0, sigma_b0 * sigma_b0]],
+            sigma_bias0: sigma_b0,
+            sigma_last_fix: sigma_a0,
+            updates: 0,
+            last_update_ns: None,
+            samples_since_update: 0.0,
+            dt_mean_s: 0.01,
+            dt_update_s: settings.update_interval_s,
+            initialised: false,
+            aligned: false,
+            rejected: (0, 0.0, 0.0),
+            exp_c: [[sigma_a0 * sigma_a0, 0.0], [0.0, sigma_b0 * sigma_b0]],
+            systematic_rad: 0.0,
+        }
+    }
+
+    /// The fixes share an error of 1-sigma `sigma_rad` that does not
+    /// average out (see [`BiasFilter::sigma_azimuth`]).
+    pub fn set_systematic_sigma(&mut self, sigma_rad: f64) {
+        if sigma_rad.is_finite() {
+            self.systematic_rad = sigma_rad.max(0.0);
+        }
+    }
+
+    /// The method.
+    pub fn method(&self) -> BiasMethod {
+        self.settings.method
+    }
+
+    /// The gyro azimuth φ*, rad in [0, 2π).
+    pub fn azimuth(&self) -> f64 {
+        wrap_two_pi(self.azimuth)
+    }
+
+    /// The bias estimate, rad/s.
+    pub fn bias(&self) -> f64 {
+        self.bias
+    }
+
+    /// True once the bias was initialised (3.5) or updated.
+    pub fn bias_known(&self) -> bool {
+        self.initialised || self.updates > 0
+    }
+
+    /// True once the azimuth was aligned to an absolute azimuth.
+    pub fn aligned(&self) -> bool {
+        self.aligned
+    }
+
+    /// Updates since the last initialisation (j).
+    pub fn updates(&self) -> u32 {
+        self.updates
+    }
+
+    /// Time of the last update, ns.
+    pub fn last_update_ns(&self) -> Option<u64> {
+        self.last_update_ns
+    }
+
+    /// Seconds since the last update (or since alignment), at `t_ns`.
+    pub fn since_update_s(&self, t_ns: u64) -> f64 {
+        self.last_update_ns
+            .map_or(f64::INFINITY, |t| t_ns.saturating_sub(t) as f64 * 1e-9)
+    }
+
+    fn sigma_rate(&self) -> f64 {
+        self.settings.gyro_noise_dps.to_radians()
+    }
+
+    /// σ(b), rad/s, by the method's propagation.
+    pub fn sigma_bias(&self) -> f64 {
+        match self.settings.method {
+            BiasMethod::Kalman => self.p[1][1].max(0.0).sqrt(),
+            BiasMethod::Unweighted => self.sigma_bias0,
+            BiasMethod::Exponential => self.exp_c[1][1].max(0.0).sqrt(),
+        }
+    }
+
+    /// Exponential: the covariance of (azimuth error, bias error) `tau`
+    /// seconds (`m` samples) after the last update: e grows by −β·τ and the
+    /// angular random walk.
+    fn exponential_covariance_after(&self, tau: f64, m: f64) -> [[f64; 2]; 2] {
+        let [[c00, c01], [_, c11]] = self.exp_c;
+        let dt = if m > 0.0 { tau / m } else { self.dt_mean_s };
+        [
+            [
+                c00 - 2.0 * tau * c01 + tau * tau * c11 + m * dt * dt * self.sigma_rate().powi(2),
+                c01 - tau * c11,
+            ],
+            [c01 - tau * c11, c11],
+        ]
+    }
+
+    /// σ(φ*), rad, by the method's propagation.
+    pub fn sigma_azimuth(&self) -> f64 {
+        let m = self.samples_since_update;
+        let dt = self.dt_mean_s;
+        match self.settings.method {
+            // The Kalman filter treats the fixes as independent; the
+            // unweighted and exponential propagations start from the last
+            // fix's whole sigma and need no such term.
+            BiasMethod::Kalman => (self.p[0][0].max(0.0) + self.systematic_rad.powi(2)).sqrt(),
+            BiasMethod::Unweighted => unweighted_azimuth_variance(
+                self.sigma_last_fix,
+                m,
+                dt,
+                self.sigma_rate(),
+                self.sigma_bias0,
+            )
+            .sqrt(),
+            BiasMethod::Exponential => self.exponential_covariance_after(m * dt, m)[0][0]
+                .max(0.0)
+                .sqrt(),
+        }
+    }
+
+    /// Sets the bias from a period without rotation (3.5): every method
+    /// starts its bias history afresh from it.
+    pub fn initialise_bias(&mut self, bias_radps: f64, sigma_radps: f64) {
+        if !(bias_radps.is_finite() && sigma_radps.is_finite()) {
+            return;
+        }
+        self.bias = bias_radps;
+        self.sigma_bias0 = sigma_radps.max(1e-9);
+        self.p[1][1] = self.sigma_bias0 * self.sigma_bias0;
+        self.p[0][1] = 0.0;
+        self.p[1][0] = 0.0;
+        self.exp_c[1][1] = self.sigma_bias0 * self.sigma_bias0;
+        self.exp_c[0][1] = 0.0;
+        self.exp_c[1][0] = 0.0;
+        self.updates = 0;
+        self.initialised = true;
+    }
+
+    /// A direct measurement of the bias (at rest, eq. 3.5) with its sigma:
+    /// the Kalman filter fuses it as a measurement of its bias state; the
+    /// other methods weigh it against their current bias by inverse
+    /// variance. Before any bias is known it initialises.
+    pub fn observe_bias(&mut self, bias_radps: f64, sigma_radps: f64) {
+        if !(bias_radps.is_finite() && sigma_radps > 0.0) {
+            return;
+        }
+        if !self.bias_known() {
+            self.initialise_bias(bias_radps, sigma_radps);
+            return;
+        }
+        let r = sigma_radps * sigma_radps;
+        match self.settings.method {
+            BiasMethod::Kalman => {
+                let [[p00, p01], [_, p11]] = self.p;
+                let s = p11 + r;
+                let (k0, k1) = (p01 / s, p11 / s);
+                let innovation = bias_radps - self.bias;
+                self.bias += k1 * innovation;
+                self.azimuth = wrap_two_pi(self.azimuth + k0 * innovation);
+                let n00 = p00 - k0 * p01;
+                let n01 = p01 * (1.0 - k1);
+                let n11 = p11 * (1.0 - k1);
+                self.p = [[n00.max(1e-18), n01], [n01, n11.max(1e-18)]];
+            }
+            BiasMethod::Unweighted | BiasMethod::Exponential => {
+                let current = self.sigma_bias().max(1e-9).powi(2);
+                let weight = current / (current + r);
+                self.bias += weight * (bias_radps - self.bias);
+                self.sigma_bias0 = (current * r / (current + r)).sqrt();
+                self.exp_c[1][1] = self.sigma_bias0 * self.sigma_bias0;
+                self.exp_c[0][1] *= 1.0 - weight;
+                self.exp_c[1][0] = self.exp_c[0][1];
+                self.updates = 0;
+            }
+        }
+    }
+
+    /// Sets the azimuth (first alignment, or re-anchoring to the last good
+    /// compass value when a disturbance begins), keeping the bias.
+    pub fn align(&mut self, fix: AzimuthFix) {
+        self.azimuth = fix.azimuth_rad;
+        self.sigma_last_fix = fix.sigma_rad;
+        self.p[0][0] = fix.sigma_rad * fix.sigma_rad;
+        self.p[0][1] = 0.0;
+        self.p[1][0] = 0.0;
+        self.exp_c[0][0] = fix.sigma_rad * fix.sigma_rad;
+        self.exp_c[0][1] = 0.0;
+        self.exp_c[1][0] = 0.0;
+        self.samples_since_update = 0.0;
+        self.aligned = true;
+        // The unweighted and exponential estimates measure drift from here.
+        self.last_update_ns = Some(fix.t_ns);
+    }
+
+    /// Integrates one raw yaw-rate sample (rad/s) over `dt_s`.
+    pub fn propagate(&mut self, yaw_rate_radps: f64, dt_s: f64) {
+        self.azimuth = wrap_two_pi(self.azimuth + (yaw_rate_radps - self.bias) * dt_s);
+        self.samples_since_update += 1.0;
+        self.dt_mean_s = 0.99 * self.dt_mean_s + 0.01 * dt_s;
+        if self.settings.method == BiasMethod::Kalman {
+            // Angular random walk of the rate noise, per sample.
+            self.p[0][0] += dt_s * dt_s * self.sigma_rate().powi(2);
+        }
+    }
+
+    /// Kalman prediction over one step of `step_s` seconds (k → k+1 in
+    /// (3.20)): Φ = [[1, −T], [0, e^{−βT}]] on the covariance, Q =
+    /// q·T·[[1, a], [a, a²]] (at least the noise floor on the azimuth).
+    pub fn predict_step(&mut self, step_s: f64) {
+        if self.settings.method != BiasMethod::Kalman || !(step_s > 0.0) {
+            return;
+        }
+        let t = step_s.min(5.0);
+        let beta = 1.0 / self.settings.kalman_correlation_time_s;
+        let decay = (-beta * t).exp();
+        let [[p00, p01], [_, p11]] = self.p;
+        // P' = Φ P Φᵀ
+        let n00 = p00 - 2.0 * t * p01 + t * t * p11;
+        let n01 = decay * (p01 - t * p11);
+        let n11 = decay * decay * p11;
+        let q = self
+            .settings
+            .kalman_driving_noise_deg2ps
+            .to_radians()
+            .to_radians()
+            * t;
+        let a = self.settings.kalman_a;
+        let floor = self
+            .settings
+            .kalman_noise_floor_deg2
+            .to_radians()
+            .to_radians();
+        self.p = [
+            [n00 + q.max(floor), n01 + a * q],
+            [n01 + a * q, n11 + a * a * q],
+        ];
+        // The estimate itself is not pulled to zero: a MEMS gyro's bias is a
+        // turn-on offset plus the Markov wander about it, and the offset is
+        // what the estimate holds.
+    }
+
+    /// Integrates a block of raw yaw rate: `integral_rad` = ∫ω dt over
+    /// `seconds` in `samples` samples (re-propagating a restored state).
+    pub fn propagate_block(&mut self, integral_rad: f64, seconds: f64, samples: f64) {
+        self.azimuth = wrap_two_pi(self.azimuth + integral_rad - self.bias * seconds);
+        self.samples_since_update += samples;
+        if self.settings.method == BiasMethod::Kalman && samples > 0.0 {
+            let dt = seconds / samples;
+            self.p[0][0] += samples * dt * dt * self.sigma_rate().powi(2);
+        }
+    }
+
+    /// Offers an absolute azimuth; the method decides.
+    ///
+    /// - Unweighted and exponential: an update once `update_interval_s` has
+    ///   passed since the last one (ΔT of 3.8-3.19), the compass taken as it is.
+    /// - Kalman: an update whenever the innovation stays within the
+    ///   threshold (4°, paper) or 3 innovation sigmas, whichever is larger —
+    ///   so while the bias is unknown and the predicted sigma large, every
+    ///   fix counts (the paper's frequent early updates); a fix beyond it is
+    ///   a disturbance the detection missed and is left out.
+    pub fn consider(&mut self, fix: AzimuthFix, gyro_reference_rad: f64) -> Considered {
+        self.consider_gated(fix, gyro_reference_rad, None)
+    }
+
+    /// [`BiasFilter::consider`] with an explicit innovation gate (rad) for
+    /// the Kalman filter instead of its statistical one (a compass that has
+    /// to requalify after a disturbance).
+    pub fn consider_gated(
+        &mut self,
+        fix: AzimuthFix,
+        gyro_reference_rad: f64,
+        gate_rad: Option<f64>,
+    ) -> Considered {
+        if !self.aligned {
+            return Considered::NotDue;
+        }
+        if let Some(gate) = gate_rad
+            && wrap_pi(fix.azimuth_rad - gyro_reference_rad).abs() > gate
+        {
+            return Considered::Rejected {
+                innovation_rad: wrap_pi(fix.azimuth_rad - gyro_reference_rad),
+            };
+        }
+        let before = *self;
+        let considered = self.consider_unchecked(fix, gyro_reference_rad);
+        if let Considered::Updated(outcome) = considered
+            && self.bias.abs() > self.settings.max_bias_dps.to_radians()
+        {
+            *self = before;
+            return Considered::Rejected {
+                innovation_rad: outcome.innovation_rad,
+            };
+        }
+        considered
+    }
+
+    /// An azimuth-only update at rest, where the bias comes from the rest
+    /// measurement and a compass fix over a short baseline would only feed
+    /// its noise into the bias: the Kalman filter corrects φ* alone (the
+    /// other methods wait for the walk).
+    pub fn consider_at_rest(&mut self, fix: AzimuthFix, gyro_reference_rad: f64) -> Considered {
+        if !self.aligned || self.settings.method != BiasMethod::Kalman {
+            return Considered::NotDue;
+        }
+        let innovation = wrap_pi(fix.azimuth_rad - gyro_reference_rad);
+        let r = fix.sigma_rad * fix.sigma_rad;
+        let p00 = self.p[0][0];
+        let gate = self
+            .settings
+            .kalman_update_threshold_deg
+            .to_radians()
+            .max(3.0 * (p00 + r).sqrt());
+        if innovation.abs() > gate
+            && p00.sqrt() <= self.settings.kalman_update_threshold_deg.to_radians()
+        {
+            return Considered::Rejected {
+                innovation_rad: innovation,
+            };
+        }
+        let k0 = p00 / (p00 + r);
+        self.azimuth = wrap_two_pi(self.azimuth + k0 * innovation);
+        self.p[0][0] = (1.0 - k0) * p00;
+        self.p[0][1] *= 1.0 - k0;
+        self.p[1][0] = self.p[0][1];
+        self.sigma_last_fix = fix.sigma_rad;
+        Considered::Updated(UpdateOutcome {
+            innovation_rad: innovation,
+            bias_change_radps: 0.0,
+        })
+    }
+
+    fn consider_unchecked(&mut self, fix: AzimuthFix, gyro_reference_rad: f64) -> Considered {
+        match self.settings.method {
+            BiasMethod::Unweighted | BiasMethod::Exponential => {
+                if self.since_update_s(fix.t_ns) >= self.settings.update_interval_s {
+                    Considered::Updated(self.update(fix, gyro_reference_rad))
+                } else {
+                    Considered::NotDue
+                }
+            }
+            BiasMethod::Kalman => {
+                let threshold = self.settings.kalman_update_threshold_deg.to_radians();
+                let predicted = self.p[0][0].max(0.0).sqrt();
+                let innovation = wrap_pi(fix.azimuth_rad - gyro_reference_rad);
+                let gate = threshold.max(3.0 * (self.p[0][0] + fix.sigma_rad.powi(2)).sqrt());
+                let (count, low, high) = self.rejected;
+                let consistent = self.settings.kalman_max_rejections > 0
+                    && count >= self.settings.kalman_max_rejections
+                    && innovation.max(high) - innovation.min(low) < 6f64.to_radians();
+                if consistent {
+                    // The filter drifted (or started wrong): accept, with
+                    // the disagreement as its own uncertainty.
+                    self.p[0][0] += innovation * innovation;
+                }
+                // Beyond the threshold of the paper the filter wants the fix,
+                // but only one its own uncertainty can explain: a fix 3
+                // sigmas off is a disturbance the detection missed.
+                let _ = predicted;
+                if innovation.abs() <= gate || consistent {
+                    self.rejected = (0, 0.0, 0.0);
+                    Considered::Updated(self.update(fix, gyro_reference_rad))
+                } else {
+                    self.rejected = if count == 0 {
+                        (1, innovation, innovation)
+                    } else {
+                        (count + 1, low.min(innovation), high.max(innovation))
+                    };
+                    Considered::Rejected {
+                        innovation_rad: innovation,
+                    }
+                }
+            }
+        }
+    }
+
+    /// Updates with an absolute azimuth. `gyro_reference_rad` is the gyro
+    /// azimuth to compare it with (φ* averaged over the same samples as the
+    /// fix); the difference is applied to φ*.
+    pub fn update(&mut self, fix: AzimuthFix, gyro_reference_rad: f64) -> UpdateOutcome {
+        let innovation = wrap_pi(fix.azimuth_rad - gyro_reference_rad);
+        let interval = self.since_update_s(fix.t_ns).max(1e-3);
+        let bias_before = self.bias;
+        match self.settings.method {
+            BiasMethod::Unweighted => {
+                // (3.8): the drift accumulated since the last update is the
+                // mean bias change times ΔT; (3.9): φ* back onto the compass.
+                let delta_b = -innovation / interval;
+                self.bias += delta_b;
+                self.sigma_bias0 = unweighted_bias_variance(
+                    fix.sigma_rad,
+                    interval,
+                    self.samples_since_update.max(1.0),
+                    self.sigma_rate(),
+                )
+                .sqrt();
+                self.initialised = true;
+                self.azimuth = wrap_two_pi(self.azimuth + innovation);
+                self.updates = self.updates.saturating_add(1);
+            }
+            BiasMethod::Exponential => {
+                // (3.14): b* = (1−α)·b_{j+1} + α·b*_j with b_{j+1} = b*_j + Δb;
+                // (3.16): φ* corrected by (1−α) of the drift.
+                let alpha = self.settings.exponential_alpha;
+                let delta_b = -innovation / interval;
+                // Law of variance propagation through (3.14) and (3.16):
+                // e⁺ = α·e⁻ + (1−α)·n, β⁺ = β + (1−α)(e⁻ − n)/ΔT, with e⁻
+                // the azimuth error before the update and n the fix error.
+                let [[c00, c01], [_, c11]] =
+                    self.exponential_covariance_after(interval, self.samples_since_update);
+                let a = (1.0 - alpha) / interval;
+                let (h0, h1) = (1.0 - alpha, -(1.0 - alpha) / interval);
+                let r = fix.sigma_rad * fix.sigma_rad;
+                let n01 = alpha * (a * c00 + c01) + h0 * h1 * r;
+                let next = [
+                    [alpha * alpha * c00 + h0 * h0 * r, n01],
+                    [n01, a * a * c00 + 2.0 * a * c01 + c11 + h1 * h1 * r],
+                ];
+                self.exp_c = next;
+                self.bias += (1.0 - alpha) * delta_b;
+                self.azimuth = wrap_two_pi(self.azimuth + (1.0 - alpha) * innovation);
+                self.updates = self.updates.saturating_add(1);
+                self.dt_update_s = if self.updates == 1 {
+                    interval
+                } else {
+                    0.7 * self.dt_update_s + 0.3 * interval
+                };
+            }
+            BiasMethod::Kalman => {
+                let r = fix.sigma_rad * fix.sigma_rad;
+                let [[p00, p01], [_, p11]] = self.p;
+                let s = p00 + r;
+                let (k0, k1) = (p00 / s, p01 / s);
+                self.azimuth = wrap_two_pi(self.azimuth + k0 * innovation);
+                self.bias += k1 * innovation;
+                // Joseph form keeps P symmetric and positive.
+                let n00 = (1.0 - k0).powi(2) * p00 + k0 * k0 * r;
+                let n01 = (1.0 - k0) * (p01 - k1 * p00) + k0 * k1 * r;
+                let n11 = p11 - 2.0 * k1 * p01 + k1 * k1 * p00 + k1 * k1 * r;
+                self.p = [[n00, n01], [n01, n11.max(1e-18)]];
+                self.updates = self.updates.saturating_add(1);
+            }
+        }
+        self.sigma_last_fix = fix.sigma_rad;
+        self.samples_since_update = 0.0;
+        self.last_update_ns = Some(fix.t_ns);
+        self.aligned = true;
+        UpdateOutcome {
+            innovation_rad: innovation,
+            bias_change_radps: self.bias - bias_before,
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use approx::assert_relative_eq;
+
+    #[test]
+    fn eq_3_5_is_the_mean_rate_with_its_standard_error() {
+        let (b, s) = initial_bias(0.01, 400, 0.002);
+        assert_eq!(b, 0.01);
+        assert_relative_eq!(s, 0.0001);
+    }
+
+    #[test]
+    fn eq_3_13_at_the_update_is_the_compass_variance() {
+        assert_relative_eq!(
+            unweighted_azimuth_variance(0.05, 0.0, 0.01, 0.002, 0.001),
+            0.0025
+        );
+        // Grows with the square of the time once the bias term dominates.
+        let v1 = unweighted_azimuth_variance(0.0, 1000.0, 0.01, 0.0, 0.001);
+        let v2 = unweighted_azimuth_variance(0.0, 2000.0, 0.01, 0.0, 0.001);
+        assert_relative_eq!(v2 / v1, 4.0);
+    }
+
+    #[test]
+    fn eq_3_18_with_alpha_zero_is_the_unweighted_eq_3_12() {
+        let v = exponential_bias_variance(0.0, 5, 20.0, 0.05, 1.0);
+        assert_relative_eq!(
+            v,
+            unweighted_bias_variance(0.05, 20.0, 1e12, 0.0),
+            max_relative = 1e-9
+        );
+    }
+
+    #[test]
+    fn eq_3_18_forgets_the_initial_bias_sigma() {
+        let early = exponential_bias_variance(0.7, 1, 20.0, 0.05, 0.1);
+        let late = exponential_bias_variance(0.7, 40, 20.0, 0.05, 0.1);
+        assert!(late < early);
+        // Steady state: 2(1−α)²σ_c²/(ΔT²(1+α)).
+        let steady = 2.0 * 0.09 * 0.0025 / (400.0 * 1.7);
+        assert_relative_eq!(late, steady, max_relative = 1e-6);
+    }
+
+    #[test]
+    fn kalman_leaves_out_a_fix_beyond_the_gate_but_takes_it_when_it_needs_one() {
+        let mut f = BiasFilter::new(BiasSettings::default());
+        let fix = |a: f64, t: u64| AzimuthFix {
+            azimuth_rad: a,
+            sigma_rad: 2f64.to_radians(),
+            t_ns: t,
+        };
+        f.align(fix(0.0, 0));
+        f.initialise_bias(0.0, 0.001);
+        for k in 1..50u64 {
+            f.predict_step(0.5);
+            f.consider(fix(0.0, k * 500_000_000), f.azimuth());
+        }
+        let outlier = f.consider(fix(10f64.to_radians(), 50 * 500_000_000), f.azimuth());
+        assert!(
+            matches!(outlier, Considered::Rejected { .. }),
+            "{outlier:?}"
+        );
+        // Without fixes for long, the sigma passes the threshold: then it must update.
+        for _ in 0..2000 {
+            f.predict_step(0.5);
+        }
+        assert!(f.sigma_azimuth() > 4f64.to_radians());
+        let late = f.consider(fix(10f64.to_radians(), 3000 * 500_000_000), f.azimuth());
+        assert!(matches!(late, Considered::Updated(_)), "{late:?}");
+    }
+
+    #[test]
+    fn kalman_gain_never_reaches_zero_thanks_to_the_noise_floor() {
+        let settings = BiasSettings {
+            kalman_driving_noise_deg2ps: 1e-12,
+            ..BiasSettings::default()
+        };
+        let mut f = BiasFilter::new(settings);
+        f.align(AzimuthFix {
+            azimuth_rad: 0.0,
+            sigma_rad: 0.05,
+            t_ns: 0,
+        });
+        for k in 0..10_000u64 {
+            f.predict_step(0.5);
+            if k % 10 == 0 {
+                let _ = f.update(
+                    AzimuthFix {
+                        azimuth_rad: 0.0,
+                        sigma_rad: 0.05,
+                        t_ns: k * 500_000_000,
+                    },
+                    f.azimuth(),
+                );
+            }
+        }
+        let floor = settings.kalman_noise_floor_deg2.to_radians().to_radians();
+        assert!(
+            f.p[0][0] >= floor,
+            "P_φφ {} under the floor {floor}",
+            f.p[0][0]
+        );
+    }
+
+    #[test]
+    fn kalman_forced_updates_are_frequent_while_the_bias_is_unknown_then_rare() {
+        let mut f = BiasFilter::new(BiasSettings::default());
+        f.align(AzimuthFix {
+            azimuth_rad: 0.0,
+            sigma_rad: 3f64.to_radians(),
+            t_ns: 0,
+        });
+        let mut update_times = Vec::new();
+        for k in 1..2000u64 {
+            for _ in 0..55 {
+                f.propagate(0.0, 0.01);
+            }
+            f.predict_step(0.55);
+            let t = k * 550_000_000;
+            let sigma_before = f.sigma_azimuth();
+            let c = f.consider(
+                AzimuthFix {
+                    azimuth_rad: 0.0,
+                    sigma_rad: 3f64.to_radians(),
+                    t_ns: t,
+                },
+                f.azimuth(),
+            );
+            if matches!(c, Considered::Updated(_)) && sigma_before > 4f64.to_radians() {
+                update_times.push(k);
+            }
+        }
+        // With every fix accepted the azimuth sigma never needs a forced
+        // update after the first few; without fixes (next test) it would.
+        assert!(!update_times.is_empty(), "{update_times:?}");
+        assert!(update_times.iter().all(|k| *k < 20), "{update_times:?}");
+    }
+}

@@ -1,0 +1,1038 @@
+//! The per-sample heading pipeline (paper §1 and §3 together).
+//!
+//! Per sample: attitude from the filtered specific force, the
+//! tilt-compensated and calibrated compass with its sigma (1.5), the field
+//! magnitude for the disturbance test, the gyro azimuth propagated by the
+//! bias filter, and the fused azimuth: the compass while the field is
+//! stable, the gyroscope bridging from the last good compass value while it
+//! is disturbed.
+//!
+//! Per step: attitude and compass from the step's mean specific force and
+//! field (gait accelerations average out over a step), the disturbance
+//! verdict over the last steps, the bias filter's prediction and update,
+//! online hard-iron refinement, GNSS course use, and the step's azimuth of
+//! walk.
+
+use crate::angles::{CircularMean, wrap_pi, wrap_two_pi};
+use crate::attitude::{Attitude, LowPass3};
+use crate::bias::{AzimuthFix, BiasFilter, Considered, initial_bias};
+use crate::calibration::{CalibrationFit, fit_horizontal_with};
+use crate::compass::{Horizontal, HorizontalCalibration, azimuth_sigma, tilt_compensate, vertical};
+use crate::disturbance::{DisturbanceDetector, Verdict};
+use crate::hard_iron::OnlineHardIron;
+use crate::standstill::StandstillDetector;
+use crate::steps::{DetectedStep, StepDetector};
+use crate::turn::TurnTracker;
+use crate::{
+    AzimuthSource, CourseInput, Flags, HeadingSettings, HeadingState, HeadingUpdate, ImuInput,
+    Mode, SettingsError, StepOutput, redundancy_pct,
+};
+use nalgebra::Vector3;
+
+/// Counters of what the estimator saw and did.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct EstimatorStats {
+    /// Samples processed.
+    pub samples: u64,
+    /// Samples with at least one invalid reading.
+    pub invalid_samples: u64,
+    /// Samples that followed a gap in time.
+    pub gaps: u64,
+    /// Calibrations fitted (turns on the spot).
+    pub calibrations: u32,
+    /// Online hard-iron corrections.
+    pub hard_iron_corrections: u64,
+    /// Bias updates from the compass.
+    pub compass_updates: u64,
+    /// Bias updates from the GNSS course.
+    pub gnss_updates: u64,
+    /// Bias initialisations at rest or on a straight line (eq. 3.5).
+    pub bias_initialisations: u64,
+    /// Step windows judged disturbed.
+    pub disturbed_windows: u64,
+    /// Fixes the Kalman gate left out (undetected disturbances).
+    pub rejected_fixes: u64,
+}
+
+/// What one step window (a step, or a second without steps) looked like.
+#[derive(Debug, Clone, Copy)]
+struct StepRecord {
+    t_ns: u64,
+    /// Compass azimuth from the window's mean field and attitude, true north.
+    compass: Option<f64>,
+    /// Mean of the gyro integrated without updates (ψ): differences of it
+    /// are rotations, free of the filter's update jumps.
+    pure: f64,
+    /// The bias filter at the end of the window, and the raw yaw integral,
+    /// time and samples so far: a disturbance found later restarts the
+    /// bridge from here.
+    filter: BiasFilter,
+    raw_integral: f64,
+    seconds: f64,
+    samples: u64,
+}
+
+/// Sums over the current step window.
+#[derive(Debug, Clone, Copy, Default)]
+struct Window {
+    start_ns: u64,
+    samples: u32,
+    f_sum: Vector3<f64>,
+    b_sum: Vector3<f64>,
+    b_samples: u32,
+    gyro: CircularMean,
+    pure: CircularMean,
+    fused: CircularMean,
+    raw_yaw_integral: f64,
+    seconds: f64,
+}
+
+const HISTORY: usize = 8;
+
+/// Windows in a row a compass must agree with the bridged gyro to requalify.
+const REQUALIFY_WINDOWS: u32 = 3;
+
+/// Least sigma of a bias measured at rest, °/s.
+const REST_BIAS_FLOOR_DPS: f64 = 0.02;
+
+/// Stride-mean azimuths at a step.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Stride {
+    compass: f64,
+    gyro: f64,
+}
+
+/// GNSS course minus the unit's compass azimuth, averaged on straight walking.
+#[derive(Debug, Clone, Copy, Default)]
+struct Misalignment {
+    n: u32,
+    mean: f64,
+    m2: f64,
+}
+
+impl Misalignment {
+    fn add(&mut self, x: f64) {
+        self.n += 1;
+        let d = x - self.mean;
+        self.mean += d / f64::from(self.n);
+        self.m2 += d * (x - self.mean);
+    }
+
+    /// The estimate once it is both well sampled and significant.
+    fn applied(&self, min_samples: u32) -> f64 {
+        if self.n < min_samples.max(2) {
+            return 0.0;
+        }
+        let n = f64::from(self.n);
+        let standard_error = (self.m2 / (n - 1.0)).max(0.0).sqrt() / n.sqrt();
+        if self.mean.abs() > 2.0 * standard_error {
+            self.mean
+        } else {
+            0.0
+        }
+    }
+}
+
+/// The per-sample heading pipeline.
+#[derive(Debug, Clone)]
+pub struct HeadingEstimator {
+    settings: HeadingSettings,
+    first_t_ns: Option<u64>,
+    last_t_ns: Option<u64>,
+    last_yaw_rate: f64,
+    specific_force: LowPass3,
+    attitude: Attitude,
+    calibration: HorizontalCalibration,
+    calibrated: bool,
+    last_fit: Option<CalibrationFit>,
+    online: OnlineHardIron,
+    steps: StepDetector,
+    turn: TurnTracker,
+    standstill: StandstillDetector,
+    filter: BiasFilter,
+    disturbance: DisturbanceDetector,
+    disturbed: bool,
+    window: Window,
+    history: [Option<StepRecord>; HISTORY],
+    history_head: usize,
+    course: Option<CourseInput>,
+    last_update_from_gnss: bool,
+    last_bias_update_ns: Option<u64>,
+    misalignment: Misalignment,
+    raw_integral: f64,
+    seconds: f64,
+    samples_total: u64,
+    restart_offset: f64,
+    inclination: f64,
+    pure_gyro: f64,
+    /// Mean heel-strike peak of steps outside turns, m/s².
+    walking_peak: Option<f64>,
+    /// Share of recent windows judged disturbed (exponential, ~20 windows).
+    disturbed_share: f64,
+    /// After a disturbance the compass must requalify: this many windows in
+    /// a row within the update threshold of the bridged gyro; since when.
+    quarantine: Option<(u64, u32)>,
+    realign: bool,
+    last_rest: Option<(u64, f64, f64)>,
+    compass: Option<(f64, f64, Horizontal)>,
+    last: HeadingState,
+    stats: EstimatorStats,
+}
+
+impl HeadingEstimator {
+    /// An estimator with `settings` (validated).
+    pub fn new(settings: HeadingSettings) -> Result<Self, SettingsError> {
+        settings.validate()?;
+        Ok(Self {
+            settings,
+            first_t_ns: None,
+            last_t_ns: None,
+            last_yaw_rate: 0.0,
+            specific_force: LowPass3::new(settings.attitude_tau_s),
+            attitude: Attitude::default(),
+            calibration: settings.calibration,
+            calibrated: false,
+            last_fit: None,
+            online: OnlineHardIron::new(settings.online_hard_iron),
+            steps: StepDetector::new(settings.steps),
+            turn: TurnTracker::new(),
+            standstill: StandstillDetector::new(settings.standstill),
+            filter: BiasFilter::new(settings.bias),
+            disturbance: DisturbanceDetector::new(settings.disturbance),
+            disturbed: false,
+            window: Window::default(),
+            history: [None; HISTORY],
+            history_head: 0,
+            course: None,
+            last_update_from_gnss: false,
+            last_bias_update_ns: None,
+            misalignment: Misalignment::default(),
+            raw_integral: 0.0,
+            seconds: 0.0,
+            samples_total: 0,
+            restart_offset: 0.0,
+            inclination: 0.0,
+            pure_gyro: 0.0,
+            disturbed_share: 0.0,
+            walking_peak: None,
+            quarantine: None,
+            realign: false,
+            last_rest: None,
+            compass: None,
+            last: HeadingState::default(),
+            stats: EstimatorStats::default(),
+        })
+    }
+
+    /// The settings in use.
+    pub fn settings(&self) -> &HeadingSettings {
+        &self.settings
+    }
+
+    /// Counters.
+    pub fn stats(&self) -> EstimatorStats {
+        self.stats
+    }
+
+    /// Replaces the magnetic declination (e.g. with the recording's own), degrees east.
+    pub fn set_declination_deg(&mut self, declination_deg: f64) {
+        if declination_deg.is_finite() && declination_deg.abs() <= 180.0 {
+            self.settings.declination_deg = declination_deg;
+        }
+    }
+
+    /// Sets the Earth's field magnitude expected here (World Magnetic Model), µT.
+    pub fn set_expected_field_ut(&mut self, field_ut: f64) {
+        self.disturbance.set_expected_field(field_ut);
+    }
+
+    /// The horizontal calibration in use.
+    pub fn calibration(&self) -> HorizontalCalibration {
+        self.calibration
+    }
+
+    /// The last accepted calibration fit of this run.
+    pub fn last_fit(&self) -> Option<CalibrationFit> {
+        self.last_fit
+    }
+
+    /// The bias filter (telemetry, tests).
+    pub fn bias_filter(&self) -> &BiasFilter {
+        &self.filter
+    }
+
+    /// The latest disturbance verdict.
+    pub fn verdict(&self) -> Verdict {
+        self.disturbance.verdict()
+    }
+
+    /// The misalignment of the unit against the walking direction estimated
+    /// from GNSS course and applied, rad.
+    pub fn misalignment_rad(&self) -> f64 {
+        if self.settings.gnss.estimate_misalignment {
+            self.misalignment
+                .applied(self.settings.gnss.misalignment_min_samples)
+        } else {
+            0.0
+        }
+    }
+
+    /// The attitude offsets of the profile applied to a raw attitude.
+    fn with_offsets(&self, a: Attitude) -> Attitude {
+        Attitude {
+            pitch_rad: a.pitch_rad + self.settings.pitch_offset_deg.to_radians(),
+            roll_rad: a.roll_rad + self.settings.roll_offset_deg.to_radians(),
+        }
+    }
+
+    /// Compass from a field (iron-corrected) and an attitude: azimuth (true
+    /// north), sigma and the raw horizontal components.
+    fn compass_of(&self, b: &Vector3<f64>, attitude: &Attitude) -> Option<(f64, f64, Horizontal)> {
+        let raw = tilt_compensate(b, attitude);
+        let h = self.calibration.apply(raw);
+        let horizontal = h.norm();
+        if !(horizontal > 1.0) {
+            return None;
+        }
+        let tan_incl = vertical(b, attitude).abs() / horizontal;
+        let s = &self.settings;
+        let sigma = azimuth_sigma(
+            s.attitude_sigma_deg.to_radians(),
+            s.attitude_sigma_deg.to_radians(),
+            tan_incl,
+            h.azimuth(),
+            s.mag_noise_ut / horizontal,
+        )
+        .hypot(s.compass_residual_deg.to_radians());
+        Some((
+            wrap_two_pi(h.azimuth() + s.declination_deg.to_radians()),
+            sigma,
+            raw,
+        ))
+    }
+
+    fn field_norm(&self, b: &Vector3<f64>, raw: Horizontal) -> f64 {
+        let h = self.calibration.apply(raw);
+        (h.norm().powi(2) + vertical(b, &self.attitude).powi(2)).sqrt()
+    }
+
+    /// A GNSS course over ground (used at the next steps).
+    pub fn on_course(&mut self, course: CourseInput) {
+        let g = &self.settings.gnss;
+        if g.enabled && course.course_rad.is_finite() && course.speed_mps >= g.min_speed_mps {
+            self.course = Some(course);
+        }
+    }
+
+    fn course_sigma(&self, course: &CourseInput) -> f64 {
+        let g = &self.settings.gnss;
+        (g.speed_sigma_mps / course.speed_mps.max(0.1)).max(g.min_course_sigma_deg.to_radians())
+    }
+
+    fn recent_course(&self, t_ns: u64, within_s: f64) -> Option<CourseInput> {
+        self.course
+            .filter(|c| t_ns.abs_diff(c.t_ns) as f64 * 1e-9 <= within_s)
+    }
+
+    fn since_bias_update_s(&self, t_ns: u64) -> f64 {
+        self.last_bias_update_ns
+            .map_or(f64::INFINITY, |u| t_ns.saturating_sub(u) as f64 * 1e-9)
+    }
+
+    /// Processes one sample.
+    pub fn update(&mut self, imu: &ImuInput) -> HeadingUpdate {
+        self.stats.samples += 1;
+        let f = Vector3::from(imu.acc_mps2);
+        let g = Vector3::from(imu.gyro_radps);
+        let b_meas = Vector3::from(imu.mag_ut);
+        let acc_ok = imu.acc_valid && f.iter().all(|v| v.is_finite()) && f.norm() > 1.0;
+        let gyro_ok = imu.gyro_valid && g.iter().all(|v| v.is_finite());
+        let mag_ok = imu.mag_valid && b_meas.iter().all(|v| v.is_finite()) && b_meas.norm() > 1.0;
+        let invalid = !(acc_ok && gyro_ok && mag_ok);
+        if invalid {
+            self.stats.invalid_samples += 1;
+        }
+        let (dt_s, gap) = match self.last_t_ns {
+            Some(last) if imu.t_ns > last => {
+                let dt = (imu.t_ns - last) as f64 * 1e-9;
+                (dt.min(0.2), imu.after_gap || dt > 0.2)
+            }
+            Some(_) => {
+                // Not after the previous sample: nothing to integrate.
+                let mut held = self.last;
+                held.flags.input_invalid = true;
+                self.stats.invalid_samples += 1;
+                return HeadingUpdate {
+                    heading: held,
+                    step: None,
+                };
+            }
+            None => (0.01, false),
+        };
+        if gap {
+            self.stats.gaps += 1;
+        }
+        if !acc_ok && !gyro_ok && !mag_ok {
+            let mut held = self.last;
+            held.flags.input_invalid = true;
+            return HeadingUpdate {
+                heading: held,
+                step: None,
+            };
+        }
+        self.last_t_ns = Some(imu.t_ns);
+        let t0 = *self.first_t_ns.get_or_insert(imu.t_ns);
+
+        // Attitude and the vertical specific force.
+        let mut up_accel = 0.0;
+        if acc_ok {
+            let f_lp = self.specific_force.update(f, dt_s);
+            if let Some(a) = Attitude::from_specific_force(&f_lp) {
+                self.attitude = self.with_offsets(a);
+            }
+            let gravity = f_lp.norm();
+            up_accel = f.dot(&f_lp) / gravity - gravity;
+        }
+
+        // Gyro: raw yaw rate, standstill bias (3.5), propagation. Over a gap
+        // the last rate stands in for the missing samples.
+        let yaw_rate = if gyro_ok {
+            self.attitude.yaw_rate(&g)
+        } else {
+            self.filter.bias()
+        };
+        if gyro_ok
+            && acc_ok
+            && let Some(rest) = self
+                .standstill
+                .update(imu.t_ns, g.norm(), up_accel, yaw_rate, dt_s)
+        {
+            let (b, sigma) = initial_bias(
+                rest.mean_rate_radps,
+                rest.samples,
+                self.settings.bias.gyro_noise_dps.to_radians(),
+            );
+            // Standing is never perfectly still: a floor for what
+            // residual sway and settling leave in the mean.
+            let sigma = sigma.max(REST_BIAS_FLOOR_DPS.to_radians());
+            self.filter.observe_bias(b, sigma);
+            self.last_rest = Some((imu.t_ns, b, sigma));
+            self.last_bias_update_ns = Some(imu.t_ns);
+            self.stats.bias_initialisations += 1;
+        }
+        let integrated_rate = if gap {
+            0.5 * (yaw_rate + self.last_yaw_rate)
+        } else {
+            yaw_rate
+        };
+        self.filter.propagate(integrated_rate, dt_s);
+        self.raw_integral += integrated_rate * dt_s;
+        self.pure_gyro =
+            wrap_two_pi(self.pure_gyro + (integrated_rate - self.filter.bias()) * dt_s);
+        self.seconds += dt_s;
+        self.samples_total += 1;
+        self.last_yaw_rate = yaw_rate;
+
+        // Compass.
+        let b = self.settings.iron.apply(&b_meas);
+        self.compass = if mag_ok {
+            self.compass_of(&b, &self.attitude)
+        } else {
+            None
+        };
+        let mut field_norm = self.last.field_norm_ut;
+        if let Some((_, _, raw)) = self.compass {
+            let h = self.calibration.apply(raw).norm();
+            self.inclination = vertical(&b, &self.attitude).atan2(h);
+            if self.turn.update(
+                yaw_rate,
+                dt_s,
+                raw,
+                self.settings.turn_rate_dps.to_radians(),
+            ) {
+                self.finish_turn();
+            }
+            field_norm = self.field_norm(&b, raw);
+            self.disturbance.on_sample(field_norm);
+        }
+        // Align the gyro azimuth once the attitude filter has settled.
+        let settled =
+            imu.t_ns.saturating_sub(t0) as f64 * 1e-9 > 2.0 * self.settings.attitude_tau_s;
+        if !self.filter.aligned()
+            && settled
+            && let Some((azimuth, sigma, _)) = self.compass
+        {
+            self.filter.align(AzimuthFix {
+                azimuth_rad: azimuth,
+                sigma_rad: sigma,
+                t_ns: imu.t_ns,
+            });
+            // Windows before the alignment carry no gyro azimuth.
+            self.history = [None; HISTORY];
+            self.window.gyro.reset();
+        }
+
+        // The step window.
+        let w = &mut self.window;
+        if w.samples == 0 {
+            w.start_ns = imu.t_ns;
+        }
+        w.samples += 1;
+        if acc_ok {
+            w.f_sum += f;
+        }
+        if mag_ok {
+            w.b_sum += b;
+            w.b_samples += 1;
+        }
+        w.gyro.add(self.filter.azimuth());
+        w.pure.add(self.pure_gyro);
+        w.raw_yaw_integral += yaw_rate * dt_s;
+        w.seconds += dt_s;
+
+        let (azimuth, sigma, mode) = self.fused();
+        // Beyond π the azimuth is simply unknown.
+        let sigma = sigma.min(core::f64::consts::PI);
+        self.window.fused.add(azimuth);
+
+        let step = if acc_ok {
+            self.steps.update(imu.t_ns, up_accel, dt_s)
+        } else {
+            None
+        };
+        // A second without steps (standing, turning) closes a window too, so
+        // that the disturbance test and the bias updates go on.
+        let window_s = imu.t_ns.saturating_sub(self.window.start_ns) as f64 * 1e-9;
+        let step_output = if step.is_some() || window_s >= 1.0 {
+            self.close_window(imu.t_ns, step)
+        } else {
+            None
+        };
+
+        let verdict = self.disturbance.verdict();
+        let since_update = self.since_bias_update_s(imu.t_ns);
+        let (compass_azimuth, compass_sigma) = self.compass.map_or(
+            (self.last.compass_azimuth_rad, self.last.compass_sigma_rad),
+            |(a, s, _)| (a, s),
+        );
+        let heading = HeadingState {
+            azimuth_rad: azimuth,
+            sigma_azimuth_rad: sigma,
+            compass_azimuth_rad: compass_azimuth,
+            compass_sigma_rad: compass_sigma,
+            gyro_azimuth_rad: self.filter.azimuth(),
+            gyro_sigma_rad: self.filter.sigma_azimuth(),
+            gyro_bias_radps: self.filter.bias(),
+            gyro_bias_sigma_radps: self.filter.sigma_bias(),
+            pitch_rad: self.attitude.pitch_rad,
+            roll_rad: self.attitude.roll_rad,
+            field_norm_ut: field_norm,
+            field_rms_ut: verdict.rms_ut,
+            inclination_rad: self.inclination,
+            since_bias_update_s: since_update,
+            redundancy_pct: self.redundancy(imu.t_ns),
+            steps_complete_ns: self.steps.complete_before_ns().saturating_sub(1),
+            mode,
+            flags: self.flags(invalid || gap),
+        };
+        self.last = heading;
+        HeadingUpdate {
+            heading,
+            step: step_output,
+        }
+    }
+
+    fn flags(&self, input_invalid: bool) -> Flags {
+        Flags {
+            disturbed: self.disturbed,
+            standstill: self.standstill.still(),
+            turning_on_spot: self.on_spot(None),
+            calibrated: self.calibrated,
+            input_invalid,
+        }
+    }
+
+    /// Largest compass error of a disturbance below the detection
+    /// thresholds: atan(threshold / horizontal field), rad.
+    fn missed_disturbance_rad(&self, raw: Horizontal) -> f64 {
+        let d = &self.settings.disturbance;
+        (d.rms_threshold_ut.max(d.norm_threshold_ut) / self.calibration.apply(raw).norm().max(1.0))
+            .atan()
+    }
+
+    /// Turning on the spot: a long turn (beyond `turn_on_spot_deg`) and,
+    /// for a step, an acceleration peak well below the walking one.
+    fn on_spot(&self, step_peak_mps2: Option<f64>) -> bool {
+        let long_turn = self.turn.angle_rad().abs() > self.settings.turn_on_spot_deg.to_radians();
+        match (step_peak_mps2, self.walking_peak) {
+            (Some(peak), Some(walking)) => {
+                long_turn && peak < self.settings.turn_on_spot_peak_ratio * walking
+            }
+            _ => long_turn,
+        }
+    }
+
+    fn redundancy(&self, t_ns: u64) -> f64 {
+        let recent = self.since_bias_update_s(t_ns) <= self.settings.recent_update_s;
+        let gnss = self
+            .recent_course(t_ns, self.settings.gnss.recent_s)
+            .is_some();
+        redundancy_pct(self.disturbed, recent, gnss)
+    }
+
+    /// The fused azimuth of the current sample, its sigma and mode.
+    fn fused(&self) -> (f64, f64, Mode) {
+        let compass = self.compass.map(|(a, s, _)| (a, s));
+        let gyro = (self.filter.azimuth(), self.filter.sigma_azimuth());
+        match self.settings.azimuth_source {
+            AzimuthSource::Compass => match compass {
+                Some((a, s)) => (a, s, Mode::Compass),
+                None => (
+                    self.last.azimuth_rad,
+                    self.last.sigma_azimuth_rad,
+                    Mode::Compass,
+                ),
+            },
+            AzimuthSource::Gyro if self.filter.aligned() => (gyro.0, gyro.1, Mode::GyroBridge),
+            // The bias filter's azimuth: the gyroscope's short-term shape,
+            // kept on the compass by the updates while the field is stable.
+            AzimuthSource::Fused if self.filter.aligned() => (gyro.0, gyro.1, self.fused_mode()),
+            _ => match compass {
+                Some((a, _)) => (a, core::f64::consts::PI, Mode::Initialising),
+                None => (
+                    self.last.azimuth_rad,
+                    core::f64::consts::PI,
+                    Mode::Initialising,
+                ),
+            },
+        }
+    }
+
+    fn fused_mode(&self) -> Mode {
+        match (self.disturbed, self.last_update_from_gnss) {
+            (false, _) => Mode::Compass,
+            (true, true) => Mode::Gnss,
+            (true, false) => Mode::GyroBridge,
+        }
+    }
+
+    fn finish_turn(&mut self) {
+        let full_turn = self.turn.angle_rad().abs() >= 330f64.to_radians();
+        if self.settings.auto_calibration
+            && full_turn
+            && let Ok(fit) = fit_horizontal_with(
+                self.turn.points(),
+                self.settings.calibration_max_residual,
+                self.settings.calibration_model,
+            )
+        {
+            self.calibration = fit.calibration;
+            self.calibrated = true;
+            self.last_fit = Some(fit);
+            self.stats.calibrations += 1;
+            self.online.reset();
+            self.disturbance.relearn_reference();
+            // The compass changed: whatever the filter learnt from the
+            // uncalibrated one goes, its azimuth comes back at the next fix,
+            // and windows measured with the old compass are forgotten.
+            self.realign = true;
+            self.history = [None; HISTORY];
+        }
+        self.turn.reset();
+    }
+
+    fn history_back(&self, k: usize) -> Option<StepRecord> {
+        let index = (self.history_head + HISTORY - 1 - k % HISTORY) % HISTORY;
+        self.history.get(index).copied().flatten()
+    }
+
+    fn push_history(&mut self, record: StepRecord) {
+        if let Some(slot) = self.history.get_mut(self.history_head) {
+            *slot = Some(record);
+        }
+        self.history_head = (self.history_head + 1) % HISTORY;
+    }
+
+    /// Ends the current step window: disturbance verdict, bias filter,
+    /// online calibration, GNSS course, and the step (when one was detected).
+    fn close_window(&mut self, t_ns: u64, step: Option<DetectedStep>) -> Option<StepOutput> {
+        let w = self.window;
+        self.window = Window::default();
+        let n = f64::from(w.samples.max(1));
+        let step_attitude = Attitude::from_specific_force(&(w.f_sum / n))
+            .map(|a| self.with_offsets(a))
+            .unwrap_or(self.attitude);
+        let b_mean = w.b_sum / f64::from(w.b_samples.max(1));
+        let compass = if w.b_samples > 0 {
+            self.compass_of(&b_mean, &step_attitude)
+        } else {
+            None
+        };
+        let gyro_mean = w.gyro.mean().unwrap_or_else(|| self.filter.azimuth());
+        let pure_mean = w.pure.mean().unwrap_or(self.pure_gyro);
+        let previous = self.history_back(0);
+        let (dc, dg) = match (previous, compass) {
+            (Some(p), Some((c, _, _))) => (
+                p.compass.map_or(0.0, |pc| wrap_pi(c - pc)),
+                wrap_pi(pure_mean - p.pure),
+            ),
+            _ => (0.0, 0.0),
+        };
+        let verdict = self.disturbance.on_step(dc, dg);
+        self.disturbed_share =
+            0.95 * self.disturbed_share + if verdict.disturbed { 0.05 } else { 0.0 };
+        // Fixes in a mostly disturbed stretch share what the detection
+        // missed: an error the Kalman average cannot shrink.
+        let residual = self.settings.compass_residual_deg.to_radians();
+        let missed = compass.map_or(0.0, |(_, _, raw)| self.missed_disturbance_rad(raw));
+        self.filter
+            .set_systematic_sigma(residual.hypot(self.disturbed_share * missed));
+        // Hip sway alternates left and right: the azimuth of walk and the
+        // bias innovation are taken over a stride (this window and the
+        // previous one), where it cancels.
+        let stride = self.stride(compass.map(|c| c.0), gyro_mean, pure_mean, previous);
+        let was_disturbed = self.disturbed;
+        self.disturbed = verdict.disturbed || compass.is_none();
+        if self.disturbed {
+            self.stats.disturbed_windows += 1;
+        }
+        let duration = previous.map_or(w.seconds, |p| t_ns.saturating_sub(p.t_ns) as f64 * 1e-9);
+        let fusing = self.settings.azimuth_source == AzimuthSource::Fused;
+        if self.settings.azimuth_source != AzimuthSource::Compass {
+            self.filter.predict_step(duration);
+        }
+
+        if fusing && self.filter.aligned() && self.disturbed && !was_disturbed {
+            self.restart_bridge();
+            if self.quarantine.is_none() {
+                self.quarantine = Some((t_ns, 0));
+            }
+        }
+        if let Some((c, sigma, _)) = compass
+            && !self.disturbed
+            && self.realign
+            && fusing
+        {
+            // This window's compass only: the previous one used the old calibration.
+            self.realign = false;
+            let fix = AzimuthFix {
+                azimuth_rad: c,
+                sigma_rad: sigma,
+                t_ns,
+            };
+            let shift = wrap_pi(c - gyro_mean);
+            self.filter.align(AzimuthFix {
+                azimuth_rad: wrap_two_pi(self.filter.azimuth() + shift),
+                ..fix
+            });
+            self.restart_offset += shift;
+        }
+        let gyro_mean = if fusing {
+            self.window_gyro_after_restart(gyro_mean)
+        } else {
+            gyro_mean
+        };
+        if let Some((c, sigma, raw)) = compass
+            && !self.disturbed
+        {
+            self.last_update_from_gnss = false;
+            if fusing {
+                let (c_stride, g_stride) = stride.map_or((c, gyro_mean), |s| (s.compass, s.gyro));
+                // A clean window amid disturbed ones is less trustworthy
+                // than one in a clean stretch: what the detection missed
+                // is likelier there, and a field off by less than the
+                // thresholds deflects the compass by up to
+                // atan(threshold / horizontal field).
+                let fix = AzimuthFix {
+                    azimuth_rad: c_stride,
+                    sigma_rad: sigma.hypot(self.disturbed_share * self.missed_disturbance_rad(raw)),
+                    t_ns,
+                };
+                // The field is stable again, but it may be stably wrong (the
+                // paper resumes the compass here): until it agrees with the
+                // bridged gyro within the update threshold for a few windows,
+                // or the bridge is as long as a gyro can be trusted, the
+                // statistical gate does not apply.
+                let threshold = self.settings.bias.kalman_update_threshold_deg.to_radians();
+                let quarantined = self.quarantine.filter(|(since, _)| {
+                    t_ns.saturating_sub(*since) as f64 * 1e-9 < self.settings.max_bridge_s
+                });
+                let gate = quarantined.map(|_| threshold);
+                let considered = if self.standstill.still() {
+                    self.filter.consider_at_rest(fix, g_stride)
+                } else {
+                    self.filter.consider_gated(fix, g_stride, gate)
+                };
+                self.quarantine = match (quarantined, considered) {
+                    (None, _) => None,
+                    (Some((since, n)), Considered::Updated(_)) if n + 1 >= REQUALIFY_WINDOWS => {
+                        let _ = since;
+                        None
+                    }
+                    (Some((since, n)), Considered::Updated(_)) => Some((since, n + 1)),
+                    (Some((since, _)), _) => Some((since, 0)),
+                };
+                match considered {
+                    Considered::Updated(_) => {
+                        self.last_bias_update_ns = Some(t_ns);
+                        self.stats.compass_updates += 1;
+                    }
+                    Considered::Rejected { .. } => self.stats.rejected_fixes += 1,
+                    Considered::NotDue => {}
+                }
+            }
+            // A static calibration beats the online circle fit (walking
+            // tilts and soft iron bias it); the online fit is for a unit
+            // without one.
+            let uncalibrated =
+                !self.calibrated && self.settings.calibration == HorizontalCalibration::IDENTITY;
+            if uncalibrated && let Some(refined) = self.online.on_step(raw, &self.calibration) {
+                self.calibration = refined;
+                self.stats.hard_iron_corrections += 1;
+            }
+            if let Some(course) = self.recent_course(t_ns, 1.0)
+                && dg.abs() < 2f64.to_radians()
+            {
+                self.misalignment.add(wrap_pi(c - course.course_rad));
+            }
+        } else if fusing
+            && self.filter.method() == crate::BiasMethod::Kalman
+            && let Some(course) = self.recent_course(t_ns, 1.0)
+        {
+            // Only the Kalman filter weighs a fix: the other methods take it
+            // as truth, and a course at walking speed is too noisy for that.
+            // The compass is disturbed: the GNSS course keeps the gyro honest.
+            let sigma = self.course_sigma(&course);
+            let fix = AzimuthFix {
+                azimuth_rad: wrap_two_pi(course.course_rad + self.misalignment_rad()),
+                sigma_rad: sigma,
+                t_ns,
+            };
+            let reference = stride.map_or(gyro_mean, |s| s.gyro);
+            if let Considered::Updated(_) = self.filter.consider(fix, reference) {
+                self.last_update_from_gnss = true;
+                self.last_bias_update_ns = Some(t_ns);
+                self.stats.gnss_updates += 1;
+            }
+        }
+        self.straight_line_initialisation(&w, compass.map(|c| c.0));
+        self.push_history(StepRecord {
+            t_ns,
+            compass: compass.map(|c| c.0),
+            pure: pure_mean,
+            filter: self.filter,
+            raw_integral: self.raw_integral,
+            seconds: self.seconds,
+            samples: self.samples_total,
+        });
+
+        let detected = step?;
+        if self.turn.angle_rad().abs() < 30f64.to_radians() {
+            self.walking_peak = Some(
+                self.walking_peak
+                    .map_or(detected.peak_mps2, |w| 0.9 * w + 0.1 * detected.peak_mps2),
+            );
+        }
+        let (unit_azimuth, sigma, mode) = self.step_azimuth(compass, gyro_mean, &w, stride);
+        let sigma = sigma.min(core::f64::consts::PI);
+        let mounting = self.settings.mounting_yaw_deg.to_radians() + self.misalignment_rad();
+        let horizontal = compass.map_or(20.0, |(_, _, raw)| self.calibration.apply(raw).norm());
+        let undetectable_compass = (self.settings.disturbance.rms_threshold_ut / horizontal).atan();
+        let undetectable = if mode == Mode::Compass {
+            undetectable_compass
+        } else {
+            self.filter.sigma_azimuth().min(undetectable_compass)
+        };
+        Some(StepOutput {
+            step: detected,
+            azimuth_rad: wrap_two_pi(unit_azimuth - mounting),
+            sigma_azimuth_rad: sigma,
+            pitch_rad: step_attitude.pitch_rad,
+            roll_rad: step_attitude.roll_rad,
+            redundancy_pct: self.redundancy(t_ns),
+            since_bias_update_s: self.since_bias_update_s(t_ns),
+            undetectable_azimuth_rad: undetectable,
+            mode,
+            flags: Flags {
+                turning_on_spot: self.on_spot(Some(detected.peak_mps2)),
+                ..self.flags(false)
+            },
+        })
+    }
+
+    /// Stride means (this window and the previous one) of the compass and
+    /// gyro azimuths, moved forward by half a step with the gyro's rate over
+    /// the last stride (same-side windows, so sway-free): the azimuth of walk
+    /// at this step without the left/right alternation and without lag.
+    fn stride(
+        &self,
+        compass: Option<f64>,
+        gyro: f64,
+        pure: f64,
+        previous: Option<StepRecord>,
+    ) -> Option<Stride> {
+        let previous = previous?;
+        let before = self.history_back(1)?;
+        let c = compass?;
+        let pc = previous.compass?;
+        // Rotations from ψ: the filter's azimuth may have jumped at an update.
+        let turn = wrap_pi(pure - before.pure) / 4.0;
+        Some(Stride {
+            compass: wrap_two_pi(c - wrap_pi(c - pc) / 2.0 + turn),
+            gyro: wrap_two_pi(gyro - wrap_pi(pure - previous.pure) / 2.0 + turn),
+        })
+    }
+
+    /// The unit's azimuth over a step, its sigma and mode.
+    fn step_azimuth(
+        &self,
+        compass: Option<(f64, f64, Horizontal)>,
+        gyro_mean: f64,
+        w: &Window,
+        stride: Option<Stride>,
+    ) -> (f64, f64, Mode) {
+        let compass = compass.map(|(c, s, h)| (stride.map_or(c, |st| st.compass), s, h));
+        let gyro_mean = stride.map_or(gyro_mean, |st| st.gyro);
+        let gyro = (gyro_mean, self.filter.sigma_azimuth());
+        match (self.settings.azimuth_source, compass) {
+            (AzimuthSource::Compass, Some((c, s, _))) => (c, s, Mode::Compass),
+            (AzimuthSource::Compass, None) => (
+                w.fused.mean().unwrap_or(gyro_mean),
+                core::f64::consts::PI,
+                Mode::Compass,
+            ),
+            (AzimuthSource::Fused, _) if self.filter.aligned() => {
+                (gyro.0, gyro.1, self.fused_mode())
+            }
+            (AzimuthSource::Gyro, _) if self.filter.aligned() => (gyro.0, gyro.1, Mode::GyroBridge),
+            (_, Some((c, _, _))) => (c, core::f64::consts::PI, Mode::Initialising),
+            (_, None) => (gyro_mean, core::f64::consts::PI, Mode::Initialising),
+        }
+    }
+
+    /// A disturbance just began. The detection looks at the last windows,
+    /// so the compass may already have pulled the filter for a few of them:
+    /// the bias filter restarts from its state at the end of the last good
+    /// window and carries on with the gyroscope alone (paper §3.1: from the
+    /// last good azimuth).
+    fn restart_bridge(&mut self) {
+        let back = self
+            .settings
+            .disturbance
+            .window_steps
+            .max(self.settings.disturbance.rate_window_steps);
+        // The current window is not in the history yet: `back - 1` back is
+        // the oldest window of the detection, one more is the last good one.
+        let Some(good) = self.history_back(back.saturating_sub(1)) else {
+            return;
+        };
+        let mut filter = good.filter;
+        // A bias measured at rest since then owes nothing to the compass:
+        // it applies first, so that the bridge integrates with it.
+        if let Some((t, b, sigma)) = self.last_rest
+            && t > good.t_ns
+        {
+            filter.observe_bias(b, sigma);
+        }
+        filter.propagate_block(
+            self.raw_integral - good.raw_integral,
+            self.seconds - good.seconds,
+            self.samples_total.saturating_sub(good.samples) as f64,
+        );
+        filter.predict_step(self.seconds - good.seconds);
+        self.restart_offset = wrap_pi(filter.azimuth() - self.filter.azimuth());
+        self.filter = filter;
+    }
+
+    /// The window's mean gyro azimuth, moved by a bridge restart.
+    fn window_gyro_after_restart(&mut self, gyro_mean: f64) -> f64 {
+        let moved = wrap_two_pi(gyro_mean + self.restart_offset);
+        self.restart_offset = 0.0;
+        moved
+    }
+
+    /// Eq. (3.5) on a straight line: while the bias is still unknown, a few
+    /// steps walked straight (the compass steady) give the mean raw rate.
+    fn straight_line_initialisation(&mut self, w: &Window, compass: Option<f64>) {
+        if self.filter.bias_known() || self.disturbed || w.seconds <= 0.0 {
+            return;
+        }
+        let Some(now) = compass else {
+            return;
+        };
+        const STEPS: usize = 6;
+        let mut spread: f64 = 0.0;
+        for k in 0..STEPS {
+            match self.history_back(k).and_then(|r| r.compass) {
+                Some(c) => spread = spread.max(wrap_pi(c - now).abs()),
+                None => return,
+            }
+        }
+        if spread < 3f64.to_radians() && (w.raw_yaw_integral / w.seconds).is_finite() {
+            let samples = u64::from(w.samples);
+            let (b, sigma) = initial_bias(
+                w.raw_yaw_integral / w.seconds,
+                samples,
+                self.settings.bias.gyro_noise_dps.to_radians(),
+            );
+            // Hip sway makes one window a noisy sample of the mean rate.
+            self.filter
+                .initialise_bias(b, sigma.max(0.2f64.to_radians()));
+            self.last_bias_update_ns = Some(w.start_ns);
+            self.stats.bias_initialisations += 1;
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn invalid_sample_holds_the_last_heading_and_says_so() {
+        let mut est = HeadingEstimator::new(HeadingSettings::default()).unwrap();
+        let good = ImuInput::valid(0, [0.0, 0.0, -9.81], [0.0; 3], [20.0, 0.0, 40.0]);
+        let first = est.update(&good).heading;
+        let bad = ImuInput {
+            t_ns: 10_000_000,
+            acc_mps2: [f64::NAN; 3],
+            gyro_radps: [f64::INFINITY; 3],
+            mag_ut: [0.0; 3],
+            ..good
+        };
+        let held = est.update(&bad).heading;
+        assert!(held.flags.input_invalid);
+        assert_eq!(held.azimuth_rad, first.azimuth_rad);
+        assert_eq!(est.stats().invalid_samples, 1);
+    }
+
+    #[test]
+    fn a_zero_field_or_backwards_time_never_panics() {
+        let mut est = HeadingEstimator::new(HeadingSettings::default()).unwrap();
+        for k in 0..300u64 {
+            let t = if k == 150 { 0 } else { k * 10_000_000 };
+            let mag = if k % 7 == 0 {
+                [0.0; 3]
+            } else {
+                [20.0, 1.0, 40.0]
+            };
+            let s = est.update(&ImuInput::valid(t, [0.1, 0.0, -9.8], [0.0, 0.0, 0.01], mag));
+            assert!(s.heading.azimuth_rad.is_finite());
+        }
+        assert!(est.stats().invalid_samples >= 40);
+    }
+
+    #[test]
+    fn misalignment_applies_only_when_significant() {
+        let mut m = Misalignment::default();
+        for k in 0..40 {
+            m.add(if k % 2 == 0 { 0.01 } else { -0.01 });
+        }
+        assert_eq!(m.applied(30), 0.0);
+        let mut m = Misalignment::default();
+        for k in 0..40 {
+            m.add(0.05 + if k % 2 == 0 { 0.01 } else { -0.01 });
+        }
+        assert!((m.applied(30) - 0.05).abs() < 1e-9);
+    }
+}

@@ -1,0 +1,217 @@
+//! Standstill detection, for the bias initialisation of eq. (3.5): while
+//! the unit does not rotate, the mean measured yaw rate is the bias.
+
+/// Standstill detection settings.
+#[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+#[cfg_attr(feature = "serde", serde(deny_unknown_fields, default))]
+pub struct StandstillSettings {
+    /// Largest smoothed angular rate of a unit at rest, °/s.
+    pub gyro_threshold_dps: f64,
+    /// Largest smoothed |vertical specific force − g| of a unit at rest, m/s².
+    pub accel_threshold_mps2: f64,
+    /// Least standstill that gives a bias, s.
+    pub min_duration_s: f64,
+    /// During a long standstill, a new bias every this many seconds.
+    pub refresh_s: f64,
+}
+
+impl Default for StandstillSettings {
+    fn default() -> Self {
+        Self {
+            gyro_threshold_dps: 3.0,
+            accel_threshold_mps2: 0.25,
+            min_duration_s: 2.0,
+            refresh_s: 10.0,
+        }
+    }
+}
+
+impl StandstillSettings {
+    /// Checks every range.
+    pub fn validate(&self) -> Result<(), crate::SettingsError> {
+        if [
+            self.gyro_threshold_dps,
+            self.accel_threshold_mps2,
+            self.min_duration_s,
+            self.refresh_s,
+        ]
+        .iter()
+        .all(|v| *v > 0.0 && v.is_finite())
+        {
+            Ok(())
+        } else {
+            Err(crate::SettingsError::OutOfRange(
+                "standstill",
+                "positive values",
+            ))
+        }
+    }
+}
+
+/// A bias measured at rest: the mean raw yaw rate over `samples`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RestBias {
+    /// Mean raw yaw rate, rad/s.
+    pub mean_rate_radps: f64,
+    /// Samples averaged.
+    pub samples: u64,
+}
+
+/// Samples held back before they count: the smoothed detector notices the
+/// start of a motion late, so the last half second of a standstill (and
+/// the first, while the motion dies out) is not averaged.
+const DELAY: usize = 50;
+/// Samples skipped at the start of a standstill, while a turn or a step dies out.
+const LEAD: usize = 100;
+
+/// Detects standstill and averages the yaw rate meanwhile.
+#[derive(Debug, Clone)]
+pub struct StandstillDetector {
+    settings: StandstillSettings,
+    gyro_lp: f64,
+    accel_lp: f64,
+    still_since_ns: Option<u64>,
+    delay: [f64; DELAY],
+    delayed: usize,
+    sum: f64,
+    count: u64,
+    last_emit_ns: u64,
+    dt_s: f64,
+}
+
+impl Default for StandstillDetector {
+    fn default() -> Self {
+        Self::new(StandstillSettings::default())
+    }
+}
+
+impl StandstillDetector {
+    /// A detector with `settings`.
+    pub fn new(settings: StandstillSettings) -> Self {
+        Self {
+            settings,
+            gyro_lp: 0.0,
+            accel_lp: 0.0,
+            still_since_ns: None,
+            delay: [0.0; DELAY],
+            delayed: 0,
+            sum: 0.0,
+            count: 0,
+            last_emit_ns: 0,
+            dt_s: 0.01,
+        }
+    }
+
+    /// True while the unit is at rest.
+    pub fn still(&self) -> bool {
+        self.still_since_ns.is_some()
+    }
+
+    fn estimate(&mut self, t_ns: u64) -> Option<RestBias> {
+        self.still_since_ns?;
+        // At the rate of this detector's samples: long enough once the
+        // counted samples span min_duration_s.
+        let span_s = self.count as f64 * self.dt_s;
+        if span_s < self.settings.min_duration_s || self.count == 0 {
+            return None;
+        }
+        self.last_emit_ns = t_ns;
+        Some(RestBias {
+            mean_rate_radps: self.sum / self.count as f64,
+            samples: self.count,
+        })
+    }
+
+    /// Feeds one sample: the angular-rate magnitude, the vertical specific
+    /// force above gravity and the raw yaw rate. Returns a rest bias when a
+    /// standstill long enough ends, or every `refresh_s` during one.
+    pub fn update(
+        &mut self,
+        t_ns: u64,
+        gyro_norm_radps: f64,
+        up_accel_mps2: f64,
+        yaw_rate_radps: f64,
+        dt_s: f64,
+    ) -> Option<RestBias> {
+        let alpha = dt_s / (0.3 + dt_s);
+        self.dt_s = 0.99 * self.dt_s + 0.01 * dt_s;
+        self.gyro_lp += (gyro_norm_radps - self.gyro_lp) * alpha;
+        self.accel_lp += (up_accel_mps2.abs() - self.accel_lp) * alpha;
+        let threshold = self.settings.gyro_threshold_dps.to_radians();
+        let at_rest = self.gyro_lp < threshold
+            && gyro_norm_radps < 2.0 * threshold
+            && self.accel_lp < self.settings.accel_threshold_mps2;
+        match (at_rest, self.still_since_ns) {
+            (true, None) => {
+                self.still_since_ns = Some(t_ns);
+                self.last_emit_ns = t_ns;
+                self.sum = 0.0;
+                self.count = 0;
+                self.delayed = 0;
+                None
+            }
+            (true, Some(_)) => {
+                // Through the delay line: the sample that leaves it counts.
+                let slot = self.delayed % DELAY;
+                if self.delayed >= DELAY + LEAD
+                    && let Some(old) = self.delay.get(slot)
+                {
+                    self.sum += old;
+                    self.count += 1;
+                }
+                if let Some(cell) = self.delay.get_mut(slot) {
+                    *cell = yaw_rate_radps;
+                }
+                self.delayed += 1;
+                if t_ns.saturating_sub(self.last_emit_ns) as f64 * 1e-9 >= self.settings.refresh_s {
+                    self.estimate(t_ns)
+                } else {
+                    None
+                }
+            }
+            (false, Some(_)) => {
+                let estimate = self.estimate(t_ns);
+                self.still_since_ns = None;
+                estimate
+            }
+            (false, None) => None,
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_rest_period_gives_the_mean_rate_then_motion_ends_it() {
+        let mut d = StandstillDetector::new(StandstillSettings::default());
+        let mut estimates = Vec::new();
+        for k in 0..700u64 {
+            let t = k * 10_000_000;
+            let moving = k >= 600;
+            let (g, a) = if moving { (0.5, 2.0) } else { (0.003, 0.01) };
+            if let Some(e) = d.update(t, g, a, 0.003 + if k % 2 == 0 { 1e-3 } else { -1e-3 }, 0.01)
+            {
+                estimates.push(e);
+            }
+        }
+        assert!(!d.still());
+        let last = estimates.last().unwrap();
+        assert!((last.mean_rate_radps - 0.003).abs() < 1e-4, "{estimates:?}");
+        assert!(last.samples > 400);
+    }
+
+    #[test]
+    fn a_short_pause_gives_nothing() {
+        let mut d = StandstillDetector::new(StandstillSettings::default());
+        let mut got = 0;
+        for k in 0..300u64 {
+            let moving = !(100..150).contains(&k);
+            let (g, a) = if moving { (0.5, 2.0) } else { (0.0, 0.0) };
+            got += usize::from(d.update(k * 10_000_000, g, a, 0.0, 0.01).is_some());
+        }
+        assert_eq!(got, 0);
+    }
+}
