@@ -27,6 +27,10 @@ pub enum Command {
     Config(ConfigArgs),
     /// Run one pipeline process (the supervisor starts these; also for systemd units).
     Service(ServiceArgs),
+    /// Personal calibrations written into the user profile (steps, mag, attitude).
+    Calibrate(crate::calibrate::CalibrateArgs),
+    /// Score PNS against ground truth (`heading`: every azimuth method on the simulator).
+    Eval(crate::eval::EvalArgs),
 }
 
 /// Options every process of a system shares.

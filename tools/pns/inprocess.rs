@@ -208,7 +208,7 @@ fn navigation(
                     return Ok((stats, last));
                 }
                 stats.last_sensor_time_ns = h.header.sensor_time_ns;
-                stage.advance(h.header.sensor_time_ns, &mut |n| {
+                stage.advance(h.steps_complete_ns, &mut |n| {
                     emit(n, &mut track, &mut stats)
                 });
             }

@@ -4,7 +4,11 @@
 //! `pns service acquisition|heading|navigation` as children) or, with
 //! `--in-process`, the same stages as threads over crossbeam channels.
 
+pub mod calibrate;
+pub mod calibrate_heading;
 pub mod cli;
+pub mod eval;
+pub mod heading_eval;
 pub mod inprocess;
 mod launch;
 
@@ -50,6 +54,8 @@ pub fn execute(cli: Cli) -> Result<i32, CliError> {
         Command::Sim(args) => sim(&args),
         Command::Config(args) => config(&args),
         Command::Service(args) => service(&args),
+        Command::Calibrate(args) => calibrate::run(&args),
+        Command::Eval(args) => eval::run(&args),
     }
 }
 

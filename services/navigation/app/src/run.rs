@@ -113,6 +113,11 @@ where
     let mut heartbeats = Heartbeats::new(&heartbeat_service, period)?;
     let mut stats = ProcessStats::new(process::NAVIGATION, std::process::id());
     let mut stage = NavigationStage::new(config.navigation)?;
+    let live = domain.delivery() == pns_ipc::Delivery::Live;
+    stage.set_live_delivery(live);
+    // No health for this long: nobody is watching (live delivery only).
+    let silence = Duration::from_millis(config.supervisor.tick_ms.saturating_mul(25).max(500));
+    let mut last_health = std::time::Instant::now();
     let mut output = Output {
         publisher: nav_service.publisher()?,
         dir: options.out_dir.clone(),
@@ -177,15 +182,24 @@ where
         }
         if let Some(health) = health_sub.latest() {
             stage.on_health(&health);
+            last_health = std::time::Instant::now();
+        } else if live && last_health.elapsed() > silence {
+            stage.on_supervisor_silent();
         }
-        // The watermark first: every step and fix up to its time was
-        // published before it, so draining them afterwards gets them all.
+        stage.on_inputs_lost(
+            heading_sub.lost() + steps_sub.lost() + gnss_sub.lost() + baro_sub.lost(),
+        );
+        // The watermark first: every step up to it, and every fix up to the
+        // heading's time, was published before the heading sample, so
+        // draining them afterwards gets them all.
         while let Some(heading) = heading_sub.receive() {
             stats.samples_in += 1;
             if heading.header.is_end_of_stream() {
                 end_of_stream = true;
             } else {
-                watermark = watermark.max(heading.header.sensor_time_ns);
+                // Not the heading's own time: steps come out after their
+                // heel strike, so the watermark is where they are complete.
+                watermark = watermark.max(heading.steps_complete_ns);
                 stats.last_sensor_time_ns = watermark;
             }
         }

@@ -1,11 +1,28 @@
 //! Navigation for PNS as pure code, the paper's *factual* approach: each
-//! step moves the position by a step length along the azimuth of walk,
-//! and the position's sigma grows with the azimuth and step-length sigmas.
-//! Time comes in as data; no IPC, clocks or files.
+//! step moves the position by a modelled step length along the azimuth of
+//! walk; GNSS fixes and the barometer aid it; every solution carries its
+//! sigma and the paper's reliability indicators. Time comes in as data; no
+//! IPC, clocks or files.
+//!
+//! - [`step_model`]: the calibrated step model (frequency and variance) and
+//!   Weinberg's, their calibration from a known distance;
+//! - [`filter`]: the per-step Kalman filter (position, step scale, azimuth
+//!   error, GNSS error) and its GNSS update;
+//! - [`baro`]: barometric altitude, calibration, floors, stairs;
+//! - [`reliability`]: Tables 1 and 2 and the external reliability (Figure 8);
+//! - [`Navigator`]: puts them together, validates every input.
 
+pub mod baro;
+pub mod filter;
 pub mod geodesy;
+pub mod reliability;
+pub mod step_model;
 
+use baro::{Altimeter, BaroOutcome, BaroSettings};
+use filter::{PositionFilter, Update};
 use geodesy::Reference;
+use reliability::{ExternalReliability, ReliabilityInputs};
+use step_model::{FeatureSmoother, StepModelSettings, model_length};
 
 /// A setting out of its range.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -15,22 +32,107 @@ pub enum SettingsError {
     OutOfRange(&'static str, &'static str),
 }
 
-/// Navigation settings, in human units.
+/// GNSS aiding settings (`[navigation.gnss]`).
+#[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+#[cfg_attr(feature = "serde", serde(deny_unknown_fields, default))]
+pub struct GnssSettings {
+    /// Fuse GNSS fixes (default true).
+    pub enabled: bool,
+    /// Horizontal 1-sigma of the white (fix-to-fix) part of a fix's error, m (default 0.5);
+    /// the rest of its hacc is slowly varying.
+    pub white_sigma_m: f64,
+    /// Correlation time of the slowly varying part, s (default 30).
+    pub correlation_s: f64,
+    /// Gate on the squared Mahalanobis distance of a fix (2 dof; default 16 ≈ 99.97 %).
+    pub gate_chi2: f64,
+    /// Fixes with a larger hacc are not used, m (default 50).
+    pub max_hacc_m: f64,
+    /// Two consecutive fixes implying a faster walk are an impossible jump, m/s (default 10).
+    pub max_speed_mps: f64,
+    /// After this many fixes rejected in a row that agree with each other
+    /// (no jump between them), the position is taken to be wrong and
+    /// re-initialised on them (default 3).
+    pub reset_after_rejections: u32,
+    /// A fix fused within this interval counts as satellites available (Table 2), s (default 5).
+    pub recent_s: f64,
+    /// A GNSS course counts as a GPS azimuth (Table 1) above this speed, m/s (default 0.8).
+    pub course_min_speed_mps: f64,
+    /// Use GNSS heights to calibrate the barometer (default true).
+    pub use_height: bool,
+}
+
+impl Default for GnssSettings {
+    fn default() -> Self {
+        Self {
+            enabled: true,
+            white_sigma_m: 0.5,
+            correlation_s: 30.0,
+            gate_chi2: 16.0,
+            max_hacc_m: 50.0,
+            max_speed_mps: 10.0,
+            reset_after_rejections: 3,
+            recent_s: 5.0,
+            course_min_speed_mps: 0.8,
+            use_height: true,
+        }
+    }
+}
+
+impl GnssSettings {
+    /// Checks every range.
+    pub fn validate(&self) -> Result<(), SettingsError> {
+        use SettingsError::OutOfRange;
+        for (v, name) in [
+            (self.white_sigma_m, "gnss.white_sigma_m"),
+            (self.correlation_s, "gnss.correlation_s"),
+            (self.gate_chi2, "gnss.gate_chi2"),
+            (self.max_hacc_m, "gnss.max_hacc_m"),
+            (self.max_speed_mps, "gnss.max_speed_mps"),
+            (self.recent_s, "gnss.recent_s"),
+            (self.course_min_speed_mps, "gnss.course_min_speed_mps"),
+        ] {
+            if !(v > 0.0 && v.is_finite()) {
+                return Err(OutOfRange(name, "> 0"));
+            }
+        }
+        if self.reset_after_rejections < 2 {
+            return Err(OutOfRange("gnss.reset_after_rejections", ">= 2"));
+        }
+        Ok(())
+    }
+}
+
+/// Navigation settings, in human units (`[navigation]`).
 #[derive(Debug, Clone, Copy, PartialEq)]
 #[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 #[cfg_attr(feature = "serde", serde(deny_unknown_fields, default))]
 pub struct NavSettings {
-    /// Step length when no model applies, m.
-    pub step_length_m: f64,
-    /// 1-sigma of one step length, m.
-    pub step_length_sigma_m: f64,
+    /// Correlation time of the azimuth error of walk, s (default 60): a
+    /// compass deviation or an undetected disturbance lasts many steps.
+    pub azimuth_correlation_s: f64,
+    /// A gyro bias update younger than this is recent (Table 1), s (default
+    /// 120, the paper's gyro bridging limit).
+    pub recent_bias_update_s: f64,
+    /// An upstream input gap lowers the reliability for this long, s of sensor time (default 5).
+    pub input_gap_hold_s: f64,
+    /// Step length model (the user profile calibrates it).
+    pub step_model: StepModelSettings,
+    /// GNSS aiding.
+    pub gnss: GnssSettings,
+    /// Barometric altitude.
+    pub baro: BaroSettings,
 }
 
 impl Default for NavSettings {
     fn default() -> Self {
         Self {
-            step_length_m: 0.75,
-            step_length_sigma_m: 0.05,
+            azimuth_correlation_s: 60.0,
+            recent_bias_update_s: 120.0,
+            input_gap_hold_s: 5.0,
+            step_model: StepModelSettings::default(),
+            gnss: GnssSettings::default(),
+            baro: BaroSettings::default(),
         }
     }
 }
@@ -38,13 +140,19 @@ impl Default for NavSettings {
 impl NavSettings {
     /// Checks every range.
     pub fn validate(&self) -> Result<(), SettingsError> {
-        if !(self.step_length_m > 0.1 && self.step_length_m < 2.5) {
-            return Err(SettingsError::OutOfRange("step_length_m", "0.1..2.5 m"));
+        use SettingsError::OutOfRange;
+        if !(self.azimuth_correlation_s > 0.0 && self.azimuth_correlation_s.is_finite()) {
+            return Err(OutOfRange("azimuth_correlation_s", "> 0 s"));
         }
-        if !(self.step_length_sigma_m >= 0.0 && self.step_length_sigma_m < 1.0) {
-            return Err(SettingsError::OutOfRange("step_length_sigma_m", "0..1 m"));
+        if !(self.recent_bias_update_s > 0.0) {
+            return Err(OutOfRange("recent_bias_update_s", "> 0 s"));
         }
-        Ok(())
+        if !(self.input_gap_hold_s >= 0.0 && self.input_gap_hold_s < 3600.0) {
+            return Err(OutOfRange("input_gap_hold_s", "0..3600 s"));
+        }
+        self.step_model.validate()?;
+        self.gnss.validate()?;
+        self.baro.validate()
     }
 }
 
@@ -71,18 +179,109 @@ pub struct StepInput {
     pub duration_s: f64,
     /// Variance of the vertical specific force over the step, (m/s²)².
     pub acc_variance_m2ps4: f64,
+    /// Peak-to-peak vertical specific force over the step, m/s².
+    pub acc_peak_to_peak_mps2: f64,
     /// Azimuth of walk, rad, true north.
     pub azimuth_rad: f64,
     /// Its 1-sigma, rad.
     pub sigma_azimuth_rad: f64,
-    /// Redundancy number of the azimuth, %.
-    pub redundancy_pct: f64,
+    /// Seconds since the last gyro bias update.
+    pub since_bias_update_s: f64,
+    /// Largest azimuth error the disturbance detection would miss, rad.
+    pub undetectable_azimuth_rad: f64,
     /// Azimuth source.
     pub mode: AzimuthMode,
     /// The compass was disturbed.
     pub disturbed: bool,
     /// A step on the spot (turning in place): no displacement.
     pub on_spot: bool,
+}
+
+/// A GNSS fix.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct GnssInput {
+    /// Time of the fix, ns.
+    pub t_ns: u64,
+    /// Latitude, degrees.
+    pub lat_deg: f64,
+    /// Longitude, degrees.
+    pub lon_deg: f64,
+    /// Height, m.
+    pub alt_m: f64,
+    /// Horizontal accuracy (1-sigma), m.
+    pub hacc_m: f64,
+    /// Vertical accuracy (1-sigma), m; NaN when unknown.
+    pub vacc_m: f64,
+    /// Ground speed, m/s; NaN when unknown.
+    pub speed_mps: f64,
+    /// Course over ground, degrees; NaN when unknown.
+    pub course_deg: f64,
+    /// The receiver has a horizontal fix.
+    pub has_fix: bool,
+    /// The fix has a height (3-D).
+    pub has_height: bool,
+    /// Acquisition flagged the fix as invalid.
+    pub flagged_invalid: bool,
+}
+
+/// How far the upstream processes can be trusted (from the supervisor's health).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Trust {
+    /// Heading fusion and its inputs are trustworthy.
+    pub heading: bool,
+    /// The barometer input is trustworthy.
+    pub baro: bool,
+}
+
+impl Default for Trust {
+    fn default() -> Self {
+        Self {
+            heading: true,
+            baro: true,
+        }
+    }
+}
+
+/// Flags of a solution.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct NavFlags {
+    /// Latitude/longitude are valid.
+    pub latlon_valid: bool,
+    /// A GNSS fix was fused since the previous solution.
+    pub gnss_updated: bool,
+    /// A GNSS fix was rejected since the previous solution.
+    pub gnss_rejected: bool,
+    /// A pressure was rejected since the previous solution.
+    pub baro_rejected: bool,
+    /// The height comes from the barometer.
+    pub baro_altitude: bool,
+    /// The azimuth was disturbed at this step.
+    pub disturbed: bool,
+    /// The step was on stairs (horizontal length of a tread).
+    pub stairs: bool,
+    /// The floor changed at this step.
+    pub floor_changed: bool,
+    /// The step was on the spot (no displacement).
+    pub on_spot: bool,
+    /// The step's inputs were not usable; fallbacks were used.
+    pub step_invalid: bool,
+    /// The dead-reckoning inputs are not trustworthy (health).
+    pub untrusted: bool,
+    /// Fixes disagreed so long that the position was re-initialised on them.
+    pub gnss_reset: bool,
+}
+
+/// Counters of rejected inputs, since the start.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct NavCounters {
+    /// GNSS fixes fused.
+    pub gnss_accepted: u32,
+    /// GNSS fixes rejected (invalid, impossible jump, outlier).
+    pub gnss_rejected: u32,
+    /// Pressures rejected (invalid, spike).
+    pub baro_rejected: u32,
+    /// Steps with unusable inputs.
+    pub steps_invalid: u32,
 }
 
 /// The navigation solution after a step.
@@ -108,42 +307,94 @@ pub struct NavState {
     pub sigma_east_m: f64,
     /// 1-sigma north, m.
     pub sigma_north_m: f64,
-    /// 1-sigma up, m.
+    /// Covariance east-north, m².
+    pub cov_east_north_m2: f64,
+    /// 1-sigma up, m (NaN without an altitude source).
     pub sigma_up_m: f64,
     /// Distance walked, m.
     pub distance_m: f64,
-    /// Azimuth of the last step, rad.
+    /// Azimuth of the last step (after the GNSS-estimated correction), rad.
     pub azimuth_rad: f64,
     /// Its 1-sigma, rad.
     pub sigma_azimuth_rad: f64,
     /// Length of the last step, m.
     pub step_length_m: f64,
-    /// Redundancy number, %.
+    /// Step scale estimated by GNSS (1 = the model).
+    pub step_scale: f64,
+    /// Its 1-sigma.
+    pub step_scale_sigma: f64,
+    /// Redundancy number (Table 1), %.
     pub redundancy_pct: f64,
-    /// Planimetric reliability, %.
+    /// Planimetric reliability (Table 2), %.
     pub reliability_plan_pct: f64,
-    /// Altimetric reliability, %.
+    /// Altimetric reliability (Table 2), %.
     pub reliability_alt_pct: f64,
-    /// External reliability, m.
+    /// External reliability, horizontal, m.
     pub external_reliability_m: f64,
+    /// External reliability, east component, m.
+    pub external_reliability_east_m: f64,
+    /// External reliability, north component, m.
+    pub external_reliability_north_m: f64,
+    /// Seconds since the last fused GNSS fix (NaN: none yet).
+    pub since_gnss_s: f64,
+    /// Seconds since the barometer's last calibration (NaN: none).
+    pub since_baro_calibration_s: f64,
+    /// Floor, 0 at the start.
+    pub floor: i32,
     /// Azimuth source of the last step.
     pub mode: AzimuthMode,
-    /// The last step was disturbed.
-    pub disturbed: bool,
-    /// Latitude/longitude are valid.
-    pub latlon_valid: bool,
+    /// Flags.
+    pub flags: NavFlags,
+    /// Counters.
+    pub counters: NavCounters,
 }
 
-/// Dead reckoning by steps.
+/// The last valid fix received, for the impossible-jump test.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct SeenFix {
+    t_ns: u64,
+    east_m: f64,
+    north_m: f64,
+    hacc_m: f64,
+}
+
+/// The last step, to place a fix that falls between steps.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct LastStep {
+    t_ns: u64,
+    duration_s: f64,
+    length_m: f64,
+    azimuth_rad: f64,
+}
+
+/// Dead reckoning by steps with GNSS and barometer aiding.
 #[derive(Debug, Clone)]
 pub struct Navigator {
     settings: NavSettings,
     reference: Option<Reference>,
+    reference_alt_known: bool,
+    filter: PositionFilter,
+    altimeter: Altimeter,
+    features: FeatureSmoother,
+    external: ExternalReliability,
+    last_event_ns: Option<u64>,
+    last_step: Option<LastStep>,
+    last_azimuth: Option<(f64, f64)>,
+    seen_fix: Option<SeenFix>,
+    last_fused_ns: Option<u64>,
+    last_height_ns: Option<u64>,
+    last_height_fused_ns: Option<u64>,
+    last_course_ns: Option<u64>,
+    rejected_in_row: u32,
+    model_distance_m: f64,
+    pending: NavFlags,
     state: NavState,
-    var_east: f64,
-    var_north: f64,
-    cov_en: f64,
 }
+
+const MAX_SIGMA_AZIMUTH_RAD: f64 = std::f64::consts::PI;
+
+/// Azimuth sigma assumed for a step whose own is not usable, rad (20°).
+const FALLBACK_SIGMA_AZIMUTH_RAD: f64 = 0.349_065_850_398_865_9;
 
 impl Navigator {
     /// A navigator starting at the origin; `reference` gives lat/lon.
@@ -152,24 +403,71 @@ impl Navigator {
         let mut nav = Self {
             settings,
             reference,
-            state: NavState::default(),
-            var_east: 0.0,
-            var_north: 0.0,
-            cov_en: 0.0,
+            reference_alt_known: reference.is_some_and(|r| r.alt_m.is_finite()),
+            filter: PositionFilter::new(settings.step_model.scale_sigma()),
+            altimeter: Altimeter::new(settings.baro),
+            features: FeatureSmoother::default(),
+            external: ExternalReliability::default(),
+            last_event_ns: None,
+            last_step: None,
+            last_azimuth: None,
+            seen_fix: None,
+            last_fused_ns: None,
+            last_height_ns: None,
+            last_height_fused_ns: None,
+            last_course_ns: None,
+            rejected_in_row: 0,
+            model_distance_m: 0.0,
+            pending: NavFlags::default(),
+            state: NavState {
+                step_scale: 1.0,
+                step_scale_sigma: settings.step_model.scale_sigma(),
+                sigma_up_m: f64::NAN,
+                since_gnss_s: f64::NAN,
+                since_baro_calibration_s: f64::NAN,
+                ..NavState::default()
+            },
         };
         nav.update_geodetic();
         Ok(nav)
     }
 
-    /// Sets the reference point that gives latitude and longitude.
+    /// The settings in use.
+    pub fn settings(&self) -> &NavSettings {
+        &self.settings
+    }
+
+    /// Sets the reference point that gives latitude and longitude; its
+    /// `alt_m` is NaN when the start's height is unknown.
     pub fn set_reference(&mut self, reference: Option<Reference>) {
-        self.reference = reference;
+        self.reference = reference.map(|r| Reference {
+            alt_m: if r.alt_m.is_finite() { r.alt_m } else { 0.0 },
+            ..r
+        });
+        self.reference_alt_known = reference.is_some_and(|r| r.alt_m.is_finite());
         self.update_geodetic();
+    }
+
+    /// The reference point in use.
+    pub fn reference(&self) -> Option<Reference> {
+        self.reference
     }
 
     /// The current solution.
     pub fn state(&self) -> &NavState {
         &self.state
+    }
+
+    /// The step model currently estimated: the settings' model times the
+    /// GNSS-estimated scale, and its 1-sigma (fraction).
+    pub fn estimated_step_model(&self) -> (StepModelSettings, f64) {
+        let (scale, sigma) = self.filter.scale();
+        let mut m = self.settings.step_model;
+        m.frequency_m_per_hz *= scale;
+        m.variance_m_per_m2ps4 *= scale;
+        m.offset_m *= scale;
+        m.weinberg_k *= scale;
+        (m, sigma)
     }
 
     fn update_geodetic(&mut self) {
@@ -178,123 +476,390 @@ impl Navigator {
             self.state.lat_deg = lat;
             self.state.lon_deg = lon;
             self.state.alt_m = r.alt_m + self.state.up_m;
-            self.state.latlon_valid = true;
+            self.state.flags.latlon_valid = true;
         }
     }
 
-    /// Advances by one step.
-    pub fn on_step(&mut self, step: &StepInput) -> NavState {
-        let length = if step.on_spot {
-            0.0
-        } else {
-            self.settings.step_length_m
+    /// Lets the Gauss-Markov errors evolve up to `t_ns`.
+    fn elapse(&mut self, t_ns: u64) {
+        if let Some(last) = self.last_event_ns {
+            if t_ns <= last {
+                return;
+            }
+            let dt = (t_ns - last) as f64 * 1e-9;
+            self.filter.elapse(
+                dt,
+                self.settings.azimuth_correlation_s,
+                self.settings.gnss.correlation_s,
+            );
+        }
+        self.last_event_ns = Some(t_ns);
+    }
+
+    fn recent(&self, t_ns: u64, since: Option<u64>, window_s: f64) -> bool {
+        since.is_some_and(|s| t_ns.saturating_sub(s) as f64 * 1e-9 <= window_s)
+    }
+
+    /// A pressure sample.
+    pub fn on_baro(&mut self, t_ns: u64, pressure_pa: f64, flagged_invalid: bool) {
+        if !self.settings.baro.enabled {
+            return;
+        }
+        if self
+            .altimeter
+            .on_pressure(t_ns, pressure_pa, flagged_invalid)
+            == BaroOutcome::Rejected
+        {
+            self.state.counters.baro_rejected = self.state.counters.baro_rejected.saturating_add(1);
+            self.pending.baro_rejected = true;
+        }
+    }
+
+    /// A known height at `t_ns` (m above the reference, 1-sigma `sigma_m`):
+    /// calibrates the barometer at a known point.
+    pub fn calibrate_altitude(&mut self, t_ns: u64, alt_m: f64, sigma_m: f64) {
+        let base = self.reference.map_or(0.0, |r| r.alt_m);
+        self.altimeter.calibrate(t_ns, alt_m - base, sigma_m);
+    }
+
+    fn reject_fix(&mut self) {
+        self.state.counters.gnss_rejected = self.state.counters.gnss_rejected.saturating_add(1);
+        self.pending.gnss_rejected = true;
+    }
+
+    /// A GNSS fix: validated, gated and fused.
+    pub fn on_gnss(&mut self, fix: &GnssInput) {
+        let g = self.settings.gnss;
+        if !g.enabled || !fix.has_fix {
+            return;
+        }
+        let valid = !fix.flagged_invalid
+            && fix.lat_deg.is_finite()
+            && fix.lon_deg.is_finite()
+            && fix.lat_deg.abs() <= 90.0
+            && fix.lon_deg.abs() <= 180.0
+            && fix.hacc_m.is_finite()
+            && fix.hacc_m > 0.0
+            && fix.hacc_m <= g.max_hacc_m;
+        if !valid {
+            self.reject_fix();
+            return;
+        }
+        self.elapse(fix.t_ns);
+        let reference = match self.reference {
+            Some(r) => r,
+            None => {
+                // No start position known: the first fix places the start.
+                let here = Reference {
+                    lat_deg: fix.lat_deg,
+                    lon_deg: fix.lon_deg,
+                    alt_m: 0.0,
+                };
+                let (e, n) = self.filter.position();
+                let (lat, lon) = here.to_lat_lon(-e, -n);
+                let height_known = fix.has_height && fix.alt_m.is_finite();
+                let r = Reference {
+                    lat_deg: lat,
+                    lon_deg: lon,
+                    alt_m: if height_known {
+                        fix.alt_m - self.state.up_m
+                    } else {
+                        0.0
+                    },
+                };
+                self.reference = Some(r);
+                self.reference_alt_known = height_known;
+                self.filter.shift(0.0, 0.0, fix.hacc_m * fix.hacc_m / 2.0);
+                self.seen_fix = Some(SeenFix {
+                    t_ns: fix.t_ns,
+                    east_m: e,
+                    north_m: n,
+                    hacc_m: fix.hacc_m,
+                });
+                self.last_fused_ns = Some(fix.t_ns);
+                self.state.counters.gnss_accepted += 1;
+                self.pending.gnss_updated = true;
+                self.update_geodetic();
+                return;
+            }
         };
-        let sigma_length = if step.on_spot {
-            0.0
-        } else {
-            self.settings.step_length_sigma_m
+        let (e, n) = reference.to_east_north(fix.lat_deg, fix.lon_deg);
+        if !(e.is_finite() && n.is_finite()) {
+            self.reject_fix();
+            return;
+        }
+        // Two fixes further apart than a walker can go are a jump.
+        let jump = self.seen_fix.is_some_and(|s| {
+            let dt = fix.t_ns.saturating_sub(s.t_ns) as f64 * 1e-9;
+            let d = (e - s.east_m).hypot(n - s.north_m);
+            d > g.max_speed_mps * dt + 3.0 * (s.hacc_m + fix.hacc_m)
+        });
+        self.seen_fix = Some(SeenFix {
+            t_ns: fix.t_ns,
+            east_m: e,
+            north_m: n,
+            hacc_m: fix.hacc_m,
+        });
+        if jump {
+            // A jump breaks the chain of fixes that agree with each other.
+            self.rejected_in_row = 0;
+            self.reject_fix();
+            return;
+        }
+        // Where the walker is now: part of a step beyond the last one.
+        let (offset_e, offset_n) = match self.last_step {
+            Some(s) if s.duration_s > 0.0 && fix.t_ns > s.t_ns => {
+                let frac = ((fix.t_ns - s.t_ns) as f64 * 1e-9 / s.duration_s).min(1.0);
+                let d = frac * s.length_m;
+                (d * s.azimuth_rad.sin(), d * s.azimuth_rad.cos())
+            }
+            _ => (0.0, 0.0),
         };
-        let (s, c) = step.azimuth_rad.sin_cos();
+        let offset = offset_e.hypot(offset_n);
+        let white = (g.white_sigma_m * g.white_sigma_m / 2.0 + (0.3 * offset).powi(2)).sqrt();
+        let correlated =
+            ((fix.hacc_m * fix.hacc_m - g.white_sigma_m * g.white_sigma_m).max(0.01) / 2.0).sqrt();
+        let z = (e - offset_e, n - offset_n);
+        let backup = self.filter.clone();
+        let mut outcome = self.filter.gnss(z, correlated, white, g.gate_chi2);
+        if matches!(outcome, Update::Rejected(_))
+            && self.rejected_in_row + 1 >= g.reset_after_rejections
+        {
+            // The fixes agree with each other, not with the position: the
+            // position is what is wrong.
+            let (pe, pn) = self.filter.position();
+            let miss = (z.0 - pe).powi(2) + (z.1 - pn).powi(2);
+            self.filter.inflate_position(miss + fix.hacc_m * fix.hacc_m);
+            outcome = self.filter.gnss(z, correlated, white, f64::INFINITY);
+            self.pending.gnss_reset = true;
+        }
+        if !self.filter.is_healthy() {
+            self.filter = backup;
+            outcome = Update::Rejected(f64::NAN);
+        }
+        match outcome {
+            Update::Accepted(_) => {
+                self.rejected_in_row = 0;
+                self.last_fused_ns = Some(fix.t_ns);
+                self.state.counters.gnss_accepted =
+                    self.state.counters.gnss_accepted.saturating_add(1);
+                self.pending.gnss_updated = true;
+                self.external.reset();
+                if fix.speed_mps.is_finite()
+                    && fix.speed_mps >= g.course_min_speed_mps
+                    && fix.course_deg.is_finite()
+                {
+                    self.last_course_ns = Some(fix.t_ns);
+                }
+                self.gnss_height(fix, &reference);
+            }
+            Update::Rejected(_) => {
+                self.rejected_in_row = self.rejected_in_row.saturating_add(1);
+                self.reject_fix();
+            }
+        }
+        let (pe, pn) = self.filter.position();
+        self.state.east_m = pe;
+        self.state.north_m = pn;
+        self.update_sigmas();
+        self.update_geodetic();
+    }
+
+    fn gnss_height(&mut self, fix: &GnssInput, reference: &Reference) {
+        let g = self.settings.gnss;
+        if !(g.use_height
+            && self.reference_alt_known
+            && fix.has_height
+            && fix.alt_m.is_finite()
+            && fix.vacc_m.is_finite()
+            && fix.vacc_m > 0.0)
+        {
+            return;
+        }
+        // Heights a few seconds apart share most of their error: each one
+        // counts for the fraction of a correlation time it covers.
+        let dt = self.last_height_ns.map_or(g.correlation_s, |t| {
+            fix.t_ns.saturating_sub(t) as f64 * 1e-9
+        });
+        self.last_height_ns = Some(fix.t_ns);
+        let inflation = (g.correlation_s / dt.max(1e-3)).max(1.0).sqrt();
+        if self.altimeter.gnss_up(
+            fix.t_ns,
+            fix.alt_m - reference.alt_m,
+            fix.vacc_m * inflation,
+            g.gate_chi2,
+        ) {
+            self.last_height_fused_ns = Some(fix.t_ns);
+        }
+    }
+
+    fn update_sigmas(&mut self) {
+        let (ve, vn, cen) = self.filter.position_covariance();
+        self.state.sigma_east_m = ve.max(0.0).sqrt();
+        self.state.sigma_north_m = vn.max(0.0).sqrt();
+        self.state.cov_east_north_m2 = cen;
+        let (scale, sigma) = self.filter.scale();
+        self.state.step_scale = scale;
+        self.state.step_scale_sigma = sigma;
+    }
+
+    /// Advances by one step; `trust` says whether the upstream processes
+    /// are healthy (the supervisor's view).
+    pub fn on_step(&mut self, step: &StepInput, trust: Trust) -> NavState {
+        self.elapse(step.t_ns);
+        let settings = self.settings;
+        let mut flags = NavFlags {
+            latlon_valid: false,
+            ..self.pending
+        };
+        self.pending = NavFlags::default();
+
+        let (features, features_ok) = self.features.features(
+            &settings.step_model,
+            step.duration_s,
+            step.acc_variance_m2ps4,
+            step.acc_peak_to_peak_mps2,
+        );
+        let stairs = !step.on_spot && self.altimeter.on_stairs();
+        let model = if step.on_spot {
+            0.0
+        } else if stairs {
+            settings.step_model.stair_length_m / self.filter.scale().0.max(0.5)
+        } else {
+            model_length(&settings.step_model, &features)
+        };
+        let azimuth_ok = step.azimuth_rad.is_finite();
+        let (azimuth, sigma) = if azimuth_ok {
+            let sigma = if step.sigma_azimuth_rad.is_finite() && step.sigma_azimuth_rad >= 0.0 {
+                step.sigma_azimuth_rad.min(MAX_SIGMA_AZIMUTH_RAD)
+            } else {
+                FALLBACK_SIGMA_AZIMUTH_RAD
+            };
+            (step.azimuth_rad, sigma)
+        } else {
+            let (a, s) = self.last_azimuth.unwrap_or((0.0, MAX_SIGMA_AZIMUTH_RAD));
+            (a, s.max(FALLBACK_SIGMA_AZIMUTH_RAD))
+        };
+        let sigma_ok = step.sigma_azimuth_rad.is_finite() && step.sigma_azimuth_rad >= 0.0;
+        if azimuth_ok {
+            self.last_azimuth = Some((azimuth, sigma));
+        }
+        flags.step_invalid = !(features_ok && azimuth_ok && sigma_ok);
+        if flags.step_invalid {
+            self.state.counters.steps_invalid = self.state.counters.steps_invalid.saturating_add(1);
+        }
+
+        let (length, used_azimuth) = if model > 0.0 {
+            let backup = self.filter.clone();
+            let out = self.filter.step(
+                model,
+                azimuth,
+                sigma,
+                settings.step_model.random_sigma_pct / 100.0,
+            );
+            if self.filter.is_healthy() {
+                out
+            } else {
+                self.filter = backup;
+                (0.0, azimuth)
+            }
+        } else {
+            (0.0, azimuth + self.filter.azimuth_correction().0)
+        };
+        if length > 0.0 {
+            self.model_distance_m += model;
+            self.external
+                .add_step(length, used_azimuth, step.undetectable_azimuth_rad);
+            self.last_step = Some(LastStep {
+                t_ns: step.t_ns,
+                duration_s: if step.duration_s.is_finite() && step.duration_s > 0.0 {
+                    step.duration_s
+                } else {
+                    1.0 / features.frequency_hz
+                },
+                length_m: length,
+                azimuth_rad: used_azimuth,
+            });
+        } else {
+            self.last_step = None;
+        }
+
+        // Table 1 from what the heading says about this step.
+        let t = step.t_ns;
+        let disturbed = step.disturbed
+            || matches!(
+                step.mode,
+                AzimuthMode::GyroBridge | AzimuthMode::Initialising
+            );
+        let recent_bias = step.since_bias_update_s.is_finite()
+            && step.since_bias_update_s >= 0.0
+            && step.since_bias_update_s <= settings.recent_bias_update_s
+            && step.mode != AzimuthMode::Initialising;
+        let gnss_azimuth = step.mode == AzimuthMode::Gnss
+            || self.recent(t, self.last_course_ns, settings.gnss.recent_s);
+        let redundancy = if trust.heading {
+            reliability::redundancy_pct(disturbed, recent_bias, gnss_azimuth)
+        } else {
+            reliability::redundancy_pct(true, false, gnss_azimuth)
+        };
+        let (scale, scale_sigma) = self.filter.scale();
+        let inputs = ReliabilityInputs {
+            satellites: self.recent(t, self.last_fused_ns, settings.gnss.recent_s),
+            satellite_height: self.recent(t, self.last_height_fused_ns, settings.gnss.recent_s),
+            step_model_calibrated: settings.step_model.calibrated
+                || scale_sigma <= settings.step_model.calibrated_scale_sigma_pct / 100.0,
+            azimuth_redundancy_pct: redundancy,
+            barometer_calibrated: self.altimeter.calibration_valid(t),
+            dead_reckoning_trusted: trust.heading,
+            barometer_trusted: trust.baro,
+        };
+
         let st = &mut self.state;
-        st.t_ns = step.t_ns;
+        st.t_ns = t;
         st.steps += 1;
-        st.east_m += length * s;
-        st.north_m += length * c;
-        st.distance_m += length;
-        // First-order propagation of d = L (sin α, cos α) with independent
-        // σ_L and σ_α per step.
-        let sa = step.sigma_azimuth_rad;
-        let j_l = (s, c);
-        let j_a = (length * c, -length * s);
-        self.var_east += j_l.0 * j_l.0 * sigma_length * sigma_length + j_a.0 * j_a.0 * sa * sa;
-        self.var_north += j_l.1 * j_l.1 * sigma_length * sigma_length + j_a.1 * j_a.1 * sa * sa;
-        self.cov_en += j_l.0 * j_l.1 * sigma_length * sigma_length + j_a.0 * j_a.1 * sa * sa;
-        st.sigma_east_m = self.var_east.sqrt();
-        st.sigma_north_m = self.var_north.sqrt();
-        st.azimuth_rad = step.azimuth_rad;
-        st.sigma_azimuth_rad = step.sigma_azimuth_rad;
+        let (e, n) = self.filter.position();
+        st.east_m = e;
+        st.north_m = n;
+        // The best estimate of the distance walked applies today's scale to
+        // every step: the person's scale did not change, our knowledge did.
+        st.distance_m = scale * self.model_distance_m;
+        st.azimuth_rad = used_azimuth.rem_euclid(std::f64::consts::TAU);
+        st.sigma_azimuth_rad = sigma;
         st.step_length_m = length;
-        st.redundancy_pct = step.redundancy_pct;
+        st.step_scale = scale;
+        st.step_scale_sigma = scale_sigma;
+        st.redundancy_pct = redundancy;
+        st.reliability_plan_pct = reliability::planimetric_pct(&inputs);
+        st.reliability_alt_pct = reliability::altimetric_pct(&inputs);
+        st.external_reliability_m = self.external.horizontal_m();
+        st.external_reliability_east_m = self.external.east_m();
+        st.external_reliability_north_m = self.external.north_m();
+        st.since_gnss_s = self
+            .last_fused_ns
+            .map_or(f64::NAN, |f| t.saturating_sub(f) as f64 * 1e-9);
+        st.since_baro_calibration_s = self.altimeter.since_calibration_s(t).unwrap_or(f64::NAN);
         st.mode = step.mode;
-        st.disturbed = step.disturbed;
+        match self.altimeter.up() {
+            Some((up, sigma_up)) => {
+                st.up_m = up;
+                st.sigma_up_m = sigma_up;
+                flags.baro_altitude = true;
+            }
+            None => st.sigma_up_m = f64::NAN,
+        }
+        let (floor, changed) = self.altimeter.floor();
+        st.floor = floor;
+        flags.floor_changed = changed;
+        flags.stairs = stairs;
+        flags.disturbed = step.disturbed;
+        flags.on_spot = step.on_spot;
+        flags.untrusted = !trust.heading || !trust.baro;
+        st.flags = flags;
+        self.update_sigmas();
         self.update_geodetic();
         self.state
     }
 }
 
 #[cfg(test)]
-mod tests {
-    use super::*;
-    use approx::assert_abs_diff_eq;
-
-    fn step(azimuth_deg: f64) -> StepInput {
-        StepInput {
-            t_ns: 0,
-            duration_s: 0.55,
-            acc_variance_m2ps4: 2.0,
-            azimuth_rad: azimuth_deg.to_radians(),
-            sigma_azimuth_rad: 3f64.to_radians(),
-            redundancy_pct: 50.0,
-            mode: AzimuthMode::Compass,
-            disturbed: false,
-            on_spot: false,
-        }
-    }
-
-    #[test]
-    fn steps_east_then_north_end_at_the_corner() {
-        let mut nav = Navigator::new(NavSettings::default(), None).unwrap();
-        for _ in 0..10 {
-            nav.on_step(&step(90.0));
-        }
-        for _ in 0..10 {
-            nav.on_step(&step(0.0));
-        }
-        let s = nav.state();
-        assert_abs_diff_eq!(s.east_m, 7.5, epsilon = 1e-9);
-        assert_abs_diff_eq!(s.north_m, 7.5, epsilon = 1e-9);
-        assert_abs_diff_eq!(s.distance_m, 15.0, epsilon = 1e-9);
-        assert_eq!(s.steps, 20);
-        assert!(!s.latlon_valid);
-    }
-
-    #[test]
-    fn steps_on_the_spot_count_but_do_not_move() {
-        let mut nav = Navigator::new(NavSettings::default(), None).unwrap();
-        let s = nav.on_step(&StepInput {
-            on_spot: true,
-            ..step(45.0)
-        });
-        assert_eq!(s.steps, 1);
-        assert_eq!((s.east_m, s.north_m, s.distance_m), (0.0, 0.0, 0.0));
-    }
-
-    #[test]
-    fn walking_north_grows_the_cross_track_sigma_with_the_azimuth_sigma() {
-        let mut nav = Navigator::new(NavSettings::default(), None).unwrap();
-        for _ in 0..100 {
-            nav.on_step(&step(0.0));
-        }
-        let s = nav.state();
-        // East: 100 steps × 0.75 m × 3° each (independent): √100 · 0.75 · 0.0524.
-        assert_abs_diff_eq!(
-            s.sigma_east_m,
-            10.0 * 0.75 * 3f64.to_radians(),
-            epsilon = 1e-9
-        );
-        assert_abs_diff_eq!(s.sigma_north_m, 10.0 * 0.05, epsilon = 1e-9);
-    }
-
-    #[test]
-    fn reference_gives_latitude_and_longitude() {
-        let r = Reference {
-            lat_deg: 46.5,
-            lon_deg: 6.5,
-            alt_m: 400.0,
-        };
-        let mut nav = Navigator::new(NavSettings::default(), Some(r)).unwrap();
-        let s = nav.on_step(&step(0.0));
-        assert!(s.latlon_valid);
-        assert!(s.lat_deg > 46.5 && (s.lon_deg - 6.5).abs() < 1e-12);
-    }
-}
+mod tests;

@@ -1,0 +1,266 @@
+//! Navigator behaviour: dead reckoning, GNSS aiding, barometer, bad input.
+
+use super::*;
+use approx::assert_abs_diff_eq;
+
+fn step(t_s: f64, azimuth_deg: f64) -> StepInput {
+    StepInput {
+        t_ns: (t_s * 1e9) as u64,
+        duration_s: 0.5,
+        acc_variance_m2ps4: 2.0,
+        acc_peak_to_peak_mps2: 6.0,
+        azimuth_rad: azimuth_deg.to_radians(),
+        sigma_azimuth_rad: 3f64.to_radians(),
+        since_bias_update_s: 10.0,
+        undetectable_azimuth_rad: 0.0,
+        mode: AzimuthMode::Compass,
+        disturbed: false,
+        on_spot: false,
+    }
+}
+
+#[test]
+fn steps_east_then_north_end_at_the_corner() {
+    let mut nav = Navigator::new(NavSettings::default(), None).unwrap();
+    for k in 0..10 {
+        nav.on_step(&step(k as f64 * 0.5, 90.0), Trust::default());
+    }
+    for k in 10..20 {
+        nav.on_step(&step(k as f64 * 0.5, 0.0), Trust::default());
+    }
+    let s = nav.state();
+    // 1/0.5 s = 2 Hz: 0.35·2 + 0.12 = 0.82 m per step.
+    assert_abs_diff_eq!(s.east_m, 8.2, epsilon = 1e-6);
+    assert_abs_diff_eq!(s.north_m, 8.2, epsilon = 1e-6);
+    assert_abs_diff_eq!(s.distance_m, 16.4, epsilon = 1e-6);
+    assert_eq!(s.steps, 20);
+    assert!(!s.flags.latlon_valid);
+}
+
+fn fix(t_s: f64, reference: &Reference, east: f64, north: f64, hacc: f64) -> GnssInput {
+    let (lat, lon) = reference.to_lat_lon(east, north);
+    GnssInput {
+        t_ns: (t_s * 1e9) as u64,
+        lat_deg: lat,
+        lon_deg: lon,
+        alt_m: reference.alt_m,
+        hacc_m: hacc,
+        vacc_m: 1.5 * hacc,
+        speed_mps: 1.4,
+        course_deg: 0.0,
+        has_fix: true,
+        has_height: true,
+        flagged_invalid: false,
+    }
+}
+
+const REF: Reference = Reference {
+    lat_deg: 46.5,
+    lon_deg: 6.5,
+    alt_m: 400.0,
+};
+
+/// Walks north with a 5° azimuth error; fixes every second except in
+/// `outage` (s); returns the navigator and the true north position.
+fn walk_north(seconds: f64, outage: (f64, f64)) -> (Navigator, f64, f64) {
+    let mut nav = Navigator::new(NavSettings::default(), Some(REF)).unwrap();
+    let (mut t, mut north, mut worst) = (0.0, 0.0, 0.0f64);
+    let mut next_fix = 1.0;
+    while t < seconds {
+        t += 0.5;
+        north += 0.82;
+        let mut s = step(t, 5.0);
+        s.sigma_azimuth_rad = 2f64.to_radians();
+        let st = nav.on_step(&s, Trust::default());
+        worst = worst.max(st.east_m.hypot(st.north_m - north));
+        if t >= next_fix {
+            next_fix += 1.0;
+            if !(outage.0..outage.1).contains(&t) {
+                nav.on_gnss(&fix(t, &REF, 0.0, north, 2.0));
+            }
+        }
+    }
+    (nav, north, worst)
+}
+
+#[test]
+fn gnss_keeps_the_error_bounded_and_the_sigma_honest_through_an_outage() {
+    let (nav, north, worst) = walk_north(400.0, (100.0, 220.0));
+    let s = nav.state();
+    let error = s.east_m.hypot(s.north_m - north);
+    assert!(error < 3.0, "{error}");
+    // A 5° error over 120 s of walking: ~17 m at the end of the outage.
+    assert!(worst < 25.0, "{worst}");
+    assert!(s.counters.gnss_accepted > 250);
+    assert!(s.flags.latlon_valid);
+    assert!(s.reliability_plan_pct >= 50.0);
+}
+
+#[test]
+fn bad_fixes_are_rejected_flagged_and_counted() {
+    let mut nav = Navigator::new(NavSettings::default(), Some(REF)).unwrap();
+    for k in 1..=20 {
+        let t = k as f64 * 0.5;
+        nav.on_step(&step(t, 0.0), Trust::default());
+        nav.on_gnss(&fix(t, &REF, 0.0, 0.82 * k as f64, 2.0));
+    }
+    let before = nav.state().counters;
+    let mut nan = fix(10.2, &REF, 0.0, 16.4, 2.0);
+    nan.lat_deg = f64::NAN;
+    nav.on_gnss(&nan);
+    let mut no_hacc = fix(10.3, &REF, 0.0, 16.4, 2.0);
+    no_hacc.hacc_m = f64::NAN;
+    nav.on_gnss(&no_hacc);
+    // A kilometre away a second later: an impossible jump.
+    nav.on_gnss(&fix(11.0, &REF, 1000.0, 17.0, 2.0));
+    let mut flagged = fix(11.2, &REF, 0.0, 17.0, 2.0);
+    flagged.flagged_invalid = true;
+    nav.on_gnss(&flagged);
+    let s = nav.on_step(&step(11.5, 0.0), Trust::default());
+    assert_eq!(s.counters.gnss_rejected, before.gnss_rejected + 4);
+    assert!(s.flags.gnss_rejected);
+    assert!(s.east_m.abs() < 2.0, "{}", s.east_m);
+    assert!(s.east_m.is_finite() && s.sigma_east_m.is_finite());
+}
+
+#[test]
+fn fixes_that_agree_with_each_other_win_over_a_wrong_position() {
+    let mut nav = Navigator::new(NavSettings::default(), Some(REF)).unwrap();
+    for k in 1..=20 {
+        nav.on_step(&step(k as f64 * 0.5, 0.0), Trust::default());
+    }
+    // The walker was in fact 60 m east all along (a wrong start).
+    for k in 0..6 {
+        nav.on_gnss(&fix(10.0 + k as f64 * 0.2, &REF, 60.0, 16.4, 2.0));
+    }
+    let s = nav.on_step(&step(11.5, 0.0), Trust::default());
+    assert!((s.east_m - 60.0).abs() < 3.0, "{}", s.east_m);
+    assert!(s.flags.gnss_reset);
+}
+
+#[test]
+fn pressure_spikes_and_nonsense_are_rejected_and_counted() {
+    let mut nav = Navigator::new(NavSettings::default(), Some(REF)).unwrap();
+    let p0 = 96_000.0;
+    for k in 0..100 {
+        nav.on_baro(k * 40_000_000, p0, false);
+    }
+    nav.on_baro(4_000_000_000, p0 - 2000.0, false);
+    nav.on_baro(4_040_000_000, f64::NAN, false);
+    nav.on_baro(4_080_000_000, -5.0, false);
+    nav.on_baro(4_120_000_000, p0, true);
+    let s = nav.on_step(&step(4.2, 0.0), Trust::default());
+    assert_eq!(s.counters.baro_rejected, 4);
+    assert!(s.flags.baro_rejected && s.flags.baro_altitude);
+    assert!(s.up_m.abs() < 0.2, "{}", s.up_m);
+    assert_eq!(s.reliability_alt_pct, 50.0);
+}
+
+#[test]
+fn table_1_rows_follow_the_heading_state() {
+    let mut nav = Navigator::new(NavSettings::default(), None).unwrap();
+    let cases = [
+        (true, 500.0, 0.0),
+        (true, 10.0, 25.0),
+        (false, 500.0, 50.0),
+        (false, 10.0, 75.0),
+    ];
+    for (k, (disturbed, since, pct)) in cases.iter().enumerate() {
+        let mut s = step(k as f64, 0.0);
+        s.disturbed = *disturbed;
+        s.since_bias_update_s = *since;
+        assert_eq!(nav.on_step(&s, Trust::default()).redundancy_pct, *pct);
+    }
+    // A GPS azimuth adds 25 %.
+    let mut s = step(10.0, 0.0);
+    s.mode = AzimuthMode::Gnss;
+    assert_eq!(nav.on_step(&s, Trust::default()).redundancy_pct, 100.0);
+    // Untrusted heading (health): as disturbed without a recent update.
+    let s = step(11.0, 0.0);
+    let untrusted = Trust {
+        heading: false,
+        baro: true,
+    };
+    let st = nav.on_step(&s, untrusted);
+    assert_eq!(st.redundancy_pct, 0.0);
+    assert!(st.flags.untrusted);
+}
+
+#[test]
+fn external_reliability_accumulates_until_a_fix() {
+    let mut nav = Navigator::new(NavSettings::default(), Some(REF)).unwrap();
+    let mut s = step(0.5, 0.0);
+    s.undetectable_azimuth_rad = 2f64.to_radians();
+    let mut last = nav.on_step(&s, Trust::default());
+    for k in 2..=10 {
+        s.t_ns = k * 500_000_000;
+        last = nav.on_step(&s, Trust::default());
+    }
+    // 10 steps of 0.82 m north, 2° each: 10·0.82·2° east.
+    assert_abs_diff_eq!(
+        last.external_reliability_east_m,
+        8.2 * 2f64.to_radians(),
+        epsilon = 1e-9
+    );
+    assert_abs_diff_eq!(last.external_reliability_north_m, 0.0, epsilon = 1e-9);
+    nav.on_gnss(&fix(5.2, &REF, 0.0, 8.2, 2.0));
+    s.t_ns = 5_500_000_000;
+    let after = nav.on_step(&s, Trust::default());
+    // One step since the fix (its length now scaled by what GNSS learnt).
+    assert_abs_diff_eq!(
+        after.external_reliability_m,
+        after.step_length_m * 2f64.to_radians(),
+        epsilon = 1e-9
+    );
+}
+
+#[test]
+fn nonsense_steps_do_not_break_the_solution() {
+    let mut nav = Navigator::new(NavSettings::default(), None).unwrap();
+    nav.on_step(&step(0.5, 45.0), Trust::default());
+    let mut bad = step(1.0, f64::NAN);
+    bad.sigma_azimuth_rad = f64::NAN;
+    bad.duration_s = f64::NAN;
+    bad.acc_variance_m2ps4 = f64::INFINITY;
+    let s = nav.on_step(&bad, Trust::default());
+    assert!(s.flags.step_invalid);
+    assert_eq!(s.counters.steps_invalid, 1);
+    assert!(s.east_m.is_finite() && s.sigma_east_m.is_finite());
+    assert!(s.east_m > 0.0 && s.north_m > 0.0);
+}
+
+/// Walks a circle of `radius_m` at 2 Hz with steps `true_length_m` long
+/// (the model says 0.82 m), perfect-ish fixes every second; returns the
+/// step scale learnt and its sigma.
+fn learn_scale_on_a_circle(radius_m: f64, true_length_m: f64, seconds: f64) -> (f64, f64) {
+    let mut nav = Navigator::new(NavSettings::default(), Some(REF)).unwrap();
+    let (mut t, mut angle) = (0.0, 0.0f64);
+    let mut next_fix = 1.0;
+    while t < seconds {
+        t += 0.5;
+        angle += true_length_m / radius_m;
+        // Counter-clockwise from east; each step along its chord.
+        let (east, north) = (radius_m * angle.sin(), radius_m * (1.0 - angle.cos()));
+        let chord = angle - 0.5 * true_length_m / radius_m;
+        let mut s = step(t, 90.0 - chord.to_degrees());
+        s.sigma_azimuth_rad = 1f64.to_radians();
+        nav.on_step(&s, Trust::default());
+        if t >= next_fix {
+            next_fix += 1.0;
+            nav.on_gnss(&fix(t, &REF, east, north, 1.0));
+        }
+    }
+    (nav.state().step_scale, nav.state().step_scale_sigma)
+}
+
+#[test]
+fn gnss_teaches_the_step_scale_on_straights_and_on_loops() {
+    for radius in [1e6, 40.0] {
+        let (scale, sigma) = learn_scale_on_a_circle(radius, 0.90, 600.0);
+        assert!(
+            (scale - 0.90 / 0.82).abs() < 0.02,
+            "radius {radius}: scale {scale:.3} ± {sigma:.3}, true {:.3}",
+            0.90 / 0.82
+        );
+    }
+}
