@@ -98,10 +98,75 @@ pub use iceoryx2::waitset::WaitSetRunResult;
 /// their ports afterwards); false when a termination request (SIGINT,
 /// SIGTERM) arrived or the WaitSet failed.
 pub fn idle<S: Service>(waitset: &WaitSet<S>, timeout: std::time::Duration) -> bool {
-    !matches!(
-        waitset.wait_and_process_once_with_timeout(|_| CallbackProgression::Continue, timeout),
-        Ok(WaitSetRunResult::TerminationRequest | WaitSetRunResult::Interrupt) | Err(_)
-    )
+    !wait(waitset, timeout, None).stop
+}
+
+/// What a wait on a stage's WaitSet saw.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct Wake {
+    /// A termination request (SIGINT, SIGTERM) arrived or the WaitSet failed.
+    pub stop: bool,
+    /// The input attached with a deadline stayed silent beyond it.
+    pub missed_deadline: bool,
+}
+
+/// Waits on `waitset` up to `timeout`; `deadline` is the guard of an input
+/// attached with [`WaitSet::attach_deadline`], whose misses are reported.
+pub fn wait<S: Service>(
+    waitset: &WaitSet<S>,
+    timeout: std::time::Duration,
+    deadline: Option<&WaitSetGuard<'_, '_, S>>,
+) -> Wake {
+    let mut missed_deadline = false;
+    let result = waitset.wait_and_process_once_with_timeout(
+        |id| {
+            if deadline.is_some_and(|g| id.has_missed_deadline(g)) {
+                missed_deadline = true;
+            }
+            CallbackProgression::Continue
+        },
+        timeout,
+    );
+    let stop = match result {
+        Ok(WaitSetRunResult::TerminationRequest) | Err(_) => true,
+        // Any signal interrupts the wait (a SIGSTOP/SIGCONT pair too): only
+        // SIGINT and SIGTERM, which iceoryx2 records, mean stop, and the
+        // next wait reports them first thing.
+        Ok(WaitSetRunResult::Interrupt) => matches!(
+            waitset.wait_and_process_once_with_timeout(
+                |_| CallbackProgression::Continue,
+                std::time::Duration::ZERO
+            ),
+            Ok(WaitSetRunResult::TerminationRequest) | Err(_)
+        ),
+        Ok(_) => false,
+    };
+    Wake {
+        stop,
+        missed_deadline,
+    }
+}
+
+/// Counts an input's deadline misses as episodes: one miss per silence,
+/// however many deadline periods it lasts.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct DeadlineMisses {
+    armed: bool,
+    /// Episodes so far.
+    pub count: u64,
+}
+
+impl DeadlineMisses {
+    /// After a wake-up: `received` is whether input arrived since the last one.
+    pub fn update(&mut self, wake: Wake, received: bool) {
+        if wake.missed_deadline && self.armed {
+            self.count += 1;
+            self.armed = false;
+        }
+        if received {
+            self.armed = true;
+        }
+    }
 }
 
 /// Errors naming the service, node or configuration they concern.

@@ -198,7 +198,18 @@ impl<S: Service, M: Message> Publisher<S, M> {
 
     /// Stamps the header (`seq`, `publish_ns`), sends the sample and wakes
     /// the readers. Returns the stamped sample as sent.
-    pub fn publish(&mut self, mut sample: M) -> Result<M, PublishError> {
+    pub fn publish(&mut self, sample: M) -> Result<M, PublishError> {
+        let sent = self.publish_quiet(sample)?;
+        // A failed wake-up is not a lost sample: readers also drain on their
+        // next wake-up. Deadline services report MissedDeadline here after
+        // delivering, which must not stop the producer.
+        let _ = self.notifier.notify();
+        Ok(sent)
+    }
+
+    /// As [`Publisher::publish`] without waking the readers: for samples
+    /// read on the reader's own schedule (heartbeats, on the supervisor's tick).
+    pub fn publish_quiet(&mut self, mut sample: M) -> Result<M, PublishError> {
         let header = sample.header_mut();
         header.seq = self.seq;
         header.publish_ns = monotonic_ns();
@@ -214,10 +225,6 @@ impl<S: Service, M: Message> Publisher<S, M> {
             return Err(PublishError::Send);
         }
         self.seq += 1;
-        // A failed wake-up is not a lost sample: readers also drain on their
-        // next wake-up. Deadline services report MissedDeadline here after
-        // delivering, which must not stop the producer.
-        let _ = self.notifier.notify();
         Ok(sample)
     }
 
@@ -256,6 +263,12 @@ impl<S: Service, M: Message> Subscriber<S, M> {
     /// the first sample received sets the baseline (a tool attaching late).
     pub fn expect_from_start(&self) {
         self.expected_seq.set(Some(0));
+    }
+
+    /// Counts samples missing before `seq` as lost: a restarted process
+    /// whose predecessor took everything before `seq`.
+    pub fn expect_seq(&self, seq: u64) {
+        self.expected_seq.set(Some(seq));
     }
 
     /// The listener, to attach to a WaitSet.

@@ -64,6 +64,13 @@ impl LatencyHistogram {
         }
     }
 
+    /// The largest latency recorded (constant time).
+    pub fn max_ns(&self) -> u64 {
+        self.histogram
+            .as_ref()
+            .map_or(0, |h| if h.is_empty() { 0 } else { h.max() })
+    }
+
     /// Forgets everything recorded.
     pub fn reset(&mut self) {
         if let Some(h) = self.histogram.as_mut() {
@@ -89,9 +96,23 @@ pub struct ProcessStats {
     pub rows_rejected: u64,
     /// Sensor time of the last input.
     pub last_sensor_time_ns: u64,
+    /// Input deadline misses (paced runs).
+    pub deadline_misses: u64,
+    /// Sequence number of the last sample taken from the main input.
+    pub last_input_seq: u64,
+    /// What a restart would resume from (heading fusion fills it).
+    pub resume: pns_msgs::ResumeState,
     latency: LatencyHistogram,
+    /// Percentiles as of the last refresh (computing them walks the
+    /// histogram, too costly for every heartbeat).
+    percentiles: Percentiles,
+    percentiles_at_count: u64,
     window_max_ns: u64,
 }
+
+/// Percentiles in heartbeats are refreshed after this many new samples
+/// (and on every state other than running).
+const PERCENTILE_REFRESH_SAMPLES: u64 = 1000;
 
 impl ProcessStats {
     /// Counters for `process` (a `pns_msgs::process` value) running as `pid`.
@@ -105,7 +126,12 @@ impl ProcessStats {
             samples_dropped: 0,
             rows_rejected: 0,
             last_sensor_time_ns: 0,
+            deadline_misses: 0,
+            last_input_seq: 0,
+            resume: pns_msgs::ResumeState::default(),
             latency: LatencyHistogram::new(),
+            percentiles: Percentiles::default(),
+            percentiles_at_count: 0,
             window_max_ns: 0,
         }
     }
@@ -126,8 +152,21 @@ impl ProcessStats {
     }
 
     /// A heartbeat with the counters so far; starts a new latency window.
+    /// The run's percentiles are refreshed every
+    /// `PERCENTILE_REFRESH_SAMPLES` samples, and always when the process is
+    /// not simply running (its last heartbeats carry the exact figures).
     pub fn heartbeat(&mut self, state: u32) -> Heartbeat {
-        let p = self.latency.percentiles();
+        let stale = self.samples_out >= self.percentiles_at_count + PERCENTILE_REFRESH_SAMPLES
+            || (self.percentiles.count == 0 && self.samples_out > 0);
+        if state != pns_msgs::run_state::RUNNING || stale {
+            self.percentiles = self.latency.percentiles();
+            self.percentiles_at_count = self.samples_out;
+        }
+        let p = Percentiles {
+            // The largest is kept as it goes: always current.
+            max_ns: self.latency.max_ns(),
+            ..self.percentiles
+        };
         let hb = Heartbeat {
             header: Header {
                 sensor_time_ns: self.last_sensor_time_ns,
@@ -142,11 +181,14 @@ impl ProcessStats {
             samples_out: self.samples_out,
             samples_dropped: self.samples_dropped,
             rows_rejected: self.rows_rejected,
+            deadline_misses: self.deadline_misses,
+            last_input_seq: self.last_input_seq,
             latency_p50_ns: p.p50_ns,
             latency_p99_ns: p.p99_ns,
             latency_p999_ns: p.p999_ns,
             latency_max_ns: p.max_ns,
             latency_window_max_ns: self.window_max_ns,
+            resume: self.resume,
         };
         self.window_max_ns = 0;
         hb
@@ -178,20 +220,24 @@ impl<S: iceoryx2::service::Service> Heartbeats<S> {
         std::time::Duration::from_nanos(self.period_ns)
     }
 
-    /// Beats now.
+    /// Beats now. Heartbeats wake nobody: the supervisor reads them on its
+    /// own tick, so beating every sensor period costs no extra wake-ups.
     pub fn beat(&mut self, stats: &mut ProcessStats, state: u32) {
         let now = crate::clock::monotonic_ns();
         let mut hb = stats.heartbeat(state);
         hb.header.origin_ns = now;
         // A heartbeat that cannot be sent is itself the symptom the
         // supervisor watches for; nothing else to do here.
-        let _ = self.publisher.publish(hb);
+        let _ = self.publisher.publish_quiet(hb);
         self.next_ns = now.saturating_add(self.period_ns);
     }
 
-    /// Beats if a period has passed since the last beat.
+    /// Beats if (nearly) a period has passed since the last beat: a process
+    /// woken once per period beats on every wake-up even when the wake-up
+    /// comes a little early, so its beats stay one period apart.
     pub fn beat_if_due(&mut self, stats: &mut ProcessStats, state: u32) {
-        if crate::clock::monotonic_ns() >= self.next_ns {
+        let slack = self.period_ns / 8;
+        if crate::clock::monotonic_ns().saturating_add(slack) >= self.next_ns {
             self.beat(stats, state);
         }
     }

@@ -468,10 +468,43 @@ pub mod run_state {
     pub const STOPPING: u32 = 3;
 }
 
-/// Liveness and counters of one process, a few times a second.
+/// `ResumeState::valid` bits: which parts of a resume state are set.
+pub mod resume_valid {
+    /// `gyro_bias_radps` and its sigma.
+    pub const GYRO_BIAS: u64 = 1 << 0;
+    /// The horizontal calibration (`cal_*`).
+    pub const CALIBRATION: u64 = 1 << 1;
+}
+
+/// What a restarted process needs to carry on where its predecessor was,
+/// beyond its inputs: heading fusion's gyro bias and the horizontal
+/// calibration fitted during the run. Zero (`valid == 0`) for the others.
 #[repr(C)]
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, ZeroCopySend)]
-#[type_name("pns::Heartbeat/v1")]
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+pub struct ResumeState {
+    /// `resume_valid` bits.
+    pub valid: u64,
+    /// Gyro bias, rad/s.
+    pub gyro_bias_radps: f64,
+    /// Its 1-sigma, rad/s.
+    pub gyro_bias_sigma_radps: f64,
+    /// Horizontal calibration: scale of Hx.
+    pub cal_x_sf: f64,
+    /// Scale of Hy.
+    pub cal_y_sf: f64,
+    /// Cross term.
+    pub cal_xy: f64,
+    /// Offset of Hx, µT.
+    pub cal_x0_ut: f64,
+    /// Offset of Hy, µT.
+    pub cal_y0_ut: f64,
+}
+
+/// Liveness and counters of one process, once per sensor period while it
+/// runs (published without a wake-up: the supervisor reads them on its tick).
+#[repr(C)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[type_name("pns::Heartbeat/v2")]
 pub struct Heartbeat {
     /// Common header (`sensor_time_ns`: the last input sample's sensor time).
     pub header: Header,
@@ -493,6 +526,11 @@ pub struct Heartbeat {
     pub samples_dropped: u64,
     /// Input rows rejected as invalid (acquisition), or samples flagged invalid (heading).
     pub rows_rejected: u64,
+    /// Times its input topic missed its deadline (paced runs).
+    pub deadline_misses: u64,
+    /// Sequence number of the last sample taken from its main input (a
+    /// restarted successor counts what it missed from there).
+    pub last_input_seq: u64,
     /// Median end-to-end latency (origin → this process's publish) over the run, ns.
     pub latency_p50_ns: u64,
     /// 99th percentile of that latency, ns.
@@ -503,6 +541,8 @@ pub struct Heartbeat {
     pub latency_max_ns: u64,
     /// Largest latency since the previous heartbeat, ns.
     pub latency_window_max_ns: u64,
+    /// What a restart of this process would resume from.
+    pub resume: ResumeState,
 }
 
 /// `Health::states` values: what the supervisor says of each process.
@@ -578,7 +618,7 @@ const _: () = {
     assert!(size_of::<Heading>() == 168);
     assert!(size_of::<Step>() == 144);
     assert!(size_of::<Nav>() == 272);
-    assert!(size_of::<Heartbeat>() == 136);
+    assert!(size_of::<Heartbeat>() == 216);
     assert!(size_of::<Health>() == 80);
     assert!(align_of::<Imu>() == 8 && align_of::<Nav>() == 8 && align_of::<Health>() == 8);
 };
@@ -592,7 +632,11 @@ mod tests {
         for topic in Topic::ALL {
             let name = topic.type_name();
             assert!(name.starts_with("pns::"), "{name}");
-            assert!(name.ends_with("/v1"), "{name}");
+            let version = name.rsplit_once("/v").map(|(_, v)| v);
+            assert!(
+                version.is_some_and(|v| !v.is_empty() && v.bytes().all(|b| b.is_ascii_digit())),
+                "{name}"
+            );
         }
     }
 

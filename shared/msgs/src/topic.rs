@@ -133,5 +133,5 @@ message!(Gnss, Topic::Gnss, "pns::Gnss/v1");
 message!(Heading, Topic::Heading, "pns::Heading/v1");
 message!(Step, Topic::Steps, "pns::Step/v1");
 message!(Nav, Topic::Nav, "pns::Nav/v1");
-message!(Heartbeat, Topic::Heartbeat, "pns::Heartbeat/v1");
+message!(Heartbeat, Topic::Heartbeat, "pns::Heartbeat/v2");
 message!(Health, Topic::Health, "pns::Health/v1");
