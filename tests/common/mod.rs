@@ -11,6 +11,8 @@
     clippy::indexing_slicing
 )]
 
+pub mod watch;
+
 use iceoryx2::node::NodeView;
 use iceoryx2::prelude::*;
 use std::path::{Path, PathBuf};
@@ -52,6 +54,22 @@ impl Sandbox {
         }
         c.env("RUST_LOG", "warn");
         c
+    }
+
+    /// Starts `pns` in the background (stderr into a file of the sandbox,
+    /// which [`watch::Background::wait`] returns).
+    pub fn spawn(&self, args: &[&str]) -> watch::Background {
+        let stderr = self.path(&format!("stderr-{}.txt", std::process::id()));
+        let file = std::fs::File::create(&stderr).unwrap();
+        watch::Background {
+            child: self
+                .pns(args)
+                .stdout(Stdio::null())
+                .stderr(Stdio::from(file))
+                .spawn()
+                .expect("spawn pns"),
+            stderr,
+        }
     }
 
     /// Runs `pns` to completion (killed after `timeout`).

@@ -154,6 +154,15 @@ impl ServiceName {
             ServiceName::Navigation => "navigation",
         }
     }
+
+    /// The fault-injection point at its start (`FAILPOINTS=heading-start=panic`).
+    pub fn start_failpoint(self) -> &'static str {
+        match self {
+            ServiceName::Acquisition => "acquisition-start",
+            ServiceName::Heading => "heading-start",
+            ServiceName::Navigation => "navigation-start",
+        }
+    }
 }
 
 /// `pns service`.
@@ -186,4 +195,10 @@ pub struct ServiceArgs {
     /// Started by a supervisor: wait for it at start and at the end.
     #[arg(long)]
     pub supervised: bool,
+    /// The run follows a clock (the supervisor says so): inputs have deadlines.
+    #[arg(long)]
+    pub paced: bool,
+    /// A restart: carry on from this resume file (the supervisor writes it).
+    #[arg(long, value_name = "FILE")]
+    pub resume: Option<PathBuf>,
 }

@@ -56,15 +56,21 @@ pub fn supervise(
     if let Some(d) = args.duration {
         acquisition.extend(["--duration".to_owned(), d.to_string()]);
     }
+    let paced = Speed::parse(&args.speed).is_ok_and(|s| s != Speed::Max);
+    let stage_flags: Vec<String> = if paced {
+        vec!["--paced".to_owned()]
+    } else {
+        Vec::new()
+    };
     let options = RunOptions {
         children: vec![
-            child(process::NAVIGATION, "navigation", &[]),
-            child(process::HEADING, "heading", &[]),
+            child(process::NAVIGATION, "navigation", &stage_flags),
+            child(process::HEADING, "heading", &stage_flags),
             child(process::ACQUISITION, "acquisition", &acquisition),
         ],
         out_dir: Some(out.to_path_buf()),
         source: source.describe(),
-        judge_latency: Speed::parse(&args.speed).is_ok_and(|s| s != Speed::Max),
+        paced,
     };
     pns_supervisor::run::<ipc::Service>(&system.domain, &system.loaded.config, &options)
         .map_err(CliError::from)

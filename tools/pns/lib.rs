@@ -232,6 +232,12 @@ fn service(args: &ServiceArgs) -> Result<i32, CliError> {
     let system = system(&args.system, delivery)?;
     let config = &system.loaded.config;
     let domain = &system.domain;
+    let resume = match &args.resume {
+        Some(path) => pns_formats::Resume::read(path).map_err(CliError::from)?,
+        None => pns_formats::Resume::default(),
+    };
+    // Fault injection for the supervisor's tests (FAILPOINTS=heading-start=panic).
+    fail::fail_point!(args.name.start_failpoint(), |_| Ok(EXIT_INJECTED_FAULT));
     match args.name {
         ServiceName::Acquisition => {
             let options = pns_acquisition::RunOptions {
@@ -240,18 +246,27 @@ fn service(args: &ServiceArgs) -> Result<i32, CliError> {
                 duration_s: args.duration,
                 supervised: args.supervised,
                 out_dir: args.out.clone(),
+                resume_after_ns: resume.after_sensor_ns,
             };
             pns_acquisition::run::<ipc::Service>(domain, config, &options)
                 .map_err(CliError::from)?;
         }
         ServiceName::Heading => {
-            pns_heading::run::<ipc::Service>(domain, config, args.supervised)
-                .map_err(CliError::from)?;
+            let options = pns_heading::RunOptions {
+                supervised: args.supervised,
+                paced: args.paced,
+                resume: resume.heading,
+                after_input_seq: resume.after_input_seq,
+            };
+            pns_heading::run::<ipc::Service>(domain, config, &options).map_err(CliError::from)?;
         }
         ServiceName::Navigation => {
             let options = pns_navigation::RunOptions {
                 out_dir: args.out.clone(),
                 supervised: args.supervised,
+                paced: args.paced,
+                resume: resume.navigation,
+                after_input_seq: resume.after_input_seq,
             };
             pns_navigation::run::<ipc::Service>(domain, config, &options)
                 .map_err(CliError::from)?;
@@ -259,3 +274,6 @@ fn service(args: &ServiceArgs) -> Result<i32, CliError> {
     }
     Ok(0)
 }
+
+/// Exit status of a process stopped by an injected fault (a crash).
+const EXIT_INJECTED_FAULT: i32 = 3;

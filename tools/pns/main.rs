@@ -4,6 +4,8 @@ use clap::Parser;
 
 fn main() {
     pns::init_logging();
+    // Reads FAILPOINTS (fault injection for tests); nothing set, nothing happens.
+    let _faults = fail::FailScenario::setup();
     let cli = pns::cli::Cli::parse();
     let who = match &cli.command {
         pns::cli::Command::Service(s) => format!("pns service {}", s.name.as_str()),

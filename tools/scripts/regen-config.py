@@ -24,7 +24,8 @@ SECTIONS = {
     "heading.calibration": "Horizontal compass calibration of the user profile, eq. (1.6): Hx = x_sf*Hx_mes + x0, Hy = y_sf*Hy_mes + y0.",
     "heading.steps": "Step detection on the vertical specific force.",
     "navigation": "Navigation: step length, position, aiding.",
-    "supervisor": "Supervisor: timing thresholds, start and shutdown timeouts.",
+    "supervisor": "Supervisor: timing thresholds (in sensor periods), start and shutdown timeouts.",
+    "supervisor.restart": "Restarting dead processes: back-off, giving up, how long a restart is reported.",
 }
 
 print("# PNS configuration: every knob, in the units its name says, at its default.")

@@ -28,7 +28,7 @@ pub struct IpcSettings {
     pub domain: String,
     /// How long a lossless publisher waits for a full reader before skipping it, ms.
     pub lossless_budget_ms: u64,
-    /// Period of every process's heartbeat, ms.
+    /// Period of every process's heartbeat, ms (one sensor period at 100 Hz: the supervisor judges stalls in sensor periods).
     pub heartbeat_period_ms: u64,
 }
 
@@ -39,7 +39,7 @@ impl Default for IpcSettings {
             iceoryx2_config: String::new(),
             domain: String::new(),
             lossless_budget_ms: 10_000,
-            heartbeat_period_ms: 100,
+            heartbeat_period_ms: 10,
         }
     }
 }

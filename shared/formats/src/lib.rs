@@ -2,6 +2,7 @@
 //! `track.csv` (one row per step, fixed header), `track.geojson` and
 //! `summary.json`. Writers stream: nothing grows with the length of a walk.
 
+mod resume;
 mod summary;
 mod track;
 
@@ -9,5 +10,6 @@ mod track;
 /// `file:line: reason` per line (the summary quotes it).
 pub const REJECTED_ROWS_FILE: &str = "rejected-rows.txt";
 
+pub use resume::{HeadingResume, NavResume, Resume, heading_from_wire, heading_to_wire};
 pub use summary::{LatencySummary, ProcessSummary, StateSpan, Summary};
 pub use track::{TRACK_HEADER, TrackWriter};

@@ -47,8 +47,11 @@ pub struct ProcessSummary {
     pub time_in_state_s: BTreeMap<String, f64>,
     /// Times the process was seen in each state (health counts).
     pub state_counts: BTreeMap<String, u64>,
-    /// Deadline misses.
+    /// Times its input topic missed its deadline (paced runs).
     pub deadline_misses: u64,
+    /// Largest lag behind acquisition seen, in sensor samples (heading:
+    /// queueing; navigation: also the step detector's confirmation delay).
+    pub max_lag_samples: u64,
     /// Input samples taken.
     pub samples_in: u64,
     /// Samples published.

@@ -65,7 +65,53 @@ impl TrackWriter {
         })
     }
 
-    /// Appends one step's solution.
+    /// Carries on a track a previous navigation process was writing in
+    /// `dir` (a restart): the complete rows of its `track.csv` stay and new
+    /// ones follow; `track.geojson` is rebuilt from them. Without a previous
+    /// track, as [`TrackWriter::create`].
+    pub fn resume(dir: &Path, geodetic: bool) -> std::io::Result<Self> {
+        let path = dir.join("track.csv");
+        let annotate =
+            |e: std::io::Error| std::io::Error::new(e.kind(), format!("{}: {e}", path.display()));
+        let text = match std::fs::read_to_string(&path) {
+            Ok(text) if text.starts_with(TRACK_HEADER) => text,
+            Ok(_) | Err(_) => return Self::create(dir, geodetic),
+        };
+        // A process killed mid-line leaves a partial row: drop it. The
+        // header is written again by `create`.
+        let complete = text.rfind('\n').map_or("", |end| &text[..=end]);
+        let rows = complete.split_once('\n').map_or("", |(_, rows)| rows);
+        let mut writer = Self::create(dir, geodetic)?;
+        writer.csv.write_all(rows.as_bytes()).map_err(annotate)?;
+        for row in rows.lines() {
+            let fields: Vec<&str> = row.split(',').collect();
+            let number = |k: usize| fields.get(k).and_then(|v| v.parse::<f64>().ok());
+            if let (Some(lat), Some(lon), Some(alt)) = (number(4), number(5), number(6)) {
+                writer.point((lon, lat, alt))?;
+            }
+        }
+        writer.csv.flush().map_err(annotate)?;
+        Ok(writer)
+    }
+
+    fn point(&mut self, point: (f64, f64, f64)) -> std::io::Result<()> {
+        if !self.with_coordinates {
+            return Ok(());
+        }
+        let separator = if self.points == 0 { "" } else { "," };
+        write!(
+            self.geojson,
+            "{separator}[{:.8},{:.8},{:.3}]",
+            point.0, point.1, point.2
+        )?;
+        self.points += 1;
+        self.first.get_or_insert(point);
+        self.last = Some(point);
+        Ok(())
+    }
+
+    /// Appends one step's solution. Each row reaches the file at once (a
+    /// row or two a second): a process killed mid-walk loses no step.
     pub fn write(&mut self, nav: &Nav) -> std::io::Result<()> {
         use std::fmt::Write as _;
         let geodetic = nav.flags & nav_flags::LATLON_VALID != 0;
@@ -106,17 +152,9 @@ impl TrackWriter {
             nav.health_flags
         );
         self.csv.write_all(line.as_bytes())?;
-        if self.with_coordinates && geodetic {
-            let point = (nav.lon_deg, nav.lat_deg, nav.alt_m);
-            let separator = if self.points == 0 { "" } else { "," };
-            write!(
-                self.geojson,
-                "{separator}[{:.8},{:.8},{:.3}]",
-                point.0, point.1, point.2
-            )?;
-            self.points += 1;
-            self.first.get_or_insert(point);
-            self.last = Some(point);
+        self.csv.flush()?;
+        if geodetic {
+            self.point((nav.lon_deg, nav.lat_deg, nav.alt_m))?;
         }
         Ok(())
     }
@@ -174,6 +212,35 @@ mod tests {
         let dir = std::env::temp_dir().join(format!("pns-formats-{}-{name}", std::process::id()));
         std::fs::create_dir_all(&dir).unwrap();
         dir
+    }
+
+    #[test]
+    fn a_resumed_track_keeps_the_complete_rows_and_rebuilds_the_geojson() {
+        let dir = temp_dir("resume");
+        let mut w = TrackWriter::create(&dir, true).unwrap();
+        for k in 0..3 {
+            w.write(&nav(k, true)).unwrap();
+        }
+        // Killed: no finish, and half a row at the end.
+        drop(w);
+        let path = dir.join("track.csv");
+        let mut text = std::fs::read_to_string(&path).unwrap();
+        text.push_str("2.65,1.4");
+        std::fs::write(&path, text).unwrap();
+        let mut w = TrackWriter::resume(&dir, true).unwrap();
+        w.write(&nav(3, true)).unwrap();
+        w.finish().unwrap();
+        let text = std::fs::read_to_string(&path).unwrap();
+        let rows: Vec<&str> = text.lines().collect();
+        assert_eq!(rows.len(), 5, "{text}");
+        assert!(rows[3].starts_with("2.1,1.400,"), "{}", rows[3]);
+        assert!(rows[4].starts_with("2.65,2.100,"), "{}", rows[4]);
+        let geojson: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(dir.join("track.geojson")).unwrap())
+                .unwrap();
+        let line = &geojson["features"][0]["geometry"]["coordinates"];
+        assert_eq!(line.as_array().unwrap().len(), 4);
+        let _ = std::fs::remove_dir_all(&dir);
     }
 
     #[test]

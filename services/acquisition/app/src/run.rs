@@ -52,6 +52,9 @@ pub struct RunOptions {
     pub supervised: bool,
     /// Where to list rejected rows (`rejected-rows.txt`).
     pub out_dir: Option<std::path::PathBuf>,
+    /// A restart: the predecessor published everything up to this sensor
+    /// time, ns; carry on after it.
+    pub resume_after_ns: Option<u64>,
 }
 
 /// Why the process stopped with an error.
@@ -63,9 +66,6 @@ pub enum RunError {
     /// The source failed.
     #[error(transparent)]
     Source(#[from] AcquisitionError),
-    /// The pipeline did not become ready.
-    #[error("the pipeline did not become ready within {0:?}")]
-    StartTimeout(Duration),
 }
 
 struct Ports<S: Service> {
@@ -176,19 +176,18 @@ where
     let waitset = WaitSetBuilder::new()
         .create::<S>()
         .map_err(|e| IpcError::WaitSet(format!("{e:?}")))?;
-    let _health_guard = waitset
-        .attach_notification(health.listener())
-        .map_err(|e| IpcError::WaitSet(format!("{e:?}")))?;
     let _tick = waitset
         .attach_interval(period)
         .map_err(|e| IpcError::WaitSet(format!("{e:?}")))?;
 
     // Acquisition has no inputs: it runs as soon as its publishers exist,
-    // but streams only once every stage downstream has connected.
+    // but streams only once every stage downstream has connected (the
+    // supervisor judges how long that may take).
     ports.heartbeats.beat(&mut ports.stats, run_state::RUNNING);
     if options.supervised {
-        let timeout = Duration::from_secs_f64(config.supervisor.start_timeout_s);
-        let start = std::time::Instant::now();
+        let _health_guard = waitset
+            .attach_notification(health.listener())
+            .map_err(|e| IpcError::WaitSet(format!("{e:?}")))?;
         loop {
             if health
                 .latest()
@@ -202,13 +201,17 @@ where
             ports
                 .heartbeats
                 .beat_if_due(&mut ports.stats, run_state::RUNNING);
-            if start.elapsed() > timeout {
-                return Err(RunError::StartTimeout(timeout));
-            }
         }
     }
 
-    let stopped = stream(&mut stage, &mut ports, &waitset, options.speed)?;
+    let first = match options.resume_after_ns {
+        Some(t) => {
+            tracing::info!(after_s = t as f64 * 1e-9, "acquisition: resuming");
+            stage.skip_through(t)?
+        }
+        None => stage.next_row()?,
+    };
+    let stopped = stream(&mut stage, first, &mut ports, &waitset, options.speed)?;
     if let Some(dir) = &options.out_dir {
         stage.write_rejected_rows(dir);
     }
@@ -240,9 +243,11 @@ where
     Ok(())
 }
 
-/// Streams every row; returns true when stopped by a termination request.
+/// Streams `first` and every row after it; returns true when stopped by a
+/// termination request.
 fn stream<S: Service>(
     stage: &mut AcquisitionStage,
+    first: Option<SourceRow>,
     ports: &mut Ports<S>,
     waitset: &WaitSet<S>,
     speed: Speed,
@@ -250,7 +255,8 @@ fn stream<S: Service>(
     let start_ns = monotonic_ns();
     let mut first_t: Option<u64> = None;
     let mut rows: u64 = 0;
-    while let Some(row) = stage.next_row()? {
+    let mut next = first;
+    while let Some(row) = next.take() {
         let t0 = *first_t.get_or_insert_with(|| {
             let mut session = stage.session();
             session.header.sensor_time_ns = row.t_ns;
@@ -277,6 +283,7 @@ fn stream<S: Service>(
         }
         ports.publish_row(&row);
         rows += 1;
+        next = stage.next_row()?;
         if rows.is_multiple_of(16) {
             ports.stats.rows_rejected = stage.rows_rejected();
             ports.stats.samples_dropped = ports.undelivered();

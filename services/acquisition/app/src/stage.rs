@@ -243,6 +243,17 @@ impl AcquisitionStage {
         }
     }
 
+    /// Skips the rows up to `t_ns` (what a predecessor already published,
+    /// on a restart); returns the first row after it.
+    pub fn skip_through(&mut self, t_ns: u64) -> Result<Option<SourceRow>, AcquisitionError> {
+        while let Some(row) = self.next_row()? {
+            if row.t_ns > t_ns {
+                return Ok(Some(row));
+            }
+        }
+        Ok(None)
+    }
+
     /// The next row, or None at the end of the source (or of the duration).
     pub fn next_row(&mut self) -> Result<Option<SourceRow>, AcquisitionError> {
         if self.finished {

@@ -5,5 +5,5 @@ mod convert;
 mod run;
 mod stage;
 
-pub use run::{RunError, run};
+pub use run::{RunError, RunOptions, run};
 pub use stage::{HeadingOutputs, HeadingStage};

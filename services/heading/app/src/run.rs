@@ -3,7 +3,10 @@
 use crate::stage::HeadingStage;
 use pns_config::PnsConfig;
 use pns_ipc::telemetry::{Heartbeats, ProcessStats};
-use pns_ipc::{Domain, IpcError, Publisher, Service, WaitSetBuilder, idle, wait_for_publishers};
+use pns_ipc::{
+    DeadlineMisses, Domain, IpcError, Publisher, Service, WaitSetBuilder, idle, wait,
+    wait_for_publishers,
+};
 use pns_msgs::{
     FLAG_END_OF_STREAM, Gnss, Header, Heading, Health, Heartbeat, Imu, Message, Session, Step,
     process, run_state,
@@ -31,12 +34,26 @@ fn publish<S: Service, M: Message>(p: &mut Publisher<S, M>, stats: &mut ProcessS
     }
 }
 
+/// What the heading process is asked to do.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct RunOptions {
+    /// Started by a supervisor: wait for inputs as long as it takes (the
+    /// supervisor judges), and after the end of stream for navigation.
+    pub supervised: bool,
+    /// The run follows a clock: the imu input has a deadline of
+    /// `supervisor.deadline_periods` sensor periods.
+    pub paced: bool,
+    /// A restart: carry on from the predecessor's state.
+    pub resume: Option<pns_heading_core::ResumeState>,
+    /// A restart: the predecessor took imu samples up to this sequence number.
+    pub after_input_seq: Option<u64>,
+}
+
 /// Runs heading fusion until its input ends or a termination request arrives.
-/// `supervised`: after the end of stream, wait for navigation to finish.
 pub fn run<S: Service>(
     domain: &Domain,
     config: &PnsConfig,
-    supervised: bool,
+    options: &RunOptions,
 ) -> Result<(), RunError>
 where
     pns_ipc::Listener<S>: pns_ipc::SynchronousMultiplexing,
@@ -60,19 +77,31 @@ where
     let mut heartbeats = Heartbeats::new(&heartbeat_service, period)?;
     let mut stats = ProcessStats::new(process::HEADING, std::process::id());
     let mut stage = HeadingStage::new(config.heading)?;
+    if let Some(resume) = &options.resume {
+        stage.resume(resume);
+    }
 
     let waitset = WaitSetBuilder::new()
         .create::<S>()
         .map_err(|e| IpcError::WaitSet(format!("{e:?}")))?;
-    let _imu_guard = waitset
-        .attach_notification(imu_sub.listener())
-        .map_err(|e| IpcError::WaitSet(format!("{e:?}")))?;
+    let mut imu_guard = Some(
+        waitset
+            .attach_notification(imu_sub.listener())
+            .map_err(|e| IpcError::WaitSet(format!("{e:?}")))?,
+    );
+    let mut deadline_guard = None;
+    let mut misses = DeadlineMisses::default();
     let _tick = waitset
         .attach_interval(period)
         .map_err(|e| IpcError::WaitSet(format!("{e:?}")))?;
 
     heartbeats.beat(&mut stats, run_state::STARTING);
-    let timeout = Duration::from_secs_f64(config.supervisor.start_timeout_s);
+    // Supervised, the supervisor decides how long is too long.
+    let timeout = if options.supervised {
+        Duration::MAX
+    } else {
+        Duration::from_secs_f64(config.supervisor.start_timeout_s)
+    };
     let mut stopped = false;
     let connected = wait_for_publishers(
         &[&imu_service, &gnss_service, &session_service],
@@ -92,18 +121,35 @@ where
     for result in [session_sub.connect(), imu_sub.connect(), gnss_sub.connect()] {
         result?;
     }
+    if let Some(seq) = options.after_input_seq {
+        imu_sub.expect_seq(seq.saturating_add(1));
+    }
     heartbeats.beat(&mut stats, run_state::RUNNING);
 
     let mut finished = false;
     while !finished {
-        if !idle(&waitset, period) {
+        let wake = wait(&waitset, period, deadline_guard.as_ref());
+        if wake.stop {
             heartbeats.beat(&mut stats, run_state::STOPPING);
             return Ok(());
         }
         imu_sub.drain_events();
+        let received_before = stats.samples_in;
         while let Some(imu) = imu_sub.receive() {
             if let Some(session) = session_sub.latest() {
                 stage.on_session(&session);
+                // The sensor period is known now: watch the imu input.
+                if options.paced && deadline_guard.is_none() && session.imu_rate_hz > 0.0 {
+                    let deadline = Duration::from_secs_f64(
+                        config.supervisor.deadline_periods / session.imu_rate_hz,
+                    );
+                    imu_guard = None;
+                    deadline_guard = Some(
+                        waitset
+                            .attach_deadline(imu_sub.listener(), deadline)
+                            .map_err(|e| IpcError::WaitSet(format!("{e:?}")))?,
+                    );
+                }
             }
             // Fixes of a row are published before its imu sample: once the
             // imu sample is here, so are they.
@@ -112,8 +158,7 @@ where
                     stage.on_gnss(&gnss);
                 }
             }
-            stats.samples_in += 1;
-            stats.last_sensor_time_ns = imu.header.sensor_time_ns;
+            stats.last_input_seq = imu.header.seq;
             if imu.header.is_end_of_stream() {
                 let header = Header {
                     flags: FLAG_END_OF_STREAM,
@@ -138,6 +183,8 @@ where
                 finished = true;
                 break;
             }
+            stats.samples_in += 1;
+            stats.last_sensor_time_ns = imu.header.sensor_time_ns;
             let out = stage.on_imu(&imu);
             // A step goes out before the heading of the same sample, so
             // that a reader holding that heading also holds the step.
@@ -149,11 +196,15 @@ where
         }
         stats.samples_dropped =
             imu_sub.lost() + heading_pub.undelivered() + steps_pub.undelivered();
+        misses.update(wake, stats.samples_in > received_before);
+        stats.deadline_misses = misses.count;
+        stats.resume = stage.resume_wire();
         heartbeats.beat_if_due(&mut stats, run_state::RUNNING);
     }
+    drop(imu_guard);
     heartbeats.beat(&mut stats, run_state::FINISHED);
     tracing::info!(samples = stats.samples_in, "heading: end of stream");
-    if supervised {
+    if options.supervised {
         pns_ipc::linger(
             &health_sub,
             process::NAVIGATION,

@@ -42,6 +42,16 @@ impl HeadingStage {
         &self.estimator
     }
 
+    /// Carries on from a predecessor's state (a restart).
+    pub fn resume(&mut self, state: &pns_heading_core::ResumeState) {
+        self.estimator.resume(state);
+    }
+
+    /// The estimator's resume state in wire form (sent in heartbeats).
+    pub fn resume_wire(&self) -> pns_msgs::ResumeState {
+        pns_formats::heading_to_wire(&self.estimator.resume_state())
+    }
+
     /// Fixes that arrived faster than the imu stream could consume them.
     pub fn gnss_overflow(&self) -> u64 {
         self.gnss_overflow

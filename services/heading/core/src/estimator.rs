@@ -179,6 +179,17 @@ pub struct HeadingEstimator {
     stats: EstimatorStats,
 }
 
+/// An estimator's state worth carrying across a process restart.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+#[cfg_attr(feature = "serde", serde(deny_unknown_fields))]
+pub struct ResumeState {
+    /// Gyro bias and its 1-sigma, rad/s.
+    pub gyro_bias_radps: Option<(f64, f64)>,
+    /// The horizontal calibration, when the run changed it.
+    pub calibration: Option<HorizontalCalibration>,
+}
+
 impl HeadingEstimator {
     /// An estimator with `settings` (validated).
     pub fn new(settings: HeadingSettings) -> Result<Self, SettingsError> {
@@ -249,6 +260,35 @@ impl HeadingEstimator {
     /// The horizontal calibration in use.
     pub fn calibration(&self) -> HorizontalCalibration {
         self.calibration
+    }
+
+    /// What a restarted estimator should resume from: the gyro bias with
+    /// its sigma once known, and the calibration when the run changed it
+    /// (fitted from a turn or refined online).
+    pub fn resume_state(&self) -> ResumeState {
+        ResumeState {
+            gyro_bias_radps: self
+                .filter
+                .bias_known()
+                .then(|| (self.filter.bias(), self.filter.sigma_bias())),
+            calibration: (self.calibration != self.settings.calibration)
+                .then_some(self.calibration),
+        }
+    }
+
+    /// Carries on from a predecessor's state (after a restart): its bias
+    /// instead of waiting for a standstill, and its calibration.
+    pub fn resume(&mut self, state: &ResumeState) {
+        if let Some((bias, sigma)) = state.gyro_bias_radps {
+            self.filter.initialise_bias(bias, sigma);
+        }
+        if let Some(calibration) = state.calibration
+            && calibration.is_valid()
+        {
+            self.calibration = calibration;
+            self.calibrated = true;
+            self.disturbance.relearn_reference();
+        }
     }
 
     /// The last accepted calibration fit of this run.

@@ -29,7 +29,7 @@ pub use bias::{BiasMethod, BiasSettings};
 pub use compass::HorizontalCalibration;
 pub use disturbance::DisturbanceSettings;
 pub use ellipsoid::IronCalibration;
-pub use estimator::{EstimatorStats, HeadingEstimator};
+pub use estimator::{EstimatorStats, HeadingEstimator, ResumeState};
 pub use hard_iron::OnlineHardIronSettings;
 pub use standstill::StandstillSettings;
 use steps::StepSettings;

@@ -4,7 +4,10 @@ use crate::stage::NavigationStage;
 use pns_config::PnsConfig;
 use pns_formats::TrackWriter;
 use pns_ipc::telemetry::{Heartbeats, ProcessStats};
-use pns_ipc::{Domain, IpcError, Publisher, Service, WaitSetBuilder, idle, wait_for_publishers};
+use pns_ipc::{
+    DeadlineMisses, Domain, IpcError, Publisher, Service, WaitSetBuilder, idle, wait,
+    wait_for_publishers,
+};
 use pns_msgs::{
     Baro, FLAG_END_OF_STREAM, Gnss, Header, Heading, Health, Heartbeat, Nav, Session, Step,
     process, run_state,
@@ -17,8 +20,17 @@ use std::time::Duration;
 pub struct RunOptions {
     /// Write `track.csv` and `track.geojson` here.
     pub out_dir: Option<PathBuf>,
-    /// After the end of stream, wait for the supervisor to shut down.
+    /// Started by a supervisor: wait for inputs as long as it takes (the
+    /// supervisor judges), and after the end of stream for its shutdown.
     pub supervised: bool,
+    /// The run follows a clock: the heading input has a deadline of
+    /// `supervisor.deadline_periods` sensor periods.
+    pub paced: bool,
+    /// A restart: carry on from the predecessor's last solution, and
+    /// continue its track.
+    pub resume: Option<pns_navigation_core::NavResume>,
+    /// A restart: the predecessor took heading samples up to this sequence number.
+    pub after_input_seq: Option<u64>,
 }
 
 /// Why the process stopped with an error.
@@ -43,6 +55,8 @@ struct Output<S: Service> {
     publisher: Publisher<S, Nav>,
     dir: Option<PathBuf>,
     track: Option<TrackWriter>,
+    /// Continue the track of a predecessor instead of starting one.
+    resume_track: bool,
     error: Option<std::io::Error>,
 }
 
@@ -52,7 +66,12 @@ impl<S: Service> Output<S> {
             return;
         }
         if let Some(dir) = &self.dir {
-            match TrackWriter::create(dir, geodetic) {
+            let opened = if self.resume_track {
+                TrackWriter::resume(dir, geodetic)
+            } else {
+                TrackWriter::create(dir, geodetic)
+            };
+            match opened {
                 Ok(w) => self.track = Some(w),
                 Err(e) => self.error = Some(e),
             }
@@ -113,6 +132,9 @@ where
     let mut heartbeats = Heartbeats::new(&heartbeat_service, period)?;
     let mut stats = ProcessStats::new(process::NAVIGATION, std::process::id());
     let mut stage = NavigationStage::new(config.navigation)?;
+    if let Some(resume) = &options.resume {
+        stage.resume(resume);
+    }
     let live = domain.delivery() == pns_ipc::Delivery::Live;
     stage.set_live_delivery(live);
     // No health for this long: nobody is watching (live delivery only).
@@ -122,21 +144,31 @@ where
         publisher: nav_service.publisher()?,
         dir: options.out_dir.clone(),
         track: None,
+        resume_track: options.resume.is_some(),
         error: None,
     };
 
     let waitset = WaitSetBuilder::new()
         .create::<S>()
         .map_err(|e| IpcError::WaitSet(format!("{e:?}")))?;
-    let _heading_guard = waitset
-        .attach_notification(heading_sub.listener())
-        .map_err(|e| IpcError::WaitSet(format!("{e:?}")))?;
+    let mut heading_guard = Some(
+        waitset
+            .attach_notification(heading_sub.listener())
+            .map_err(|e| IpcError::WaitSet(format!("{e:?}")))?,
+    );
+    let mut deadline_guard = None;
+    let mut misses = DeadlineMisses::default();
     let _tick = waitset
         .attach_interval(period)
         .map_err(|e| IpcError::WaitSet(format!("{e:?}")))?;
 
     heartbeats.beat(&mut stats, run_state::STARTING);
-    let timeout = Duration::from_secs_f64(config.supervisor.start_timeout_s);
+    // Supervised, the supervisor decides how long is too long.
+    let timeout = if options.supervised {
+        Duration::MAX
+    } else {
+        Duration::from_secs_f64(config.supervisor.start_timeout_s)
+    };
     let mut stopped = false;
     let inputs: [&dyn pns_ipc::HasPublishers; 5] = [
         &session_service,
@@ -165,20 +197,37 @@ where
     ] {
         result?;
     }
+    if let Some(seq) = options.after_input_seq {
+        heading_sub.expect_seq(seq.saturating_add(1));
+    }
     heartbeats.beat(&mut stats, run_state::RUNNING);
 
     let mut watermark = 0u64;
     let mut end_of_stream = false;
     while !end_of_stream {
-        if !idle(&waitset, period) {
+        let wake = wait(&waitset, period, deadline_guard.as_ref());
+        if wake.stop {
             output.finish()?;
             heartbeats.beat(&mut stats, run_state::STOPPING);
             return Ok(());
         }
         heading_sub.drain_events();
+        let received_before = stats.samples_in;
         if let Some(session) = session_sub.latest() {
             stage.on_session(&session);
             output.open_track(has_reference(&session));
+            // The sensor period is known now: watch the heading input.
+            if options.paced && deadline_guard.is_none() && session.imu_rate_hz > 0.0 {
+                let deadline = Duration::from_secs_f64(
+                    config.supervisor.deadline_periods / session.imu_rate_hz,
+                );
+                heading_guard = None;
+                deadline_guard = Some(
+                    waitset
+                        .attach_deadline(heading_sub.listener(), deadline)
+                        .map_err(|e| IpcError::WaitSet(format!("{e:?}")))?,
+                );
+            }
         }
         if let Some(health) = health_sub.latest() {
             stage.on_health(&health);
@@ -194,6 +243,7 @@ where
         // draining them afterwards gets them all.
         while let Some(heading) = heading_sub.receive() {
             stats.samples_in += 1;
+            stats.last_input_seq = heading.header.seq;
             if heading.header.is_end_of_stream() {
                 end_of_stream = true;
             } else {
@@ -225,8 +275,11 @@ where
         }
         stats.samples_dropped =
             heading_sub.lost() + steps_sub.lost() + output.publisher.undelivered();
+        misses.update(wake, stats.samples_in > received_before);
+        stats.deadline_misses = misses.count;
         heartbeats.beat_if_due(&mut stats, run_state::RUNNING);
     }
+    drop(heading_guard);
     let header = Header {
         sensor_time_ns: watermark,
         flags: FLAG_END_OF_STREAM,

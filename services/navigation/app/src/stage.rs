@@ -22,6 +22,10 @@ pub struct NavigationStage {
     gnss: VecDeque<Gnss>,
     baro: VecDeque<Baro>,
     supervisor_flags: u32,
+    /// Everything the supervisor reported since the last solution: a
+    /// process that died and came back between two steps still marks the
+    /// next one.
+    since_last_step_flags: u32,
     unsupervised: bool,
     timing_matters: bool,
     last_step_seq: Option<u64>,
@@ -79,6 +83,7 @@ impl NavigationStage {
             gnss: VecDeque::with_capacity(PENDING),
             baro: VecDeque::with_capacity(PENDING),
             supervisor_flags: 0,
+            since_last_step_flags: 0,
             unsupervised: false,
             timing_matters: false,
             last_step_seq: None,
@@ -106,6 +111,11 @@ impl NavigationStage {
         self.timing_matters = live;
     }
 
+    /// Carries on from a predecessor's last solution (a restart).
+    pub fn resume(&mut self, r: &pns_navigation_core::NavResume) {
+        self.navigator.resume(r);
+    }
+
     /// The source's description (reference point for latitude/longitude).
     pub fn on_session(&mut self, session: &Session) {
         self.navigator.set_reference(convert::reference(session));
@@ -114,6 +124,7 @@ impl NavigationStage {
     /// The supervisor's view; folded into every following `nav` sample.
     pub fn on_health(&mut self, health: &Health) {
         self.supervisor_flags = fold_health(health, self.timing_matters);
+        self.since_last_step_flags |= self.supervisor_flags;
         self.unsupervised = false;
     }
 
@@ -133,7 +144,7 @@ impl NavigationStage {
 
     /// The `health_flags` the next solution will carry, at sensor time `t_ns`.
     pub fn health_flags(&self, t_ns: u64) -> u32 {
-        let mut bits = self.supervisor_flags;
+        let mut bits = self.supervisor_flags | self.since_last_step_flags;
         if self.unsupervised {
             bits |= health_flags::UNSUPERVISED;
         }
@@ -215,9 +226,14 @@ impl NavigationStage {
 
     fn apply_step(&mut self, step: &Step, out: &mut impl FnMut(Nav)) {
         let t = step.header.sensor_time_ns;
-        // A step sequence number that jumps means steps were lost on the way.
+        // A step sequence number that jumps means steps were lost on the
+        // way; one that starts again means heading fusion restarted, and
+        // lost the steps of its downtime.
         let seq = step.header.seq;
-        if self.last_step_seq.is_some_and(|last| seq > last + 1) {
+        if self
+            .last_step_seq
+            .is_some_and(|last| seq > last + 1 || seq < last)
+        {
             self.gap_pending = true;
         }
         self.last_step_seq = Some(seq);
@@ -226,6 +242,7 @@ impl NavigationStage {
             self.gap_until_ns = Some(t.saturating_add(self.input_gap_hold_ns));
         }
         let bits = self.health_flags(t);
+        self.since_last_step_flags = 0;
         let degraded = health_flags::ACQUISITION_DEGRADED
             | health_flags::HEADING_DEGRADED
             | health_flags::NAVIGATION_DEGRADED
@@ -308,6 +325,23 @@ mod tests {
         let back = one(&mut stage, 2_500_000_000, 3);
         assert_eq!(back.health_flags, 0);
         assert_eq!(back.redundancy_pct, 75.0);
+    }
+
+    #[test]
+    fn a_death_between_two_steps_marks_the_next_one() {
+        let mut stage = NavigationStage::new(NavSettings::default()).unwrap();
+        stage.on_health(&health(health_state::OK));
+        assert_eq!(one(&mut stage, 500_000_000, 0).health_flags, 0);
+        assert_eq!(one(&mut stage, 1_000_000_000, 1).health_flags, 0);
+        stage.on_health(&health(health_state::DEAD));
+        stage.on_health(&health(health_state::OK));
+        // The restarted heading numbers its steps from 0 again: a gap.
+        let next = one(&mut stage, 1_500_000_000, 0);
+        assert_eq!(
+            next.health_flags,
+            health_flags::HEADING_DEGRADED | health_flags::INPUT_GAP
+        );
+        assert_eq!(one(&mut stage, 60_000_000_000, 1).health_flags, 0);
     }
 
     #[test]

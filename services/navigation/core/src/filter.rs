@@ -247,6 +247,22 @@ impl PositionFilter {
         }
     }
 
+    /// Restarts at position `(east, north)` with variances `var_m2`, the
+    /// scale known as `(scale, sigma)`; nothing else correlated.
+    pub fn resume(&mut self, position: (f64, f64), var_m2: (f64, f64), scale: (f64, f64)) {
+        self.x = V6::zeros();
+        self.x[E] = position.0;
+        self.x[N] = position.1;
+        self.x[SCALE] = scale.0;
+        self.p = M6::zeros();
+        self.p[(E, E)] = var_m2.0;
+        self.p[(N, N)] = var_m2.1;
+        self.p[(SCALE, SCALE)] = scale.1.max(0.0).powi(2);
+        self.p[(BE, BE)] = self.gnss_level;
+        self.p[(BN, BN)] = self.gnss_level;
+        self.turn_reference_rad = None;
+    }
+
     /// Moves the origin: adds `(de, dn)` to the position (a reference
     /// point set from the first fix) with `variance_m2` more per axis.
     pub fn shift(&mut self, de: f64, dn: f64, variance_m2: f64) {

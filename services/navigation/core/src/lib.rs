@@ -367,6 +367,32 @@ struct LastStep {
     azimuth_rad: f64,
 }
 
+/// A navigator's solution at its last step: what a restarted navigation
+/// process carries on from.
+#[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+#[cfg_attr(feature = "serde", serde(deny_unknown_fields))]
+pub struct NavResume {
+    /// Sensor time of that step, ns.
+    pub t_ns: u64,
+    /// East of the start point, m.
+    pub east_m: f64,
+    /// North, m.
+    pub north_m: f64,
+    /// Up, m.
+    pub up_m: f64,
+    /// 1-sigma east, m.
+    pub sigma_east_m: f64,
+    /// 1-sigma north, m.
+    pub sigma_north_m: f64,
+    /// Distance walked, m.
+    pub distance_m: f64,
+    /// Steps counted.
+    pub steps: u64,
+    /// Step-length scale learned from GNSS, with its 1-sigma.
+    pub step_scale: (f64, f64),
+}
+
 /// Dead reckoning by steps with GNSS and barometer aiding.
 #[derive(Debug, Clone)]
 pub struct Navigator {
@@ -387,6 +413,8 @@ pub struct Navigator {
     last_course_ns: Option<u64>,
     rejected_in_row: u32,
     model_distance_m: f64,
+    /// Up to calibrate the barometer to at its first pressure (a resume).
+    resume_up: Option<(f64, f64)>,
     pending: NavFlags,
     state: NavState,
 }
@@ -418,6 +446,7 @@ impl Navigator {
             last_course_ns: None,
             rejected_in_row: 0,
             model_distance_m: 0.0,
+            resume_up: None,
             pending: NavFlags::default(),
             state: NavState {
                 step_scale: 1.0,
@@ -435,6 +464,41 @@ impl Navigator {
     /// The settings in use.
     pub fn settings(&self) -> &NavSettings {
         &self.settings
+    }
+
+    /// Carries on from a predecessor's last solution (after a restart):
+    /// position with its sigma, distance, steps and the learnt step scale;
+    /// the barometer is calibrated to its height at the first pressure.
+    pub fn resume(&mut self, r: &NavResume) {
+        let finite = [r.east_m, r.north_m, r.sigma_east_m, r.sigma_north_m]
+            .iter()
+            .all(|v| v.is_finite());
+        if !finite {
+            return;
+        }
+        let (scale, scale_sigma) = r.step_scale;
+        let scale = if scale.is_finite() && scale > 0.0 {
+            scale
+        } else {
+            1.0
+        };
+        self.filter.resume(
+            (r.east_m, r.north_m),
+            (r.sigma_east_m.powi(2), r.sigma_north_m.powi(2)),
+            (scale, scale_sigma),
+        );
+        self.model_distance_m = r.distance_m / scale;
+        self.last_event_ns = Some(r.t_ns);
+        let st = &mut self.state;
+        st.t_ns = r.t_ns;
+        st.east_m = r.east_m;
+        st.north_m = r.north_m;
+        st.up_m = r.up_m;
+        st.distance_m = r.distance_m;
+        st.steps = r.steps;
+        self.resume_up = r.up_m.is_finite().then_some((r.up_m, 1.0));
+        self.update_sigmas();
+        self.update_geodetic();
     }
 
     /// Sets the reference point that gives latitude and longitude; its
@@ -512,6 +576,8 @@ impl Navigator {
         {
             self.state.counters.baro_rejected = self.state.counters.baro_rejected.saturating_add(1);
             self.pending.baro_rejected = true;
+        } else if let Some((up, sigma)) = self.resume_up.take() {
+            self.altimeter.calibrate(t_ns, up, sigma);
         }
     }
 

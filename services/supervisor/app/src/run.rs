@@ -1,31 +1,36 @@
-//! The supervisor process.
+//! The supervisor process: starts the pipeline, watches its timing every
+//! tick, restarts what dies, publishes `health`, and writes `summary.json`.
 
 use crate::children::{ChildSpec, Running};
 use crate::summary::{ProcessRecord, new_summary, process_summary};
 use nix::sys::signal::Signal;
 use pns_config::PnsConfig;
-use pns_formats::Summary;
+use pns_formats::{NavResume, Resume, Summary, heading_from_wire};
 use pns_ipc::clock::monotonic_ns;
-use pns_ipc::{Domain, IpcError, Service, TopicService, WaitSetBuilder, idle};
+use pns_ipc::{
+    CallbackProgression, Domain, IpcError, Node, NodeState, NodeView, Service, TopicService,
+    WaitSetBuilder, idle,
+};
 use pns_msgs::{
     Baro, Gnss, Header, Heading, Health, Heartbeat, Imu, Nav, Session, Step, health_state, process,
     run_state, system_flags,
 };
-use pns_supervisor_core::{Beat, ProcessHealth, State};
-use std::path::PathBuf;
+use pns_supervisor_core::{Beat, Decision, ProcessHealth, RestartPolicy, State, Thresholds};
+use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 
 /// What the supervisor is asked to run.
 #[derive(Debug, Clone, PartialEq)]
 pub struct RunOptions {
-    /// The pipeline processes.
+    /// The pipeline processes, upstream first.
     pub children: Vec<ChildSpec>,
-    /// Where `summary.json` goes.
+    /// Where `summary.json` (and resume files) go.
     pub out_dir: Option<PathBuf>,
     /// The source, as in the summary.
     pub source: String,
-    /// Judge latency (paced runs); as-fast-as-possible runs queue by design.
-    pub judge_latency: bool,
+    /// The run follows a clock (live sensors, `--speed realtime|Nx`): timing
+    /// is judged in sensor periods. As-fast-as-possible runs queue by design.
+    pub paced: bool,
 }
 
 /// Why the supervisor could not run.
@@ -52,11 +57,16 @@ pub enum RunError {
 pub struct Outcome {
     /// What happened.
     pub summary: Summary,
-    /// Every process finished its stream and exited normally.
+    /// Every process finished its stream and exited normally (restarts
+    /// that recovered included).
     pub success: bool,
     /// Why not, when not.
     pub failure: Option<String>,
 }
+
+/// Exit status of a process that refused its input (a bad file, bad
+/// settings): restarting it cannot help.
+const EXIT_BAD_INPUT: i32 = 2;
 
 /// The services, held open for the whole run so that they outlive any
 /// process restart and every process opens them with identical settings.
@@ -73,21 +83,32 @@ struct Services<S: Service> {
     health: TopicService<S, Health>,
 }
 
+/// One supervised process.
 struct Watched {
+    spec: Option<ChildSpec>,
     health: ProcessHealth,
+    policy: RestartPolicy,
     child: Option<Running>,
     heartbeat: Option<Heartbeat>,
     pids: Vec<u32>,
+    restart_at_ns: Option<u64>,
+    last_exit_code: Option<i32>,
+    max_lag_samples: u64,
     counts: [(State, u64); 8],
 }
 
 impl Watched {
-    fn new(now: u64) -> Self {
+    fn new(config: &PnsConfig, now: u64) -> Self {
         Self {
+            spec: None,
             health: ProcessHealth::new(now),
+            policy: RestartPolicy::new(config.supervisor.restart, now),
             child: None,
             heartbeat: None,
             pids: Vec::new(),
+            restart_at_ns: None,
+            last_exit_code: None,
+            max_lag_samples: 0,
             counts: State::ALL.map(|s| (s, 0)),
         }
     }
@@ -97,6 +118,10 @@ impl Watched {
         if let Some(c) = self.counts.iter_mut().find(|(s, _)| *s == state) {
             c.1 += 1;
         }
+    }
+
+    fn alive(&self) -> bool {
+        self.child.as_ref().is_some_and(|c| !c.exited)
     }
 }
 
@@ -110,6 +135,339 @@ fn wire_state(state: State) -> u32 {
         State::Restarted => health_state::RESTARTED,
         State::Failed => health_state::FAILED,
         State::Finished => health_state::FINISHED,
+    }
+}
+
+/// Processes in pipeline order: each consumes what the previous ones publish.
+const PIPELINE: [u32; 3] = [process::ACQUISITION, process::HEADING, process::NAVIGATION];
+
+/// The supervisor's view of the run.
+struct Supervisor<'a> {
+    config: &'a PnsConfig,
+    options: &'a RunOptions,
+    node_prefix: String,
+    watched: Vec<Watched>,
+    start_ns: u64,
+    lossless: bool,
+    sensor_period_ns: u64,
+    first_sensor_ns: Option<u64>,
+    last_nav: Option<Nav>,
+    nav_finished: bool,
+    ready: bool,
+    shutdown_since: Option<Instant>,
+    failure: Option<String>,
+}
+
+impl Supervisor<'_> {
+    fn get(&self, p: u32) -> Option<&Watched> {
+        self.watched.get(p as usize)
+    }
+
+    fn get_mut(&mut self, p: u32) -> Option<&mut Watched> {
+        self.watched.get_mut(p as usize)
+    }
+
+    fn children(&self) -> impl Iterator<Item = u32> + '_ {
+        self.options.children.iter().map(|c| c.process)
+    }
+
+    fn spawn(&mut self, p: u32, resume: Option<&Path>) -> Result<(), RunError> {
+        let Some(w) = self.get_mut(p) else {
+            return Ok(());
+        };
+        let Some(spec) = w.spec.clone() else {
+            return Ok(());
+        };
+        let mut spec = spec;
+        if let Some(path) = resume {
+            spec.args
+                .extend(["--resume".to_owned(), path.display().to_string()]);
+        }
+        let running = Running::spawn(&spec).map_err(|source| RunError::Spawn {
+            process: process::name(p),
+            source,
+        })?;
+        tracing::info!(process = process::name(p), pid = running.pid, "started");
+        w.pids.push(running.pid);
+        w.child = Some(running);
+        Ok(())
+    }
+
+    fn on_heartbeat(&mut self, hb: Heartbeat, now: u64) {
+        let Some(w) = self.get_mut(hb.process) else {
+            return;
+        };
+        // A heartbeat from a previous instance is not news.
+        if w.pids.last() != Some(&hb.pid) {
+            return;
+        }
+        w.health.on_beat(
+            Beat {
+                running: hb.state == run_state::RUNNING || hb.state == run_state::FINISHED,
+                finished: hb.state == run_state::FINISHED,
+                window_latency_ns: hb.latency_window_max_ns,
+            },
+            now,
+        );
+        w.heartbeat = Some(hb);
+    }
+
+    /// Reaps exited children; decides restarts. Returns true when a process
+    /// died (its iceoryx2 resources need cleaning).
+    fn reap(&mut self, now: u64) -> bool {
+        let shutting_down = self.shutdown_since.is_some();
+        let mut died = false;
+        for p in PIPELINE {
+            let Some(w) = self.watched.get_mut(p as usize) else {
+                continue;
+            };
+            let Some(child) = w.child.as_mut() else {
+                continue;
+            };
+            if !child.poll_exit() {
+                continue;
+            }
+            let clean = child.exited_cleanly();
+            w.last_exit_code = child.exit_code;
+            w.health.on_exit(clean, now);
+            if w.health.state() == State::Finished {
+                continue;
+            }
+            died = true;
+            if shutting_down {
+                continue;
+            }
+            let name = process::name(p);
+            tracing::warn!(process = name, code = ?child.exit_code, "died");
+            if child.exit_code == Some(EXIT_BAD_INPUT) {
+                // It refused its input or settings: the same again next time.
+                w.health.on_give_up(now);
+                self.failure.get_or_insert_with(|| {
+                    format!("{name} refused its input (status {EXIT_BAD_INPUT})")
+                });
+                continue;
+            }
+            match w.policy.on_crash(now) {
+                Decision::Restart { at_ns } => w.restart_at_ns = Some(at_ns),
+                Decision::GiveUp => {
+                    w.health.on_give_up(now);
+                    tracing::error!(
+                        process = name,
+                        crashes = w.policy.consecutive_crashes(),
+                        "keeps crashing: given up"
+                    );
+                    self.failure.get_or_insert_with(|| {
+                        format!(
+                            "{name} failed: died {} times in a row (last status {:?})",
+                            w.policy.consecutive_crashes(),
+                            w.last_exit_code
+                        )
+                    });
+                }
+            }
+        }
+        died
+    }
+
+    /// What the dead instance of `p` leaves to its successor.
+    fn resume_of(&self, p: u32) -> Resume {
+        let hb = self.get(p).and_then(|w| w.heartbeat);
+        let mut resume = Resume {
+            after_sensor_ns: hb
+                .map(|h| h.header.sensor_time_ns)
+                .filter(|t| *t > 0 && p == process::ACQUISITION),
+            after_input_seq: hb
+                .filter(|h| h.samples_in > 0 && p != process::ACQUISITION)
+                .map(|h| h.last_input_seq),
+            ..Resume::default()
+        };
+        if p == process::HEADING {
+            resume.heading = hb.map(|h| heading_from_wire(&h.resume));
+        }
+        if p == process::NAVIGATION
+            && let Some(nav) = self.last_nav
+        {
+            resume.navigation = Some(NavResume {
+                t_ns: nav.header.sensor_time_ns,
+                east_m: nav.east_m,
+                north_m: nav.north_m,
+                up_m: nav.up_m,
+                sigma_east_m: nav.sigma_east_m,
+                sigma_north_m: nav.sigma_north_m,
+                distance_m: nav.distance_m,
+                steps: nav.steps,
+                step_scale: (nav.step_scale, nav.step_scale_sigma),
+            });
+        }
+        resume
+    }
+
+    /// Starts again every process whose back-off has passed.
+    fn restart_due(&mut self, now: u64) -> Result<(), RunError> {
+        if self.shutdown_since.is_some() {
+            return Ok(());
+        }
+        for p in PIPELINE {
+            let due = self
+                .get(p)
+                .and_then(|w| w.restart_at_ns)
+                .is_some_and(|at| now >= at);
+            if !due {
+                continue;
+            }
+            let resume = self.resume_of(p);
+            let path = self
+                .options
+                .out_dir
+                .as_ref()
+                .map(|dir| dir.join(format!("resume-{}.toml", process::name(p))));
+            let path = match path.map(|path| resume.write(&path).map(|()| path)) {
+                Some(Ok(path)) => Some(path),
+                Some(Err(e)) => {
+                    tracing::warn!("{e}: restarting {} from scratch", process::name(p));
+                    None
+                }
+                None => None,
+            };
+            self.spawn(p, path.as_deref())?;
+            if let Some(w) = self.get_mut(p) {
+                w.restart_at_ns = None;
+                w.health.on_restart(now);
+                w.policy.on_restarted(now);
+            }
+        }
+        Ok(())
+    }
+
+    /// The node of `p` is registered dead in iceoryx2 (a process that is
+    /// not our child, or whose exit we have not seen yet).
+    fn node_is_dead<S: Service>(&self, domain: &Domain, p: u32) -> bool {
+        let name = format!("{}{}", self.node_prefix, process::name(p));
+        let mut dead = false;
+        let _ = Node::<S>::list(domain.config(), |state| {
+            if let NodeState::Dead(view) = &state
+                && view
+                    .details()
+                    .as_ref()
+                    .is_some_and(|d| d.name().as_str() == name)
+            {
+                dead = true;
+                return CallbackProgression::Stop;
+            }
+            CallbackProgression::Continue
+        });
+        dead
+    }
+
+    fn thresholds(&self) -> Thresholds {
+        let heartbeat_ns = self.config.ipc.heartbeat_period_ms * 1_000_000;
+        self.config
+            .supervisor
+            .thresholds(self.sensor_period_ns, heartbeat_ns, self.options.paced)
+    }
+
+    /// Each stage's lag behind acquisition, in sensor samples, from the
+    /// sensor times of their last inputs.
+    fn measure_lag(&mut self) {
+        let Some(source_ns) = self
+            .get(process::ACQUISITION)
+            .and_then(|w| w.heartbeat)
+            .map(|hb| hb.header.sensor_time_ns)
+        else {
+            return;
+        };
+        let period = self.sensor_period_ns.max(1);
+        for p in [process::HEADING, process::NAVIGATION] {
+            if let Some(w) = self.watched.get_mut(p as usize)
+                && let Some(hb) = w.heartbeat
+                && hb.state == run_state::RUNNING
+                && hb.header.sensor_time_ns > 0
+            {
+                let lag = source_ns.saturating_sub(hb.header.sensor_time_ns) / period;
+                w.max_lag_samples = w.max_lag_samples.max(lag);
+            }
+        }
+    }
+
+    /// Re-evaluates every process's timing, downstream first: in lossless
+    /// delivery a stalled consumer holds up everything upstream of it,
+    /// which is then late, not stalled.
+    fn judge(&mut self, now: u64) {
+        let limits = self.thresholds();
+        let mut stalled_downstream = false;
+        for p in PIPELINE.iter().rev() {
+            let Some(w) = self.watched.get_mut(*p as usize) else {
+                continue;
+            };
+            if w.spec.is_none() {
+                continue;
+            }
+            let held_up = self.lossless && stalled_downstream;
+            let state = w.health.tick(now, limits, held_up);
+            stalled_downstream |= state == State::Stalled;
+        }
+        for w in &mut self.watched {
+            w.count();
+        }
+    }
+
+    /// `p` is failed, or cannot finish because something upstream failed
+    /// and the rest upstream is done.
+    fn orphaned(&self, p: u32) -> bool {
+        let upstream: Vec<u32> = PIPELINE.iter().copied().take_while(|q| *q != p).collect();
+        let state = |q: u32| self.get(q).map_or(State::Finished, |w| w.health.state());
+        upstream.iter().any(|q| state(*q) == State::Failed)
+            && upstream
+                .iter()
+                .all(|q| matches!(state(*q), State::Failed | State::Finished))
+    }
+
+    fn all_done(&self) -> bool {
+        self.children().all(|p| {
+            self.get(p).is_some_and(|w| {
+                matches!(w.health.state(), State::Finished | State::Failed)
+                    || w.health.reported_finished()
+            }) || self.orphaned(p)
+        })
+    }
+
+    fn health_sample(&self, now: u64) -> Health {
+        let mut flags = 0;
+        if self.ready {
+            flags |= system_flags::PIPELINE_READY;
+        }
+        if self.shutdown_since.is_some() {
+            flags |= system_flags::SHUTTING_DOWN;
+        }
+        let mut health = Health {
+            header: Header {
+                sensor_time_ns: self
+                    .get(process::ACQUISITION)
+                    .and_then(|w| w.heartbeat)
+                    .map_or(0, |hb| hb.header.sensor_time_ns),
+                origin_ns: now,
+                ..Header::default()
+            },
+            flags,
+            ..Health::default()
+        };
+        for (k, w) in self.watched.iter().enumerate() {
+            if let Some(s) = health.states.get_mut(k) {
+                *s = wire_state(w.health.state());
+            }
+            if let Some(r) = health.restarts.get_mut(k) {
+                *r = w.policy.restarts();
+            }
+        }
+        health
+    }
+
+    fn signal_all(&self, signal: Signal) {
+        for w in &self.watched {
+            if let Some(c) = &w.child {
+                c.signal(signal);
+            }
+        }
     }
 }
 
@@ -145,9 +503,8 @@ where
     let waitset = WaitSetBuilder::new()
         .create::<S>()
         .map_err(|e| IpcError::WaitSet(format!("{e:?}")))?;
-    let _hb_guard = waitset
-        .attach_notification(heartbeat_sub.listener())
-        .map_err(|e| IpcError::WaitSet(format!("{e:?}")))?;
+    // Heartbeats wake nobody; the tick reads them. Navigation's output is
+    // drained as it comes, so that a lossless run never waits on us.
     let _nav_guard = waitset
         .attach_notification(nav_sub.listener())
         .map_err(|e| IpcError::WaitSet(format!("{e:?}")))?;
@@ -156,25 +513,30 @@ where
         .map_err(|e| IpcError::WaitSet(format!("{e:?}")))?;
 
     let start_ns = monotonic_ns();
-    let mut watched: Vec<Watched> = (0..process::COUNT)
-        .map(|_| Watched::new(start_ns))
-        .collect();
+    let mut sup = Supervisor {
+        config,
+        options,
+        node_prefix: domain.prefix().to_owned(),
+        watched: (0..process::COUNT)
+            .map(|_| Watched::new(config, start_ns))
+            .collect(),
+        start_ns,
+        lossless: domain.delivery() == pns_ipc::Delivery::Lossless,
+        sensor_period_ns: 10_000_000,
+        first_sensor_ns: None,
+        last_nav: None,
+        nav_finished: false,
+        ready: false,
+        shutdown_since: None,
+        failure: None,
+    };
     for spec in &options.children {
-        let running = Running::spawn(spec).map_err(|source| RunError::Spawn {
-            process: process::name(spec.process),
-            source,
-        })?;
-        tracing::info!(
-            process = process::name(spec.process),
-            pid = running.pid,
-            "started"
-        );
-        if let Some(w) = watched.get_mut(spec.process as usize) {
-            w.pids.push(running.pid);
-            w.child = Some(running);
+        if let Some(w) = sup.get_mut(spec.process) {
+            w.spec = Some(spec.clone());
         }
+        sup.spawn(spec.process, None)?;
     }
-    if let Some(me) = watched.get_mut(process::SUPERVISOR as usize) {
+    if let Some(me) = sup.get_mut(process::SUPERVISOR) {
         me.pids.push(std::process::id());
         me.health.on_beat(
             Beat {
@@ -185,171 +547,133 @@ where
             start_ns,
         );
     }
-    let children: Vec<u32> = options.children.iter().map(|c| c.process).collect();
 
-    let heartbeat_ns = config.ipc.heartbeat_period_ms * 1_000_000;
-    let stall_ns = (settings.stall_heartbeats * heartbeat_ns as f64) as u64;
-    let mut sensor_period_ns = 10_000_000u64;
-    let mut last_nav: Option<Nav> = None;
-    let mut nav_finished = false;
-    let mut first_sensor_ns: Option<u64> = None;
-    let mut ready = false;
-    let mut shutdown_since: Option<Instant> = None;
     let mut terminated = false;
-    let mut failure: Option<String> = None;
-    let mut health_seq_flags;
-
+    let mut last_health: Option<Health> = None;
     loop {
         if terminated {
             std::thread::sleep(tick);
         } else if !idle(&waitset, tick) {
             terminated = true;
-            failure.get_or_insert_with(|| "stopped by a termination request".to_owned());
+            sup.failure
+                .get_or_insert_with(|| "stopped by a termination request".to_owned());
         }
         let now = monotonic_ns();
         heartbeat_sub.drain_events();
         while let Some(hb) = heartbeat_sub.receive() {
-            if let Some(w) = watched.get_mut(hb.process as usize) {
-                // A heartbeat from a previous instance is not news.
-                if w.pids.last() == Some(&hb.pid) {
-                    w.health.on_beat(
-                        Beat {
-                            running: hb.state == run_state::RUNNING
-                                || hb.state == run_state::FINISHED,
-                            finished: hb.state == run_state::FINISHED,
-                            window_latency_ns: hb.latency_window_max_ns,
-                        },
-                        now,
-                    );
-                    w.heartbeat = Some(hb);
-                }
-            }
+            sup.on_heartbeat(hb, now);
         }
         nav_sub.drain_events();
         while let Some(nav) = nav_sub.receive() {
             if nav.header.is_end_of_stream() {
-                nav_finished = true;
+                sup.nav_finished = true;
             } else {
-                last_nav = Some(nav);
+                sup.last_nav = Some(nav);
             }
         }
         if let Some(session) = session_sub.latest() {
-            first_sensor_ns = Some(session.header.sensor_time_ns);
+            sup.first_sensor_ns
+                .get_or_insert(session.header.sensor_time_ns);
             if session.imu_rate_hz.is_finite() && session.imu_rate_hz > 0.0 {
-                sensor_period_ns = (1e9 / session.imu_rate_hz) as u64;
+                sup.sensor_period_ns = (1e9 / session.imu_rate_hz) as u64;
             }
-        }
-        let late_ns = if options.judge_latency {
-            (settings.late_latency_periods * sensor_period_ns as f64) as u64
-        } else {
-            u64::MAX
-        };
-        for &p in &children {
-            let Some(w) = watched.get_mut(p as usize) else {
-                continue;
-            };
-            if let Some(child) = w.child.as_mut()
-                && child.poll_exit()
-            {
-                let clean = child.exited_cleanly();
-                w.health.on_exit(clean, now);
-                if !clean || !w.health.reported_finished() {
-                    tracing::warn!(
-                        process = process::name(p),
-                        code = ?child.exit_code,
-                        "exited before the end of its stream"
-                    );
-                    if shutdown_since.is_none() {
-                        failure.get_or_insert_with(|| {
-                            format!("{} exited (status {:?})", process::name(p), child.exit_code)
-                        });
-                    }
-                }
-            }
-            w.health.tick(now, stall_ns, late_ns);
-            w.count();
-        }
-        if let Some(me) = watched.get_mut(process::SUPERVISOR as usize) {
-            me.health.tick(now, u64::MAX, u64::MAX);
-            me.count();
         }
 
-        ready |= children.iter().all(|p| {
-            watched
-                .get(*p as usize)
-                .is_some_and(|w| matches!(w.health.state(), State::Ok | State::Late))
-        });
-        if !ready
-            && shutdown_since.is_none()
+        // A dead process's ports hold up lossless publishers and count
+        // against the services' port limits until they are cleaned up.
+        let mut died = sup.reap(now);
+        let stall_ns = sup.thresholds().stall_ns;
+        for p in PIPELINE {
+            let silent_and_alive = sup.get(p).is_some_and(|w| {
+                w.alive() && w.health.is_running() && w.health.is_silent(now, stall_ns)
+            });
+            if silent_and_alive && sup.node_is_dead::<S>(domain, p) {
+                tracing::warn!(process = process::name(p), "node dead");
+                if let Some(w) = sup.get_mut(p)
+                    && let Some(c) = &w.child
+                {
+                    c.signal(Signal::SIGKILL);
+                }
+                died = true;
+            }
+        }
+        if died {
+            let cleaned = node.try_cleanup_dead_nodes();
+            tracing::debug!(cleanups = cleaned.cleanups, "dead nodes cleaned up");
+        }
+        sup.restart_due(now)?;
+        sup.judge(now);
+        sup.measure_lag();
+        if let Some(me) = sup.get_mut(process::SUPERVISOR) {
+            me.health.on_beat(
+                Beat {
+                    running: true,
+                    finished: false,
+                    window_latency_ns: 0,
+                },
+                now,
+            );
+        }
+
+        // Ready once every process runs, or has been given up on: the rest
+        // keeps running without it.
+        let children: Vec<u32> = sup.children().collect();
+        sup.ready |= children.iter().all(|p| {
+            sup.get(*p).is_some_and(|w| {
+                matches!(w.health.state(), State::Ok | State::Late | State::Failed)
+            })
+        }) && children
+            .iter()
+            .any(|p| sup.get(*p).is_some_and(|w| w.health.is_running()));
+        if !sup.ready
+            && sup.shutdown_since.is_none()
             && wall.elapsed().as_secs_f64() > settings.start_timeout_s
         {
-            failure.get_or_insert_with(|| "the pipeline did not connect in time".to_owned());
+            sup.failure
+                .get_or_insert_with(|| "the pipeline did not connect in time".to_owned());
         }
-        let all_finished = children.iter().all(|p| {
-            watched
-                .get(*p as usize)
-                .is_some_and(|w| w.health.reported_finished())
+        // Navigation's end of stream drained, unless it cannot come.
+        let nav_done = sup.nav_finished
+            || sup.orphaned(process::NAVIGATION)
+            || sup
+                .get(process::NAVIGATION)
+                .is_none_or(|w| w.spec.is_none() || w.health.state() == State::Failed);
+        let done = sup.all_done() && nav_done;
+        let failed_stop = sup.failure.is_some() && sup.ready_to_abandon();
+        if sup.shutdown_since.is_none() && (done || failed_stop || terminated) {
+            sup.shutdown_since = Some(Instant::now());
+            if terminated || failed_stop {
+                sup.signal_all(Signal::SIGTERM);
+            }
+        }
+        // Every tick, for readers that poll; a wake-up only on a change.
+        let health = sup.health_sample(now);
+        let changed = last_health.is_none_or(|h: Health| {
+            h.states != health.states || h.restarts != health.restarts || h.flags != health.flags
         });
-        if shutdown_since.is_none()
-            && ((nav_finished && all_finished) || failure.is_some() || terminated)
-        {
-            shutdown_since = Some(Instant::now());
-            if terminated || failure.is_some() {
-                for w in &watched {
-                    if let Some(c) = &w.child {
-                        c.signal(Signal::SIGTERM);
-                    }
-                }
-            }
-        }
-        health_seq_flags = if ready {
-            system_flags::PIPELINE_READY
+        let _ = if changed {
+            health_pub.publish(health)
         } else {
-            0
+            health_pub.publish_quiet(health)
         };
-        if shutdown_since.is_some() {
-            health_seq_flags |= system_flags::SHUTTING_DOWN;
-        }
-        let mut health = Health {
-            header: Header {
-                sensor_time_ns: watched
-                    .get(process::ACQUISITION as usize)
-                    .and_then(|w| w.heartbeat)
-                    .map_or(0, |hb| hb.header.sensor_time_ns),
-                origin_ns: now,
-                ..Header::default()
-            },
-            flags: health_seq_flags,
-            ..Health::default()
-        };
-        for (k, w) in watched.iter().enumerate() {
-            if let Some(s) = health.states.get_mut(k) {
-                *s = wire_state(w.health.state());
-            }
-            if let Some(r) = health.restarts.get_mut(k) {
-                *r = u32::try_from(w.pids.len().saturating_sub(1)).unwrap_or(0);
-            }
-        }
-        let _ = health_pub.publish(health);
+        last_health = Some(health);
 
-        let alive = watched
-            .iter()
-            .filter_map(|w| w.child.as_ref())
-            .filter(|c| !c.exited)
-            .count();
-        if alive == 0 && !options.children.is_empty() {
+        let alive = sup.watched.iter().filter(|w| w.alive()).count();
+        let restarting = sup.watched.iter().any(|w| w.restart_at_ns.is_some());
+        if alive == 0 && !restarting && !options.children.is_empty() {
             break;
         }
-        if let Some(since) = shutdown_since {
+        if let Some(since) = sup.shutdown_since {
             let grace = Duration::from_secs_f64(settings.shutdown_timeout_s);
             let elapsed = since.elapsed();
-            for w in &watched {
-                if let Some(c) = &w.child {
-                    if elapsed > grace * 2 {
-                        c.signal(Signal::SIGKILL);
-                    } else if elapsed > grace {
-                        c.signal(Signal::SIGTERM);
-                    }
+            if elapsed > grace * 2 {
+                sup.signal_all(Signal::SIGKILL);
+            } else if elapsed > grace {
+                sup.signal_all(Signal::SIGTERM);
+            }
+            if restarting {
+                for w in &mut sup.watched {
+                    w.restart_at_ns = None;
                 }
             }
         }
@@ -358,8 +682,9 @@ where
     // Anything that died left its iceoryx2 node behind: clean it up.
     let _ = node.try_cleanup_dead_nodes();
     let end_ns = monotonic_ns();
+    let failure = sup.failure.clone();
     if failure.is_none()
-        && let Some(me) = watched.get_mut(process::SUPERVISOR as usize)
+        && let Some(me) = sup.get_mut(process::SUPERVISOR)
     {
         me.health.on_beat(
             Beat {
@@ -371,27 +696,55 @@ where
         );
         me.health.on_exit(true, end_ns);
     }
-    for w in &mut watched {
+    for w in &mut sup.watched {
         w.health.close(end_ns);
     }
+    let summary = summarise(&sup, domain, wall.elapsed().as_secs_f64())?;
+    Ok(Outcome {
+        summary,
+        success: failure.is_none(),
+        failure,
+    })
+}
+
+impl Supervisor<'_> {
+    /// After a failure, the run is abandoned once nothing is left to
+    /// finish: a process refused its input, the pipeline never connected,
+    /// or what is still running cannot finish without the failed process.
+    fn ready_to_abandon(&self) -> bool {
+        if !self.ready {
+            return true;
+        }
+        let refused = self
+            .watched
+            .iter()
+            .any(|w| w.last_exit_code == Some(EXIT_BAD_INPUT));
+        refused || self.all_done()
+    }
+}
+
+fn summarise(sup: &Supervisor<'_>, domain: &Domain, wall_s: f64) -> Result<Summary, RunError> {
+    let options = sup.options;
     let mut summary = new_summary(&options.source, domain.delivery().name());
-    summary.wall_time_s = wall.elapsed().as_secs_f64();
-    if let Some(nav) = last_nav {
+    summary.wall_time_s = wall_s;
+    if let Some(nav) = sup.last_nav {
         summary.distance_m = nav.distance_m;
         summary.steps = nav.steps;
         summary.end_east_m = nav.east_m;
         summary.end_north_m = nav.north_m;
         summary.end_up_m = nav.up_m;
     }
-    for (k, w) in watched.iter().enumerate() {
+    for (k, w) in sup.watched.iter().enumerate() {
         let Ok(p) = u32::try_from(k) else { continue };
         let record = ProcessRecord {
             health: &w.health,
             heartbeat: w.heartbeat.as_ref(),
             pids: &w.pids,
-            exit_code: w.child.as_ref().and_then(|c| c.exit_code),
+            restarts: w.policy.restarts(),
+            max_lag_samples: w.max_lag_samples,
+            exit_code: w.last_exit_code,
             state_counts: &w.counts,
-            start_ns,
+            start_ns: sup.start_ns,
         };
         let entry = process_summary(&record);
         if p != process::SUPERVISOR {
@@ -402,13 +755,10 @@ where
         summary.samples_dropped += entry.samples_dropped;
         summary.processes.insert(process::name(p).to_owned(), entry);
     }
-    if let Some(hb) = watched
-        .get(process::ACQUISITION as usize)
-        .and_then(|w| w.heartbeat)
-    {
+    if let Some(hb) = sup.get(process::ACQUISITION).and_then(|w| w.heartbeat) {
         summary.samples_in = hb.samples_in;
         summary.rows_rejected = hb.rows_rejected;
-        if let Some(first) = first_sensor_ns {
+        if let Some(first) = sup.first_sensor_ns {
             summary.duration_s = hb.header.sensor_time_ns.saturating_sub(first) as f64 * 1e-9;
         }
     }
@@ -418,12 +768,7 @@ where
         }
         summary.write(dir).map_err(RunError::Summary)?;
     }
-    let success = failure.is_none();
-    Ok(Outcome {
-        summary,
-        success,
-        failure,
-    })
+    Ok(summary)
 }
 
 /// Where acquisition lists the rows it rejected (file:line: reason).

@@ -6,16 +6,7 @@ use pns_supervisor_core::{ProcessHealth, State};
 
 /// Name of a state in summaries.
 pub fn state_name(state: State) -> &'static str {
-    match state {
-        State::Starting => "starting",
-        State::Ok => "ok",
-        State::Late => "late",
-        State::Stalled => "stalled",
-        State::Dead => "dead",
-        State::Restarted => "restarted",
-        State::Failed => "failed",
-        State::Finished => "finished",
-    }
+    state.name()
 }
 
 /// Latency percentiles of a heartbeat, µs.
@@ -38,6 +29,10 @@ pub struct ProcessRecord<'a> {
     pub heartbeat: Option<&'a Heartbeat>,
     /// Every pid it ran as.
     pub pids: &'a [u32],
+    /// Restarts.
+    pub restarts: u32,
+    /// Largest lag behind acquisition, samples.
+    pub max_lag_samples: u64,
     /// Exit status of its last instance.
     pub exit_code: Option<i32>,
     /// Health samples published while in each state.
@@ -52,7 +47,7 @@ pub fn process_summary(r: &ProcessRecord<'_>) -> ProcessSummary {
     ProcessSummary {
         pid: r.pids.last().copied().unwrap_or(0),
         pids: r.pids.to_vec(),
-        restarts: u32::try_from(r.pids.len().saturating_sub(1)).unwrap_or(u32::MAX),
+        restarts: r.restarts,
         exit_code: r.exit_code,
         final_state: state_name(r.health.state()).to_owned(),
         states: r
@@ -80,7 +75,8 @@ pub fn process_summary(r: &ProcessRecord<'_>) -> ProcessSummary {
             .filter(|(_, n)| *n > 0)
             .map(|(s, n)| (state_name(*s).to_owned(), *n))
             .collect(),
-        deadline_misses: 0,
+        deadline_misses: hb.deadline_misses,
+        max_lag_samples: r.max_lag_samples,
         samples_in: hb.samples_in,
         samples_out: hb.samples_out,
         samples_dropped: hb.samples_dropped,

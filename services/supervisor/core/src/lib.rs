@@ -1,5 +1,17 @@
 //! Supervision as pure code: what state each process is in, from its
-//! heartbeats, its exit and the time (given as data).
+//! heartbeats, its exit and the time (all given as data), and when a dead
+//! process is restarted or given up on.
+//!
+//! - [`ProcessHealth`]: the state machine of one process (starting → ok ⇄
+//!   late / stalled → dead → restarted → ok, or finished, or failed).
+//! - [`RestartPolicy`]: exponential back-off over consecutive crashes, and
+//!   giving up on a process that never stays up.
+//! - [`Thresholds`]: the timing limits, in wall time, derived from the
+//!   sensor period.
+
+mod restart;
+
+pub use restart::{Decision, RestartPolicy, RestartSettings};
 
 /// A setting out of its range.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -16,24 +28,35 @@ pub enum SettingsError {
 pub struct SupervisorSettings {
     /// Period of the supervisor's checks and `health` samples, ms.
     pub tick_ms: u64,
-    /// A process with no heartbeat for this many heartbeat periods is stalled.
-    pub stall_heartbeats: f64,
+    /// A process silent (no heartbeat) for this many sensor periods is stalled.
+    pub stall_periods: f64,
     /// A process whose end-to-end latency exceeds this many sensor periods is late.
     pub late_latency_periods: f64,
+    /// A stage's input topic missing for this many sensor periods is a
+    /// deadline miss (paced runs; counted by the stage, shown in the summary).
+    pub deadline_periods: f64,
+    /// Without pacing (`--speed max`) sensor periods mean nothing: a process
+    /// silent this long is stalled, ms.
+    pub unpaced_stall_ms: u64,
     /// How long the pipeline may take to connect before the run is abandoned, s.
     pub start_timeout_s: f64,
     /// How long processes get to exit after a termination request before SIGKILL, s.
     pub shutdown_timeout_s: f64,
+    /// Restarting dead processes.
+    pub restart: RestartSettings,
 }
 
 impl Default for SupervisorSettings {
     fn default() -> Self {
         Self {
-            tick_ms: 20,
-            stall_heartbeats: 3.0,
+            tick_ms: 10,
+            stall_periods: 3.0,
             late_latency_periods: 5.0,
+            deadline_periods: 5.0,
+            unpaced_stall_ms: 500,
             start_timeout_s: 20.0,
             shutdown_timeout_s: 3.0,
+            restart: RestartSettings::default(),
         }
     }
 }
@@ -45,17 +68,46 @@ impl SupervisorSettings {
         std::time::Duration::from_secs_f64(self.start_timeout_s.max(10.0) * 3.0)
     }
 
+    /// The timing limits for a sensor period of `sensor_period_ns` and
+    /// heartbeats every `heartbeat_ns`; `paced`: the run follows a clock
+    /// (live sensors, `--speed realtime|Nx`), so latency means something.
+    pub fn thresholds(&self, sensor_period_ns: u64, heartbeat_ns: u64, paced: bool) -> Thresholds {
+        let periods = |n: f64| (n * sensor_period_ns as f64) as u64;
+        // Never below a few heartbeats: a beat is at most one period late.
+        let floor = heartbeat_ns.saturating_mul(5) / 2;
+        let stall_ns = if paced {
+            periods(self.stall_periods).max(floor)
+        } else {
+            (self.unpaced_stall_ms * 1_000_000).max(floor)
+        };
+        Thresholds {
+            stall_ns,
+            late_ns: if paced {
+                periods(self.late_latency_periods)
+            } else {
+                u64::MAX
+            },
+            restarted_hold_ns: self.restart.hold_ms * 1_000_000,
+        }
+    }
+
     /// Checks every range.
     pub fn validate(&self) -> Result<(), SettingsError> {
         use SettingsError::OutOfRange;
         if !(1..=1000).contains(&self.tick_ms) {
             return Err(OutOfRange("supervisor.tick_ms", "1..1000"));
         }
-        if !(self.stall_heartbeats >= 1.0) {
-            return Err(OutOfRange("supervisor.stall_heartbeats", ">= 1"));
+        for (value, name) in [
+            (self.stall_periods, "supervisor.stall_periods"),
+            (self.late_latency_periods, "supervisor.late_latency_periods"),
+            (self.deadline_periods, "supervisor.deadline_periods"),
+        ] {
+            if !(value >= 1.0 && value.is_finite()) {
+                return Err(OutOfRange(name, ">= 1"));
+            }
         }
-        if !(self.late_latency_periods > 0.0) {
-            return Err(OutOfRange("supervisor.late_latency_periods", "> 0"));
+        if self.unpaced_stall_ms == 0 {
+            return Err(OutOfRange("supervisor.unpaced_stall_ms", "> 0"));
         }
         if !(self.start_timeout_s > 0.0 && self.shutdown_timeout_s > 0.0) {
             return Err(OutOfRange(
@@ -63,8 +115,19 @@ impl SupervisorSettings {
                 "> 0",
             ));
         }
-        Ok(())
+        self.restart.validate()
     }
+}
+
+/// Timing limits in wall time.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Thresholds {
+    /// Silent this long: stalled, ns.
+    pub stall_ns: u64,
+    /// Window latency above this: late, ns (`u64::MAX`: never).
+    pub late_ns: u64,
+    /// A restarted process counts as restarted this long after it runs again, ns.
+    pub restarted_hold_ns: u64,
 }
 
 /// Health of a process as the supervisor judges it.
@@ -74,7 +137,7 @@ pub enum State {
     Starting,
     /// Keeping up.
     Ok,
-    /// Latency above threshold.
+    /// Latency above threshold, or held up by a stalled consumer.
     Late,
     /// Alive but silent.
     Stalled,
@@ -100,6 +163,25 @@ impl State {
         State::Failed,
         State::Finished,
     ];
+
+    /// Name, as in `summary.json`.
+    pub fn name(self) -> &'static str {
+        match self {
+            State::Starting => "starting",
+            State::Ok => "ok",
+            State::Late => "late",
+            State::Stalled => "stalled",
+            State::Dead => "dead",
+            State::Restarted => "restarted",
+            State::Failed => "failed",
+            State::Finished => "finished",
+        }
+    }
+
+    /// The process is gone for good or for now (no heartbeat expected).
+    pub fn is_down(self) -> bool {
+        matches!(self, State::Dead | State::Failed | State::Finished)
+    }
 }
 
 /// What a heartbeat says, in core terms.
@@ -122,14 +204,19 @@ pub struct Transition {
     pub state: State,
 }
 
+/// At most this many transitions are kept (a flapping process).
+const MAX_TRANSITIONS: usize = 10_000;
+
 /// The health state machine of one process.
 #[derive(Debug, Clone)]
 pub struct ProcessHealth {
     state: State,
     since_ns: u64,
     last_beat_ns: Option<u64>,
+    running_since_ns: Option<u64>,
     last_window_latency_ns: u64,
     reported_finished: bool,
+    restarted: bool,
     transitions: Vec<Transition>,
     time_in_state_ns: [u64; 8],
 }
@@ -145,8 +232,10 @@ impl ProcessHealth {
             state: State::Starting,
             since_ns: now_ns,
             last_beat_ns: None,
+            running_since_ns: None,
             last_window_latency_ns: 0,
             reported_finished: false,
+            restarted: false,
             transitions: vec![Transition {
                 t_ns: now_ns,
                 state: State::Starting,
@@ -165,6 +254,11 @@ impl ProcessHealth {
         &self.transitions
     }
 
+    /// Times the process entered `state`.
+    pub fn entries(&self, state: State) -> usize {
+        self.transitions.iter().filter(|t| t.state == state).count()
+    }
+
     /// Time spent in `state` up to the last update, ns.
     pub fn time_in(&self, state: State) -> u64 {
         self.time_in_state_ns
@@ -173,9 +267,19 @@ impl ProcessHealth {
             .unwrap_or(0)
     }
 
-    /// True once the process said it finished its stream.
+    /// True once the current instance said it finished its stream.
     pub fn reported_finished(&self) -> bool {
         self.reported_finished
+    }
+
+    /// The current instance reports it is running (connected to its inputs).
+    pub fn is_running(&self) -> bool {
+        self.running_since_ns.is_some()
+    }
+
+    /// Since when the current instance has been running, ns.
+    pub fn running_since_ns(&self) -> Option<u64> {
+        self.running_since_ns
     }
 
     fn set(&mut self, state: State, now_ns: u64) {
@@ -187,7 +291,7 @@ impl ProcessHealth {
         }
         self.state = state;
         self.since_ns = now_ns;
-        if self.transitions.len() < 10_000 {
+        if self.transitions.len() < MAX_TRANSITIONS {
             self.transitions.push(Transition {
                 t_ns: now_ns,
                 state,
@@ -195,45 +299,82 @@ impl ProcessHealth {
         }
     }
 
-    /// A heartbeat arrived.
+    /// A heartbeat of the current instance arrived.
     pub fn on_beat(&mut self, beat: Beat, now_ns: u64) {
+        if self.state.is_down() {
+            return;
+        }
         self.last_beat_ns = Some(now_ns);
         self.last_window_latency_ns = beat.window_latency_ns;
         self.reported_finished |= beat.finished;
-        if matches!(self.state, State::Dead | State::Failed | State::Finished) {
-            return;
-        }
-        if beat.running && self.state == State::Starting {
-            self.set(State::Ok, now_ns);
+        if beat.running && self.running_since_ns.is_none() {
+            self.running_since_ns = Some(now_ns);
+            if self.state == State::Starting {
+                self.set(State::Ok, now_ns);
+            }
         }
     }
 
-    /// The process exited (`clean`: status 0).
+    /// The process exited (`clean`: status 0), or its node was found dead
+    /// (`clean` false).
     pub fn on_exit(&mut self, clean: bool, now_ns: u64) {
+        if self.state.is_down() {
+            return;
+        }
         let next = if clean && self.reported_finished {
             State::Finished
         } else {
             State::Dead
         };
+        self.running_since_ns = None;
         self.set(next, now_ns);
     }
 
-    /// Re-evaluates timing: `stall_ns` without heartbeat is stalled, a
-    /// window latency above `late_ns` is late.
-    pub fn tick(&mut self, now_ns: u64, stall_ns: u64, late_ns: u64) -> State {
-        if matches!(
-            self.state,
-            State::Starting | State::Dead | State::Failed | State::Finished
-        ) {
-            self.set(self.state, now_ns);
-            return self.state;
+    /// A new instance was started after a death.
+    pub fn on_restart(&mut self, now_ns: u64) {
+        self.last_beat_ns = None;
+        self.running_since_ns = None;
+        self.last_window_latency_ns = 0;
+        self.reported_finished = false;
+        self.restarted = true;
+        self.set(State::Restarted, now_ns);
+    }
+
+    /// Given up on: it will not be restarted.
+    pub fn on_give_up(&mut self, now_ns: u64) {
+        self.running_since_ns = None;
+        self.set(State::Failed, now_ns);
+    }
+
+    /// The process has been silent for longer than `stall_ns`.
+    pub fn is_silent(&self, now_ns: u64, stall_ns: u64) -> bool {
+        match self.last_beat_ns {
+            Some(t) => now_ns.saturating_sub(t) > stall_ns,
+            None => now_ns.saturating_sub(self.since_ns) > stall_ns,
         }
-        let silent = self
-            .last_beat_ns
-            .is_none_or(|t| now_ns.saturating_sub(t) > stall_ns);
-        let next = if silent {
-            State::Stalled
-        } else if self.last_window_latency_ns > late_ns {
+    }
+
+    /// Re-evaluates timing at `now_ns`. `held_up`: in lossless delivery a
+    /// consumer downstream is stalled, so this process waits on it (late,
+    /// not stalled itself).
+    pub fn tick(&mut self, now_ns: u64, limits: Thresholds, held_up: bool) -> State {
+        match self.state {
+            State::Dead | State::Failed | State::Finished => return self.state,
+            State::Starting => return self.state,
+            State::Restarted => {
+                // Back to normal once the new instance has run a while.
+                let settled = self
+                    .running_since_ns
+                    .is_some_and(|t| now_ns.saturating_sub(t) >= limits.restarted_hold_ns);
+                if !settled {
+                    return self.state;
+                }
+            }
+            _ => {}
+        }
+        let next = if self.is_silent(now_ns, limits.stall_ns) {
+            if held_up { State::Late } else { State::Stalled }
+        } else if self.last_window_latency_ns > limits.late_ns {
             State::Late
         } else {
             State::Ok
@@ -257,6 +398,12 @@ mod tests {
 
     const MS: u64 = 1_000_000;
 
+    const LIMITS: Thresholds = Thresholds {
+        stall_ns: 300 * MS,
+        late_ns: 50 * MS,
+        restarted_hold_ns: 1000 * MS,
+    };
+
     fn beat(running: bool) -> Beat {
         Beat {
             running,
@@ -269,24 +416,32 @@ mod tests {
     fn a_process_becomes_ok_when_it_reports_running() {
         let mut h = ProcessHealth::new(0);
         h.on_beat(beat(false), 10 * MS);
-        assert_eq!(h.tick(20 * MS, 300 * MS, 50 * MS), State::Starting);
+        assert_eq!(h.tick(20 * MS, LIMITS, false), State::Starting);
         h.on_beat(beat(true), 30 * MS);
-        assert_eq!(h.tick(40 * MS, 300 * MS, 50 * MS), State::Ok);
+        assert_eq!(h.tick(40 * MS, LIMITS, false), State::Ok);
     }
 
     #[test]
     fn silence_is_a_stall_and_a_beat_ends_it() {
         let mut h = ProcessHealth::new(0);
         h.on_beat(beat(true), 0);
-        assert_eq!(h.tick(299 * MS, 300 * MS, 50 * MS), State::Ok);
-        assert_eq!(h.tick(301 * MS, 300 * MS, 50 * MS), State::Stalled);
+        assert_eq!(h.tick(299 * MS, LIMITS, false), State::Ok);
+        assert_eq!(h.tick(301 * MS, LIMITS, false), State::Stalled);
         h.on_beat(beat(true), 400 * MS);
-        assert_eq!(h.tick(401 * MS, 300 * MS, 50 * MS), State::Ok);
+        assert_eq!(h.tick(401 * MS, LIMITS, false), State::Ok);
         let states: Vec<State> = h.transitions().iter().map(|t| t.state).collect();
         assert_eq!(
             states,
             vec![State::Starting, State::Ok, State::Stalled, State::Ok]
         );
+        assert_eq!(h.entries(State::Stalled), 1);
+    }
+
+    #[test]
+    fn a_process_waiting_on_a_stalled_consumer_is_late_not_stalled() {
+        let mut h = ProcessHealth::new(0);
+        h.on_beat(beat(true), 0);
+        assert_eq!(h.tick(400 * MS, LIMITS, true), State::Late);
     }
 
     #[test]
@@ -300,7 +455,7 @@ mod tests {
             },
             0,
         );
-        assert_eq!(h.tick(10 * MS, 300 * MS, 50 * MS), State::Late);
+        assert_eq!(h.tick(10 * MS, LIMITS, false), State::Late);
     }
 
     #[test]
@@ -323,12 +478,69 @@ mod tests {
     }
 
     #[test]
+    fn a_restarted_process_stays_restarted_until_it_has_run_a_while() {
+        let mut h = ProcessHealth::new(0);
+        h.on_beat(beat(true), 0);
+        h.on_exit(false, 100 * MS);
+        assert_eq!(h.state(), State::Dead);
+        // A late heartbeat of the dead instance changes nothing.
+        h.on_beat(beat(true), 101 * MS);
+        assert_eq!(h.state(), State::Dead);
+        h.on_restart(150 * MS);
+        assert_eq!(h.tick(200 * MS, LIMITS, false), State::Restarted);
+        h.on_beat(beat(true), 300 * MS);
+        assert_eq!(h.tick(1200 * MS, LIMITS, false), State::Restarted);
+        h.on_beat(beat(true), 1250 * MS);
+        assert_eq!(h.tick(1301 * MS, LIMITS, false), State::Ok);
+    }
+
+    #[test]
+    fn a_restarted_process_that_never_beats_stays_restarted() {
+        let mut h = ProcessHealth::new(0);
+        h.on_beat(beat(true), 0);
+        h.on_exit(false, 10 * MS);
+        h.on_restart(20 * MS);
+        assert_eq!(h.tick(5000 * MS, LIMITS, false), State::Restarted);
+        h.on_give_up(6000 * MS);
+        assert_eq!(h.state(), State::Failed);
+    }
+
+    #[test]
     fn time_in_state_adds_up() {
         let mut h = ProcessHealth::new(0);
         h.on_beat(beat(true), 100 * MS);
-        h.tick(100 * MS, 300 * MS, 50 * MS);
+        h.tick(100 * MS, LIMITS, false);
         h.close(1000 * MS);
         assert_eq!(h.time_in(State::Starting), 100 * MS);
         assert_eq!(h.time_in(State::Ok), 900 * MS);
+    }
+
+    #[test]
+    fn thresholds_follow_the_sensor_period_with_a_heartbeat_floor() {
+        let s = SupervisorSettings::default();
+        let t = s.thresholds(10 * MS, 10 * MS, true);
+        assert_eq!(t.stall_ns, 30 * MS);
+        assert_eq!(t.late_ns, 50 * MS);
+        // 1 kHz sensors with 10 ms heartbeats: silence is judged on beats.
+        let fast = s.thresholds(MS, 10 * MS, true);
+        assert_eq!(fast.stall_ns, 25 * MS);
+        let unpaced = s.thresholds(10 * MS, 10 * MS, false);
+        assert_eq!(unpaced.stall_ns, 500 * MS);
+        assert_eq!(unpaced.late_ns, u64::MAX);
+    }
+
+    #[test]
+    fn bad_settings_name_themselves() {
+        let s = SupervisorSettings {
+            stall_periods: 0.5,
+            ..SupervisorSettings::default()
+        };
+        assert_eq!(
+            s.validate(),
+            Err(SettingsError::OutOfRange(
+                "supervisor.stall_periods",
+                ">= 1"
+            ))
+        );
     }
 }

@@ -1,0 +1,492 @@
+//! Fault injection into the real multi-process system: a killed heading
+//! fusion, a stopped navigation, a CPU hog, a process that dies at every
+//! start. Each test watches `health` and the heartbeats from outside, as
+//! a tool would, under its own service prefix; the tests of this file run
+//! one at a time, since they judge timing.
+
+#![allow(
+    clippy::unwrap_used,
+    clippy::expect_used,
+    clippy::panic,
+    clippy::indexing_slicing
+)]
+
+mod common;
+
+use common::watch::{Watcher, service_pid, signal};
+use common::*;
+use nix::sys::signal::Signal;
+use pns_acquisition_core::sim::{Scenario, SimSettings, Simulator};
+use pns_ipc::clock::monotonic_ns;
+use pns_msgs::{health_flags, health_state, process, run_state};
+use std::path::{Path, PathBuf};
+use std::sync::Mutex;
+use std::time::Duration;
+
+/// The tests judge timing: one at a time.
+static SERIAL: Mutex<()> = Mutex::new(());
+
+fn serial() -> std::sync::MutexGuard<'static, ()> {
+    SERIAL.lock().unwrap_or_else(|e| e.into_inner())
+}
+
+const MS: u64 = 1_000_000;
+
+/// Walking starts after 5 s (no calibration turn), so that a fault a few
+/// seconds in lands mid-walk.
+const WALK_SOON: &str = "[sim.route]\ncalibration_turn = false\nstart_standstill_s = 5.0\n";
+
+fn write_config(sb: &Sandbox, name: &str, text: &str) -> PathBuf {
+    let path = sb.path(name);
+    std::fs::write(&path, text).unwrap();
+    path
+}
+
+struct Row {
+    t_ns: u64,
+    east: f64,
+    north: f64,
+    health_flags: u32,
+}
+
+fn track(dir: &Path) -> Vec<Row> {
+    let (header, rows) = read_csv(&dir.join("track.csv"));
+    let col = |n: &str| header.iter().position(|h| h == n).unwrap();
+    let (e, n, f) = (col("east_m"), col("north_m"), col("health_flags"));
+    rows.iter()
+        .map(|r| Row {
+            t_ns: pns_acquisition_core::csv_v1::parse_seconds_to_ns(&r[0]).unwrap(),
+            east: r[e].parse().unwrap(),
+            north: r[n].parse().unwrap(),
+            health_flags: r[f].parse().unwrap(),
+        })
+        .collect()
+}
+
+/// Horizontal error of the last row against the simulator's truth.
+fn end_error(settings: &SimSettings, rows: &[Row]) -> f64 {
+    let last = rows.last().unwrap();
+    let truth = Simulator::new(Scenario::Stadium, settings, 1)
+        .unwrap()
+        .find(|o| o.truth.t_ns >= last.t_ns)
+        .unwrap()
+        .truth;
+    (last.east - truth.east_m).hypot(last.north - truth.north_m)
+}
+
+fn sim_settings(config: &Path) -> SimSettings {
+    pns_config::LoadedConfig::load(Some(config))
+        .unwrap()
+        .config
+        .sim
+}
+
+#[test]
+fn a_killed_heading_is_seen_dead_restarted_within_a_second_and_the_track_does_not_jump() {
+    let _serial = serial();
+    let sb = Sandbox::new("kill");
+    let config = write_config(&sb, "walk.toml", WALK_SOON);
+    let config_s = config.to_str().unwrap();
+    let common = [
+        "--source",
+        "sim:stadium",
+        "--duration",
+        "80",
+        "--config",
+        config_s,
+    ];
+
+    // The undisturbed run (in-process, lossless: the reference answer).
+    let reference = sb.path("reference");
+    let mut args = vec!["run", "--speed", "max", "--in-process"];
+    args.extend(common);
+    args.extend(["--out", reference.to_str().unwrap()]);
+    assert_success(&sb.run(&args, Duration::from_secs(120)));
+
+    let watcher = Watcher::start(&sb.prefix);
+    let out = sb.path("killed");
+    let mut args = vec!["run", "--speed", "4x"];
+    args.extend(common);
+    args.extend(["--out", out.to_str().unwrap()]);
+    let run = sb.spawn(&args);
+    let heading = service_pid(&sb.prefix, "heading", Duration::from_secs(10));
+    // 8 s of wall time at 4x: 32 s into the walk's sensor time, walking.
+    std::thread::sleep(Duration::from_secs(8));
+    let killed_at = monotonic_ns();
+    signal(heading, Signal::SIGKILL);
+    let (status, stderr) = run.wait(Duration::from_secs(60));
+    assert!(status.success(), "{status:?}\n{stderr}");
+    let seen = watcher.stop();
+
+    let dead = seen
+        .first_state(process::HEADING, health_state::DEAD, killed_at)
+        .expect("heading never reported dead");
+    assert!(
+        dead - killed_at <= 100 * MS,
+        "dead reported {} ms after the kill",
+        (dead - killed_at) / MS
+    );
+    let running = seen
+        .first_beat_of_new_pid(process::HEADING, heading, run_state::RUNNING, killed_at)
+        .expect("heading never ran again");
+    assert!(
+        running - killed_at <= 1000 * MS,
+        "running again {} ms after the kill",
+        (running - killed_at) / MS
+    );
+    let states = seen.states_of(process::HEADING);
+    assert!(
+        states
+            .windows(2)
+            .any(|w| w == [health_state::DEAD, health_state::RESTARTED]),
+        "{states:?}"
+    );
+    assert_eq!(states.last(), Some(&health_state::FINISHED), "{states:?}");
+
+    let s = summary(&out);
+    assert_eq!(s["processes"]["heading"]["restarts"], 1);
+    assert_eq!(
+        s["processes"]["heading"]["pids"].as_array().unwrap().len(),
+        2
+    );
+    for p in ["acquisition", "navigation"] {
+        assert_eq!(s["processes"][p]["restarts"], 0, "{p}");
+    }
+
+    // Navigation's solutions say the heading was away...
+    let rows = track(&out);
+    let flagged: Vec<&Row> = rows
+        .iter()
+        .filter(|r| r.health_flags & health_flags::HEADING_DEGRADED != 0)
+        .collect();
+    assert!(
+        !flagged.is_empty(),
+        "no solution flagged the heading's restart"
+    );
+    assert!(
+        flagged.len() < rows.len() / 3,
+        "{} of {} flagged",
+        flagged.len(),
+        rows.len()
+    );
+    // ...but kept their position: no jump, no return to the origin.
+    let worst = rows
+        .windows(2)
+        .map(|w| (w[1].east - w[0].east).hypot(w[1].north - w[0].north))
+        .fold(0.0f64, f64::max);
+    assert!(
+        worst < 3.0,
+        "the track jumps {worst:.1} m between two steps"
+    );
+    let settings = sim_settings(&config);
+    let walked = track(&reference).len() as f64 * 0.75;
+    let (e_ref, e_killed) = (
+        end_error(&settings, &track(&reference)),
+        end_error(&settings, &rows),
+    );
+    assert!(
+        e_killed <= e_ref + 0.01 * walked,
+        "end error {e_killed:.2} m after the kill, {e_ref:.2} m without, {walked:.0} m walked"
+    );
+    sb.assert_clean();
+}
+
+#[test]
+fn a_stopped_navigation_is_stalled_within_five_periods_and_a_lossless_replay_loses_nothing() {
+    let _serial = serial();
+    let sb = Sandbox::new("stop");
+    let config = write_config(&sb, "walk.toml", WALK_SOON);
+    let recording = sb.path("walk");
+    assert_success(&sb.run(
+        &[
+            "sim",
+            "--scenario",
+            "stadium",
+            "--duration",
+            "9",
+            "--config",
+            config.to_str().unwrap(),
+            "--out",
+            recording.to_str().unwrap(),
+        ],
+        Duration::from_secs(60),
+    ));
+    let input = recording.join("input.csv");
+    let source = format!("replay:{}", input.display());
+    let reference = sb.path("reference");
+    assert_success(&sb.run(
+        &[
+            "replay",
+            input.to_str().unwrap(),
+            "--in-process",
+            "--out",
+            reference.to_str().unwrap(),
+        ],
+        Duration::from_secs(60),
+    ));
+
+    let watcher = Watcher::start(&sb.prefix);
+    let out = sb.path("stopped");
+    let run = sb.spawn(&[
+        "run",
+        "--source",
+        &source,
+        "--speed",
+        "realtime",
+        "--delivery",
+        "lossless",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    let navigation = service_pid(&sb.prefix, "navigation", Duration::from_secs(10));
+    std::thread::sleep(Duration::from_secs(3));
+    let stopped_at = monotonic_ns();
+    signal(navigation, Signal::SIGSTOP);
+    std::thread::sleep(Duration::from_secs(2));
+    let continued_at = monotonic_ns();
+    signal(navigation, Signal::SIGCONT);
+    let (status, stderr) = run.wait(Duration::from_secs(60));
+    assert!(status.success(), "{status:?}\n{stderr}");
+    let seen = watcher.stop();
+
+    // 100 Hz: five sensor periods are 50 ms.
+    let stalled = seen
+        .first_state(process::NAVIGATION, health_state::STALLED, stopped_at)
+        .expect("navigation never reported stalled");
+    assert!(
+        stalled - stopped_at <= 50 * MS,
+        "stalled reported {} ms after SIGSTOP",
+        (stalled - stopped_at) / MS
+    );
+    assert!(stalled < continued_at);
+    let back = seen
+        .first_state(process::NAVIGATION, health_state::OK, continued_at)
+        .expect("navigation never came back to ok");
+    assert!(back - continued_at < 2000 * MS);
+    // Its producers were not the ones stuck.
+    for p in [process::ACQUISITION, process::HEADING] {
+        let states = seen.states_of(p);
+        assert!(!states.contains(&health_state::STALLED), "{p}: {states:?}");
+        assert!(!states.contains(&health_state::DEAD), "{p}: {states:?}");
+    }
+
+    // Lossless: the same track as an undisturbed replay, nothing dropped.
+    let s = summary(&out);
+    assert_eq!(
+        s["samples_dropped"],
+        0,
+        "{}",
+        serde_json::to_string_pretty(&s["processes"]).unwrap()
+    );
+    assert!(
+        std::fs::read(out.join("track.csv")).unwrap()
+            == std::fs::read(reference.join("track.csv")).unwrap(),
+        "the stop changed the track"
+    );
+    sb.assert_clean();
+}
+
+#[test]
+fn a_stopped_navigation_in_live_delivery_drops_samples_and_says_so() {
+    let _serial = serial();
+    let sb = Sandbox::new("stoplive");
+    let config = write_config(&sb, "walk.toml", WALK_SOON);
+    let watcher = Watcher::start(&sb.prefix);
+    let out = sb.path("live");
+    // Twice real time: 2 s stopped is 4 s of samples, more than the
+    // subscriber buffers hold.
+    let run = sb.spawn(&[
+        "run",
+        "--source",
+        "sim:stadium",
+        "--duration",
+        "16",
+        "--speed",
+        "2x",
+        "--config",
+        config.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    let navigation = service_pid(&sb.prefix, "navigation", Duration::from_secs(10));
+    std::thread::sleep(Duration::from_secs(3));
+    let stopped_at = monotonic_ns();
+    signal(navigation, Signal::SIGSTOP);
+    std::thread::sleep(Duration::from_secs(2));
+    signal(navigation, Signal::SIGCONT);
+    let (status, stderr) = run.wait(Duration::from_secs(60));
+    assert!(status.success(), "{status:?}\n{stderr}");
+    let seen = watcher.stop();
+    assert!(
+        seen.first_state(process::NAVIGATION, health_state::STALLED, stopped_at)
+            .is_some()
+    );
+    let s = summary(&out);
+    let dropped = s["processes"]["navigation"]["samples_dropped"]
+        .as_u64()
+        .unwrap();
+    assert!(dropped > 100, "{dropped} dropped");
+    assert_eq!(s["samples_dropped"].as_u64().unwrap(), dropped);
+    // The solutions after the stop say their input had a gap.
+    assert!(
+        track(&out)
+            .iter()
+            .any(|r| r.health_flags & health_flags::INPUT_GAP != 0)
+    );
+    sb.assert_clean();
+}
+
+/// Busy threads on every core, for `duration`.
+fn cpu_hog(duration: Duration) -> Vec<std::thread::JoinHandle<()>> {
+    let cores = std::thread::available_parallelism().map_or(2, |n| n.get());
+    (0..2 * cores)
+        .map(|_| {
+            std::thread::spawn(move || {
+                let start = std::time::Instant::now();
+                let mut x = 0u64;
+                while start.elapsed() < duration {
+                    x = x.wrapping_mul(6_364_136_223_846_793_005).wrapping_add(1);
+                    std::hint::black_box(x);
+                }
+            })
+        })
+        .collect()
+}
+
+#[test]
+fn a_cpu_hog_makes_stages_late_but_nothing_dies() {
+    let _serial = serial();
+    let sb = Sandbox::new("hog");
+    // Late beyond one sensor period; the pipeline runs at the lowest
+    // priority, so the hog (at the normal one) really takes its cores.
+    let config = write_config(
+        &sb,
+        "hog.toml",
+        &format!("{WALK_SOON}[supervisor]\nlate_latency_periods = 1.0\n"),
+    );
+    let watcher = Watcher::start(&sb.prefix);
+    let out = sb.path("hogged");
+    let mut command = std::process::Command::new("nice");
+    command
+        .args(["-n", "19", env!("CARGO_BIN_EXE_pns")])
+        .args([
+            "run",
+            "--source",
+            "sim:stadium",
+            "--duration",
+            "12",
+            "--speed",
+            "realtime",
+            "--config",
+            config.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+            "--prefix",
+            &sb.prefix,
+            "--domain",
+            TEST_DOMAIN,
+        ])
+        .env("RUST_LOG", "warn")
+        .stdout(std::process::Stdio::null())
+        .stderr(std::fs::File::create(sb.path("stderr.txt")).unwrap());
+    let run = common::watch::Background {
+        child: command.spawn().unwrap(),
+        stderr: sb.path("stderr.txt"),
+    };
+    std::thread::sleep(Duration::from_secs(3));
+    let hog_from = monotonic_ns();
+    for t in cpu_hog(Duration::from_secs(4)) {
+        t.join().unwrap();
+    }
+    let hog_until = monotonic_ns();
+    let (status, stderr) = run.wait(Duration::from_secs(60));
+    assert!(status.success(), "{status:?}\n{stderr}");
+    let seen = watcher.stop();
+
+    let late_during_hog = seen.health.iter().any(|(t, h)| {
+        (hog_from..hog_until).contains(t)
+            && [process::ACQUISITION, process::HEADING, process::NAVIGATION]
+                .iter()
+                .any(|p| h.states[*p as usize] == health_state::LATE)
+    });
+    assert!(late_during_hog, "no stage was late under the hog");
+    for p in [process::ACQUISITION, process::HEADING, process::NAVIGATION] {
+        let states = seen.states_of(p);
+        for bad in [
+            health_state::DEAD,
+            health_state::RESTARTED,
+            health_state::FAILED,
+        ] {
+            assert!(!states.contains(&bad), "{p}: {states:?}");
+        }
+    }
+    let s = summary(&out);
+    for p in ["acquisition", "heading", "navigation"] {
+        assert_eq!(s["processes"][p]["restarts"], 0, "{p}");
+        assert_eq!(s["processes"][p]["final_state"], "finished", "{p}");
+    }
+    sb.assert_clean();
+}
+
+#[test]
+fn a_process_that_dies_at_every_start_is_backed_off_then_failed_and_the_rest_runs() {
+    let _serial = serial();
+    let sb = Sandbox::new("crashloop");
+    let out = sb.path("crashing");
+    let mut command = sb.pns(&[
+        "run",
+        "--source",
+        "sim:stadium",
+        "--duration",
+        "60",
+        "--speed",
+        "max",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    command.env("FAILPOINTS", "navigation-start=panic");
+    let output = wait_with_timeout(
+        command
+            .stdout(std::process::Stdio::piped())
+            .stderr(std::process::Stdio::piped())
+            .spawn()
+            .unwrap(),
+        Duration::from_secs(120),
+    );
+    let stderr = String::from_utf8_lossy(&output.stderr);
+    assert_eq!(output.status.code(), Some(1), "{stderr}");
+    assert!(stderr.contains("navigation failed"), "{stderr}");
+
+    let s = summary(&out);
+    let nav = &s["processes"]["navigation"];
+    assert_eq!(nav["final_state"], "failed");
+    assert_eq!(nav["restarts"], 5);
+    assert_eq!(nav["pids"].as_array().unwrap().len(), 6);
+    // Back-off: the time from each death to the next start grows.
+    let states = nav["states"].as_array().unwrap();
+    let mut waits = Vec::new();
+    let mut died = None;
+    for span in states {
+        let t = span["t_s"].as_f64().unwrap();
+        match span["state"].as_str().unwrap() {
+            "dead" => died = Some(t),
+            "restarted" => waits.push(t - died.take().unwrap()),
+            _ => {}
+        }
+    }
+    assert_eq!(waits.len(), 5, "{states:?}");
+    assert!(
+        waits.windows(2).all(|w| w[1] > w[0]) && waits[4] > 8.0 * waits[0],
+        "restart delays {waits:?}"
+    );
+    // The rest ran to the end of the walk without it.
+    for p in ["acquisition", "heading"] {
+        assert_eq!(s["processes"][p]["final_state"], "finished", "{p}");
+        assert_eq!(s["processes"][p]["restarts"], 0, "{p}");
+    }
+    assert_eq!(
+        s["processes"]["heading"]["samples_in"], s["samples_in"],
+        "heading fusion saw every sample"
+    );
+    sb.assert_clean();
+}
