@@ -13,7 +13,7 @@ pub mod telemetry;
 pub mod topics;
 
 pub use domain::{Domain, EMBEDDED_ICEORYX2_CONFIG, load_iceoryx2_config};
-pub use ports::{PublishError, Publisher, Subscriber, TopicService};
+pub use ports::{PublishError, Publisher, Subscriber, TOOL_PORT_NAME, TopicService};
 pub use topics::{Delivery, ServiceSettings, service_settings};
 
 /// Waits at most `timeout` until every service in `services` has a

@@ -1,5 +1,24 @@
 //! Typed ports: a publisher that stamps, sends and notifies; a subscriber
 //! that copies samples out and counts sequence gaps.
+//!
+//! Tools (`pns echo`, `pns top`, `pns record`) attach with
+//! [`TopicService::tool_subscriber`]: a subscriber port named
+//! [`TOOL_PORT_NAME`]. What a slow or stopped tool does to a publisher in
+//! iceoryx2 0.10, and why it is harmless here:
+//!
+//! - Live services (safe overflow) overwrite the tool's oldest sample; the
+//!   publisher never waits for anybody.
+//! - Lossless services (no safe overflow) call the publisher's
+//!   backpressure handler for every full reader, and the default would
+//!   retry up to `[ipc] lossless_budget_ms` (10 s) per sample: one
+//!   suspended `pns echo` would stall the pipeline. Our handler looks up the
+//!   full reader's port name and discards the sample for a tool at once
+//!   (counted in [`Publisher::tool_skips`], not as a pipeline loss), so
+//!   tools never count towards backpressure. Only an explicitly lossless
+//!   recorder (`pns record --lossless`, an unnamed port) is waited for.
+//! - Wake-ups cannot block either: a notifier sends one datagram per
+//!   listener with `try_send` and, while the listener has not consumed the
+//!   previous one, only flips an atomic; a full listener socket is skipped.
 
 use crate::IpcError;
 use crate::clock::monotonic_ns;
@@ -7,21 +26,67 @@ use crate::topics::{EVENT_SAMPLE, ServiceSettings};
 use iceoryx2::port::BackpressureAction;
 use iceoryx2::port::listener::Listener;
 use iceoryx2::port::notifier::Notifier;
+use iceoryx2::port::port_name::PortName;
 use iceoryx2::prelude::EventId;
 use iceoryx2::service::Service;
 use iceoryx2::service::port_factory::{event, publish_subscribe};
 use pns_msgs::Message;
 use std::cell::Cell;
-use std::sync::Arc;
 use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::{Arc, Mutex};
 use std::time::Duration;
+
+/// Port name of every tool subscriber: lossless publishers never wait for it.
+pub const TOOL_PORT_NAME: &str = "pns-tool";
+
+type PubSubFactory<S, M> = publish_subscribe::PortFactory<S, M, ()>;
+
+/// More than any service's `max_subscribers`.
+const MAX_TRACKED_TOOLS: usize = 32;
+
+/// The tool subscriber ports a publisher currently knows of, in a fixed
+/// array (refreshing it allocates nothing).
+#[derive(Debug)]
+struct ToolPorts {
+    ids: [u128; MAX_TRACKED_TOOLS],
+    len: usize,
+}
+
+impl ToolPorts {
+    fn contains(&self, id: u128) -> bool {
+        self.ids.iter().take(self.len).any(|t| *t == id)
+    }
+}
+
+/// Lists the tool ports of `factory` into `tools`.
+fn refresh_tool_ports<S: Service, M: Message>(
+    factory: &PubSubFactory<S, M>,
+    tools: &Mutex<ToolPorts>,
+) {
+    use iceoryx2::prelude::CallbackProgression;
+    use iceoryx2::service::port_factory::PortFactory as _;
+    let Ok(mut tools) = tools.lock() else {
+        return;
+    };
+    tools.len = 0;
+    factory.dynamic_config().list_subscribers(|details| {
+        if details.subscriber_name.as_str() == TOOL_PORT_NAME {
+            let n = tools.len;
+            if let Some(slot) = tools.ids.get_mut(n) {
+                *slot = details.subscriber_id.value();
+                tools.len = n + 1;
+            }
+        }
+        CallbackProgression::Continue
+    });
+}
 
 /// A topic's publish-subscribe service and its paired event service. Keep
 /// it alive as long as ports are created from it; the supervisor holds one
 /// of each for the whole run so the services outlive process restarts.
 pub struct TopicService<S: Service, M: Message> {
     name: String,
-    pubsub: publish_subscribe::PortFactory<S, M, ()>,
+    pubsub: Arc<PubSubFactory<S, M>>,
     event: event::PortFactory<S>,
     settings: ServiceSettings,
     lossless_budget: Duration,
@@ -46,7 +111,7 @@ impl<S: Service, M: Message> TopicService<S, M> {
     ) -> Self {
         Self {
             name,
-            pubsub,
+            pubsub: Arc::new(pubsub),
             event,
             settings,
             lossless_budget,
@@ -83,17 +148,31 @@ impl<S: Service, M: Message> TopicService<S, M> {
     }
 
     /// A publisher with its notifier. On a lossless service it waits for a
-    /// full reader at most the domain's budget, then skips that reader for
-    /// this sample and counts it in [`Publisher::undelivered`].
+    /// full pipeline reader at most the domain's budget, then skips that
+    /// reader for this sample and counts it in [`Publisher::undelivered`];
+    /// a full tool reader is skipped at once ([`Publisher::tool_skips`]).
     pub fn publisher(&self) -> Result<Publisher<S, M>, IpcError> {
         let undelivered = Arc::new(AtomicU64::new(0));
+        let tool_skips = Arc::new(AtomicU64::new(0));
         let counter = Arc::clone(&undelivered);
+        let tool_counter = Arc::clone(&tool_skips);
+        let tools = Arc::new(Mutex::new(ToolPorts {
+            ids: [0; MAX_TRACKED_TOOLS],
+            len: 0,
+        }));
+        let known_tools = Arc::clone(&tools);
         let budget = self.lossless_budget;
         let publisher = self
             .pubsub
             .publisher_builder()
             .set_backpressure_handler(move |info: &iceoryx2::port::BackpressureInfo| {
-                if info.elapsed_time < budget {
+                let tool = known_tools
+                    .lock()
+                    .is_ok_and(|t| t.contains(info.receiver_port_id));
+                if tool {
+                    tool_counter.fetch_add(1, Ordering::Relaxed);
+                    BackpressureAction::DiscardData
+                } else if info.elapsed_time < budget {
                     BackpressureAction::Retry
                 } else {
                     counter.fetch_add(1, Ordering::Relaxed);
@@ -118,7 +197,19 @@ impl<S: Service, M: Message> TopicService<S, M> {
             notifier,
             seq: 0,
             undelivered,
+            tool_skips,
             send_failures: 0,
+            factory: Arc::clone(&self.pubsub),
+            tools,
+            subscribers_seen: usize::MAX,
+            since_refresh: 0,
+            // A tool subscriber has the full buffer; it cannot fill up
+            // before the publisher has refreshed its list of tools.
+            refresh_every: self
+                .settings
+                .subscriber_max_buffer
+                .saturating_sub(self.settings.history)
+                .clamp(1, 64),
         })
     }
 
@@ -129,10 +220,30 @@ impl<S: Service, M: Message> TopicService<S, M> {
 
     /// A subscriber with a buffer of `buffer` samples (at most the service's).
     pub fn subscriber_with_buffer(&self, buffer: usize) -> Result<Subscriber<S, M>, IpcError> {
-        let subscriber = self
+        self.make_subscriber(buffer, None)
+    }
+
+    /// A tool's subscriber (port [`TOOL_PORT_NAME`], the full buffer): no
+    /// publisher ever waits for it; when it falls behind it loses samples
+    /// and counts them in [`Subscriber::lost`].
+    pub fn tool_subscriber(&self) -> Result<Subscriber<S, M>, IpcError> {
+        let name = PortName::new(TOOL_PORT_NAME).map_err(|e| self.err("name tool port", e))?;
+        self.make_subscriber(self.settings.subscriber_max_buffer, Some(name))
+    }
+
+    fn make_subscriber(
+        &self,
+        buffer: usize,
+        name: Option<PortName>,
+    ) -> Result<Subscriber<S, M>, IpcError> {
+        let mut builder = self
             .pubsub
             .subscriber_builder()
-            .buffer_size(buffer.clamp(1, self.settings.subscriber_max_buffer))
+            .buffer_size(buffer.clamp(1, self.settings.subscriber_max_buffer));
+        if let Some(name) = &name {
+            builder = builder.name(name);
+        }
+        let subscriber = builder
             .create()
             .map_err(|e| self.err("create subscriber", e))?;
         let listener = self.listener()?;
@@ -187,7 +298,13 @@ pub struct Publisher<S: Service, M: Message> {
     notifier: Notifier<S>,
     seq: u64,
     undelivered: Arc<AtomicU64>,
+    tool_skips: Arc<AtomicU64>,
     send_failures: u64,
+    factory: Arc<PubSubFactory<S, M>>,
+    tools: Arc<Mutex<ToolPorts>>,
+    subscribers_seen: usize,
+    since_refresh: usize,
+    refresh_every: usize,
 }
 
 impl<S: Service, M: Message> Publisher<S, M> {
@@ -199,6 +316,7 @@ impl<S: Service, M: Message> Publisher<S, M> {
     /// Stamps the header (`seq`, `publish_ns`), sends the sample and wakes
     /// the readers. Returns the stamped sample as sent.
     pub fn publish(&mut self, mut sample: M) -> Result<M, PublishError> {
+        self.refresh_tools_if_due();
         let header = sample.header_mut();
         header.seq = self.seq;
         header.publish_ns = monotonic_ns();
@@ -221,6 +339,19 @@ impl<S: Service, M: Message> Publisher<S, M> {
         Ok(sample)
     }
 
+    /// Keeps the list of tool ports current: when the number of subscribers
+    /// changed, and every few samples (a tool that replaced another).
+    fn refresh_tools_if_due(&mut self) {
+        use iceoryx2::service::port_factory::PortFactory as _;
+        let subscribers = self.factory.dynamic_config().number_of_subscribers();
+        self.since_refresh += 1;
+        if subscribers != self.subscribers_seen || self.since_refresh >= self.refresh_every {
+            refresh_tool_ports(&self.factory, &self.tools);
+            self.subscribers_seen = subscribers;
+            self.since_refresh = 0;
+        }
+    }
+
     /// Samples published so far.
     pub fn published(&self) -> u64 {
         self.seq
@@ -230,6 +361,12 @@ impl<S: Service, M: Message> Publisher<S, M> {
     /// lossless reader stayed full beyond the budget.
     pub fn undelivered(&self) -> u64 {
         self.send_failures + self.undelivered.load(Ordering::Relaxed)
+    }
+
+    /// Deliveries skipped because a tool's buffer was full (lossless
+    /// services only; not a loss of the pipeline).
+    pub fn tool_skips(&self) -> u64 {
+        self.tool_skips.load(Ordering::Relaxed)
     }
 }
 

@@ -52,7 +52,11 @@ pub struct ServiceSettings {
 }
 
 /// Subscribers budgeted on every topic beyond the pipeline's own: tools
-/// (`pns echo`, `pns top`, `pns record`) and the official `iox2` CLI.
+/// (`pns echo`, `pns top`, `pns record`; one port per topic each) and the
+/// official `iox2` CLI. A tool attaching never takes a slot the pipeline
+/// needs (restarted processes get theirs from `max_publishers` and the
+/// pipeline count), and never holds a publisher up: see
+/// [`crate::TOOL_PORT_NAME`]. Each tool is one node, within `max_nodes`.
 pub const TOOL_SUBSCRIBERS: usize = 6;
 
 /// The settings of `topic` under `delivery`.

@@ -1,6 +1,8 @@
 //! Every topic's layout makes a round trip through iceoryx2, on both the
 //! inter-process and the in-process service variants.
 
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
 use pns_ipc::{Delivery, Domain, Service, ipc, load_iceoryx2_config, local};
 use pns_msgs::*;
 use std::time::Duration;
@@ -251,4 +253,36 @@ fn tools_attach_without_knowing_the_delivery_mode() {
     .unwrap();
     let err = nobody.attach::<ipc::Service, Nav>(&tool).unwrap_err();
     assert!(err.to_string().contains("nobody/nav"), "{err}");
+}
+
+#[test]
+fn a_stuck_tool_never_holds_up_a_lossless_publisher() {
+    let domain = domain("tool", Delivery::Lossless);
+    let node = domain.node::<ipc::Service>("tool").unwrap();
+    let service = domain.open::<ipc::Service, Step>(&node).unwrap();
+    let pipeline = service.subscriber().unwrap();
+    let tool = service.tool_subscriber().unwrap();
+    let mut publisher = service.publisher().unwrap();
+    pipeline.connect().unwrap();
+    tool.connect().unwrap();
+    let buffer = service.settings().subscriber_max_buffer;
+    let total = buffer + 6;
+    let mut received = 0;
+    for _ in 0..total {
+        publisher.publish(Step::default()).unwrap();
+        // The pipeline reader keeps up; the tool never reads.
+        while pipeline.receive().is_some() {
+            received += 1;
+        }
+    }
+    assert_eq!(received, total, "the pipeline reader gets every sample");
+    // Every sample beyond the tool's buffer was skipped for it at once,
+    // and none counts as a pipeline loss.
+    assert_eq!(publisher.tool_skips(), 6);
+    assert_eq!(publisher.undelivered(), 0);
+    let mut seen = 0;
+    while tool.receive().is_some() {
+        seen += 1;
+    }
+    assert_eq!(seen, buffer);
 }

@@ -98,8 +98,11 @@ impl core::fmt::Display for Topic {
     }
 }
 
-/// A sample type that travels on a topic.
-pub trait Message: ZeroCopySend + Copy + Default + Debug + PartialEq + Send + 'static {
+/// A sample type that travels on a topic. `Pod`: a sample is exactly its
+/// bytes, so tools can record and replay it through a safe byte view.
+pub trait Message:
+    ZeroCopySend + bytemuck::Pod + Copy + Default + Debug + PartialEq + Send + 'static
+{
     /// The topic it travels on.
     const TOPIC: Topic;
     /// Its versioned type name (the same string as its `#[type_name]`;
