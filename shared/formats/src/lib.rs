@@ -1,7 +1,11 @@
 //! The files PNS writes and outside tools read (`../shared/DESIGN.md` §5):
 //! `track.csv` (one row per step, fixed header), `track.geojson` and
-//! `summary.json`. Writers stream: nothing grows with the length of a walk.
+//! `summary.json`; the optional `heading.csv`, `gnss.csv` and `covariance.csv` for plots;
+//! and the `.pnsrec` recording format. Writers stream: nothing grows with
+//! the length of a walk.
 
+mod extras;
+pub mod pnsrec;
 mod summary;
 mod track;
 
@@ -9,5 +13,9 @@ mod track;
 /// `file:line: reason` per line (the summary quotes it).
 pub const REJECTED_ROWS_FILE: &str = "rejected-rows.txt";
 
+pub use extras::{
+    COVARIANCE_FILE, COVARIANCE_HEADER, CovarianceWriter, GNSS_FILE, GNSS_HEADER, GnssWriter,
+    HEADING_FILE, HEADING_HEADER, HeadingWriter,
+};
 pub use summary::{LatencySummary, ProcessSummary, StateSpan, Summary};
 pub use track::{TRACK_HEADER, TrackWriter};

@@ -1,15 +1,17 @@
 //! The acquisition service: a thin shell that reads a sensor source
-//! (simulator, recording) and publishes `session`, `imu`, `baro` and `gnss`.
+//! (simulator, CSV v1 recording, `.pnsrec` recording) and publishes `session`, `imu`, `baro` and `gnss`.
 //!
 //! [`AcquisitionStage`] is transport-free (it turns source rows into wire
 //! samples); [`run`] wires it to iceoryx2, the in-process pipeline to
 //! crossbeam channels.
 
 mod convert;
+pub mod recording;
 mod run;
 mod source;
 mod stage;
 
+pub use recording::{RecordingError, is_recording_file};
 pub use run::{RunError, RunOptions, Speed, run};
 pub use source::{SourceSpec, SourceSpecError};
 pub use stage::{AcquisitionError, AcquisitionStage, SourceRow};

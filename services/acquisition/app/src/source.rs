@@ -1,4 +1,6 @@
-//! Which source a run reads: `sim:NAME`, `replay:FILE` (a CSV v1 file).
+//! Which source a run reads: `sim:NAME`, `replay:FILE` (a CSV v1 file),
+//! `recording:FILE` (a `.pnsrec` file of `pns record`; `replay:` of a file
+//! named `*.pnsrec` means the same).
 
 use pns_acquisition_core::sim::Scenario;
 use std::path::PathBuf;
@@ -15,6 +17,11 @@ pub enum SourceSpec {
     },
     /// A CSV v1 recording.
     Replay {
+        /// The file.
+        path: PathBuf,
+    },
+    /// A `.pnsrec` recording of a live system's topics.
+    Recording {
         /// The file.
         path: PathBuf,
     },
@@ -42,11 +49,23 @@ impl SourceSpec {
                 let scenario = name.parse::<Scenario>().map_err(|e| err(e.to_string()))?;
                 Ok(SourceSpec::Sim { scenario, seed })
             }
-            Some(("replay", path)) if !path.is_empty() => Ok(SourceSpec::Replay {
+            Some(("recording", path)) if !path.is_empty() => Ok(SourceSpec::Recording {
                 path: PathBuf::from(path),
             }),
+            Some(("replay", path)) if !path.is_empty() => {
+                let path = PathBuf::from(path);
+                let pnsrec = path
+                    .extension()
+                    .is_some_and(|e| e == pns_formats::pnsrec::EXTENSION);
+                Ok(if pnsrec {
+                    SourceSpec::Recording { path }
+                } else {
+                    SourceSpec::Replay { path }
+                })
+            }
             _ => Err(err(
-                "expected sim:NAME (stadium, urban, indoor) or replay:FILE".to_owned(),
+                "expected sim:NAME (stadium, urban, indoor), replay:FILE or recording:FILE.pnsrec"
+                    .to_owned(),
             )),
         }
     }
@@ -56,12 +75,16 @@ impl SourceSpec {
         match self {
             SourceSpec::Sim { scenario, .. } => format!("sim:{scenario}"),
             SourceSpec::Replay { path } => format!("replay:{}", path.display()),
+            SourceSpec::Recording { path } => format!("recording:{}", path.display()),
         }
     }
 
     /// True for a recording (lossless by nature).
     pub fn is_recording(&self) -> bool {
-        matches!(self, SourceSpec::Replay { .. })
+        matches!(
+            self,
+            SourceSpec::Replay { .. } | SourceSpec::Recording { .. }
+        )
     }
 }
 
@@ -83,6 +106,24 @@ mod tests {
             SourceSpec::Replay {
                 path: PathBuf::from("/tmp/a.csv")
             }
+        );
+        assert_eq!(
+            SourceSpec::parse("recording:/tmp/a.pnsrec", 0).unwrap(),
+            SourceSpec::Recording {
+                path: PathBuf::from("/tmp/a.pnsrec")
+            }
+        );
+        // replay: dispatches on the extension.
+        assert_eq!(
+            SourceSpec::parse("replay:b.pnsrec", 0).unwrap(),
+            SourceSpec::Recording {
+                path: PathBuf::from("b.pnsrec")
+            }
+        );
+        assert!(
+            SourceSpec::parse("recording:b.pnsrec", 0)
+                .unwrap()
+                .is_recording()
         );
         let err = SourceSpec::parse("sim:moon", 0).unwrap_err();
         assert!(err.to_string().contains("moon"), "{err}");

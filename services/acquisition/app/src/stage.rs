@@ -1,6 +1,7 @@
 //! The transport-free acquisition stage: source rows in, wire samples out.
 
 use crate::convert;
+use crate::recording::{RecordingError, RecordingSource};
 use crate::source::SourceSpec;
 use pns_acquisition_core::csv_v1::{self, CsvError};
 use pns_acquisition_core::geomag::{CalendarDate, earth_field};
@@ -28,6 +29,9 @@ pub enum AcquisitionError {
     /// The simulator refused its settings.
     #[error("simulator: {0}")]
     Sim(#[from] SimError),
+    /// A `.pnsrec` recording is unusable (layout, truncation, corruption).
+    #[error(transparent)]
+    Recording(#[from] RecordingError),
 }
 
 /// One row as wire samples; headers carry sensor time only (the runtime
@@ -47,6 +51,41 @@ pub struct SourceRow {
 enum Source {
     Sim(Box<Simulator>),
     Csv(Box<csv_v1::Reader<BufReader<File>>>),
+    Recording(Box<RecordingSource>),
+}
+
+/// What a source yields: raw readings to convert, or wire samples as
+/// recorded (status bits included).
+enum Next {
+    Raw(RawSample),
+    Wire(Imu, Option<Baro>, Option<Gnss>),
+}
+
+/// Metadata of a recording, from its session sample.
+fn recording_metadata(session: Option<&Session>) -> Metadata {
+    let finite = |v: f64| Some(v).filter(|v| v.is_finite());
+    let Some(s) = session else {
+        return Metadata::default();
+    };
+    let mut entries = vec![("source".to_owned(), "pns-record".to_owned())];
+    for (key, value) in [
+        ("rate_hz", s.imu_rate_hz),
+        ("declination_deg", s.declination_deg),
+        ("reference_lat_deg", s.reference_lat_deg),
+        ("reference_lon_deg", s.reference_lon_deg),
+        ("reference_alt_m", s.reference_alt_m),
+    ] {
+        if value.is_finite() {
+            entries.push((key.to_owned(), value.to_string()));
+        }
+    }
+    Metadata {
+        declination_deg: finite(s.declination_deg),
+        reference_lat_deg: finite(s.reference_lat_deg),
+        reference_lon_deg: finite(s.reference_lon_deg),
+        reference_alt_m: finite(s.reference_alt_m),
+        entries,
+    }
 }
 
 /// Reads a source and turns its rows into wire samples.
@@ -107,6 +146,17 @@ impl AcquisitionStage {
                     rate,
                 )
             }
+            SourceSpec::Recording { path } => {
+                let recording = RecordingSource::open(path)?;
+                let session = recording.session();
+                let rate = session.map_or(f64::NAN, |s| s.imu_rate_hz);
+                (
+                    Source::Recording(Box::new(recording)),
+                    recording_metadata(session.as_ref()),
+                    source_kind::RECORDING,
+                    rate,
+                )
+            }
         };
         Ok(Self {
             source,
@@ -143,6 +193,16 @@ impl AcquisitionStage {
     /// Where the reference point is known, the World Magnetic Model gives
     /// the expected field and, when the source has none, the declination.
     pub fn session(&self) -> Session {
+        // A recording replays the session it recorded (its expected field
+        // came from the recording build's World Magnetic Model).
+        if let Source::Recording(r) = &self.source
+            && let Some(recorded) = r.session()
+        {
+            return Session {
+                source: self.kind,
+                ..recorded
+            };
+        }
         let m = &self.metadata;
         let nan = f64::NAN;
         let earth = match (m.reference_lat_deg, m.reference_lon_deg) {
@@ -196,7 +256,7 @@ impl AcquisitionStage {
     pub fn rows_rejected(&self) -> u64 {
         match &self.source {
             Source::Csv(r) => r.rejected_count(),
-            Source::Sim(_) => 0,
+            Source::Sim(_) | Source::Recording(_) => 0,
         }
     }
 
@@ -215,7 +275,7 @@ impl AcquisitionStage {
                     )
                 })
                 .collect(),
-            Source::Sim(_) => Vec::new(),
+            Source::Sim(_) | Source::Recording(_) => Vec::new(),
         }
     }
 
@@ -236,10 +296,13 @@ impl AcquisitionStage {
         }
     }
 
-    fn next_raw(&mut self) -> Result<Option<RawSample>, AcquisitionError> {
+    fn next_sample(&mut self) -> Result<Option<Next>, AcquisitionError> {
         match &mut self.source {
-            Source::Sim(sim) => Ok(sim.next().map(|o| o.sample)),
-            Source::Csv(reader) => reader.next_sample().transpose().map_err(Into::into),
+            Source::Sim(sim) => Ok(sim.next().map(|o| Next::Raw(o.sample))),
+            Source::Csv(reader) => Ok(reader.next_sample().transpose()?.map(Next::Raw)),
+            Source::Recording(r) => Ok(r
+                .next_row()?
+                .map(|(imu, baro, gnss)| Next::Wire(imu, baro, gnss))),
         }
     }
 
@@ -248,20 +311,24 @@ impl AcquisitionStage {
         if self.finished {
             return Ok(None);
         }
-        let Some(raw) = self.next_raw()? else {
+        let Some(next) = self.next_sample()? else {
             self.finished = true;
             return Ok(None);
         };
-        let first = *self.first_t_ns.get_or_insert(raw.t_ns);
+        let t_ns = match &next {
+            Next::Raw(raw) => raw.t_ns,
+            Next::Wire(imu, ..) => imu.header.sensor_time_ns,
+        };
+        let first = *self.first_t_ns.get_or_insert(t_ns);
         if let Some(limit) = self.duration_ns
-            && raw.t_ns.saturating_sub(first) > limit
+            && t_ns.saturating_sub(first) > limit
         {
             self.finished = true;
             return Ok(None);
         }
         let gap = match self.last_t_ns {
             Some(last) => {
-                let dt = raw.t_ns.saturating_sub(last) as f64;
+                let dt = t_ns.saturating_sub(last) as f64;
                 let gap = self.mean_dt_ns > 0.0 && dt > self.gap_periods * self.mean_dt_ns;
                 if !gap {
                     // Follow a drifting rate (recordings without a nominal one).
@@ -275,15 +342,24 @@ impl AcquisitionStage {
             }
             None => false,
         };
-        self.last_t_ns = Some(raw.t_ns);
+        self.last_t_ns = Some(t_ns);
         self.samples += 1;
-        Ok(Some(SourceRow {
-            t_ns: raw.t_ns,
-            imu: convert::imu(&raw, gap),
-            baro: raw
-                .pressure_pa
-                .map(|p| convert::baro(raw.t_ns, p, raw.temperature_c)),
-            gnss: raw.gnss.as_ref().map(|f| convert::gnss(raw.t_ns, f)),
+        Ok(Some(match next {
+            Next::Raw(raw) => SourceRow {
+                t_ns,
+                imu: convert::imu(&raw, gap),
+                baro: raw
+                    .pressure_pa
+                    .map(|p| convert::baro(raw.t_ns, p, raw.temperature_c)),
+                gnss: raw.gnss.as_ref().map(|f| convert::gnss(raw.t_ns, f)),
+            },
+            // Recorded samples carry their status bits (a gap included) already.
+            Next::Wire(imu, baro, gnss) => SourceRow {
+                t_ns,
+                imu,
+                baro,
+                gnss,
+            },
         }))
     }
 }

@@ -3,8 +3,10 @@
 //! writes `track.csv`/`track.geojson` when given an output directory.
 
 mod convert;
+mod extras;
 mod run;
 mod stage;
 
+pub use extras::{ExtrasWriter, HEADING_PERIOD_NS};
 pub use run::{RunError, RunOptions, run};
 pub use stage::NavigationStage;

@@ -19,6 +19,8 @@ pub struct RunOptions {
     pub out_dir: Option<PathBuf>,
     /// After the end of stream, wait for the supervisor to shut down.
     pub supervised: bool,
+    /// Also write `heading.csv` and `gnss.csv` into `out_dir` (plots).
+    pub extras: bool,
 }
 
 /// Why the process stopped with an error.
@@ -43,6 +45,7 @@ struct Output<S: Service> {
     publisher: Publisher<S, Nav>,
     dir: Option<PathBuf>,
     track: Option<TrackWriter>,
+    extras: Option<crate::ExtrasWriter>,
     error: Option<std::io::Error>,
 }
 
@@ -66,6 +69,9 @@ impl<S: Service> Output<S> {
         {
             self.error.get_or_insert(e);
         }
+        if let Some(x) = self.extras.as_mut() {
+            x.on_nav(&nav);
+        }
         match self.publisher.publish(nav) {
             Ok(sent) => stats.published(&sent.header),
             Err(_) => stats.samples_dropped += 1,
@@ -76,6 +82,9 @@ impl<S: Service> Output<S> {
         self.open_track(false);
         if let Some(track) = self.track.take() {
             track.finish()?;
+        }
+        if let Some(x) = self.extras.take() {
+            x.finish()?;
         }
         match self.error.take() {
             Some(e) => Err(e),
@@ -122,6 +131,10 @@ where
         publisher: nav_service.publisher()?,
         dir: options.out_dir.clone(),
         track: None,
+        extras: match (&options.out_dir, options.extras) {
+            (Some(dir), true) => Some(crate::ExtrasWriter::create(dir)?),
+            _ => None,
+        },
         error: None,
     };
 
@@ -201,17 +214,22 @@ where
                 // heel strike, so the watermark is where they are complete.
                 watermark = watermark.max(heading.steps_complete_ns);
                 stats.last_sensor_time_ns = watermark;
+                if let Some(x) = output.extras.as_mut() {
+                    x.on_heading(&heading);
+                }
             }
         }
-        let mut emit = |nav: Nav| output.emit(nav, &mut stats);
         while let Some(step) = steps_sub.receive() {
             if !step.header.is_end_of_stream() {
-                stage.on_step(&step, &mut emit);
+                stage.on_step(&step, &mut |nav: Nav| output.emit(nav, &mut stats));
             }
         }
         while let Some(gnss) = gnss_sub.receive() {
             if !gnss.header.is_end_of_stream() {
                 stage.on_gnss(&gnss);
+                if let Some(x) = output.extras.as_mut() {
+                    x.on_gnss(&gnss, stage.navigator().reference());
+                }
             }
         }
         while let Some(baro) = baro_sub.receive() {
@@ -219,6 +237,7 @@ where
                 stage.on_baro(&baro);
             }
         }
+        let mut emit = |nav: Nav| output.emit(nav, &mut stats);
         stage.advance(watermark, &mut emit);
         if end_of_stream {
             stage.finish(&mut emit);
