@@ -19,7 +19,7 @@ pub struct Cli {
 pub enum Command {
     /// Run the whole system (supervisor + acquisition + heading fusion + navigation).
     Run(RunArgs),
-    /// Replay a CSV v1 recording through the pipeline, lossless, as fast as possible.
+    /// Replay a recording (CSV v1 or .pnsrec) through the pipeline, lossless, as fast as possible.
     Replay(ReplayArgs),
     /// Simulate a walk: writes input.csv (CSV v1), truth.csv and truth-steps.csv.
     Sim(SimArgs),
@@ -31,6 +31,16 @@ pub enum Command {
     Calibrate(crate::calibrate::CalibrateArgs),
     /// Score PNS against ground truth (`heading`: every azimuth method on the simulator).
     Eval(crate::eval::EvalArgs),
+    /// Print the samples of a live topic, decoded (text or JSON lines).
+    Echo(crate::tools::echo::EchoArgs),
+    /// Rates, latencies, losses and process states of a live system, refreshed.
+    Top(crate::tools::top::TopArgs),
+    /// Record every topic of a live system into one .pnsrec file.
+    Record(crate::tools::record::RecordArgs),
+    /// Export the input topics of a .pnsrec recording as CSV v1.
+    Export(crate::tools::record::ExportArgs),
+    /// Plot a run's output directory (track with sigma ellipses, heading, bias, reliability) to PNG and SVG.
+    Plot(crate::tools::plot::PlotArgs),
 }
 
 /// Options every process of a system shares.
@@ -67,7 +77,7 @@ pub struct RunArgs {
     /// Shared options.
     #[command(flatten)]
     pub system: SystemArgs,
-    /// Sensor source: sim:stadium | sim:urban | sim:indoor | replay:FILE.
+    /// Sensor source: sim:stadium | sim:urban | sim:indoor | replay:FILE | recording:FILE.pnsrec.
     #[arg(long, default_value = "sim:stadium")]
     pub source: String,
     /// Seed of the simulator.
@@ -88,12 +98,15 @@ pub struct RunArgs {
     /// Delivery mode.
     #[arg(long, value_enum, default_value_t = DeliveryArg::Auto)]
     pub delivery: DeliveryArg,
+    /// Also write heading.csv and gnss.csv, and plot the run into the output directory.
+    #[arg(long)]
+    pub plot: bool,
 }
 
 /// `pns replay`.
 #[derive(Debug, Clone, Args)]
 pub struct ReplayArgs {
-    /// The CSV v1 recording.
+    /// The recording: CSV v1, or .pnsrec of `pns record` (told apart by its magic).
     pub file: PathBuf,
     /// Output directory.
     #[arg(long, value_name = "DIR")]
@@ -104,6 +117,12 @@ pub struct ReplayArgs {
     /// Run the stages as threads of this process.
     #[arg(long)]
     pub in_process: bool,
+    /// Pacing: max (default), realtime (the recorded speed of a live system) or Nx.
+    #[arg(long, default_value = "max")]
+    pub speed: String,
+    /// Also write heading.csv and gnss.csv, and plot the run.
+    #[arg(long)]
+    pub plot: bool,
 }
 
 /// `pns sim`.
@@ -186,4 +205,7 @@ pub struct ServiceArgs {
     /// Started by a supervisor: wait for it at start and at the end.
     #[arg(long)]
     pub supervised: bool,
+    /// Navigation: also write heading.csv and gnss.csv into --out.
+    #[arg(long)]
+    pub extras: bool,
 }

@@ -158,12 +158,21 @@ fn navigation(
     mut stage: NavigationStage,
     input: Receiver<NavIn>,
     out: &Path,
+    extras: bool,
 ) -> Result<(ProcessStats, Option<Nav>), InProcessError> {
     let mut stats = ProcessStats::new(process::NAVIGATION, std::process::id());
+    let mut extras = if extras {
+        Some(pns_navigation::ExtrasWriter::create(out)?)
+    } else {
+        None
+    };
     let mut track: Option<TrackWriter> = None;
     let mut last: Option<Nav> = None;
     let mut io_error: Option<std::io::Error> = None;
-    let mut emit = |nav: Nav, track: &mut Option<TrackWriter>, stats: &mut ProcessStats| {
+    let mut emit = |nav: Nav,
+                    track: &mut Option<TrackWriter>,
+                    extras: &mut Option<pns_navigation::ExtrasWriter>,
+                    stats: &mut ProcessStats| {
         if track.is_none() {
             match TrackWriter::create(out, false) {
                 Ok(w) => *track = Some(w),
@@ -177,6 +186,9 @@ fn navigation(
         {
             io_error.get_or_insert(e);
         }
+        if let Some(x) = extras.as_mut() {
+            x.on_nav(&nav);
+        }
         last = Some(stamp(nav, stats));
     };
     for message in input {
@@ -189,13 +201,20 @@ fn navigation(
                     track = Some(TrackWriter::create(out, geodetic)?);
                 }
             }
-            NavIn::Gnss(g) => stage.on_gnss(&g),
+            NavIn::Gnss(g) => {
+                stage.on_gnss(&g);
+                if let Some(x) = extras.as_mut() {
+                    x.on_gnss(&g, stage.navigator().reference());
+                }
+            }
             NavIn::Baro(b) => stage.on_baro(&b),
-            NavIn::Step(s) => stage.on_step(&s, &mut |n| emit(n, &mut track, &mut stats)),
+            NavIn::Step(s) => {
+                stage.on_step(&s, &mut |n| emit(n, &mut track, &mut extras, &mut stats))
+            }
             NavIn::Heading(h) => {
                 stats.samples_in += 1;
                 if h.header.is_end_of_stream() {
-                    stage.finish(&mut |n| emit(n, &mut track, &mut stats));
+                    stage.finish(&mut |n| emit(n, &mut track, &mut extras, &mut stats));
                     if track.is_none() {
                         track = Some(TrackWriter::create(out, false)?);
                     }
@@ -205,11 +224,17 @@ fn navigation(
                     if let Some(e) = io_error {
                         return Err(e.into());
                     }
+                    if let Some(x) = extras.take() {
+                        x.finish()?;
+                    }
                     return Ok((stats, last));
+                }
+                if let Some(x) = extras.as_mut() {
+                    x.on_heading(&h);
                 }
                 stats.last_sensor_time_ns = h.header.sensor_time_ns;
                 stage.advance(h.steps_complete_ns, &mut |n| {
-                    emit(n, &mut track, &mut stats)
+                    emit(n, &mut track, &mut extras, &mut stats)
                 });
             }
         }
@@ -252,6 +277,18 @@ pub fn run(
     duration_s: Option<f64>,
     out: &Path,
 ) -> Result<Summary, InProcessError> {
+    run_with_extras(config, source, duration_s, out, false)
+}
+
+/// [`run`], also writing `heading.csv` and `gnss.csv` when `extras`
+/// (what `pns run --plot` plots).
+pub fn run_with_extras(
+    config: &PnsConfig,
+    source: &SourceSpec,
+    duration_s: Option<f64>,
+    out: &Path,
+    extras: bool,
+) -> Result<Summary, InProcessError> {
     let wall = std::time::Instant::now();
     let acquisition_stage = AcquisitionStage::open(source, config, duration_s)?;
     let heading_stage =
@@ -265,7 +302,7 @@ pub fn run(
         let acq = scope
             .spawn(move || acquisition(acquisition_stage, to_heading, to_nav_from_acquisition));
         let head = scope.spawn(move || heading(heading_stage, heading_in, to_nav));
-        let nav = scope.spawn(move || navigation(nav_stage, nav_in, out));
+        let nav = scope.spawn(move || navigation(nav_stage, nav_in, out, extras));
         (acq.join(), head.join(), nav.join())
     });
     // Upstream first: a source error is the cause of the downstream ones.

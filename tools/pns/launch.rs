@@ -56,9 +56,14 @@ pub fn supervise(
     if let Some(d) = args.duration {
         acquisition.extend(["--duration".to_owned(), d.to_string()]);
     }
+    let navigation: Vec<String> = if args.plot {
+        vec!["--extras".to_owned()]
+    } else {
+        Vec::new()
+    };
     let options = RunOptions {
         children: vec![
-            child(process::NAVIGATION, "navigation", &[]),
+            child(process::NAVIGATION, "navigation", &navigation),
             child(process::HEADING, "heading", &[]),
             child(process::ACQUISITION, "acquisition", &acquisition),
         ],

@@ -11,6 +11,7 @@ pub mod eval;
 pub mod heading_eval;
 pub mod inprocess;
 mod launch;
+pub mod tools;
 
 use cli::{
     Cli, Command, ConfigArgs, DeliveryArg, ReplayArgs, RunArgs, ServiceArgs, ServiceName, SimArgs,
@@ -56,6 +57,11 @@ pub fn execute(cli: Cli) -> Result<i32, CliError> {
         Command::Service(args) => service(&args),
         Command::Calibrate(args) => calibrate::run(&args),
         Command::Eval(args) => eval::run(&args),
+        Command::Echo(args) => tools::echo::run(&args),
+        Command::Top(args) => tools::top::run(&args),
+        Command::Record(args) => tools::record::run(&args),
+        Command::Export(args) => tools::record::export(&args),
+        Command::Plot(args) => tools::plot::run(&args),
     }
 }
 
@@ -110,7 +116,7 @@ fn prepare_out(dir: &Path) -> Result<(), CliError> {
 fn default_out(source: &SourceSpec) -> PathBuf {
     let name = match source {
         SourceSpec::Sim { scenario, .. } => scenario.to_string(),
-        SourceSpec::Replay { path } => path
+        SourceSpec::Replay { path } | SourceSpec::Recording { path } => path
             .file_stem()
             .map_or_else(|| "replay".to_owned(), |s| s.to_string_lossy().into_owned()),
     };
@@ -125,8 +131,14 @@ fn run(args: &RunArgs) -> Result<i32, CliError> {
     prepare_out(&out)?;
     let system = system(&args.system, delivery)?;
     let summary = if args.in_process {
-        inprocess::run(&system.loaded.config, &source, args.duration, &out)
-            .map_err(CliError::from)?
+        inprocess::run_with_extras(
+            &system.loaded.config,
+            &source,
+            args.duration,
+            &out,
+            args.plot,
+        )
+        .map_err(CliError::from)?
     } else {
         let outcome = launch::supervise(&system, args, &source, delivery, &out)?;
         if let Some(failure) = &outcome.failure {
@@ -143,6 +155,10 @@ fn run(args: &RunArgs) -> Result<i32, CliError> {
         outcome.summary
     };
     report(&summary, &out);
+    if args.plot {
+        let written = tools::plot::plot_dir(&out, None)?;
+        eprintln!("pns: plots {}", written.join(", "));
+    }
     Ok(0)
 }
 
@@ -164,15 +180,22 @@ fn replay(args: &ReplayArgs) -> Result<i32, CliError> {
     if !args.file.is_file() {
         return Err(CliError(format!("{}: no such file", args.file.display())));
     }
+    // A .pnsrec goes through the recording source, anything else is CSV v1.
+    let kind = if pns_acquisition::is_recording_file(&args.file) {
+        "recording"
+    } else {
+        "replay"
+    };
     let run_args = RunArgs {
         system: args.system.clone(),
-        source: format!("replay:{}", args.file.display()),
+        source: format!("{kind}:{}", args.file.display()),
         seed: 0,
         duration: None,
-        speed: "max".to_owned(),
+        speed: args.speed.clone(),
         out: Some(args.out.clone()),
         in_process: args.in_process,
         delivery: DeliveryArg::Lossless,
+        plot: args.plot,
     };
     run(&run_args)
 }
@@ -252,6 +275,7 @@ fn service(args: &ServiceArgs) -> Result<i32, CliError> {
             let options = pns_navigation::RunOptions {
                 out_dir: args.out.clone(),
                 supervised: args.supervised,
+                extras: args.extras,
             };
             pns_navigation::run::<ipc::Service>(domain, config, &options)
                 .map_err(CliError::from)?;

@@ -1,0 +1,674 @@
+//! The tools against a running system, end to end: `pns echo` and `pns top`
+//! attached to `pns run`; a stopped tool never holds a lossless run up;
+//! `pns record` → `pns replay` reproduces the run byte for byte (twice,
+//! both pipelines, and through `pns export` to CSV v1); bad recordings are
+//! refused with their record and offset; `pns plot` writes PNG and SVG.
+
+#![allow(
+    clippy::unwrap_used,
+    clippy::expect_used,
+    clippy::panic,
+    clippy::indexing_slicing
+)]
+
+mod common;
+
+use common::*;
+use nix::sys::signal::{Signal, kill};
+use nix::unistd::Pid;
+use std::path::Path;
+use std::process::{Child, Command, Stdio};
+use std::time::{Duration, Instant};
+
+/// `pns TOOL ...` attached to the sandbox's system.
+fn tool(sb: &Sandbox, args: &[&str]) -> Command {
+    let mut c = sb.pns(args);
+    c.args(["--prefix", &sb.prefix, "--domain", TEST_DOMAIN]);
+    c
+}
+
+fn run_tool(sb: &Sandbox, args: &[&str], timeout: Duration) -> std::process::Output {
+    let child = tool(sb, args)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    wait_with_timeout(child, timeout)
+}
+
+fn signal(child: &Child, s: Signal) {
+    kill(Pid::from_raw(child.id() as i32), s).unwrap();
+}
+
+/// A simulated walk in real time, in the background (its own process group).
+fn start_realtime(sb: &Sandbox, out: &Path) -> Child {
+    use std::os::unix::process::CommandExt;
+    let mut cmd = sb.pns(&[
+        "run",
+        "--source",
+        "sim:stadium",
+        "--speed",
+        "realtime",
+        "--duration",
+        "120",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    cmd.process_group(0)
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped());
+    cmd.spawn().unwrap()
+}
+
+fn stop(sb: &Sandbox, child: Child) {
+    signal(&child, Signal::SIGTERM);
+    let out = wait_with_timeout(child, Duration::from_secs(20));
+    assert!(
+        out.status.code().is_some(),
+        "the system did not exit by itself: {:?}",
+        out.status
+    );
+    sb.assert_clean();
+}
+
+#[test]
+fn echo_and_top_decode_a_running_system() {
+    let sb = Sandbox::new("echotop");
+    let run = start_realtime(&sb, &sb.path("run"));
+
+    // The first two solutions, as JSON lines (nav has history 1; the walk
+    // makes its first step within seconds).
+    let out = run_tool(
+        &sb,
+        &[
+            "echo",
+            "nav",
+            "--count",
+            "2",
+            "--json",
+            "--wait",
+            "20",
+            "--timeout",
+            "60",
+        ],
+        Duration::from_secs(90),
+    );
+    assert_success(&out);
+    let text = String::from_utf8(out.stdout).unwrap();
+    let lines: Vec<serde_json::Value> = text
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap_or_else(|e| panic!("{e}: {l}")))
+        .collect();
+    assert_eq!(lines.len(), 2, "{text}");
+    for l in &lines {
+        assert_eq!(l["topic"], "nav");
+        assert!(l["steps"].as_u64().unwrap() >= 1, "{l}");
+        assert!(
+            l["east_m"].is_number() && l["sigma_north_m"].is_number(),
+            "{l}"
+        );
+        assert!(
+            l["header"]["publish_ns"].as_u64().unwrap()
+                >= l["header"]["origin_ns"].as_u64().unwrap()
+        );
+    }
+    assert!(lines[1]["header"]["seq"].as_u64() > lines[0]["header"]["seq"].as_u64());
+
+    // Text: the typed sample, one line each.
+    let out = run_tool(
+        &sb,
+        &["echo", "heartbeat", "--count", "3", "--timeout", "30"],
+        Duration::from_secs(60),
+    );
+    assert_success(&out);
+    let text = String::from_utf8(out.stdout).unwrap();
+    assert_eq!(text.lines().count(), 3, "{text}");
+    assert!(
+        text.lines()
+            .all(|l| l.starts_with("heartbeat Heartbeat { header: Header {")),
+        "{text}"
+    );
+
+    // One frame of top.
+    let out = run_tool(
+        &sb,
+        &["top", "--once", "--interval", "1.5"],
+        Duration::from_secs(60),
+    );
+    assert_success(&out);
+    let frame = String::from_utf8(out.stdout).unwrap();
+    for topic in [
+        "session",
+        "imu",
+        "baro",
+        "gnss",
+        "heading",
+        "steps",
+        "nav",
+        "heartbeat",
+        "health",
+    ] {
+        let row = frame
+            .lines()
+            .find(|l| l.starts_with(&format!("{topic} ")))
+            .unwrap_or_else(|| panic!("no {topic} row:\n{frame}"));
+        assert!(!row.contains("not running"), "{row}");
+    }
+    // The IMU runs at 100 Hz in real time: the rate column says so.
+    let imu: Vec<&str> = frame
+        .lines()
+        .find(|l| l.starts_with("imu "))
+        .unwrap()
+        .split_whitespace()
+        .collect();
+    let rate: f64 = imu[4].parse().unwrap();
+    assert!((60.0..140.0).contains(&rate), "imu rate {rate}:\n{frame}");
+    for p in ["acquisition", "heading", "navigation"] {
+        let row = frame
+            .lines()
+            .find(|l| l.starts_with(p) && !l.contains("pns::"))
+            .unwrap_or_else(|| panic!("no {p} row:\n{frame}"));
+        assert!(row.contains("running") && row.contains(" ok "), "{row}");
+    }
+    assert!(frame.contains("system: pipeline-ready"), "{frame}");
+
+    // A tool-mode recording of two seconds of the live system.
+    let rec = sb.path("live.pnsrec");
+    let out = run_tool(
+        &sb,
+        &["record", "--out", rec.to_str().unwrap(), "--duration", "2"],
+        Duration::from_secs(60),
+    );
+    assert_success(&out);
+    assert!(String::from_utf8_lossy(&out.stderr).contains("duration reached"));
+    let file = std::fs::File::open(&rec).unwrap();
+    let mut reader =
+        pns_formats::pnsrec::Reader::new(std::io::BufReader::new(file), "live").unwrap();
+    let imu_id = reader
+        .header()
+        .check_layout(pns_msgs::Topic::Imu)
+        .unwrap()
+        .unwrap();
+    let mut seqs = Vec::new();
+    while let Some(r) = reader.next_record().unwrap() {
+        if r.topic_id == imu_id {
+            seqs.push(r.decode::<pns_msgs::Imu>().unwrap().header.seq);
+        }
+    }
+    assert!(seqs.len() > 100, "{} imu samples in 2 s", seqs.len());
+    assert!(
+        seqs.windows(2).all(|w| w[1] == w[0] + 1),
+        "a live tool keeps up at 100 Hz"
+    );
+    stop(&sb, run);
+}
+
+#[test]
+fn tools_fail_clearly_when_nothing_runs() {
+    let sb = Sandbox::new("nothing");
+    let out = run_tool(
+        &sb,
+        &["echo", "nav", "--wait", "0.2"],
+        Duration::from_secs(20),
+    );
+    assert_eq!(out.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains(&format!("{}nav", sb.prefix)) && err.contains("no system runs here"),
+        "{err}"
+    );
+    let out = run_tool(&sb, &["echo", "speed"], Duration::from_secs(20));
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("unknown topic \"speed\""));
+    let out = run_tool(
+        &sb,
+        &["top", "--once", "--wait", "0.2"],
+        Duration::from_secs(20),
+    );
+    assert_eq!(out.status.code(), Some(2));
+    sb.assert_clean();
+}
+
+#[test]
+fn a_stopped_tool_never_holds_up_a_lossless_run() {
+    let sb = Sandbox::new("stuck");
+    let seen = sb.path("echo.txt");
+    let echo = tool(&sb, &["echo", "imu", "--wait", "60"])
+        .stdout(std::fs::File::create(&seen).unwrap())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    let out = sb.path("run");
+    let run = sb
+        .pns(&[
+            "run",
+            "--source",
+            "sim:stadium",
+            "--duration",
+            "600",
+            "--speed",
+            "max",
+            "--out",
+            out.to_str().unwrap(),
+        ])
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let mut run = run;
+    // Once the tool has taken samples, freeze it: its buffer fills up.
+    let start = Instant::now();
+    while std::fs::metadata(&seen).map_or(0, |m| m.len()) == 0 {
+        assert!(
+            start.elapsed() < Duration::from_secs(60),
+            "echo printed nothing"
+        );
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    signal(&echo, Signal::SIGSTOP);
+    assert!(
+        run.try_wait().unwrap().is_none(),
+        "the run ended before the tool was stopped: the test proves nothing"
+    );
+    // Were the tool waited for, each of 60 000 samples would wait the
+    // 10 s lossless budget; the run finishes as if it were not there.
+    let result = wait_with_timeout(run, Duration::from_secs(180));
+    signal(&echo, Signal::SIGCONT);
+    signal(&echo, Signal::SIGTERM);
+    let _ = wait_with_timeout(echo, Duration::from_secs(20));
+    assert_success(&result);
+    let s = summary(&out);
+    assert_eq!(s["samples_in"], 60001);
+    assert_eq!(s["samples_dropped"], 0, "a tool is not the pipeline's loss");
+    assert_eq!(s["delivery"], "lossless");
+    sb.assert_clean();
+}
+
+fn read(path: &Path) -> Vec<u8> {
+    std::fs::read(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()))
+}
+
+#[test]
+fn record_then_replay_reproduces_the_run_byte_for_byte() {
+    let sb = Sandbox::new("record");
+    let rec = sb.path("walk.pnsrec");
+    // The recorder first: it waits for the system and gets it from the start.
+    let recorder = tool(
+        &sb,
+        &[
+            "record",
+            "--out",
+            rec.to_str().unwrap(),
+            "--lossless",
+            "--wait",
+            "60",
+        ],
+    )
+    .stdout(Stdio::null())
+    .stderr(Stdio::piped())
+    .spawn()
+    .unwrap();
+    let run_dir = sb.path("run");
+    assert_success(&sb.run(
+        &[
+            "run",
+            "--source",
+            "sim:indoor",
+            "--seed",
+            "3",
+            "--duration",
+            "60",
+            "--speed",
+            "max",
+            "--out",
+            run_dir.to_str().unwrap(),
+        ],
+        Duration::from_secs(120),
+    ));
+    // It stops by itself once the system has gone.
+    let recorded = wait_with_timeout(recorder, Duration::from_secs(30));
+    assert_success(&recorded);
+    let report = String::from_utf8_lossy(&recorded.stderr);
+    assert!(
+        report.contains("the system has ended; missed: none"),
+        "{report}"
+    );
+    assert!(
+        report.contains("6002 imu"),
+        "every sample and the end marker: {report}"
+    );
+
+    let track = read(&run_dir.join("track.csv"));
+    assert!(track.len() > 2000);
+    let replay = |dir: &str, extra: &[&str]| {
+        let out = sb.path(dir);
+        let mut args = vec![
+            "replay",
+            rec.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+        ];
+        args.extend_from_slice(extra);
+        assert_success(&sb.run(&args, Duration::from_secs(120)));
+        out
+    };
+    let first = replay("replay1", &[]);
+    let second = replay("replay2", &[]);
+    let in_process = replay("replay3", &["--in-process"]);
+    assert!(
+        read(&first.join("track.csv")) == read(&second.join("track.csv")),
+        "two replays differ"
+    );
+    assert!(
+        read(&first.join("track.csv")) == track,
+        "the replay differs from the recorded run"
+    );
+    assert!(
+        read(&in_process.join("track.csv")) == track,
+        "the in-process replay differs"
+    );
+    assert_eq!(summary(&first)["delivery"], "lossless");
+    assert!(
+        summary(&first)["source"]
+            .as_str()
+            .unwrap()
+            .starts_with("recording:")
+    );
+
+    // `--source recording:` is the same source.
+    let via_run = sb.path("via-run");
+    assert_success(&sb.run(
+        &[
+            "run",
+            "--source",
+            &format!("recording:{}", rec.display()),
+            "--speed",
+            "max",
+            "--in-process",
+            "--out",
+            via_run.to_str().unwrap(),
+        ],
+        Duration::from_secs(120),
+    ));
+    assert!(read(&via_run.join("track.csv")) == track);
+
+    // Exported to CSV v1, the inputs replay to the same track.
+    let csv = sb.path("input.csv");
+    assert_success(&sb.run(
+        &[
+            "export",
+            rec.to_str().unwrap(),
+            "--out",
+            csv.to_str().unwrap(),
+        ],
+        Duration::from_secs(60),
+    ));
+    let text = String::from_utf8(read(&csv)).unwrap();
+    assert!(
+        text.starts_with("t_s,ax,ay,az,gx,gy,gz,mx,my,mz,"),
+        "{}",
+        &text[..80]
+    );
+    assert!(
+        text.contains("\n# declination_deg: "),
+        "the session's metadata is kept"
+    );
+    let rows = text.lines().skip(1).filter(|l| !l.starts_with('#')).count();
+    assert_eq!(rows, 6001);
+    let from_csv = sb.path("from-csv");
+    assert_success(&sb.run(
+        &[
+            "replay",
+            csv.to_str().unwrap(),
+            "--out",
+            from_csv.to_str().unwrap(),
+            "--in-process",
+        ],
+        Duration::from_secs(120),
+    ));
+    assert!(
+        read(&from_csv.join("track.csv")) == track,
+        "the CSV export loses something"
+    );
+    sb.assert_clean();
+}
+
+/// A small recording of this build: a session and `n` IMU samples.
+fn small_recording(path: &Path, entries: Option<Vec<pns_formats::pnsrec::TopicEntry>>, n: u64) {
+    use pns_formats::pnsrec::Writer;
+    let file = std::io::BufWriter::new(std::fs::File::create(path).unwrap());
+    let mut w = match entries {
+        Some(e) => Writer::with_entries(file, &e).unwrap(),
+        None => Writer::new(file).unwrap(),
+    };
+    w.write(
+        0,
+        &pns_msgs::Session {
+            imu_rate_hz: 100.0,
+            declination_deg: 1.0,
+            ..pns_msgs::Session::default()
+        },
+    )
+    .unwrap();
+    for i in 0..n {
+        let imu = pns_msgs::Imu {
+            header: pns_msgs::Header {
+                seq: i,
+                sensor_time_ns: i * 10_000_000,
+                ..pns_msgs::Header::default()
+            },
+            acc_mps2: [0.0, 0.0, -9.81],
+            mag_ut: [20.0, 0.0, 40.0],
+            ..pns_msgs::Imu::default()
+        };
+        w.write(i, &imu).unwrap();
+    }
+    w.finish().unwrap();
+}
+
+#[test]
+fn a_recording_of_another_layout_is_refused_naming_the_topic() {
+    let sb = Sandbox::new("layout");
+    let path = sb.path("old.pnsrec");
+    let mut entries: Vec<_> = pns_msgs::Topic::ALL
+        .into_iter()
+        .map(pns_formats::pnsrec::TopicEntry::of)
+        .collect();
+    let imu = entries.iter_mut().find(|e| e.name == "imu").unwrap();
+    imu.type_name = "pns::Imu/v0".to_owned();
+    imu.size = 120;
+    small_recording(&path, Some(entries), 0);
+    for extra in [&[][..], &["--in-process"][..]] {
+        let out = sb.path("o");
+        let mut args = vec![
+            "replay",
+            path.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+        ];
+        args.extend_from_slice(extra);
+        let result = sb.run(&args, Duration::from_secs(60));
+        assert_eq!(result.status.code(), Some(2), "{result:?}");
+        let err = String::from_utf8_lossy(&result.stderr);
+        assert!(
+            err.contains("old.pnsrec: topic imu was recorded as pns::Imu/v0 (120 bytes")
+                && err.contains("layouts differ"),
+            "{err}"
+        );
+    }
+    sb.assert_clean();
+}
+
+#[test]
+fn a_truncated_or_corrupt_recording_names_the_record_and_offset() {
+    let sb = Sandbox::new("truncated");
+    let good = sb.path("good.pnsrec");
+    small_recording(&good, None, 50);
+    let bytes = read(&good);
+    let truncated = sb.path("cut.pnsrec");
+    std::fs::write(&truncated, &bytes[..bytes.len() - 60]).unwrap();
+    let corrupt = sb.path("flip.pnsrec");
+    let mut flipped = bytes.clone();
+    let at = bytes.len() - 100;
+    flipped[at] ^= 0x40;
+    std::fs::write(&corrupt, &flipped).unwrap();
+    for (file, expect) in [
+        (&truncated, "cut.pnsrec: truncated: record 50 at byte"),
+        (&corrupt, "flip.pnsrec: corrupt record 50 at byte"),
+    ] {
+        let out = sb.path("o");
+        let result = sb.run(
+            &[
+                "replay",
+                file.to_str().unwrap(),
+                "--out",
+                out.to_str().unwrap(),
+                "--in-process",
+            ],
+            Duration::from_secs(60),
+        );
+        assert_eq!(result.status.code(), Some(2));
+        let err = String::from_utf8_lossy(&result.stderr);
+        assert!(err.contains(expect), "{err}");
+        let export = sb.run(
+            &[
+                "export",
+                file.to_str().unwrap(),
+                "--out",
+                sb.path("x.csv").to_str().unwrap(),
+            ],
+            Duration::from_secs(60),
+        );
+        assert_eq!(export.status.code(), Some(2));
+        assert!(String::from_utf8_lossy(&export.stderr).contains(expect));
+    }
+    // A CSV v1 file still replays as before (dispatch on the magic).
+    let csv = sb.path("input.csv");
+    assert_success(&sb.run(
+        &[
+            "sim",
+            "--scenario",
+            "stadium",
+            "--duration",
+            "5",
+            "--out",
+            sb.dir.to_str().unwrap(),
+        ],
+        Duration::from_secs(60),
+    ));
+    assert_success(&sb.run(
+        &[
+            "replay",
+            csv.to_str().unwrap(),
+            "--out",
+            sb.path("csv").to_str().unwrap(),
+            "--in-process",
+        ],
+        Duration::from_secs(60),
+    ));
+}
+
+#[test]
+fn plot_writes_png_and_svg_of_a_run_with_its_truth() {
+    let sb = Sandbox::new("plot");
+    let dir = sb.path("run");
+    assert_success(&sb.run(
+        &[
+            "sim",
+            "--scenario",
+            "urban",
+            "--duration",
+            "60",
+            "--out",
+            dir.to_str().unwrap(),
+        ],
+        Duration::from_secs(60),
+    ));
+    let out = sb.run(
+        &[
+            "run",
+            "--source",
+            "sim:urban",
+            "--duration",
+            "60",
+            "--speed",
+            "max",
+            "--in-process",
+            "--plot",
+            "--out",
+            dir.to_str().unwrap(),
+        ],
+        Duration::from_secs(120),
+    );
+    assert_success(&out);
+    let (header, rows) = read_csv(&dir.join("heading.csv"));
+    assert_eq!(header.join(","), pns_formats::HEADING_HEADER);
+    // 10 Hz over a minute, plus the edges of disturbed stretches.
+    assert!(
+        (600..700).contains(&rows.len()),
+        "{} heading rows",
+        rows.len()
+    );
+    let (_, steps) = read_csv(&dir.join("track.csv"));
+    let (_, cov) = read_csv(&dir.join("covariance.csv"));
+    assert_eq!(cov.len(), steps.len(), "one covariance row per step");
+    let (_, fixes) = read_csv(&dir.join("gnss.csv"));
+    assert!(fixes.len() > 30, "urban has GNSS at 1 Hz: {}", fixes.len());
+    for name in ["plot-track", "plot-time"] {
+        let png = read(&dir.join(format!("{name}.png")));
+        assert!(
+            png.starts_with(b"\x89PNG\r\n\x1a\n"),
+            "{name}.png is no PNG"
+        );
+        assert!(png.len() > 20_000, "{name}.png is {} bytes", png.len());
+        let svg = String::from_utf8(read(&dir.join(format!("{name}.svg")))).unwrap();
+        assert!(svg.contains("<svg") && svg.contains("</svg>"), "{name}.svg");
+        assert!(
+            svg.contains("<polyline") || svg.contains("<path"),
+            "{name}.svg has no curve"
+        );
+    }
+    let track_svg = String::from_utf8(read(&dir.join("plot-track.svg"))).unwrap();
+    for label in ["PNS track", "truth", "GNSS fix", "1σ ellipse"] {
+        assert!(track_svg.contains(label), "plot-track.svg lacks {label:?}");
+    }
+    let time_svg = String::from_utf8(read(&dir.join("plot-time.svg"))).unwrap();
+    for label in [
+        "Azimuth",
+        "Gyro bias",
+        "Reliability indicators",
+        "External reliability",
+    ] {
+        assert!(time_svg.contains(label), "plot-time.svg lacks {label:?}");
+    }
+
+    // A plain run directory (track.csv only) still plots, saying what is missing.
+    let plain = sb.path("plain");
+    assert_success(&sb.run(
+        &[
+            "run",
+            "--source",
+            "sim:stadium",
+            "--duration",
+            "30",
+            "--speed",
+            "max",
+            "--in-process",
+            "--out",
+            plain.to_str().unwrap(),
+        ],
+        Duration::from_secs(120),
+    ));
+    assert_success(&sb.run(&["plot", plain.to_str().unwrap()], Duration::from_secs(60)));
+    let svg = String::from_utf8(read(&plain.join("plot-time.svg"))).unwrap();
+    assert!(
+        svg.contains("no heading.csv"),
+        "the missing bias data is said"
+    );
+    let missing = sb.run(
+        &["plot", sb.path("nowhere").to_str().unwrap()],
+        Duration::from_secs(20),
+    );
+    assert_eq!(missing.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&missing.stderr).contains("nowhere/track.csv"));
+}

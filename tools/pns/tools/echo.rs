@@ -1,0 +1,115 @@
+//! `pns echo TOPIC`: prints the samples of one live topic, decoded with
+//! the shared message types — one line each, as text (`Debug` of the
+//! typed sample) or as JSON (`--json`; NaN prints as null).
+
+use super::{attach_waiting, parse_topic, tool_domain, tool_node, with_message_type};
+use crate::CliError;
+use crate::cli::SystemArgs;
+use clap::Args;
+use pns_ipc::{Domain, WaitSetBuilder, idle};
+use pns_msgs::Message;
+use serde::Serialize;
+use std::io::Write;
+use std::time::{Duration, Instant};
+
+/// `pns echo`.
+#[derive(Debug, Clone, Args)]
+pub struct EchoArgs {
+    /// The topic: session, imu, baro, gnss, heading, steps, nav, heartbeat, health.
+    pub topic: String,
+    /// Stop after this many samples.
+    #[arg(long, value_name = "N")]
+    pub count: Option<u64>,
+    /// One JSON object per line instead of text.
+    #[arg(long)]
+    pub json: bool,
+    /// Give up after this many seconds (waiting for the system included).
+    #[arg(long, value_name = "S")]
+    pub timeout: Option<f64>,
+    /// How long to wait for the system to appear, s.
+    #[arg(long, value_name = "S", default_value_t = 5.0)]
+    pub wait: f64,
+    /// The system to attach to.
+    #[command(flatten)]
+    pub system: SystemArgs,
+}
+
+#[derive(Serialize)]
+struct Line<'a, M: Serialize> {
+    topic: &'a str,
+    #[serde(flatten)]
+    sample: &'a M,
+}
+
+/// Runs `pns echo`: 0 when done (count reached, the system ended, or
+/// stopped by Ctrl-C), 1 when `--timeout` passed before `--count` samples.
+pub fn run(args: &EchoArgs) -> Result<i32, CliError> {
+    let topic = parse_topic(&args.topic)?;
+    let domain = tool_domain(&args.system)?;
+    with_message_type!(topic, echo(&domain, args))
+}
+
+fn echo<M: Message + Serialize>(domain: &Domain, args: &EchoArgs) -> Result<i32, CliError> {
+    let start = Instant::now();
+    let deadline = args.timeout.map(|t| Duration::from_secs_f64(t.max(0.0)));
+    let node = tool_node(domain, "echo")?;
+    let wait = Duration::from_secs_f64(args.wait.max(0.0));
+    let service = attach_waiting::<M>(domain, &node, deadline.map_or(wait, |d| d.min(wait)))?;
+    let subscriber = service.tool_subscriber().map_err(CliError::from)?;
+    let waitset = WaitSetBuilder::new()
+        .create::<pns_ipc::ipc::Service>()
+        .map_err(|e| CliError(format!("waitset: {e:?}")))?;
+    let _guard = waitset
+        .attach_notification(subscriber.listener())
+        .map_err(|e| CliError(format!("waitset: {e:?}")))?;
+    let stdout = std::io::stdout();
+    let mut out = std::io::BufWriter::new(stdout.lock());
+    let io = |e: std::io::Error| CliError(format!("stdout: {e}"));
+    let mut printed = 0u64;
+    let mut had_publisher = false;
+    let name = M::TOPIC.name();
+    loop {
+        subscriber.drain_events();
+        while let Some(sample) = subscriber.receive() {
+            if args.json {
+                let line = Line {
+                    topic: name,
+                    sample: &sample,
+                };
+                serde_json::to_writer(&mut out, &line)
+                    .map_err(|e| CliError(format!("stdout: {e}")))?;
+                writeln!(out).map_err(io)?;
+            } else {
+                writeln!(out, "{name} {sample:?}").map_err(io)?;
+            }
+            printed += 1;
+            if args.count.is_some_and(|n| printed >= n) {
+                out.flush().map_err(io)?;
+                return Ok(0);
+            }
+        }
+        // A closed pipe (`| head`) ends the tool quietly.
+        if out.flush().is_err() {
+            return Ok(0);
+        }
+        let publishers = service.publisher_count();
+        had_publisher |= publishers > 0;
+        if had_publisher && publishers == 0 {
+            // The system ended; what it sent last was drained above.
+            return Ok(0);
+        }
+        if let Some(limit) = deadline
+            && start.elapsed() >= limit
+        {
+            eprintln!(
+                "pns echo: {printed} samples of {} within {:.1} s",
+                domain.service_name(M::TOPIC),
+                limit.as_secs_f64()
+            );
+            return Ok(if args.count.is_some() { 1 } else { 0 });
+        }
+        if !idle(&waitset, Duration::from_millis(100)) {
+            return Ok(0);
+        }
+    }
+}
