@@ -62,9 +62,13 @@ pub fn supervise(
     } else {
         Vec::new()
     };
+    let mut navigation = stage_flags.clone();
+    if args.plot {
+        navigation.push("--extras".to_owned());
+    }
     let options = RunOptions {
         children: vec![
-            child(process::NAVIGATION, "navigation", &stage_flags),
+            child(process::NAVIGATION, "navigation", &navigation),
             child(process::HEADING, "heading", &stage_flags),
             child(process::ACQUISITION, "acquisition", &acquisition),
         ],

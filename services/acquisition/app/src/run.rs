@@ -139,6 +139,14 @@ impl<S: Service> Ports<S> {
         );
     }
 
+    /// Beats if due; then also hands the session to readers that connected
+    /// since (a restarted stage, a tool attached mid-run).
+    fn beat_if_due(&mut self) {
+        self.heartbeats
+            .beat_if_due(&mut self.stats, run_state::RUNNING);
+        self.session.update_connections();
+    }
+
     fn undelivered(&self) -> u64 {
         self.imu.undelivered() + self.baro.undelivered() + self.gnss.undelivered()
     }
@@ -274,9 +282,7 @@ fn stream<S: Service>(
                 if !idle(waitset, Duration::from_nanos(due - now)) {
                     return Ok(true);
                 }
-                ports
-                    .heartbeats
-                    .beat_if_due(&mut ports.stats, run_state::RUNNING);
+                ports.beat_if_due();
             }
         } else if rows.is_multiple_of(64) && !idle(waitset, Duration::ZERO) {
             return Ok(true);
@@ -287,9 +293,7 @@ fn stream<S: Service>(
         if rows.is_multiple_of(16) {
             ports.stats.rows_rejected = stage.rows_rejected();
             ports.stats.samples_dropped = ports.undelivered();
-            ports
-                .heartbeats
-                .beat_if_due(&mut ports.stats, run_state::RUNNING);
+            ports.beat_if_due();
         }
     }
     Ok(false)

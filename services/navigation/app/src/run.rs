@@ -31,6 +31,8 @@ pub struct RunOptions {
     pub resume: Option<pns_navigation_core::NavResume>,
     /// A restart: the predecessor took heading samples up to this sequence number.
     pub after_input_seq: Option<u64>,
+    /// Also write `heading.csv` and `gnss.csv` into `out_dir` (plots).
+    pub extras: bool,
 }
 
 /// Why the process stopped with an error.
@@ -57,6 +59,7 @@ struct Output<S: Service> {
     track: Option<TrackWriter>,
     /// Continue the track of a predecessor instead of starting one.
     resume_track: bool,
+    extras: Option<crate::ExtrasWriter>,
     error: Option<std::io::Error>,
 }
 
@@ -85,6 +88,9 @@ impl<S: Service> Output<S> {
         {
             self.error.get_or_insert(e);
         }
+        if let Some(x) = self.extras.as_mut() {
+            x.on_nav(&nav);
+        }
         match self.publisher.publish(nav) {
             Ok(sent) => stats.published(&sent.header),
             Err(_) => stats.samples_dropped += 1,
@@ -95,6 +101,9 @@ impl<S: Service> Output<S> {
         self.open_track(false);
         if let Some(track) = self.track.take() {
             track.finish()?;
+        }
+        if let Some(x) = self.extras.take() {
+            x.finish()?;
         }
         match self.error.take() {
             Some(e) => Err(e),
@@ -145,6 +154,10 @@ where
         dir: options.out_dir.clone(),
         track: None,
         resume_track: options.resume.is_some(),
+        extras: match (&options.out_dir, options.extras) {
+            (Some(dir), true) => Some(crate::ExtrasWriter::create(dir)?),
+            _ => None,
+        },
         error: None,
     };
 
@@ -251,17 +264,22 @@ where
                 // heel strike, so the watermark is where they are complete.
                 watermark = watermark.max(heading.steps_complete_ns);
                 stats.last_sensor_time_ns = watermark;
+                if let Some(x) = output.extras.as_mut() {
+                    x.on_heading(&heading);
+                }
             }
         }
-        let mut emit = |nav: Nav| output.emit(nav, &mut stats);
         while let Some(step) = steps_sub.receive() {
             if !step.header.is_end_of_stream() {
-                stage.on_step(&step, &mut emit);
+                stage.on_step(&step, &mut |nav: Nav| output.emit(nav, &mut stats));
             }
         }
         while let Some(gnss) = gnss_sub.receive() {
             if !gnss.header.is_end_of_stream() {
                 stage.on_gnss(&gnss);
+                if let Some(x) = output.extras.as_mut() {
+                    x.on_gnss(&gnss, stage.navigator().reference());
+                }
             }
         }
         while let Some(baro) = baro_sub.receive() {
@@ -269,6 +287,7 @@ where
                 stage.on_baro(&baro);
             }
         }
+        let mut emit = |nav: Nav| output.emit(nav, &mut stats);
         stage.advance(watermark, &mut emit);
         if end_of_stream {
             stage.finish(&mut emit);
