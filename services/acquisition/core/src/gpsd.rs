@@ -1,0 +1,265 @@
+//! gpsd's JSON protocol, the standard Linux GNSS daemon: the command that
+//! starts the report stream, and TPV (time-position-velocity) reports
+//! turned into fixes.
+//!
+//! A client sends [`WATCH`] once connected; gpsd then sends one JSON object
+//! per line (`VERSION`, `DEVICES`, `WATCH`, then `TPV`, `SKY`, ...).
+//! [`Decoder::push`] takes one line. It parses into borrowed fields only and
+//! ignores everything else, so a report costs no allocation. gpsd may
+//! repeat a TPV for one epoch; a report with the time of the previous fix
+//! is not a new fix.
+//!
+//! Accuracy: gpsd's `eph` (or, from older gpsd, `epx`/`epy`) and `epv`,
+//! as given ("certainty unknown" in gpsd's own words: they are the
+//! receiver's estimates where it reports them, DOP-based otherwise).
+//! Altitude: `altHAE` (above the WGS84 ellipsoid, like lat/lon) when
+//! present, else `alt`, else `altMSL`.
+
+use crate::sample::GnssFix;
+use serde::Deserialize;
+use std::fmt;
+
+/// Sent once after connecting: report in JSON from every device.
+pub const WATCH: &str = "?WATCH={\"enable\":true,\"json\":true}\n";
+
+/// gpsd's usual TCP port.
+pub const DEFAULT_PORT: u16 = 2947;
+
+#[derive(Deserialize)]
+struct Report<'a> {
+    #[serde(borrow)]
+    class: &'a str,
+    #[serde(borrow, default)]
+    time: Option<&'a str>,
+    #[serde(default)]
+    mode: Option<u8>,
+    #[serde(default)]
+    lat: Option<f64>,
+    #[serde(default)]
+    lon: Option<f64>,
+    #[serde(default, rename = "altHAE")]
+    alt_hae: Option<f64>,
+    #[serde(default)]
+    alt: Option<f64>,
+    #[serde(default, rename = "altMSL")]
+    alt_msl: Option<f64>,
+    #[serde(default)]
+    eph: Option<f64>,
+    #[serde(default)]
+    epx: Option<f64>,
+    #[serde(default)]
+    epy: Option<f64>,
+    #[serde(default)]
+    epv: Option<f64>,
+    #[serde(default)]
+    speed: Option<f64>,
+    #[serde(default)]
+    track: Option<f64>,
+    #[serde(default, rename = "uSat")]
+    used_satellites: Option<u32>,
+}
+
+/// A fix from one TPV report.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct GpsdFix {
+    /// The fix (2D fixes have a NaN altitude).
+    pub fix: GnssFix,
+    /// Satellites used, from the latest SKY report (0 when unknown).
+    pub satellites: u32,
+}
+
+/// What one line said.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Event {
+    /// A new fix.
+    Fix(GpsdFix),
+    /// A TPV without a usable fix (mode 0/1, or no position).
+    NoFix,
+    /// A TPV repeating the previous fix's time.
+    Repeat,
+    /// gpsd's greeting (`VERSION`): the connection is up.
+    Version,
+    /// Any other report.
+    Other,
+}
+
+/// A line that is not a gpsd report.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct GpsdError(pub String);
+
+impl fmt::Display for GpsdError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(f, "not a gpsd JSON report: {}", self.0)
+    }
+}
+
+impl std::error::Error for GpsdError {}
+
+/// Decodes the report stream of one connection.
+#[derive(Debug, Clone, Default)]
+pub struct Decoder {
+    last_time: [u8; 32],
+    last_time_len: usize,
+    satellites: u32,
+}
+
+fn finite(v: Option<f64>) -> Option<f64> {
+    v.filter(|x| x.is_finite())
+}
+
+impl Decoder {
+    /// A decoder for a fresh connection.
+    pub fn new() -> Self {
+        Self::default()
+    }
+
+    fn repeats_last(&self, time: &str) -> bool {
+        self.last_time
+            .get(..self.last_time_len)
+            .is_some_and(|last| last == time.as_bytes())
+    }
+
+    fn remember(&mut self, time: &str) {
+        let bytes = time.as_bytes();
+        let n = bytes.len().min(self.last_time.len());
+        if let (Some(dst), Some(src)) = (self.last_time.get_mut(..n), bytes.get(..n)) {
+            dst.copy_from_slice(src);
+        }
+        self.last_time_len = n;
+    }
+
+    /// Takes one line of the stream (line ending optional).
+    pub fn push(&mut self, line: &[u8]) -> Result<Event, GpsdError> {
+        let line = line.trim_ascii();
+        if line.is_empty() {
+            return Ok(Event::Other);
+        }
+        let report: Report<'_> =
+            serde_json::from_slice(line).map_err(|e| GpsdError(e.to_string()))?;
+        match report.class {
+            "VERSION" => return Ok(Event::Version),
+            "SKY" => {
+                if let Some(n) = report.used_satellites {
+                    self.satellites = n;
+                }
+                return Ok(Event::Other);
+            }
+            "TPV" => {}
+            _ => return Ok(Event::Other),
+        }
+        let mode = report.mode.unwrap_or(0);
+        let (Some(lat), Some(lon)) = (finite(report.lat), finite(report.lon)) else {
+            return Ok(Event::NoFix);
+        };
+        if mode < 2 {
+            return Ok(Event::NoFix);
+        }
+        if let Some(time) = report.time {
+            if self.repeats_last(time) {
+                return Ok(Event::Repeat);
+            }
+            self.remember(time);
+        }
+        let alt = if mode >= 3 {
+            finite(report.alt_hae)
+                .or(finite(report.alt))
+                .or(finite(report.alt_msl))
+                .unwrap_or(f64::NAN)
+        } else {
+            f64::NAN
+        };
+        let hacc = finite(report.eph)
+            .or_else(|| Some(finite(report.epx)?.hypot(finite(report.epy)?)))
+            .unwrap_or(f64::NAN);
+        Ok(Event::Fix(GpsdFix {
+            fix: GnssFix {
+                lat_deg: lat,
+                lon_deg: lon,
+                alt_m: alt,
+                hacc_m: hacc,
+                vacc_m: if alt.is_finite() {
+                    finite(report.epv).unwrap_or(f64::NAN)
+                } else {
+                    f64::NAN
+                },
+                speed_mps: finite(report.speed).unwrap_or(f64::NAN),
+                course_deg: finite(report.track).unwrap_or(f64::NAN),
+            },
+            satellites: self.satellites,
+        }))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    #![allow(clippy::unwrap_used, clippy::panic)]
+    use super::*;
+
+    const TPV: &str = r#"{"class":"TPV","device":"/dev/ttyUSB0","mode":3,"time":"2026-03-01T10:00:01.000Z","ept":0.005,"lat":46.519100,"lon":6.566800,"altHAE":452.3,"altMSL":400.1,"alt":400.1,"epx":3.1,"epy":4.2,"epv":7.5,"eph":5.0,"track":90.5,"speed":1.4,"climb":0.0,"eps":0.3,"ecefx":4345000.1}"#;
+
+    #[test]
+    fn a_tpv_report_becomes_a_fix() {
+        let mut d = Decoder::new();
+        let Event::Fix(f) = d.push(TPV.as_bytes()).unwrap() else {
+            panic!("no fix");
+        };
+        assert_eq!((f.fix.lat_deg, f.fix.lon_deg), (46.5191, 6.5668));
+        assert_eq!(f.fix.alt_m, 452.3);
+        assert_eq!((f.fix.hacc_m, f.fix.vacc_m), (5.0, 7.5));
+        assert_eq!((f.fix.speed_mps, f.fix.course_deg), (1.4, 90.5));
+        // The same epoch again is not a second fix.
+        assert_eq!(d.push(TPV.as_bytes()).unwrap(), Event::Repeat);
+    }
+
+    #[test]
+    fn older_gpsd_reports_without_eph_use_epx_and_epy() {
+        let line = r#"{"class":"TPV","mode":2,"time":"x","lat":1.0,"lon":2.0,"alt":3.0,"epx":3.0,"epy":4.0}"#;
+        let Event::Fix(f) = Decoder::new().push(line.as_bytes()).unwrap() else {
+            panic!("no fix");
+        };
+        assert_eq!(f.fix.hacc_m, 5.0);
+        // A 2D fix has no altitude.
+        assert!(f.fix.alt_m.is_nan() && f.fix.vacc_m.is_nan());
+    }
+
+    #[test]
+    fn reports_without_a_fix_and_other_classes_are_not_fixes() {
+        let mut d = Decoder::new();
+        for (line, event) in [
+            (r#"{"class":"TPV","mode":1,"time":"t"}"#, Event::NoFix),
+            (r#"{"class":"TPV","mode":1,"lat":1.0,"lon":2.0}"#, Event::NoFix),
+            (
+                r#"{"class":"VERSION","release":"3.22","rev":"3.22","proto_major":3,"proto_minor":14}"#,
+                Event::Version,
+            ),
+            (
+                r#"{"class":"DEVICES","devices":[{"class":"DEVICE","path":"/dev/pts/3"}]}"#,
+                Event::Other,
+            ),
+            ("", Event::Other),
+        ] {
+            assert_eq!(d.push(line.as_bytes()).unwrap(), event, "{line}");
+        }
+        assert!(d.push(b"{\"class\":").is_err());
+        assert!(d.push(b"$GPGGA,1,2,3").is_err());
+    }
+
+    #[test]
+    fn sky_reports_give_the_satellites_of_later_fixes() {
+        let mut d = Decoder::new();
+        d.push(br#"{"class":"SKY","nSat":12,"uSat":9,"satellites":[{"PRN":1,"used":true}]}"#)
+            .unwrap();
+        let Event::Fix(f) = d.push(TPV.as_bytes()).unwrap() else {
+            panic!("no fix");
+        };
+        assert_eq!(f.satellites, 9);
+    }
+
+    #[test]
+    fn the_watch_command_asks_for_json() {
+        assert!(WATCH.starts_with("?WATCH={") && WATCH.ends_with("}\n"));
+        let body: serde_json::Value = serde_json::from_str(&WATCH[7..]).unwrap();
+        assert_eq!(body["enable"], true);
+        assert_eq!(body["json"], true);
+    }
+}
