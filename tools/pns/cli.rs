@@ -67,7 +67,7 @@ pub struct RunArgs {
     /// Shared options.
     #[command(flatten)]
     pub system: SystemArgs,
-    /// Sensor source: sim:stadium | sim:urban | sim:indoor | replay:FILE.
+    /// Sensor source: sim:stadium | sim:urban | sim:indoor | replay:FILE | live (IIO + GNSS of [live]).
     #[arg(long, default_value = "sim:stadium")]
     pub source: String,
     /// Seed of the simulator.
@@ -76,7 +76,8 @@ pub struct RunArgs {
     /// Stop after this much sensor time, s.
     #[arg(long, value_name = "S")]
     pub duration: Option<f64>,
-    /// Pacing: realtime, Nx (e.g. 4x) or max.
+    /// Pacing: realtime, Nx (e.g. 4x) or max (live sensors pace themselves;
+    /// max still makes delivery lossless).
     #[arg(long, default_value = "realtime")]
     pub speed: String,
     /// Output directory (track.csv, track.geojson, summary.json).

@@ -113,6 +113,7 @@ fn default_out(source: &SourceSpec) -> PathBuf {
         SourceSpec::Replay { path } => path
             .file_stem()
             .map_or_else(|| "replay".to_owned(), |s| s.to_string_lossy().into_owned()),
+        SourceSpec::Live => "live".to_owned(),
     };
     PathBuf::from("out").join(name)
 }
@@ -128,6 +129,7 @@ fn run(args: &RunArgs) -> Result<i32, CliError> {
         inprocess::run(&system.loaded.config, &source, args.duration, &out)
             .map_err(CliError::from)?
     } else {
+        apply_rt("supervisor", &system.loaded.config)?;
         let outcome = launch::supervise(&system, args, &source, delivery, &out)?;
         if let Some(failure) = &outcome.failure {
             tracing::error!("{failure}");
@@ -220,6 +222,15 @@ fn config(args: &ConfigArgs) -> Result<i32, CliError> {
     Ok(0)
 }
 
+/// Applies `[rt.<process>]` to this process at start-up (before any thread
+/// or IPC port exists); with `rt.required` a refused setting is fatal.
+fn apply_rt(process: &str, config: &pns_config::PnsConfig) -> Result<(), CliError> {
+    let Some(settings) = config.rt.for_process(process) else {
+        return Ok(());
+    };
+    pns_rt::apply_at_start(process, settings, config.rt.required).map_err(CliError::from)
+}
+
 fn service(args: &ServiceArgs) -> Result<i32, CliError> {
     // A pipeline process never outlives its supervisor.
     if args.supervised {
@@ -232,6 +243,7 @@ fn service(args: &ServiceArgs) -> Result<i32, CliError> {
     let system = system(&args.system, delivery)?;
     let config = &system.loaded.config;
     let domain = &system.domain;
+    apply_rt(args.name.as_str(), config)?;
     match args.name {
         ServiceName::Acquisition => {
             let options = pns_acquisition::RunOptions {

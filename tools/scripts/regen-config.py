@@ -25,6 +25,10 @@ SECTIONS = {
     "heading.steps": "Step detection on the vertical specific force.",
     "navigation": "Navigation: step length, position, aiding.",
     "supervisor": "Supervisor: timing thresholds, start and shutdown timeouts.",
+    "live": "The live source (`pns run --source live`): Linux IIO sensors and GNSS. config/wearable.toml is an example.",
+    "live.iio": "IIO sensors: sysfs root, character devices, kernel buffer; devices as [[live.iio.devices]] (name, sampling_frequency_hz, trigger, accel_axes/anglvel_axes/magn_axes).",
+    "live.gnss": "GNSS: none, gpsd (JSON over TCP, reconnects with back-off) or nmea (a serial receiver).",
+    "rt": "Real-time settings per process, applied at start: cpus (empty: inherited), fifo_priority (0: normal scheduler), lock_memory (mlockall). required: a refused setting stops the process.",
 }
 
 print("# PNS configuration: every knob, in the units its name says, at its default.")

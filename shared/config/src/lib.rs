@@ -9,6 +9,7 @@ pub use pns_acquisition_core::csv_v1::BadRows;
 pub use pns_acquisition_core::sim::SimSettings;
 pub use pns_heading_core::HeadingSettings;
 pub use pns_navigation_core::NavSettings;
+pub use pns_rt::{ProcessRt, RtSettings};
 pub use pns_supervisor_core::SupervisorSettings;
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
@@ -67,6 +68,209 @@ impl Default for AcquisitionSettings {
     }
 }
 
+/// One IIO device of the live source (`[[live.iio.devices]]`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct IioDeviceSettings {
+    /// The device: its `name` attribute (e.g. `bmi160`) or its directory (`iio:device0`).
+    pub name: String,
+    /// Sampling frequency to set, Hz (drivers round it; the value read back
+    /// is the nominal rate); 0: leave it as it is.
+    pub sampling_frequency_hz: f64,
+    /// Trigger to attach (`trigger/current_trigger`, e.g. `bmi160-dev0`); empty: leave it.
+    pub trigger: String,
+    /// The device axes (with sign) that are the FRD x (forward), y (right)
+    /// and z (down) axes of the accelerometer, e.g. `["x", "-y", "-z"]`.
+    pub accel_axes: Vec<String>,
+    /// The same for the gyroscope.
+    pub anglvel_axes: Vec<String>,
+    /// The same for the magnetometer (often rotated against the others).
+    pub magn_axes: Vec<String>,
+}
+
+impl Default for IioDeviceSettings {
+    fn default() -> Self {
+        let identity = || vec!["x".to_owned(), "y".to_owned(), "z".to_owned()];
+        Self {
+            name: String::new(),
+            sampling_frequency_hz: 0.0,
+            trigger: String::new(),
+            accel_axes: identity(),
+            anglvel_axes: identity(),
+            magn_axes: identity(),
+        }
+    }
+}
+
+/// Linux IIO sensors of the live source (`[live.iio]`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct IioSettings {
+    /// Where the IIO devices are listed (sysfs).
+    pub sysfs_root: String,
+    /// Where their character devices are (`<dev_dir>/iio:deviceN`).
+    pub dev_dir: String,
+    /// Kernel buffer per device, in scans (`buffer/length`): how long the
+    /// acquisition process may be descheduled without losing samples.
+    pub buffer_length: u32,
+    /// Scans read per system call at most (the preallocated read buffer).
+    pub read_scans: u32,
+    /// The devices. The first one with an accelerometer clocks the IMU
+    /// samples; the others' latest magnetometer, pressure and temperature
+    /// values join them.
+    pub devices: Vec<IioDeviceSettings>,
+}
+
+impl Default for IioSettings {
+    fn default() -> Self {
+        Self {
+            sysfs_root: "/sys/bus/iio/devices".to_owned(),
+            dev_dir: "/dev".to_owned(),
+            buffer_length: 256,
+            read_scans: 32,
+            devices: Vec::new(),
+        }
+    }
+}
+
+/// Where live GNSS fixes come from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum GnssSource {
+    /// No GNSS.
+    None,
+    /// gpsd's JSON protocol over TCP.
+    Gpsd,
+    /// NMEA 0183 read straight from a serial port.
+    Nmea,
+}
+
+/// GNSS of the live source (`[live.gnss]`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct LiveGnssSettings {
+    /// `none`, `gpsd` or `nmea`.
+    pub source: GnssSource,
+    /// gpsd's host.
+    pub gpsd_host: String,
+    /// gpsd's TCP port.
+    pub gpsd_port: u16,
+    /// Giving up on a connection attempt after, ms.
+    pub connect_timeout_ms: u64,
+    /// First wait before reconnecting to gpsd or reopening the serial port, ms; doubles per failure.
+    pub reconnect_min_ms: u64,
+    /// Longest wait between reconnection attempts, ms.
+    pub reconnect_max_ms: u64,
+    /// Serial port of an NMEA receiver.
+    pub nmea_device: String,
+    /// Its baud rate.
+    pub nmea_baud: u32,
+    /// User equivalent range error (1-sigma, m): NMEA accuracy = HDOP × UERE when the receiver sends no GST.
+    pub uere_m: f64,
+}
+
+impl Default for LiveGnssSettings {
+    fn default() -> Self {
+        Self {
+            source: GnssSource::None,
+            gpsd_host: "127.0.0.1".to_owned(),
+            gpsd_port: pns_acquisition_core::gpsd::DEFAULT_PORT,
+            connect_timeout_ms: 1000,
+            reconnect_min_ms: 250,
+            reconnect_max_ms: 8000,
+            nmea_device: "/dev/ttyS0".to_owned(),
+            nmea_baud: 9600,
+            uere_m: 5.0,
+        }
+    }
+}
+
+/// The live source (`pns run --source live`): IIO sensors and GNSS.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
+#[serde(deny_unknown_fields, default)]
+pub struct LiveSettings {
+    /// Latitude of the start point, degrees (unset: unknown). With the
+    /// longitude it gives the session its World Magnetic Model declination
+    /// and expected field, and the track its lat/lon.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub reference_lat_deg: Option<f64>,
+    /// Longitude of the start point, degrees (unset: unknown).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub reference_lon_deg: Option<f64>,
+    /// Height of the start point, m (unset: unknown).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub reference_alt_m: Option<f64>,
+    /// Magnetic declination, degrees east (unset: from the World Magnetic
+    /// Model at the reference point, else `[heading] declination_deg`).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub declination_deg: Option<f64>,
+    /// IIO sensors.
+    pub iio: IioSettings,
+    /// GNSS.
+    pub gnss: LiveGnssSettings,
+}
+
+impl LiveSettings {
+    /// Checks the values (device names, axis maps, rates, timeouts).
+    pub fn validate(&self) -> Result<(), String> {
+        for (key, value, limit) in [
+            ("reference_lat_deg", self.reference_lat_deg, 90.0),
+            ("reference_lon_deg", self.reference_lon_deg, 180.0),
+            ("declination_deg", self.declination_deg, 180.0),
+        ] {
+            if value.is_some_and(|v| !(v.abs() <= limit)) {
+                return Err(format!("live.{key} must be within ±{limit}"));
+            }
+        }
+        if self.reference_alt_m.is_some_and(|v| !v.is_finite()) {
+            return Err("live.reference_alt_m must be finite".to_owned());
+        }
+        let iio = &self.iio;
+        if iio.buffer_length < 2 {
+            return Err("live.iio.buffer_length must be at least 2 scans".to_owned());
+        }
+        if iio.read_scans == 0 || iio.read_scans > iio.buffer_length {
+            return Err("live.iio.read_scans must be within 1..buffer_length".to_owned());
+        }
+        for (k, d) in iio.devices.iter().enumerate() {
+            let here = format!("live.iio.devices[{k}]");
+            if d.name.trim().is_empty() {
+                return Err(format!("{here}.name is empty"));
+            }
+            if !(d.sampling_frequency_hz >= 0.0) || !d.sampling_frequency_hz.is_finite() {
+                return Err(format!(
+                    "{here}.sampling_frequency_hz must be 0 (leave it) or positive"
+                ));
+            }
+            for (key, axes) in [
+                ("accel_axes", &d.accel_axes),
+                ("anglvel_axes", &d.anglvel_axes),
+                ("magn_axes", &d.magn_axes),
+            ] {
+                pns_acquisition_core::iio::AxisMap::parse(axes)
+                    .map_err(|e| format!("{here}.{key}: {e}"))?;
+            }
+        }
+        let g = &self.gnss;
+        if g.reconnect_min_ms == 0 || g.reconnect_min_ms > g.reconnect_max_ms {
+            return Err("live.gnss.reconnect_min_ms must be within 1..reconnect_max_ms".to_owned());
+        }
+        if g.connect_timeout_ms == 0 {
+            return Err("live.gnss.connect_timeout_ms must be positive".to_owned());
+        }
+        if !(g.uere_m > 0.0) {
+            return Err("live.gnss.uere_m must be positive".to_owned());
+        }
+        if g.source == GnssSource::Gpsd && g.gpsd_host.trim().is_empty() {
+            return Err("live.gnss.gpsd_host is empty".to_owned());
+        }
+        if g.source == GnssSource::Nmea && g.nmea_device.trim().is_empty() {
+            return Err("live.gnss.nmea_device is empty".to_owned());
+        }
+        Ok(())
+    }
+}
+
 /// Everything in `pns.toml`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
 #[serde(deny_unknown_fields, default)]
@@ -83,6 +287,10 @@ pub struct PnsConfig {
     pub navigation: NavSettings,
     /// Supervisor.
     pub supervisor: SupervisorSettings,
+    /// The live source: IIO sensors and GNSS (only read by `--source live`).
+    pub live: LiveSettings,
+    /// Real-time settings per process (the defaults change nothing).
+    pub rt: RtSettings,
 }
 
 /// Why a configuration cannot be used.
@@ -255,6 +463,8 @@ impl PnsConfig {
         self.heading.validate().map_err(|e| e.to_string())?;
         self.navigation.validate().map_err(|e| e.to_string())?;
         self.supervisor.validate().map_err(|e| e.to_string())?;
+        self.live.validate()?;
+        self.rt.validate()?;
         Ok(())
     }
 

@@ -343,7 +343,9 @@ mod tests {
         };
         let text = e.to_string();
         assert!(
-            text.starts_with("rt.acquisition.fifo_priority = 50: cannot switch to SCHED_FIFO: EPERM"),
+            text.starts_with(
+                "rt.acquisition.fifo_priority = 50: cannot switch to SCHED_FIFO: EPERM"
+            ),
             "{text}"
         );
         assert!(text.contains("LimitRTPRIO=50"), "{text}");
@@ -374,7 +376,9 @@ mod tests {
         assert_eq!(failures[0].setting, Setting::Cpus);
         assert_eq!(failures[0].errno, Errno::EINVAL);
         assert!(
-            failures[0].to_string().starts_with("rt.navigation.cpus = ["),
+            failures[0]
+                .to_string()
+                .starts_with("rt.navigation.cpus = ["),
             "{}",
             failures[0]
         );

@@ -1,15 +1,17 @@
 //! The acquisition service: a thin shell that reads a sensor source
-//! (simulator, recording) and publishes `session`, `imu`, `baro` and `gnss`.
+//! (simulator, recording, live IIO sensors and GNSS) and publishes
+//! `session`, `imu`, `baro` and `gnss`.
 //!
 //! [`AcquisitionStage`] is transport-free (it turns source rows into wire
 //! samples); [`run`] wires it to iceoryx2, the in-process pipeline to
 //! crossbeam channels.
 
 mod convert;
+pub mod live;
 mod run;
 mod source;
 mod stage;
 
 pub use run::{RunError, RunOptions, Speed, run};
 pub use source::{SourceSpec, SourceSpecError};
-pub use stage::{AcquisitionError, AcquisitionStage, SourceRow};
+pub use stage::{AcquisitionError, AcquisitionStage, Pull, SourceRow};

@@ -1,8 +1,9 @@
 //! The acquisition process: the stage wired to iceoryx2, paced to the
-//! chosen speed, started when the supervisor says the pipeline is ready.
+//! chosen speed (live sensors pace themselves), started when the
+//! supervisor says the pipeline is ready.
 
 use crate::source::SourceSpec;
-use crate::stage::{AcquisitionError, AcquisitionStage, SourceRow};
+use crate::stage::{AcquisitionError, AcquisitionStage, Pull, SourceRow};
 use pns_config::PnsConfig;
 use pns_ipc::clock::monotonic_ns;
 use pns_ipc::telemetry::{Heartbeats, ProcessStats};
@@ -250,7 +251,27 @@ fn stream<S: Service>(
     let start_ns = monotonic_ns();
     let mut first_t: Option<u64> = None;
     let mut rows: u64 = 0;
-    while let Some(row) = stage.next_row()? {
+    // Live sensors come at the hardware's pace; waiting on them is the pacing.
+    let pacing = if stage.is_live() { Speed::Max } else { speed };
+    let wait = ports.heartbeats.period();
+    if !idle(waitset, Duration::ZERO) {
+        return Ok(true);
+    }
+    loop {
+        let row = match stage.pull(wait)? {
+            Pull::Row(row) => row,
+            Pull::End => break,
+            Pull::Idle => {
+                if !idle(waitset, Duration::ZERO) {
+                    return Ok(true);
+                }
+                ports.stats.rows_rejected = stage.rows_rejected();
+                ports
+                    .heartbeats
+                    .beat_if_due(&mut ports.stats, run_state::RUNNING);
+                continue;
+            }
+        };
         let t0 = *first_t.get_or_insert_with(|| {
             let mut session = stage.session();
             session.header.sensor_time_ns = row.t_ns;
@@ -258,7 +279,7 @@ fn stream<S: Service>(
             let _ = ports.session.publish(session);
             row.t_ns
         });
-        if let Speed::Factor(factor) = speed {
+        if let Speed::Factor(factor) = pacing {
             let due = start_ns + ((row.t_ns - t0) as f64 / factor) as u64;
             loop {
                 let now = monotonic_ns();

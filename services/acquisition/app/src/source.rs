@@ -1,4 +1,5 @@
-//! Which source a run reads: `sim:NAME`, `replay:FILE` (a CSV v1 file).
+//! Which source a run reads: `sim:NAME`, `replay:FILE` (a CSV v1 file) or
+//! `live` (the IIO sensors and GNSS of `[live]` in the configuration).
 
 use pns_acquisition_core::sim::Scenario;
 use std::path::PathBuf;
@@ -18,6 +19,8 @@ pub enum SourceSpec {
         /// The file.
         path: PathBuf,
     },
+    /// Live sensors: Linux IIO devices and gpsd or an NMEA receiver, as `[live]` configures them.
+    Live,
 }
 
 /// An unusable `--source`.
@@ -31,12 +34,15 @@ pub struct SourceSpecError {
 }
 
 impl SourceSpec {
-    /// Parses `sim:NAME` or `replay:FILE`; `seed` applies to the simulator.
+    /// Parses `sim:NAME`, `replay:FILE` or `live`; `seed` applies to the simulator.
     pub fn parse(text: &str, seed: u64) -> Result<Self, SourceSpecError> {
         let err = |reason: String| SourceSpecError {
             given: text.to_owned(),
             reason,
         };
+        if text == "live" {
+            return Ok(SourceSpec::Live);
+        }
         match text.split_once(':') {
             Some(("sim", name)) => {
                 let scenario = name.parse::<Scenario>().map_err(|e| err(e.to_string()))?;
@@ -46,7 +52,7 @@ impl SourceSpec {
                 path: PathBuf::from(path),
             }),
             _ => Err(err(
-                "expected sim:NAME (stadium, urban, indoor) or replay:FILE".to_owned(),
+                "expected sim:NAME (stadium, urban, indoor), replay:FILE or live".to_owned(),
             )),
         }
     }
@@ -56,7 +62,13 @@ impl SourceSpec {
         match self {
             SourceSpec::Sim { scenario, .. } => format!("sim:{scenario}"),
             SourceSpec::Replay { path } => format!("replay:{}", path.display()),
+            SourceSpec::Live => "live".to_owned(),
         }
+    }
+
+    /// True for live sensors (paced by the hardware, never replayed).
+    pub fn is_live(&self) -> bool {
+        matches!(self, SourceSpec::Live)
     }
 
     /// True for a recording (lossless by nature).
@@ -70,7 +82,7 @@ mod tests {
     use super::*;
 
     #[test]
-    fn parses_the_two_forms() {
+    fn parses_the_three_forms() {
         assert_eq!(
             SourceSpec::parse("sim:stadium", 3).unwrap(),
             SourceSpec::Sim {
@@ -84,6 +96,8 @@ mod tests {
                 path: PathBuf::from("/tmp/a.csv")
             }
         );
+        assert_eq!(SourceSpec::parse("live", 0).unwrap(), SourceSpec::Live);
+        assert!(SourceSpec::Live.is_live() && !SourceSpec::Live.is_recording());
         let err = SourceSpec::parse("sim:moon", 0).unwrap_err();
         assert!(err.to_string().contains("moon"), "{err}");
         assert!(SourceSpec::parse("file.csv", 0).is_err());

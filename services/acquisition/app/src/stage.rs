@@ -1,15 +1,17 @@
 //! The transport-free acquisition stage: source rows in, wire samples out.
 
 use crate::convert;
+use crate::live::{LiveError, LivePull, LiveSource};
 use crate::source::SourceSpec;
 use pns_acquisition_core::csv_v1::{self, CsvError};
 use pns_acquisition_core::geomag::{CalendarDate, earth_field};
 use pns_acquisition_core::sim::{SimError, Simulator};
 use pns_acquisition_core::{Metadata, RawSample};
 use pns_config::PnsConfig;
-use pns_msgs::{Baro, Gnss, Header, Imu, Session, source_kind};
+use pns_msgs::{Baro, Gnss, Header, Imu, Session, imu_status, source_kind};
 use std::fs::File;
 use std::io::BufReader;
+use std::time::Duration;
 
 /// Why acquisition cannot go on.
 #[derive(Debug, thiserror::Error)]
@@ -28,6 +30,35 @@ pub enum AcquisitionError {
     /// The simulator refused its settings.
     #[error("simulator: {0}")]
     Sim(#[from] SimError),
+    /// A live sensor cannot be set up or read.
+    #[error("live source: {0}")]
+    Live(#[from] LiveError),
+}
+
+/// What [`AcquisitionStage::pull`] brought.
+// Boxing the row would allocate per sample; the enum lives on the stack.
+#[allow(clippy::large_enum_variant)]
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Pull {
+    /// The next row.
+    Row(SourceRow),
+    /// No sample within the wait (live sensors only).
+    Idle,
+    /// The source ended (or the duration is over).
+    End,
+}
+
+enum Raw {
+    Sample(RawSample, Extra),
+    Idle,
+    End,
+}
+
+/// Beyond a raw sample: what a live sensor adds.
+#[derive(Debug, Clone, Copy, Default)]
+struct Extra {
+    saturated: bool,
+    satellites: u32,
 }
 
 /// One row as wire samples; headers carry sensor time only (the runtime
@@ -47,6 +78,7 @@ pub struct SourceRow {
 enum Source {
     Sim(Box<Simulator>),
     Csv(Box<csv_v1::Reader<BufReader<File>>>),
+    Live(Box<LiveSource>),
 }
 
 /// Reads a source and turns its rows into wire samples.
@@ -104,6 +136,24 @@ impl AcquisitionStage {
                     Source::Csv(Box::new(reader)),
                     metadata,
                     source_kind::RECORDING,
+                    rate,
+                )
+            }
+            SourceSpec::Live => {
+                let live = LiveSource::open(&config.live)?;
+                let rate = live.nominal_rate_hz();
+                let l = &config.live;
+                let metadata = Metadata {
+                    declination_deg: l.declination_deg,
+                    reference_lat_deg: l.reference_lat_deg,
+                    reference_lon_deg: l.reference_lon_deg,
+                    reference_alt_m: l.reference_alt_m,
+                    entries: Vec::new(),
+                };
+                (
+                    Source::Live(Box::new(live)),
+                    metadata,
+                    source_kind::LIVE,
                     rate,
                 )
             }
@@ -192,10 +242,18 @@ impl AcquisitionStage {
         self.first_t_ns
     }
 
-    /// Rows of a recording skipped as bad.
+    /// True for live sensors (paced by the hardware).
+    pub fn is_live(&self) -> bool {
+        matches!(self.source, Source::Live(_))
+    }
+
+    /// Rows of a recording skipped as bad; for live sensors, the scans
+    /// rejected (truncated, time not advancing), which stay in the stream
+    /// flagged invalid.
     pub fn rows_rejected(&self) -> u64 {
         match &self.source {
             Source::Csv(r) => r.rejected_count(),
+            Source::Live(l) => l.rejected(),
             Source::Sim(_) => 0,
         }
     }
@@ -215,6 +273,7 @@ impl AcquisitionStage {
                     )
                 })
                 .collect(),
+            Source::Live(l) => l.rejected_messages().to_vec(),
             Source::Sim(_) => Vec::new(),
         }
     }
@@ -236,28 +295,57 @@ impl AcquisitionStage {
         }
     }
 
-    fn next_raw(&mut self) -> Result<Option<RawSample>, AcquisitionError> {
+    fn next_raw(&mut self, wait: Duration) -> Result<Raw, AcquisitionError> {
+        let plain =
+            |raw: Option<RawSample>| raw.map_or(Raw::End, |r| Raw::Sample(r, Extra::default()));
         match &mut self.source {
-            Source::Sim(sim) => Ok(sim.next().map(|o| o.sample)),
-            Source::Csv(reader) => reader.next_sample().transpose().map_err(Into::into),
+            Source::Sim(sim) => Ok(plain(sim.next().map(|o| o.sample))),
+            Source::Csv(reader) => Ok(plain(reader.next_sample().transpose()?)),
+            Source::Live(live) => Ok(match live.pull(wait)? {
+                LivePull::Sample(s) => Raw::Sample(
+                    s.raw,
+                    Extra {
+                        saturated: s.saturated,
+                        satellites: s.satellites,
+                    },
+                ),
+                LivePull::End => Raw::End,
+                LivePull::Idle => Raw::Idle,
+            }),
         }
     }
 
     /// The next row, or None at the end of the source (or of the duration).
+    /// A live source is waited for as long as it takes.
     pub fn next_row(&mut self) -> Result<Option<SourceRow>, AcquisitionError> {
-        if self.finished {
-            return Ok(None);
+        loop {
+            match self.pull(Duration::from_millis(100))? {
+                Pull::Row(row) => return Ok(Some(row)),
+                Pull::End => return Ok(None),
+                Pull::Idle => {}
+            }
         }
-        let Some(raw) = self.next_raw()? else {
-            self.finished = true;
-            return Ok(None);
+    }
+
+    /// The next row, waiting at most `wait` for a live sensor.
+    pub fn pull(&mut self, wait: Duration) -> Result<Pull, AcquisitionError> {
+        if self.finished {
+            return Ok(Pull::End);
+        }
+        let (raw, extra) = match self.next_raw(wait)? {
+            Raw::Sample(raw, extra) => (raw, extra),
+            Raw::Idle => return Ok(Pull::Idle),
+            Raw::End => {
+                self.finished = true;
+                return Ok(Pull::End);
+            }
         };
         let first = *self.first_t_ns.get_or_insert(raw.t_ns);
         if let Some(limit) = self.duration_ns
             && raw.t_ns.saturating_sub(first) > limit
         {
             self.finished = true;
-            return Ok(None);
+            return Ok(Pull::End);
         }
         let gap = match self.last_t_ns {
             Some(last) => {
@@ -277,13 +365,20 @@ impl AcquisitionStage {
         };
         self.last_t_ns = Some(raw.t_ns);
         self.samples += 1;
-        Ok(Some(SourceRow {
+        let mut imu = convert::imu(&raw, gap);
+        if extra.saturated {
+            imu.status |= imu_status::SATURATED;
+        }
+        Ok(Pull::Row(SourceRow {
             t_ns: raw.t_ns,
-            imu: convert::imu(&raw, gap),
+            imu,
             baro: raw
                 .pressure_pa
                 .map(|p| convert::baro(raw.t_ns, p, raw.temperature_c)),
-            gnss: raw.gnss.as_ref().map(|f| convert::gnss(raw.t_ns, f)),
+            gnss: raw.gnss.as_ref().map(|f| Gnss {
+                satellites: extra.satellites,
+                ..convert::gnss(raw.t_ns, f)
+            }),
         }))
     }
 }

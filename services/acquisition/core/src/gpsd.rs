@@ -227,7 +227,10 @@ mod tests {
         let mut d = Decoder::new();
         for (line, event) in [
             (r#"{"class":"TPV","mode":1,"time":"t"}"#, Event::NoFix),
-            (r#"{"class":"TPV","mode":1,"lat":1.0,"lon":2.0}"#, Event::NoFix),
+            (
+                r#"{"class":"TPV","mode":1,"lat":1.0,"lon":2.0}"#,
+                Event::NoFix,
+            ),
             (
                 r#"{"class":"VERSION","release":"3.22","rev":"3.22","proto_major":3,"proto_minor":14}"#,
                 Event::Version,

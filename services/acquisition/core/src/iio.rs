@@ -96,7 +96,10 @@ impl ScanType {
             .split_once('/')
             .ok_or_else(|| err("no '/' between bits and storage bits"))?;
         let (storage, repeat) = match storage.split_once('X') {
-            Some((s, r)) => (s, r.parse::<u8>().map_err(|_| err("repeat is not a number"))?),
+            Some((s, r)) => (
+                s,
+                r.parse::<u8>().map_err(|_| err("repeat is not a number"))?,
+            ),
             None => (storage, 1),
         };
         let bits: u8 = bits.parse().map_err(|_| err("bits is not a number"))?;
@@ -263,7 +266,11 @@ impl ChannelId {
     /// The sysfs stem (`in_accel_x`).
     pub fn stem(&self) -> String {
         match self.axis {
-            Some(a) => format!("in_{}_{}", self.quantity.name(), ["x", "y", "z"][a.min(2)]),
+            Some(a) => format!(
+                "in_{}_{}",
+                self.quantity.name(),
+                ["x", "y", "z"].get(a).unwrap_or(&"x")
+            ),
             None => format!("in_{}", self.quantity.name()),
         }
     }
@@ -321,7 +328,11 @@ pub struct ScanLayout {
 }
 
 fn round_up(value: usize, to: usize) -> usize {
-    if to == 0 { value } else { value.div_ceil(to) * to }
+    if to == 0 {
+        value
+    } else {
+        value.div_ceil(to) * to
+    }
 }
 
 impl ScanLayout {
@@ -414,7 +425,11 @@ impl AxisMap {
                 "x" => 0,
                 "y" => 1,
                 "z" => 2,
-                _ => return Err(format!("axis {text:?} is not x, y or z with an optional sign")),
+                _ => {
+                    return Err(format!(
+                        "axis {text:?} is not x, y or z with an optional sign"
+                    ));
+                }
             };
             if let (Some(s), Some(g)) = (map.source.get_mut(i), map.sign.get_mut(i)) {
                 *s = source;
@@ -519,11 +534,7 @@ pub struct ShortScan {
 
 impl fmt::Display for ShortScan {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        write!(
-            f,
-            "truncated scan: {} of {} bytes",
-            self.got, self.expected
-        )
+        write!(f, "truncated scan: {} of {} bytes", self.got, self.expected)
     }
 }
 
@@ -658,7 +669,10 @@ mod tests {
             }
         );
         let t = ScanType::parse("be:u16/16>>0").unwrap();
-        assert_eq!((t.endian, t.signed, t.bits, t.shift), (Endian::Big, false, 16, 0));
+        assert_eq!(
+            (t.endian, t.signed, t.bits, t.shift),
+            (Endian::Big, false, 16, 0)
+        );
         let t = ScanType::parse("le:s16/16X4>>0").unwrap();
         assert_eq!((t.repeat, t.storage_bytes()), (4, 8));
         assert_eq!(ScanType::parse("le:s64/64>>0").unwrap().storage_bytes(), 8);
@@ -698,9 +712,15 @@ mod tests {
             Some(-7_000_000_000)
         );
         let t = ScanType::parse("le:u32/32>>0").unwrap();
-        assert_eq!(t.extract(&u32::MAX.to_le_bytes()), Some(i128::from(u32::MAX)));
+        assert_eq!(
+            t.extract(&u32::MAX.to_le_bytes()),
+            Some(i128::from(u32::MAX))
+        );
         assert_eq!(t.extract(&[1, 2]), None);
-        assert_eq!(ScanType::parse("le:s12/16>>4").unwrap().limits(), (-2048, 2047));
+        assert_eq!(
+            ScanType::parse("le:s12/16>>4").unwrap().limits(),
+            (-2048, 2047)
+        );
     }
 
     #[test]
@@ -753,7 +773,14 @@ mod tests {
             Quantity::Pressure
         );
         assert_eq!(ChannelId::from_stem("in_timestamp").unwrap().axis, None);
-        for other in ["in_voltage0", "in_accel_w", "in_accel", "in_temp_x", "out_x", "in_rot_quaternion"] {
+        for other in [
+            "in_voltage0",
+            "in_accel_w",
+            "in_accel",
+            "in_temp_x",
+            "out_x",
+            "in_rot_quaternion",
+        ] {
             assert_eq!(ChannelId::from_stem(other), None, "{other}");
         }
     }
@@ -765,9 +792,17 @@ mod tests {
         assert_eq!(map.apply(&[1.0, 2.0, 9.81]), [1.0, -2.0, -9.81]);
         let map = AxisMap::parse(&["+y", "x", "-z"]).unwrap();
         assert_eq!(map.apply(&[1.0, 2.0, 3.0]), [2.0, 1.0, -3.0]);
-        assert!(AxisMap::parse(&["x", "x", "z"]).unwrap_err().contains("once"));
+        assert!(
+            AxisMap::parse(&["x", "x", "z"])
+                .unwrap_err()
+                .contains("once")
+        );
         assert!(AxisMap::parse(&["x", "y"]).is_err());
-        assert!(AxisMap::parse(&["x", "y", "w"]).unwrap_err().contains("\"w\""));
+        assert!(
+            AxisMap::parse(&["x", "y", "w"])
+                .unwrap_err()
+                .contains("\"w\"")
+        );
     }
 
     #[test]
@@ -839,9 +874,14 @@ mod tests {
 
     #[test]
     fn iio_pressure_in_kpa_becomes_pa() {
-        let layout =
-            ScanLayout::new(vec![spec("in_pressure", 0, "le:u32/32>>0", 0.001 / 256.0, 0.0)])
-                .unwrap();
+        let layout = ScanLayout::new(vec![spec(
+            "in_pressure",
+            0,
+            "le:u32/32>>0",
+            0.001 / 256.0,
+            0.0,
+        )])
+        .unwrap();
         let decoder = Decoder::new(layout, DeviceAxes::default());
         // BMP280 style: 1/256 Pa per LSB, scale given in kPa.
         let raw = (96_325.0f64 * 256.0) as u32;

@@ -155,7 +155,7 @@ impl Assembler {
         Ok(match parsed {
             ParseResult::GGA(gga) => {
                 self.rmc_without_gga = 0;
-                self.from_gga(&gga)
+                self.on_gga(&gga)
             }
             ParseResult::RMC(rmc) => self.on_rmc(&rmc),
             ParseResult::GSA(gsa) => {
@@ -246,7 +246,7 @@ impl Assembler {
         (hdop * self.uere_m, vdop * self.uere_m)
     }
 
-    fn from_gga(&self, gga: &GgaData) -> Option<NmeaFix> {
+    fn on_gga(&self, gga: &GgaData) -> Option<NmeaFix> {
         if !gga.fix_type.is_some_and(FixType::is_valid) {
             return None;
         }
@@ -260,9 +260,7 @@ impl Assembler {
             _ => f64::NAN,
         };
         let (hacc, vacc) = self.accuracy(gga.fix_time, gga.hdop.map(f64::from));
-        let velocity = self
-            .velocity
-            .filter(|v| same_epoch(v.time, gga.fix_time));
+        let velocity = self.velocity.filter(|v| same_epoch(v.time, gga.fix_time));
         Some(NmeaFix {
             fix: GnssFix {
                 lat_deg: lat,
