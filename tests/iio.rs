@@ -16,46 +16,10 @@ mod fake_iio;
 
 use approx::assert_relative_eq;
 use common::*;
-use fake_iio::{Device, FakeIio, ScanWriter, chan};
+use fake_iio::*;
 use pns_acquisition::live::{LivePull, LiveSample, LiveSource};
 use pns_config::PnsConfig;
 use std::time::Duration;
-
-const S16: &str = "le:s16/16>>0";
-const TS: &str = "le:s64/64>>0";
-const ACC_SCALE: f64 = 0.002394; // ±8 g over 16 bits, m/s² per LSB
-const GYRO_SCALE: f64 = 0.000266; // ±500 °/s, rad/s per LSB
-const MAG_SCALE: f64 = 0.0001; // gauss per LSB (0.01 µT)
-const BOOT_NS: i64 = 5_000_000_000;
-
-/// An IMU with accel, gyro, magnetometer, an unused voltage channel and a timestamp.
-fn imu_device() -> Device {
-    Device::new(0, "fake-imu")
-        .with(chan("in_accel_x", 0, S16))
-        .with(chan("in_accel_y", 1, S16))
-        .with(chan("in_accel_z", 2, S16))
-        .with(chan("in_anglvel_x", 3, S16))
-        .with(chan("in_anglvel_y", 4, S16))
-        .with(chan("in_anglvel_z", 5, S16))
-        .with(chan("in_magn_x", 6, S16))
-        .with(chan("in_magn_y", 7, S16))
-        .with(chan("in_magn_z", 8, S16))
-        .with(chan("in_voltage0", 9, "le:u16/16>>0"))
-        .with(chan("in_timestamp", 10, TS))
-        .attr("in_accel_scale", &ACC_SCALE.to_string())
-        .attr("in_anglvel_scale", &GYRO_SCALE.to_string())
-        .attr("in_magn_scale", &MAG_SCALE.to_string())
-}
-
-const IMU_ENTRY: &str = "[[live.iio.devices]]\nname = \"fake-imu\"\nsampling_frequency_hz = 100.0\naccel_axes = [\"x\", \"-y\", \"-z\"]\nanglvel_axes = [\"x\", \"-y\", \"-z\"]\nmagn_axes = [\"y\", \"x\", \"-z\"]\n";
-
-/// One IMU scan (the voltage channel is disabled, so not in the scan).
-fn imu_scan(w: &mut ScanWriter, acc: [i64; 3], gyro: [i64; 3], mag: [i64; 3], t_ns: i64) {
-    for v in acc.iter().chain(&gyro).chain(&mag) {
-        w.put(S16, *v);
-    }
-    w.put(TS, t_ns).end();
-}
 
 fn settings(toml: &str) -> PnsConfig {
     PnsConfig::parse(toml, "test config").unwrap()

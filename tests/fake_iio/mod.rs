@@ -229,3 +229,39 @@ impl ScanWriter {
         &self.bytes
     }
 }
+
+pub const S16: &str = "le:s16/16>>0";
+pub const TS: &str = "le:s64/64>>0";
+pub const ACC_SCALE: f64 = 0.002394; // ±8 g over 16 bits, m/s² per LSB
+pub const GYRO_SCALE: f64 = 0.000266; // ±500 °/s, rad/s per LSB
+pub const MAG_SCALE: f64 = 0.0001; // gauss per LSB (0.01 µT)
+pub const BOOT_NS: i64 = 5_000_000_000;
+
+/// An IMU with accel, gyro, magnetometer, an unused voltage channel and a timestamp.
+pub fn imu_device() -> Device {
+    Device::new(0, "fake-imu")
+        .with(chan("in_accel_x", 0, S16))
+        .with(chan("in_accel_y", 1, S16))
+        .with(chan("in_accel_z", 2, S16))
+        .with(chan("in_anglvel_x", 3, S16))
+        .with(chan("in_anglvel_y", 4, S16))
+        .with(chan("in_anglvel_z", 5, S16))
+        .with(chan("in_magn_x", 6, S16))
+        .with(chan("in_magn_y", 7, S16))
+        .with(chan("in_magn_z", 8, S16))
+        .with(chan("in_voltage0", 9, "le:u16/16>>0"))
+        .with(chan("in_timestamp", 10, TS))
+        .attr("in_accel_scale", &ACC_SCALE.to_string())
+        .attr("in_anglvel_scale", &GYRO_SCALE.to_string())
+        .attr("in_magn_scale", &MAG_SCALE.to_string())
+}
+
+pub const IMU_ENTRY: &str = "[[live.iio.devices]]\nname = \"fake-imu\"\nsampling_frequency_hz = 100.0\naccel_axes = [\"x\", \"-y\", \"-z\"]\nanglvel_axes = [\"x\", \"-y\", \"-z\"]\nmagn_axes = [\"y\", \"x\", \"-z\"]\n";
+
+/// One IMU scan (the voltage channel is disabled, so not in the scan).
+pub fn imu_scan(w: &mut ScanWriter, acc: [i64; 3], gyro: [i64; 3], mag: [i64; 3], t_ns: i64) {
+    for v in acc.iter().chain(&gyro).chain(&mag) {
+        w.put(S16, *v);
+    }
+    w.put(TS, t_ns).end();
+}

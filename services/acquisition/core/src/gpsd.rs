@@ -5,15 +5,16 @@
 //! A client sends [`WATCH`] once connected; gpsd then sends one JSON object
 //! per line (`VERSION`, `DEVICES`, `WATCH`, then `TPV`, `SKY`, ...).
 //! [`Decoder::push`] takes one line. It parses into borrowed fields only and
-//! ignores everything else, so a report costs no allocation. gpsd may
-//! repeat a TPV for one epoch; a report with the time of the previous fix
-//! is not a new fix.
+//! ignores everything else, so a report costs no allocation. gpsd may send
+//! several TPVs for one epoch as sentences arrive; one with the time of
+//! the previous fix is a new fix only when its mode improved (2D → 3D).
 //!
-//! Accuracy: gpsd's `eph` (or, from older gpsd, `epx`/`epy`) and `epv`,
-//! as given ("certainty unknown" in gpsd's own words: they are the
-//! receiver's estimates where it reports them, DOP-based otherwise).
-//! Altitude: `altHAE` (above the WGS84 ellipsoid, like lat/lon) when
-//! present, else `alt`, else `altMSL`.
+//! Accuracy (PNS wants 1-sigma): the receiver's own pseudorange statistics
+//! when gpsd relays them (`GST`: latitude and longitude standard
+//! deviations, of this epoch or the one before); otherwise gpsd's `eph`
+//! (or `epx`/`epy`) and `epv`, which gpsd computes as DOP × a 95 % UERE
+//! and so are halved (95 % ≈ 2 DRMS). Altitude: `altHAE` (above the WGS84
+//! ellipsoid, like lat/lon) when present, else `alt`, else `altMSL`.
 
 use crate::sample::GnssFix;
 use serde::Deserialize;
@@ -59,6 +60,41 @@ struct Report<'a> {
     used_satellites: Option<u32>,
 }
 
+/// gpsd's GST report (same keys as TPV's position, different meaning).
+#[derive(Deserialize)]
+struct Gst<'a> {
+    #[serde(borrow, default)]
+    time: Option<&'a str>,
+    #[serde(default)]
+    lat: Option<f64>,
+    #[serde(default)]
+    lon: Option<f64>,
+    #[serde(default)]
+    alt: Option<f64>,
+}
+
+/// Seconds of the day in an ISO 8601 time (`2026-03-01T10:00:07.000Z`).
+fn seconds_of_day(time: &str) -> Option<f64> {
+    let clock = time.split_once('T')?.1.trim_end_matches('Z');
+    let mut parts = clock.splitn(3, ':');
+    let h: f64 = parts.next()?.parse().ok()?;
+    let m: f64 = parts.next()?.parse().ok()?;
+    let s: f64 = parts.next()?.parse().ok()?;
+    Some(h * 3600.0 + m * 60.0 + s)
+}
+
+/// How far (s) a GST may be from a TPV and still describe its accuracy.
+const GST_TOLERANCE_S: f64 = 1.5;
+/// gpsd's DOP-based estimates are 95 % figures; this turns them into 1-sigma.
+const GPSD_95_TO_SIGMA: f64 = 0.5;
+
+#[derive(Debug, Clone, Copy)]
+struct GstSigma {
+    t_s: f64,
+    horizontal_m: f64,
+    vertical_m: f64,
+}
+
 /// A fix from one TPV report.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct GpsdFix {
@@ -100,7 +136,9 @@ impl std::error::Error for GpsdError {}
 pub struct Decoder {
     last_time: [u8; 32],
     last_time_len: usize,
+    last_mode: u8,
     satellites: u32,
+    gst: Option<GstSigma>,
 }
 
 fn finite(v: Option<f64>) -> Option<f64> {
@@ -138,6 +176,23 @@ impl Decoder {
             serde_json::from_slice(line).map_err(|e| GpsdError(e.to_string()))?;
         match report.class {
             "VERSION" => return Ok(Event::Version),
+            "GST" => {
+                let gst: Gst<'_> =
+                    serde_json::from_slice(line).map_err(|e| GpsdError(e.to_string()))?;
+                self.gst = match (
+                    gst.time.and_then(seconds_of_day),
+                    finite(gst.lat),
+                    finite(gst.lon),
+                ) {
+                    (Some(t_s), Some(lat), Some(lon)) => Some(GstSigma {
+                        t_s,
+                        horizontal_m: lat.hypot(lon),
+                        vertical_m: finite(gst.alt).unwrap_or(f64::NAN),
+                    }),
+                    _ => None,
+                };
+                return Ok(Event::Other);
+            }
             "SKY" => {
                 if let Some(n) = report.used_satellites {
                     self.satellites = n;
@@ -155,11 +210,18 @@ impl Decoder {
             return Ok(Event::NoFix);
         }
         if let Some(time) = report.time {
-            if self.repeats_last(time) {
+            if self.repeats_last(time) && mode <= self.last_mode {
                 return Ok(Event::Repeat);
             }
             self.remember(time);
         }
+        self.last_mode = mode;
+        let gst = self.gst.filter(|g| {
+            report
+                .time
+                .and_then(seconds_of_day)
+                .is_some_and(|t| (t - g.t_s).abs() <= GST_TOLERANCE_S)
+        });
         let alt = if mode >= 3 {
             finite(report.alt_hae)
                 .or(finite(report.alt))
@@ -168,8 +230,15 @@ impl Decoder {
         } else {
             f64::NAN
         };
-        let hacc = finite(report.eph)
-            .or_else(|| Some(finite(report.epx)?.hypot(finite(report.epy)?)))
+        let hacc = gst.map(|g| g.horizontal_m).unwrap_or_else(|| {
+            finite(report.eph)
+                .or_else(|| Some(finite(report.epx)?.hypot(finite(report.epy)?)))
+                .map_or(f64::NAN, |e| e * GPSD_95_TO_SIGMA)
+        });
+        let vacc = gst
+            .map(|g| g.vertical_m)
+            .filter(|v| v.is_finite())
+            .or_else(|| finite(report.epv).map(|e| e * GPSD_95_TO_SIGMA))
             .unwrap_or(f64::NAN);
         Ok(Event::Fix(GpsdFix {
             fix: GnssFix {
@@ -177,11 +246,7 @@ impl Decoder {
                 lon_deg: lon,
                 alt_m: alt,
                 hacc_m: hacc,
-                vacc_m: if alt.is_finite() {
-                    finite(report.epv).unwrap_or(f64::NAN)
-                } else {
-                    f64::NAN
-                },
+                vacc_m: if alt.is_finite() { vacc } else { f64::NAN },
                 speed_mps: finite(report.speed).unwrap_or(f64::NAN),
                 course_deg: finite(report.track).unwrap_or(f64::NAN),
             },
@@ -205,10 +270,45 @@ mod tests {
         };
         assert_eq!((f.fix.lat_deg, f.fix.lon_deg), (46.5191, 6.5668));
         assert_eq!(f.fix.alt_m, 452.3);
-        assert_eq!((f.fix.hacc_m, f.fix.vacc_m), (5.0, 7.5));
+        // gpsd's 95 % figures, halved.
+        assert_eq!((f.fix.hacc_m, f.fix.vacc_m), (2.5, 3.75));
         assert_eq!((f.fix.speed_mps, f.fix.course_deg), (1.4, 90.5));
         // The same epoch again is not a second fix.
         assert_eq!(d.push(TPV.as_bytes()).unwrap(), Event::Repeat);
+    }
+
+    #[test]
+    fn a_better_mode_for_the_same_epoch_is_a_new_fix() {
+        let mut d = Decoder::new();
+        let two_d = r#"{"class":"TPV","mode":2,"time":"2026-03-01T10:00:01.000Z","lat":46.5191,"lon":6.5668,"eph":17.1}"#;
+        assert!(matches!(d.push(two_d.as_bytes()).unwrap(), Event::Fix(_)));
+        assert_eq!(d.push(two_d.as_bytes()).unwrap(), Event::Repeat);
+        let Event::Fix(f) = d.push(TPV.as_bytes()).unwrap() else {
+            panic!("the 3D fix of the same epoch was dropped");
+        };
+        assert_eq!(f.fix.alt_m, 452.3);
+    }
+
+    #[test]
+    fn gst_standard_deviations_give_the_accuracy_of_the_next_fixes() {
+        let mut d = Decoder::new();
+        let gst = r#"{"class":"GST","device":"/dev/pts/1","time":"2026-03-01T10:00:00.000Z","rms":1.5,"major":3.0,"minor":2.0,"orient":45.0,"lat":2.4,"lon":1.8,"alt":4.0}"#;
+        assert_eq!(d.push(gst.as_bytes()).unwrap(), Event::Other);
+        let Event::Fix(f) = d.push(TPV.as_bytes()).unwrap() else {
+            panic!("no fix");
+        };
+        assert!(
+            (f.fix.hacc_m - 3.0).abs() < 1e-12 && f.fix.vacc_m == 4.0,
+            "{f:?}"
+        );
+        // Ten seconds later the GST no longer describes the fix.
+        let later = TPV.replace("10:00:01", "10:00:11");
+        let Event::Fix(f) = d.push(later.as_bytes()).unwrap() else {
+            panic!("no fix");
+        };
+        assert_eq!(f.fix.hacc_m, 2.5);
+        assert_eq!(seconds_of_day("2026-03-01T10:00:07.500Z"), Some(36_007.5));
+        assert_eq!(seconds_of_day("garbage"), None);
     }
 
     #[test]
@@ -217,7 +317,7 @@ mod tests {
         let Event::Fix(f) = Decoder::new().push(line.as_bytes()).unwrap() else {
             panic!("no fix");
         };
-        assert_eq!(f.fix.hacc_m, 5.0);
+        assert_eq!(f.fix.hacc_m, 2.5);
         // A 2D fix has no altitude.
         assert!(f.fix.alt_m.is_nan() && f.fix.vacc_m.is_nan());
     }
