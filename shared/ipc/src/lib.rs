@@ -37,6 +37,9 @@ pub fn wait_for_publishers(
     }
 }
 
+/// How often a lingering stage looks at `health`.
+const LINGER_POLL: std::time::Duration = std::time::Duration::from_millis(20);
+
 /// After its end of stream a stage keeps its publishers alive until its
 /// consumer (`consumer`, a `pns_msgs::process` value) has finished, died,
 /// or the supervisor shuts down, at most `limit`; it keeps beating
@@ -64,7 +67,12 @@ pub fn linger<S: Service>(
                 return;
             }
         }
-        if !idle(waitset, period) || start.elapsed() > limit {
+        // Sleep rather than wait on the WaitSet: after the end of stream an
+        // input's dead-publisher event stays pending (nobody drains that
+        // listener any more) and would make every wait return at once, a
+        // spin that starves the core under SCHED_FIFO.
+        std::thread::sleep(period.min(LINGER_POLL));
+        if !idle(waitset, std::time::Duration::ZERO) || start.elapsed() > limit {
             return;
         }
         heartbeats.beat_if_due(stats, run_state::FINISHED);

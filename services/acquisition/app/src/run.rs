@@ -7,7 +7,7 @@ use crate::stage::{AcquisitionError, AcquisitionStage, Pull, SourceRow};
 use pns_config::PnsConfig;
 use pns_ipc::clock::monotonic_ns;
 use pns_ipc::telemetry::{Heartbeats, ProcessStats};
-use pns_ipc::{Domain, IpcError, Publisher, Service, WaitSet, WaitSetBuilder, idle};
+use pns_ipc::{Domain, IpcError, Publisher, Service, Subscriber, WaitSet, WaitSetBuilder, idle};
 use pns_msgs::{
     Baro, FLAG_END_OF_STREAM, Gnss, Health, Heartbeat, Imu, Message, Session, process, run_state,
     system_flags,
@@ -209,7 +209,7 @@ where
         }
     }
 
-    let stopped = stream(&mut stage, &mut ports, &waitset, options.speed)?;
+    let stopped = stream(&mut stage, &mut ports, &waitset, &health, options.speed)?;
     if let Some(dir) = &options.out_dir {
         stage.write_rejected_rows(dir);
     }
@@ -246,6 +246,7 @@ fn stream<S: Service>(
     stage: &mut AcquisitionStage,
     ports: &mut Ports<S>,
     waitset: &WaitSet<S>,
+    health: &Subscriber<S, Health>,
     speed: Speed,
 ) -> Result<bool, RunError> {
     let start_ns = monotonic_ns();
@@ -289,6 +290,10 @@ fn stream<S: Service>(
                 if !idle(waitset, Duration::from_nanos(due - now)) {
                     return Ok(true);
                 }
+                // The supervisor's health wakes the WaitSet at 50 Hz: consume
+                // the wake-up, or every later wait returns at once (a spin,
+                // which starves the core under SCHED_FIFO).
+                health.drain_events();
                 ports
                     .heartbeats
                     .beat_if_due(&mut ports.stats, run_state::RUNNING);
