@@ -621,3 +621,78 @@ impl Default for SimSettingsRef {
         }
     }
 }
+
+#[test]
+fn iio_with_a_serial_nmea_receiver_fixes_join_the_next_samples() {
+    use std::io::Write as _;
+    let sb = Sandbox::new("iionmea");
+    let tree = FakeIio::new(&sb.dir);
+    tree.add(&imu_device());
+    let imu_fifo = tree.buffer_fifo("iio:device0");
+    let tty = sb.path("ttyGNSS");
+    nix::unistd::mkfifo(&tty, nix::sys::stat::Mode::from_bits_truncate(0o600)).unwrap();
+    // Held open for writing, so neither reader sees an end of stream.
+    let rw = |p: &std::path::Path| {
+        std::fs::OpenOptions::new()
+            .read(true)
+            .write(true)
+            .open(p)
+            .unwrap()
+    };
+    let (mut imu, mut receiver) = (rw(&imu_fifo), rw(&tty));
+    let config = settings(&format!(
+        "{}{IMU_ENTRY}[live.gnss]\nsource = \"nmea\"\nnmea_device = {:?}\nuere_m = 5.0\n",
+        tree.config(),
+        tty.display().to_string()
+    ));
+    let mut source = LiveSource::open(&config.live).unwrap();
+    // The first two epochs of the gpsd test's log, as a receiver sends them.
+    let log = std::fs::read_to_string(
+        std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data/walk.nmea"),
+    )
+    .unwrap();
+    let sentences: Vec<&str> = log.lines().filter(|l| l.starts_with('$')).take(8).collect();
+    receiver
+        .write_all((sentences.join("\r\n") + "\r\n").as_bytes())
+        .unwrap();
+    let mut fixes = Vec::new();
+    for k in 0..500 {
+        let mut w = ScanWriter::default();
+        imu_scan(
+            &mut w,
+            [0, 0, 4098],
+            [0; 3],
+            [2000, 0, 4000],
+            BOOT_NS + k * 10_000_000,
+        );
+        imu.write_all(w.bytes()).unwrap();
+        if let LivePull::Sample(s) = source.pull(Duration::from_millis(100)).unwrap()
+            && let Some(fix) = s.raw.gnss
+        {
+            fixes.push((fix, s.satellites, s.raw.t_ns));
+        }
+        if fixes.len() == 2 {
+            break;
+        }
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    assert_eq!(fixes.len(), 2, "fixes from the NMEA receiver: {fixes:?}");
+    let (first, sats, _) = fixes[0];
+    assert_relative_eq!(first.lat_deg, 46.5191, epsilon = 3e-7);
+    assert_relative_eq!(first.lon_deg, 6.5668, epsilon = 3e-7);
+    assert_relative_eq!(first.alt_m, 452.3, epsilon = 1e-3);
+    assert_eq!(sats, 9);
+    // The first epoch's GST follows its GGA: HDOP × UERE; the second uses it.
+    assert_relative_eq!(first.hacc_m, 0.9 * 5.0, epsilon = 1e-5);
+    let (second, _, _) = fixes[1];
+    assert_relative_eq!(second.hacc_m, 3.0, epsilon = 1e-5);
+    assert!(second.lat_deg > first.lat_deg, "walking north");
+    assert_eq!(
+        source
+            .gnss_stats()
+            .unwrap()
+            .fixes
+            .load(std::sync::atomic::Ordering::Relaxed),
+        2
+    );
+}

@@ -3,8 +3,8 @@
 //! receiver on a serial port (reopened the same way when it disappears).
 //!
 //! The thread hands fixes to the sample loop through a bounded channel
-//! allocated at start; the loop takes the newest on each IMU sample, so a
-//! fix travels on the next `imu` row (at 100 Hz, within 10 ms). Blocking
+//! allocated at start; the loop takes one on each IMU sample, so a fix
+//! travels on the next `imu` row (at 100 Hz, within 10 ms). Blocking
 //! connects and reads stay off the sample loop. The thread checks a stop
 //! flag at least every [`POLL`] and ends when the feed is dropped.
 
@@ -139,13 +139,10 @@ impl GnssFeed {
         })
     }
 
-    /// The newest fix that arrived since the last call (older ones are skipped).
-    pub fn latest(&self) -> Option<(GnssFix, u32)> {
-        let mut newest = None;
-        while let Ok(fix) = self.rx.try_recv() {
-            newest = Some(fix);
-        }
-        newest
+    /// The oldest fix not yet taken: one per IMU sample, so a burst (a
+    /// receiver catching up) spreads over the next samples, none lost.
+    pub fn next_fix(&self) -> Option<(GnssFix, u32)> {
+        self.rx.try_recv().ok()
     }
 
     /// The feed's counters.

@@ -419,7 +419,7 @@ impl LiveSource {
             pressure_pa: pressure,
             gnss: None,
         };
-        let (gnss, satellites) = match self.gnss.as_ref().and_then(gnss::GnssFeed::latest) {
+        let (gnss, satellites) = match self.gnss.as_ref().and_then(gnss::GnssFeed::next_fix) {
             Some((fix, n)) => (Some(fix), n),
             None => (None::<GnssFix>, 0),
         };
