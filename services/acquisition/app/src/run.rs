@@ -1,12 +1,13 @@
 //! The acquisition process: the stage wired to iceoryx2, paced to the
-//! chosen speed, started when the supervisor says the pipeline is ready.
+//! chosen speed (live sensors pace themselves), started when the
+//! supervisor says the pipeline is ready.
 
 use crate::source::SourceSpec;
-use crate::stage::{AcquisitionError, AcquisitionStage, SourceRow};
+use crate::stage::{AcquisitionError, AcquisitionStage, Pull, SourceRow};
 use pns_config::PnsConfig;
 use pns_ipc::clock::monotonic_ns;
 use pns_ipc::telemetry::{Heartbeats, ProcessStats};
-use pns_ipc::{Domain, IpcError, Publisher, Service, WaitSet, WaitSetBuilder, idle};
+use pns_ipc::{Domain, IpcError, Publisher, Service, Subscriber, WaitSet, WaitSetBuilder, idle};
 use pns_msgs::{
     Baro, FLAG_END_OF_STREAM, Gnss, Health, Heartbeat, Imu, Message, Session, process, run_state,
     system_flags,
@@ -217,9 +218,16 @@ where
             tracing::info!(after_s = t as f64 * 1e-9, "acquisition: resuming");
             stage.skip_through(t)?
         }
-        None => stage.next_row()?,
+        None => None,
     };
-    let stopped = stream(&mut stage, first, &mut ports, &waitset, options.speed)?;
+    let stopped = stream(
+        &mut stage,
+        first,
+        &mut ports,
+        &waitset,
+        &health,
+        options.speed,
+    )?;
     if let Some(dir) = &options.out_dir {
         stage.write_rejected_rows(dir);
     }
@@ -258,13 +266,36 @@ fn stream<S: Service>(
     first: Option<SourceRow>,
     ports: &mut Ports<S>,
     waitset: &WaitSet<S>,
+    health: &Subscriber<S, Health>,
     speed: Speed,
 ) -> Result<bool, RunError> {
     let start_ns = monotonic_ns();
     let mut first_t: Option<u64> = None;
     let mut rows: u64 = 0;
-    let mut next = first;
-    while let Some(row) = next.take() {
+    // Live sensors come at the hardware's pace; waiting on them is the pacing.
+    let pacing = if stage.is_live() { Speed::Max } else { speed };
+    let wait = ports.heartbeats.period();
+    if !idle(waitset, Duration::ZERO) {
+        return Ok(true);
+    }
+    let mut pending = first;
+    loop {
+        let pulled = match pending.take() {
+            Some(row) => Pull::Row(row),
+            None => stage.pull(wait)?,
+        };
+        let row = match pulled {
+            Pull::Row(row) => row,
+            Pull::End => break,
+            Pull::Idle => {
+                if !idle(waitset, Duration::ZERO) {
+                    return Ok(true);
+                }
+                ports.stats.rows_rejected = stage.rows_rejected();
+                ports.beat_if_due();
+                continue;
+            }
+        };
         let t0 = *first_t.get_or_insert_with(|| {
             let mut session = stage.session();
             session.header.sensor_time_ns = row.t_ns;
@@ -272,7 +303,7 @@ fn stream<S: Service>(
             let _ = ports.session.publish(session);
             row.t_ns
         });
-        if let Speed::Factor(factor) = speed {
+        if let Speed::Factor(factor) = pacing {
             let due = start_ns + ((row.t_ns - t0) as f64 / factor) as u64;
             loop {
                 let now = monotonic_ns();
@@ -282,6 +313,10 @@ fn stream<S: Service>(
                 if !idle(waitset, Duration::from_nanos(due - now)) {
                     return Ok(true);
                 }
+                // A health wake-up left pending would make every later
+                // wait return at once (a spin, which starves the core under
+                // SCHED_FIFO).
+                health.drain_events();
                 ports.beat_if_due();
             }
         } else if rows.is_multiple_of(64) && !idle(waitset, Duration::ZERO) {
@@ -289,7 +324,6 @@ fn stream<S: Service>(
         }
         ports.publish_row(&row);
         rows += 1;
-        next = stage.next_row()?;
         if rows.is_multiple_of(16) {
             ports.stats.rows_rejected = stage.rows_rejected();
             ports.stats.samples_dropped = ports.undelivered();

@@ -1,6 +1,7 @@
 //! Which source a run reads: `sim:NAME`, `replay:FILE` (a CSV v1 file),
 //! `recording:FILE` (a `.pnsrec` file of `pns record`; `replay:` of a file
-//! named `*.pnsrec` means the same).
+//! named `*.pnsrec` means the same) or `live` (the IIO sensors and GNSS of
+//! `[live]` in the configuration).
 
 use pns_acquisition_core::sim::Scenario;
 use std::path::PathBuf;
@@ -25,6 +26,8 @@ pub enum SourceSpec {
         /// The file.
         path: PathBuf,
     },
+    /// Live sensors: Linux IIO devices and gpsd or an NMEA receiver, as `[live]` configures them.
+    Live,
 }
 
 /// An unusable `--source`.
@@ -38,12 +41,15 @@ pub struct SourceSpecError {
 }
 
 impl SourceSpec {
-    /// Parses `sim:NAME` or `replay:FILE`; `seed` applies to the simulator.
+    /// Parses `sim:NAME`, `replay:FILE` or `live`; `seed` applies to the simulator.
     pub fn parse(text: &str, seed: u64) -> Result<Self, SourceSpecError> {
         let err = |reason: String| SourceSpecError {
             given: text.to_owned(),
             reason,
         };
+        if text == "live" {
+            return Ok(SourceSpec::Live);
+        }
         match text.split_once(':') {
             Some(("sim", name)) => {
                 let scenario = name.parse::<Scenario>().map_err(|e| err(e.to_string()))?;
@@ -64,7 +70,7 @@ impl SourceSpec {
                 })
             }
             _ => Err(err(
-                "expected sim:NAME (stadium, urban, indoor), replay:FILE or recording:FILE.pnsrec"
+                "expected sim:NAME (stadium, urban, indoor), replay:FILE, recording:FILE.pnsrec or live"
                     .to_owned(),
             )),
         }
@@ -76,7 +82,13 @@ impl SourceSpec {
             SourceSpec::Sim { scenario, .. } => format!("sim:{scenario}"),
             SourceSpec::Replay { path } => format!("replay:{}", path.display()),
             SourceSpec::Recording { path } => format!("recording:{}", path.display()),
+            SourceSpec::Live => "live".to_owned(),
         }
+    }
+
+    /// True for live sensors (paced by the hardware, never replayed).
+    pub fn is_live(&self) -> bool {
+        matches!(self, SourceSpec::Live)
     }
 
     /// True for a recording (lossless by nature).
@@ -93,7 +105,7 @@ mod tests {
     use super::*;
 
     #[test]
-    fn parses_the_two_forms() {
+    fn parses_the_three_forms() {
         assert_eq!(
             SourceSpec::parse("sim:stadium", 3).unwrap(),
             SourceSpec::Sim {
@@ -125,6 +137,8 @@ mod tests {
                 .unwrap()
                 .is_recording()
         );
+        assert_eq!(SourceSpec::parse("live", 0).unwrap(), SourceSpec::Live);
+        assert!(SourceSpec::Live.is_live() && !SourceSpec::Live.is_recording());
         let err = SourceSpec::parse("sim:moon", 0).unwrap_err();
         assert!(err.to_string().contains("moon"), "{err}");
         assert!(SourceSpec::parse("file.csv", 0).is_err());

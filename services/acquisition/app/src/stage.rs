@@ -1,6 +1,7 @@
 //! The transport-free acquisition stage: source rows in, wire samples out.
 
 use crate::convert;
+use crate::live::{LiveError, LivePull, LiveSource};
 use crate::recording::{RecordingError, RecordingSource};
 use crate::source::SourceSpec;
 use pns_acquisition_core::csv_v1::{self, CsvError};
@@ -8,9 +9,10 @@ use pns_acquisition_core::geomag::{CalendarDate, earth_field};
 use pns_acquisition_core::sim::{SimError, Simulator};
 use pns_acquisition_core::{Metadata, RawSample};
 use pns_config::PnsConfig;
-use pns_msgs::{Baro, Gnss, Header, Imu, Session, source_kind};
+use pns_msgs::{Baro, Gnss, Header, Imu, Session, imu_status, source_kind};
 use std::fs::File;
 use std::io::BufReader;
+use std::time::Duration;
 
 /// Why acquisition cannot go on.
 #[derive(Debug, thiserror::Error)]
@@ -32,6 +34,39 @@ pub enum AcquisitionError {
     /// A `.pnsrec` recording is unusable (layout, truncation, corruption).
     #[error(transparent)]
     Recording(#[from] RecordingError),
+    /// A live sensor cannot be set up or read.
+    #[error("live source: {0}")]
+    Live(#[from] LiveError),
+}
+
+/// What [`AcquisitionStage::pull`] brought.
+// Boxing the row would allocate per sample; the enum lives on the stack.
+#[allow(clippy::large_enum_variant)]
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Pull {
+    /// The next row.
+    Row(SourceRow),
+    /// No sample within the wait (live sensors only).
+    Idle,
+    /// The source ended (or the duration is over).
+    End,
+}
+
+/// What a source yields: raw readings to convert, or wire samples as
+/// recorded (status bits included).
+#[allow(clippy::large_enum_variant)]
+enum Next {
+    Raw(RawSample, Extra),
+    Wire(Imu, Option<Baro>, Option<Gnss>),
+    Idle,
+    End,
+}
+
+/// Beyond a raw sample: what a live sensor adds.
+#[derive(Debug, Clone, Copy, Default)]
+struct Extra {
+    saturated: bool,
+    satellites: u32,
 }
 
 /// One row as wire samples; headers carry sensor time only (the runtime
@@ -52,13 +87,7 @@ enum Source {
     Sim(Box<Simulator>),
     Csv(Box<csv_v1::Reader<BufReader<File>>>),
     Recording(Box<RecordingSource>),
-}
-
-/// What a source yields: raw readings to convert, or wire samples as
-/// recorded (status bits included).
-enum Next {
-    Raw(RawSample),
-    Wire(Imu, Option<Baro>, Option<Gnss>),
+    Live(Box<LiveSource>),
 }
 
 /// Metadata of a recording, from its session sample.
@@ -157,6 +186,24 @@ impl AcquisitionStage {
                     rate,
                 )
             }
+            SourceSpec::Live => {
+                let live = LiveSource::open(&config.live)?;
+                let rate = live.nominal_rate_hz();
+                let l = &config.live;
+                let metadata = Metadata {
+                    declination_deg: l.declination_deg,
+                    reference_lat_deg: l.reference_lat_deg,
+                    reference_lon_deg: l.reference_lon_deg,
+                    reference_alt_m: l.reference_alt_m,
+                    entries: Vec::new(),
+                };
+                (
+                    Source::Live(Box::new(live)),
+                    metadata,
+                    source_kind::LIVE,
+                    rate,
+                )
+            }
         };
         Ok(Self {
             source,
@@ -252,10 +299,18 @@ impl AcquisitionStage {
         self.first_t_ns
     }
 
-    /// Rows of a recording skipped as bad.
+    /// True for live sensors (paced by the hardware).
+    pub fn is_live(&self) -> bool {
+        matches!(self.source, Source::Live(_))
+    }
+
+    /// Rows of a recording skipped as bad; for live sensors, the scans
+    /// rejected (truncated, time not advancing), which stay in the stream
+    /// flagged invalid.
     pub fn rows_rejected(&self) -> u64 {
         match &self.source {
             Source::Csv(r) => r.rejected_count(),
+            Source::Live(l) => l.rejected(),
             Source::Sim(_) | Source::Recording(_) => 0,
         }
     }
@@ -275,6 +330,7 @@ impl AcquisitionStage {
                     )
                 })
                 .collect(),
+            Source::Live(l) => l.rejected_messages().to_vec(),
             Source::Sim(_) | Source::Recording(_) => Vec::new(),
         }
     }
@@ -296,13 +352,26 @@ impl AcquisitionStage {
         }
     }
 
-    fn next_sample(&mut self) -> Result<Option<Next>, AcquisitionError> {
+    fn next_sample(&mut self, wait: Duration) -> Result<Next, AcquisitionError> {
+        let plain =
+            |raw: Option<RawSample>| raw.map_or(Next::End, |r| Next::Raw(r, Extra::default()));
         match &mut self.source {
-            Source::Sim(sim) => Ok(sim.next().map(|o| Next::Raw(o.sample))),
-            Source::Csv(reader) => Ok(reader.next_sample().transpose()?.map(Next::Raw)),
+            Source::Sim(sim) => Ok(plain(sim.next().map(|o| o.sample))),
+            Source::Csv(reader) => Ok(plain(reader.next_sample().transpose()?)),
             Source::Recording(r) => Ok(r
                 .next_row()?
-                .map(|(imu, baro, gnss)| Next::Wire(imu, baro, gnss))),
+                .map_or(Next::End, |(imu, baro, gnss)| Next::Wire(imu, baro, gnss))),
+            Source::Live(live) => Ok(match live.pull(wait)? {
+                LivePull::Sample(s) => Next::Raw(
+                    s.raw,
+                    Extra {
+                        saturated: s.saturated,
+                        satellites: s.satellites,
+                    },
+                ),
+                LivePull::End => Next::End,
+                LivePull::Idle => Next::Idle,
+            }),
         }
     }
 
@@ -318,24 +387,41 @@ impl AcquisitionStage {
     }
 
     /// The next row, or None at the end of the source (or of the duration).
+    /// A live source is waited for as long as it takes.
     pub fn next_row(&mut self) -> Result<Option<SourceRow>, AcquisitionError> {
-        if self.finished {
-            return Ok(None);
+        loop {
+            match self.pull(Duration::from_millis(100))? {
+                Pull::Row(row) => return Ok(Some(row)),
+                Pull::End => return Ok(None),
+                Pull::Idle => {}
+            }
         }
-        let Some(next) = self.next_sample()? else {
-            self.finished = true;
-            return Ok(None);
+    }
+
+    /// The next row, waiting at most `wait` for a live sensor.
+    pub fn pull(&mut self, wait: Duration) -> Result<Pull, AcquisitionError> {
+        if self.finished {
+            return Ok(Pull::End);
+        }
+        let next = match self.next_sample(wait)? {
+            Next::Idle => return Ok(Pull::Idle),
+            Next::End => {
+                self.finished = true;
+                return Ok(Pull::End);
+            }
+            next => next,
         };
         let t_ns = match &next {
-            Next::Raw(raw) => raw.t_ns,
+            Next::Raw(raw, _) => raw.t_ns,
             Next::Wire(imu, ..) => imu.header.sensor_time_ns,
+            Next::Idle | Next::End => return Ok(Pull::Idle),
         };
         let first = *self.first_t_ns.get_or_insert(t_ns);
         if let Some(limit) = self.duration_ns
             && t_ns.saturating_sub(first) > limit
         {
             self.finished = true;
-            return Ok(None);
+            return Ok(Pull::End);
         }
         let gap = match self.last_t_ns {
             Some(last) => {
@@ -355,15 +441,24 @@ impl AcquisitionStage {
         };
         self.last_t_ns = Some(t_ns);
         self.samples += 1;
-        Ok(Some(match next {
-            Next::Raw(raw) => SourceRow {
-                t_ns,
-                imu: convert::imu(&raw, gap),
-                baro: raw
-                    .pressure_pa
-                    .map(|p| convert::baro(raw.t_ns, p, raw.temperature_c)),
-                gnss: raw.gnss.as_ref().map(|f| convert::gnss(raw.t_ns, f)),
-            },
+        Ok(Pull::Row(match next {
+            Next::Raw(raw, extra) => {
+                let mut imu = convert::imu(&raw, gap);
+                if extra.saturated {
+                    imu.status |= imu_status::SATURATED;
+                }
+                SourceRow {
+                    t_ns,
+                    imu,
+                    baro: raw
+                        .pressure_pa
+                        .map(|p| convert::baro(raw.t_ns, p, raw.temperature_c)),
+                    gnss: raw.gnss.as_ref().map(|f| Gnss {
+                        satellites: extra.satellites,
+                        ..convert::gnss(raw.t_ns, f)
+                    }),
+                }
+            }
             // Recorded samples carry their status bits (a gap included) already.
             Next::Wire(imu, baro, gnss) => SourceRow {
                 t_ns,
@@ -371,6 +466,7 @@ impl AcquisitionStage {
                 baro,
                 gnss,
             },
+            Next::Idle | Next::End => return Ok(Pull::Idle),
         }))
     }
 }
