@@ -7,6 +7,10 @@
 //! open the service instead of misreading bytes: bump the `/vN` of a type
 //! whenever its layout changes.
 //!
+//! Every layout is also `bytemuck::Pod`: its bytes are the sample (the
+//! derive refuses hidden padding at compile time), which is how the
+//! benchmark's Unix-socket transport sends the same layouts.
+//!
 //! Units and frames are in the field names (`gyro_radps`, `mag_ut`,
 //! `east_m`); angles on the wire are radians, azimuths clockwise from north
 //! in [0, 2π). Timestamps are `u64` nanoseconds: `sensor_time_ns` on the
@@ -14,6 +18,7 @@
 
 use core::fmt::Debug;
 use core::mem::{align_of, size_of};
+use bytemuck::{Pod, Zeroable};
 use iceoryx2::prelude::ZeroCopySend;
 
 mod topic;
@@ -24,7 +29,7 @@ pub const FLAG_END_OF_STREAM: u32 = 1 << 0;
 
 /// First field of every sample.
 #[repr(C)]
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, ZeroCopySend, Pod, Zeroable)]
 pub struct Header {
     /// Per-publisher sequence number, from 0, without gaps.
     pub seq: u64,
@@ -61,7 +66,7 @@ pub mod source_kind {
 /// first sample (history 1: a process that starts or restarts later still
 /// gets it). NaN where unknown.
 #[repr(C)]
-#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, Pod, Zeroable)]
 #[type_name("pns::Session/v1")]
 pub struct Session {
     /// Common header (`sensor_time_ns`: the first sample's time).
@@ -104,7 +109,7 @@ pub mod imu_status {
 
 /// Accelerometer, gyroscope and magnetometer sample, body frame FRD.
 #[repr(C)]
-#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, Pod, Zeroable)]
 #[type_name("pns::Imu/v1")]
 pub struct Imu {
     /// Common header.
@@ -131,7 +136,7 @@ pub mod aiding_status {
 
 /// Barometer sample.
 #[repr(C)]
-#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, Pod, Zeroable)]
 #[type_name("pns::Baro/v1")]
 pub struct Baro {
     /// Common header.
@@ -158,7 +163,7 @@ pub mod fix_type {
 
 /// GNSS fix.
 #[repr(C)]
-#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, Pod, Zeroable)]
 #[type_name("pns::Gnss/v1")]
 pub struct Gnss {
     /// Common header.
@@ -227,7 +232,7 @@ pub mod heading_flags {
 
 /// Fused heading, per IMU sample.
 #[repr(C)]
-#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, Pod, Zeroable)]
 #[type_name("pns::Heading/v1")]
 pub struct Heading {
     /// Common header.
@@ -271,7 +276,7 @@ pub struct Heading {
 
 /// One detected step; `header.sensor_time_ns` is the time of the step.
 #[repr(C)]
-#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, Pod, Zeroable)]
 #[type_name("pns::Step/v1")]
 pub struct Step {
     /// Common header.
@@ -355,7 +360,7 @@ pub mod health_flags {
 
 /// Navigation solution, per step.
 #[repr(C)]
-#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, Pod, Zeroable)]
 #[type_name("pns::Nav/v1")]
 pub struct Nav {
     /// Common header.
@@ -470,7 +475,7 @@ pub mod run_state {
 
 /// Liveness and counters of one process, a few times a second.
 #[repr(C)]
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, ZeroCopySend, Pod, Zeroable)]
 #[type_name("pns::Heartbeat/v1")]
 pub struct Heartbeat {
     /// Common header (`sensor_time_ns`: the last input sample's sensor time).
@@ -552,7 +557,7 @@ pub mod system_flags {
 
 /// Per-process health as the supervisor sees it.
 #[repr(C)]
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, ZeroCopySend, Pod, Zeroable)]
 #[type_name("pns::Health/v1")]
 pub struct Health {
     /// Common header.
