@@ -6,7 +6,7 @@ use crate::stage::{AcquisitionError, AcquisitionStage, SourceRow};
 use pns_config::PnsConfig;
 use pns_ipc::clock::monotonic_ns;
 use pns_ipc::telemetry::{Heartbeats, ProcessStats};
-use pns_ipc::{Domain, IpcError, Publisher, Service, WaitSet, WaitSetBuilder, idle};
+use pns_ipc::{Domain, IpcError, Publisher, Service, Subscriber, WaitSet, WaitSetBuilder, idle};
 use pns_msgs::{
     Baro, FLAG_END_OF_STREAM, Gnss, Health, Heartbeat, Imu, Message, Session, process, run_state,
     system_flags,
@@ -208,7 +208,7 @@ where
         }
     }
 
-    let stopped = stream(&mut stage, &mut ports, &waitset, options.speed)?;
+    let stopped = stream(&mut stage, &mut ports, &waitset, &health, options.speed)?;
     if let Some(dir) = &options.out_dir {
         stage.write_rejected_rows(dir);
     }
@@ -241,10 +241,13 @@ where
 }
 
 /// Streams every row; returns true when stopped by a termination request.
+/// `health` stays attached to the WaitSet: its wake-ups are consumed while
+/// pacing, or every wait would return at once (a busy loop).
 fn stream<S: Service>(
     stage: &mut AcquisitionStage,
     ports: &mut Ports<S>,
     waitset: &WaitSet<S>,
+    health: &Subscriber<S, Health>,
     speed: Speed,
 ) -> Result<bool, RunError> {
     let start_ns = monotonic_ns();
@@ -268,6 +271,7 @@ fn stream<S: Service>(
                 if !idle(waitset, Duration::from_nanos(due - now)) {
                     return Ok(true);
                 }
+                health.drain_events();
                 ports
                     .heartbeats
                     .beat_if_due(&mut ports.stats, run_state::RUNNING);
