@@ -31,6 +31,11 @@ pub enum Command {
     Calibrate(crate::calibrate::CalibrateArgs),
     /// Score PNS against ground truth (`heading`: every azimuth method on the simulator).
     Eval(crate::eval::EvalArgs),
+    /// Latency benchmark: iceoryx2 against Unix sockets and in-process channels.
+    Bench(crate::bench::BenchArgs),
+    /// A process of the benchmark (`pns bench` starts these).
+    #[command(hide = true)]
+    BenchWorker(crate::bench::BenchWorkerArgs),
 }
 
 /// Options every process of a system shares.

@@ -4,6 +4,7 @@
 //! `pns service acquisition|heading|navigation` as children) or, with
 //! `--in-process`, the same stages as threads over crossbeam channels.
 
+pub mod bench;
 pub mod calibrate;
 pub mod calibrate_heading;
 pub mod cli;
@@ -56,6 +57,8 @@ pub fn execute(cli: Cli) -> Result<i32, CliError> {
         Command::Service(args) => service(&args),
         Command::Calibrate(args) => calibrate::run(&args),
         Command::Eval(args) => eval::run(&args),
+        Command::Bench(args) => bench::run(&args),
+        Command::BenchWorker(args) => bench::worker(&args),
     }
 }
 
@@ -220,7 +223,8 @@ fn config(args: &ConfigArgs) -> Result<i32, CliError> {
     Ok(0)
 }
 
-fn service(args: &ServiceArgs) -> Result<i32, CliError> {
+/// `pns service`: one pipeline process.
+pub(crate) fn service(args: &ServiceArgs) -> Result<i32, CliError> {
     // A pipeline process never outlives its supervisor.
     if args.supervised {
         let _ = nix::sys::prctl::set_pdeathsig(nix::sys::signal::Signal::SIGTERM);
