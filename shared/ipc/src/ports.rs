@@ -198,7 +198,25 @@ impl<S: Service, M: Message> Publisher<S, M> {
 
     /// Stamps the header (`seq`, `publish_ns`), sends the sample and wakes
     /// the readers. Returns the stamped sample as sent.
-    pub fn publish(&mut self, mut sample: M) -> Result<M, PublishError> {
+    pub fn publish(&mut self, sample: M) -> Result<M, PublishError> {
+        let sent = self.publish_quiet(sample)?;
+        self.notify();
+        Ok(sent)
+    }
+
+    /// Wakes the readers (their listeners).
+    pub fn notify(&self) {
+        // A failed wake-up is not a lost sample: readers also drain on their
+        // next wake-up. Deadline services report MissedDeadline here after
+        // delivering, which must not stop the producer.
+        let _ = self.notifier.notify();
+    }
+
+    /// Like [`Publisher::publish`] but without waking the readers: a wake-up
+    /// is a system call for the publisher and a context switch for each
+    /// reader, so a producer whose reader needs only some samples promptly
+    /// sends the rest quietly and calls [`Publisher::notify`] when it matters.
+    pub fn publish_quiet(&mut self, mut sample: M) -> Result<M, PublishError> {
         let header = sample.header_mut();
         header.seq = self.seq;
         header.publish_ns = monotonic_ns();
@@ -214,10 +232,6 @@ impl<S: Service, M: Message> Publisher<S, M> {
             return Err(PublishError::Send);
         }
         self.seq += 1;
-        // A failed wake-up is not a lost sample: readers also drain on their
-        // next wake-up. Deadline services report MissedDeadline here after
-        // delivering, which must not stop the producer.
-        let _ = self.notifier.notify();
         Ok(sample)
     }
 
@@ -299,6 +313,23 @@ impl<S: Service, M: Message> Subscriber<S, M> {
         // A lower sequence number means the publisher restarted: not a loss.
         self.expected_seq.set(Some(seq.wrapping_add(1)));
         Some(sample)
+    }
+
+    /// True when a sample is pending; reads shared memory only (no system call).
+    pub fn has_samples(&self) -> bool {
+        self.subscriber.has_samples().unwrap_or(false)
+    }
+
+    /// The newest pending sample, draining the others and the wake-ups;
+    /// costs no system call when nothing is pending. For a subscriber whose
+    /// listener is not attached to a WaitSet (a WaitSet needs its wake-ups
+    /// drained even without samples: use [`Subscriber::latest`]).
+    pub fn newest(&self) -> Option<M> {
+        if self.has_samples() {
+            self.latest()
+        } else {
+            None
+        }
     }
 
     /// Drains every pending sample and wake-up; returns the newest sample.

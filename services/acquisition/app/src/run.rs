@@ -6,7 +6,7 @@ use crate::stage::{AcquisitionError, AcquisitionStage, SourceRow};
 use pns_config::PnsConfig;
 use pns_ipc::clock::monotonic_ns;
 use pns_ipc::telemetry::{Heartbeats, ProcessStats};
-use pns_ipc::{Domain, IpcError, Publisher, Service, Subscriber, WaitSet, WaitSetBuilder, idle};
+use pns_ipc::{Domain, IpcError, Publisher, Service, WaitSet, WaitSetBuilder, idle};
 use pns_msgs::{
     Baro, FLAG_END_OF_STREAM, Gnss, Health, Heartbeat, Imu, Message, Session, process, run_state,
     system_flags,
@@ -176,7 +176,7 @@ where
     let waitset = WaitSetBuilder::new()
         .create::<S>()
         .map_err(|e| IpcError::WaitSet(format!("{e:?}")))?;
-    let _health_guard = waitset
+    let health_guard = waitset
         .attach_notification(health.listener())
         .map_err(|e| IpcError::WaitSet(format!("{e:?}")))?;
     let _tick = waitset
@@ -208,7 +208,10 @@ where
         }
     }
 
-    let stopped = stream(&mut stage, &mut ports, &waitset, &health, options.speed)?;
+    // Health matters before and after the stream, not during it: detached,
+    // its wake-ups (every supervisor tick) do not cut the pacing waits short.
+    drop(health_guard);
+    let stopped = stream(&mut stage, &mut ports, &waitset, &node, options.speed)?;
     if let Some(dir) = &options.out_dir {
         stage.write_rejected_rows(dir);
     }
@@ -228,6 +231,9 @@ where
         "acquisition: end of stream"
     );
     if options.supervised {
+        let _health_guard = waitset
+            .attach_notification(health.listener())
+            .map_err(|e| IpcError::WaitSet(format!("{e:?}")))?;
         pns_ipc::linger(
             &health,
             process::HEADING,
@@ -241,15 +247,17 @@ where
 }
 
 /// Streams every row; returns true when stopped by a termination request.
-/// `health` stays attached to the WaitSet: its wake-ups are consumed while
-/// pacing, or every wait would return at once (a busy loop).
+/// Pacing sleeps on the node (a plain nanosleep that also sees termination
+/// requests): the WaitSet's epoll rounds timeouts up to whole milliseconds
+/// and costs more system calls per sample.
 fn stream<S: Service>(
     stage: &mut AcquisitionStage,
     ports: &mut Ports<S>,
     waitset: &WaitSet<S>,
-    health: &Subscriber<S, Health>,
+    node: &pns_ipc::Node<S>,
     speed: Speed,
 ) -> Result<bool, RunError> {
+    let beat_period = ports.heartbeats.period();
     let start_ns = monotonic_ns();
     let mut first_t: Option<u64> = None;
     let mut rows: u64 = 0;
@@ -268,10 +276,12 @@ fn stream<S: Service>(
                 if now >= due {
                     break;
                 }
-                if !idle(waitset, Duration::from_nanos(due - now)) {
+                if node
+                    .wait(Duration::from_nanos(due - now).min(beat_period))
+                    .is_err()
+                {
                     return Ok(true);
                 }
-                health.drain_events();
                 ports
                     .heartbeats
                     .beat_if_due(&mut ports.stats, run_state::RUNNING);

@@ -31,6 +31,25 @@ fn publish<S: Service, M: Message>(p: &mut Publisher<S, M>, stats: &mut ProcessS
     }
 }
 
+fn publish_quiet<S: Service, M: Message>(p: &mut Publisher<S, M>, stats: &mut ProcessStats, m: M) {
+    match p.publish_quiet(m) {
+        Ok(sent) => stats.published(sent.header()),
+        Err(_) => stats.samples_dropped += 1,
+    }
+}
+
+/// Navigation sleeps on the `steps` event: heading notifies it after the
+/// heading sample that completes a step (both are then readable), and
+/// otherwise every this many samples so that navigation drains its
+/// `heading` buffer long before it fills. Navigation needs a heading
+/// sample promptly only when it releases a step; waking it for every
+/// sample cost a context switch and a handful of system calls each.
+fn nav_wake_every(delivery: pns_ipc::Delivery) -> u32 {
+    let buffer =
+        pns_ipc::service_settings(pns_msgs::Topic::Heading, delivery).subscriber_max_buffer;
+    u32::try_from(buffer / 32).unwrap_or(8).max(1)
+}
+
 /// Runs heading fusion until its input ends or a termination request arrives.
 /// `supervised`: after the end of stream, wait for navigation to finish.
 pub fn run<S: Service>(
@@ -94,6 +113,8 @@ where
     }
     heartbeats.beat(&mut stats, run_state::RUNNING);
 
+    let wake_every = nav_wake_every(domain.delivery());
+    let mut quiet = 0u32;
     let mut finished = false;
     while !finished {
         if !idle(&waitset, period) {
@@ -102,7 +123,7 @@ where
         }
         imu_sub.drain_events();
         while let Some(imu) = imu_sub.receive() {
-            if let Some(session) = session_sub.latest() {
+            if let Some(session) = session_sub.newest() {
                 stage.on_session(&session);
             }
             // Fixes of a row are published before its imu sample: once the
@@ -119,7 +140,7 @@ where
                     flags: FLAG_END_OF_STREAM,
                     ..imu.header
                 };
-                publish(
+                publish_quiet(
                     &mut steps_pub,
                     &mut stats,
                     Step {
@@ -135,16 +156,23 @@ where
                         ..Heading::default()
                     },
                 );
+                steps_pub.notify();
                 finished = true;
                 break;
             }
             let out = stage.on_imu(&imu);
             // A step goes out before the heading of the same sample, so
             // that a reader holding that heading also holds the step.
+            let stepped = out.step.is_some();
             if let Some(step) = out.step {
-                publish(&mut steps_pub, &mut stats, step);
+                publish_quiet(&mut steps_pub, &mut stats, step);
             }
             publish(&mut heading_pub, &mut stats, out.heading);
+            quiet += 1;
+            if stepped || quiet >= wake_every {
+                steps_pub.notify();
+                quiet = 0;
+            }
             heartbeats.beat_if_due(&mut stats, run_state::RUNNING);
         }
         stats.samples_dropped =

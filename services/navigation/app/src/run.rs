@@ -128,8 +128,10 @@ where
     let waitset = WaitSetBuilder::new()
         .create::<S>()
         .map_err(|e| IpcError::WaitSet(format!("{e:?}")))?;
-    let _heading_guard = waitset
-        .attach_notification(heading_sub.listener())
+    // Heading wakes navigation through the steps event (see the heading
+    // service): after a step's heading sample, and every few samples.
+    let _steps_guard = waitset
+        .attach_notification(steps_sub.listener())
         .map_err(|e| IpcError::WaitSet(format!("{e:?}")))?;
     let _tick = waitset
         .attach_interval(period)
@@ -176,11 +178,12 @@ where
             return Ok(());
         }
         heading_sub.drain_events();
-        if let Some(session) = session_sub.latest() {
+        steps_sub.drain_events();
+        if let Some(session) = session_sub.newest() {
             stage.on_session(&session);
             output.open_track(has_reference(&session));
         }
-        if let Some(health) = health_sub.latest() {
+        if let Some(health) = health_sub.newest() {
             stage.on_health(&health);
             last_health = std::time::Instant::now();
         } else if live && last_health.elapsed() > silence {
