@@ -147,7 +147,11 @@ pub fn run(run: &IoxRun<'_>) -> Result<RunResult, String> {
     let (tid_tx, tid_rx) = std::sync::mpsc::channel();
     let supervisor_domain = domain.clone();
     let supervisor_config = run.config.clone();
+    let placement = run.placement;
     let supervisor = std::thread::spawn(move || {
+        // The supervisor is part of the system: on the pipeline's CPU, so
+        // that the load on the other core does not delay its readers.
+        let _ = rt::apply(placement.cpu, placement.fifo);
         let _ = tid_tx.send(rt::current_tid());
         pns_supervisor::run::<ipc::Service>(&supervisor_domain, &supervisor_config, &options)
             .map_err(|e| e.to_string())

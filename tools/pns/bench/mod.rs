@@ -2,8 +2,8 @@
 //! multi-process system over iceoryx2, the same stages as processes over
 //! Unix-domain sockets, and as threads over crossbeam channels, each at
 //! the chosen rates (paced in real time, or as fast as possible), with the
-//! pipeline pinned to one core, without and with a busy loop on the other
-//! core. It prints a table of end-to-end (acquisition publish → navigation
+//! pipeline (and the supervisor) pinned to one core, without and with a
+//! busy loop on the other core; the benchmark's own observer is not pinned. It prints a table of end-to-end (acquisition publish → navigation
 //! publish) and per-hop latency percentiles, CPU use, and the ratios
 //! between the transports, and writes everything as JSON (`--json`).
 //!
@@ -125,7 +125,7 @@ pub struct BenchArgs {
     /// CPU of every pipeline process or thread.
     #[arg(long, default_value_t = 1, value_name = "CPU")]
     pub pipeline_cpu: usize,
-    /// CPU of the background load (and of the benchmark itself).
+    /// CPU of the background load.
     #[arg(long, default_value_t = 0, value_name = "CPU")]
     pub load_cpu: usize,
     /// Do not pin anything.
@@ -458,9 +458,6 @@ pub fn run(args: &BenchArgs) -> Result<i32, CliError> {
             placement.cpu = Some(args.pipeline_cpu);
             setup.pipeline_cpu = Some(args.pipeline_cpu);
             setup.load_cpu = Some(args.load_cpu);
-            if let Err(e) = rt::pin_current_thread(args.load_cpu) {
-                setup.notes.push(e);
-            }
         } else {
             for r in reasons.into_iter().chain(load_reasons) {
                 let note = format!("{r}: running unpinned");

@@ -162,7 +162,7 @@ impl Machine {
 pub struct Setup {
     /// CPU of the pipeline processes (None: not pinned).
     pub pipeline_cpu: Option<usize>,
-    /// CPU of the background load and of the benchmark itself.
+    /// CPU of the background load.
     pub load_cpu: Option<usize>,
     /// SCHED_FIFO priority in use (None: SCHED_OTHER).
     pub fifo: Option<u8>,
