@@ -261,8 +261,10 @@ mod tests {
     }
 
     fn health(heading: u32) -> Health {
-        let mut h = Health::default();
-        h.states = [health_state::OK; process::COUNT];
+        let mut h = Health {
+            states: [health_state::OK; process::COUNT],
+            ..Health::default()
+        };
         h.states[process::HEADING as usize] = heading;
         h
     }
