@@ -41,6 +41,11 @@ pub enum Command {
     Export(crate::tools::record::ExportArgs),
     /// Plot a run's output directory (track with sigma ellipses, heading, bias, reliability) to PNG and SVG.
     Plot(crate::tools::plot::PlotArgs),
+    /// Latency benchmark: iceoryx2 against Unix sockets and in-process channels.
+    Bench(crate::bench::BenchArgs),
+    /// A process of the benchmark (`pns bench` starts these).
+    #[command(hide = true)]
+    BenchWorker(crate::bench::BenchWorkerArgs),
 }
 
 /// Options every process of a system shares.

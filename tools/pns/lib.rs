@@ -4,6 +4,7 @@
 //! `pns service acquisition|heading|navigation` as children) or, with
 //! `--in-process`, the same stages as threads over crossbeam channels.
 
+pub mod bench;
 pub mod calibrate;
 pub mod calibrate_heading;
 pub mod cli;
@@ -62,6 +63,8 @@ pub fn execute(cli: Cli) -> Result<i32, CliError> {
         Command::Record(args) => tools::record::run(&args),
         Command::Export(args) => tools::record::export(&args),
         Command::Plot(args) => tools::plot::run(&args),
+        Command::Bench(args) => bench::run(&args),
+        Command::BenchWorker(args) => bench::worker(&args),
     }
 }
 
@@ -254,7 +257,8 @@ fn apply_rt(process: &str, config: &pns_config::PnsConfig) -> Result<(), CliErro
     pns_rt::apply_at_start(process, settings, config.rt.required).map_err(CliError::from)
 }
 
-fn service(args: &ServiceArgs) -> Result<i32, CliError> {
+/// `pns service`: one pipeline process.
+pub(crate) fn service(args: &ServiceArgs) -> Result<i32, CliError> {
     // A pipeline process never outlives its supervisor.
     if args.supervised {
         let _ = nix::sys::prctl::set_pdeathsig(nix::sys::signal::Signal::SIGTERM);

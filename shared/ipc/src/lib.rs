@@ -14,7 +14,7 @@ pub mod topics;
 
 pub use domain::{Domain, EMBEDDED_ICEORYX2_CONFIG, load_iceoryx2_config};
 pub use ports::{PublishError, Publisher, Subscriber, TOOL_PORT_NAME, TopicService};
-pub use topics::{Delivery, ServiceSettings, service_settings};
+pub use topics::{Delivery, ServiceSettings, service_settings, steps_wake_every};
 
 /// Waits at most `timeout` until every service in `services` has a
 /// publisher: a stage connects to its inputs only once they exist, since a

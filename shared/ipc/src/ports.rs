@@ -203,6 +203,7 @@ impl<S: Service, M: Message> TopicService<S, M> {
             tools,
             subscribers_seen: usize::MAX,
             since_refresh: 0,
+            tool_refreshes: 0,
             // A tool subscriber has the full buffer; it cannot fill up
             // before the publisher has refreshed its list of tools.
             refresh_every: self
@@ -307,6 +308,7 @@ pub struct Publisher<S: Service, M: Message> {
     subscribers_seen: usize,
     since_refresh: usize,
     refresh_every: usize,
+    tool_refreshes: u64,
 }
 
 impl<S: Service, M: Message> Publisher<S, M> {
@@ -319,15 +321,23 @@ impl<S: Service, M: Message> Publisher<S, M> {
     /// the readers. Returns the stamped sample as sent.
     pub fn publish(&mut self, sample: M) -> Result<M, PublishError> {
         let sent = self.publish_quiet(sample)?;
+        self.notify();
+        Ok(sent)
+    }
+
+    /// Wakes the readers (their listeners).
+    pub fn notify(&self) {
         // A failed wake-up is not a lost sample: readers also drain on their
         // next wake-up. Deadline services report MissedDeadline here after
         // delivering, which must not stop the producer.
         let _ = self.notifier.notify();
-        Ok(sent)
     }
 
-    /// As [`Publisher::publish`] without waking the readers: for samples
-    /// read on the reader's own schedule (heartbeats, on the supervisor's tick).
+    /// As [`Publisher::publish`] without waking the readers: a wake-up is a
+    /// system call for the publisher and a context switch for each reader,
+    /// so samples read on the reader's own schedule (heartbeats, on the
+    /// supervisor's tick) and those a reader needs only in batches go out
+    /// quietly, and [`Publisher::notify`] wakes the reader when it matters.
     pub fn publish_quiet(&mut self, mut sample: M) -> Result<M, PublishError> {
         self.refresh_tools_if_due();
         let header = sample.header_mut();
@@ -358,7 +368,15 @@ impl<S: Service, M: Message> Publisher<S, M> {
             refresh_tool_ports(&self.factory, &self.tools);
             self.subscribers_seen = subscribers;
             self.since_refresh = 0;
+            self.tool_refreshes += 1;
         }
+    }
+
+    /// How often the list of tool ports was read from the service (every
+    /// few dozen samples; iceoryx2 0.10 allocates the snapshot of the
+    /// subscriber list it iterates each time).
+    pub fn tool_refreshes(&self) -> u64 {
+        self.tool_refreshes
     }
 
     /// Samples published so far.
@@ -487,6 +505,23 @@ impl<S: Service, M: Message> Subscriber<S, M> {
             && seq > expected
         {
             self.lost.set(self.lost.get() + (seq - expected));
+        }
+    }
+
+    /// True when a sample is pending; reads shared memory only (no system call).
+    pub fn has_samples(&self) -> bool {
+        self.subscriber.has_samples().unwrap_or(false)
+    }
+
+    /// The newest pending sample, draining the others and the wake-ups;
+    /// costs no system call when nothing is pending. For a subscriber whose
+    /// listener is not attached to a WaitSet (a WaitSet needs its wake-ups
+    /// drained even without samples: use [`Subscriber::latest`]).
+    pub fn newest(&self) -> Option<M> {
+        if self.has_samples() {
+            self.latest()
+        } else {
+            None
         }
     }
 

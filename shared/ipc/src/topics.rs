@@ -90,6 +90,18 @@ pub fn service_settings(topic: Topic, delivery: Delivery) -> ServiceSettings {
     }
 }
 
+/// Heading wakes navigation through the `steps` event: after the heading
+/// sample that completes a step (both are then readable), and otherwise
+/// every this many heading samples, so that navigation drains its `heading`
+/// buffer long before it fills. Navigation needs a heading sample promptly
+/// only when it releases a step; waking it for every sample cost a context
+/// switch and a handful of system calls each. Navigation's input deadline
+/// allows for this cadence.
+pub fn steps_wake_every(delivery: Delivery) -> u32 {
+    let buffer = service_settings(Topic::Heading, delivery).subscriber_max_buffer;
+    u32::try_from(buffer / 32).unwrap_or(8).max(1)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -107,6 +119,15 @@ mod tests {
         for delivery in [Delivery::Live, Delivery::Lossless] {
             assert!(service_settings(Topic::Heartbeat, delivery).safe_overflow);
             assert!(service_settings(Topic::Health, delivery).safe_overflow);
+        }
+    }
+
+    #[test]
+    fn navigation_is_woken_well_before_its_heading_buffer_fills() {
+        for delivery in [Delivery::Live, Delivery::Lossless] {
+            let every = steps_wake_every(delivery) as usize;
+            let buffer = service_settings(Topic::Heading, delivery).subscriber_max_buffer;
+            assert!(every >= 1 && every * 8 <= buffer, "{every} of {buffer}");
         }
     }
 

@@ -10,6 +10,7 @@
 //! Every layout is also `bytemuck::Pod`: tools view a sample as its raw
 //! bytes (`pns record`) and read it back (`pns replay`) without `unsafe`;
 //! the derive fails to compile if a layout ever gains hidden padding.
+//! `pns bench` sends the same bytes over its Unix-socket baseline.
 //!
 //! Units and frames are in the field names (`gyro_radps`, `mag_ut`,
 //! `east_m`); angles on the wire are radians, azimuths clockwise from north

@@ -7,7 +7,7 @@ use crate::stage::{AcquisitionError, AcquisitionStage, Pull, SourceRow};
 use pns_config::PnsConfig;
 use pns_ipc::clock::monotonic_ns;
 use pns_ipc::telemetry::{Heartbeats, ProcessStats};
-use pns_ipc::{Domain, IpcError, Publisher, Service, Subscriber, WaitSet, WaitSetBuilder, idle};
+use pns_ipc::{Domain, IpcError, Publisher, Service, WaitSet, WaitSetBuilder, idle};
 use pns_msgs::{
     Baro, FLAG_END_OF_STREAM, Gnss, Health, Heartbeat, Imu, Message, Session, process, run_state,
     system_flags,
@@ -225,7 +225,7 @@ where
         first,
         &mut ports,
         &waitset,
-        &health,
+        &node,
         options.speed,
     )?;
     if let Some(dir) = &options.out_dir {
@@ -247,6 +247,9 @@ where
         "acquisition: end of stream"
     );
     if options.supervised {
+        let _health_guard = waitset
+            .attach_notification(health.listener())
+            .map_err(|e| IpcError::WaitSet(format!("{e:?}")))?;
         pns_ipc::linger(
             &health,
             process::HEADING,
@@ -260,13 +263,15 @@ where
 }
 
 /// Streams `first` and every row after it; returns true when stopped by a
-/// termination request.
+/// termination request. Pacing sleeps on the node (a plain nanosleep that
+/// also sees termination requests): the WaitSet's epoll rounds timeouts up
+/// to whole milliseconds and costs more system calls per sample.
 fn stream<S: Service>(
     stage: &mut AcquisitionStage,
     first: Option<SourceRow>,
     ports: &mut Ports<S>,
     waitset: &WaitSet<S>,
-    health: &Subscriber<S, Health>,
+    node: &pns_ipc::Node<S>,
     speed: Speed,
 ) -> Result<bool, RunError> {
     let start_ns = monotonic_ns();
@@ -310,13 +315,12 @@ fn stream<S: Service>(
                 if now >= due {
                     break;
                 }
-                if !idle(waitset, Duration::from_nanos(due - now)) {
+                if node
+                    .wait(Duration::from_nanos(due - now).min(wait))
+                    .is_err()
+                {
                     return Ok(true);
                 }
-                // A health wake-up left pending would make every later
-                // wait return at once (a spin, which starves the core under
-                // SCHED_FIFO).
-                health.drain_events();
                 ports.beat_if_due();
             }
         } else if rows.is_multiple_of(64) && !idle(waitset, Duration::ZERO) {

@@ -49,6 +49,13 @@ pub struct RunOptions {
     pub after_input_seq: Option<u64>,
 }
 
+fn publish_quiet<S: Service, M: Message>(p: &mut Publisher<S, M>, stats: &mut ProcessStats, m: M) {
+    match p.publish_quiet(m) {
+        Ok(sent) => stats.published(sent.header()),
+        Err(_) => stats.samples_dropped += 1,
+    }
+}
+
 /// Runs heading fusion until its input ends or a termination request arrives.
 pub fn run<S: Service>(
     domain: &Domain,
@@ -126,6 +133,9 @@ where
     }
     heartbeats.beat(&mut stats, run_state::RUNNING);
 
+    // Navigation sleeps on the steps event (see `steps_wake_every`).
+    let wake_every = pns_ipc::steps_wake_every(domain.delivery());
+    let mut quiet = 0u32;
     let mut finished = false;
     while !finished {
         let wake = wait(&waitset, period, deadline_guard.as_ref());
@@ -136,7 +146,7 @@ where
         imu_sub.drain_events();
         let received_before = stats.samples_in;
         while let Some(imu) = imu_sub.receive() {
-            if let Some(session) = session_sub.latest() {
+            if let Some(session) = session_sub.newest() {
                 stage.on_session(&session);
                 // The sensor period is known now: watch the imu input.
                 if options.paced && deadline_guard.is_none() && session.imu_rate_hz > 0.0 {
@@ -164,7 +174,7 @@ where
                     flags: FLAG_END_OF_STREAM,
                     ..imu.header
                 };
-                publish(
+                publish_quiet(
                     &mut steps_pub,
                     &mut stats,
                     Step {
@@ -180,6 +190,7 @@ where
                         ..Heading::default()
                     },
                 );
+                steps_pub.notify();
                 finished = true;
                 break;
             }
@@ -188,10 +199,16 @@ where
             let out = stage.on_imu(&imu);
             // A step goes out before the heading of the same sample, so
             // that a reader holding that heading also holds the step.
+            let stepped = out.step.is_some();
             if let Some(step) = out.step {
-                publish(&mut steps_pub, &mut stats, step);
+                publish_quiet(&mut steps_pub, &mut stats, step);
             }
             publish(&mut heading_pub, &mut stats, out.heading);
+            quiet += 1;
+            if stepped || quiet >= wake_every {
+                steps_pub.notify();
+                quiet = 0;
+            }
             heartbeats.beat_if_due(&mut stats, run_state::RUNNING);
         }
         stats.samples_dropped =

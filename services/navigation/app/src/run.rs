@@ -164,9 +164,11 @@ where
     let waitset = WaitSetBuilder::new()
         .create::<S>()
         .map_err(|e| IpcError::WaitSet(format!("{e:?}")))?;
-    let mut heading_guard = Some(
+    // Heading wakes navigation through the steps event: after a step's
+    // heading sample, and every few samples (`pns_ipc::steps_wake_every`).
+    let mut steps_guard = Some(
         waitset
-            .attach_notification(heading_sub.listener())
+            .attach_notification(steps_sub.listener())
             .map_err(|e| IpcError::WaitSet(format!("{e:?}")))?,
     );
     let mut deadline_guard = None;
@@ -225,24 +227,27 @@ where
             return Ok(());
         }
         heading_sub.drain_events();
+        steps_sub.drain_events();
         let received_before = stats.samples_in;
-        if let Some(session) = session_sub.latest() {
+        if let Some(session) = session_sub.newest() {
             stage.on_session(&session);
             output.open_track(has_reference(&session));
-            // The sensor period is known now: watch the heading input.
+            // The sensor period is known now: watch heading's wake-ups.
             if options.paced && deadline_guard.is_none() && session.imu_rate_hz > 0.0 {
+                // Heading wakes navigation every few samples, not every one.
+                let cadence = f64::from(pns_ipc::steps_wake_every(domain.delivery()));
                 let deadline = Duration::from_secs_f64(
-                    config.supervisor.deadline_periods / session.imu_rate_hz,
+                    (config.supervisor.deadline_periods + cadence - 1.0) / session.imu_rate_hz,
                 );
-                heading_guard = None;
+                steps_guard = None;
                 deadline_guard = Some(
                     waitset
-                        .attach_deadline(heading_sub.listener(), deadline)
+                        .attach_deadline(steps_sub.listener(), deadline)
                         .map_err(|e| IpcError::WaitSet(format!("{e:?}")))?,
                 );
             }
         }
-        if let Some(health) = health_sub.latest() {
+        if let Some(health) = health_sub.newest() {
             stage.on_health(&health);
             last_health = std::time::Instant::now();
         } else if live && last_health.elapsed() > silence {
@@ -298,7 +303,7 @@ where
         stats.deadline_misses = misses.count;
         heartbeats.beat_if_due(&mut stats, run_state::RUNNING);
     }
-    drop(heading_guard);
+    drop(steps_guard);
     let header = Header {
         sensor_time_ns: watermark,
         flags: FLAG_END_OF_STREAM,

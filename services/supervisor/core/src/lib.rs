@@ -34,6 +34,7 @@ pub struct SupervisorSettings {
     pub late_latency_periods: f64,
     /// A stage's input topic missing for this many sensor periods is a
     /// deadline miss (paced runs; counted by the stage, shown in the summary).
+    /// Navigation, woken every few heading samples, adds that cadence.
     pub deadline_periods: f64,
     /// Without pacing (`--speed max`) sensor periods mean nothing: a process
     /// silent this long is stalled, ms.
