@@ -627,7 +627,6 @@ impl BiasFilter {
             }
             BiasMethod::Kalman => {
                 let threshold = self.settings.kalman_update_threshold_deg.to_radians();
-                let predicted = self.p[0][0].max(0.0).sqrt();
                 let innovation = wrap_pi(fix.azimuth_rad - gyro_reference_rad);
                 let gate = threshold.max(3.0 * (self.p[0][0] + fix.sigma_rad.powi(2)).sqrt());
                 let (count, low, high) = self.rejected;
@@ -642,7 +641,6 @@ impl BiasFilter {
                 // Beyond the threshold of the paper the filter wants the fix,
                 // but only one its own uncertainty can explain: a fix 3
                 // sigmas off is a disturbance the detection missed.
-                let _ = predicted;
                 if innovation.abs() <= gate || consistent {
                     self.rejected = (0, 0.0, 0.0);
                     Considered::Updated(self.update(fix, gyro_reference_rad))
