@@ -203,9 +203,13 @@ where
             if let Some(step) = out.step {
                 publish_quiet(&mut steps_pub, &mut stats, step);
             }
-            publish(&mut heading_pub, &mut stats, out.heading);
+            publish_quiet(&mut heading_pub, &mut stats, out.heading);
             quiet += 1;
             if stepped || quiet >= wake_every {
+                // Readers of `heading` alone (tools) are woken at the same
+                // cadence: a wake-up per sample is a system call here and a
+                // context switch there, for samples they read in batches.
+                heading_pub.notify();
                 steps_pub.notify();
                 quiet = 0;
             }
