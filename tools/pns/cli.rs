@@ -31,6 +31,8 @@ pub enum Command {
     Calibrate(crate::calibrate::CalibrateArgs),
     /// Score PNS against ground truth (`heading`: every azimuth method on the simulator).
     Eval(crate::eval::EvalArgs),
+    /// Turn another tool's log (IPIN logfile, any CSV with a mapping) into CSV v1.
+    Import(crate::import::ImportArgs),
 }
 
 /// Options every process of a system shares.

@@ -1,22 +1,37 @@
 //! `pns eval`: scoring PNS against ground truth.
 //!
-//! `pns eval heading` runs the simulator scenarios through every way of
-//! making the azimuth — compass only, gyro only and each fused bias method
-//! — side by side in one run, and prints heading RMS and end-point errors.
+//! - `pns eval --truth DIR --track track.csv [--json]` scores a track
+//!   against the truth in DIR (the formats of `../shared/data` and of
+//!   `pns sim`; see [`crate::truth_eval`]).
+//! - `pns eval heading` runs the simulator scenarios through every way of
+//!   making the azimuth — compass only, gyro only and each fused bias
+//!   method — side by side in one run, and prints heading RMS and
+//!   end-point errors.
 
 use crate::CliError;
 use crate::heading_eval::{Method, evaluate};
 use clap::{Args, Subcommand};
 use pns_acquisition_core::sim::Scenario;
 use pns_config::LoadedConfig;
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 /// `pns eval`.
 #[derive(Debug, Clone, Args)]
+#[command(args_conflicts_with_subcommands = true)]
 pub struct EvalArgs {
-    /// What to evaluate.
+    /// A simulator evaluation instead of a track.
     #[command(subcommand)]
-    pub command: EvalCommand,
+    pub command: Option<EvalCommand>,
+    /// Directory with the ground truth (truth-ipin.csv, truth-tyrex.csv,
+    /// truth-ipol.json, or pns sim's truth.csv and truth-steps.csv).
+    #[arg(long, value_name = "DIR", requires = "track")]
+    pub truth: Option<PathBuf>,
+    /// The track.csv to score.
+    #[arg(long, value_name = "FILE", requires = "truth")]
+    pub track: Option<PathBuf>,
+    /// JSON instead of text.
+    #[arg(long)]
+    pub json: bool,
 }
 
 /// The evaluations.
@@ -51,9 +66,25 @@ pub struct HeadingArgs {
 
 /// Runs `pns eval`.
 pub fn run(args: &EvalArgs) -> Result<i32, CliError> {
-    match &args.command {
-        EvalCommand::Heading(a) => heading(a),
+    match (&args.command, &args.truth, &args.track) {
+        (Some(EvalCommand::Heading(a)), _, _) => heading(a),
+        (None, Some(truth), Some(track)) => against_truth(truth, track, args.json),
+        _ => Err(CliError(
+            "pns eval: give --truth DIR --track FILE, or a subcommand (pns eval heading)"
+                .to_owned(),
+        )),
     }
+}
+
+fn against_truth(truth: &Path, track: &Path, json: bool) -> Result<i32, CliError> {
+    let evaluation = crate::truth_eval::evaluate(truth, track).map_err(CliError)?;
+    if json {
+        let text = serde_json::to_string_pretty(&evaluation).map_err(CliError::from)?;
+        println!("{text}");
+    } else {
+        print!("{}", evaluation.to_text());
+    }
+    Ok(0)
 }
 
 fn heading(args: &HeadingArgs) -> Result<i32, CliError> {

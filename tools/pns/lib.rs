@@ -9,8 +9,10 @@ pub mod calibrate_heading;
 pub mod cli;
 pub mod eval;
 pub mod heading_eval;
+pub mod import;
 pub mod inprocess;
 mod launch;
+pub mod truth_eval;
 
 use cli::{
     Cli, Command, ConfigArgs, DeliveryArg, ReplayArgs, RunArgs, ServiceArgs, ServiceName, SimArgs,
@@ -56,6 +58,7 @@ pub fn execute(cli: Cli) -> Result<i32, CliError> {
         Command::Service(args) => service(&args),
         Command::Calibrate(args) => calibrate::run(&args),
         Command::Eval(args) => eval::run(&args),
+        Command::Import(args) => import::run(&args),
     }
 }
 

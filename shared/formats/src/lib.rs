@@ -1,7 +1,9 @@
 //! The files PNS writes and outside tools read (`../shared/DESIGN.md` §5):
 //! `track.csv` (one row per step, fixed header), `track.geojson` and
 //! `summary.json`. Writers stream: nothing grows with the length of a walk.
+//! [`import`] turns logs other tools wrote into CSV v1.
 
+pub mod import;
 mod summary;
 mod track;
 

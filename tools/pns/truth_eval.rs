@@ -1,0 +1,923 @@
+//! Scoring a `track.csv` against ground truth: the truth formats of
+//! `../shared/data` (IPIN landmarks, Tyrex motion capture, IPOL gait
+//! protocol) and of `pns sim` (`truth.csv`, `truth-steps.csv`).
+//!
+//! Frames. A track starts at (0, 0) in east/north metres from the start
+//! point, azimuths from true north. The truths have their own origins, so
+//! the track is *translated* onto the truth at one instant (the alignment
+//! each format states); it is never rotated: every truth here is
+//! north-aligned (IPIN landmarks and Tyrex motion capture are east/north,
+//! the simulator is PNS's own frame), and IPOL has no frame at all, so only
+//! frame-free quantities are scored there (loop closure, distances, turn).
+//!
+//! Position between two steps: the track is held at a step until the last
+//! second before the next one, then moved linearly, so a walker standing
+//! at a landmark is where the last step put them.
+
+use serde::Serialize;
+use std::path::Path;
+
+/// One step of a track.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TrackRow {
+    /// Time, s.
+    pub t_s: f64,
+    /// East, m.
+    pub east_m: f64,
+    /// North, m.
+    pub north_m: f64,
+    /// Azimuth of walk, degrees.
+    pub azimuth_deg: f64,
+    /// Its 1-sigma, degrees.
+    pub sigma_azimuth_deg: f64,
+    /// 1-sigma east, m.
+    pub sigma_east_m: f64,
+    /// 1-sigma north, m.
+    pub sigma_north_m: f64,
+    /// Steps so far.
+    pub steps: u64,
+    /// Distance so far, m.
+    pub distance_m: f64,
+}
+
+/// A track in time order.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct Track {
+    /// The steps.
+    pub rows: Vec<TrackRow>,
+}
+
+/// Longest time a step takes: the track moves only in this last part of a
+/// gap between two steps, s.
+const STEP_MOVE_S: f64 = 1.0;
+
+impl Track {
+    /// Reads `track.csv` (columns by name).
+    pub fn read(path: &Path) -> Result<Self, String> {
+        let name = path.display().to_string();
+        let mut reader = csv::ReaderBuilder::new()
+            .trim(csv::Trim::All)
+            .from_path(path)
+            .map_err(|e| format!("{name}: {e}"))?;
+        let headers = reader
+            .headers()
+            .map_err(|e| format!("{name}: {e}"))?
+            .clone();
+        let column = |c: &str| {
+            headers
+                .iter()
+                .position(|h| h == c)
+                .ok_or_else(|| format!("{name}: no column {c:?} (is it a PNS track.csv?)"))
+        };
+        let cols = [
+            column("t_s")?,
+            column("east_m")?,
+            column("north_m")?,
+            column("azimuth_deg")?,
+            column("sigma_azimuth_deg")?,
+            column("sigma_east_m")?,
+            column("sigma_north_m")?,
+            column("steps")?,
+            column("distance_m")?,
+        ];
+        let mut rows: Vec<TrackRow> = Vec::new();
+        for (k, record) in reader.records().enumerate() {
+            let line = k + 2;
+            let record = record.map_err(|e| format!("{name}:{line}: {e}"))?;
+            let mut v = [0.0; 9];
+            for (slot, &c) in v.iter_mut().zip(&cols) {
+                let text = record.get(c).unwrap_or_default();
+                *slot = text
+                    .parse::<f64>()
+                    .map_err(|_| format!("{name}:{line}: {text:?} is not a number"))?;
+            }
+            let [
+                t_s,
+                east_m,
+                north_m,
+                azimuth_deg,
+                sigma_azimuth_deg,
+                sigma_east_m,
+                sigma_north_m,
+                steps,
+                distance_m,
+            ] = v;
+            if rows.last().is_some_and(|r| t_s < r.t_s) {
+                return Err(format!("{name}:{line}: time goes backwards"));
+            }
+            rows.push(TrackRow {
+                t_s,
+                east_m,
+                north_m,
+                azimuth_deg,
+                sigma_azimuth_deg,
+                sigma_east_m,
+                sigma_north_m,
+                steps: steps.max(0.0) as u64,
+                distance_m,
+            });
+        }
+        Ok(Self { rows })
+    }
+
+    /// Position (east, north) and its sigmas (east, north) at `t_s`.
+    pub fn at(&self, t_s: f64) -> (f64, f64, f64, f64) {
+        let i = self.rows.partition_point(|r| r.t_s <= t_s);
+        let (Some(before), after) = (
+            i.checked_sub(1).and_then(|k| self.rows.get(k)),
+            self.rows.get(i),
+        ) else {
+            // Before the first step: at the start.
+            let s = self
+                .rows
+                .first()
+                .map_or((0.0, 0.0), |r| (r.sigma_east_m, r.sigma_north_m));
+            return (0.0, 0.0, s.0, s.1);
+        };
+        let Some(after) = after else {
+            return (
+                before.east_m,
+                before.north_m,
+                before.sigma_east_m,
+                before.sigma_north_m,
+            );
+        };
+        let start = before.t_s.max(after.t_s - STEP_MOVE_S);
+        let w = if t_s <= start || after.t_s <= start {
+            0.0
+        } else {
+            (t_s - start) / (after.t_s - start)
+        };
+        let lerp = |a: f64, b: f64| a + (b - a) * w;
+        (
+            lerp(before.east_m, after.east_m),
+            lerp(before.north_m, after.north_m),
+            lerp(before.sigma_east_m, after.sigma_east_m),
+            lerp(before.sigma_north_m, after.sigma_north_m),
+        )
+    }
+
+    /// Distance walked and steps taken between two times.
+    fn walked(&self, from_s: f64, to_s: f64) -> (f64, u64) {
+        let at = |t: f64| {
+            let i = self.rows.partition_point(|r| r.t_s <= t);
+            i.checked_sub(1)
+                .and_then(|k| self.rows.get(k))
+                .map_or((0.0, 0), |r| (r.distance_m, r.steps))
+        };
+        let (d0, s0) = at(from_s);
+        let (d1, s1) = at(to_s);
+        (d1 - d0, s1.saturating_sub(s0))
+    }
+}
+
+/// The quantity a recording is judged by.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct MainMetric {
+    /// Field name in this evaluation.
+    pub name: &'static str,
+    /// Its value (lower is better).
+    pub value: f64,
+    /// Unit.
+    pub unit: &'static str,
+}
+
+/// The scores of one track against one truth.
+#[derive(Debug, Clone, PartialEq, Serialize, Default)]
+pub struct Evaluation {
+    /// `ipin`, `tyrex`, `ipol` or `sim`.
+    pub truth_format: &'static str,
+    /// The truth directory.
+    pub truth: String,
+    /// The track file.
+    pub track: String,
+    /// How the track was put into the truth's frame.
+    pub alignment: String,
+    /// Checkpoints scored for the horizontal error.
+    pub checkpoints: usize,
+    /// Horizontal error at the checkpoints: median, m.
+    pub horizontal_p50_m: Option<f64>,
+    /// 75th percentile, m (the IPIN competition's score, horizontal only).
+    pub horizontal_p75_m: Option<f64>,
+    /// 95th percentile, m.
+    pub horizontal_p95_m: Option<f64>,
+    /// Largest, m.
+    pub horizontal_max_m: Option<f64>,
+    /// Error at the end of the walk, m (IPOL: loop closure).
+    pub end_error_m: Option<f64>,
+    /// Share of checkpoints whose error is inside 2DRMS (2·√(σE²+σN²)) of the track.
+    pub position_inside_two_sigma: Option<f64>,
+    /// Azimuth-of-walk comparisons made.
+    pub heading_checks: usize,
+    /// RMS of the heading error, degrees (what the truth's heading is: see `heading_truth`).
+    pub heading_rms_deg: Option<f64>,
+    /// Mean heading error, degrees.
+    pub heading_mean_deg: Option<f64>,
+    /// 95th percentile of the absolute heading error, degrees.
+    pub heading_p95_deg: Option<f64>,
+    /// Share of heading errors inside 2σ of the track's azimuth sigma.
+    pub heading_inside_two_sigma: Option<f64>,
+    /// What the track's azimuth was compared with.
+    pub heading_truth: Option<String>,
+    /// Tyrex: RMS error against the walking direction (the unit's x axis
+    /// is not the walking direction in a pocket or a swinging hand), degrees.
+    pub walk_direction_rms_deg: Option<f64>,
+    /// IPOL: error of the U-turn (180°) from the mean azimuths of the two legs, degrees.
+    pub turn_error_deg: Option<f64>,
+    /// Distance the track walked over the truth's span, m.
+    pub distance_m: f64,
+    /// Distance of the truth, m.
+    pub truth_distance_m: Option<f64>,
+    /// Track minus truth, m.
+    pub distance_error_m: Option<f64>,
+    /// The same, % of the truth.
+    pub distance_error_pct: Option<f64>,
+    /// Steps of the track (over the truth's span).
+    pub steps: u64,
+    /// Steps of the truth.
+    pub truth_steps: Option<u64>,
+    /// Track minus truth.
+    pub step_count_error: Option<i64>,
+    /// The recording's main metric.
+    pub main_metric: Option<MainMetric>,
+    /// Caveats of this evaluation.
+    pub notes: Vec<String>,
+}
+
+/// Percentile (0..100) of `values`, linear between order statistics.
+pub fn percentile(values: &[f64], p: f64) -> Option<f64> {
+    let mut v: Vec<f64> = values.iter().copied().filter(|x| x.is_finite()).collect();
+    if v.is_empty() {
+        return None;
+    }
+    v.sort_by(f64::total_cmp);
+    let pos = (p / 100.0).clamp(0.0, 1.0) * (v.len() - 1) as f64;
+    let (lo, hi) = (pos.floor() as usize, pos.ceil() as usize);
+    let (a, b) = (*v.get(lo)?, *v.get(hi)?);
+    Some(a + (b - a) * (pos - lo as f64))
+}
+
+fn wrap_deg(a: f64) -> f64 {
+    (a + 180.0).rem_euclid(360.0) - 180.0
+}
+
+fn rms(values: &[f64]) -> Option<f64> {
+    if values.is_empty() {
+        None
+    } else {
+        Some((values.iter().map(|v| v * v).sum::<f64>() / values.len() as f64).sqrt())
+    }
+}
+
+fn share(flags: &[bool]) -> Option<f64> {
+    if flags.is_empty() {
+        None
+    } else {
+        Some(flags.iter().filter(|f| **f).count() as f64 / flags.len() as f64)
+    }
+}
+
+/// Horizontal errors at checkpoints: (error, inside 2DRMS).
+#[derive(Debug, Default)]
+struct Horizontal {
+    errors: Vec<f64>,
+    inside: Vec<bool>,
+}
+
+impl Horizontal {
+    fn add(&mut self, track: (f64, f64, f64, f64), truth: (f64, f64)) {
+        let e = (track.0 - truth.0).hypot(track.1 - truth.1);
+        self.errors.push(e);
+        self.inside.push(e <= 2.0 * track.2.hypot(track.3));
+    }
+
+    fn fill(&self, ev: &mut Evaluation) {
+        ev.checkpoints = self.errors.len();
+        ev.horizontal_p50_m = percentile(&self.errors, 50.0);
+        ev.horizontal_p75_m = percentile(&self.errors, 75.0);
+        ev.horizontal_p95_m = percentile(&self.errors, 95.0);
+        ev.horizontal_max_m = percentile(&self.errors, 100.0);
+        ev.position_inside_two_sigma = share(&self.inside);
+    }
+}
+
+/// Heading errors: (error, inside 2σ).
+#[derive(Debug, Default)]
+struct Heading {
+    errors: Vec<f64>,
+    inside: Vec<bool>,
+}
+
+impl Heading {
+    fn add(&mut self, row: &TrackRow, truth_deg: f64) {
+        let e = wrap_deg(row.azimuth_deg - truth_deg);
+        self.errors.push(e);
+        self.inside.push(e.abs() <= 2.0 * row.sigma_azimuth_deg);
+    }
+
+    fn fill(&self, ev: &mut Evaluation, what: &str) {
+        ev.heading_checks = self.errors.len();
+        ev.heading_rms_deg = rms(&self.errors);
+        ev.heading_mean_deg = if self.errors.is_empty() {
+            None
+        } else {
+            Some(self.errors.iter().sum::<f64>() / self.errors.len() as f64)
+        };
+        let abs: Vec<f64> = self.errors.iter().map(|e| e.abs()).collect();
+        ev.heading_p95_deg = percentile(&abs, 95.0);
+        ev.heading_inside_two_sigma = share(&self.inside);
+        if !self.errors.is_empty() {
+            ev.heading_truth = Some(what.to_owned());
+        }
+    }
+}
+
+fn distance(ev: &mut Evaluation, walked_m: f64, truth_m: Option<f64>) {
+    ev.distance_m = walked_m;
+    ev.truth_distance_m = truth_m;
+    if let Some(t) = truth_m {
+        ev.distance_error_m = Some(walked_m - t);
+        ev.distance_error_pct = (t > 0.0).then(|| 100.0 * (walked_m - t) / t);
+    }
+}
+
+/// Reads a CSV with a header into rows of named columns.
+fn read_table(path: &Path, columns: &[&str]) -> Result<Vec<Vec<Option<f64>>>, String> {
+    let name = path.display().to_string();
+    let mut reader = csv::ReaderBuilder::new()
+        .trim(csv::Trim::All)
+        .from_path(path)
+        .map_err(|e| format!("{name}: {e}"))?;
+    let headers = reader
+        .headers()
+        .map_err(|e| format!("{name}: {e}"))?
+        .clone();
+    let index: Vec<usize> = columns
+        .iter()
+        .map(|c| {
+            headers
+                .iter()
+                .position(|h| h == *c)
+                .ok_or_else(|| format!("{name}: no column {c:?}"))
+        })
+        .collect::<Result<_, _>>()?;
+    let mut rows = Vec::new();
+    for (k, record) in reader.records().enumerate() {
+        let record = record.map_err(|e| format!("{name}:{}: {e}", k + 2))?;
+        rows.push(
+            index
+                .iter()
+                .map(|&i| {
+                    let text = record.get(i).unwrap_or_default();
+                    match text {
+                        "" => None,
+                        "true" => Some(1.0),
+                        "false" => Some(0.0),
+                        t => t.parse::<f64>().ok().filter(|v| v.is_finite()),
+                    }
+                })
+                .collect(),
+        );
+    }
+    Ok(rows)
+}
+
+/// The truth formats, by the file that identifies them.
+pub fn detect(dir: &Path) -> Option<&'static str> {
+    [
+        ("truth-ipin.csv", "ipin"),
+        ("truth-tyrex.csv", "tyrex"),
+        ("truth-ipol.json", "ipol"),
+        ("truth.csv", "sim"),
+    ]
+    .into_iter()
+    .find(|(file, _)| dir.join(file).is_file())
+    .map(|(_, format)| format)
+}
+
+/// Scores `track` against the truth in `dir` (format detected from its files).
+pub fn evaluate(dir: &Path, track_path: &Path) -> Result<Evaluation, String> {
+    let track = Track::read(track_path)?;
+    let format = detect(dir).ok_or_else(|| {
+        format!(
+            "{}: no truth found (truth-ipin.csv, truth-tyrex.csv, truth-ipol.json or truth.csv)",
+            dir.display()
+        )
+    })?;
+    let mut ev = Evaluation {
+        truth_format: format,
+        truth: dir.display().to_string(),
+        track: track_path.display().to_string(),
+        ..Evaluation::default()
+    };
+    match format {
+        "ipin" => ipin(dir, &track, &mut ev)?,
+        "tyrex" => tyrex(dir, &track, &mut ev)?,
+        "ipol" => ipol(dir, &track, &mut ev)?,
+        _ => sim(dir, &track, &mut ev)?,
+    }
+    if track.rows.is_empty() {
+        ev.notes.push("the track has no steps".to_owned());
+    }
+    Ok(ev)
+}
+
+/// IPIN: surveyed landmarks, east/north from landmark 1, walked on at `t_s`.
+fn ipin(dir: &Path, track: &Track, ev: &mut Evaluation) -> Result<(), String> {
+    let path = dir.join("truth-ipin.csv");
+    let rows = read_table(&path, &["t_s", "east_m", "north_m", "floor"])?;
+    let landmarks: Vec<(f64, f64, f64, f64)> = rows
+        .iter()
+        .filter_map(|r| match r.as_slice() {
+            [Some(t), Some(e), Some(n), floor] => Some((*t, *e, *n, floor.unwrap_or(0.0))),
+            _ => None,
+        })
+        .collect();
+    let Some(&(t0, e0, n0, _)) = landmarks.first() else {
+        return Err(format!("{}: no landmarks", path.display()));
+    };
+    // Same start point: the track where it is at the first landmark's time is that landmark.
+    let (te, tn, _, _) = track.at(t0);
+    let (de, dn) = (e0 - te, n0 - tn);
+    ev.alignment = format!(
+        "translated so that the track at the first landmark ({t0:.1} s) is on it (shift E {de:+.2} m, N {dn:+.2} m); not rotated (landmarks are east/north)"
+    );
+    let mut h = Horizontal::default();
+    for &(t, e, n, _) in landmarks.iter().skip(1) {
+        let (pe, pn, se, sn) = track.at(t);
+        h.add((pe + de, pn + dn, se, sn), (e, n));
+    }
+    h.fill(ev);
+    ev.end_error_m = h.errors.last().copied();
+    let t1 = landmarks.last().map_or(t0, |l| l.0);
+    let (walked, steps) = track.walked(t0, t1);
+    let polyline: f64 = landmarks
+        .windows(2)
+        .map(|w| match w {
+            [a, b] => (b.1 - a.1).hypot(b.2 - a.2),
+            _ => 0.0,
+        })
+        .sum();
+    distance(ev, walked, Some(polyline));
+    ev.steps = steps;
+    let first_floor = landmarks.first().map_or(0.0, |l| l.3);
+    if landmarks.iter().any(|l| l.3 != first_floor) {
+        ev.notes.push(
+            "floors change: the horizontal error leaves out the competition's 15 m per wrong floor"
+                .to_owned(),
+        );
+    }
+    ev.notes.push(
+        "truth distance is the polyline through the landmarks (a lower bound of the path walked); landmark times are manual (~0.5-1 m floor)".to_owned(),
+    );
+    ev.notes.push(
+        "2DRMS uses the track's own sigma, which includes what it grew before the first landmark"
+            .to_owned(),
+    );
+    ev.main_metric = ev.horizontal_p75_m.map(|v| MainMetric {
+        name: "horizontal_p75_m",
+        value: v,
+        unit: "m",
+    });
+    Ok(())
+}
+
+/// Tyrex: 60 Hz motion capture in a room, east/north/up and true north.
+fn tyrex(dir: &Path, track: &Track, ev: &mut Evaluation) -> Result<(), String> {
+    let path = dir.join("truth-tyrex.csv");
+    let rows = read_table(
+        &path,
+        &[
+            "t_s",
+            "valid",
+            "east_m",
+            "north_m",
+            "yaw_fwd_deg",
+            "walk_dir_deg",
+        ],
+    )?;
+    // (t, east, north, yaw, walk direction), valid samples only.
+    let truth: Vec<(f64, f64, f64, Option<f64>, Option<f64>)> = rows
+        .iter()
+        .filter_map(|r| match r.as_slice() {
+            [Some(t), Some(v), Some(e), Some(n), yaw, walk] if *v > 0.5 => {
+                Some((*t, *e, *n, *yaw, *walk))
+            }
+            _ => None,
+        })
+        .collect();
+    let first_step = track.rows.first().map_or(0.0, |r| r.t_s);
+    // The first valid sample before the walk's first step (the start point).
+    let Some(&(ta, ea, na, _, _)) = truth
+        .iter()
+        .rev()
+        .find(|s| s.0 <= first_step)
+        .or_else(|| truth.first())
+    else {
+        return Err(format!(
+            "{}: no valid motion-capture sample",
+            path.display()
+        ));
+    };
+    let (te, tn, _, _) = track.at(ta);
+    let (de, dn) = (ea - te, na - tn);
+    ev.alignment = format!(
+        "translated so that the track at {ta:.2} s (the last valid capture before the first step) is on the capture; not rotated (the capture is east/north, true north)"
+    );
+    // The capture sample nearest a time, if within one capture interval.
+    let nearest = |t: f64| {
+        let i = truth.partition_point(|s| s.0 < t);
+        [i.checked_sub(1), Some(i)]
+            .into_iter()
+            .flatten()
+            .filter_map(|k| truth.get(k))
+            .filter(|s| (s.0 - t).abs() <= 0.02)
+            .min_by(|a, b| (a.0 - t).abs().total_cmp(&(b.0 - t).abs()))
+            .copied()
+    };
+    let mut h = Horizontal::default();
+    let mut heading = Heading::default();
+    let mut walk = Vec::new();
+    for row in &track.rows {
+        let Some((_, e, n, yaw, dir)) = nearest(row.t_s) else {
+            continue;
+        };
+        h.add(
+            (
+                row.east_m + de,
+                row.north_m + dn,
+                row.sigma_east_m,
+                row.sigma_north_m,
+            ),
+            (e, n),
+        );
+        if let Some(y) = yaw {
+            heading.add(row, y);
+        }
+        if let Some(w) = dir {
+            walk.push(wrap_deg(row.azimuth_deg - w));
+        }
+    }
+    h.fill(ev);
+    heading.fill(
+        ev,
+        "yaw_fwd_deg: azimuth of the unit's x axis (PNS takes the walking direction to be the x axis: mounting_yaw_deg, no GNSS misalignment indoors)",
+    );
+    ev.walk_direction_rms_deg = rms(&walk);
+    if let (Some(last), Some(end)) = (track.rows.last(), truth.last()) {
+        let t = last.t_s.min(end.0);
+        if let Some((_, e, n, _, _)) = nearest(t).or(Some(*end)) {
+            let (pe, pn, _, _) = track.at(t);
+            ev.end_error_m = Some((pe + de - e).hypot(pn + dn - n));
+        }
+    }
+    let truth_distance: f64 = truth
+        .windows(2)
+        .filter_map(|w| match w {
+            // Consecutive valid samples only (gaps are untracked stretches).
+            [a, b] if b.0 - a.0 < 0.05 => Some((b.1 - a.1).hypot(b.2 - a.2)),
+            _ => None,
+        })
+        .sum();
+    let (t0, t1) = (
+        truth.first().map_or(0.0, |s| s.0),
+        truth.last().map_or(0.0, |s| s.0),
+    );
+    let (walked, steps) = track.walked(t0, t1);
+    distance(ev, walked, Some(truth_distance));
+    ev.steps = steps;
+    ev.notes.push(
+        "truth distance is the captured path of the phone (hand and thigh motion lengthen it)"
+            .to_owned(),
+    );
+    ev.main_metric = ev.heading_rms_deg.map(|v| MainMetric {
+        name: "heading_rms_deg",
+        value: v,
+        unit: "°",
+    });
+    Ok(())
+}
+
+#[derive(Debug, serde::Deserialize)]
+struct IpolTruth {
+    t_walk_start_s: f64,
+    t_walk_end_s: f64,
+    t_uturn_start_s: f64,
+    t_uturn_end_s: f64,
+    path_length_m: f64,
+    out_leg_m: f64,
+    heading_change_deg: f64,
+    n_footsteps: u64,
+}
+
+/// JSON as Python writes it: bare `NaN`, `Infinity` and `-Infinity` (not
+/// JSON) become `null`; strings are left alone.
+pub fn python_json(text: &str) -> String {
+    let mut out = String::with_capacity(text.len());
+    let mut in_string = false;
+    let mut escaped = false;
+    let mut rest = text;
+    while let Some(c) = rest.chars().next() {
+        if in_string {
+            out.push(c);
+            if escaped {
+                escaped = false;
+            } else if c == '\\' {
+                escaped = true;
+            } else if c == '"' {
+                in_string = false;
+            }
+            rest = rest.get(c.len_utf8()..).unwrap_or_default();
+            continue;
+        }
+        if c == '"' {
+            in_string = true;
+        }
+        let token = ["-Infinity", "Infinity", "NaN"]
+            .into_iter()
+            .find(|t| rest.starts_with(t));
+        if let Some(t) = token {
+            out.push_str("null");
+            rest = rest.get(t.len()..).unwrap_or_default();
+        } else {
+            out.push(c);
+            rest = rest.get(c.len_utf8()..).unwrap_or_default();
+        }
+    }
+    out
+}
+
+/// Circular mean of azimuths, degrees.
+fn circular_mean_deg(values: impl Iterator<Item = f64>) -> Option<f64> {
+    let (mut s, mut c, mut n) = (0.0, 0.0, 0u32);
+    for v in values {
+        s += v.to_radians().sin();
+        c += v.to_radians().cos();
+        n += 1;
+    }
+    (n > 0).then(|| s.atan2(c).to_degrees())
+}
+
+/// IPOL: walk 10 m, U-turn, walk back; hand-checked footsteps.
+fn ipol(dir: &Path, track: &Track, ev: &mut Evaluation) -> Result<(), String> {
+    let path = dir.join("truth-ipol.json");
+    let text = std::fs::read_to_string(&path).map_err(|e| format!("{}: {e}", path.display()))?;
+    let truth: IpolTruth = serde_json::from_str(&python_json(&text))
+        .map_err(|e| format!("{}: {e}", path.display()))?;
+    ev.alignment = "none: the walkway has no surveyed frame; scored are loop closure (back at the start), the out-leg length, distance, steps and the U-turn angle".to_owned();
+    let (sx, sy, _, _) = track.at(truth.t_walk_start_s);
+    let (ux, uy, use_, usn) = track.at(0.5 * (truth.t_uturn_start_s + truth.t_uturn_end_s));
+    let (ex, ey, ese, esn) = track.at(truth.t_walk_end_s + 1.0);
+    let closure = (ex - sx).hypot(ey - sy);
+    ev.end_error_m = Some(closure);
+    // Checkpoints: the U-turn (out_leg_m from the start, any direction) and the end.
+    let out_error = ((ux - sx).hypot(uy - sy) - truth.out_leg_m).abs();
+    ev.checkpoints = 2;
+    let errors = [out_error, closure];
+    ev.horizontal_p50_m = percentile(&errors, 50.0);
+    ev.horizontal_p75_m = percentile(&errors, 75.0);
+    ev.horizontal_p95_m = percentile(&errors, 95.0);
+    ev.horizontal_max_m = percentile(&errors, 100.0);
+    ev.position_inside_two_sigma = share(&[
+        out_error <= 2.0 * use_.hypot(usn),
+        closure <= 2.0 * ese.hypot(esn),
+    ]);
+    let leg = |a: f64, b: f64| {
+        circular_mean_deg(
+            track
+                .rows
+                .iter()
+                .filter(|r| r.t_s > a && r.t_s < b)
+                .map(|r| r.azimuth_deg),
+        )
+    };
+    let out = leg(truth.t_walk_start_s, truth.t_uturn_start_s);
+    let back = leg(truth.t_uturn_end_s, truth.t_walk_end_s + 1.0);
+    if let (Some(o), Some(b)) = (out, back) {
+        ev.turn_error_deg = Some(wrap_deg(b - o - truth.heading_change_deg).abs());
+    }
+    // Every step of the recording counts: a phantom step while standing is an error too.
+    let last = track.rows.last();
+    let (walked, steps) = last.map_or((0.0, 0), |r| (r.distance_m, r.steps));
+    distance(ev, walked, Some(truth.path_length_m));
+    ev.steps = steps;
+    ev.truth_steps = Some(truth.n_footsteps);
+    ev.step_count_error = Some(steps as i64 - truth.n_footsteps as i64);
+    ev.notes.push(
+        "U-turn checkpoint: error of the distance from the start (the direction is unknown)"
+            .to_owned(),
+    );
+    ev.main_metric = ev.distance_error_m.map(|v| MainMetric {
+        name: "distance_error_abs_m",
+        value: v.abs(),
+        unit: "m",
+    });
+    Ok(())
+}
+
+/// `pns sim`: truth.csv at the truth rate, truth-steps.csv per step.
+fn sim(dir: &Path, track: &Track, ev: &mut Evaluation) -> Result<(), String> {
+    let rows = read_table(
+        &dir.join("truth.csv"),
+        &["t_s", "east_m", "north_m", "heading_deg"],
+    )?;
+    let truth: Vec<(f64, f64, f64, f64)> = rows
+        .iter()
+        .filter_map(|r| match r.as_slice() {
+            [Some(t), Some(e), Some(n), Some(h)] => Some((*t, *e, *n, *h)),
+            _ => None,
+        })
+        .collect();
+    ev.alignment = "none: the simulator's frame is PNS's (start point, true north)".to_owned();
+    let at = |t: f64| {
+        let i = truth.partition_point(|s| s.0 <= t);
+        match (i.checked_sub(1).and_then(|k| truth.get(k)), truth.get(i)) {
+            (Some(a), Some(b)) if b.0 > a.0 => {
+                let w = (t - a.0) / (b.0 - a.0);
+                Some((a.1 + (b.1 - a.1) * w, a.2 + (b.2 - a.2) * w, a.3))
+            }
+            (Some(a), _) => Some((a.1, a.2, a.3)),
+            (None, Some(b)) => Some((b.1, b.2, b.3)),
+            (None, None) => None,
+        }
+    };
+    let steps_path = dir.join("truth-steps.csv");
+    let true_steps = if steps_path.is_file() {
+        read_table(&steps_path, &["t_s", "length_m", "in_place"])?
+    } else {
+        Vec::new()
+    };
+    let in_place_near = |t: f64| {
+        true_steps.iter().any(|s| match s.as_slice() {
+            [Some(ts), _, Some(p)] => (ts - t).abs() < 0.3 && *p > 0.5,
+            _ => false,
+        })
+    };
+    let mut h = Horizontal::default();
+    let mut heading = Heading::default();
+    for row in &track.rows {
+        let Some((e, n, hd)) = at(row.t_s) else {
+            continue;
+        };
+        h.add(
+            (row.east_m, row.north_m, row.sigma_east_m, row.sigma_north_m),
+            (e, n),
+        );
+        // Walking only: the truth moves, and the step is not one on the spot.
+        let moving = match (at(row.t_s - 0.5), at(row.t_s + 0.5)) {
+            (Some(a), Some(b)) => (b.0 - a.0).hypot(b.1 - a.1) > 0.3,
+            _ => false,
+        };
+        if moving && !in_place_near(row.t_s) {
+            heading.add(row, hd);
+        }
+    }
+    h.fill(ev);
+    heading.fill(ev, "heading_deg of truth.csv while walking");
+    if let (Some(last), Some(end)) = (track.rows.last(), truth.last()) {
+        ev.end_error_m = Some((last.east_m - end.1).hypot(last.north_m - end.2));
+    }
+    let truth_length: f64 = true_steps
+        .iter()
+        .filter_map(|s| match s.as_slice() {
+            [_, Some(l), _] => Some(*l),
+            _ => None,
+        })
+        .sum();
+    let last = track.rows.last();
+    distance(
+        ev,
+        last.map_or(0.0, |r| r.distance_m),
+        (!true_steps.is_empty()).then_some(truth_length),
+    );
+    ev.steps = last.map_or(0, |r| r.steps);
+    if !true_steps.is_empty() {
+        ev.truth_steps = Some(true_steps.len() as u64);
+        ev.step_count_error = Some(ev.steps as i64 - true_steps.len() as i64);
+    }
+    ev.main_metric = ev.horizontal_p75_m.map(|v| MainMetric {
+        name: "horizontal_p75_m",
+        value: v,
+        unit: "m",
+    });
+    Ok(())
+}
+
+fn fmt(v: Option<f64>, digits: usize, unit: &str) -> String {
+    v.map_or_else(|| "-".to_owned(), |v| format!("{v:.digits$}{unit}"))
+}
+
+impl Evaluation {
+    /// The human-readable report.
+    pub fn to_text(&self) -> String {
+        let pct =
+            |v: Option<f64>| v.map_or_else(|| "-".to_owned(), |v| format!("{:.0}%", 100.0 * v));
+        let mut out = format!(
+            "{} truth {}\ntrack {}\nalignment: {}\n",
+            self.truth_format, self.truth, self.track, self.alignment
+        );
+        out += &format!(
+            "horizontal error at {} checkpoints: p50 {}  p75 {}  p95 {}  max {}; end {}; inside 2DRMS {}\n",
+            self.checkpoints,
+            fmt(self.horizontal_p50_m, 2, " m"),
+            fmt(self.horizontal_p75_m, 2, " m"),
+            fmt(self.horizontal_p95_m, 2, " m"),
+            fmt(self.horizontal_max_m, 2, " m"),
+            fmt(self.end_error_m, 2, " m"),
+            pct(self.position_inside_two_sigma),
+        );
+        if self.heading_checks > 0 {
+            out += &format!(
+                "heading error at {} steps: rms {}  mean {}  p95 {}; inside 2σ {}\n  (truth: {})\n",
+                self.heading_checks,
+                fmt(self.heading_rms_deg, 1, "°"),
+                fmt(self.heading_mean_deg, 1, "°"),
+                fmt(self.heading_p95_deg, 1, "°"),
+                pct(self.heading_inside_two_sigma),
+                self.heading_truth.as_deref().unwrap_or("-"),
+            );
+        }
+        if self.walk_direction_rms_deg.is_some() {
+            out += &format!(
+                "walking-direction error: rms {}\n",
+                fmt(self.walk_direction_rms_deg, 1, "°")
+            );
+        }
+        if self.turn_error_deg.is_some() {
+            out += &format!("U-turn error: {}\n", fmt(self.turn_error_deg, 1, "°"));
+        }
+        out += &format!(
+            "distance {:.2} m, truth {}, error {} ({}); steps {}, truth {}, error {}\n",
+            self.distance_m,
+            fmt(self.truth_distance_m, 2, " m"),
+            fmt(self.distance_error_m, 2, " m"),
+            fmt(self.distance_error_pct, 1, "%"),
+            self.steps,
+            self.truth_steps
+                .map_or_else(|| "-".to_owned(), |s| s.to_string()),
+            self.step_count_error
+                .map_or_else(|| "-".to_owned(), |s| format!("{s:+}")),
+        );
+        if let Some(m) = &self.main_metric {
+            out += &format!("main metric: {} = {:.2} {}\n", m.name, m.value, m.unit);
+        }
+        for note in &self.notes {
+            out += &format!("note: {note}\n");
+        }
+        out
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    #![allow(clippy::unwrap_used, clippy::indexing_slicing)]
+    use super::*;
+
+    fn row(t_s: f64, east_m: f64, steps: u64) -> TrackRow {
+        TrackRow {
+            t_s,
+            east_m,
+            north_m: 0.0,
+            azimuth_deg: 90.0,
+            sigma_azimuth_deg: 5.0,
+            sigma_east_m: 1.0,
+            sigma_north_m: 1.0,
+            steps,
+            distance_m: east_m,
+        }
+    }
+
+    #[test]
+    fn the_track_holds_at_a_step_then_moves_in_the_last_second() {
+        let track = Track {
+            rows: vec![row(1.0, 0.7, 1), row(5.0, 1.4, 2), row(5.5, 2.1, 3)],
+        };
+        assert_eq!(track.at(0.5).0, 0.0);
+        assert_eq!(track.at(1.0).0, 0.7);
+        assert_eq!(track.at(3.9).0, 0.7);
+        assert!((track.at(4.5).0 - 1.05).abs() < 1e-12);
+        assert!((track.at(5.25).0 - 1.75).abs() < 1e-12);
+        assert_eq!(track.at(9.0).0, 2.1);
+        assert_eq!(track.walked(0.0, 5.2), (1.4, 2));
+    }
+
+    #[test]
+    fn python_json_loses_its_nans_but_not_its_strings() {
+        let text = r#"{"a": NaN, "b": [-Infinity, 1.5], "c": "NaN \" Infinity"}"#;
+        let v: serde_json::Value = serde_json::from_str(&python_json(text)).unwrap();
+        assert!(v["a"].is_null() && v["b"][0].is_null());
+        assert_eq!(v["b"][1], 1.5);
+        assert_eq!(v["c"], "NaN \" Infinity");
+    }
+
+    #[test]
+    fn percentiles_interpolate() {
+        let v = [4.0, 1.0, 3.0, 2.0];
+        assert_eq!(percentile(&v, 0.0), Some(1.0));
+        assert_eq!(percentile(&v, 50.0), Some(2.5));
+        assert_eq!(percentile(&v, 75.0), Some(3.25));
+        assert_eq!(percentile(&v, 100.0), Some(4.0));
+        assert_eq!(percentile(&[], 50.0), None);
+        assert_eq!(wrap_deg(350.0 - 10.0), -20.0);
+    }
+}
