@@ -95,6 +95,7 @@ fn steps(args: &StepsArgs) -> Result<i32, CliError> {
         match calibrated.model {
             StepModelKind::Linear => "linear",
             StepModelKind::Weinberg => "weinberg",
+            StepModelKind::Constant => "constant",
         },
         describe(&calibrated),
         args.profile.display()
@@ -109,6 +110,7 @@ fn describe(m: &StepModelSettings) -> String {
             m.frequency_m_per_hz, m.variance_m_per_m2ps4, m.offset_m
         ),
         StepModelKind::Weinberg => format!("L = {:.4}·ptp^¼ m", m.weinberg_k),
+        StepModelKind::Constant => format!("L = {:.4} m", m.constant_length_m),
     }
 }
 
@@ -177,6 +179,7 @@ where
     let kind: &'static str = match m.model {
         StepModelKind::Linear => "linear",
         StepModelKind::Weinberg => "weinberg",
+        StepModelKind::Constant => "constant",
     };
     table.extend([
         ("model".to_owned(), V::from(kind)),
@@ -190,6 +193,7 @@ where
         ),
         ("offset_m".to_owned(), V::from(m.offset_m)),
         ("weinberg_k".to_owned(), V::from(m.weinberg_k)),
+        ("constant_length_m".to_owned(), V::from(m.constant_length_m)),
         ("calibrated".to_owned(), V::from(true)),
     ]);
 }

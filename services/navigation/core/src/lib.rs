@@ -467,6 +467,7 @@ impl Navigator {
         m.variance_m_per_m2ps4 *= scale;
         m.offset_m *= scale;
         m.weinberg_k *= scale;
+        m.constant_length_m *= scale;
         (m, sigma)
     }
 

@@ -16,6 +16,8 @@ pub enum StepModelKind {
     Linear,
     /// Weinberg: `L = K·(peak-to-peak vertical specific force)^¼`.
     Weinberg,
+    /// Every step `constant_length_m` long (the naive baseline: no model).
+    Constant,
 }
 
 /// Step length model and its uncertainty (the `[navigation.step_model]`
@@ -24,7 +26,7 @@ pub enum StepModelKind {
 #[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 #[cfg_attr(feature = "serde", serde(deny_unknown_fields, default))]
 pub struct StepModelSettings {
-    /// Which model (`linear` or `weinberg`).
+    /// Which model (`linear`, `weinberg` or `constant`).
     pub model: StepModelKind,
     /// Linear model: metres per hertz of step frequency (default 0.35).
     pub frequency_m_per_hz: f64,
@@ -34,6 +36,8 @@ pub struct StepModelSettings {
     pub offset_m: f64,
     /// Weinberg constant K, m per (m/s²)^¼ (default 0.48).
     pub weinberg_k: f64,
+    /// Constant model: the length of every step, m (default 0.7).
+    pub constant_length_m: f64,
     /// Step frequency assumed for the first step of a walk, Hz (default 1.8).
     pub default_frequency_hz: f64,
     /// The model was calibrated for this person (by `pns calibrate steps`).
@@ -56,6 +60,7 @@ impl Default for StepModelSettings {
             variance_m_per_m2ps4: 0.0,
             offset_m: 0.12,
             weinberg_k: 0.48,
+            constant_length_m: 0.7,
             default_frequency_hz: 1.8,
             calibrated: false,
             random_sigma_pct: 5.0,
@@ -92,6 +97,9 @@ impl StepModelSettings {
         }
         if !(self.weinberg_k > 0.05 && self.weinberg_k < 2.0) {
             return Err(OutOfRange("step_model.weinberg_k", "0.05..2"));
+        }
+        if !(self.constant_length_m > 0.1 && self.constant_length_m < 2.5) {
+            return Err(OutOfRange("step_model.constant_length_m", "0.1..2.5 m"));
         }
         if !(self.default_frequency_hz > 0.3 && self.default_frequency_hz < 4.0) {
             return Err(OutOfRange("step_model.default_frequency_hz", "0.3..4 Hz"));
@@ -149,6 +157,7 @@ pub fn model_length(settings: &StepModelSettings, features: &StepFeatures) -> f6
         StepModelKind::Weinberg => {
             settings.weinberg_k * features.peak_to_peak_mps2.max(0.0).powf(0.25)
         }
+        StepModelKind::Constant => settings.constant_length_m,
     };
     if length.is_finite() {
         length.clamp(0.05, 2.5)
@@ -266,6 +275,7 @@ pub fn calibrate_to_distance(
     out.variance_m_per_m2ps4 *= scale;
     out.offset_m *= scale;
     out.weinberg_k *= scale;
+    out.constant_length_m *= scale;
     out.calibrated = true;
     Ok(out)
 }
@@ -299,6 +309,26 @@ mod tests {
         };
         let l = model_length(&s, &f(1.8));
         assert_abs_diff_eq!(l, 0.48 * 6f64.powf(0.25), epsilon = 1e-12);
+    }
+
+    #[test]
+    fn the_constant_model_ignores_the_gait() {
+        let s = StepModelSettings {
+            model: StepModelKind::Constant,
+            constant_length_m: 0.65,
+            ..StepModelSettings::default()
+        };
+        assert!(s.validate().is_ok());
+        assert_eq!(model_length(&s, &f(1.2)), 0.65);
+        assert_eq!(model_length(&s, &f(2.4)), 0.65);
+        let steps: Vec<_> = (0..40).map(|_| f(1.8)).collect();
+        let c = calibrate_to_distance(&s, &steps, 28.0).unwrap();
+        assert_abs_diff_eq!(c.constant_length_m, 0.7, epsilon = 1e-12);
+        let bad = StepModelSettings {
+            constant_length_m: 0.0,
+            ..s
+        };
+        assert!(bad.validate().is_err());
     }
 
     #[test]
