@@ -115,7 +115,7 @@ pub fn evaluate(
     let true_steps = sim.true_steps().to_vec();
     let mut estimator = HeadingEstimator::new(settings).map_err(|e| e.to_string())?;
     if let Some(e) = expected {
-        estimator.set_expected_field_ut(e.intensity_ut);
+        estimator.set_expected_field(e.intensity_ut, e.inclination_deg);
     }
     let mut truth_heading = Vec::with_capacity(sim.len());
     let mut detected = Vec::new();

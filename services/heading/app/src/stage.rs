@@ -52,7 +52,7 @@ impl HeadingStage {
     pub fn on_session(&mut self, session: &Session) {
         self.estimator.set_declination_deg(session.declination_deg);
         self.estimator
-            .set_expected_field_ut(session.expected_field_ut);
+            .set_expected_field(session.expected_field_ut, session.expected_inclination_deg);
     }
 
     /// A GNSS fix; used once the imu stream reaches its time.

@@ -1,5 +1,13 @@
 //! Attitude from low-pass-filtered specific force (paper §1): walking
 //! accelerations average out, gravity remains.
+//!
+//! A unit on a belt barely rotates, and the low-pass filter of the paper is
+//! all it needs. A phone in a hand or a trouser pocket turns by tens of
+//! degrees within a step, faster than any filter that also rejects the
+//! gait's accelerations can follow: [`GravityTracker`] turns the filtered
+//! direction of gravity with the gyroscope between samples, so that the
+//! filter only has to remove accelerations, not lag behind rotations
+//! (a complementary filter). Without rotation it is the paper's filter.
 
 use nalgebra::Vector3;
 
@@ -41,6 +49,96 @@ impl LowPass3 {
     }
 }
 
+/// The direction of gravity in the body frame: the specific force low-pass
+/// filtered (time constant `tau_s`) as a vector, as the paper does, but
+/// turned with the gyroscope's rotation between samples.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct GravityTracker {
+    tau_s: f64,
+    /// The filtered specific force, body frame, m/s² (−g·down at rest).
+    filtered: Option<Vector3<f64>>,
+    /// Gyro bias about the horizontal axes, rad/s: a bias b turned into the
+    /// filtered vector would tilt it by b·tau_s in steady state (the
+    /// integral term of a complementary filter removes that).
+    bias_radps: Vector3<f64>,
+}
+
+/// Time constant of the horizontal gyro bias estimate, s.
+const BIAS_TAU_S: f64 = 30.0;
+
+/// Largest horizontal gyro bias the tracker estimates, rad/s (5 °/s).
+const MAX_BIAS_RADPS: f64 = 0.087;
+
+impl GravityTracker {
+    /// A tracker whose specific-force filter has time constant `tau_s`.
+    pub fn new(tau_s: f64) -> Self {
+        Self {
+            tau_s,
+            filtered: None,
+            bias_radps: Vector3::zeros(),
+        }
+    }
+
+    /// The estimated gyro bias about the horizontal axes, rad/s (body frame).
+    pub fn bias_radps(&self) -> Vector3<f64> {
+        self.bias_radps
+    }
+
+    /// Turns the filtered vector with the body rate `gyro_radps` (None: no
+    /// usable reading) over `dt_s`, then low-pass filters the specific
+    /// force `f` into it (None: no usable reading). Returns "down".
+    pub fn update(
+        &mut self,
+        f: Option<&Vector3<f64>>,
+        gyro_radps: Option<&Vector3<f64>>,
+        dt_s: f64,
+    ) -> Option<Vector3<f64>> {
+        let f = f.filter(|f| f.iter().all(|v| v.is_finite()));
+        let Some(mut v) = self.filtered else {
+            self.filtered = f.copied();
+            return self.down();
+        };
+        if let Some(w) = gyro_radps {
+            // A vector fixed in the world turns the other way in the body
+            // frame: v' = R(−ω·dt)·v, exactly (Rodrigues).
+            let w = w - self.bias_radps;
+            let angle = w.norm() * dt_s;
+            if angle.is_finite() && angle > 1e-12 {
+                let axis = -w / w.norm();
+                let (sin, cos) = angle.sin_cos();
+                v = v * cos + axis.cross(&v) * sin + axis * axis.dot(&v) * (1.0 - cos);
+            }
+        }
+        if let Some(f) = f {
+            // A residual bias Δb tilts the filtered vector by ε = τ·(v × Δb);
+            // v × f = −v × ε is then τ·|v|² times Δb across v.
+            let norm2 = v.norm_squared().max(1e-6);
+            let bias = self.bias_radps + v.cross(f) * (dt_s / (self.tau_s * BIAS_TAU_S * norm2));
+            if bias.iter().all(|b| b.is_finite()) {
+                self.bias_radps = bias.map(|b| b.clamp(-MAX_BIAS_RADPS, MAX_BIAS_RADPS));
+            }
+            let alpha = dt_s / (self.tau_s + dt_s);
+            v += (f - v) * alpha;
+        }
+        if v.iter().all(|x| x.is_finite()) {
+            self.filtered = Some(v);
+        }
+        self.down()
+    }
+
+    /// The current "down" (unit, body frame), once a specific force arrived.
+    pub fn down(&self) -> Option<Vector3<f64>> {
+        let v = self.filtered?;
+        let n = v.norm();
+        (n.is_finite() && n > 1e-6).then(|| -v / n)
+    }
+
+    /// The filtered specific force, m/s² (body frame).
+    pub fn filtered(&self) -> Option<Vector3<f64>> {
+        self.filtered
+    }
+}
+
 /// Pitch and roll, rad (FRD: pitch positive nose up, roll positive right side down).
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
 pub struct Attitude {
@@ -62,6 +160,11 @@ impl Attitude {
             pitch_rad: f.x.atan2(f.y.hypot(f.z)),
             roll_rad: (-f.y).atan2(-f.z),
         })
+    }
+
+    /// The attitude whose "down" (body frame) is `down`.
+    pub fn from_down(down: &Vector3<f64>) -> Option<Self> {
+        Self::from_specific_force(&-down)
     }
 
     /// The unit "down" vector in the body frame.
@@ -111,6 +214,64 @@ mod tests {
             -specific_force_at_rest(0.2, -0.3) / 9.81,
             epsilon = 1e-12
         );
+    }
+
+    #[test]
+    fn the_tracker_follows_a_fast_turn_that_the_low_pass_filter_lags() {
+        // Pitching up at 90 °/s for one second, at rest otherwise.
+        let rate = 90f64.to_radians();
+        let (mut tracker, mut lp) = (GravityTracker::new(1.0), LowPass3::new(1.0));
+        let dt = 0.01;
+        for k in 0..=100 {
+            let pitch = rate * dt * f64::from(k);
+            let f = specific_force_at_rest(pitch, 0.0);
+            let w = Vector3::new(0.0, rate, 0.0);
+            let down = tracker.update(Some(&f), Some(&w), dt).unwrap();
+            let lagging = lp.update(f, dt);
+            if k == 100 {
+                let a = Attitude::from_down(&down).unwrap();
+                assert_abs_diff_eq!(a.pitch_rad, pitch, epsilon = 0.5f64.to_radians());
+                let b = Attitude::from_specific_force(&lagging).unwrap();
+                assert!(pitch - b.pitch_rad > 20f64.to_radians(), "{b:?}");
+            }
+        }
+    }
+
+    #[test]
+    fn a_gyro_bias_does_not_tilt_the_tracker_for_long() {
+        // At rest, pitched 0.1 rad, gyro biased by 0.5 °/s about x and y.
+        let bias = Vector3::new(0.5f64.to_radians(), -0.5f64.to_radians(), 0.0);
+        let f = specific_force_at_rest(0.1, 0.0);
+        let mut tracker = GravityTracker::new(1.0);
+        let mut down = Vector3::zeros();
+        for _ in 0..30_000 {
+            down = tracker.update(Some(&f), Some(&bias), 0.01).unwrap();
+        }
+        let a = Attitude::from_down(&down).unwrap();
+        assert_abs_diff_eq!(a.pitch_rad, 0.1, epsilon = 0.02f64.to_radians());
+        assert_abs_diff_eq!(a.roll_rad, 0.0, epsilon = 0.02f64.to_radians());
+        // The part across gravity is found; the part along it is not observable.
+        let across = bias - down * down.dot(&bias);
+        assert_abs_diff_eq!(tracker.bias_radps(), across, epsilon = 0.02f64.to_radians());
+    }
+
+    #[test]
+    fn without_rotation_the_tracker_is_the_low_pass_filter() {
+        let (mut tracker, mut lp) = (GravityTracker::new(0.5), LowPass3::new(0.5));
+        for k in 0..500 {
+            let t = f64::from(k) * 0.01;
+            let f = specific_force_at_rest(0.1, -0.05)
+                + Vector3::new((7.0 * t).sin(), 0.0, 0.5 * (11.0 * t).cos());
+            let down = tracker
+                .update(Some(&f), Some(&Vector3::zeros()), 0.01)
+                .unwrap();
+            let v = lp.update(f, 0.01);
+            // Both settle on gravity's direction, within the gait's ripple.
+            if k > 300 {
+                assert!((down + v / v.norm()).norm() < 0.03, "{down} {v}");
+            }
+        }
+        assert!(GravityTracker::new(1.0).update(None, None, 0.01).is_none());
     }
 
     #[test]

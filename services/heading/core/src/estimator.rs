@@ -14,7 +14,7 @@
 //! walk.
 
 use crate::angles::{CircularMean, wrap_pi, wrap_two_pi};
-use crate::attitude::{Attitude, LowPass3};
+use crate::attitude::{Attitude, GravityTracker};
 use crate::bias::{AzimuthFix, BiasFilter, Considered, initial_bias};
 use crate::calibration::{CalibrationFit, fit_horizontal_with};
 use crate::compass::{Horizontal, HorizontalCalibration, azimuth_sigma, tilt_compensate, vertical};
@@ -52,6 +52,8 @@ pub struct EstimatorStats {
     pub disturbed_windows: u64,
     /// Fixes the Kalman gate left out (undetected disturbances).
     pub rejected_fixes: u64,
+    /// Gyro azimuths set back on a steady compass that the gates kept refusing.
+    pub realignments: u64,
 }
 
 /// What one step window (a step, or a second without steps) looked like.
@@ -77,12 +79,17 @@ struct StepRecord {
 struct Window {
     start_ns: u64,
     samples: u32,
-    f_sum: Vector3<f64>,
+    /// Sum of the tracked direction of gravity, and its samples.
+    down_sum: Vector3<f64>,
+    down_samples: u32,
     b_sum: Vector3<f64>,
     b_samples: u32,
     gyro: CircularMean,
     pure: CircularMean,
     fused: CircularMean,
+    /// The compass of every sample (true north) and the sum of its sigmas.
+    compass: CircularMean,
+    compass_sigma_sum: f64,
     raw_yaw_integral: f64,
     seconds: f64,
 }
@@ -94,6 +101,56 @@ const REQUALIFY_WINDOWS: u32 = 3;
 
 /// Least sigma of a bias measured at rest, °/s.
 const REST_BIAS_FLOOR_DPS: f64 = 0.02;
+
+/// Clean compass windows refused in a row.
+const REALIGN_AFTER_REFUSALS: u32 = 10;
+
+/// Consecutive refused fixes of a steady field: their innovations.
+#[derive(Debug, Clone, Copy, Default)]
+struct Refused {
+    count: u32,
+    first: f64,
+    low: f64,
+    high: f64,
+    sum: f64,
+    sigma_sum: f64,
+}
+
+impl Refused {
+    /// Adds one refusal (innovations relative to the first, so they do not
+    /// wrap); true once enough of them agree within what the compass's own
+    /// sigma explains (3σ on average).
+    fn add(&mut self, innovation_rad: f64, sigma_rad: f64) -> bool {
+        if self.count == 0 {
+            self.first = innovation_rad;
+        }
+        let d = wrap_pi(innovation_rad - self.first);
+        if self.count == 0 {
+            (self.low, self.high) = (d, d);
+        }
+        self.count += 1;
+        self.low = self.low.min(d);
+        self.high = self.high.max(d);
+        self.sum += d;
+        self.sigma_sum += sigma_rad;
+        let agree = 3.0 * self.sigma_sum / f64::from(self.count);
+        if self.spread() > agree.max(6f64.to_radians()) {
+            // Not one steady disagreement: start over from this one.
+            *self = Refused::default();
+            self.add(innovation_rad, sigma_rad);
+            return false;
+        }
+        self.count >= REALIGN_AFTER_REFUSALS
+    }
+
+    fn spread(&self) -> f64 {
+        self.high - self.low
+    }
+
+    fn mean(&self) -> f64 {
+        wrap_pi(self.first + self.sum / f64::from(self.count.max(1)))
+    }
+}
 
 /// Stride-mean azimuths at a step.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -140,7 +197,7 @@ pub struct HeadingEstimator {
     first_t_ns: Option<u64>,
     last_t_ns: Option<u64>,
     last_yaw_rate: f64,
-    specific_force: LowPass3,
+    gravity: GravityTracker,
     attitude: Attitude,
     calibration: HorizontalCalibration,
     calibrated: bool,
@@ -169,10 +226,15 @@ pub struct HeadingEstimator {
     walking_peak: Option<f64>,
     /// Share of recent windows judged disturbed (exponential, ~20 windows).
     disturbed_share: f64,
+    /// Largest deflection of a steady field whose magnitude is off, rad (0: on).
+    field_deflection_rad: f64,
+    /// Horizontal intensity of the Earth's field here, µT, when known.
+    expected_horizontal_ut: Option<f64>,
     /// After a disturbance the compass must requalify: this many windows in
     /// a row within the update threshold of the bridged gyro; since when.
     quarantine: Option<(u64, u32)>,
     realign: bool,
+    refused: Refused,
     last_rest: Option<(u64, f64, f64)>,
     compass: Option<(f64, f64, Horizontal)>,
     last: HeadingState,
@@ -188,7 +250,7 @@ impl HeadingEstimator {
             first_t_ns: None,
             last_t_ns: None,
             last_yaw_rate: 0.0,
-            specific_force: LowPass3::new(settings.attitude_tau_s),
+            gravity: GravityTracker::new(settings.attitude_tau_s),
             attitude: Attitude::default(),
             calibration: settings.calibration,
             calibrated: false,
@@ -214,9 +276,12 @@ impl HeadingEstimator {
             inclination: 0.0,
             pure_gyro: 0.0,
             disturbed_share: 0.0,
+            field_deflection_rad: 0.0,
+            expected_horizontal_ut: None,
             walking_peak: None,
             quarantine: None,
             realign: false,
+            refused: Refused::default(),
             last_rest: None,
             compass: None,
             last: HeadingState::default(),
@@ -244,6 +309,17 @@ impl HeadingEstimator {
     /// Sets the Earth's field magnitude expected here (World Magnetic Model), µT.
     pub fn set_expected_field_ut(&mut self, field_ut: f64) {
         self.disturbance.set_expected_field(field_ut);
+    }
+
+    /// Sets the Earth's field expected here (World Magnetic Model): its
+    /// magnitude (µT) for the disturbance test, and with its inclination
+    /// (degrees, down positive) the horizontal intensity a deflection is
+    /// judged by. Non-finite values leave the setting alone.
+    pub fn set_expected_field(&mut self, field_ut: f64, inclination_deg: f64) {
+        self.disturbance.set_expected_field(field_ut);
+        if field_ut.is_finite() && field_ut > 0.0 && inclination_deg.abs() < 90.0 {
+            self.expected_horizontal_ut = Some(field_ut * inclination_deg.to_radians().cos());
+        }
     }
 
     /// The horizontal calibration in use.
@@ -383,15 +459,18 @@ impl HeadingEstimator {
         self.last_t_ns = Some(imu.t_ns);
         let t0 = *self.first_t_ns.get_or_insert(imu.t_ns);
 
-        // Attitude and the vertical specific force.
+        // Attitude and the vertical specific force: the filtered direction
+        // of gravity, turned with the gyroscope between samples.
         let mut up_accel = 0.0;
-        if acc_ok {
-            let f_lp = self.specific_force.update(f, dt_s);
-            if let Some(a) = Attitude::from_specific_force(&f_lp) {
+        let down = self
+            .gravity
+            .update(acc_ok.then_some(&f), gyro_ok.then_some(&g), dt_s);
+        if acc_ok && let Some(down) = down {
+            if let Some(a) = Attitude::from_down(&down) {
                 self.attitude = self.with_offsets(a);
             }
-            let gravity = f_lp.norm();
-            up_accel = f.dot(&f_lp) / gravity - gravity;
+            let gravity = self.gravity.filtered().map_or(0.0, |v| v.norm());
+            up_accel = -f.dot(&down) - gravity;
         }
 
         // Gyro: raw yaw rate, standstill bias (3.5), propagation. Over a gap
@@ -403,9 +482,9 @@ impl HeadingEstimator {
         };
         if gyro_ok
             && acc_ok
-            && let Some(rest) = self
-                .standstill
-                .update(imu.t_ns, g.norm(), up_accel, yaw_rate, dt_s)
+            && let Some(rest) =
+                self.standstill
+                    .update(imu.t_ns, imu.gyro_radps, up_accel, yaw_rate, dt_s)
         {
             let (b, sigma) = initial_bias(
                 rest.mean_rate_radps,
@@ -478,14 +557,19 @@ impl HeadingEstimator {
             w.start_ns = imu.t_ns;
         }
         w.samples += 1;
-        if acc_ok {
-            w.f_sum += f;
+        if acc_ok && let Some(d) = down {
+            w.down_sum += d;
+            w.down_samples += 1;
         }
         if mag_ok {
             w.b_sum += b;
             w.b_samples += 1;
         }
         w.gyro.add(self.filter.azimuth());
+        if let Some((c, sigma, _)) = self.compass {
+            w.compass.add(c);
+            w.compass_sigma_sum += sigma;
+        }
         w.pure.add(self.pure_gyro);
         w.raw_yaw_integral += yaw_rate * dt_s;
         w.seconds += dt_s;
@@ -544,7 +628,8 @@ impl HeadingEstimator {
 
     fn flags(&self, input_invalid: bool) -> Flags {
         Flags {
-            disturbed: self.disturbed,
+            // A compass in use with a magnitude off is still disturbed.
+            disturbed: self.disturbed || self.field_deflection_rad > 0.0,
             standstill: self.standstill.still(),
             turning_on_spot: self.on_spot(None),
             calibrated: self.calibrated,
@@ -577,7 +662,11 @@ impl HeadingEstimator {
         let gnss = self
             .recent_course(t_ns, self.settings.gnss.recent_s)
             .is_some();
-        redundancy_pct(self.disturbed, recent, gnss)
+        redundancy_pct(
+            self.disturbed || self.field_deflection_rad > 0.0,
+            recent,
+            gnss,
+        )
     }
 
     /// The fused azimuth of the current sample, its sigma and mode.
@@ -658,13 +747,25 @@ impl HeadingEstimator {
     fn close_window(&mut self, t_ns: u64, step: Option<DetectedStep>) -> Option<StepOutput> {
         let w = self.window;
         self.window = Window::default();
-        let n = f64::from(w.samples.max(1));
-        let step_attitude = Attitude::from_specific_force(&(w.f_sum / n))
+        let n = f64::from(w.down_samples.max(1));
+        let step_attitude = Attitude::from_down(&(w.down_sum / n))
             .map(|a| self.with_offsets(a))
             .unwrap_or(self.attitude);
         let b_mean = w.b_sum / f64::from(w.b_samples.max(1));
+        // The window's compass is the mean of the samples' compasses: each
+        // with the attitude of its own sample, so a unit that turns within
+        // a step (a hand, a pocket) gives the mean azimuth the gyro's mean
+        // is compared with. The mean field's horizontal components stay for
+        // the calibrations.
         let compass = if w.b_samples > 0 {
             self.compass_of(&b_mean, &step_attitude)
+                .map(|(c, sigma, raw)| {
+                    let n = f64::from(w.compass.count().max(1));
+                    match w.compass.mean() {
+                        Some(mean) => (mean, w.compass_sigma_sum / n, raw),
+                        None => (c, sigma, raw),
+                    }
+                })
         } else {
             None
         };
@@ -692,7 +793,31 @@ impl HeadingEstimator {
         // previous one), where it cancels.
         let stride = self.stride(compass.map(|c| c.0), gyro_mean, pure_mean, previous);
         let was_disturbed = self.disturbed;
-        self.disturbed = verdict.disturbed || compass.is_none();
+        // A field that is steady (RMS) and turns with the gyroscope (rate)
+        // but whose magnitude is not the Earth's — most buildings — is a
+        // compass with an unknown deflection, not no compass: it stays in
+        // use with that deflection in its sigma. A disturbance that changes
+        // the horizontal intensity H by d is at least d strong in the
+        // horizontal plane, where it turns the field by asin(d/H); the
+        // vertical part of a disturbance (steel floors shield mostly that)
+        // does not turn the compass. Held out for good, the gyro would have
+        // to bridge a whole walk.
+        let magnitude_only = verdict.by_norm && !verdict.by_rms && !verdict.by_rate;
+        self.field_deflection_rad = match compass {
+            Some((_, _, raw)) if verdict.by_norm => {
+                let h = self.calibration.apply(raw).norm().max(1.0);
+                let deviation = self
+                    .expected_horizontal_ut
+                    .map_or(verdict.norm_deviation_ut, |expected| (h - expected).abs());
+                // At least the compass's residual: the test did fire.
+                (deviation / h)
+                    .min(1.0)
+                    .asin()
+                    .max(self.settings.compass_residual_deg.to_radians())
+            }
+            _ => 0.0,
+        };
+        self.disturbed = (verdict.disturbed && !magnitude_only) || compass.is_none();
         if self.disturbed {
             self.stats.disturbed_windows += 1;
         }
@@ -743,9 +868,17 @@ impl HeadingEstimator {
                 // is likelier there, and a field off by less than the
                 // thresholds deflects the compass by up to
                 // atan(threshold / horizontal field).
+                // A field whose magnitude wanders by `rms` below the
+                // threshold may turn by as much: atan(rms / H) joins the
+                // compass's sigma (the fixes of a hand-held unit in a
+                // building are not the clean ones of a belt outdoors).
+                let wander = (verdict.rms_ut / self.calibration.apply(raw).norm().max(1.0)).atan();
                 let fix = AzimuthFix {
                     azimuth_rad: c_stride,
-                    sigma_rad: sigma.hypot(self.disturbed_share * self.missed_disturbance_rad(raw)),
+                    sigma_rad: sigma
+                        .hypot(self.disturbed_share * self.missed_disturbance_rad(raw))
+                        .hypot(self.field_deflection_rad)
+                        .hypot(wander),
                     t_ns,
                 };
                 // The field is stable again, but it may be stably wrong (the
@@ -776,8 +909,31 @@ impl HeadingEstimator {
                     Considered::Updated(_) => {
                         self.last_bias_update_ns = Some(t_ns);
                         self.stats.compass_updates += 1;
+                        self.refused = Refused::default();
                     }
-                    Considered::Rejected { .. } => self.stats.rejected_fixes += 1,
+                    Considered::Rejected { innovation_rad } => {
+                        self.stats.rejected_fixes += 1;
+                        if self.refused.add(innovation_rad, fix.sigma_rad) {
+                            // A steady field the gates kept refusing, window
+                            // after window, with one and the same innovation:
+                            // the gyro azimuth is what is off (aligned during
+                            // a disturbance, or bridged too long), not the
+                            // compass. It is set back on the compass; the
+                            // bias stays.
+                            let sigma = fix.sigma_rad.hypot(self.refused.spread());
+                            self.filter.align(AzimuthFix {
+                                azimuth_rad: wrap_two_pi(
+                                    self.filter.azimuth() + self.refused.mean(),
+                                ),
+                                sigma_rad: sigma,
+                                t_ns,
+                            });
+                            self.quarantine = None;
+                            self.refused = Refused::default();
+                            self.last_bias_update_ns = Some(t_ns);
+                            self.stats.realignments += 1;
+                        }
+                    }
                     Considered::NotDue => {}
                 }
             }

@@ -1,14 +1,18 @@
 //! Standstill detection, for the bias initialisation of eq. (3.5): while
 //! the unit does not rotate, the mean measured yaw rate is the bias.
-
+//!
+//! "Does not rotate" is judged on the low-passed angular-rate *vector* and
+//! vertical specific force, not on their magnitudes: a hand holding a phone
+//! trembles at several degrees per second about a still mean, and the
+//! tremor averages out of the rate just as it does out of the filters.
 /// Standstill detection settings.
 #[derive(Debug, Clone, Copy, PartialEq)]
 #[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 #[cfg_attr(feature = "serde", serde(deny_unknown_fields, default))]
 pub struct StandstillSettings {
-    /// Largest smoothed angular rate of a unit at rest, °/s.
+    /// Largest smoothed angular rate (of the low-passed rate vector) of a unit at rest, °/s.
     pub gyro_threshold_dps: f64,
-    /// Largest smoothed |vertical specific force − g| of a unit at rest, m/s².
+    /// Largest |smoothed vertical specific force − g| of a unit at rest, m/s².
     pub accel_threshold_mps2: f64,
     /// Least standstill that gives a bias, s.
     pub min_duration_s: f64,
@@ -69,7 +73,7 @@ const LEAD: usize = 100;
 #[derive(Debug, Clone)]
 pub struct StandstillDetector {
     settings: StandstillSettings,
-    gyro_lp: f64,
+    gyro_lp: [f64; 3],
     accel_lp: f64,
     still_since_ns: Option<u64>,
     delay: [f64; DELAY],
@@ -91,7 +95,7 @@ impl StandstillDetector {
     pub fn new(settings: StandstillSettings) -> Self {
         Self {
             settings,
-            gyro_lp: 0.0,
+            gyro_lp: [0.0; 3],
             accel_lp: 0.0,
             still_since_ns: None,
             delay: [0.0; DELAY],
@@ -123,25 +127,26 @@ impl StandstillDetector {
         })
     }
 
-    /// Feeds one sample: the angular-rate magnitude, the vertical specific
-    /// force above gravity and the raw yaw rate. Returns a rest bias when a
-    /// standstill long enough ends, or every `refresh_s` during one.
+    /// Feeds one sample: the angular rate (body frame), the vertical
+    /// specific force above gravity and the raw yaw rate. Returns a rest
+    /// bias when a standstill long enough ends, or every `refresh_s` during one.
     pub fn update(
         &mut self,
         t_ns: u64,
-        gyro_norm_radps: f64,
+        gyro_radps: [f64; 3],
         up_accel_mps2: f64,
         yaw_rate_radps: f64,
         dt_s: f64,
     ) -> Option<RestBias> {
         let alpha = dt_s / (0.3 + dt_s);
         self.dt_s = 0.99 * self.dt_s + 0.01 * dt_s;
-        self.gyro_lp += (gyro_norm_radps - self.gyro_lp) * alpha;
-        self.accel_lp += (up_accel_mps2.abs() - self.accel_lp) * alpha;
+        for (lp, w) in self.gyro_lp.iter_mut().zip(gyro_radps) {
+            *lp += (w - *lp) * alpha;
+        }
+        self.accel_lp += (up_accel_mps2 - self.accel_lp) * alpha;
         let threshold = self.settings.gyro_threshold_dps.to_radians();
-        let at_rest = self.gyro_lp < threshold
-            && gyro_norm_radps < 2.0 * threshold
-            && self.accel_lp < self.settings.accel_threshold_mps2;
+        let rate = self.gyro_lp.iter().map(|w| w * w).sum::<f64>().sqrt();
+        let at_rest = rate < threshold && self.accel_lp.abs() < self.settings.accel_threshold_mps2;
         match (at_rest, self.still_since_ns) {
             (true, None) => {
                 self.still_since_ns = Some(t_ns);
@@ -183,6 +188,7 @@ impl StandstillDetector {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use core::f64::consts::PI;
 
     #[test]
     fn a_rest_period_gives_the_mean_rate_then_motion_ends_it() {
@@ -192,8 +198,13 @@ mod tests {
             let t = k * 10_000_000;
             let moving = k >= 600;
             let (g, a) = if moving { (0.5, 2.0) } else { (0.003, 0.01) };
-            if let Some(e) = d.update(t, g, a, 0.003 + if k % 2 == 0 { 1e-3 } else { -1e-3 }, 0.01)
-            {
+            if let Some(e) = d.update(
+                t,
+                [0.0, 0.0, g],
+                a,
+                0.003 + if k % 2 == 0 { 1e-3 } else { -1e-3 },
+                0.01,
+            ) {
                 estimates.push(e);
             }
         }
@@ -210,8 +221,47 @@ mod tests {
         for k in 0..300u64 {
             let moving = !(100..150).contains(&k);
             let (g, a) = if moving { (0.5, 2.0) } else { (0.0, 0.0) };
-            got += usize::from(d.update(k * 10_000_000, g, a, 0.0, 0.01).is_some());
+            got += usize::from(
+                d.update(k * 10_000_000, [g, 0.0, 0.0], a, 0.0, 0.01)
+                    .is_some(),
+            );
         }
         assert_eq!(got, 0);
+    }
+
+    #[test]
+    fn a_trembling_hand_is_at_rest_a_walk_is_not() {
+        // Standing with a phone: 6 °/s and 0.3 m/s² of tremor at 6 Hz
+        // about a 0.2 °/s bias; then walking: 30 °/s of sway at 0.9 Hz
+        // and 3 m/s² of bounce at 1.8 Hz.
+        let mut d = StandstillDetector::new(StandstillSettings::default());
+        let bias = 0.2f64.to_radians();
+        let mut estimates = Vec::new();
+        for k in 0..1500u64 {
+            let t = k as f64 * 0.01;
+            let (w, a) = if k < 1000 {
+                (
+                    6f64.to_radians() * (2.0 * PI * 6.0 * t).sin(),
+                    0.3 * (2.0 * PI * 6.0 * t).cos(),
+                )
+            } else {
+                (
+                    30f64.to_radians() * (2.0 * PI * 0.9 * t).sin(),
+                    3.0 * (2.0 * PI * 1.8 * t).sin(),
+                )
+            };
+            if let Some(e) = d.update(k * 10_000_000, [w, 0.5 * w, bias + w], a, bias + w, 0.01) {
+                estimates.push(e);
+            }
+            if k == 900 {
+                assert!(d.still());
+            }
+        }
+        assert!(!d.still());
+        let last = estimates.last().unwrap();
+        assert!(
+            (last.mean_rate_radps - bias).abs() < 0.05f64.to_radians(),
+            "{estimates:?}"
+        );
     }
 }
