@@ -19,7 +19,7 @@ pub struct Cli {
 pub enum Command {
     /// Run the whole system (supervisor + acquisition + heading fusion + navigation).
     Run(RunArgs),
-    /// Replay a CSV v1 recording through the pipeline, lossless, as fast as possible.
+    /// Replay a recording (CSV v1 or .pnsrec) through the pipeline, lossless, as fast as possible.
     Replay(ReplayArgs),
     /// Simulate a walk: writes input.csv (CSV v1), truth.csv and truth-steps.csv.
     Sim(SimArgs),
@@ -33,6 +33,16 @@ pub enum Command {
     Eval(crate::eval::EvalArgs),
     /// Turn another tool's log (IPIN logfile, any CSV with a mapping) into CSV v1.
     Import(crate::import::ImportArgs),
+    /// Print the samples of a live topic, decoded (text or JSON lines).
+    Echo(crate::tools::echo::EchoArgs),
+    /// Rates, latencies, losses and process states of a live system, refreshed.
+    Top(crate::tools::top::TopArgs),
+    /// Record every topic of a live system into one .pnsrec file.
+    Record(crate::tools::record::RecordArgs),
+    /// Export the input topics of a .pnsrec recording as CSV v1.
+    Export(crate::tools::record::ExportArgs),
+    /// Plot a run's output directory (track with sigma ellipses, heading, bias, reliability) to PNG and SVG.
+    Plot(crate::tools::plot::PlotArgs),
 }
 
 /// Options every process of a system shares.
@@ -69,7 +79,7 @@ pub struct RunArgs {
     /// Shared options.
     #[command(flatten)]
     pub system: SystemArgs,
-    /// Sensor source: sim:stadium | sim:urban | sim:indoor | replay:FILE.
+    /// Sensor source: sim:stadium | sim:urban | sim:indoor | replay:FILE | recording:FILE.pnsrec | live (IIO + GNSS of [live]).
     #[arg(long, default_value = "sim:stadium")]
     pub source: String,
     /// Seed of the simulator.
@@ -78,7 +88,8 @@ pub struct RunArgs {
     /// Stop after this much sensor time, s.
     #[arg(long, value_name = "S")]
     pub duration: Option<f64>,
-    /// Pacing: realtime, Nx (e.g. 4x) or max.
+    /// Pacing: realtime, Nx (e.g. 4x) or max (live sensors pace themselves;
+    /// max still makes delivery lossless).
     #[arg(long, default_value = "realtime")]
     pub speed: String,
     /// Output directory (track.csv, track.geojson, summary.json).
@@ -90,12 +101,15 @@ pub struct RunArgs {
     /// Delivery mode.
     #[arg(long, value_enum, default_value_t = DeliveryArg::Auto)]
     pub delivery: DeliveryArg,
+    /// Also write heading.csv and gnss.csv, and plot the run into the output directory.
+    #[arg(long)]
+    pub plot: bool,
 }
 
 /// `pns replay`.
 #[derive(Debug, Clone, Args)]
 pub struct ReplayArgs {
-    /// The CSV v1 recording.
+    /// The recording: CSV v1, or .pnsrec of `pns record` (told apart by its magic).
     pub file: PathBuf,
     /// Output directory.
     #[arg(long, value_name = "DIR")]
@@ -106,6 +120,12 @@ pub struct ReplayArgs {
     /// Run the stages as threads of this process.
     #[arg(long)]
     pub in_process: bool,
+    /// Pacing: max (default), realtime (the recorded speed of a live system) or Nx.
+    #[arg(long, default_value = "max")]
+    pub speed: String,
+    /// Also write heading.csv and gnss.csv, and plot the run.
+    #[arg(long)]
+    pub plot: bool,
 }
 
 /// `pns sim`.
@@ -156,6 +176,15 @@ impl ServiceName {
             ServiceName::Navigation => "navigation",
         }
     }
+
+    /// The fault-injection point at its start (`FAILPOINTS=heading-start=panic`).
+    pub fn start_failpoint(self) -> &'static str {
+        match self {
+            ServiceName::Acquisition => "acquisition-start",
+            ServiceName::Heading => "heading-start",
+            ServiceName::Navigation => "navigation-start",
+        }
+    }
 }
 
 /// `pns service`.
@@ -188,4 +217,13 @@ pub struct ServiceArgs {
     /// Started by a supervisor: wait for it at start and at the end.
     #[arg(long)]
     pub supervised: bool,
+    /// The run follows a clock (the supervisor says so): inputs have deadlines.
+    #[arg(long)]
+    pub paced: bool,
+    /// A restart: carry on from this resume file (the supervisor writes it).
+    #[arg(long, value_name = "FILE")]
+    pub resume: Option<PathBuf>,
+    /// Navigation: also write heading.csv and gnss.csv into --out.
+    #[arg(long)]
+    pub extras: bool,
 }

@@ -12,6 +12,7 @@ pub mod heading_eval;
 pub mod import;
 pub mod inprocess;
 mod launch;
+pub mod tools;
 pub mod truth_eval;
 
 use cli::{
@@ -59,6 +60,11 @@ pub fn execute(cli: Cli) -> Result<i32, CliError> {
         Command::Calibrate(args) => calibrate::run(&args),
         Command::Eval(args) => eval::run(&args),
         Command::Import(args) => import::run(&args),
+        Command::Echo(args) => tools::echo::run(&args),
+        Command::Top(args) => tools::top::run(&args),
+        Command::Record(args) => tools::record::run(&args),
+        Command::Export(args) => tools::record::export(&args),
+        Command::Plot(args) => tools::plot::run(&args),
     }
 }
 
@@ -113,9 +119,10 @@ fn prepare_out(dir: &Path) -> Result<(), CliError> {
 fn default_out(source: &SourceSpec) -> PathBuf {
     let name = match source {
         SourceSpec::Sim { scenario, .. } => scenario.to_string(),
-        SourceSpec::Replay { path } => path
+        SourceSpec::Replay { path } | SourceSpec::Recording { path } => path
             .file_stem()
             .map_or_else(|| "replay".to_owned(), |s| s.to_string_lossy().into_owned()),
+        SourceSpec::Live => "live".to_owned(),
     };
     PathBuf::from("out").join(name)
 }
@@ -128,9 +135,16 @@ fn run(args: &RunArgs) -> Result<i32, CliError> {
     prepare_out(&out)?;
     let system = system(&args.system, delivery)?;
     let summary = if args.in_process {
-        inprocess::run(&system.loaded.config, &source, args.duration, &out)
-            .map_err(CliError::from)?
+        inprocess::run_with_extras(
+            &system.loaded.config,
+            &source,
+            args.duration,
+            &out,
+            args.plot,
+        )
+        .map_err(CliError::from)?
     } else {
+        apply_rt("supervisor", &system.loaded.config)?;
         let outcome = launch::supervise(&system, args, &source, delivery, &out)?;
         if let Some(failure) = &outcome.failure {
             tracing::error!("{failure}");
@@ -146,6 +160,10 @@ fn run(args: &RunArgs) -> Result<i32, CliError> {
         outcome.summary
     };
     report(&summary, &out);
+    if args.plot {
+        let written = tools::plot::plot_dir(&out, None)?;
+        eprintln!("pns: plots {}", written.join(", "));
+    }
     Ok(0)
 }
 
@@ -167,15 +185,22 @@ fn replay(args: &ReplayArgs) -> Result<i32, CliError> {
     if !args.file.is_file() {
         return Err(CliError(format!("{}: no such file", args.file.display())));
     }
+    // A .pnsrec goes through the recording source, anything else is CSV v1.
+    let kind = if pns_acquisition::is_recording_file(&args.file) {
+        "recording"
+    } else {
+        "replay"
+    };
     let run_args = RunArgs {
         system: args.system.clone(),
-        source: format!("replay:{}", args.file.display()),
+        source: format!("{kind}:{}", args.file.display()),
         seed: 0,
         duration: None,
-        speed: "max".to_owned(),
+        speed: args.speed.clone(),
         out: Some(args.out.clone()),
         in_process: args.in_process,
         delivery: DeliveryArg::Lossless,
+        plot: args.plot,
     };
     run(&run_args)
 }
@@ -223,6 +248,15 @@ fn config(args: &ConfigArgs) -> Result<i32, CliError> {
     Ok(0)
 }
 
+/// Applies `[rt.<process>]` to this process at start-up (before any thread
+/// or IPC port exists); with `rt.required` a refused setting is fatal.
+fn apply_rt(process: &str, config: &pns_config::PnsConfig) -> Result<(), CliError> {
+    let Some(settings) = config.rt.for_process(process) else {
+        return Ok(());
+    };
+    pns_rt::apply_at_start(process, settings, config.rt.required).map_err(CliError::from)
+}
+
 fn service(args: &ServiceArgs) -> Result<i32, CliError> {
     // A pipeline process never outlives its supervisor.
     if args.supervised {
@@ -235,6 +269,13 @@ fn service(args: &ServiceArgs) -> Result<i32, CliError> {
     let system = system(&args.system, delivery)?;
     let config = &system.loaded.config;
     let domain = &system.domain;
+    apply_rt(args.name.as_str(), config)?;
+    let resume = match &args.resume {
+        Some(path) => pns_formats::Resume::read(path).map_err(CliError::from)?,
+        None => pns_formats::Resume::default(),
+    };
+    // Fault injection for the supervisor's tests (FAILPOINTS=heading-start=panic).
+    fail::fail_point!(args.name.start_failpoint(), |_| Ok(EXIT_INJECTED_FAULT));
     match args.name {
         ServiceName::Acquisition => {
             let options = pns_acquisition::RunOptions {
@@ -243,18 +284,28 @@ fn service(args: &ServiceArgs) -> Result<i32, CliError> {
                 duration_s: args.duration,
                 supervised: args.supervised,
                 out_dir: args.out.clone(),
+                resume_after_ns: resume.after_sensor_ns,
             };
             pns_acquisition::run::<ipc::Service>(domain, config, &options)
                 .map_err(CliError::from)?;
         }
         ServiceName::Heading => {
-            pns_heading::run::<ipc::Service>(domain, config, args.supervised)
-                .map_err(CliError::from)?;
+            let options = pns_heading::RunOptions {
+                supervised: args.supervised,
+                paced: args.paced,
+                resume: resume.heading,
+                after_input_seq: resume.after_input_seq,
+            };
+            pns_heading::run::<ipc::Service>(domain, config, &options).map_err(CliError::from)?;
         }
         ServiceName::Navigation => {
             let options = pns_navigation::RunOptions {
                 out_dir: args.out.clone(),
                 supervised: args.supervised,
+                paced: args.paced,
+                resume: resume.navigation,
+                after_input_seq: resume.after_input_seq,
+                extras: args.extras,
             };
             pns_navigation::run::<ipc::Service>(domain, config, &options)
                 .map_err(CliError::from)?;
@@ -262,3 +313,6 @@ fn service(args: &ServiceArgs) -> Result<i32, CliError> {
     }
     Ok(0)
 }
+
+/// Exit status of a process stopped by an injected fault (a crash).
+const EXIT_INJECTED_FAULT: i32 = 3;

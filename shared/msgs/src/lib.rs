@@ -7,11 +7,16 @@
 //! open the service instead of misreading bytes: bump the `/vN` of a type
 //! whenever its layout changes.
 //!
+//! Every layout is also `bytemuck::Pod`: tools view a sample as its raw
+//! bytes (`pns record`) and read it back (`pns replay`) without `unsafe`;
+//! the derive fails to compile if a layout ever gains hidden padding.
+//!
 //! Units and frames are in the field names (`gyro_radps`, `mag_ut`,
 //! `east_m`); angles on the wire are radians, azimuths clockwise from north
 //! in [0, 2π). Timestamps are `u64` nanoseconds: `sensor_time_ns` on the
 //! sensor's own timeline, the others on CLOCK_MONOTONIC.
 
+use bytemuck::{Pod, Zeroable};
 use core::fmt::Debug;
 use core::mem::{align_of, size_of};
 use iceoryx2::prelude::ZeroCopySend;
@@ -24,7 +29,8 @@ pub const FLAG_END_OF_STREAM: u32 = 1 << 0;
 
 /// First field of every sample.
 #[repr(C)]
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Pod, Zeroable, ZeroCopySend)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize))]
 pub struct Header {
     /// Per-publisher sequence number, from 0, without gaps.
     pub seq: u64,
@@ -61,7 +67,8 @@ pub mod source_kind {
 /// first sample (history 1: a process that starts or restarts later still
 /// gets it). NaN where unknown.
 #[repr(C)]
-#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, Pod, Zeroable, ZeroCopySend)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize))]
 #[type_name("pns::Session/v1")]
 pub struct Session {
     /// Common header (`sensor_time_ns`: the first sample's time).
@@ -104,7 +111,8 @@ pub mod imu_status {
 
 /// Accelerometer, gyroscope and magnetometer sample, body frame FRD.
 #[repr(C)]
-#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, Pod, Zeroable, ZeroCopySend)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize))]
 #[type_name("pns::Imu/v1")]
 pub struct Imu {
     /// Common header.
@@ -131,7 +139,8 @@ pub mod aiding_status {
 
 /// Barometer sample.
 #[repr(C)]
-#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, Pod, Zeroable, ZeroCopySend)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize))]
 #[type_name("pns::Baro/v1")]
 pub struct Baro {
     /// Common header.
@@ -158,7 +167,8 @@ pub mod fix_type {
 
 /// GNSS fix.
 #[repr(C)]
-#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, Pod, Zeroable, ZeroCopySend)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize))]
 #[type_name("pns::Gnss/v1")]
 pub struct Gnss {
     /// Common header.
@@ -227,7 +237,8 @@ pub mod heading_flags {
 
 /// Fused heading, per IMU sample.
 #[repr(C)]
-#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, Pod, Zeroable, ZeroCopySend)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize))]
 #[type_name("pns::Heading/v1")]
 pub struct Heading {
     /// Common header.
@@ -271,7 +282,8 @@ pub struct Heading {
 
 /// One detected step; `header.sensor_time_ns` is the time of the step.
 #[repr(C)]
-#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, Pod, Zeroable, ZeroCopySend)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize))]
 #[type_name("pns::Step/v1")]
 pub struct Step {
     /// Common header.
@@ -355,7 +367,8 @@ pub mod health_flags {
 
 /// Navigation solution, per step.
 #[repr(C)]
-#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, Pod, Zeroable, ZeroCopySend)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize))]
 #[type_name("pns::Nav/v1")]
 pub struct Nav {
     /// Common header.
@@ -468,10 +481,45 @@ pub mod run_state {
     pub const STOPPING: u32 = 3;
 }
 
-/// Liveness and counters of one process, a few times a second.
+/// `ResumeState::valid` bits: which parts of a resume state are set.
+pub mod resume_valid {
+    /// `gyro_bias_radps` and its sigma.
+    pub const GYRO_BIAS: u64 = 1 << 0;
+    /// The horizontal calibration (`cal_*`).
+    pub const CALIBRATION: u64 = 1 << 1;
+}
+
+/// What a restarted process needs to carry on where its predecessor was,
+/// beyond its inputs: heading fusion's gyro bias and the horizontal
+/// calibration fitted during the run. Zero (`valid == 0`) for the others.
 #[repr(C)]
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, ZeroCopySend)]
-#[type_name("pns::Heartbeat/v1")]
+#[derive(Debug, Clone, Copy, Default, PartialEq, Pod, Zeroable, ZeroCopySend)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize))]
+pub struct ResumeState {
+    /// `resume_valid` bits.
+    pub valid: u64,
+    /// Gyro bias, rad/s.
+    pub gyro_bias_radps: f64,
+    /// Its 1-sigma, rad/s.
+    pub gyro_bias_sigma_radps: f64,
+    /// Horizontal calibration: scale of Hx.
+    pub cal_x_sf: f64,
+    /// Scale of Hy.
+    pub cal_y_sf: f64,
+    /// Cross term.
+    pub cal_xy: f64,
+    /// Offset of Hx, µT.
+    pub cal_x0_ut: f64,
+    /// Offset of Hy, µT.
+    pub cal_y0_ut: f64,
+}
+
+/// Liveness and counters of one process, once per sensor period while it
+/// runs (published without a wake-up: the supervisor reads them on its tick).
+#[repr(C)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, Pod, Zeroable, ZeroCopySend)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize))]
+#[type_name("pns::Heartbeat/v2")]
 pub struct Heartbeat {
     /// Common header (`sensor_time_ns`: the last input sample's sensor time).
     pub header: Header,
@@ -493,6 +541,11 @@ pub struct Heartbeat {
     pub samples_dropped: u64,
     /// Input rows rejected as invalid (acquisition), or samples flagged invalid (heading).
     pub rows_rejected: u64,
+    /// Times its input topic missed its deadline (paced runs).
+    pub deadline_misses: u64,
+    /// Sequence number of the last sample taken from its main input (a
+    /// restarted successor counts what it missed from there).
+    pub last_input_seq: u64,
     /// Median end-to-end latency (origin → this process's publish) over the run, ns.
     pub latency_p50_ns: u64,
     /// 99th percentile of that latency, ns.
@@ -503,6 +556,8 @@ pub struct Heartbeat {
     pub latency_max_ns: u64,
     /// Largest latency since the previous heartbeat, ns.
     pub latency_window_max_ns: u64,
+    /// What a restart of this process would resume from.
+    pub resume: ResumeState,
 }
 
 /// `Health::states` values: what the supervisor says of each process.
@@ -552,7 +607,8 @@ pub mod system_flags {
 
 /// Per-process health as the supervisor sees it.
 #[repr(C)]
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Pod, Zeroable, ZeroCopySend)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize))]
 #[type_name("pns::Health/v1")]
 pub struct Health {
     /// Common header.
@@ -578,7 +634,7 @@ const _: () = {
     assert!(size_of::<Heading>() == 168);
     assert!(size_of::<Step>() == 144);
     assert!(size_of::<Nav>() == 272);
-    assert!(size_of::<Heartbeat>() == 136);
+    assert!(size_of::<Heartbeat>() == 216);
     assert!(size_of::<Health>() == 80);
     assert!(align_of::<Imu>() == 8 && align_of::<Nav>() == 8 && align_of::<Health>() == 8);
 };
@@ -592,7 +648,11 @@ mod tests {
         for topic in Topic::ALL {
             let name = topic.type_name();
             assert!(name.starts_with("pns::"), "{name}");
-            assert!(name.ends_with("/v1"), "{name}");
+            let version = name.rsplit_once("/v").map(|(_, v)| v);
+            assert!(
+                version.is_some_and(|v| !v.is_empty() && v.bytes().all(|b| b.is_ascii_digit())),
+                "{name}"
+            );
         }
     }
 

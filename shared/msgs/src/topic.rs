@@ -98,8 +98,11 @@ impl core::fmt::Display for Topic {
     }
 }
 
-/// A sample type that travels on a topic.
-pub trait Message: ZeroCopySend + Copy + Default + Debug + PartialEq + Send + 'static {
+/// A sample type that travels on a topic. `Pod`: a sample is exactly its
+/// bytes, so tools can record and replay it through a safe byte view.
+pub trait Message:
+    ZeroCopySend + bytemuck::Pod + Copy + Default + Debug + PartialEq + Send + 'static
+{
     /// The topic it travels on.
     const TOPIC: Topic;
     /// Its versioned type name (the same string as its `#[type_name]`;
@@ -133,5 +136,5 @@ message!(Gnss, Topic::Gnss, "pns::Gnss/v1");
 message!(Heading, Topic::Heading, "pns::Heading/v1");
 message!(Step, Topic::Steps, "pns::Step/v1");
 message!(Nav, Topic::Nav, "pns::Nav/v1");
-message!(Heartbeat, Topic::Heartbeat, "pns::Heartbeat/v1");
+message!(Heartbeat, Topic::Heartbeat, "pns::Heartbeat/v2");
 message!(Health, Topic::Health, "pns::Health/v1");

@@ -1,12 +1,13 @@
 //! The acquisition process: the stage wired to iceoryx2, paced to the
-//! chosen speed, started when the supervisor says the pipeline is ready.
+//! chosen speed (live sensors pace themselves), started when the
+//! supervisor says the pipeline is ready.
 
 use crate::source::SourceSpec;
-use crate::stage::{AcquisitionError, AcquisitionStage, SourceRow};
+use crate::stage::{AcquisitionError, AcquisitionStage, Pull, SourceRow};
 use pns_config::PnsConfig;
 use pns_ipc::clock::monotonic_ns;
 use pns_ipc::telemetry::{Heartbeats, ProcessStats};
-use pns_ipc::{Domain, IpcError, Publisher, Service, WaitSet, WaitSetBuilder, idle};
+use pns_ipc::{Domain, IpcError, Publisher, Service, Subscriber, WaitSet, WaitSetBuilder, idle};
 use pns_msgs::{
     Baro, FLAG_END_OF_STREAM, Gnss, Health, Heartbeat, Imu, Message, Session, process, run_state,
     system_flags,
@@ -52,6 +53,9 @@ pub struct RunOptions {
     pub supervised: bool,
     /// Where to list rejected rows (`rejected-rows.txt`).
     pub out_dir: Option<std::path::PathBuf>,
+    /// A restart: the predecessor published everything up to this sensor
+    /// time, ns; carry on after it.
+    pub resume_after_ns: Option<u64>,
 }
 
 /// Why the process stopped with an error.
@@ -63,9 +67,6 @@ pub enum RunError {
     /// The source failed.
     #[error(transparent)]
     Source(#[from] AcquisitionError),
-    /// The pipeline did not become ready.
-    #[error("the pipeline did not become ready within {0:?}")]
-    StartTimeout(Duration),
 }
 
 struct Ports<S: Service> {
@@ -139,6 +140,14 @@ impl<S: Service> Ports<S> {
         );
     }
 
+    /// Beats if due; then also hands the session to readers that connected
+    /// since (a restarted stage, a tool attached mid-run).
+    fn beat_if_due(&mut self) {
+        self.heartbeats
+            .beat_if_due(&mut self.stats, run_state::RUNNING);
+        self.session.update_connections();
+    }
+
     fn undelivered(&self) -> u64 {
         self.imu.undelivered() + self.baro.undelivered() + self.gnss.undelivered()
     }
@@ -176,19 +185,18 @@ where
     let waitset = WaitSetBuilder::new()
         .create::<S>()
         .map_err(|e| IpcError::WaitSet(format!("{e:?}")))?;
-    let _health_guard = waitset
-        .attach_notification(health.listener())
-        .map_err(|e| IpcError::WaitSet(format!("{e:?}")))?;
     let _tick = waitset
         .attach_interval(period)
         .map_err(|e| IpcError::WaitSet(format!("{e:?}")))?;
 
     // Acquisition has no inputs: it runs as soon as its publishers exist,
-    // but streams only once every stage downstream has connected.
+    // but streams only once every stage downstream has connected (the
+    // supervisor judges how long that may take).
     ports.heartbeats.beat(&mut ports.stats, run_state::RUNNING);
     if options.supervised {
-        let timeout = Duration::from_secs_f64(config.supervisor.start_timeout_s);
-        let start = std::time::Instant::now();
+        let _health_guard = waitset
+            .attach_notification(health.listener())
+            .map_err(|e| IpcError::WaitSet(format!("{e:?}")))?;
         loop {
             if health
                 .latest()
@@ -202,13 +210,24 @@ where
             ports
                 .heartbeats
                 .beat_if_due(&mut ports.stats, run_state::RUNNING);
-            if start.elapsed() > timeout {
-                return Err(RunError::StartTimeout(timeout));
-            }
         }
     }
 
-    let stopped = stream(&mut stage, &mut ports, &waitset, options.speed)?;
+    let first = match options.resume_after_ns {
+        Some(t) => {
+            tracing::info!(after_s = t as f64 * 1e-9, "acquisition: resuming");
+            stage.skip_through(t)?
+        }
+        None => None,
+    };
+    let stopped = stream(
+        &mut stage,
+        first,
+        &mut ports,
+        &waitset,
+        &health,
+        options.speed,
+    )?;
     if let Some(dir) = &options.out_dir {
         stage.write_rejected_rows(dir);
     }
@@ -240,17 +259,43 @@ where
     Ok(())
 }
 
-/// Streams every row; returns true when stopped by a termination request.
+/// Streams `first` and every row after it; returns true when stopped by a
+/// termination request.
 fn stream<S: Service>(
     stage: &mut AcquisitionStage,
+    first: Option<SourceRow>,
     ports: &mut Ports<S>,
     waitset: &WaitSet<S>,
+    health: &Subscriber<S, Health>,
     speed: Speed,
 ) -> Result<bool, RunError> {
     let start_ns = monotonic_ns();
     let mut first_t: Option<u64> = None;
     let mut rows: u64 = 0;
-    while let Some(row) = stage.next_row()? {
+    // Live sensors come at the hardware's pace; waiting on them is the pacing.
+    let pacing = if stage.is_live() { Speed::Max } else { speed };
+    let wait = ports.heartbeats.period();
+    if !idle(waitset, Duration::ZERO) {
+        return Ok(true);
+    }
+    let mut pending = first;
+    loop {
+        let pulled = match pending.take() {
+            Some(row) => Pull::Row(row),
+            None => stage.pull(wait)?,
+        };
+        let row = match pulled {
+            Pull::Row(row) => row,
+            Pull::End => break,
+            Pull::Idle => {
+                if !idle(waitset, Duration::ZERO) {
+                    return Ok(true);
+                }
+                ports.stats.rows_rejected = stage.rows_rejected();
+                ports.beat_if_due();
+                continue;
+            }
+        };
         let t0 = *first_t.get_or_insert_with(|| {
             let mut session = stage.session();
             session.header.sensor_time_ns = row.t_ns;
@@ -258,7 +303,7 @@ fn stream<S: Service>(
             let _ = ports.session.publish(session);
             row.t_ns
         });
-        if let Speed::Factor(factor) = speed {
+        if let Speed::Factor(factor) = pacing {
             let due = start_ns + ((row.t_ns - t0) as f64 / factor) as u64;
             loop {
                 let now = monotonic_ns();
@@ -268,9 +313,11 @@ fn stream<S: Service>(
                 if !idle(waitset, Duration::from_nanos(due - now)) {
                     return Ok(true);
                 }
-                ports
-                    .heartbeats
-                    .beat_if_due(&mut ports.stats, run_state::RUNNING);
+                // A health wake-up left pending would make every later
+                // wait return at once (a spin, which starves the core under
+                // SCHED_FIFO).
+                health.drain_events();
+                ports.beat_if_due();
             }
         } else if rows.is_multiple_of(64) && !idle(waitset, Duration::ZERO) {
             return Ok(true);
@@ -280,9 +327,7 @@ fn stream<S: Service>(
         if rows.is_multiple_of(16) {
             ports.stats.rows_rejected = stage.rows_rejected();
             ports.stats.samples_dropped = ports.undelivered();
-            ports
-                .heartbeats
-                .beat_if_due(&mut ports.stats, run_state::RUNNING);
+            ports.beat_if_due();
         }
     }
     Ok(false)

@@ -1,15 +1,18 @@
 //! The transport-free acquisition stage: source rows in, wire samples out.
 
 use crate::convert;
+use crate::live::{LiveError, LivePull, LiveSource};
+use crate::recording::{RecordingError, RecordingSource};
 use crate::source::SourceSpec;
 use pns_acquisition_core::csv_v1::{self, CsvError};
 use pns_acquisition_core::geomag::{CalendarDate, earth_field};
 use pns_acquisition_core::sim::{SimError, Simulator};
 use pns_acquisition_core::{Metadata, RawSample};
 use pns_config::PnsConfig;
-use pns_msgs::{Baro, Gnss, Header, Imu, Session, source_kind};
+use pns_msgs::{Baro, Gnss, Header, Imu, Session, imu_status, source_kind};
 use std::fs::File;
 use std::io::BufReader;
+use std::time::Duration;
 
 /// Why acquisition cannot go on.
 #[derive(Debug, thiserror::Error)]
@@ -28,6 +31,42 @@ pub enum AcquisitionError {
     /// The simulator refused its settings.
     #[error("simulator: {0}")]
     Sim(#[from] SimError),
+    /// A `.pnsrec` recording is unusable (layout, truncation, corruption).
+    #[error(transparent)]
+    Recording(#[from] RecordingError),
+    /// A live sensor cannot be set up or read.
+    #[error("live source: {0}")]
+    Live(#[from] LiveError),
+}
+
+/// What [`AcquisitionStage::pull`] brought.
+// Boxing the row would allocate per sample; the enum lives on the stack.
+#[allow(clippy::large_enum_variant)]
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Pull {
+    /// The next row.
+    Row(SourceRow),
+    /// No sample within the wait (live sensors only).
+    Idle,
+    /// The source ended (or the duration is over).
+    End,
+}
+
+/// What a source yields: raw readings to convert, or wire samples as
+/// recorded (status bits included).
+#[allow(clippy::large_enum_variant)]
+enum Next {
+    Raw(RawSample, Extra),
+    Wire(Imu, Option<Baro>, Option<Gnss>),
+    Idle,
+    End,
+}
+
+/// Beyond a raw sample: what a live sensor adds.
+#[derive(Debug, Clone, Copy, Default)]
+struct Extra {
+    saturated: bool,
+    satellites: u32,
 }
 
 /// One row as wire samples; headers carry sensor time only (the runtime
@@ -47,6 +86,35 @@ pub struct SourceRow {
 enum Source {
     Sim(Box<Simulator>),
     Csv(Box<csv_v1::Reader<BufReader<File>>>),
+    Recording(Box<RecordingSource>),
+    Live(Box<LiveSource>),
+}
+
+/// Metadata of a recording, from its session sample.
+fn recording_metadata(session: Option<&Session>) -> Metadata {
+    let finite = |v: f64| Some(v).filter(|v| v.is_finite());
+    let Some(s) = session else {
+        return Metadata::default();
+    };
+    let mut entries = vec![("source".to_owned(), "pns-record".to_owned())];
+    for (key, value) in [
+        ("rate_hz", s.imu_rate_hz),
+        ("declination_deg", s.declination_deg),
+        ("reference_lat_deg", s.reference_lat_deg),
+        ("reference_lon_deg", s.reference_lon_deg),
+        ("reference_alt_m", s.reference_alt_m),
+    ] {
+        if value.is_finite() {
+            entries.push((key.to_owned(), value.to_string()));
+        }
+    }
+    Metadata {
+        declination_deg: finite(s.declination_deg),
+        reference_lat_deg: finite(s.reference_lat_deg),
+        reference_lon_deg: finite(s.reference_lon_deg),
+        reference_alt_m: finite(s.reference_alt_m),
+        entries,
+    }
 }
 
 /// Reads a source and turns its rows into wire samples.
@@ -107,6 +175,35 @@ impl AcquisitionStage {
                     rate,
                 )
             }
+            SourceSpec::Recording { path } => {
+                let recording = RecordingSource::open(path)?;
+                let session = recording.session();
+                let rate = session.map_or(f64::NAN, |s| s.imu_rate_hz);
+                (
+                    Source::Recording(Box::new(recording)),
+                    recording_metadata(session.as_ref()),
+                    source_kind::RECORDING,
+                    rate,
+                )
+            }
+            SourceSpec::Live => {
+                let live = LiveSource::open(&config.live)?;
+                let rate = live.nominal_rate_hz();
+                let l = &config.live;
+                let metadata = Metadata {
+                    declination_deg: l.declination_deg,
+                    reference_lat_deg: l.reference_lat_deg,
+                    reference_lon_deg: l.reference_lon_deg,
+                    reference_alt_m: l.reference_alt_m,
+                    entries: Vec::new(),
+                };
+                (
+                    Source::Live(Box::new(live)),
+                    metadata,
+                    source_kind::LIVE,
+                    rate,
+                )
+            }
         };
         Ok(Self {
             source,
@@ -143,6 +240,16 @@ impl AcquisitionStage {
     /// Where the reference point is known, the World Magnetic Model gives
     /// the expected field and, when the source has none, the declination.
     pub fn session(&self) -> Session {
+        // A recording replays the session it recorded (its expected field
+        // came from the recording build's World Magnetic Model).
+        if let Source::Recording(r) = &self.source
+            && let Some(recorded) = r.session()
+        {
+            return Session {
+                source: self.kind,
+                ..recorded
+            };
+        }
         let m = &self.metadata;
         let nan = f64::NAN;
         let earth = match (m.reference_lat_deg, m.reference_lon_deg) {
@@ -192,11 +299,19 @@ impl AcquisitionStage {
         self.first_t_ns
     }
 
-    /// Rows of a recording skipped as bad.
+    /// True for live sensors (paced by the hardware).
+    pub fn is_live(&self) -> bool {
+        matches!(self.source, Source::Live(_))
+    }
+
+    /// Rows of a recording skipped as bad; for live sensors, the scans
+    /// rejected (truncated, time not advancing), which stay in the stream
+    /// flagged invalid.
     pub fn rows_rejected(&self) -> u64 {
         match &self.source {
             Source::Csv(r) => r.rejected_count(),
-            Source::Sim(_) => 0,
+            Source::Live(l) => l.rejected(),
+            Source::Sim(_) | Source::Recording(_) => 0,
         }
     }
 
@@ -215,7 +330,8 @@ impl AcquisitionStage {
                     )
                 })
                 .collect(),
-            Source::Sim(_) => Vec::new(),
+            Source::Live(l) => l.rejected_messages().to_vec(),
+            Source::Sim(_) | Source::Recording(_) => Vec::new(),
         }
     }
 
@@ -236,32 +352,80 @@ impl AcquisitionStage {
         }
     }
 
-    fn next_raw(&mut self) -> Result<Option<RawSample>, AcquisitionError> {
+    fn next_sample(&mut self, wait: Duration) -> Result<Next, AcquisitionError> {
+        let plain =
+            |raw: Option<RawSample>| raw.map_or(Next::End, |r| Next::Raw(r, Extra::default()));
         match &mut self.source {
-            Source::Sim(sim) => Ok(sim.next().map(|o| o.sample)),
-            Source::Csv(reader) => reader.next_sample().transpose().map_err(Into::into),
+            Source::Sim(sim) => Ok(plain(sim.next().map(|o| o.sample))),
+            Source::Csv(reader) => Ok(plain(reader.next_sample().transpose()?)),
+            Source::Recording(r) => Ok(r
+                .next_row()?
+                .map_or(Next::End, |(imu, baro, gnss)| Next::Wire(imu, baro, gnss))),
+            Source::Live(live) => Ok(match live.pull(wait)? {
+                LivePull::Sample(s) => Next::Raw(
+                    s.raw,
+                    Extra {
+                        saturated: s.saturated,
+                        satellites: s.satellites,
+                    },
+                ),
+                LivePull::End => Next::End,
+                LivePull::Idle => Next::Idle,
+            }),
         }
     }
 
-    /// The next row, or None at the end of the source (or of the duration).
-    pub fn next_row(&mut self) -> Result<Option<SourceRow>, AcquisitionError> {
-        if self.finished {
-            return Ok(None);
+    /// Skips the rows up to `t_ns` (what a predecessor already published,
+    /// on a restart); returns the first row after it.
+    pub fn skip_through(&mut self, t_ns: u64) -> Result<Option<SourceRow>, AcquisitionError> {
+        while let Some(row) = self.next_row()? {
+            if row.t_ns > t_ns {
+                return Ok(Some(row));
+            }
         }
-        let Some(raw) = self.next_raw()? else {
-            self.finished = true;
-            return Ok(None);
+        Ok(None)
+    }
+
+    /// The next row, or None at the end of the source (or of the duration).
+    /// A live source is waited for as long as it takes.
+    pub fn next_row(&mut self) -> Result<Option<SourceRow>, AcquisitionError> {
+        loop {
+            match self.pull(Duration::from_millis(100))? {
+                Pull::Row(row) => return Ok(Some(row)),
+                Pull::End => return Ok(None),
+                Pull::Idle => {}
+            }
+        }
+    }
+
+    /// The next row, waiting at most `wait` for a live sensor.
+    pub fn pull(&mut self, wait: Duration) -> Result<Pull, AcquisitionError> {
+        if self.finished {
+            return Ok(Pull::End);
+        }
+        let next = match self.next_sample(wait)? {
+            Next::Idle => return Ok(Pull::Idle),
+            Next::End => {
+                self.finished = true;
+                return Ok(Pull::End);
+            }
+            next => next,
         };
-        let first = *self.first_t_ns.get_or_insert(raw.t_ns);
+        let t_ns = match &next {
+            Next::Raw(raw, _) => raw.t_ns,
+            Next::Wire(imu, ..) => imu.header.sensor_time_ns,
+            Next::Idle | Next::End => return Ok(Pull::Idle),
+        };
+        let first = *self.first_t_ns.get_or_insert(t_ns);
         if let Some(limit) = self.duration_ns
-            && raw.t_ns.saturating_sub(first) > limit
+            && t_ns.saturating_sub(first) > limit
         {
             self.finished = true;
-            return Ok(None);
+            return Ok(Pull::End);
         }
         let gap = match self.last_t_ns {
             Some(last) => {
-                let dt = raw.t_ns.saturating_sub(last) as f64;
+                let dt = t_ns.saturating_sub(last) as f64;
                 let gap = self.mean_dt_ns > 0.0 && dt > self.gap_periods * self.mean_dt_ns;
                 if !gap {
                     // Follow a drifting rate (recordings without a nominal one).
@@ -275,15 +439,34 @@ impl AcquisitionStage {
             }
             None => false,
         };
-        self.last_t_ns = Some(raw.t_ns);
+        self.last_t_ns = Some(t_ns);
         self.samples += 1;
-        Ok(Some(SourceRow {
-            t_ns: raw.t_ns,
-            imu: convert::imu(&raw, gap),
-            baro: raw
-                .pressure_pa
-                .map(|p| convert::baro(raw.t_ns, p, raw.temperature_c)),
-            gnss: raw.gnss.as_ref().map(|f| convert::gnss(raw.t_ns, f)),
+        Ok(Pull::Row(match next {
+            Next::Raw(raw, extra) => {
+                let mut imu = convert::imu(&raw, gap);
+                if extra.saturated {
+                    imu.status |= imu_status::SATURATED;
+                }
+                SourceRow {
+                    t_ns,
+                    imu,
+                    baro: raw
+                        .pressure_pa
+                        .map(|p| convert::baro(raw.t_ns, p, raw.temperature_c)),
+                    gnss: raw.gnss.as_ref().map(|f| Gnss {
+                        satellites: extra.satellites,
+                        ..convert::gnss(raw.t_ns, f)
+                    }),
+                }
+            }
+            // Recorded samples carry their status bits (a gap included) already.
+            Next::Wire(imu, baro, gnss) => SourceRow {
+                t_ns,
+                imu,
+                baro,
+                gnss,
+            },
+            Next::Idle | Next::End => return Ok(Pull::Idle),
         }))
     }
 }
