@@ -277,10 +277,18 @@ impl Parser<'_> {
             self.report.repeated_fixes += 1;
             return Ok(());
         }
-        if let Some(previous) = stream.last_sensor()
-            && sensor <= previous
+        // A fix is placed at its app time, which must increase; its UTC
+        // time may lag (a stale fix of another provider, logged late) and
+        // is not a time axis.
+        let (clock, time, previous) = if tag == Tag::Gnss {
+            ("app", app, stream.app.last().copied())
+        } else {
+            ("sensor", sensor, stream.last_sensor())
+        };
+        if let Some(previous) = previous
+            && time <= previous
         {
-            let what = if sensor == previous {
+            let what = if time == previous {
                 "repeats"
             } else {
                 "goes back from"
@@ -288,7 +296,7 @@ impl Parser<'_> {
             return self.bad(
                 line,
                 format!(
-                    "{} sensor time {sensor} s {what} the previous one ({previous} s)",
+                    "{} {clock} time {time} s {what} the previous one ({previous} s)",
                     tag.name()
                 ),
             );
