@@ -55,7 +55,11 @@ pub struct BiasSettings {
     /// Largest plausible bias, °/s: an update that would imply more is an
     /// outlier (a disturbed fix over a short baseline), not a bias.
     pub max_bias_dps: f64,
-    /// Initial bias sigma before any initialisation, °/s (paper: 100).
+    /// Initial bias sigma before any initialisation, °/s (default 3: a
+    /// third of `max_bias_dps`, the largest bias the filter accepts; the
+    /// paper uses 100, i.e. unknown, and relies on a standstill first —
+    /// without one, compass fixes over short baselines would set the bias
+    /// to their noise over the baseline, degrees per second).
     pub initial_bias_sigma_dps: f64,
     /// Initial azimuth sigma, degrees (paper: 3).
     pub initial_azimuth_sigma_deg: f64,
@@ -76,7 +80,7 @@ impl Default for BiasSettings {
             kalman_noise_floor_deg2: 0.001,
             kalman_max_rejections: 0,
             max_bias_dps: 10.0,
-            initial_bias_sigma_dps: 100.0,
+            initial_bias_sigma_dps: 3.0,
             initial_azimuth_sigma_deg: 3.0,
             gyro_noise_dps: 0.1,
         }
@@ -845,7 +849,11 @@ mod tests {
 
     #[test]
     fn kalman_forced_updates_are_frequent_while_the_bias_is_unknown_then_rare() {
-        let mut f = BiasFilter::new(BiasSettings::default());
+        // The paper's prior: a bias wholly unknown (100 °/s).
+        let mut f = BiasFilter::new(BiasSettings {
+            initial_bias_sigma_dps: 100.0,
+            ..BiasSettings::default()
+        });
         f.align(AzimuthFix {
             azimuth_rad: 0.0,
             sigma_rad: 3f64.to_radians(),

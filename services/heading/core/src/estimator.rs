@@ -197,7 +197,10 @@ pub struct HeadingEstimator {
     first_t_ns: Option<u64>,
     last_t_ns: Option<u64>,
     last_yaw_rate: f64,
+    /// Direction of gravity for the vertical specific force (steps, rest).
     gravity: GravityTracker,
+    /// Direction of gravity for pitch and roll (`gravity_tau_s`).
+    attitude_gravity: GravityTracker,
     attitude: Attitude,
     calibration: HorizontalCalibration,
     calibrated: bool,
@@ -262,6 +265,7 @@ impl HeadingEstimator {
             last_t_ns: None,
             last_yaw_rate: 0.0,
             gravity: GravityTracker::new(settings.attitude_tau_s),
+            attitude_gravity: GravityTracker::new(settings.gravity_tau_s),
             attitude: Attitude::default(),
             calibration: settings.calibration,
             calibrated: false,
@@ -502,15 +506,20 @@ impl HeadingEstimator {
         // Attitude and the vertical specific force: the filtered direction
         // of gravity, turned with the gyroscope between samples.
         let mut up_accel = 0.0;
-        let down = self
+        let step_down = self
             .gravity
+            .update(acc_ok.then_some(&f), gyro_ok.then_some(&g), dt_s);
+        let down = self
+            .attitude_gravity
             .update(acc_ok.then_some(&f), gyro_ok.then_some(&g), dt_s);
         if acc_ok && let Some(down) = down {
             if let Some(a) = Attitude::from_down(&down) {
                 self.attitude = self.with_offsets(a);
             }
+        }
+        if acc_ok && let Some(step_down) = step_down {
             let gravity = self.gravity.filtered().map_or(0.0, |v| v.norm());
-            up_accel = -f.dot(&down) - gravity;
+            up_accel = -f.dot(&step_down) - gravity;
         }
 
         // Gyro: raw yaw rate, standstill bias (3.5), propagation. Over a gap
@@ -867,8 +876,12 @@ impl HeadingEstimator {
             self.filter.predict_step(duration);
         }
 
-        if fusing && self.filter.aligned() && self.disturbed && !was_disturbed {
-            self.restart_bridge();
+        if fusing && self.filter.aligned() && self.disturbed {
+            if !was_disturbed {
+                self.restart_bridge();
+            }
+            // Also a walk that starts disturbed (aligned on a disturbed
+            // compass) has a compass to requalify.
             if self.quarantine.is_none() {
                 self.quarantine = Some((t_ns, 0));
             }
@@ -917,7 +930,9 @@ impl HeadingEstimator {
                     azimuth_rad: c_stride,
                     sigma_rad: sigma
                         .hypot(self.disturbed_share * self.missed_disturbance_rad(raw))
-                        .hypot(self.field_deflection_rad)
+                        // The deflection is a bound (up to asin(d/H)):
+                        // any angle within it, so its sigma is bound/√3.
+                        .hypot(self.field_deflection_rad / 3f64.sqrt())
                         .hypot(wander),
                     t_ns,
                 };
@@ -925,16 +940,37 @@ impl HeadingEstimator {
                 // paper resumes the compass here): until it agrees with the
                 // bridged gyro within the update threshold for a few windows,
                 // or the bridge is as long as a gyro can be trusted, the
-                // statistical gate does not apply.
-                let threshold = self.settings.bias.kalman_update_threshold_deg.to_radians();
+                // statistical gate does not apply. The agreement asked for
+                // is the threshold, or what the bridged gyro itself may be
+                // off by (2σ) when that is more: a hand-held unit's gyro
+                // bridging a turn with a bias still uncertain cannot agree
+                // within the threshold with the right compass either.
+                let threshold = self
+                    .settings
+                    .bias
+                    .kalman_update_threshold_deg
+                    .to_radians()
+                    .max(2.0 * self.filter.sigma_azimuth());
                 let quarantined = self.quarantine.filter(|(since, _)| {
                     t_ns.saturating_sub(*since) as f64 * 1e-9 < self.settings.max_bridge_s
                 });
-                let gate = quarantined.map(|_| threshold);
+                // A requalifying compass corrects the azimuth only: a bias
+                // learned from a fix that may still be disturbed, over the
+                // long baseline of a bridge, would carry its error into
+                // every bridge after it.
+                let kalman = self.settings.bias.method == crate::BiasMethod::Kalman;
                 let considered = if self.standstill.still() {
                     self.filter.consider_at_rest(fix, g_stride)
+                } else if quarantined.is_some() && kalman {
+                    let innovation = wrap_pi(c_stride - g_stride);
+                    if innovation.abs() > threshold {
+                        self.filter.consider_gated(fix, g_stride, Some(threshold))
+                    } else {
+                        self.filter.consider_at_rest(fix, g_stride)
+                    }
                 } else {
-                    self.filter.consider_gated(fix, g_stride, gate)
+                    self.filter
+                        .consider_gated(fix, g_stride, quarantined.map(|_| threshold))
                 };
                 self.quarantine = match (quarantined, considered) {
                     (None, _) => None,
@@ -953,7 +989,12 @@ impl HeadingEstimator {
                     }
                     Considered::Rejected { innovation_rad } => {
                         self.stats.rejected_fixes += 1;
-                        if self.refused.add(innovation_rad, fix.sigma_rad) {
+                        // Only a disagreement the bridged gyro's own
+                        // uncertainty can explain (3σ): a gyro known to a
+                        // few degrees is right against a field that is
+                        // steadily, but wrongly, deflected.
+                        let due = self.refused.add(innovation_rad, fix.sigma_rad);
+                        if due && self.refused.mean().abs() <= 3.0 * self.filter.sigma_azimuth() {
                             // A steady field the gates kept refusing, window
                             // after window, with one and the same innovation:
                             // the gyro azimuth is what is off (aligned during
@@ -1148,7 +1189,12 @@ impl HeadingEstimator {
     }
 
     /// Eq. (3.5) on a straight line: while the bias is still unknown, a few
-    /// steps walked straight (the compass steady) give the mean raw rate.
+    /// steps walked straight (the compass steady) give the mean raw rate
+    /// over the whole stretch, less the compass's own change over it. One
+    /// window alone would not do: a hand-held or pocketed unit sways by
+    /// tens of degrees within a step, so one window's mean rate is off by
+    /// degrees per second. The sigma is what the compass can tell over the
+    /// stretch (its spread, at least the residual, at both ends).
     fn straight_line_initialisation(&mut self, w: &Window, compass: Option<f64>) {
         if self.filter.bias_known() || self.disturbed || w.seconds <= 0.0 {
             return;
@@ -1158,22 +1204,34 @@ impl HeadingEstimator {
         };
         const STEPS: usize = 6;
         let mut spread: f64 = 0.0;
+        let mut oldest = None;
         for k in 0..STEPS {
-            match self.history_back(k).and_then(|r| r.compass) {
-                Some(c) => spread = spread.max(wrap_pi(c - now).abs()),
-                None => return,
+            match self.history_back(k) {
+                Some(r) if r.compass.is_some() => {
+                    spread = spread.max(r.compass.map_or(0.0, |c| wrap_pi(c - now).abs()));
+                    oldest = Some(r);
+                }
+                _ => return,
             }
         }
-        if spread < 3f64.to_radians() && (w.raw_yaw_integral / w.seconds).is_finite() {
-            let samples = u64::from(w.samples);
+        let Some(start) = oldest else {
+            return;
+        };
+        let seconds = self.seconds - start.seconds;
+        let turned = start.compass.map_or(0.0, |c| wrap_pi(now - c));
+        let rate = (self.raw_integral - start.raw_integral - turned) / seconds;
+        if spread < 3f64.to_radians() && seconds > 0.0 && rate.is_finite() {
+            let samples = self.samples_total.saturating_sub(start.samples);
             let (b, sigma) = initial_bias(
-                w.raw_yaw_integral / w.seconds,
+                rate,
                 samples,
                 self.settings.bias.gyro_noise_dps.to_radians(),
             );
-            // Hip sway makes one window a noisy sample of the mean rate.
+            let compass = std::f64::consts::SQRT_2
+                * spread.max(self.settings.compass_residual_deg.to_radians())
+                / seconds;
             self.filter
-                .initialise_bias(b, sigma.max(0.2f64.to_radians()));
+                .initialise_bias(b, sigma.hypot(compass).max(0.2f64.to_radians()));
             self.last_bias_update_ns = Some(w.start_ns);
             self.stats.bias_initialisations += 1;
         }

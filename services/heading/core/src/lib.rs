@@ -108,8 +108,15 @@ pub struct HeadingSettings {
     pub roll_offset_deg: f64,
     /// What the fused azimuth is made of.
     pub azimuth_source: AzimuthSource,
-    /// Time constant of the low-pass filter on the specific force, s.
+    /// Time constant of the low-pass filter on the specific force, s: the
+    /// vertical specific force the step and standstill detectors see.
     pub attitude_tau_s: f64,
+    /// Time constant with which the gyro-propagated direction of gravity
+    /// behind pitch and roll (tilt compensation, yaw rate) is pulled onto
+    /// the specific force, s. The gyroscope carries the rotations, so it
+    /// can be longer than `attitude_tau_s`: the gait's accelerations then
+    /// tilt it less, which a hand-held or pocketed unit needs.
+    pub gravity_tau_s: f64,
     /// 1-sigma of pitch and roll from the filtered accelerations, degrees (eq. 1.5).
     pub attitude_sigma_deg: f64,
     /// Magnetometer noise, µT.
@@ -163,6 +170,7 @@ impl Default for HeadingSettings {
             roll_offset_deg: 0.0,
             azimuth_source: AzimuthSource::Fused,
             attitude_tau_s: 1.0,
+            gravity_tau_s: 5.0,
             attitude_sigma_deg: 1.0,
             mag_noise_ut: 0.3,
             compass_residual_deg: 2.0,
@@ -208,6 +216,9 @@ impl HeadingSettings {
         }
         if !(self.attitude_tau_s > 0.0 && self.attitude_tau_s < 60.0) {
             return Err(OutOfRange("attitude_tau_s", "0 < tau < 60 s"));
+        }
+        if !(self.gravity_tau_s > 0.0 && self.gravity_tau_s < 60.0) {
+            return Err(OutOfRange("gravity_tau_s", "0 < tau < 60 s"));
         }
         for (value, name) in [
             (self.attitude_sigma_deg, "attitude_sigma_deg"),
