@@ -707,9 +707,13 @@ fn ipol(dir: &Path, track: &Track, ev: &mut Evaluation) -> Result<(), String> {
         "U-turn checkpoint: error of the distance from the start (the direction is unknown)"
             .to_owned(),
     );
-    ev.main_metric = ev.distance_error_m.map(|v| MainMetric {
-        name: "distance_error_abs_m",
-        value: v.abs(),
+    // The main metric is the loop closure: the walk ends where it began,
+    // so it is the position error at a point whose truth is exact. The
+    // distance is scored too, but on its own it only compares two
+    // uncalibrated step lengths (a person's stride is not in the defaults).
+    ev.main_metric = ev.end_error_m.map(|v| MainMetric {
+        name: "loop_closure_m",
+        value: v,
         unit: "m",
     });
     Ok(())

@@ -6,9 +6,11 @@ README's "Real recordings" table (Markdown) on stdout.
     tools/scripts/real-recordings.py [--data ../shared/data] [--pns target/release/pns] [--out out/real]
 
 Each recording's main metric (lower is better) is the one `pns eval` names:
-IPIN the 75th percentile of the landmark error, Tyrex the heading RMS of
-the unit, IPOL the distance error (steps are scored too, but the baseline
-uses the same step detector). `--json FILE` also writes every evaluation.
+IPIN the 75th percentile of the landmark error (the competition's), Tyrex
+the heading RMS of the unit against motion capture, IPOL the loop closure
+(the walk ends at its start; distance and steps are shown beside it, the
+baseline uses the same step detector). `--json FILE` also writes every
+evaluation.
 """
 
 import argparse
@@ -49,7 +51,7 @@ def detail(e):
         return (f"walk dir {fmt(e['walk_direction_rms_deg'], 0)}°, "
                 f"p75 {fmt(e['horizontal_p75_m'], 1)} m")
     if f == "ipol":
-        return (f"steps {e['step_count_error']:+d}, closure {fmt(e['end_error_m'], 1)} m, "
+        return (f"steps {e['step_count_error']:+d}, distance {fmt(e['distance_error_m'], 1)} m, "
                 f"U-turn {fmt(e['turn_error_deg'], 0)}°")
     return f"p75 {fmt(e['horizontal_p75_m'], 1)} m"
 
