@@ -56,7 +56,13 @@ fn table(path: &Path) -> (Vec<String>, Vec<Vec<String>>) {
 fn assert_same_rows(got: &Path, want: &Path) {
     let (gh, grows) = table(got);
     let (wh, wrows) = table(want);
-    assert_eq!(grows.len(), wrows.len(), "{} vs {}", got.display(), want.display());
+    assert_eq!(
+        grows.len(),
+        wrows.len(),
+        "{} vs {}",
+        got.display(),
+        want.display()
+    );
     for (wc, name) in wh.iter().enumerate() {
         let gc = gh
             .iter()
@@ -230,14 +236,20 @@ fn bad_lines_of_a_real_logfile_are_counted_and_named_by_line_and_strict_refuses_
         "{stderr}"
     );
     for line in &bad {
-        assert!(stderr.contains(&format!("bad.txt:{line}:")), "line {line}: {stderr}");
+        assert!(
+            stderr.contains(&format!("bad.txt:{line}:")),
+            "line {line}: {stderr}"
+        );
     }
     // The good rows are all there and strictly increasing.
     let (_, rows) = table(&out);
     assert!(rows.len() > 1000, "{}", rows.len());
     let t: Vec<f64> = rows.iter().map(|r| r[0].parse().unwrap()).collect();
     assert!(t.windows(2).all(|w| w[1] > w[0]));
-    let o = sb.pns(&[&args[..], &["--strict"]].concat()).output().unwrap();
+    let o = sb
+        .pns(&[&args[..], &["--strict"]].concat())
+        .output()
+        .unwrap();
     assert!(!o.status.success());
     let stderr = String::from_utf8_lossy(&o.stderr);
     assert!(stderr.contains(&format!("bad.txt:{}:", bad[0])), "{stderr}");
@@ -270,17 +282,16 @@ fn bad_rows_of_a_real_csv_are_rejected_by_replay_with_their_line_numbers() {
     let input = sb.path("input.csv");
     std::fs::write(&input, lines.join("\n") + "\n").unwrap();
     let out = sb.path("out");
-    let o = sb
-        .run(
-            &[
-                "replay",
-                input.to_str().unwrap(),
-                "--out",
-                out.to_str().unwrap(),
-                "--in-process",
-            ],
-            Duration::from_secs(300),
-        );
+    let o = sb.run(
+        &[
+            "replay",
+            input.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+            "--in-process",
+        ],
+        Duration::from_secs(300),
+    );
     assert_success(&o);
     let s = summary(&out);
     assert_eq!(s["rows_rejected"], 4, "{s}");
@@ -292,7 +303,9 @@ fn bad_rows_of_a_real_csv_are_rejected_by_replay_with_their_line_numbers() {
         .collect();
     for line in [a, b, c, d] {
         assert!(
-            listed.iter().any(|r| r.contains(&format!(":{}:", line + 1))),
+            listed
+                .iter()
+                .any(|r| r.contains(&format!(":{}:", line + 1))),
             "line {}: {listed:?}",
             line + 1
         );
@@ -373,7 +386,11 @@ fn a_hand_held_walk_keeps_the_unit_heading_against_motion_capture() {
     let sb = Sandbox::new("realtyrex");
     // Two minutes of texting while walking loops in a capture room: turns
     // all the time, an undisturbed field.
-    let e = replay_and_eval(&sb, &data.join("tyrex/Jakob_Nexus5_NoDist_Texting"), "tyrex");
+    let e = replay_and_eval(
+        &sb,
+        &data.join("tyrex/Jakob_Nexus5_NoDist_Texting"),
+        "tyrex",
+    );
     assert_eq!(e["truth_format"], "tyrex");
     let rms = e["heading_rms_deg"].as_f64().unwrap();
     assert!(rms < 10.0, "heading RMS {rms}°: {e}");

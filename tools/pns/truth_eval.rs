@@ -482,6 +482,9 @@ fn ipin(dir: &Path, track: &Track, ev: &mut Evaluation) -> Result<(), String> {
     Ok(())
 }
 
+/// One motion-capture sample: t_s, east_m, north_m, yaw_fwd_deg, walk_dir_deg.
+type CaptureSample = (f64, f64, f64, Option<f64>, Option<f64>);
+
 /// Tyrex: 60 Hz motion capture in a room, east/north/up and true north.
 fn tyrex(dir: &Path, track: &Track, ev: &mut Evaluation) -> Result<(), String> {
     let path = dir.join("truth-tyrex.csv");
@@ -497,7 +500,7 @@ fn tyrex(dir: &Path, track: &Track, ev: &mut Evaluation) -> Result<(), String> {
         ],
     )?;
     // (t, east, north, yaw, walk direction), valid samples only.
-    let truth: Vec<(f64, f64, f64, Option<f64>, Option<f64>)> = rows
+    let truth: Vec<CaptureSample> = rows
         .iter()
         .filter_map(|r| match r.as_slice() {
             [Some(t), Some(v), Some(e), Some(n), yaw, walk] if *v > 0.5 => {

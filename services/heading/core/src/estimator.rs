@@ -512,10 +512,11 @@ impl HeadingEstimator {
         let down = self
             .attitude_gravity
             .update(acc_ok.then_some(&f), gyro_ok.then_some(&g), dt_s);
-        if acc_ok && let Some(down) = down {
-            if let Some(a) = Attitude::from_down(&down) {
-                self.attitude = self.with_offsets(a);
-            }
+        if acc_ok
+            && let Some(down) = down
+            && let Some(a) = Attitude::from_down(&down)
+        {
+            self.attitude = self.with_offsets(a);
         }
         if acc_ok && let Some(step_down) = step_down {
             let gravity = self.gravity.filtered().map_or(0.0, |v| v.norm());

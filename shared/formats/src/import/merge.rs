@@ -60,7 +60,13 @@ struct Interpolator<'a> {
 
 impl<'a> Interpolator<'a> {
     fn new(series: &'a [(f64, [f64; 3])]) -> Self {
-        let mut intervals: Vec<f64> = series.windows(2).map(|w| w[1].0 - w[0].0).collect();
+        let mut intervals: Vec<f64> = series
+            .windows(2)
+            .filter_map(|w| match w {
+                [a, b] => Some(b.0 - a.0),
+                _ => None,
+            })
+            .collect();
         intervals.sort_by(f64::total_cmp);
         let median = intervals
             .get(intervals.len() / 2)
