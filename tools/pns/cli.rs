@@ -31,6 +31,8 @@ pub enum Command {
     Calibrate(crate::calibrate::CalibrateArgs),
     /// Score PNS against ground truth (`heading`: every azimuth method on the simulator).
     Eval(crate::eval::EvalArgs),
+    /// Turn another tool's log (IPIN logfile, any CSV with a mapping) into CSV v1.
+    Import(crate::import::ImportArgs),
     /// Print the samples of a live topic, decoded (text or JSON lines).
     Echo(crate::tools::echo::EchoArgs),
     /// Rates, latencies, losses and process states of a live system, refreshed.

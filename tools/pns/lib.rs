@@ -10,9 +10,11 @@ pub mod calibrate_heading;
 pub mod cli;
 pub mod eval;
 pub mod heading_eval;
+pub mod import;
 pub mod inprocess;
 mod launch;
 pub mod tools;
+pub mod truth_eval;
 
 use cli::{
     Cli, Command, ConfigArgs, DeliveryArg, ReplayArgs, RunArgs, ServiceArgs, ServiceName, SimArgs,
@@ -58,6 +60,7 @@ pub fn execute(cli: Cli) -> Result<i32, CliError> {
         Command::Service(args) => service(&args),
         Command::Calibrate(args) => calibrate::run(&args),
         Command::Eval(args) => eval::run(&args),
+        Command::Import(args) => import::run(&args),
         Command::Echo(args) => tools::echo::run(&args),
         Command::Top(args) => tools::top::run(&args),
         Command::Record(args) => tools::record::run(&args),

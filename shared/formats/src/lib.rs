@@ -3,8 +3,10 @@
 //! `summary.json`; the optional `heading.csv`, `gnss.csv` and `covariance.csv` for plots;
 //! and the `.pnsrec` recording format. Writers stream: nothing grows with
 //! the length of a walk.
+//! [`import`] turns logs other tools wrote into CSV v1.
 
 mod extras;
+pub mod import;
 pub mod pnsrec;
 mod resume;
 mod summary;
