@@ -21,14 +21,9 @@ fn repo() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR"))
 }
 
-fn on_path(program: &str) -> bool {
-    std::env::var_os("PATH")
-        .is_some_and(|paths| std::env::split_paths(&paths).any(|dir| dir.join(program).is_file()))
-}
-
 #[test]
 fn deploy_the_systemd_unit_passes_systemd_analyze_verify() {
-    if !on_path("systemd-analyze") {
+    if !common::on_path("systemd-analyze") {
         eprintln!(
             "SKIPPED deploy_the_systemd_unit_passes_systemd_analyze_verify: no systemd-analyze on this machine"
         );

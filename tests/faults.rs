@@ -357,8 +357,9 @@ fn cpu_hog(duration: Duration) -> Vec<std::thread::JoinHandle<()>> {
 fn a_cpu_hog_makes_stages_late_but_nothing_dies() {
     let _serial = serial();
     let sb = Sandbox::new("hog");
-    // Late beyond one sensor period; the pipeline runs at the lowest
-    // priority, so the hog (at the normal one) really takes its cores.
+    // Late beyond one sensor period; the pipeline runs under SCHED_IDLE,
+    // below any niceness, so the hog really takes its cores even when the
+    // tests themselves run niced (plain `nice -n 19` where chrt is missing).
     let config = write_config(
         &sb,
         "hog.toml",
@@ -366,9 +367,17 @@ fn a_cpu_hog_makes_stages_late_but_nothing_dies() {
     );
     let watcher = Watcher::start(&sb.prefix);
     let out = sb.path("hogged");
-    let mut command = std::process::Command::new("nice");
+    let mut command = if common::on_path("chrt") {
+        let mut c = std::process::Command::new("chrt");
+        c.args(["--idle", "0"]);
+        c
+    } else {
+        let mut c = std::process::Command::new("nice");
+        c.args(["-n", "19"]);
+        c
+    };
     command
-        .args(["-n", "19", env!("CARGO_BIN_EXE_pns")])
+        .arg(env!("CARGO_BIN_EXE_pns"))
         .args([
             "run",
             "--source",

@@ -33,13 +33,8 @@ use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
-fn on_path(program: &str) -> bool {
-    std::env::var_os("PATH")
-        .is_some_and(|paths| std::env::split_paths(&paths).any(|dir| dir.join(program).is_file()))
-}
-
 fn have_gpsd() -> bool {
-    on_path("gpsfake") && (on_path("gpsd") || Path::new("/usr/sbin/gpsd").is_file())
+    common::on_path("gpsfake") && (common::on_path("gpsd") || Path::new("/usr/sbin/gpsd").is_file())
 }
 
 /// Makes sure gpsd and gpsfake are there; Err says why they cannot be.
@@ -48,10 +43,10 @@ fn ensure_gpsd() -> Result<(), String> {
         return Ok(());
     }
     let root = nix::unistd::geteuid().is_root();
-    if !root && !on_path("sudo") {
+    if !root && !common::on_path("sudo") {
         return Err("gpsd/gpsfake are missing and this user can neither install packages (not root) nor use sudo".to_owned());
     }
-    if !on_path("apt-get") {
+    if !common::on_path("apt-get") {
         return Err("gpsd/gpsfake are missing and there is no apt-get here".to_owned());
     }
     let apt = |args: &[&str]| {

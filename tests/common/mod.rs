@@ -123,6 +123,12 @@ impl Drop for Sandbox {
     }
 }
 
+/// True when `program` is an executable file in a directory of `PATH`.
+pub fn on_path(program: &str) -> bool {
+    std::env::var_os("PATH")
+        .is_some_and(|paths| std::env::split_paths(&paths).any(|dir| dir.join(program).is_file()))
+}
+
 /// The iceoryx2 configuration of the test domain.
 pub fn test_config() -> iceoryx2::config::Config {
     pns_ipc::load_iceoryx2_config(None, Some(TEST_DOMAIN)).unwrap()
