@@ -353,8 +353,28 @@ fn cpu_hog(duration: Duration) -> Vec<std::thread::JoinHandle<()>> {
         .collect()
 }
 
+/// This process's niceness, from /proc/self/stat (field 19).
+fn own_niceness() -> Option<i32> {
+    let stat = std::fs::read_to_string("/proc/self/stat").ok()?;
+    // Fields after the parenthesised command name; nice is the 17th of them.
+    stat.rsplit_once(')')?
+        .1
+        .split_whitespace()
+        .nth(16)?
+        .parse()
+        .ok()
+}
+
 #[test]
 fn a_cpu_hog_makes_stages_late_but_nothing_dies() {
+    if let Some(nice) = own_niceness().filter(|n| *n > 0) {
+        // The hog runs at the tests' own priority; niced, it no longer
+        // outweighs a pipeline below it enough to delay it by a period.
+        eprintln!(
+            "skipped: the tests run at niceness {nice}; the CPU hog needs them at 0 or below"
+        );
+        return;
+    }
     let _serial = serial();
     let sb = Sandbox::new("hog");
     // Late beyond one sensor period; the pipeline runs under SCHED_IDLE,
