@@ -377,9 +377,10 @@ fn a_cpu_hog_makes_stages_late_but_nothing_dies() {
     }
     let _serial = serial();
     let sb = Sandbox::new("hog");
-    // Late beyond one sensor period; the pipeline runs under SCHED_IDLE,
-    // below any niceness, so the hog really takes its cores even when the
-    // tests themselves run niced (plain `nice -n 19` where chrt is missing).
+    // Late beyond one sensor period; the pipeline runs at the lowest
+    // priority, so the hog (at the normal one) really takes its cores.
+    // (Not SCHED_IDLE: starved that hard, the stages fall silent and are
+    // stalled rather than late.)
     let config = write_config(
         &sb,
         "hog.toml",
@@ -387,16 +388,9 @@ fn a_cpu_hog_makes_stages_late_but_nothing_dies() {
     );
     let watcher = Watcher::start(&sb.prefix);
     let out = sb.path("hogged");
-    let mut command = if common::on_path("chrt") {
-        let mut c = std::process::Command::new("chrt");
-        c.args(["--idle", "0"]);
-        c
-    } else {
-        let mut c = std::process::Command::new("nice");
-        c.args(["-n", "19"]);
-        c
-    };
+    let mut command = std::process::Command::new("nice");
     command
+        .args(["-n", "19"])
         .arg(env!("CARGO_BIN_EXE_pns"))
         .args([
             "run",
