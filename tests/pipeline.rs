@@ -401,3 +401,51 @@ fn ctrl_c_on_the_process_group_stops_every_process_and_leaves_nothing_behind() {
     .unwrap();
     assert_shuts_down_cleanly(&sb, child, &children, &out);
 }
+
+#[test]
+fn a_second_system_under_the_same_prefix_is_refused_and_the_first_runs_on() {
+    let sb = Sandbox::new("twice");
+    let first_out = sb.path("first");
+    let first = sb.spawn(&[
+        "run",
+        "--source",
+        "sim:stadium",
+        "--duration",
+        "5",
+        "--speed",
+        "realtime",
+        "--out",
+        first_out.to_str().unwrap(),
+    ]);
+    // The first system is up once its last stage is.
+    let _ = watch::service_pid(&sb.prefix, "navigation", Duration::from_secs(10));
+    let second_out = sb.path("second");
+    let second = sb.run(
+        &[
+            "run",
+            "--source",
+            "sim:stadium",
+            "--duration",
+            "2",
+            "--speed",
+            "max",
+            "--out",
+            second_out.to_str().unwrap(),
+        ],
+        Duration::from_secs(30),
+    );
+    let stderr = String::from_utf8_lossy(&second.stderr);
+    assert!(!second.status.success(), "{stderr}");
+    assert!(
+        stderr.contains("another PNS system is running under the service prefix"),
+        "{stderr}"
+    );
+    assert!(!second_out.join("summary.json").exists());
+
+    let (status, stderr) = first.wait(Duration::from_secs(30));
+    assert!(status.success(), "{stderr}");
+    let summary = summary(&first_out);
+    assert_eq!(summary["samples_dropped"], 0, "{summary}");
+    assert_eq!(summary["samples_in"], 501, "{summary}");
+    sb.assert_clean();
+}

@@ -116,20 +116,26 @@ pub struct Wake {
     pub stop: bool,
     /// The input attached with a deadline stayed silent beyond it.
     pub missed_deadline: bool,
+    /// The input's listener was notified (its wake-ups want draining); false
+    /// when only a tick or another attachment woke the wait.
+    pub input_notified: bool,
 }
 
-/// Waits on `waitset` up to `timeout`; `deadline` is the guard of an input
-/// attached with [`WaitSet::attach_deadline`], whose misses are reported.
+/// Waits on `waitset` up to `timeout`; `input` is the guard of the input
+/// the stage sleeps on, attached with [`WaitSet::attach_notification`] or
+/// [`WaitSet::attach_deadline`] (whose misses are reported).
 pub fn wait<S: Service>(
     waitset: &WaitSet<S>,
     timeout: std::time::Duration,
-    deadline: Option<&WaitSetGuard<'_, '_, S>>,
+    input: Option<&WaitSetGuard<'_, '_, S>>,
 ) -> Wake {
     let mut missed_deadline = false;
+    let mut input_notified = false;
     let result = waitset.wait_and_process_once_with_timeout(
         |id| {
-            if deadline.is_some_and(|g| id.has_missed_deadline(g)) {
-                missed_deadline = true;
+            if let Some(g) = input {
+                missed_deadline |= id.has_missed_deadline(g);
+                input_notified |= id.has_event_from(g);
             }
             CallbackProgression::Continue
         },
@@ -152,6 +158,7 @@ pub fn wait<S: Service>(
     Wake {
         stop,
         missed_deadline,
+        input_notified,
     }
 }
 

@@ -232,6 +232,14 @@ impl<S: iceoryx2::service::Service> Heartbeats<S> {
         self.next_ns = now.saturating_add(self.period_ns);
     }
 
+    /// How long until the next beat is due (zero when it is): the longest
+    /// a stage may sleep without input. Sleeping this long instead of on a
+    /// fixed tick, a stage with input every period wakes once per sample,
+    /// not once per sample and once per tick.
+    pub fn until_due(&self) -> std::time::Duration {
+        std::time::Duration::from_nanos(self.next_ns.saturating_sub(crate::clock::monotonic_ns()))
+    }
+
     /// Beats if (nearly) a period has passed since the last beat: a process
     /// woken once per period beats on every wake-up even when the wake-up
     /// comes a little early, so its beats stay one period apart.

@@ -98,9 +98,6 @@ where
     );
     let mut deadline_guard = None;
     let mut misses = DeadlineMisses::default();
-    let _tick = waitset
-        .attach_interval(period)
-        .map_err(|e| IpcError::WaitSet(format!("{e:?}")))?;
 
     heartbeats.beat(&mut stats, run_state::STARTING);
     // Supervised, the supervisor decides how long is too long.
@@ -138,7 +135,9 @@ where
     let mut quiet = 0u32;
     let mut finished = false;
     while !finished {
-        let wake = wait(&waitset, period, deadline_guard.as_ref());
+        // No fixed tick: asleep at most until the next heartbeat is due,
+        // so a stage fed every period wakes once per sample.
+        let wake = wait(&waitset, heartbeats.until_due(), deadline_guard.as_ref());
         if wake.stop {
             heartbeats.beat(&mut stats, run_state::STOPPING);
             return Ok(());

@@ -173,9 +173,6 @@ where
     );
     let mut deadline_guard = None;
     let mut misses = DeadlineMisses::default();
-    let _tick = waitset
-        .attach_interval(period)
-        .map_err(|e| IpcError::WaitSet(format!("{e:?}")))?;
 
     heartbeats.beat(&mut stats, run_state::STARTING);
     // Supervised, the supervisor decides how long is too long.
@@ -220,14 +217,23 @@ where
     let mut watermark = 0u64;
     let mut end_of_stream = false;
     while !end_of_stream {
-        let wake = wait(&waitset, period, deadline_guard.as_ref());
+        // No fixed tick: asleep at most until the next heartbeat is due.
+        let wake = wait(
+            &waitset,
+            heartbeats.until_due(),
+            deadline_guard.as_ref().or(steps_guard.as_ref()),
+        );
         if wake.stop {
             output.finish()?;
             heartbeats.beat(&mut stats, run_state::STOPPING);
             return Ok(());
         }
-        heading_sub.drain_events();
-        steps_sub.drain_events();
+        // Heading notifies both events together; a tick leaves nothing to
+        // drain (and each drain is a system call, most often for nothing).
+        if wake.input_notified {
+            heading_sub.drain_events();
+            steps_sub.drain_events();
+        }
         let received_before = stats.samples_in;
         if let Some(session) = session_sub.newest() {
             stage.on_session(&session);

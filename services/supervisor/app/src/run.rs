@@ -50,6 +50,15 @@ pub enum RunError {
     /// `summary.json` cannot be written.
     #[error("summary: {0}")]
     Summary(std::io::Error),
+    /// Another system runs under the same service prefix: its stages would
+    /// read our samples and ours theirs.
+    #[error(
+        "another PNS system is running under the service prefix \"{prefix}\" (its supervisor node is alive); stop it or choose another --prefix"
+    )]
+    PrefixInUse {
+        /// The prefix.
+        prefix: String,
+    },
 }
 
 /// How a run ended.
@@ -343,20 +352,7 @@ impl Supervisor<'_> {
     /// not our child, or whose exit we have not seen yet).
     fn node_is_dead<S: Service>(&self, domain: &Domain, p: u32) -> bool {
         let name = format!("{}{}", self.node_prefix, process::name(p));
-        let mut dead = false;
-        let _ = Node::<S>::list(domain.config(), |state| {
-            if let NodeState::Dead(view) = &state
-                && view
-                    .details()
-                    .as_ref()
-                    .is_some_and(|d| d.name().as_str() == name)
-            {
-                dead = true;
-                return CallbackProgression::Stop;
-            }
-            CallbackProgression::Continue
-        });
-        dead
+        node_registered::<S>(domain, &name, false)
     }
 
     fn thresholds(&self) -> Thresholds {
@@ -471,6 +467,25 @@ impl Supervisor<'_> {
     }
 }
 
+/// Whether a node of this name is registered alive (`alive`) or dead in
+/// the domain.
+fn node_registered<S: Service>(domain: &Domain, name: &str, alive: bool) -> bool {
+    let mut found = false;
+    let _ = Node::<S>::list(domain.config(), |state| {
+        let view = match &state {
+            NodeState::Alive(view) if alive => view.details().as_ref(),
+            NodeState::Dead(view) if !alive => view.details().as_ref(),
+            _ => None,
+        };
+        if view.is_some_and(|d| d.name().as_str() == name) {
+            found = true;
+            return CallbackProgression::Stop;
+        }
+        CallbackProgression::Continue
+    });
+    found
+}
+
 /// Runs the pipeline to its end (or to a termination request) and writes
 /// `summary.json`.
 pub fn run<S: Service>(
@@ -482,7 +497,13 @@ where
     pns_ipc::Listener<S>: pns_ipc::SynchronousMultiplexing,
 {
     let wall = Instant::now();
-    let node = domain.node::<S>(&format!("{}supervisor", domain.prefix()))?;
+    let node_name = format!("{}supervisor", domain.prefix());
+    if node_registered::<S>(domain, &node_name, true) {
+        return Err(RunError::PrefixInUse {
+            prefix: domain.prefix().to_owned(),
+        });
+    }
+    let node = domain.node::<S>(&node_name)?;
     let services = Services {
         session: domain.open::<S, Session>(&node)?,
         imu: domain.open::<S, Imu>(&node)?,
