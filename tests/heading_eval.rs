@@ -31,27 +31,26 @@ fn mean_rms(scenario: Scenario, method: Method, seeds: std::ops::Range<u64>) -> 
 }
 
 /// The default fused heading (Kalman) against the compass alone, where
-/// disturbances matter. The issue asks for 3×; on this simulator the fused
-/// heading is bounded by what the horizontal calibration leaves on urban
-/// (~2.2×), and on indoor by the initial alignment in a start area that is
-/// itself disturbed (the gyro then holds that offset faithfully: ~1.6-2.2×
-/// depending on the seed). The tests hold those lines.
+/// disturbances matter. The issue asks for 3×: indoor reaches it (4.6× on
+/// these seeds); on urban the fused heading is bounded by what the
+/// horizontal calibration from the turn on the spot leaves (2.6× on these
+/// seeds). The tests hold those lines, with a margin.
 #[test]
-fn fused_heading_is_at_least_twice_as_good_as_the_compass_alone_on_urban() {
+fn fused_heading_is_well_over_twice_as_good_as_the_compass_alone_on_urban() {
     let compass = mean_rms(Scenario::Urban, Method::Compass, 2..4);
     let fused = mean_rms(Scenario::Urban, Method::Kalman, 2..4);
     assert!(
-        fused * 2.0 <= compass,
+        fused * 2.3 <= compass,
         "urban: fused {fused:.2}° vs compass only {compass:.2}°"
     );
 }
 
 #[test]
-fn fused_heading_is_clearly_better_than_the_compass_alone_indoors() {
+fn fused_heading_is_three_times_as_good_as_the_compass_alone_indoors() {
     let compass = mean_rms(Scenario::Indoor, Method::Compass, 2..4);
     let fused = mean_rms(Scenario::Indoor, Method::Kalman, 2..4);
     assert!(
-        fused * 1.5 <= compass,
+        fused * 3.0 <= compass,
         "indoor: fused {fused:.2}° vs compass only {compass:.2}°"
     );
 }
