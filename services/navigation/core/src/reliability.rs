@@ -4,19 +4,10 @@
 //! the east/north effect of the largest disturbance that stays under the
 //! detection threshold, accumulated since the last absolute fix (Figure 8).
 
-/// Redundancy number of the azimuth, Table 1: 0 % magnetic disturbances
-/// and a long period without gyro bias update, 25 % disturbances with a
-/// recent update, 50 % magnetically stable without a recent update, 75 %
-/// stable with one; +25 % when a GPS azimuth was computed.
-pub fn redundancy_pct(disturbed: bool, recent_bias_update: bool, gnss_azimuth: bool) -> f64 {
-    let base = match (disturbed, recent_bias_update) {
-        (true, false) => 0.0,
-        (true, true) => 25.0,
-        (false, false) => 50.0,
-        (false, true) => 75.0,
-    };
-    base + if gnss_azimuth { 25.0 } else { 0.0 }
-}
+/// Redundancy number of the azimuth, Table 1 (heading computes it per
+/// sample; navigation re-evaluates it per step with what it knows of the
+/// inputs' health and its own GNSS course).
+pub use pns_heading_core::redundancy_pct;
 
 /// Table 2, satellites: a recent satellite position gives 50 %, none 0 %.
 pub const SATELLITE_PCT: f64 = 50.0;
