@@ -399,3 +399,23 @@ fn a_hand_held_walk_keeps_the_unit_heading_against_motion_capture() {
     let p75 = e["horizontal_p75_m"].as_f64().unwrap();
     assert!(p75 < 8.0, "position p75 {p75} m: {e}");
 }
+
+#[test]
+fn a_phone_swung_in_the_hand_keeps_its_heading_against_motion_capture() {
+    let Some(data) = data_dir() else {
+        eprintln!("no ../shared/data beside the checkout: skipped");
+        return;
+    };
+    let sb = Sandbox::new("realswing");
+    // Two minutes of walking loops with the phone swinging in the hand:
+    // ±40° of roll and ±30° of pitch every step. A yaw rate taken from a
+    // filtered attitude drifted here by 0.5 °/s (RMS 54°); the compass
+    // alone scatters by about 15°.
+    let e = replay_and_eval(
+        &sb,
+        &data.join("tyrex/Jakob_Nexus5_NoDist_Swinging"),
+        "swing",
+    );
+    let rms = e["heading_rms_deg"].as_f64().unwrap();
+    assert!(rms < 22.0, "heading RMS {rms}°: {e}");
+}

@@ -9,7 +9,8 @@
 //! filter only has to remove accelerations, not lag behind rotations
 //! (a complementary filter). Without rotation it is the paper's filter.
 
-use nalgebra::Vector3;
+use crate::angles::wrap_pi;
+use nalgebra::{UnitQuaternion, Vector3};
 
 /// First-order low-pass filter of a vector, driven by the sample interval so
 /// that jittered or gappy timestamps keep the intended time constant.
@@ -66,6 +67,14 @@ pub struct GravityTracker {
 /// Time constant of the horizontal gyro bias estimate, s.
 const BIAS_TAU_S: f64 = 30.0;
 
+/// Fastest rotation of a sample that teaches the tracker its horizontal
+/// gyro bias, rad/s (57 °/s). The integral term takes a steady tilt of the
+/// filtered vector for a bias; a unit that swings (a hand, a pocket, at
+/// hundreds of degrees per second) tilts it too, in step with the swing's
+/// accelerations, and would teach it a bias the gyroscope does not have.
+/// A belt sways far slower than this, and learns as before.
+const SLOW_RADPS: f64 = 1.0;
+
 /// Largest horizontal gyro bias the tracker estimates, rad/s (5 °/s).
 const MAX_BIAS_RADPS: f64 = 0.087;
 
@@ -98,6 +107,7 @@ impl GravityTracker {
             self.filtered = f.copied();
             return self.down();
         };
+        let slow = gyro_radps.is_some_and(|w| w.norm() < SLOW_RADPS);
         if let Some(w) = gyro_radps {
             // A vector fixed in the world turns the other way in the body
             // frame: v' = R(−ω·dt)·v, exactly (Rodrigues).
@@ -114,7 +124,7 @@ impl GravityTracker {
             // v × f = −v × ε is then τ·|v|² times Δb across v.
             let norm2 = v.norm_squared().max(1e-6);
             let bias = self.bias_radps + v.cross(f) * (dt_s / (self.tau_s * BIAS_TAU_S * norm2));
-            if bias.iter().all(|b| b.is_finite()) {
+            if slow && bias.iter().all(|b| b.is_finite()) {
                 self.bias_radps = bias.map(|b| b.clamp(-MAX_BIAS_RADPS, MAX_BIAS_RADPS));
             }
             let alpha = dt_s / (self.tau_s + dt_s);
@@ -136,6 +146,76 @@ impl GravityTracker {
     /// The filtered specific force, m/s² (body frame).
     pub fn filtered(&self) -> Option<Vector3<f64>> {
         self.filtered
+    }
+}
+
+/// The azimuth's change from the gyroscope, through the unit's whole
+/// orientation turned with the body rates.
+///
+/// The Euler rate of the yaw, (ω_y sinφ + ω_z cosφ)/cosθ, is exact only
+/// with the exact attitude. A unit that swings (a hand, a pocket) turns at
+/// hundreds of degrees per second about horizontal axes, and whatever the
+/// filtered attitude gets wrong in step with the swing turns a part of that
+/// into yaw rate: on the Tyrex recording of a phone swung in the hand the
+/// Euler rate drifted by about 0.5 °/s (heading RMS 51° against motion
+/// capture), with a good gyroscope. Here the orientation is turned with
+/// the gyroscope itself (one rotation per sample, exactly), so the attitude
+/// and the yaw are one rotation, and its tilt is only pulled slowly onto
+/// the filtered attitude, without touching the yaw (16° on that recording).
+/// For a unit that barely rotates (a belt) it is the Euler rate.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct YawIntegrator {
+    /// Time constant of the pull onto the filtered attitude, s.
+    tau_s: f64,
+    /// Body to level frame (north, east, down), the yaw arbitrary.
+    orientation: Option<UnitQuaternion<f64>>,
+}
+
+impl YawIntegrator {
+    /// An integrator that starts at the first attitude it is given and
+    /// pulls its tilt onto the attitudes with time constant `tau_s` (that
+    /// of the attitude filter: its attitude is good on that time scale).
+    pub fn new(tau_s: f64) -> Self {
+        Self {
+            tau_s,
+            orientation: None,
+        }
+    }
+
+    /// Turns the orientation by the body rate `gyro_radps` over `dt_s`, then
+    /// pulls its tilt towards `attitude` (None: none known). Returns the
+    /// yaw's change, rad (None until an attitude arrived).
+    pub fn update(
+        &mut self,
+        gyro_radps: &Vector3<f64>,
+        attitude: Option<&Attitude>,
+        dt_s: f64,
+    ) -> Option<f64> {
+        let q = match (self.orientation, attitude) {
+            (Some(q), _) => q,
+            (None, Some(a)) => UnitQuaternion::from_euler_angles(a.roll_rad, a.pitch_rad, 0.0),
+            (None, None) => return None,
+        };
+        let (_, _, yaw_before) = q.euler_angles();
+        let turned = q * UnitQuaternion::from_scaled_axis(gyro_radps * dt_s);
+        let (roll, pitch, yaw) = turned.euler_angles();
+        let pulled = match attitude {
+            Some(a) => {
+                let gain = dt_s / (self.tau_s + dt_s);
+                UnitQuaternion::from_euler_angles(
+                    roll + gain * wrap_pi(a.roll_rad - roll),
+                    pitch + gain * (a.pitch_rad - pitch),
+                    yaw,
+                )
+            }
+            None => turned,
+        };
+        if !pulled.coords.iter().all(|c| c.is_finite()) {
+            self.orientation = None;
+            return None;
+        }
+        self.orientation = Some(pulled);
+        Some(wrap_pi(yaw - yaw_before))
     }
 }
 
@@ -288,5 +368,110 @@ mod tests {
             lp.update(x, 0.01);
         }
         assert_abs_diff_eq!(lp.value().unwrap(), x, epsilon = 1e-6);
+    }
+
+    /// A phone swung in a hand (an arm of 0.6 m, ±35° at 0.9 Hz, held
+    /// rolled by 60°) by a walker going round a circle of 4 m radius at
+    /// 1.2 m/s, with a perfect gyroscope: its body rates, the specific
+    /// force it feels (centripetal, swing and gravity), and the truth.
+    struct SwungPhone;
+
+    impl SwungPhone {
+        const TURN_RATE: f64 = 1.2 / 4.0;
+
+        fn swing(t: f64) -> f64 {
+            35f64.to_radians() * (2.0 * core::f64::consts::PI * 0.9 * t).sin()
+        }
+
+        /// Body (FRD) to north-east-down: the walker's heading, the swing
+        /// about the walker's right axis, the roll of the phone in the hand.
+        fn orientation(t: f64) -> UnitQuaternion<f64> {
+            UnitQuaternion::from_euler_angles(0.0, 0.0, Self::TURN_RATE * t)
+                * UnitQuaternion::from_euler_angles(0.0, Self::swing(t), 0.0)
+                * UnitQuaternion::from_euler_angles(60f64.to_radians(), 0.0, 0.0)
+        }
+
+        fn position(t: f64) -> Vector3<f64> {
+            let heading = Self::TURN_RATE * t - core::f64::consts::FRAC_PI_2;
+            let shoulder = Vector3::new(4.0 * heading.cos(), 4.0 * heading.sin(), -1.4);
+            // The hand hangs 0.6 m below the shoulder and swings with the arm.
+            let hanging = UnitQuaternion::from_euler_angles(0.0, 0.0, Self::TURN_RATE * t)
+                * UnitQuaternion::from_euler_angles(0.0, Self::swing(t), 0.0)
+                * Vector3::new(0.0, 0.0, 0.6);
+            shoulder + hanging
+        }
+
+        /// The body rate that turns the phone from t to t + dt.
+        fn rate(t: f64, dt: f64) -> Vector3<f64> {
+            (Self::orientation(t).inverse() * Self::orientation(t + dt)).scaled_axis() / dt
+        }
+
+        fn specific_force(t: f64, dt: f64) -> Vector3<f64> {
+            let accel = (Self::position(t + dt) - 2.0 * Self::position(t) + Self::position(t - dt))
+                / (dt * dt);
+            Self::orientation(t).inverse() * (accel - Vector3::new(0.0, 0.0, 9.81))
+        }
+    }
+
+    /// The swung phone's yaw, integrated with the attitude of a tracker fed
+    /// what the phone feels (as in the estimator), stays on the truth: the
+    /// orientation turns with the rates, the pull leaves the yaw alone.
+    #[test]
+    fn a_swinging_unit_yaws_with_its_gyro() {
+        let dt = 0.005;
+        let mut tracker = GravityTracker::new(5.0);
+        let mut integrator = YawIntegrator::new(5.0);
+        let mut yaw = 0.0;
+        let seconds = 120.0;
+        for k in 0..(seconds / dt) as u64 {
+            let t = k as f64 * dt;
+            let rate = SwungPhone::rate(t, dt);
+            let down = tracker.update(
+                Some(&SwungPhone::specific_force(t + dt, dt)),
+                Some(&rate),
+                dt,
+            );
+            let attitude = down.and_then(|d| Attitude::from_down(&d)).unwrap();
+            yaw += integrator.update(&rate, Some(&attitude), dt).unwrap();
+        }
+        assert_abs_diff_eq!(
+            yaw,
+            SwungPhone::TURN_RATE * seconds,
+            epsilon = 2f64.to_radians()
+        );
+    }
+
+    /// Swinging at hundreds of degrees per second, the gait's
+    /// accelerations and the rotation together look like a gyro bias to
+    /// the tracker's integral term (learning from every sample, it took
+    /// 0.44 °/s from this perfect gyroscope); it learns only from slow
+    /// samples, which leave a third of that.
+    #[test]
+    fn a_swinging_unit_teaches_the_tracker_no_gyro_bias() {
+        let dt = 0.005;
+        let mut tracker = GravityTracker::new(5.0);
+        for k in 0..(120.0 / dt) as u64 {
+            let t = k as f64 * dt;
+            tracker.update(
+                Some(&SwungPhone::specific_force(t + dt, dt)),
+                Some(&SwungPhone::rate(t, dt)),
+                dt,
+            );
+        }
+        let bias = tracker.bias_radps().norm().to_degrees();
+        assert!(bias < 0.2, "learned {bias} °/s from swinging");
+    }
+
+    #[test]
+    fn the_integrator_waits_for_an_attitude_and_then_turns_with_the_gyro() {
+        let mut integrator = YawIntegrator::new(5.0);
+        let yaw_rate = Vector3::new(0.0, 0.0, 0.5);
+        assert_eq!(integrator.update(&yaw_rate, None, 0.01), None);
+        let level = Attitude::default();
+        let turned = integrator.update(&yaw_rate, Some(&level), 0.01).unwrap();
+        assert_abs_diff_eq!(turned, 0.005, epsilon = 1e-12);
+        // Without an attitude it goes on with the gyroscope alone.
+        let turned = integrator.update(&yaw_rate, None, 0.01).unwrap();
+        assert_abs_diff_eq!(turned, 0.005, epsilon = 1e-12);
     }
 }

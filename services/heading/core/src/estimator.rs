@@ -14,7 +14,7 @@
 //! walk.
 
 use crate::angles::{CircularMean, wrap_pi, wrap_two_pi};
-use crate::attitude::{Attitude, GravityTracker};
+use crate::attitude::{Attitude, GravityTracker, YawIntegrator};
 use crate::bias::{AzimuthFix, BiasFilter, Considered, initial_bias};
 use crate::calibration::{CalibrationFit, fit_horizontal_with};
 use crate::compass::{Horizontal, HorizontalCalibration, azimuth_sigma, tilt_compensate, vertical};
@@ -202,6 +202,8 @@ pub struct HeadingEstimator {
     /// Direction of gravity for pitch and roll (`gravity_tau_s`).
     attitude_gravity: GravityTracker,
     attitude: Attitude,
+    /// The azimuth's change from the gyroscope (the whole orientation).
+    yaw: YawIntegrator,
     calibration: HorizontalCalibration,
     calibrated: bool,
     last_fit: Option<CalibrationFit>,
@@ -267,6 +269,7 @@ impl HeadingEstimator {
             gravity: GravityTracker::new(settings.attitude_tau_s),
             attitude_gravity: GravityTracker::new(settings.gravity_tau_s),
             attitude: Attitude::default(),
+            yaw: YawIntegrator::new(settings.gravity_tau_s),
             calibration: settings.calibration,
             calibrated: false,
             last_fit: None,
@@ -512,12 +515,15 @@ impl HeadingEstimator {
         let down = self
             .attitude_gravity
             .update(acc_ok.then_some(&f), gyro_ok.then_some(&g), dt_s);
-        if acc_ok
+        let attitude = if acc_ok
             && let Some(down) = down
             && let Some(a) = Attitude::from_down(&down)
         {
             self.attitude = self.with_offsets(a);
-        }
+            Some(self.attitude)
+        } else {
+            None
+        };
         if acc_ok && let Some(step_down) = step_down {
             let gravity = self.gravity.filtered().map_or(0.0, |v| v.norm());
             up_accel = -f.dot(&step_down) - gravity;
@@ -526,7 +532,9 @@ impl HeadingEstimator {
         // Gyro: raw yaw rate, standstill bias (3.5), propagation. Over a gap
         // the last rate stands in for the missing samples.
         let yaw_rate = if gyro_ok {
-            self.attitude.yaw_rate(&g)
+            self.yaw
+                .update(&g, attitude.as_ref(), dt_s)
+                .map_or_else(|| self.attitude.yaw_rate(&g), |turned| turned / dt_s)
         } else {
             self.filter.bias()
         };
@@ -542,8 +550,11 @@ impl HeadingEstimator {
                 self.settings.bias.gyro_noise_dps.to_radians(),
             );
             // Standing is never perfectly still: a floor for what
-            // residual sway and settling leave in the mean.
-            let sigma = sigma.max(REST_BIAS_FLOOR_DPS.to_radians());
+            // residual sway and settling leave in the mean, and what the
+            // rest's own slow wander says (batch means).
+            let sigma = sigma
+                .max(rest.batch_sigma_radps)
+                .max(REST_BIAS_FLOOR_DPS.to_radians());
             self.filter.observe_bias(b, sigma);
             self.last_rest = Some((imu.t_ns, b, sigma));
             self.last_bias_update_ns = Some(imu.t_ns);

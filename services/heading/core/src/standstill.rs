@@ -60,6 +60,52 @@ pub struct RestBias {
     pub mean_rate_radps: f64,
     /// Samples averaged.
     pub samples: u64,
+    /// Sigma of the mean from the spread of its half-second block means
+    /// (batch means), rad/s; 0 with fewer than two blocks. White sensor
+    /// noise alone gives about what σ_ω/√n does; a unit that is only
+    /// nearly still (held in a hand, a body swaying) wanders slowly, its
+    /// rate samples are correlated, and σ_ω/√n would claim a bias far
+    /// better than the rest can tell.
+    pub batch_sigma_radps: f64,
+}
+
+/// Length of one block of the batch means, s.
+const BLOCK_S: f64 = 0.5;
+
+/// Running sums of block means (batch means of correlated samples).
+#[derive(Debug, Clone, Copy, Default)]
+struct BatchMeans {
+    block_sum: f64,
+    block_count: u64,
+    blocks: u64,
+    mean_sum: f64,
+    mean_square_sum: f64,
+}
+
+impl BatchMeans {
+    fn add(&mut self, x: f64, samples_per_block: u64) {
+        self.block_sum += x;
+        self.block_count += 1;
+        if self.block_count >= samples_per_block.max(1) {
+            let m = self.block_sum / self.block_count as f64;
+            self.blocks += 1;
+            self.mean_sum += m;
+            self.mean_square_sum += m * m;
+            self.block_sum = 0.0;
+            self.block_count = 0;
+        }
+    }
+
+    /// Standard error of the mean of the complete blocks.
+    fn sigma(&self) -> f64 {
+        if self.blocks < 2 {
+            return 0.0;
+        }
+        let k = self.blocks as f64;
+        let mean = self.mean_sum / k;
+        let variance = ((self.mean_square_sum - k * mean * mean) / (k - 1.0)).max(0.0);
+        (variance / k).sqrt()
+    }
 }
 
 /// Samples held back before they count: the smoothed detector notices the
@@ -80,6 +126,7 @@ pub struct StandstillDetector {
     delayed: usize,
     sum: f64,
     count: u64,
+    batches: BatchMeans,
     last_emit_ns: u64,
     dt_s: f64,
 }
@@ -102,6 +149,7 @@ impl StandstillDetector {
             delayed: 0,
             sum: 0.0,
             count: 0,
+            batches: BatchMeans::default(),
             last_emit_ns: 0,
             dt_s: 0.01,
         }
@@ -124,6 +172,7 @@ impl StandstillDetector {
         Some(RestBias {
             mean_rate_radps: self.sum / self.count as f64,
             samples: self.count,
+            batch_sigma_radps: self.batches.sigma(),
         })
     }
 
@@ -153,6 +202,7 @@ impl StandstillDetector {
                 self.last_emit_ns = t_ns;
                 self.sum = 0.0;
                 self.count = 0;
+                self.batches = BatchMeans::default();
                 self.delayed = 0;
                 None
             }
@@ -164,6 +214,8 @@ impl StandstillDetector {
                 {
                     self.sum += old;
                     self.count += 1;
+                    let per_block = (BLOCK_S / self.dt_s.max(1e-4)).round() as u64;
+                    self.batches.add(*old, per_block);
                 }
                 if let Some(cell) = self.delay.get_mut(slot) {
                     *cell = yaw_rate_radps;
@@ -262,6 +314,55 @@ mod tests {
         assert!(
             (last.mean_rate_radps - bias).abs() < 0.05f64.to_radians(),
             "{estimates:?}"
+        );
+    }
+
+    /// Feeds a 6-s rest at 100 Hz whose yaw rate is `rate(k)`; the last estimate.
+    fn rest_with(rate: impl Fn(u64) -> f64) -> RestBias {
+        let mut d = StandstillDetector::new(StandstillSettings::default());
+        let mut last = None;
+        for k in 0..700u64 {
+            let moving = k >= 600;
+            let (g, a) = if moving { (0.5, 2.0) } else { (0.003, 0.01) };
+            if let Some(e) = d.update(k * 10_000_000, [0.0, 0.0, g], a, rate(k), 0.01) {
+                last = Some(e);
+            }
+        }
+        last.expect("a rest estimate")
+    }
+
+    #[test]
+    fn white_noise_gives_a_batch_sigma_near_the_noise_over_root_n() {
+        let noise = 0.01;
+        // A deterministic, uncorrelated ±noise sequence (Weyl), mean 0.
+        let rest = rest_with(|k| {
+            if (k as f64 * 0.618_034).fract() < 0.5 {
+                noise
+            } else {
+                -noise
+            }
+        });
+        let white = noise / (rest.samples as f64).sqrt();
+        assert!(
+            rest.batch_sigma_radps < 2.5 * white,
+            "{} against {white}",
+            rest.batch_sigma_radps
+        );
+    }
+
+    #[test]
+    fn a_slowly_wandering_rest_says_its_mean_is_uncertain() {
+        // A unit held in a hand: ±1 °/s of slow wander (3-s period) on top
+        // of the bias. Its mean is off by up to tenths of a degree per second.
+        let wander = 1f64.to_radians();
+        let rest = rest_with(|k| 0.003 + wander * (k as f64 * 0.01 * 2.0 * PI / 3.0).sin());
+        let white = 0.001 / (rest.samples as f64).sqrt();
+        let error = (rest.mean_rate_radps - 0.003).abs();
+        assert!(rest.batch_sigma_radps > 50.0 * white, "{rest:?}");
+        assert!(
+            rest.batch_sigma_radps > 0.5 * error,
+            "the batch sigma {} should cover the error {error}",
+            rest.batch_sigma_radps
         );
     }
 }
