@@ -154,15 +154,17 @@ impl GravityTracker {
 ///
 /// The Euler rate of the yaw, (ω_y sinφ + ω_z cosφ)/cosθ, is exact only
 /// with the exact attitude. A unit that swings (a hand, a pocket) turns at
-/// hundreds of degrees per second about horizontal axes, and whatever the
-/// filtered attitude gets wrong in step with the swing turns a part of that
-/// into yaw rate: on the Tyrex recording of a phone swung in the hand the
-/// Euler rate drifted by about 0.5 °/s (heading RMS 51° against motion
-/// capture), with a good gyroscope. Here the orientation is turned with
-/// the gyroscope itself (one rotation per sample, exactly), so the attitude
-/// and the yaw are one rotation, and its tilt is only pulled slowly onto
-/// the filtered attitude, without touching the yaw (16° on that recording).
-/// For a unit that barely rotates (a belt) it is the Euler rate.
+/// hundreds of degrees per second about horizontal axes: on the Tyrex
+/// recording of a phone swung in the hand, the Euler rate with the filtered
+/// attitude drifted by about 0.5 °/s (heading RMS 51° against motion
+/// capture) with a good gyroscope. Here the orientation is turned with the
+/// gyroscope itself (one rotation per sample, exactly), so the attitude and
+/// the yaw are one rotation, and its tilt is only pulled onto the filtered
+/// attitude with time constant `tau_s`, without touching the yaw (16° on
+/// that recording). The pull still passes on some of what the filtered
+/// attitude gets wrong in step with a swing; the tracker, turned with the
+/// same gyroscope, keeps that small. For a unit that barely rotates (a
+/// belt) it is the Euler rate.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct YawIntegrator {
     /// Time constant of the pull onto the filtered attitude, s.
