@@ -31,16 +31,14 @@ fn mean_rms(scenario: Scenario, method: Method, seeds: std::ops::Range<u64>) -> 
 }
 
 /// The default fused heading (Kalman) against the compass alone, where
-/// disturbances matter. The issue asks for 3×: indoor reaches it (4.6× on
-/// these seeds); on urban the fused heading is bounded by what the
-/// horizontal calibration from the turn on the spot leaves (2.6× on these
-/// seeds). The tests hold those lines, with a margin.
+/// disturbances matter: the issue asks for 3× (on these seeds urban is at
+/// 3.3×, indoor at 4.4×).
 #[test]
-fn fused_heading_is_well_over_twice_as_good_as_the_compass_alone_on_urban() {
+fn fused_heading_is_three_times_as_good_as_the_compass_alone_on_urban() {
     let compass = mean_rms(Scenario::Urban, Method::Compass, 2..4);
     let fused = mean_rms(Scenario::Urban, Method::Kalman, 2..4);
     assert!(
-        fused * 2.3 <= compass,
+        fused * 3.0 <= compass,
         "urban: fused {fused:.2}° vs compass only {compass:.2}°"
     );
 }

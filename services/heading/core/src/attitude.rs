@@ -56,6 +56,11 @@ impl LowPass3 {
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct GravityTracker {
     tau_s: f64,
+    /// The time constant while the unit swings (a hand, a pocket), s.
+    swing_tau_s: f64,
+    /// Mean square of the rotation rate across "down", (rad/s)², smoothed
+    /// over [`SWING_WINDOW_S`].
+    swing_ms: f64,
     /// The filtered specific force, body frame, m/s² (−g·down at rest).
     filtered: Option<Vector3<f64>>,
     /// Gyro bias about the horizontal axes, rad/s: a bias b turned into the
@@ -75,17 +80,48 @@ const BIAS_TAU_S: f64 = 30.0;
 /// A belt sways far slower than this, and learns as before.
 const SLOW_RADPS: f64 = 1.0;
 
+/// Time over which the tracker measures how the unit swings, s (a few strides).
+const SWING_WINDOW_S: f64 = 2.0;
+
+/// RMS rotation rate across the vertical up to which the tracker keeps its
+/// short time constant, rad/s: the sway of a unit on a belt (the
+/// simulator's 0.34, a waist-worn Xsens 0.3-0.9); a phone in a trouser
+/// pocket turns at about 1, one swung in the hand at 2.
+const SWING_REF_RADPS: f64 = 0.5;
+
 /// Largest horizontal gyro bias the tracker estimates, rad/s (5 °/s).
 const MAX_BIAS_RADPS: f64 = 0.087;
 
 impl GravityTracker {
     /// A tracker whose specific-force filter has time constant `tau_s`.
     pub fn new(tau_s: f64) -> Self {
+        Self::with_swing(tau_s, tau_s)
+    }
+
+    /// A tracker with time constant `tau_s` for a unit that barely rotates
+    /// across the vertical (a belt, a phone held in front) and up to
+    /// `swing_tau_s` for one that swings (a hand, a pocket; see
+    /// [`GravityTracker::tau_s`]). A swinging unit feels accelerations of
+    /// the swing (ω²r, the tangential one) that a short filter turns into
+    /// tilt; a belt has only the gait's, and the gyroscope's own errors,
+    /// turned into the vector, favour a short one.
+    pub fn with_swing(tau_s: f64, swing_tau_s: f64) -> Self {
         Self {
             tau_s,
+            swing_tau_s,
+            swing_ms: 0.0,
             filtered: None,
             bias_radps: Vector3::zeros(),
         }
+    }
+
+    /// The time constant in use, s: `tau_s` up to an RMS rotation rate
+    /// across the vertical of [`SWING_REF_RADPS`], growing with its square
+    /// beyond (the swing's accelerations, ω²r and the tangential one, grow
+    /// so), up to `swing_tau_s`.
+    pub fn tau_s(&self) -> f64 {
+        let swing = self.swing_ms / (SWING_REF_RADPS * SWING_REF_RADPS);
+        (self.tau_s * swing.max(1.0)).min(self.swing_tau_s.max(self.tau_s))
     }
 
     /// The estimated gyro bias about the horizontal axes, rad/s (body frame).
@@ -109,6 +145,12 @@ impl GravityTracker {
         };
         let slow = gyro_radps.is_some_and(|w| w.norm() < SLOW_RADPS);
         if let Some(w) = gyro_radps {
+            let across = w.cross(&v).norm() / v.norm().max(1e-6);
+            let weight = dt_s / (SWING_WINDOW_S + dt_s);
+            self.swing_ms += (across * across - self.swing_ms) * weight;
+        }
+        let tau_s = self.tau_s();
+        if let Some(w) = gyro_radps {
             // A vector fixed in the world turns the other way in the body
             // frame: v' = R(−ω·dt)·v, exactly (Rodrigues).
             let w = w - self.bias_radps;
@@ -123,11 +165,11 @@ impl GravityTracker {
             // A residual bias Δb tilts the filtered vector by ε = τ·(v × Δb);
             // v × f = −v × ε is then τ·|v|² times Δb across v.
             let norm2 = v.norm_squared().max(1e-6);
-            let bias = self.bias_radps + v.cross(f) * (dt_s / (self.tau_s * BIAS_TAU_S * norm2));
+            let bias = self.bias_radps + v.cross(f) * (dt_s / (tau_s * BIAS_TAU_S * norm2));
             if slow && bias.iter().all(|b| b.is_finite()) {
                 self.bias_radps = bias.map(|b| b.clamp(-MAX_BIAS_RADPS, MAX_BIAS_RADPS));
             }
-            let alpha = dt_s / (self.tau_s + dt_s);
+            let alpha = dt_s / (tau_s + dt_s);
             v += (f - v) * alpha;
         }
         if v.iter().all(|x| x.is_finite()) {
@@ -408,6 +450,15 @@ mod tests {
             (Self::orientation(t).inverse() * Self::orientation(t + dt)).scaled_axis() / dt
         }
 
+        /// Feeds `tracker` the sample from t to t + dt.
+        fn feed(tracker: &mut GravityTracker, t: f64, dt: f64) -> Option<Vector3<f64>> {
+            tracker.update(
+                Some(&Self::specific_force(t + dt, dt)),
+                Some(&Self::rate(t, dt)),
+                dt,
+            )
+        }
+
         fn specific_force(t: f64, dt: f64) -> Vector3<f64> {
             let accel = (Self::position(t + dt) - 2.0 * Self::position(t) + Self::position(t - dt))
                 / (dt * dt);
@@ -427,14 +478,11 @@ mod tests {
         let seconds = 120.0;
         for k in 0..(seconds / dt) as u64 {
             let t = k as f64 * dt;
-            let rate = SwungPhone::rate(t, dt);
-            let down = tracker.update(
-                Some(&SwungPhone::specific_force(t + dt, dt)),
-                Some(&rate),
-                dt,
-            );
+            let down = SwungPhone::feed(&mut tracker, t, dt);
             let attitude = down.and_then(|d| Attitude::from_down(&d)).unwrap();
-            yaw += integrator.update(&rate, Some(&attitude), dt).unwrap();
+            yaw += integrator
+                .update(&SwungPhone::rate(t, dt), Some(&attitude), dt)
+                .unwrap();
         }
         assert_abs_diff_eq!(
             yaw,
@@ -454,11 +502,7 @@ mod tests {
         let mut tracker = GravityTracker::new(5.0);
         for k in 0..(120.0 / dt) as u64 {
             let t = k as f64 * dt;
-            tracker.update(
-                Some(&SwungPhone::specific_force(t + dt, dt)),
-                Some(&SwungPhone::rate(t, dt)),
-                dt,
-            );
+            SwungPhone::feed(&mut tracker, t, dt);
         }
         let bias = tracker.bias_radps().norm().to_degrees();
         assert!(bias < 0.2, "learned {bias} °/s from swinging");
@@ -475,5 +519,30 @@ mod tests {
         // Without an attitude it goes on with the gyroscope alone.
         let turned = integrator.update(&yaw_rate, None, 0.01).unwrap();
         assert_abs_diff_eq!(turned, 0.005, epsilon = 1e-12);
+    }
+
+    /// The tracker keeps its short time constant for a unit that sways like
+    /// a belt, and takes the long one for the swung phone.
+    #[test]
+    fn the_time_constant_grows_for_a_swinging_unit_only() {
+        let dt = 0.005;
+        let mut swung = GravityTracker::with_swing(2.0, 5.0);
+        let mut belt = GravityTracker::with_swing(2.0, 5.0);
+        for k in 0..(10.0 / dt) as u64 {
+            let t = k as f64 * dt;
+            SwungPhone::feed(&mut swung, t, dt);
+            // A belt: ±3° of roll at the step rate, turning slowly.
+            let sway = 3f64.to_radians() * 2.0 * core::f64::consts::PI * 0.9;
+            let rate = Vector3::new(
+                sway * (2.0 * core::f64::consts::PI * 0.9 * t).cos(),
+                0.0,
+                0.2,
+            );
+            belt.update(Some(&Vector3::new(0.0, 0.0, -9.81)), Some(&rate), dt);
+        }
+        assert_abs_diff_eq!(belt.tau_s(), 2.0);
+        assert_abs_diff_eq!(swung.tau_s(), 5.0);
+        // Without a swing it is the one time constant of `new`.
+        assert_abs_diff_eq!(GravityTracker::new(1.0).tau_s(), 1.0);
     }
 }

@@ -199,7 +199,7 @@ pub struct HeadingEstimator {
     last_yaw_rate: f64,
     /// Direction of gravity for the vertical specific force (steps, rest).
     gravity: GravityTracker,
-    /// Direction of gravity for pitch and roll (`gravity_tau_s`).
+    /// Direction of gravity for pitch and roll (`gravity_tau_s`, `gravity_swing_tau_s`).
     attitude_gravity: GravityTracker,
     attitude: Attitude,
     /// The azimuth's change from the gyroscope (the whole orientation).
@@ -267,9 +267,12 @@ impl HeadingEstimator {
             last_t_ns: None,
             last_yaw_rate: 0.0,
             gravity: GravityTracker::new(settings.attitude_tau_s),
-            attitude_gravity: GravityTracker::new(settings.gravity_tau_s),
+            attitude_gravity: GravityTracker::with_swing(
+                settings.gravity_tau_s,
+                settings.gravity_swing_tau_s,
+            ),
             attitude: Attitude::default(),
-            yaw: YawIntegrator::new(settings.gravity_tau_s),
+            yaw: YawIntegrator::new(settings.gravity_swing_tau_s),
             calibration: settings.calibration,
             calibrated: false,
             last_fit: None,

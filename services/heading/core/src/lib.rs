@@ -113,10 +113,15 @@ pub struct HeadingSettings {
     pub attitude_tau_s: f64,
     /// Time constant with which the gyro-propagated direction of gravity
     /// behind pitch and roll (tilt compensation, yaw rate) is pulled onto
-    /// the specific force, s. The gyroscope carries the rotations, so it
-    /// can be longer than `attitude_tau_s`: the gait's accelerations then
-    /// tilt it less, which a hand-held or pocketed unit needs.
+    /// the specific force, s, for a unit that barely rotates across the
+    /// vertical (a belt, a phone held in front): short, so that the
+    /// gyroscope's own errors turned into it stay small.
     pub gravity_tau_s: f64,
+    /// The longest it grows to while the unit swings (a hand, a pocket),
+    /// s: with the square of the RMS rotation rate across the vertical
+    /// beyond a belt's 0.5 rad/s, so that the swing's own accelerations
+    /// tilt it less.
+    pub gravity_swing_tau_s: f64,
     /// 1-sigma of pitch and roll from the filtered accelerations, degrees (eq. 1.5).
     pub attitude_sigma_deg: f64,
     /// Magnetometer noise, µT.
@@ -170,7 +175,8 @@ impl Default for HeadingSettings {
             roll_offset_deg: 0.0,
             azimuth_source: AzimuthSource::Fused,
             attitude_tau_s: 1.0,
-            gravity_tau_s: 5.0,
+            gravity_tau_s: 2.0,
+            gravity_swing_tau_s: 5.0,
             attitude_sigma_deg: 1.0,
             mag_noise_ut: 0.3,
             compass_residual_deg: 2.0,
@@ -219,6 +225,9 @@ impl HeadingSettings {
         }
         if !(self.gravity_tau_s > 0.0 && self.gravity_tau_s < 60.0) {
             return Err(OutOfRange("gravity_tau_s", "0 < tau < 60 s"));
+        }
+        if !(self.gravity_swing_tau_s > 0.0 && self.gravity_swing_tau_s < 60.0) {
+            return Err(OutOfRange("gravity_swing_tau_s", "0 < tau < 60 s"));
         }
         for (value, name) in [
             (self.attitude_sigma_deg, "attitude_sigma_deg"),
