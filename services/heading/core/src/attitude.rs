@@ -240,9 +240,17 @@ impl YawIntegrator {
             (None, Some(a)) => UnitQuaternion::from_euler_angles(a.roll_rad, a.pitch_rad, 0.0),
             (None, None) => return None,
         };
-        let (_, _, yaw_before) = q.euler_angles();
+        let (_, pitch_before, yaw_before) = q.euler_angles();
         let turned = q * UnitQuaternion::from_scaled_axis(gyro_radps * dt_s);
         let (roll, pitch, yaw) = turned.euler_angles();
+        let yaw_change = if pitch_before.abs().max(pitch.abs()) > GIMBAL_PITCH_RAD {
+            // The azimuth of an x axis near the vertical is ill-defined and
+            // its Euler angle jumps by up to 180° from one sample to the
+            // next: the turn about the vertical stands in for it.
+            (q * (gyro_radps * dt_s)).z
+        } else {
+            wrap_pi(yaw - yaw_before)
+        };
         let pulled = match attitude {
             Some(a) => {
                 let gain = dt_s / (self.tau_s + dt_s);
@@ -259,9 +267,13 @@ impl YawIntegrator {
             return None;
         }
         self.orientation = Some(pulled);
-        Some(wrap_pi(yaw - yaw_before))
+        Some(yaw_change)
     }
 }
+
+/// Pitch beyond which [`YawIntegrator`] takes the turn about the vertical
+/// for the yaw's change, rad (80°).
+const GIMBAL_PITCH_RAD: f64 = 1.396_263_401_595_463_6;
 
 /// Pitch and roll, rad (FRD: pitch positive nose up, roll positive right side down).
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
@@ -544,5 +556,38 @@ mod tests {
         assert_abs_diff_eq!(swung.tau_s(), 5.0);
         // Without a swing it is the one time constant of `new`.
         assert_abs_diff_eq!(GravityTracker::new(1.0).tau_s(), 1.0);
+    }
+
+    /// A unit turned over in the hand through the vertical (pitch 90°, an
+    /// x axis without azimuth) while rolling: near the vertical the Euler
+    /// yaw turns faster than the unit itself does (and flips by 180° where
+    /// it crosses exactly); the integrator's change stays the turn about
+    /// the vertical, never more than the rotation.
+    #[test]
+    fn through_the_vertical_the_yaw_change_stays_bounded() {
+        let dt = 0.01;
+        let mut integrator = YawIntegrator::new(5.0);
+        let start = Attitude {
+            pitch_rad: 85f64.to_radians(),
+            roll_rad: 0.0,
+        };
+        // Pitching up through 90° and on, rolling at the same time.
+        let rate = Vector3::new(0.5, 1.0, 0.0);
+        assert!(
+            integrator
+                .update(&Vector3::zeros(), Some(&start), dt)
+                .is_some()
+        );
+        let mut total = 0.0;
+        for _ in 0..30 {
+            let turned = integrator.update(&rate, None, dt).unwrap();
+            assert!(
+                turned.abs() <= rate.norm() * dt + 1e-12,
+                "a yaw change of {:.1}° in one sample",
+                turned.to_degrees()
+            );
+            total += turned;
+        }
+        assert!(total.abs() < 0.3, "{total}");
     }
 }
