@@ -15,9 +15,9 @@ use std::time::Duration;
 /// What the watcher saw, in order.
 #[derive(Debug, Default, Clone)]
 pub struct Seen {
-    /// (time seen, ns; sample).
+    /// (publish time, CLOCK_MONOTONIC ns; sample).
     pub health: Vec<(u64, Health)>,
-    /// (time seen, ns; sample).
+    /// (publish time, CLOCK_MONOTONIC ns; sample).
     pub heartbeats: Vec<(u64, Heartbeat)>,
 }
 
@@ -91,11 +91,15 @@ impl Watcher {
             while !stop2.load(Ordering::Relaxed) {
                 let now = monotonic_ns();
                 let mut s = seen2.lock().unwrap();
+                // When the sample was published (CLOCK_MONOTONIC, the
+                // publisher's): what the supervisor decided and when, not
+                // when this thread, on a loaded machine, got to look.
+                let published = |t: u64| if t > 0 { t } else { now };
                 while let Some(h) = health_sub.receive() {
-                    s.health.push((now, h));
+                    s.health.push((published(h.header.publish_ns), h));
                 }
                 while let Some(hb) = heartbeat_sub.receive() {
-                    s.heartbeats.push((now, hb));
+                    s.heartbeats.push((published(hb.header.publish_ns), hb));
                 }
                 drop(s);
                 health_sub.drain_events();
