@@ -72,21 +72,16 @@ pub struct GravityTracker {
 /// Time constant of the horizontal gyro bias estimate, s.
 const BIAS_TAU_S: f64 = 30.0;
 
-/// Fastest rotation of a sample that teaches the tracker its horizontal
-/// gyro bias, rad/s (57 °/s). The integral term takes a steady tilt of the
-/// filtered vector for a bias; a unit that swings (a hand, a pocket, at
-/// hundreds of degrees per second) tilts it too, in step with the swing's
-/// accelerations, and would teach it a bias the gyroscope does not have.
-/// A belt sways far slower than this, and learns as before.
-const SLOW_RADPS: f64 = 1.0;
-
 /// Time over which the tracker measures how the unit swings, s (a few strides).
 const SWING_WINDOW_S: f64 = 2.0;
 
 /// RMS rotation rate across the vertical up to which the tracker keeps its
-/// short time constant, rad/s: the sway of a unit on a belt (the
-/// simulator's 0.34, a waist-worn Xsens 0.3-0.9); a phone in a trouser
-/// pocket turns at about 1, one swung in the hand at 2.
+/// short time constant and learns its horizontal gyro bias, rad/s: the sway
+/// of a unit on a belt (the simulator's 0.34, a waist-worn Xsens 0.3-0.9);
+/// a phone in a trouser pocket turns at about 1, one swung in the hand at 2.
+/// The integral term takes a steady tilt of the filtered vector for a
+/// bias; a swinging unit tilts it too, in step with the swing's
+/// accelerations, and would teach it a bias the gyroscope does not have.
 const SWING_REF_RADPS: f64 = 0.5;
 
 /// Largest horizontal gyro bias the tracker estimates, rad/s (5 °/s).
@@ -143,14 +138,10 @@ impl GravityTracker {
             self.filtered = f.copied();
             return self.down();
         };
-        let slow = gyro_radps.is_some_and(|w| w.norm() < SLOW_RADPS);
         if let Some(w) = gyro_radps {
             let across = w.cross(&v).norm() / v.norm().max(1e-6);
             let weight = dt_s / (SWING_WINDOW_S + dt_s);
             self.swing_ms += (across * across - self.swing_ms) * weight;
-        }
-        let tau_s = self.tau_s();
-        if let Some(w) = gyro_radps {
             // A vector fixed in the world turns the other way in the body
             // frame: v' = R(−ω·dt)·v, exactly (Rodrigues).
             let w = w - self.bias_radps;
@@ -161,12 +152,15 @@ impl GravityTracker {
                 v = v * cos + axis.cross(&v) * sin + axis * axis.dot(&v) * (1.0 - cos);
             }
         }
+        let tau_s = self.tau_s();
+        let learns_bias =
+            gyro_radps.is_some() && self.swing_ms <= SWING_REF_RADPS * SWING_REF_RADPS;
         if let Some(f) = f {
             // A residual bias Δb tilts the filtered vector by ε = τ·(v × Δb);
             // v × f = −v × ε is then τ·|v|² times Δb across v.
             let norm2 = v.norm_squared().max(1e-6);
             let bias = self.bias_radps + v.cross(f) * (dt_s / (tau_s * BIAS_TAU_S * norm2));
-            if slow && bias.iter().all(|b| b.is_finite()) {
+            if learns_bias && bias.iter().all(|b| b.is_finite()) {
                 self.bias_radps = bias.map(|b| b.clamp(-MAX_BIAS_RADPS, MAX_BIAS_RADPS));
             }
             let alpha = dt_s / (tau_s + dt_s);
@@ -217,8 +211,8 @@ pub struct YawIntegrator {
 
 impl YawIntegrator {
     /// An integrator that starts at the first attitude it is given and
-    /// pulls its tilt onto the attitudes with time constant `tau_s` (that
-    /// of the attitude filter: its attitude is good on that time scale).
+    /// pulls its tilt onto the attitudes with time constant `tau_s` (the
+    /// attitude filter's longest: its attitude is good on that time scale).
     pub fn new(tau_s: f64) -> Self {
         Self {
             tau_s,
@@ -505,9 +499,9 @@ mod tests {
 
     /// Swinging at hundreds of degrees per second, the gait's
     /// accelerations and the rotation together look like a gyro bias to
-    /// the tracker's integral term (learning from every sample, it took
-    /// 0.44 °/s from this perfect gyroscope); it learns only from slow
-    /// samples, which leave a third of that.
+    /// the tracker's integral term (learning throughout, it took 0.44 °/s
+    /// from this perfect gyroscope); it learns only while the unit does not
+    /// swing.
     #[test]
     fn a_swinging_unit_teaches_the_tracker_no_gyro_bias() {
         let dt = 0.005;
