@@ -3,12 +3,31 @@
 //! unweighted (3.6)-(3.13), exponential (3.14)-(3.19) and a step-indexed
 //! Kalman filter with a first-order Gauss-Markov bias (3.20).
 //!
+//! The Kalman filter also carries the compass's deviation: the part of a
+//! compass fix's error that the next fix shares (a calibration residual
+//! that depends on the heading, a building's field that depends on where
+//! the walker is, a tilt error that lasts as long as the attitude filter's
+//! memory). Taken as white noise, such an error is read as a bias: a
+//! compass that reads 5° high on one heading and 5° low on the next, walked
+//! around a room in 20 s, "shows" a gyro bias of 0.5 °/s. As a first-order
+//! Gauss-Markov state that decorrelates with time and with the heading
+//! turned through, it is told apart from the bias (which turns with
+//! nothing) by the filter itself.
+//!
+//! Its bias is a turn-on offset, held, plus the Markov wander of (3.20)
+//! about it: a bias estimate held through a long bridge is as uncertain as
+//! the offset was plus what the wander did since, never less (a Markov
+//! covariance alone would shrink to the wander's stationary sigma in a few
+//! correlation times, and the filter would be sure of a bias it had not
+//! seen for minutes).
+//!
 //! Conventions: the true yaw rate is the measured one minus the bias,
 //! ω̌ = ω − b (3.2); azimuths are clockwise, radians; biases rad/s. Every
 //! filter carries the gyro azimuth φ* (integrated with its bias estimate
 //! and corrected at updates) and reports σ(φ*) and σ(b).
 
 use crate::angles::{wrap_pi, wrap_two_pi};
+use nalgebra::{Matrix4, RowVector4, Vector4};
 
 /// Which update method.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
@@ -41,6 +60,13 @@ pub struct BiasSettings {
     pub kalman_driving_noise_deg2ps: f64,
     /// Kalman: correlation time of the Gauss-Markov bias (1/β), s.
     pub kalman_correlation_time_s: f64,
+    /// Kalman: correlation time of the compass deviation, s: how long the
+    /// field's local error and the attitude's lasts on a straight walk.
+    pub kalman_deviation_correlation_s: f64,
+    /// Kalman: turn after which the compass deviation is a new one,
+    /// degrees (a calibration residual's deviation curve changes over
+    /// about a radian of heading).
+    pub kalman_deviation_turn_deg: f64,
     /// Kalman: update when the predicted azimuth sigma exceeds this, degrees.
     pub kalman_update_threshold_deg: f64,
     /// Kalman: least prediction noise added per step, °², so that the gain
@@ -76,6 +102,8 @@ impl Default for BiasSettings {
             kalman_a: 0.05,
             kalman_driving_noise_deg2ps: 0.05,
             kalman_correlation_time_s: 60.0,
+            kalman_deviation_correlation_s: 20.0,
+            kalman_deviation_turn_deg: 60.0,
             kalman_update_threshold_deg: 4.0,
             kalman_noise_floor_deg2: 0.001,
             kalman_max_rejections: 0,
@@ -100,6 +128,14 @@ impl BiasSettings {
             (
                 self.kalman_correlation_time_s,
                 "bias.kalman_correlation_time_s",
+            ),
+            (
+                self.kalman_deviation_correlation_s,
+                "bias.kalman_deviation_correlation_s",
+            ),
+            (
+                self.kalman_deviation_turn_deg,
+                "bias.kalman_deviation_turn_deg",
             ),
             (
                 self.kalman_update_threshold_deg,
@@ -127,6 +163,16 @@ impl BiasSettings {
         }
         Ok(())
     }
+}
+
+/// Stationary variance of the Kalman filter's bias wander, (rad/s)²:
+/// a²q/2β for the driving noise q of (3.20) and β = 1/correlation time.
+fn wander_variance(settings: &BiasSettings) -> f64 {
+    let q = settings
+        .kalman_driving_noise_deg2ps
+        .to_radians()
+        .to_radians();
+    settings.kalman_a.powi(2) * q * settings.kalman_correlation_time_s / 2.0
 }
 
 /// Eq. (3.5): bias from a period without rotation: the mean measured rate
@@ -214,6 +260,8 @@ pub fn exponential_azimuth_variance(
 }
 
 /// An azimuth measurement for a bias update (compass or GNSS course).
+/// Offered with [`BiasFilter::consider`] it is a compass's, sharing the
+/// compass deviation; with [`BiasFilter::consider_course`] it is not.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct AzimuthFix {
     /// The measured azimuth, rad.
@@ -222,6 +270,26 @@ pub struct AzimuthFix {
     pub sigma_rad: f64,
     /// When, ns.
     pub t_ns: u64,
+}
+
+/// Where a fix comes from, for the Kalman filter: what its error shares
+/// with the next fix's.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Source {
+    /// A compass: φ + d + noise.
+    Compass,
+    /// A GNSS course: φ + noise.
+    Course,
+}
+
+impl Source {
+    /// The measurement row over the Kalman state (φ, o, w, d).
+    fn h(self) -> RowVector4<f64> {
+        match self {
+            Source::Compass => RowVector4::new(1.0, 0.0, 0.0, 1.0),
+            Source::Course => RowVector4::new(1.0, 0.0, 0.0, 0.0),
+        }
+    }
 }
 
 /// What an update did.
@@ -253,10 +321,18 @@ pub struct BiasFilter {
     settings: BiasSettings,
     /// Gyro azimuth φ*, rad.
     azimuth: f64,
-    /// Bias b (b* for the exponential filter), rad/s.
+    /// Bias b (b* for the exponential filter), rad/s; for the Kalman
+    /// filter the offset o plus the wander w.
     bias: f64,
-    /// Kalman covariance [[P_φφ, P_φb], [P_φb, P_bb]] (rad², rad²/s, rad²/s²).
-    p: [[f64; 2]; 2],
+    /// Kalman: the wander w, rad/s.
+    wander: f64,
+    /// Kalman: the compass deviation d (compass = φ + d + noise), rad.
+    deviation: f64,
+    /// Kalman covariance of (φ, o, w, d) (rad, rad/s, rad/s, rad); `m23` is
+    /// row 2, column 3 (nalgebra's names).
+    p: Matrix4<f64>,
+    /// Kalman: yaw turned (raw rate less bias) since the last prediction, rad.
+    turned_rad: f64,
     /// Sigma of the bias right after initialisation or the last update, rad/s.
     sigma_bias0: f64,
     /// Sigma of the measurement of the last update, rad.
@@ -277,9 +353,8 @@ pub struct BiasFilter {
     /// Exponential: covariance of (azimuth error, bias error) right after
     /// the last update, propagated exactly through (3.14)-(3.16).
     exp_c: [[f64; 2]; 2],
-    /// Part of every fix's error that is the same from one fix to the next
-    /// (a compass's calibration residual), rad: the Kalman average cannot
-    /// shrink it, so σ(φ*) keeps it as a consider term.
+    /// Sigma of the compass deviation, rad: the part of a fix's error that
+    /// the next fix shares (the stationary sigma of the deviation state).
     systematic_rad: f64,
 }
 
@@ -292,7 +367,15 @@ impl BiasFilter {
             settings,
             azimuth: 0.0,
             bias: 0.0,
-            p: [[sigma_a0 * sigma_a0, 0.0], [0.0, sigma_b0 * sigma_b0]],
+            deviation: 0.0,
+            wander: 0.0,
+            p: Matrix4::from_diagonal(&Vector4::new(
+                sigma_a0 * sigma_a0,
+                sigma_b0 * sigma_b0,
+                wander_variance(&settings),
+                0.0,
+            )),
+            turned_rad: 0.0,
             sigma_bias0: sigma_b0,
             sigma_last_fix: sigma_a0,
             updates: 0,
@@ -308,8 +391,8 @@ impl BiasFilter {
         }
     }
 
-    /// The fixes share an error of 1-sigma `sigma_rad` that does not
-    /// average out (see [`BiasFilter::sigma_azimuth`]).
+    /// The compass fixes share an error of 1-sigma `sigma_rad`, correlated
+    /// from one fix to the next (the Kalman filter's deviation state).
     pub fn set_systematic_sigma(&mut self, sigma_rad: f64) {
         if sigma_rad.is_finite() {
             self.systematic_rad = sigma_rad.max(0.0);
@@ -364,7 +447,7 @@ impl BiasFilter {
     /// σ(b), rad/s, by the method's propagation.
     pub fn sigma_bias(&self) -> f64 {
         match self.settings.method {
-            BiasMethod::Kalman => self.p[1][1].max(0.0).sqrt(),
+            BiasMethod::Kalman => (self.p.m22 + 2.0 * self.p.m23 + self.p.m33).max(0.0).sqrt(),
             BiasMethod::Unweighted => self.sigma_bias0,
             BiasMethod::Exponential => self.exp_c[1][1].max(0.0).sqrt(),
         }
@@ -390,10 +473,10 @@ impl BiasFilter {
         let m = self.samples_since_update;
         let dt = self.dt_mean_s;
         match self.settings.method {
-            // The Kalman filter treats the fixes as independent; the
-            // unweighted and exponential propagations start from the last
-            // fix's whole sigma and need no such term.
-            BiasMethod::Kalman => (self.p[0][0].max(0.0) + self.systematic_rad.powi(2)).sqrt(),
+            // The Kalman covariance holds the deviation it could not tell
+            // from the azimuth; the unweighted and exponential propagations
+            // start from the last fix's whole sigma.
+            BiasMethod::Kalman => self.p.m11.max(0.0).sqrt(),
             BiasMethod::Unweighted => unweighted_azimuth_variance(
                 self.sigma_last_fix,
                 m,
@@ -415,10 +498,19 @@ impl BiasFilter {
             return;
         }
         self.bias = bias_radps;
+        self.wander = 0.0;
         self.sigma_bias0 = sigma_radps.max(1e-9);
-        self.p[1][1] = self.sigma_bias0 * self.sigma_bias0;
-        self.p[0][1] = 0.0;
-        self.p[1][0] = 0.0;
+        // The sum o + w is known to σ, its split not: Var(o) = σ² + σ_w²,
+        // Cov(o, w) = −σ_w², Var(w) = σ_w².
+        let (b, w) = (self.sigma_bias0.powi(2), wander_variance(&self.settings));
+        for k in [1, 2] {
+            self.p.fill_row(k, 0.0);
+            self.p.fill_column(k, 0.0);
+        }
+        self.p.m22 = b + w;
+        self.p.m23 = -w;
+        self.p.m32 = -w;
+        self.p.m33 = w;
         self.exp_c[1][1] = self.sigma_bias0 * self.sigma_bias0;
         self.exp_c[0][1] = 0.0;
         self.exp_c[1][0] = 0.0;
@@ -441,16 +533,10 @@ impl BiasFilter {
         let r = sigma_radps * sigma_radps;
         match self.settings.method {
             BiasMethod::Kalman => {
-                let [[p00, p01], [_, p11]] = self.p;
-                let s = p11 + r;
-                let (k0, k1) = (p01 / s, p11 / s);
                 let innovation = bias_radps - self.bias;
-                self.bias += k1 * innovation;
-                self.azimuth = wrap_two_pi(self.azimuth + k0 * innovation);
-                let n00 = p00 - k0 * p01;
-                let n01 = p01 * (1.0 - k1);
-                let n11 = p11 * (1.0 - k1);
-                self.p = [[n00.max(1e-18), n01], [n01, n11.max(1e-18)]];
+                let h = RowVector4::new(0.0, 1.0, 1.0, 0.0);
+                let k = self.gain(&h, r);
+                self.kalman_correct(&h, &k, innovation, r);
             }
             BiasMethod::Unweighted | BiasMethod::Exponential => {
                 let current = self.sigma_bias().max(1e-9).powi(2);
@@ -467,12 +553,22 @@ impl BiasFilter {
 
     /// Sets the azimuth (first alignment, or re-anchoring to the last good
     /// compass value when a disturbance begins), keeping the bias.
+    /// The fix is a compass's: the Kalman filter's deviation starts afresh
+    /// (zero, with its prior sigma), and φ* is off by it.
     pub fn align(&mut self, fix: AzimuthFix) {
         self.azimuth = fix.azimuth_rad;
         self.sigma_last_fix = fix.sigma_rad;
-        self.p[0][0] = fix.sigma_rad * fix.sigma_rad;
-        self.p[0][1] = 0.0;
-        self.p[1][0] = 0.0;
+        let d = self.systematic_rad * self.systematic_rad;
+        // Errors of (φ, d) after φ := φ + d + n and d := 0: (d + n, −d).
+        self.deviation = 0.0;
+        for k in [0, 3] {
+            self.p.fill_row(k, 0.0);
+            self.p.fill_column(k, 0.0);
+        }
+        self.p.m11 = fix.sigma_rad * fix.sigma_rad + d;
+        self.p.m14 = -d;
+        self.p.m41 = -d;
+        self.p.m44 = d;
         self.exp_c[0][0] = fix.sigma_rad * fix.sigma_rad;
         self.exp_c[0][1] = 0.0;
         self.exp_c[1][0] = 0.0;
@@ -484,30 +580,44 @@ impl BiasFilter {
 
     /// Integrates one raw yaw-rate sample (rad/s) over `dt_s`.
     pub fn propagate(&mut self, yaw_rate_radps: f64, dt_s: f64) {
-        self.azimuth = wrap_two_pi(self.azimuth + (yaw_rate_radps - self.bias) * dt_s);
+        let turn = (yaw_rate_radps - self.bias) * dt_s;
+        self.azimuth = wrap_two_pi(self.azimuth + turn);
+        self.turned_rad += turn;
         self.samples_since_update += 1.0;
         self.dt_mean_s = 0.99 * self.dt_mean_s + 0.01 * dt_s;
         if self.settings.method == BiasMethod::Kalman {
             // Angular random walk of the rate noise, per sample.
-            self.p[0][0] += dt_s * dt_s * self.sigma_rate().powi(2);
+            self.p.m11 += dt_s * dt_s * self.sigma_rate().powi(2);
         }
     }
 
     /// Kalman prediction over one step of `step_s` seconds (k → k+1 in
-    /// (3.20)): Φ = [[1, −T], [0, e^{−βT}]] on the covariance, Q =
-    /// q·T·[[1, a], [a, a²]] (at least the noise floor on the azimuth).
+    /// (3.20)) of (φ, o, w, d): φ turns by −(o + w)·T, the offset holds,
+    /// the wander decays by e^{−βT} and the deviation by ρ = e^{−T/τ_d −
+    /// |Δψ|/ψ_d} (the time and the net turn of the step). Q: q·T·[[1, a],
+    /// [a, ·]] on (φ, w) as in (3.20), at least the noise floor on the
+    /// azimuth, the wander's σ_w²(1 − e^{−2βT}) and the deviation's
+    /// σ_d²(1 − ρ²).
     pub fn predict_step(&mut self, step_s: f64) {
+        let turned = core::mem::take(&mut self.turned_rad);
         if self.settings.method != BiasMethod::Kalman || !(step_s > 0.0) {
             return;
         }
         let t = step_s.min(5.0);
-        let beta = 1.0 / self.settings.kalman_correlation_time_s;
-        let decay = (-beta * t).exp();
-        let [[p00, p01], [_, p11]] = self.p;
-        // P' = Φ P Φᵀ
-        let n00 = p00 - 2.0 * t * p01 + t * t * p11;
-        let n01 = decay * (p01 - t * p11);
-        let n11 = decay * decay * p11;
+        let decay = (-t / self.settings.kalman_correlation_time_s).exp();
+        let rho = (-t / self.settings.kalman_deviation_correlation_s
+            - turned.abs() / self.settings.kalman_deviation_turn_deg.to_radians())
+        .exp();
+        #[rustfmt::skip]
+        let phi = Matrix4::new(
+            1.0, -t,  -t,    0.0,
+            0.0, 1.0, 0.0,   0.0,
+            0.0, 0.0, decay, 0.0,
+            0.0, 0.0, 0.0,   rho,
+        );
+        self.bias -= (1.0 - decay) * self.wander;
+        self.wander *= decay;
+        self.deviation *= rho;
         let q = self
             .settings
             .kalman_driving_noise_deg2ps
@@ -520,27 +630,32 @@ impl BiasFilter {
             .kalman_noise_floor_deg2
             .to_radians()
             .to_radians();
-        self.p = [
-            [n00 + q.max(floor), n01 + a * q],
-            [n01 + a * q, n11 + a * a * q],
-        ];
-        // The estimate itself is not pulled to zero: a MEMS gyro's bias is a
-        // turn-on offset plus the Markov wander about it, and the offset is
-        // what the estimate holds.
+        let w = wander_variance(&self.settings) * (1.0 - decay * decay);
+        let d = self.systematic_rad.powi(2) * (1.0 - rho * rho);
+        #[rustfmt::skip]
+        let noise = Matrix4::new(
+            q.max(floor), 0.0, a * q, 0.0,
+            0.0,          0.0, 0.0,   0.0,
+            a * q,        0.0, w,     0.0,
+            0.0,          0.0, 0.0,   d,
+        );
+        self.p = phi * self.p * phi.transpose() + noise;
     }
 
     /// Integrates a block of raw yaw rate: `integral_rad` = ∫ω dt over
     /// `seconds` in `samples` samples (re-propagating a restored state).
     pub fn propagate_block(&mut self, integral_rad: f64, seconds: f64, samples: f64) {
-        self.azimuth = wrap_two_pi(self.azimuth + integral_rad - self.bias * seconds);
+        let turn = integral_rad - self.bias * seconds;
+        self.azimuth = wrap_two_pi(self.azimuth + turn);
+        self.turned_rad += turn;
         self.samples_since_update += samples;
         if self.settings.method == BiasMethod::Kalman && samples > 0.0 {
             let dt = seconds / samples;
-            self.p[0][0] += samples * dt * dt * self.sigma_rate().powi(2);
+            self.p.m11 += samples * dt * dt * self.sigma_rate().powi(2);
         }
     }
 
-    /// Offers an absolute azimuth; the method decides.
+    /// Offers a compass azimuth; the method decides.
     ///
     /// - Unweighted and exponential: an update once `update_interval_s` has
     ///   passed since the last one (ΔT of 3.8-3.19), the compass taken as it is.
@@ -550,7 +665,13 @@ impl BiasFilter {
     ///   fix counts (the paper's frequent early updates); a fix beyond it is
     ///   a disturbance the detection missed and is left out.
     pub fn consider(&mut self, fix: AzimuthFix, gyro_reference_rad: f64) -> Considered {
-        self.consider_gated(fix, gyro_reference_rad, None)
+        self.consider_from(fix, gyro_reference_rad, None, Source::Compass)
+    }
+
+    /// [`BiasFilter::consider`] for an azimuth that does not share the
+    /// compass's deviation (a GNSS course).
+    pub fn consider_course(&mut self, fix: AzimuthFix, gyro_reference_rad: f64) -> Considered {
+        self.consider_from(fix, gyro_reference_rad, None, Source::Course)
     }
 
     /// [`BiasFilter::consider`] with an explicit innovation gate (rad) for
@@ -562,18 +683,29 @@ impl BiasFilter {
         gyro_reference_rad: f64,
         gate_rad: Option<f64>,
     ) -> Considered {
+        self.consider_from(fix, gyro_reference_rad, gate_rad, Source::Compass)
+    }
+
+    fn consider_from(
+        &mut self,
+        fix: AzimuthFix,
+        gyro_reference_rad: f64,
+        gate_rad: Option<f64>,
+        source: Source,
+    ) -> Considered {
         if !self.aligned {
             return Considered::NotDue;
         }
+        let innovation = self.innovation(&fix, gyro_reference_rad, source);
         if let Some(gate) = gate_rad
-            && wrap_pi(fix.azimuth_rad - gyro_reference_rad).abs() > gate
+            && innovation.abs() > gate
         {
             return Considered::Rejected {
-                innovation_rad: wrap_pi(fix.azimuth_rad - gyro_reference_rad),
+                innovation_rad: innovation,
             };
         }
         let before = *self;
-        let considered = self.consider_unchecked(fix, gyro_reference_rad);
+        let considered = self.consider_unchecked(fix, gyro_reference_rad, source);
         if let Considered::Updated(outcome) = considered
             && self.bias.abs() > self.settings.max_bias_dps.to_radians()
         {
@@ -587,32 +719,26 @@ impl BiasFilter {
 
     /// An azimuth-only update at rest, where the bias comes from the rest
     /// measurement and a compass fix over a short baseline would only feed
-    /// its noise into the bias: the Kalman filter corrects φ* alone (the
-    /// other methods wait for the walk).
+    /// its noise into the bias: the Kalman filter corrects φ* (and the
+    /// deviation) alone; the other methods wait for the walk.
     pub fn consider_at_rest(&mut self, fix: AzimuthFix, gyro_reference_rad: f64) -> Considered {
         if !self.aligned || self.settings.method != BiasMethod::Kalman {
             return Considered::NotDue;
         }
-        let innovation = wrap_pi(fix.azimuth_rad - gyro_reference_rad);
+        let innovation = self.innovation(&fix, gyro_reference_rad, Source::Compass);
         let r = fix.sigma_rad * fix.sigma_rad;
-        let p00 = self.p[0][0];
-        let gate = self
-            .settings
-            .kalman_update_threshold_deg
-            .to_radians()
-            .max(3.0 * (p00 + r).sqrt());
-        if innovation.abs() > gate
-            && p00.sqrt() <= self.settings.kalman_update_threshold_deg.to_radians()
-        {
+        let h = Source::Compass.h();
+        let threshold = self.settings.kalman_update_threshold_deg.to_radians();
+        let gate = threshold.max(3.0 * self.innovation_variance(&h, r).sqrt());
+        if innovation.abs() > gate && self.sigma_azimuth() <= threshold {
             return Considered::Rejected {
                 innovation_rad: innovation,
             };
         }
-        let k0 = p00 / (p00 + r);
-        self.azimuth = wrap_two_pi(self.azimuth + k0 * innovation);
-        self.p[0][0] = (1.0 - k0) * p00;
-        self.p[0][1] *= 1.0 - k0;
-        self.p[1][0] = self.p[0][1];
+        let mut k = self.gain(&h, r);
+        k.y = 0.0;
+        k.z = 0.0;
+        self.kalman_correct(&h, &k, innovation, r);
         self.sigma_last_fix = fix.sigma_rad;
         Considered::Updated(UpdateOutcome {
             innovation_rad: innovation,
@@ -620,19 +746,25 @@ impl BiasFilter {
         })
     }
 
-    fn consider_unchecked(&mut self, fix: AzimuthFix, gyro_reference_rad: f64) -> Considered {
+    fn consider_unchecked(
+        &mut self,
+        fix: AzimuthFix,
+        gyro_reference_rad: f64,
+        source: Source,
+    ) -> Considered {
         match self.settings.method {
             BiasMethod::Unweighted | BiasMethod::Exponential => {
                 if self.since_update_s(fix.t_ns) >= self.settings.update_interval_s {
-                    Considered::Updated(self.update(fix, gyro_reference_rad))
+                    Considered::Updated(self.update_from(fix, gyro_reference_rad, source))
                 } else {
                     Considered::NotDue
                 }
             }
             BiasMethod::Kalman => {
                 let threshold = self.settings.kalman_update_threshold_deg.to_radians();
-                let innovation = wrap_pi(fix.azimuth_rad - gyro_reference_rad);
-                let gate = threshold.max(3.0 * (self.p[0][0] + fix.sigma_rad.powi(2)).sqrt());
+                let innovation = self.innovation(&fix, gyro_reference_rad, source);
+                let s = self.innovation_variance(&source.h(), fix.sigma_rad.powi(2));
+                let gate = threshold.max(3.0 * s.sqrt());
                 let (count, low, high) = self.rejected;
                 let consistent = self.settings.kalman_max_rejections > 0
                     && count >= self.settings.kalman_max_rejections
@@ -640,14 +772,14 @@ impl BiasFilter {
                 if consistent {
                     // The filter drifted (or started wrong): accept, with
                     // the disagreement as its own uncertainty.
-                    self.p[0][0] += innovation * innovation;
+                    self.p.m11 += innovation * innovation;
                 }
                 // Beyond the threshold of the paper the filter wants the fix,
                 // but only one its own uncertainty can explain: a fix 3
                 // sigmas off is a disturbance the detection missed.
                 if innovation.abs() <= gate || consistent {
                     self.rejected = (0, 0.0, 0.0);
-                    Considered::Updated(self.update(fix, gyro_reference_rad))
+                    Considered::Updated(self.update_from(fix, gyro_reference_rad, source))
                 } else {
                     self.rejected = if count == 0 {
                         (1, innovation, innovation)
@@ -662,11 +794,58 @@ impl BiasFilter {
         }
     }
 
-    /// Updates with an absolute azimuth. `gyro_reference_rad` is the gyro
+    /// The Kalman filter's compass deviation, rad (0 for the other methods):
+    /// what it expects a compass fix to read above φ*.
+    pub fn deviation(&self) -> f64 {
+        self.deviation
+    }
+
+    /// Measurement less its prediction: φ* (averaged as the fix is, in
+    /// `gyro_reference_rad`), plus the deviation for a Kalman compass fix.
+    fn innovation(&self, fix: &AzimuthFix, gyro_reference_rad: f64, source: Source) -> f64 {
+        let deviation = match (self.settings.method, source) {
+            (BiasMethod::Kalman, Source::Compass) => self.deviation,
+            _ => 0.0,
+        };
+        wrap_pi(fix.azimuth_rad - gyro_reference_rad - deviation)
+    }
+
+    /// H P Hᵀ + r.
+    fn innovation_variance(&self, h: &RowVector4<f64>, r: f64) -> f64 {
+        (h * self.p).dot(h) + r
+    }
+
+    /// The Kalman gain P Hᵀ / (H P Hᵀ + r).
+    fn gain(&self, h: &RowVector4<f64>, r: f64) -> Vector4<f64> {
+        self.p * h.transpose() / self.innovation_variance(h, r)
+    }
+
+    /// Applies gain `k` to `innovation`; Joseph form, which keeps P
+    /// symmetric and positive for any gain (also one with a state held).
+    fn kalman_correct(&mut self, h: &RowVector4<f64>, k: &Vector4<f64>, innovation: f64, r: f64) {
+        self.azimuth = wrap_two_pi(self.azimuth + k.x * innovation);
+        self.bias += (k.y + k.z) * innovation;
+        self.wander += k.z * innovation;
+        self.deviation += k.w * innovation;
+        let a = Matrix4::identity() - k * h;
+        let p = a * self.p * a.transpose() + k * k.transpose() * r;
+        self.p = (p + p.transpose()) * 0.5;
+    }
+
+    /// Updates with a compass azimuth. `gyro_reference_rad` is the gyro
     /// azimuth to compare it with (φ* averaged over the same samples as the
     /// fix); the difference is applied to φ*.
     pub fn update(&mut self, fix: AzimuthFix, gyro_reference_rad: f64) -> UpdateOutcome {
-        let innovation = wrap_pi(fix.azimuth_rad - gyro_reference_rad);
+        self.update_from(fix, gyro_reference_rad, Source::Compass)
+    }
+
+    fn update_from(
+        &mut self,
+        fix: AzimuthFix,
+        gyro_reference_rad: f64,
+        source: Source,
+    ) -> UpdateOutcome {
+        let innovation = self.innovation(&fix, gyro_reference_rad, source);
         let interval = self.since_update_s(fix.t_ns).max(1e-3);
         let bias_before = self.bias;
         match self.settings.method {
@@ -716,16 +895,9 @@ impl BiasFilter {
             }
             BiasMethod::Kalman => {
                 let r = fix.sigma_rad * fix.sigma_rad;
-                let [[p00, p01], [_, p11]] = self.p;
-                let s = p00 + r;
-                let (k0, k1) = (p00 / s, p01 / s);
-                self.azimuth = wrap_two_pi(self.azimuth + k0 * innovation);
-                self.bias += k1 * innovation;
-                // Joseph form keeps P symmetric and positive.
-                let n00 = (1.0 - k0).powi(2) * p00 + k0 * k0 * r;
-                let n01 = (1.0 - k0) * (p01 - k1 * p00) + k0 * k1 * r;
-                let n11 = p11 - 2.0 * k1 * p01 + k1 * k1 * p00 + k1 * k1 * r;
-                self.p = [[n00, n01], [n01, n11.max(1e-18)]];
+                let h = source.h();
+                let k = self.gain(&h, r);
+                self.kalman_correct(&h, &k, innovation, r);
                 self.updates = self.updates.saturating_add(1);
             }
         }
@@ -744,6 +916,8 @@ impl BiasFilter {
 mod tests {
     use super::*;
     use approx::assert_relative_eq;
+    use rand::SeedableRng;
+    use rand_distr::Distribution;
 
     #[test]
     fn eq_3_5_is_the_mean_rate_with_its_standard_error() {
@@ -838,11 +1012,7 @@ mod tests {
             }
         }
         let floor = settings.kalman_noise_floor_deg2.to_radians().to_radians();
-        assert!(
-            f.p[0][0] >= floor,
-            "P_φφ {} under the floor {floor}",
-            f.p[0][0]
-        );
+        assert!(f.p.m11 >= floor, "P_φφ {} under the floor {floor}", f.p.m11);
     }
 
     #[test]
@@ -881,5 +1051,94 @@ mod tests {
         // update after the first few; without fixes (next test) it would.
         assert!(!update_times.is_empty(), "{update_times:?}");
         assert!(update_times.iter().all(|k| *k < 20), "{update_times:?}");
+    }
+
+    #[test]
+    fn a_held_bias_grows_as_uncertain_as_its_offset_and_wander_never_surer() {
+        let settings = BiasSettings::default();
+        let mut f = BiasFilter::new(settings);
+        f.align(AzimuthFix {
+            azimuth_rad: 0.0,
+            sigma_rad: 0.05,
+            t_ns: 0,
+        });
+        let sigma0 = 0.2f64.to_radians();
+        f.initialise_bias(0.01, sigma0);
+        let mut last = f.sigma_bias();
+        assert_relative_eq!(last, sigma0, max_relative = 1e-9);
+        // Ten correlation times without a fix.
+        for _ in 0..1200 {
+            f.predict_step(0.5);
+            assert!(f.sigma_bias() >= last * (1.0 - 1e-12), "σ(b) shrank");
+            last = f.sigma_bias();
+        }
+        // Var(o) + what the wander may have done since: 2σ_w²(1 − e^{−βt}).
+        let w = wander_variance(&settings);
+        assert_relative_eq!(last.powi(2), sigma0.powi(2) + 2.0 * w, max_relative = 1e-3);
+        // The offset is held: the estimate is not pulled to zero.
+        assert_eq!(f.bias(), 0.01);
+    }
+
+    /// A walk round and round a room (10 °/s) with a gyro without bias and
+    /// a compass whose calibration residual reads 5°·sin ψ high, plus 1° of
+    /// white noise: the RMS bias error of the filter over the second half
+    /// of 10 minutes.
+    fn bias_error_round_a_room(settings: BiasSettings) -> f64 {
+        let mut f = BiasFilter::new(settings);
+        let residual = 5f64.to_radians();
+        f.set_systematic_sigma(residual);
+        let white = 1f64.to_radians();
+        let mut rng = rand_pcg::Pcg64::seed_from_u64(7);
+        let mut gaussian = || -> f64 { rand_distr::StandardNormal.sample(&mut rng) };
+        let (rate, step_s, per_step) = (10f64.to_radians(), 0.6, 60);
+        let mut truth = 0.0f64;
+        f.align(AzimuthFix {
+            azimuth_rad: 0.0,
+            sigma_rad: white,
+            t_ns: 0,
+        });
+        let mut squares = (0.0, 0);
+        for k in 1..=1000u64 {
+            for _ in 0..per_step {
+                truth += rate * step_s / f64::from(per_step);
+                f.propagate(rate, step_s / f64::from(per_step));
+            }
+            f.predict_step(step_s);
+            let reference = f.azimuth();
+            let _ = f.consider(
+                AzimuthFix {
+                    azimuth_rad: wrap_two_pi(truth + residual * truth.sin() + white * gaussian()),
+                    sigma_rad: white,
+                    t_ns: k * 600_000_000,
+                },
+                reference,
+            );
+            if k > 500 {
+                squares = (squares.0 + f.bias().powi(2), squares.1 + 1);
+            }
+        }
+        (squares.0 / f64::from(squares.1)).sqrt()
+    }
+
+    #[test]
+    fn a_heading_dependent_compass_error_is_not_read_as_a_gyro_bias() {
+        let modelled = bias_error_round_a_room(BiasSettings::default());
+        // The same filter with the deviation taken as white noise (it
+        // decorrelates within a millisecond): what a filter without the
+        // deviation state does with the same error budget.
+        let white = bias_error_round_a_room(BiasSettings {
+            kalman_deviation_correlation_s: 1e-3,
+            ..BiasSettings::default()
+        });
+        let (modelled, white) = (modelled.to_degrees(), white.to_degrees());
+        // Measured: 0.005 °/s against 0.017 °/s.
+        assert!(
+            modelled < 0.01,
+            "bias error {modelled:.4} °/s with the deviation state"
+        );
+        assert!(
+            white > 2.0 * modelled,
+            "white {white:.4} °/s against modelled {modelled:.4} °/s"
+        );
     }
 }

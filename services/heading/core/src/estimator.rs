@@ -847,7 +847,9 @@ impl HeadingEstimator {
         self.disturbed_share =
             0.95 * self.disturbed_share + if verdict.disturbed { 0.05 } else { 0.0 };
         // Fixes in a mostly disturbed stretch share what the detection
-        // missed: an error the Kalman average cannot shrink.
+        // missed; with the calibration residual it is the compass deviation
+        // the Kalman filter carries (correlated from fix to fix, so that it
+        // is not read as a bias), not noise of each fix.
         let residual = self.settings.compass_residual_deg.to_radians();
         let missed = compass.map_or(0.0, |(_, _, raw)| self.missed_disturbance_rad(raw));
         self.filter
@@ -943,8 +945,8 @@ impl HeadingEstimator {
                 let wander = (verdict.rms_ut / self.calibration.apply(raw).norm().max(1.0)).atan();
                 let fix = AzimuthFix {
                     azimuth_rad: c_stride,
-                    sigma_rad: sigma
-                        .hypot(self.disturbed_share * self.missed_disturbance_rad(raw))
+                    // The residual is in the filter's deviation.
+                    sigma_rad: white_sigma(sigma, self.settings.compass_residual_deg.to_radians())
                         // The deflection is a bound (up to asin(d/H)):
                         // any angle within it, so its sigma is bound/√3.
                         .hypot(self.field_deflection_rad / 3f64.sqrt())
@@ -977,7 +979,7 @@ impl HeadingEstimator {
                 let considered = if self.standstill.still() {
                     self.filter.consider_at_rest(fix, g_stride)
                 } else if quarantined.is_some() && kalman {
-                    let innovation = wrap_pi(c_stride - g_stride);
+                    let innovation = wrap_pi(c_stride - g_stride - self.filter.deviation());
                     if innovation.abs() > threshold {
                         self.filter.consider_gated(fix, g_stride, Some(threshold))
                     } else {
@@ -1019,7 +1021,9 @@ impl HeadingEstimator {
                             let sigma = fix.sigma_rad.hypot(self.refused.spread());
                             self.filter.align(AzimuthFix {
                                 azimuth_rad: wrap_two_pi(
-                                    self.filter.azimuth() + self.refused.mean(),
+                                    self.filter.azimuth()
+                                        + self.filter.deviation()
+                                        + self.refused.mean(),
                                 ),
                                 sigma_rad: sigma,
                                 t_ns,
@@ -1061,7 +1065,7 @@ impl HeadingEstimator {
                 t_ns,
             };
             let reference = stride.map_or(gyro_mean, |s| s.gyro);
-            if let Considered::Updated(_) = self.filter.consider(fix, reference) {
+            if let Considered::Updated(_) = self.filter.consider_course(fix, reference) {
                 self.last_update_from_gnss = true;
                 self.last_bias_update_ns = Some(t_ns);
                 self.stats.gnss_updates += 1;
@@ -1251,6 +1255,14 @@ impl HeadingEstimator {
             self.stats.bias_initialisations += 1;
         }
     }
+}
+
+/// A compass sigma without its residual, which the bias filter carries as
+/// the compass deviation (correlated from fix to fix), not as fix noise.
+fn white_sigma(sigma_rad: f64, residual_rad: f64) -> f64 {
+    (sigma_rad * sigma_rad - residual_rad * residual_rad)
+        .max(0.0)
+        .sqrt()
 }
 
 #[cfg(test)]
