@@ -4,6 +4,14 @@
 //! the mean magnitude against the field learned in undisturbed stretches —
 //! catches a stable but wrong field (a steel structure) that the first two
 //! only see at its edges.
+//!
+//! The rate test's threshold is the paper's (a few degrees, for a belt-worn
+//! unit) or three robust sigmas of the last half-minute's mismatches,
+//! whichever is larger: a hand-held or swinging unit's compass sways by
+//! more than that from one stride to the next in a clean field, and a
+//! fixed threshold would call most of its walk disturbed. A disturbance is
+//! a change against that spread (a 120-s steady field still shows at its
+//! edges, and the magnitude tests do not adapt).
 
 /// Disturbance detection settings.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -14,7 +22,9 @@ pub struct DisturbanceSettings {
     pub rms_threshold_ut: f64,
     /// Steps in the RMS window (paper: 3).
     pub window_steps: usize,
-    /// Threshold on |compass change − gyro change| over the rate window, degrees.
+    /// Threshold on |compass change − gyro change| over the rate window,
+    /// degrees; at least: the test also allows three robust sigmas of the
+    /// recent mismatches.
     pub rate_threshold_deg: f64,
     /// Steps in the rate window (2 = one stride, so hip sway cancels).
     pub rate_window_steps: usize,
@@ -113,7 +123,13 @@ pub struct DisturbanceDetector {
     learning_sum: f64,
     learning_steps: u32,
     verdict: Verdict,
+    /// The last rate mismatches (signed), for their robust spread.
+    mismatches: [f64; MISMATCH_HISTORY],
+    mismatches_seen: usize,
 }
+
+/// Rate mismatches the robust spread is taken over (about half a minute of walking).
+const MISMATCH_HISTORY: usize = 32;
 
 impl DisturbanceDetector {
     /// A detector with `settings`.
@@ -128,6 +144,8 @@ impl DisturbanceDetector {
             learning_sum: 0.0,
             learning_steps: 0,
             verdict: Verdict::default(),
+            mismatches: [0.0; MISMATCH_HISTORY],
+            mismatches_seen: 0,
         }
     }
 
@@ -169,6 +187,20 @@ impl DisturbanceDetector {
         }
     }
 
+    /// Robust standard deviation of the recent rate mismatches (1.4826 ×
+    /// their median absolute deviation), rad; 0 until the history is full.
+    pub fn mismatch_spread(&self) -> f64 {
+        if self.mismatches_seen < MISMATCH_HISTORY {
+            return 0.0;
+        }
+        let mut v = self.mismatches;
+        v.sort_by(f64::total_cmp);
+        let median = (v[MISMATCH_HISTORY / 2 - 1] + v[MISMATCH_HISTORY / 2]) / 2.0;
+        let mut dev = v.map(|x| (x - median).abs());
+        dev.sort_by(f64::total_cmp);
+        1.4826 * (dev[MISMATCH_HISTORY / 2 - 1] + dev[MISMATCH_HISTORY / 2]) / 2.0
+    }
+
     fn last(&self, steps: usize) -> impl Iterator<Item = &StepStats> {
         let count = steps.min(self.filled);
         (0..count).filter_map(move |k| {
@@ -207,10 +239,19 @@ impl DisturbanceDetector {
             .fold((0.0, 0.0), |(c, g), w| {
                 (c + w.compass_change, g + w.gyro_change)
             });
-        let rate_mismatch_rad = crate::angles::wrap_pi(dc - dg).abs();
+        let signed = crate::angles::wrap_pi(dc - dg);
+        let rate_mismatch_rad = signed.abs();
         let norm_deviation_ut = self.reference_ut.map_or(0.0, |r| (mean - r).abs());
         let by_rms = rms_ut > s.rms_threshold_ut;
-        let by_rate = rate_mismatch_rad > s.rate_threshold_deg.to_radians();
+        let spread = self.mismatch_spread();
+        if let Some(slot) = self
+            .mismatches
+            .get_mut(self.mismatches_seen % MISMATCH_HISTORY)
+        {
+            *slot = signed;
+        }
+        self.mismatches_seen += 1;
+        let by_rate = rate_mismatch_rad > s.rate_threshold_deg.to_radians().max(3.0 * spread);
         let by_norm = s.norm_threshold_ut > 0.0 && norm_deviation_ut > s.norm_threshold_ut;
         self.verdict = Verdict {
             disturbed: by_rms || by_rate || by_norm,
@@ -300,5 +341,49 @@ mod tests {
         }
         let v = step(&mut d, &[38.0; 50], 0.0, 0.0);
         assert!(v.by_norm && !v.by_rms, "{v:?}");
+    }
+
+    /// Rate windows of a compass whose window means are off by white
+    /// errors of `sigma_deg`, the gyro exact: the share of windows the rate
+    /// test flags once its history is full.
+    fn false_alarms(d: &mut DisturbanceDetector, sigma_deg: f64, seed: u64) -> f64 {
+        use rand::SeedableRng;
+        use rand_distr::Distribution;
+        let mut rng = rand_pcg::Pcg64::seed_from_u64(seed);
+        let noise = rand_distr::Normal::new(0.0, sigma_deg.to_radians()).unwrap();
+        let mut previous: f64 = noise.sample(&mut rng);
+        let mut flagged = 0;
+        for k in 0..240 {
+            let error: f64 = noise.sample(&mut rng);
+            let v = step(d, &[47.0; 50], error - previous, 0.0);
+            previous = error;
+            if k >= 40 && v.by_rate {
+                flagged += 1;
+            }
+        }
+        f64::from(flagged) / 200.0
+    }
+
+    #[test]
+    fn the_rate_test_learns_how_noisy_the_compass_is_and_still_sees_a_disturbance() {
+        // A hand-held unit's compass, 5° per window: a fixed 6° would flag
+        // 40 % of the windows of a clean walk.
+        let mut d = DisturbanceDetector::new(DisturbanceSettings::default());
+        let share = false_alarms(&mut d, 5.0, 1);
+        assert!(share < 0.06, "{:.0} % flagged", share * 100.0);
+        let spread = d.mismatch_spread().to_degrees();
+        assert!(
+            (5.0..9.5).contains(&spread),
+            "spread {spread:.1}° (√2·5° expected)"
+        );
+        // A field that turns the compass by 40° while the gyro does not.
+        let v = step(&mut d, &[47.0; 50], 40f64.to_radians(), 0.0);
+        assert!(v.by_rate, "{v:?}");
+
+        // A belt unit's compass, 0.5° per window: the paper's 6° stays.
+        let mut d = DisturbanceDetector::new(DisturbanceSettings::default());
+        assert_eq!(false_alarms(&mut d, 0.5, 2), 0.0);
+        let v = step(&mut d, &[47.0; 50], 8f64.to_radians(), 0.0);
+        assert!(v.by_rate, "{v:?}");
     }
 }
