@@ -155,6 +155,10 @@ fn in_process_and_multi_process_tracks_are_identical() {
     assert_eq!(ms["pipeline"], "multi-process");
     assert_eq!(ss["pipeline"], "in-process");
     assert_eq!(ms["steps"], ss["steps"]);
+    // What the aiding did with the walk's GNSS fixes, the same both ways.
+    assert_eq!(ms["aiding"], ss["aiding"]);
+    let gnss = ms["aiding"]["gnss_accepted"].as_u64().unwrap();
+    assert!(gnss > 30, "{}", ms["aiding"]);
     sb.assert_clean();
 }
 

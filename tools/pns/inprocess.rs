@@ -325,11 +325,7 @@ pub fn run_with_extras(
         ..Summary::default()
     };
     if let Some(nav) = last {
-        summary.distance_m = nav.distance_m;
-        summary.steps = nav.steps;
-        summary.end_east_m = nav.east_m;
-        summary.end_north_m = nav.north_m;
-        summary.end_up_m = nav.up_m;
+        summary.take_last_nav(&nav);
     }
     for (p, stats) in [
         (process::ACQUISITION, &acq_stats),

@@ -95,15 +95,45 @@ pub struct Summary {
     pub rejected_rows: Vec<String>,
     /// Per process.
     pub processes: BTreeMap<String, ProcessSummary>,
+    /// What the aiding did with its inputs (none of them is lost silently).
+    pub aiding: AidingSummary,
     /// End-to-end latency per stage (origin acquisition stamp → the stage's publish).
     pub latency: BTreeMap<String, LatencySummary>,
     /// Wall-clock duration of the run, s.
     pub wall_time_s: f64,
 }
 
+/// Counts of the navigation's inputs it used or refused, from its last sample.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize)]
+pub struct AidingSummary {
+    /// GNSS fixes fused.
+    pub gnss_accepted: u32,
+    /// GNSS fixes rejected (invalid, impossible jumps, outliers).
+    pub gnss_rejected: u32,
+    /// Pressures rejected (invalid, spikes).
+    pub baro_rejected: u32,
+    /// Steps with unusable inputs.
+    pub steps_invalid: u32,
+}
+
 impl Summary {
     /// The format this writer produces.
     pub const FORMAT: &'static str = "pns-summary/1";
+
+    /// Takes the walk's totals from the navigation's last sample.
+    pub fn take_last_nav(&mut self, nav: &pns_msgs::Nav) {
+        self.distance_m = nav.distance_m;
+        self.steps = nav.steps;
+        self.end_east_m = nav.east_m;
+        self.end_north_m = nav.north_m;
+        self.end_up_m = nav.up_m;
+        self.aiding = AidingSummary {
+            gnss_accepted: nav.gnss_accepted,
+            gnss_rejected: nav.gnss_rejected,
+            baro_rejected: nav.baro_rejected,
+            steps_invalid: nav.steps_invalid,
+        };
+    }
 
     /// Writes `summary.json` into `dir`.
     pub fn write(&self, dir: &Path) -> std::io::Result<()> {

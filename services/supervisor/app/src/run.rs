@@ -749,11 +749,7 @@ fn summarise(sup: &Supervisor<'_>, domain: &Domain, wall_s: f64) -> Result<Summa
     let mut summary = new_summary(&options.source, domain.delivery().name());
     summary.wall_time_s = wall_s;
     if let Some(nav) = sup.last_nav {
-        summary.distance_m = nav.distance_m;
-        summary.steps = nav.steps;
-        summary.end_east_m = nav.east_m;
-        summary.end_north_m = nav.north_m;
-        summary.end_up_m = nav.up_m;
+        summary.take_last_nav(&nav);
     }
     for (k, w) in sup.watched.iter().enumerate() {
         let Ok(p) = u32::try_from(k) else { continue };
