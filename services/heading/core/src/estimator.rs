@@ -883,6 +883,11 @@ impl HeadingEstimator {
             }
             _ => 0.0,
         };
+        self.filter.set_systematic_sigma(
+            residual
+                .hypot(self.disturbed_share * missed)
+                .hypot(self.field_deflection_rad / 3f64.sqrt()),
+        );
         self.disturbed = (verdict.disturbed && !magnitude_only) || compass.is_none();
         if self.disturbed {
             self.stats.disturbed_windows += 1;
@@ -949,7 +954,6 @@ impl HeadingEstimator {
                     sigma_rad: white_sigma(sigma, self.settings.compass_residual_deg.to_radians())
                         // The deflection is a bound (up to asin(d/H)):
                         // any angle within it, so its sigma is bound/√3.
-                        .hypot(self.field_deflection_rad / 3f64.sqrt())
                         .hypot(wander),
                     t_ns,
                 };
