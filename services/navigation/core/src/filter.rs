@@ -141,6 +141,18 @@ impl PositionFilter {
         self.symmetrise();
     }
 
+    /// The receiver's slowly varying error decorrelates over
+    /// `correlation_m` of distance: `distance_m` walked since the last call.
+    pub fn walked(&mut self, distance_m: f64, correlation_m: f64) {
+        if !(distance_m > 0.0 && correlation_m > 0.0) {
+            return;
+        }
+        let phi = (-distance_m / correlation_m).exp();
+        self.decay(BE, phi, self.gnss_level);
+        self.decay(BN, phi, self.gnss_level);
+        self.symmetrise();
+    }
+
     /// A step of modelled length `length_m` along the measured azimuth
     /// `azimuth_rad` whose 1-sigma is `sigma_azimuth_rad`; the random part
     /// of its length has 1-sigma `random_sigma` (fraction). Returns the
@@ -238,6 +250,20 @@ impl PositionFilter {
     /// variance becomes at least `variance_m2` per axis, uncorrelated.
     pub fn inflate_position(&mut self, variance_m2: f64) {
         for i in [E, N] {
+            let var = self.p[(i, i)].max(variance_m2);
+            for k in 0..6 {
+                self.p[(i, k)] = 0.0;
+                self.p[(k, i)] = 0.0;
+            }
+            self.p[(i, i)] = var;
+        }
+    }
+
+    /// Forgets what the filter knew of the receiver's slowly varying error:
+    /// its variance becomes at least `variance_m2` per axis, uncorrelated
+    /// with the rest (the position keeps its own).
+    pub fn inflate_gnss_error(&mut self, variance_m2: f64) {
+        for i in [BE, BN] {
             let var = self.p[(i, i)].max(variance_m2);
             for k in 0..6 {
                 self.p[(i, k)] = 0.0;

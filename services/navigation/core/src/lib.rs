@@ -42,8 +42,13 @@ pub struct GnssSettings {
     /// Horizontal 1-sigma of the white (fix-to-fix) part of a fix's error, m (default 0.5);
     /// the rest of its hacc is slowly varying.
     pub white_sigma_m: f64,
-    /// Correlation time of the slowly varying part, s (default 30).
+    /// Correlation time of the slowly varying part, s (default 300: the
+    /// satellites' geometry); it also decorrelates with the distance walked.
     pub correlation_s: f64,
+    /// Distance over which the slowly varying part decorrelates, m
+    /// (default 30: multipath changes as the receiver moves; at rest it
+    /// does not, and a minute of fixes standing still is one fix's worth).
+    pub correlation_m: f64,
     /// Gate on the squared Mahalanobis distance of a fix (2 dof; default 16 ≈ 99.97 %).
     pub gate_chi2: f64,
     /// Fixes with a larger hacc are not used, m (default 50).
@@ -67,7 +72,8 @@ impl Default for GnssSettings {
         Self {
             enabled: true,
             white_sigma_m: 0.5,
-            correlation_s: 30.0,
+            correlation_s: 300.0,
+            correlation_m: 30.0,
             gate_chi2: 16.0,
             max_hacc_m: 50.0,
             max_speed_mps: 10.0,
@@ -86,6 +92,7 @@ impl GnssSettings {
         for (v, name) in [
             (self.white_sigma_m, "gnss.white_sigma_m"),
             (self.correlation_s, "gnss.correlation_s"),
+            (self.correlation_m, "gnss.correlation_m"),
             (self.gate_chi2, "gnss.gate_chi2"),
             (self.max_hacc_m, "gnss.max_hacc_m"),
             (self.max_speed_mps, "gnss.max_speed_mps"),
@@ -692,13 +699,24 @@ impl Navigator {
         if matches!(outcome, Update::Rejected(_))
             && self.rejected_in_row + 1 >= g.reset_after_rejections
         {
-            // The fixes agree with each other, not with the position: the
-            // position is what is wrong.
             let (pe, pn) = self.filter.position();
             let miss = (z.0 - pe).powi(2) + (z.1 - pn).powi(2);
-            self.filter.inflate_position(miss + fix.hacc_m * fix.hacc_m);
-            outcome = self.filter.gnss(z, correlated, white, f64::INFINITY);
-            self.pending.gnss_reset = true;
+            if miss <= (3.0 * fix.hacc_m).powi(2) {
+                // The fixes agree with each other, not with the filter, by
+                // no more than their own accuracy allows: what the filter
+                // was too sure of is the receiver's slowly varying error
+                // (indoors it wanders by metres over a minute), not the
+                // position. Snapping the position onto them would carry
+                // the receiver's error into the track and its sigma.
+                self.filter.inflate_gnss_error(miss);
+                outcome = self.filter.gnss(z, correlated, white, g.gate_chi2);
+            } else {
+                // Further off than any of them claims to be: the position
+                // is what is wrong.
+                self.filter.inflate_position(miss + fix.hacc_m * fix.hacc_m);
+                outcome = self.filter.gnss(z, correlated, white, f64::INFINITY);
+                self.pending.gnss_reset = true;
+            }
         }
         if !self.filter.is_healthy() {
             self.filter = backup;
@@ -824,6 +842,7 @@ impl Navigator {
                 sigma,
                 settings.step_model.random_sigma_pct / 100.0,
             );
+            self.filter.walked(out.0.abs(), settings.gnss.correlation_m);
             if self.filter.is_healthy() {
                 out
             } else {

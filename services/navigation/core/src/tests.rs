@@ -139,6 +139,44 @@ fn fixes_that_agree_with_each_other_win_over_a_wrong_position() {
 }
 
 #[test]
+fn a_receiver_error_that_comes_back_within_its_accuracy_does_not_move_the_position() {
+    // Standing at a known start: for two minutes the fixes are 6 m east
+    // (the receiver's error, which the filter learns), then back on the
+    // start within 2 s; all report 3 m.
+    let mut nav = Navigator::new(NavSettings::default(), Some(REF)).unwrap();
+    let mut worst = 0.0f64;
+    for k in 1..=180 {
+        let t = f64::from(k);
+        let offset_e = 6.0 * ((122.0 - t) / 2.0).clamp(0.0, 1.0);
+        nav.on_gnss(&fix(t, &REF, offset_e, 0.0, 3.0));
+        let s = nav.state();
+        assert!(!s.flags.gnss_reset, "reset at {t} s");
+        worst = worst.max(s.east_m.abs());
+    }
+    // Within 3 hacc of the position the receiver's error is what changed:
+    // the position must not take the learnt error with it.
+    assert!(worst < 2.0, "east {worst:.1} m");
+}
+
+#[test]
+fn a_minute_of_fixes_standing_still_is_worth_one_fix_not_sixty() {
+    let mut nav = Navigator::new(NavSettings::default(), None).unwrap();
+    // Standing still; the receiver is 6 m off, the same all along (its
+    // multipath does not change while it does not move).
+    for k in 1..=300 {
+        nav.on_gnss(&fix(f64::from(k), &REF, 6.0, 0.0, 8.0));
+    }
+    let s = nav.on_step(&step(301.0, 0.0), Trust::default());
+    // What one fix of hacc 8 m tells, per axis 8/√2 = 5.7 m; 300 fixes
+    // decorrelating in 30 s would claim 1.8 m.
+    assert!(
+        s.sigma_east_m > 3.5,
+        "σ_east {:.1} m after 5 min at rest",
+        s.sigma_east_m
+    );
+}
+
+#[test]
 fn pressure_spikes_and_nonsense_are_rejected_and_counted() {
     let mut nav = Navigator::new(NavSettings::default(), Some(REF)).unwrap();
     let p0 = 96_000.0;
