@@ -61,7 +61,7 @@ pub struct BiasSettings {
     /// Kalman: correlation time of the Gauss-Markov bias (1/β), s.
     pub kalman_correlation_time_s: f64,
     /// Kalman: correlation time of the compass deviation, s: how long the
-    /// field's local error and the attitude's lasts on a straight walk.
+    /// field's local error and the attitude's last on a straight walk.
     pub kalman_deviation_correlation_s: f64,
     /// Kalman: turn after which the compass deviation is a new one,
     /// degrees (a calibration residual's deviation curve changes over
