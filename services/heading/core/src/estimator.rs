@@ -846,14 +846,6 @@ impl HeadingEstimator {
         let verdict = self.disturbance.on_step(dc, dg);
         self.disturbed_share =
             0.95 * self.disturbed_share + if verdict.disturbed { 0.05 } else { 0.0 };
-        // Fixes in a mostly disturbed stretch share what the detection
-        // missed; with the calibration residual it is the compass deviation
-        // the Kalman filter carries (correlated from fix to fix, so that it
-        // is not read as a bias), not noise of each fix.
-        let residual = self.settings.compass_residual_deg.to_radians();
-        let missed = compass.map_or(0.0, |(_, _, raw)| self.missed_disturbance_rad(raw));
-        self.filter
-            .set_systematic_sigma(residual.hypot(self.disturbed_share * missed));
         // Hip sway alternates left and right: the azimuth of walk and the
         // bias innovation are taken over a stride (this window and the
         // previous one), where it cancels.
@@ -883,6 +875,14 @@ impl HeadingEstimator {
             }
             _ => 0.0,
         };
+        // What the fixes share from one to the next is the compass deviation
+        // the Kalman filter carries (correlated, so that it is not read as a
+        // bias), not noise of each fix: the calibration residual, what the
+        // detection missed (likelier in a mostly disturbed stretch), and a
+        // steady field's deflection, a bound (up to asin(d/H)) within which
+        // any angle is as likely, so its sigma is bound/√3.
+        let residual = self.settings.compass_residual_deg.to_radians();
+        let missed = compass.map_or(0.0, |(_, _, raw)| self.missed_disturbance_rad(raw));
         self.filter.set_systematic_sigma(
             residual
                 .hypot(self.disturbed_share * missed)
@@ -950,10 +950,8 @@ impl HeadingEstimator {
                 let wander = (verdict.rms_ut / self.calibration.apply(raw).norm().max(1.0)).atan();
                 let fix = AzimuthFix {
                     azimuth_rad: c_stride,
-                    // The residual is in the filter's deviation.
+                    // The residual and the deflection are in the filter's deviation.
                     sigma_rad: white_sigma(sigma, self.settings.compass_residual_deg.to_radians())
-                        // The deflection is a bound (up to asin(d/H)):
-                        // any angle within it, so its sigma is bound/√3.
                         .hypot(wander),
                     t_ns,
                 };

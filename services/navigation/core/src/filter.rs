@@ -249,21 +249,20 @@ impl PositionFilter {
     /// Forgets the position (after fixes kept disagreeing with it): its
     /// variance becomes at least `variance_m2` per axis, uncorrelated.
     pub fn inflate_position(&mut self, variance_m2: f64) {
-        for i in [E, N] {
-            let var = self.p[(i, i)].max(variance_m2);
-            for k in 0..6 {
-                self.p[(i, k)] = 0.0;
-                self.p[(k, i)] = 0.0;
-            }
-            self.p[(i, i)] = var;
-        }
+        self.forget([E, N], variance_m2);
     }
 
     /// Forgets what the filter knew of the receiver's slowly varying error:
     /// its variance becomes at least `variance_m2` per axis, uncorrelated
     /// with the rest (the position keeps its own).
     pub fn inflate_gnss_error(&mut self, variance_m2: f64) {
-        for i in [BE, BN] {
+        self.forget([BE, BN], variance_m2);
+    }
+
+    /// States `states` become uncorrelated with everything, each with a
+    /// variance of at least `variance_m2`.
+    fn forget(&mut self, states: [usize; 2], variance_m2: f64) {
+        for i in states {
             let var = self.p[(i, i)].max(variance_m2);
             for k in 0..6 {
                 self.p[(i, k)] = 0.0;
