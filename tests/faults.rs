@@ -121,10 +121,16 @@ fn a_killed_heading_is_seen_dead_restarted_within_a_second_and_the_track_does_no
     let dead = seen
         .first_state(process::HEADING, health_state::DEAD, killed_at)
         .expect("heading never reported dead");
+    // Dead by the first verdict published 100 ms after the kill: when that
+    // was is up to the scheduler of a loaded machine, what it said is not.
+    let due = seen
+        .first_verdict_at_or_after(killed_at + 100 * MS)
+        .expect("no verdict after the kill");
     assert!(
-        dead - killed_at <= 100 * MS,
-        "dead reported {} ms after the kill",
-        (dead - killed_at) / MS
+        dead <= due,
+        "dead reported {} ms after the kill, a verdict {} ms after it said otherwise",
+        (dead - killed_at) / MS,
+        (due - killed_at) / MS
     );
     let running = seen
         .first_beat_of_new_pid(process::HEADING, heading, run_state::RUNNING, killed_at)
@@ -249,16 +255,19 @@ fn a_stopped_navigation_is_stalled_within_five_periods_and_a_lossless_replay_los
     assert!(status.success(), "{status:?}\n{stderr}");
     let seen = watcher.stop();
 
-    // 100 Hz: five sensor periods are 50 ms.
-    let stalled = seen
-        .first_state(process::NAVIGATION, health_state::STALLED, stopped_at)
-        .expect("navigation never reported stalled");
+    // 100 Hz: five sensor periods are 50 ms. Every verdict the supervisor
+    // published from then until SIGCONT says stalled. When it published is
+    // up to the scheduler of a loaded machine; what it said is not.
+    let verdicts = seen.verdicts_between(process::NAVIGATION, stopped_at + 50 * MS, continued_at);
     assert!(
-        stalled - stopped_at <= 50 * MS,
-        "stalled reported {} ms after SIGSTOP",
-        (stalled - stopped_at) / MS
+        verdicts.len() > 10,
+        "{} verdicts in the 2 s stopped",
+        verdicts.len()
     );
-    assert!(stalled < continued_at);
+    assert!(
+        verdicts.iter().all(|&s| s == health_state::STALLED),
+        "verdicts from 50 ms after SIGSTOP: {verdicts:?}"
+    );
     let back = seen
         .first_state(process::NAVIGATION, health_state::OK, continued_at)
         .expect("navigation never came back to ok");

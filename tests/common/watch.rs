@@ -30,6 +30,20 @@ impl Seen {
             .map(|(t, _)| *t)
     }
 
+    /// When the supervisor published its first verdict at or after `t_ns`.
+    pub fn first_verdict_at_or_after(&self, t_ns: u64) -> Option<u64> {
+        self.health.iter().map(|(t, _)| *t).find(|t| *t >= t_ns)
+    }
+
+    /// The supervisor's verdicts on `process` published in `[from_ns, to_ns)`.
+    pub fn verdicts_between(&self, process: u32, from_ns: u64, to_ns: u64) -> Vec<u32> {
+        self.health
+            .iter()
+            .filter(|(t, _)| (from_ns..to_ns).contains(t))
+            .filter_map(|(_, h)| h.states.get(process as usize).copied())
+            .collect()
+    }
+
     /// First time at or after `after_ns` when `process` beat `run_state` with a pid other than `old_pid`.
     pub fn first_beat_of_new_pid(
         &self,

@@ -210,13 +210,19 @@ impl Supervisor<'_> {
         if w.pids.last() != Some(&hb.pid) {
             return;
         }
+        // Silence counts from when the beat was sent, not from when this
+        // loop, late on a loaded machine, got to read it.
+        let sent = match hb.header.publish_ns {
+            0 => now,
+            t => t.min(now),
+        };
         w.health.on_beat(
             Beat {
                 running: hb.state == run_state::RUNNING || hb.state == run_state::FINISHED,
                 finished: hb.state == run_state::FINISHED,
                 window_latency_ns: hb.latency_window_max_ns,
             },
-            now,
+            sent,
         );
         w.heartbeat = Some(hb);
     }

@@ -300,18 +300,19 @@ impl ProcessHealth {
         }
     }
 
-    /// A heartbeat of the current instance arrived.
-    pub fn on_beat(&mut self, beat: Beat, now_ns: u64) {
+    /// A heartbeat of the current instance, sent at `sent_ns` (beats from
+    /// one process come in order; a stale one never moves time back).
+    pub fn on_beat(&mut self, beat: Beat, sent_ns: u64) {
         if self.state.is_down() {
             return;
         }
-        self.last_beat_ns = Some(now_ns);
+        self.last_beat_ns = Some(self.last_beat_ns.map_or(sent_ns, |t| t.max(sent_ns)));
         self.last_window_latency_ns = beat.window_latency_ns;
         self.reported_finished |= beat.finished;
         if beat.running && self.running_since_ns.is_none() {
-            self.running_since_ns = Some(now_ns);
+            self.running_since_ns = Some(sent_ns);
             if self.state == State::Starting {
-                self.set(State::Ok, now_ns);
+                self.set(State::Ok, sent_ns);
             }
         }
     }
