@@ -440,6 +440,17 @@ mod tests {
     }
 
     #[test]
+    fn silence_counts_from_the_newest_beat_sent_and_a_stale_one_is_no_news() {
+        let mut h = ProcessHealth::new(0);
+        h.on_beat(beat(true), 100 * MS);
+        // Read late, out of order: a beat sent earlier does not reset it.
+        h.on_beat(beat(true), 20 * MS);
+        assert!(!h.is_silent(400 * MS, LIMITS.stall_ns));
+        assert!(h.is_silent(401 * MS, LIMITS.stall_ns));
+        assert_eq!(h.tick(401 * MS, LIMITS, false), State::Stalled);
+    }
+
+    #[test]
     fn a_process_waiting_on_a_stalled_consumer_is_late_not_stalled() {
         let mut h = ProcessHealth::new(0);
         h.on_beat(beat(true), 0);
