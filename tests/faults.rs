@@ -375,7 +375,7 @@ fn own_niceness() -> Option<i32> {
 }
 
 #[test]
-fn a_cpu_hog_makes_stages_late_but_nothing_dies() {
+fn a_cpu_hog_makes_stages_late_or_stalled_but_nothing_dies_and_all_recover() {
     if let Some(nice) = own_niceness().filter(|n| *n > 0) {
         // The hog runs at the tests' own priority; niced, it no longer
         // outweighs a pipeline below it enough to delay it by a period.
@@ -388,8 +388,10 @@ fn a_cpu_hog_makes_stages_late_but_nothing_dies() {
     let sb = Sandbox::new("hog");
     // Late beyond one sensor period; the pipeline runs at the lowest
     // priority, so the hog (at the normal one) really takes its cores.
-    // (Not SCHED_IDLE: starved that hard, the stages fall silent and are
-    // stalled rather than late.)
+    // A stage the scheduler gives no slice for three periods is silent,
+    // and stalled rather than late: which of the two depends on the
+    // scheduler; that the hog is seen, that nothing is killed for it and
+    // that all recover does not.
     let config = write_config(
         &sb,
         "hog.toml",
@@ -435,14 +437,26 @@ fn a_cpu_hog_makes_stages_late_but_nothing_dies() {
     assert!(status.success(), "{status:?}\n{stderr}");
     let seen = watcher.stop();
 
-    let late_during_hog = seen.health.iter().any(|(t, h)| {
-        (hog_from..hog_until).contains(t)
-            && [process::ACQUISITION, process::HEADING, process::NAVIGATION]
-                .iter()
-                .any(|p| h.states[*p as usize] == health_state::LATE)
-    });
-    assert!(late_during_hog, "no stage was late under the hog");
-    for p in [process::ACQUISITION, process::HEADING, process::NAVIGATION] {
+    let stages = [process::ACQUISITION, process::HEADING, process::NAVIGATION];
+    let during: Vec<Vec<u32>> = stages
+        .iter()
+        .map(|&p| seen.verdicts_between(p, hog_from, hog_until))
+        .collect();
+    assert!(
+        during
+            .iter()
+            .flatten()
+            .any(|&s| s == health_state::LATE || s == health_state::STALLED),
+        "no stage was late or stalled under the hog: {during:?}"
+    );
+    for p in stages {
+        // Back to ok once the hog is gone (the walk runs 5 s more).
+        let after = seen.verdicts_between(p, hog_until + 500 * MS, u64::MAX);
+        assert!(
+            after.contains(&health_state::OK),
+            "{p} never ok after the hog: {:?}",
+            seen.states_of(p)
+        );
         let states = seen.states_of(p);
         for bad in [
             health_state::DEAD,
