@@ -87,6 +87,7 @@ pub fn flags(f: &NavFlags) -> u32 {
         (f.step_invalid, nav_flags::STEP_INVALID),
         (f.untrusted, nav_flags::UNTRUSTED),
         (f.gnss_reset, nav_flags::GNSS_RESET),
+        (f.scale_reset, nav_flags::SCALE_RESET),
     ]
     .iter()
     .filter(|(set, _)| *set)

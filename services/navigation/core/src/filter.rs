@@ -246,23 +246,41 @@ impl PositionFilter {
         Update::Accepted(d2)
     }
 
+    /// How far the scale has moved from its prior `(mean, sigma)`, as a
+    /// χ²(1) statistic: were the model right, the estimate's departure from
+    /// the prior would have the variance the fixes took off it (σ0² − σ²).
+    /// None while they have taught almost nothing (a tenth of σ0²).
+    pub fn scale_departure(&self, prior: (f64, f64)) -> Option<f64> {
+        let (scale, sigma) = self.scale();
+        let taught = prior.1 * prior.1 - sigma * sigma;
+        (taught > 0.1 * prior.1 * prior.1).then(|| (scale - prior.0).powi(2) / taught)
+    }
+
+    /// Back to the prior scale `(mean, sigma)`, uncorrelated with the rest:
+    /// what the fixes taught of it is dropped.
+    pub fn reset_scale(&mut self, prior: (f64, f64)) {
+        self.forget(&[SCALE], prior.1 * prior.1);
+        self.x[SCALE] = prior.0;
+        self.p[(SCALE, SCALE)] = prior.1 * prior.1;
+    }
+
     /// Forgets the position (after fixes kept disagreeing with it): its
     /// variance becomes at least `variance_m2` per axis, uncorrelated.
     pub fn inflate_position(&mut self, variance_m2: f64) {
-        self.forget([E, N], variance_m2);
+        self.forget(&[E, N], variance_m2);
     }
 
     /// Forgets what the filter knew of the receiver's slowly varying error:
     /// its variance becomes at least `variance_m2` per axis, uncorrelated
     /// with the rest (the position keeps its own).
     pub fn inflate_gnss_error(&mut self, variance_m2: f64) {
-        self.forget([BE, BN], variance_m2);
+        self.forget(&[BE, BN], variance_m2);
     }
 
     /// States `states` become uncorrelated with everything, each with a
     /// variance of at least `variance_m2`.
-    fn forget(&mut self, states: [usize; 2], variance_m2: f64) {
-        for i in states {
+    fn forget(&mut self, states: &[usize], variance_m2: f64) {
+        for &i in states {
             let var = self.p[(i, i)].max(variance_m2);
             for k in 0..6 {
                 self.p[(i, k)] = 0.0;

@@ -276,6 +276,9 @@ pub struct NavFlags {
     pub untrusted: bool,
     /// Fixes disagreed so long that the position was re-initialised on them.
     pub gnss_reset: bool,
+    /// The step scale the fixes taught was beyond what a person's can be,
+    /// and went back to its prior.
+    pub scale_reset: bool,
 }
 
 /// Counters of rejected inputs, since the start.
@@ -726,6 +729,7 @@ impl Navigator {
             Update::Accepted(_) => {
                 self.rejected_in_row = 0;
                 self.last_fused_ns = Some(fix.t_ns);
+                self.check_scale(g.gate_chi2);
                 self.state.counters.gnss_accepted =
                     self.state.counters.gnss_accepted.saturating_add(1);
                 self.pending.gnss_updated = true;
@@ -748,6 +752,25 @@ impl Navigator {
         self.state.north_m = pn;
         self.update_sigmas();
         self.update_geodetic();
+    }
+
+    /// The paper's two travelled distances, dead reckoning and GNSS, must
+    /// agree within what a person's step scale can be. Were the model
+    /// right, the scale's departure from its prior would be χ²(1) on the
+    /// variance the fixes took off it; beyond `gate_chi2` the fixes are
+    /// what is wrong (an indoor receiver lags and moves less than the
+    /// walker, steadily, fix after fix), and what they taught of the scale
+    /// is dropped.
+    fn check_scale(&mut self, gate_chi2: f64) {
+        let prior = (1.0, self.settings.step_model.scale_sigma());
+        if self
+            .filter
+            .scale_departure(prior)
+            .is_some_and(|d| d > gate_chi2)
+        {
+            self.filter.reset_scale(prior);
+            self.pending.scale_reset = true;
+        }
     }
 
     fn gnss_height(&mut self, fix: &GnssInput, reference: &Reference) {

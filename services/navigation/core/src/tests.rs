@@ -269,11 +269,11 @@ fn nonsense_steps_do_not_break_the_solution() {
 
 /// Walks a circle of `radius_m` at 2 Hz with steps `true_length_m` long
 /// (the model says 0.82 m), perfect-ish fixes every second; returns the
-/// step scale learnt and its sigma.
-fn learn_scale_on_a_circle(radius_m: f64, true_length_m: f64, seconds: f64) -> (f64, f64) {
+/// step scale learnt, its sigma, and whether the scale was ever reset.
+fn learn_scale_on_a_circle(radius_m: f64, true_length_m: f64, seconds: f64) -> (f64, f64, bool) {
     let mut nav = Navigator::new(NavSettings::default(), Some(REF)).unwrap();
     let (mut t, mut angle) = (0.0, 0.0f64);
-    let mut next_fix = 1.0;
+    let (mut next_fix, mut reset) = (1.0, false);
     while t < seconds {
         t += 0.5;
         angle += true_length_m / radius_m;
@@ -282,23 +282,57 @@ fn learn_scale_on_a_circle(radius_m: f64, true_length_m: f64, seconds: f64) -> (
         let chord = angle - 0.5 * true_length_m / radius_m;
         let mut s = step(t, 90.0 - chord.to_degrees());
         s.sigma_azimuth_rad = 1f64.to_radians();
-        nav.on_step(&s, Trust::default());
+        reset |= nav.on_step(&s, Trust::default()).flags.scale_reset;
         if t >= next_fix {
             next_fix += 1.0;
             nav.on_gnss(&fix(t, &REF, east, north, 1.0));
         }
     }
-    (nav.state().step_scale, nav.state().step_scale_sigma)
+    (nav.state().step_scale, nav.state().step_scale_sigma, reset)
 }
 
 #[test]
 fn gnss_teaches_the_step_scale_on_straights_and_on_loops() {
     for radius in [1e6, 40.0] {
-        let (scale, sigma) = learn_scale_on_a_circle(radius, 0.90, 600.0);
+        let (scale, sigma, reset) = learn_scale_on_a_circle(radius, 0.90, 600.0);
         assert!(
             (scale - 0.90 / 0.82).abs() < 0.02,
             "radius {radius}: scale {scale:.3} ± {sigma:.3}, true {:.3}",
             0.90 / 0.82
         );
+        assert!(!reset);
     }
+}
+
+#[test]
+fn a_person_a_quarter_longer_than_the_model_is_learnt_not_reset() {
+    // 3σ of the uncalibrated prior (8 %): unusual, not implausible.
+    let (scale, sigma, reset) = learn_scale_on_a_circle(1e6, 1.25 * 0.82, 600.0);
+    assert!((scale - 1.25).abs() < 0.02, "scale {scale:.3} ± {sigma:.3}");
+    assert!(!reset);
+}
+
+#[test]
+fn an_indoor_receiver_that_moves_less_than_the_walker_does_not_shrink_the_person() {
+    // Ten minutes back and forth along a 12 m corridor, at the model's
+    // step; the receiver's fixes (hacc 6 m) follow only half of each leg.
+    let mut nav = Navigator::new(NavSettings::default(), Some(REF)).unwrap();
+    let (mut north, mut resets, mut smallest) = (0.0f64, 0, 1.0f64);
+    for k in 1..=1200 {
+        let t = k as f64 * 0.5;
+        let heading = if (k / 15) % 2 == 0 { 0.0 } else { 180.0 };
+        north += if heading == 0.0 { 0.82 } else { -0.82 };
+        let s = nav.on_step(&step(t, heading), Trust::default());
+        resets += usize::from(s.flags.scale_reset);
+        if k > 120 {
+            smallest = smallest.min(s.step_scale);
+        }
+        if k % 2 == 0 {
+            nav.on_gnss(&fix(t, &REF, 0.0, 0.5 * north, 6.0));
+        }
+    }
+    // Learnt from the fixes, the scale sinks towards one half, six
+    // sigmas of the prior below it.
+    assert!(resets > 0);
+    assert!(smallest > 0.75, "smallest scale {smallest:.2}");
 }
