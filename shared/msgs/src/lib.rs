@@ -234,6 +234,9 @@ pub mod heading_flags {
     pub const CALIBRATED: u32 = 1 << 3;
     /// The input sample was invalid; the output holds the last good state.
     pub const INPUT_INVALID: u32 = 1 << 4;
+    /// A step in a turn as on the spot would be (peak well below walking):
+    /// on the spot, if the turn is found to be.
+    pub const PIVOT: u32 = 1 << 5;
 }
 
 /// Fused heading, per IMU sample.

@@ -53,6 +53,7 @@ pub fn flags(f: &Flags) -> u32 {
         (f.turning_on_spot, heading_flags::TURNING_ON_SPOT),
         (f.calibrated, heading_flags::CALIBRATED),
         (f.input_invalid, heading_flags::INPUT_INVALID),
+        (f.pivot, heading_flags::PIVOT),
     ]
     .iter()
     .filter(|(set, _)| *set)

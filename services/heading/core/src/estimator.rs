@@ -22,7 +22,7 @@ use crate::disturbance::{DisturbanceDetector, Verdict};
 use crate::hard_iron::OnlineHardIron;
 use crate::standstill::StandstillDetector;
 use crate::steps::{DetectedStep, StepDetector};
-use crate::turn::TurnTracker;
+use crate::turn::{TurnTracker, WalkingPeak};
 use crate::{
     AzimuthSource, CourseInput, Flags, HeadingSettings, HeadingState, HeadingUpdate, ImuInput,
     Mode, SettingsError, StepOutput, redundancy_pct,
@@ -227,8 +227,8 @@ pub struct HeadingEstimator {
     restart_offset: f64,
     inclination: f64,
     pure_gyro: f64,
-    /// Mean heel-strike peak of steps outside turns, m/s².
-    walking_peak: Option<f64>,
+    /// Heel-strike peak of steps outside turns.
+    walking_peak: WalkingPeak,
     /// Share of recent windows judged disturbed (exponential, ~20 windows).
     disturbed_share: f64,
     /// Largest deflection of a steady field whose magnitude is off, rad (0: on).
@@ -299,7 +299,7 @@ impl HeadingEstimator {
             disturbed_share: 0.0,
             field_deflection_rad: 0.0,
             expected_horizontal_ut: None,
-            walking_peak: None,
+            walking_peak: WalkingPeak::default(),
             quarantine: None,
             realign: false,
             refused: Refused::default(),
@@ -696,6 +696,7 @@ impl HeadingEstimator {
             disturbed: self.disturbed || self.field_deflection_rad > 0.0,
             standstill: self.standstill.still(),
             turning_on_spot: self.on_spot(None),
+            pivot: false,
             calibrated: self.calibrated,
             input_invalid,
         }
@@ -710,15 +711,21 @@ impl HeadingEstimator {
     }
 
     /// Turning on the spot: a long turn (beyond `turn_on_spot_deg`) and,
-    /// for a step, an acceleration peak well below the walking one.
+    /// for a step, a step as on the spot would be.
     fn on_spot(&self, step_peak_mps2: Option<f64>) -> bool {
         let long_turn = self.turn.angle_rad().abs() > self.settings.turn_on_spot_deg.to_radians();
-        match (step_peak_mps2, self.walking_peak) {
-            (Some(peak), Some(walking)) => {
-                long_turn && peak < self.settings.turn_on_spot_peak_ratio * walking
-            }
-            _ => long_turn,
-        }
+        long_turn && step_peak_mps2.is_none_or(|peak| self.pivot_step(peak))
+    }
+
+    /// A step in a turn whose acceleration peak is well below the walking
+    /// one (any, before the walking one is known): on the spot, if the
+    /// turn goes on long enough.
+    fn pivot_step(&self, peak_mps2: f64) -> bool {
+        self.turn.in_turn()
+            && self
+                .walking_peak
+                .get()
+                .is_none_or(|walking| peak_mps2 < self.settings.turn_on_spot_peak_ratio * walking)
     }
 
     fn redundancy(&self, t_ns: u64) -> f64 {
@@ -1085,12 +1092,8 @@ impl HeadingEstimator {
         });
 
         let detected = step?;
-        if self.turn.angle_rad().abs() < 30f64.to_radians() {
-            self.walking_peak = Some(
-                self.walking_peak
-                    .map_or(detected.peak_mps2, |w| 0.9 * w + 0.1 * detected.peak_mps2),
-            );
-        }
+        self.walking_peak
+            .on_step(detected.peak_mps2, self.turn.angle_rad());
         let (unit_azimuth, sigma, mode) = self.step_azimuth(compass, gyro_mean, &w, stride);
         let sigma = sigma.min(core::f64::consts::PI);
         let mounting = self.settings.mounting_yaw_deg.to_radians() + self.misalignment_rad();
@@ -1113,6 +1116,7 @@ impl HeadingEstimator {
             mode,
             flags: Flags {
                 turning_on_spot: self.on_spot(Some(detected.peak_mps2)),
+                pivot: self.pivot_step(detected.peak_mps2),
                 ..self.flags(false)
             },
         })

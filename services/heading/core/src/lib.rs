@@ -341,6 +341,9 @@ pub struct Flags {
     pub standstill: bool,
     /// A turn on the spot is in progress.
     pub turning_on_spot: bool,
+    /// Steps only: a step in a turn as on the spot would be; it was, if
+    /// the turn is found to be on the spot.
+    pub pivot: bool,
     /// A calibration fitted on this run is in use.
     pub calibrated: bool,
     /// The input sample was (partly) invalid.

@@ -78,3 +78,65 @@ fn urban_step_count_equals_the_true_steps() {
 fn indoor_step_count_with_stairs_is_within_two_of_the_true_steps() {
     assert_one_detection_per_true_step(Scenario::Indoor, 3, 2);
 }
+
+/// The steps of the calibration turns a walk begins with are on the spot,
+/// or pivots the navigation undoes once the turn is known to be on the
+/// spot; walking steps are neither. (A quick turn on the spot later in a
+/// walk, its steps as hard as walking ones, is not seen: indoor seed 1
+/// has one, of four steps.)
+#[test]
+fn steps_turning_on_the_spot_are_flagged_and_walking_ones_are_not() {
+    for (scenario, seed) in [(Scenario::Stadium, 2), (Scenario::Indoor, 1)] {
+        let sim = Simulator::new(scenario, &SimSettings::default(), seed).unwrap();
+        let walk_from = sim
+            .true_steps()
+            .iter()
+            .find(|s| !s.in_place)
+            .map_or(u64::MAX, |s| s.t_ns);
+        let truth: Vec<(u64, bool)> = sim
+            .true_steps()
+            .iter()
+            .map(|s| (s.t_ns, s.in_place))
+            .collect();
+        // The calibration turns: runs of steps in place, seconds apart.
+        let turns = truth
+            .windows(2)
+            .filter(|w| w[1].0 < walk_from && w[1].0 - w[0].0 > 2_000_000_000)
+            .count()
+            + 1;
+        let mut est = HeadingEstimator::new(HeadingSettings::default()).unwrap();
+        let (mut in_place, mut in_place_flagged, mut walking, mut walking_flagged) = (0, 0, 0, 0);
+        for o in sim {
+            let s = o.sample;
+            let input = ImuInput::valid(s.t_ns, s.acc_mps2, s.gyro_radps, s.mag_ut);
+            let Some(step) = est.update(&input).step else {
+                continue;
+            };
+            let Some(&(_, place)) = truth.iter().min_by_key(|(t, _)| t.abs_diff(step.step.t_ns))
+            else {
+                continue;
+            };
+            let flagged = step.flags.turning_on_spot || step.flags.pivot;
+            if place && step.step.t_ns < walk_from {
+                in_place += 1;
+                in_place_flagged += usize::from(flagged);
+            } else if !place {
+                walking += 1;
+                walking_flagged += usize::from(flagged);
+            }
+        }
+        assert!(
+            in_place >= 30,
+            "{scenario} seed {seed}: {in_place} steps in place"
+        );
+        // The first step of a turn comes before the turn is seen.
+        assert!(
+            in_place - in_place_flagged <= turns,
+            "{scenario} seed {seed}: {in_place_flagged} of {in_place} steps in place flagged, {turns} turns"
+        );
+        assert!(
+            walking_flagged * 100 <= walking,
+            "{scenario} seed {seed}: {walking_flagged} of {walking} walking steps flagged"
+        );
+    }
+}

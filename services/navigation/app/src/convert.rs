@@ -52,6 +52,7 @@ pub fn step_input(s: &Step) -> StepInput {
         mode: azimuth_mode(s.mode),
         disturbed: s.flags & heading_flags::DISTURBED != 0,
         on_spot: s.flags & heading_flags::TURNING_ON_SPOT != 0,
+        pivot: s.flags & heading_flags::PIVOT != 0,
     }
 }
 

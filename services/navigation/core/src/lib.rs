@@ -202,6 +202,9 @@ pub struct StepInput {
     pub disturbed: bool,
     /// A step on the spot (turning in place): no displacement.
     pub on_spot: bool,
+    /// A step in a turn as on the spot would be: undone if the turn is
+    /// found to be on the spot.
+    pub pivot: bool,
 }
 
 /// A GNSS fix.
@@ -423,6 +426,9 @@ pub struct Navigator {
     last_course_ns: Option<u64>,
     rejected_in_row: u32,
     model_distance_m: f64,
+    /// The pivot steps walked just before, undone if the turn is found to
+    /// be on the spot.
+    pivots: Pivots,
     /// Up to calibrate the barometer to at its first pressure (a resume).
     resume_up: Option<(f64, f64)>,
     pending: NavFlags,
@@ -430,6 +436,39 @@ pub struct Navigator {
 }
 
 const MAX_SIGMA_AZIMUTH_RAD: f64 = std::f64::consts::PI;
+
+/// Pivot steps in a row that can still be undone: a turn on the spot is
+/// known as such a few steps into it (`turn_on_spot_deg`).
+const MAX_PIVOTS: usize = 8;
+
+/// The displacements (east, north, m) and modelled lengths of the pivot
+/// steps walked in a row just before.
+#[derive(Debug, Clone, Copy, Default)]
+struct Pivots {
+    steps: [(f64, f64, f64); MAX_PIVOTS],
+    len: usize,
+    /// More than `MAX_PIVOTS` in a row: no turn on the spot, none undone.
+    overflow: bool,
+}
+
+impl Pivots {
+    fn push(&mut self, step: (f64, f64, f64)) {
+        match self.steps.get_mut(self.len) {
+            Some(slot) if !self.overflow => {
+                *slot = step;
+                self.len += 1;
+            }
+            _ => self.overflow = true,
+        }
+    }
+
+    /// The steps to undo; forgets them.
+    fn take(&mut self) -> impl Iterator<Item = (f64, f64, f64)> {
+        let (steps, len) = (self.steps, if self.overflow { 0 } else { self.len });
+        *self = Self::default();
+        steps.into_iter().take(len)
+    }
+}
 
 /// Azimuth sigma assumed for a step whose own is not usable, rad (20°).
 const FALLBACK_SIGMA_AZIMUTH_RAD: f64 = 0.349_065_850_398_865_9;
@@ -456,6 +495,7 @@ impl Navigator {
             last_course_ns: None,
             rejected_in_row: 0,
             model_distance_m: 0.0,
+            pivots: Pivots::default(),
             resume_up: None,
             pending: NavFlags::default(),
             state: NavState {
@@ -773,6 +813,24 @@ impl Navigator {
         }
     }
 
+    /// A turn is known to be on the spot only `turn_on_spot_deg` into it;
+    /// the pivot steps walked in a row just before its first step on the
+    /// spot were on the spot too, and are undone then. The filter keeps the
+    /// variance they added; they stay counted.
+    fn follow_pivots(&mut self, step: &StepInput, length_m: f64, azimuth_rad: f64, model_m: f64) {
+        if step.on_spot {
+            for (de, dn, model) in self.pivots.take() {
+                self.filter.shift(-de, -dn, 0.0);
+                self.model_distance_m -= model;
+            }
+        } else if step.pivot && length_m > 0.0 {
+            let (s, c) = azimuth_rad.sin_cos();
+            self.pivots.push((length_m * s, length_m * c, model_m));
+        } else {
+            self.pivots = Pivots::default();
+        }
+    }
+
     fn gnss_height(&mut self, fix: &GnssInput, reference: &Reference) {
         let g = self.settings.gnss;
         if !(g.use_height
@@ -892,6 +950,7 @@ impl Navigator {
         } else {
             self.last_step = None;
         }
+        self.follow_pivots(step, length, used_azimuth, model);
 
         // Table 1 from what the heading says about this step.
         let t = step.t_ns;

@@ -16,6 +16,7 @@ fn step(t_s: f64, azimuth_deg: f64) -> StepInput {
         mode: AzimuthMode::Compass,
         disturbed: false,
         on_spot: false,
+        pivot: false,
     }
 }
 
@@ -249,6 +250,60 @@ fn external_reliability_accumulates_until_a_fix() {
         after.external_reliability_m,
         after.step_length_m * 2f64.to_radians(),
         epsilon = 1e-9
+    );
+}
+
+/// Four steps north, then `pivots` pivot steps bending east, then one on
+/// the spot; returns the state after each phase.
+fn walk_then_pivot(pivots: usize, walk_between: bool) -> (NavState, NavState) {
+    let mut nav = Navigator::new(NavSettings::default(), None).unwrap();
+    let mut t = 0.0;
+    let mut next = |nav: &mut Navigator, azimuth: f64, pivot: bool, on_spot: bool| {
+        t += 0.5;
+        let mut s = step(t, azimuth);
+        s.pivot = pivot;
+        s.on_spot = on_spot;
+        nav.on_step(&s, Trust::default())
+    };
+    let mut walked = NavState::default();
+    for _ in 0..4 {
+        walked = next(&mut nav, 0.0, false, false);
+    }
+    for k in 0..pivots {
+        next(&mut nav, 30.0 + 10.0 * k as f64, true, false);
+    }
+    if walk_between {
+        walked = next(&mut nav, 120.0, false, false);
+    }
+    let end = next(&mut nav, 150.0, false, true);
+    (walked, end)
+}
+
+#[test]
+fn the_pivot_steps_before_a_turn_is_known_to_be_on_the_spot_are_undone() {
+    let (walked, end) = walk_then_pivot(4, false);
+    assert!(walked.north_m > 2.5, "{}", walked.north_m);
+    assert_abs_diff_eq!(end.east_m, walked.east_m, epsilon = 1e-9);
+    assert_abs_diff_eq!(end.north_m, walked.north_m, epsilon = 1e-9);
+    assert_abs_diff_eq!(end.distance_m, walked.distance_m, epsilon = 1e-9);
+    // Still counted, as steps on the spot.
+    assert_eq!(end.steps, walked.steps + 5);
+    assert!(end.sigma_east_m >= walked.sigma_east_m);
+}
+
+#[test]
+fn only_pivots_in_a_row_just_before_are_undone() {
+    // A walked step in between: the turn's pivots were a bend walked round.
+    let (walked, end) = walk_then_pivot(4, true);
+    assert_abs_diff_eq!(end.east_m, walked.east_m, epsilon = 1e-9);
+    assert_abs_diff_eq!(end.distance_m, walked.distance_m, epsilon = 1e-9);
+    // More than a turn on the spot takes to be known: a walk, kept.
+    let (walked, end) = walk_then_pivot(MAX_PIVOTS + 1, false);
+    assert!(
+        end.east_m > walked.east_m + 3.0,
+        "{} {}",
+        end.east_m,
+        walked.east_m
     );
 }
 
