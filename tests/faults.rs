@@ -121,7 +121,7 @@ fn a_killed_heading_is_seen_dead_restarted_within_a_second_and_the_track_does_no
     let dead = seen
         .first_state(process::HEADING, health_state::DEAD, killed_at)
         .expect("heading never reported dead");
-    // Dead by the first verdict published 100 ms after the kill: when that
+    // Dead by the first verdict judged 100 ms after the kill: when that
     // was is up to the scheduler of a loaded machine, what it said is not.
     let due = seen
         .first_verdict_at_or_after(killed_at + 100 * MS)
@@ -256,7 +256,7 @@ fn a_stopped_navigation_is_stalled_within_five_periods_and_a_lossless_replay_los
     let seen = watcher.stop();
 
     // 100 Hz: five sensor periods are 50 ms. Every verdict the supervisor
-    // published from then until SIGCONT says stalled. When it published is
+    // judged from then until SIGCONT says stalled. When it got to judge is
     // up to the scheduler of a loaded machine; what it said is not.
     let verdicts = seen.verdicts_between(process::NAVIGATION, stopped_at + 50 * MS, continued_at);
     assert!(

@@ -15,7 +15,7 @@ use std::time::Duration;
 /// What the watcher saw, in order.
 #[derive(Debug, Default, Clone)]
 pub struct Seen {
-    /// (publish time, CLOCK_MONOTONIC ns; sample).
+    /// (judged at, CLOCK_MONOTONIC ns; sample).
     pub health: Vec<(u64, Health)>,
     /// (publish time, CLOCK_MONOTONIC ns; sample).
     pub heartbeats: Vec<(u64, Heartbeat)>,
@@ -30,12 +30,12 @@ impl Seen {
             .map(|(t, _)| *t)
     }
 
-    /// When the supervisor published its first verdict at or after `t_ns`.
+    /// When the supervisor judged its first verdict at or after `t_ns`.
     pub fn first_verdict_at_or_after(&self, t_ns: u64) -> Option<u64> {
         self.health.iter().map(|(t, _)| *t).find(|t| *t >= t_ns)
     }
 
-    /// The supervisor's verdicts on `process` published in `[from_ns, to_ns)`.
+    /// The supervisor's verdicts on `process` judged in `[from_ns, to_ns)`.
     pub fn verdicts_between(&self, process: u32, from_ns: u64, to_ns: u64) -> Vec<u32> {
         self.health
             .iter()
@@ -105,12 +105,13 @@ impl Watcher {
             while !stop2.load(Ordering::Relaxed) {
                 let now = monotonic_ns();
                 let mut s = seen2.lock().unwrap();
-                // When the sample was published (CLOCK_MONOTONIC, the
-                // publisher's): what the supervisor decided and when, not
-                // when this thread, on a loaded machine, got to look.
+                // When the sample was made (CLOCK_MONOTONIC, the
+                // publisher's): a verdict when the supervisor judged, a
+                // heartbeat when it was sent; not when this thread, on a
+                // loaded machine, got to look.
                 let published = |t: u64| if t > 0 { t } else { now };
                 while let Some(h) = health_sub.receive() {
-                    s.health.push((published(h.header.publish_ns), h));
+                    s.health.push((published(h.header.origin_ns), h));
                 }
                 while let Some(hb) = heartbeat_sub.receive() {
                     s.heartbeats.push((published(hb.header.publish_ns), hb));

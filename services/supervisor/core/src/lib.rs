@@ -300,8 +300,8 @@ impl ProcessHealth {
         }
     }
 
-    /// A heartbeat of the current instance, sent at `sent_ns` (beats from
-    /// one process come in order; a stale one never moves time back).
+    /// A heartbeat of the current instance, sent at `sent_ns`. The newest
+    /// beat sent counts: one read late or out of order is no news.
     pub fn on_beat(&mut self, beat: Beat, sent_ns: u64) {
         if self.state.is_down() {
             return;
