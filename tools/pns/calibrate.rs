@@ -129,6 +129,7 @@ fn walk(
     let model = config.navigation.step_model;
     let mut smoother = FeatureSmoother::default();
     let mut features = Vec::new();
+    let mut pivots = Vec::new();
     let mut first = true;
     let mut sink = |_n: pns_msgs::Nav| {};
     while let Some(row) = acquisition.next_row().map_err(CliError::from)? {
@@ -153,7 +154,15 @@ fn walk(
                 step.acc_variance_m2ps4,
                 step.acc_peak_to_peak_mps2,
             );
-            if step.flags & pns_msgs::heading_flags::TURNING_ON_SPOT == 0 {
+            // As the navigation walks them: pivots count once the next
+            // step shows they were no turn on the spot.
+            use pns_msgs::heading_flags::{PIVOT, TURNING_ON_SPOT};
+            if step.flags & TURNING_ON_SPOT != 0 {
+                pivots.clear();
+            } else if step.flags & PIVOT != 0 {
+                pivots.push(f);
+            } else {
+                features.append(&mut pivots);
                 features.push(f);
             }
             nav.on_step(&step, &mut sink);
@@ -161,6 +170,7 @@ fn walk(
         nav.advance(out.heading.header.sensor_time_ns, &mut sink);
     }
     nav.finish(&mut sink);
+    features.append(&mut pivots);
     Ok((features, nav.navigator().estimated_step_model()))
 }
 

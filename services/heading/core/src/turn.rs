@@ -93,8 +93,8 @@ const FIRST_REFERENCE_STEPS: usize = 4;
 const OUTSIDE_TURN_RAD: f64 = 30.0 * core::f64::consts::PI / 180.0;
 
 /// The heel-strike peak of walking, the reference a step on the spot is
-/// judged against: the mean over steps outside turns. The first reference
-/// takes a few such steps in a row: a walk often begins with the
+/// judged against: an exponential mean (1/10 per step) over steps outside
+/// turns. The first reference is the mean of a few such steps in a row: a walk often begins with the
 /// calibration turn, whose first steps, taken before the turn has grown,
 /// are no walking steps.
 #[derive(Debug, Clone, Copy, Default)]
@@ -105,7 +105,7 @@ pub struct WalkingPeak {
 }
 
 impl WalkingPeak {
-    /// The mean walking peak, m/s² (None before the first reference).
+    /// The walking peak, m/s² (None before the first reference).
     pub fn get(&self) -> Option<f64> {
         self.mean_mps2
     }

@@ -79,9 +79,10 @@ fn indoor_step_count_with_stairs_is_within_two_of_the_true_steps() {
     assert_one_detection_per_true_step(Scenario::Indoor, 3, 2);
 }
 
-/// The steps of the calibration turns a walk begins with are on the spot,
-/// or pivots the navigation undoes once the turn is known to be on the
-/// spot; walking steps are neither. (A quick turn on the spot later in a
+/// The steps of the calibration turns a walk begins with are flagged on
+/// the spot, or pivots (which the navigation undoes at the turn's first
+/// step on the spot; its tests check that part); walking steps are
+/// neither. (A quick turn on the spot later in a
 /// walk, its steps as hard as walking ones, is not seen: indoor seed 1
 /// has one, of four steps.)
 #[test]

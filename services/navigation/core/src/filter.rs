@@ -58,6 +58,9 @@ pub struct PositionFilter {
     gnss_level: f64,
     /// Azimuth at which the azimuth error last decorrelated by turning.
     turn_reference_rad: Option<f64>,
+    /// Of a displacement made before the last accepted fix, the share per
+    /// axis (east, north) that fix left in the position: 1 − K.
+    kept_by_last_fix: (f64, f64),
 }
 
 impl PositionFilter {
@@ -73,7 +76,15 @@ impl PositionFilter {
             azimuth_level: 0.0,
             gnss_level: 0.0,
             turn_reference_rad: None,
+            kept_by_last_fix: (1.0, 1.0),
         }
+    }
+
+    /// Of a displacement made before the last accepted fix, the share per
+    /// axis (east, north) that the fix left in the position (1 − K; 0: the
+    /// fix placed the position, 1: it did not move it).
+    pub fn kept_by_last_fix(&self) -> (f64, f64) {
+        self.kept_by_last_fix
     }
 
     /// East, north, m.
@@ -239,6 +250,10 @@ impl PositionFilter {
             return Update::Rejected(d2);
         }
         let k = self.p * h.transpose() * s_inv;
+        self.kept_by_last_fix = (
+            (1.0 - k[(E, 0)]).clamp(0.0, 1.0),
+            (1.0 - k[(N, 1)]).clamp(0.0, 1.0),
+        );
         self.x += k * y;
         let i_kh = M6::identity() - k * h;
         self.p = i_kh * self.p * i_kh.transpose() + k * r * k.transpose();

@@ -51,6 +51,10 @@ pub struct GnssSettings {
     pub correlation_m: f64,
     /// Gate on the squared Mahalanobis distance of a fix (2 dof; default 16 ≈ 99.97 %).
     pub gate_chi2: f64,
+    /// Gate on the step scale's departure from its prior, as far as the
+    /// fixes taught it (1 dof; default 16: 4σ, 99.994 %); beyond it the
+    /// scale goes back to its prior.
+    pub scale_gate_chi2: f64,
     /// Fixes with a larger hacc are not used, m (default 50).
     pub max_hacc_m: f64,
     /// Two consecutive fixes implying a faster walk are an impossible jump, m/s (default 10).
@@ -75,6 +79,7 @@ impl Default for GnssSettings {
             correlation_s: 300.0,
             correlation_m: 30.0,
             gate_chi2: 16.0,
+            scale_gate_chi2: 16.0,
             max_hacc_m: 50.0,
             max_speed_mps: 10.0,
             reset_after_rejections: 3,
@@ -94,6 +99,7 @@ impl GnssSettings {
             (self.correlation_s, "gnss.correlation_s"),
             (self.correlation_m, "gnss.correlation_m"),
             (self.gate_chi2, "gnss.gate_chi2"),
+            (self.scale_gate_chi2, "gnss.scale_gate_chi2"),
             (self.max_hacc_m, "gnss.max_hacc_m"),
             (self.max_speed_mps, "gnss.max_speed_mps"),
             (self.recent_s, "gnss.recent_s"),
@@ -279,8 +285,8 @@ pub struct NavFlags {
     pub untrusted: bool,
     /// Fixes disagreed so long that the position was re-initialised on them.
     pub gnss_reset: bool,
-    /// The step scale the fixes taught was beyond what a person's can be,
-    /// and went back to its prior.
+    /// The step scale the fixes taught was beyond the gate of its prior
+    /// (`scale_gate_chi2`), and went back to it.
     pub scale_reset: bool,
 }
 
@@ -441,18 +447,41 @@ const MAX_SIGMA_AZIMUTH_RAD: f64 = std::f64::consts::PI;
 /// known as such a few steps into it (`turn_on_spot_deg`).
 const MAX_PIVOTS: usize = 8;
 
-/// The displacements (east, north, m) and modelled lengths of the pivot
-/// steps walked in a row just before.
+/// Pivots further apart than this are not one turn's (the heading ends a
+/// turn after a second without one), s.
+const PIVOT_GAP_S: f64 = 2.0;
+
+/// The displacements (east, north, m) still in the position, and the
+/// modelled lengths, of the pivot steps walked in a row just before.
 #[derive(Debug, Clone, Copy, Default)]
 struct Pivots {
     steps: [(f64, f64, f64); MAX_PIVOTS],
     len: usize,
+    last_ns: u64,
     /// More than `MAX_PIVOTS` in a row: no turn on the spot, none undone.
     overflow: bool,
 }
 
 impl Pivots {
-    fn push(&mut self, step: (f64, f64, f64)) {
+    /// Forgets pivots that a gap of more than `PIVOT_GAP_S` before
+    /// `t_ns` separates from this step's turn.
+    fn expire(&mut self, t_ns: u64) {
+        if self.len > 0 && t_ns.saturating_sub(self.last_ns) as f64 * 1e-9 > PIVOT_GAP_S {
+            *self = Self::default();
+        }
+    }
+
+    /// A fix corrected the position: of each pivot's displacement, the
+    /// share `kept` (east, north) is still in it.
+    fn corrected(&mut self, kept: (f64, f64)) {
+        for s in &mut self.steps {
+            s.0 *= kept.0;
+            s.1 *= kept.1;
+        }
+    }
+
+    fn push(&mut self, t_ns: u64, step: (f64, f64, f64)) {
+        self.last_ns = t_ns;
         match self.steps.get_mut(self.len) {
             Some(slot) if !self.overflow => {
                 *slot = step;
@@ -696,6 +725,7 @@ impl Navigator {
                 self.last_fused_ns = Some(fix.t_ns);
                 self.state.counters.gnss_accepted += 1;
                 self.pending.gnss_updated = true;
+                self.pivots = Pivots::default();
                 self.update_geodetic();
                 return;
             }
@@ -769,7 +799,9 @@ impl Navigator {
             Update::Accepted(_) => {
                 self.rejected_in_row = 0;
                 self.last_fused_ns = Some(fix.t_ns);
-                self.check_scale(g.gate_chi2);
+                self.check_scale(g.scale_gate_chi2);
+                // Of the pivots walked before this fix, it corrected its share.
+                self.pivots.corrected(self.filter.kept_by_last_fix());
                 self.state.counters.gnss_accepted =
                     self.state.counters.gnss_accepted.saturating_add(1);
                 self.pending.gnss_updated = true;
@@ -795,12 +827,12 @@ impl Navigator {
     }
 
     /// The paper's two travelled distances, dead reckoning and GNSS, must
-    /// agree within what a person's step scale can be. Were the model
+    /// agree within what the step model's prior allows. Were the model
     /// right, the scale's departure from its prior would be χ²(1) on the
-    /// variance the fixes took off it; beyond `gate_chi2` the fixes are
-    /// what is wrong (an indoor receiver lags and moves less than the
-    /// walker, steadily, fix after fix), and what they taught of the scale
-    /// is dropped.
+    /// variance the fixes took off it; beyond `gate_chi2` (4σ by default)
+    /// the fixes are what is wrong (an indoor receiver lags and moves less
+    /// than the walker, steadily, fix after fix), and what they taught of
+    /// the scale is dropped.
     fn check_scale(&mut self, gate_chi2: f64) {
         let prior = (1.0, self.settings.step_model.scale_sigma());
         if self
@@ -815,9 +847,12 @@ impl Navigator {
 
     /// A turn is known to be on the spot only `turn_on_spot_deg` into it;
     /// the pivot steps walked in a row just before its first step on the
-    /// spot were on the spot too, and are undone then. The filter keeps the
-    /// variance they added; they stay counted.
+    /// spot (none more than `PIVOT_GAP_S` apart) were on the spot too, and
+    /// are undone then, less what fixes corrected since. The filter keeps
+    /// the variance they added, and what they taught the scale; they stay
+    /// counted.
     fn follow_pivots(&mut self, step: &StepInput, length_m: f64, azimuth_rad: f64, model_m: f64) {
+        self.pivots.expire(step.t_ns);
         if step.on_spot {
             for (de, dn, model) in self.pivots.take() {
                 self.filter.shift(-de, -dn, 0.0);
@@ -825,7 +860,8 @@ impl Navigator {
             }
         } else if step.pivot && length_m > 0.0 {
             let (s, c) = azimuth_rad.sin_cos();
-            self.pivots.push((length_m * s, length_m * c, model_m));
+            self.pivots
+                .push(step.t_ns, (length_m * s, length_m * c, model_m));
         } else {
             self.pivots = Pivots::default();
         }

@@ -308,6 +308,68 @@ fn only_pivots_in_a_row_just_before_are_undone() {
 }
 
 #[test]
+fn a_fix_among_the_pivots_is_not_undone_again() {
+    // The walker stood where the four steps north left it; the pivots
+    // moved the track on, a fix (4 m hacc, beside an uncertain start) on
+    // the walker pulled part of it back.
+    let mut nav = Navigator::new(NavSettings::default(), None).unwrap();
+    nav.on_gnss(&fix(0.1, &REF, 0.0, 0.0, 10.0));
+    let mut walked = NavState::default();
+    for k in 1..=4 {
+        walked = nav.on_step(&step(k as f64 * 0.5, 0.0), Trust::default());
+    }
+    for k in 0..3 {
+        let mut s = step(2.5 + k as f64 * 0.5, 60.0 + 10.0 * k as f64);
+        s.pivot = true;
+        nav.on_step(&s, Trust::default());
+    }
+    let pivoted = *nav.state();
+    let origin = nav.reference().unwrap();
+    let (lat, lon) = origin.to_lat_lon(walked.east_m, walked.north_m);
+    let mut on_walker = fix(3.5, &REF, 0.0, 0.0, 4.0);
+    (on_walker.lat_deg, on_walker.lon_deg) = (lat, lon);
+    nav.on_gnss(&on_walker);
+    let fixed = *nav.state();
+    let mut on_spot = step(4.0, 90.0);
+    on_spot.on_spot = true;
+    let end = nav.on_step(&on_spot, Trust::default());
+    let miss = |s: &NavState| (s.east_m - walked.east_m).hypot(s.north_m - walked.north_m);
+    assert!(
+        miss(&fixed) < 0.9 * miss(&pivoted),
+        "{} {}",
+        miss(&fixed),
+        miss(&pivoted)
+    );
+    // Back on the walker: the fix's share is not taken off twice.
+    assert!(
+        miss(&end) < 0.05 * miss(&pivoted),
+        "{} of {}",
+        miss(&end),
+        miss(&pivoted)
+    );
+}
+
+#[test]
+fn pivots_a_pause_before_a_turn_on_the_spot_are_not_undone() {
+    // Three seconds later: another turn's.
+    let mut nav = Navigator::new(NavSettings::default(), None).unwrap();
+    for k in 1..=4 {
+        nav.on_step(&step(k as f64 * 0.5, 0.0), Trust::default());
+    }
+    for k in 0..3 {
+        let mut s = step(2.5 + k as f64 * 0.5, 30.0 + 10.0 * k as f64);
+        s.pivot = true;
+        nav.on_step(&s, Trust::default());
+    }
+    let before = *nav.state();
+    let mut on_spot = step(7.0, 90.0);
+    on_spot.on_spot = true;
+    let after = nav.on_step(&on_spot, Trust::default());
+    assert_abs_diff_eq!(after.east_m, before.east_m, epsilon = 1e-9);
+    assert_abs_diff_eq!(after.north_m, before.north_m, epsilon = 1e-9);
+}
+
+#[test]
 fn nonsense_steps_do_not_break_the_solution() {
     let mut nav = Navigator::new(NavSettings::default(), None).unwrap();
     nav.on_step(&step(0.5, 45.0), Trust::default());
