@@ -126,6 +126,7 @@ fn walk(
     let mut acquisition = AcquisitionStage::open(&source, config, None).map_err(CliError::from)?;
     let mut heading = HeadingStage::new(config.heading).map_err(CliError::from)?;
     let mut nav = NavigationStage::new(config.navigation).map_err(CliError::from)?;
+    use pns_msgs::heading_flags::{PIVOT, TURNING_ON_SPOT};
     let model = config.navigation.step_model;
     let mut smoother = FeatureSmoother::default();
     let mut features = Vec::new();
@@ -154,9 +155,9 @@ fn walk(
                 step.acc_variance_m2ps4,
                 step.acc_peak_to_peak_mps2,
             );
-            // As the navigation walks them: pivots count once the next
-            // step shows they were no turn on the spot.
-            use pns_msgs::heading_flags::{PIVOT, TURNING_ON_SPOT};
+            // As the navigation walks them (it also bounds how many it
+            // undoes): pivots count once the next step shows they were no
+            // turn on the spot.
             if step.flags & TURNING_ON_SPOT != 0 {
                 pivots.clear();
             } else if step.flags & PIVOT != 0 {

@@ -350,8 +350,8 @@ pub mod nav_flags {
     pub const UNTRUSTED: u32 = 1 << 10;
     /// GNSS fixes kept disagreeing with the position: it was re-initialised on them.
     pub const GNSS_RESET: u32 = 1 << 11;
-    /// The GNSS distance disagreed with the step model beyond any person's
-    /// scale: the step scale went back to its prior.
+    /// The GNSS distance disagreed with the step model beyond the gate of
+    /// its prior (`scale_gate_chi2`): the step scale went back to it.
     pub const SCALE_RESET: u32 = 1 << 12;
 }
 

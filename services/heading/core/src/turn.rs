@@ -94,9 +94,9 @@ const OUTSIDE_TURN_RAD: f64 = 30.0 * core::f64::consts::PI / 180.0;
 
 /// The heel-strike peak of walking, the reference a step on the spot is
 /// judged against: an exponential mean (1/10 per step) over steps outside
-/// turns. The first reference is the mean of a few such steps in a row: a walk often begins with the
-/// calibration turn, whose first steps, taken before the turn has grown,
-/// are no walking steps.
+/// turns. The first reference is the mean of a few such steps in a row: a
+/// walk often begins with the calibration turn, whose first steps, taken
+/// before the turn has grown, are no walking steps.
 #[derive(Debug, Clone, Copy, Default)]
 pub struct WalkingPeak {
     mean_mps2: Option<f64>,

@@ -82,9 +82,8 @@ fn indoor_step_count_with_stairs_is_within_two_of_the_true_steps() {
 /// The steps of the calibration turns a walk begins with are flagged on
 /// the spot, or pivots (which the navigation undoes at the turn's first
 /// step on the spot; its tests check that part); walking steps are
-/// neither. (A quick turn on the spot later in a
-/// walk, its steps as hard as walking ones, is not seen: indoor seed 1
-/// has one, of four steps.)
+/// neither. (A quick turn on the spot later in a walk, its steps as hard
+/// as walking ones, is not seen: indoor seed 1 has one, of four steps.)
 #[test]
 fn steps_turning_on_the_spot_are_flagged_and_walking_ones_are_not() {
     for (scenario, seed) in [(Scenario::Stadium, 2), (Scenario::Indoor, 1)] {
