@@ -1,12 +1,22 @@
 //! Step detection on the vertical specific force: heel strikes are the
 //! largest upward accelerations of a step.
 //!
-//! Robust by method rather than by tuning: the threshold follows an
-//! envelope of the recent peaks that decays with time (so one violent
-//! movement cannot blind the detector), the refractory interval follows
-//! the walker's own step period (so the secondary peaks of a heel strike
-//! are not steps, at any cadence), and the first step of a bout waits for
-//! the second (so a lone bump or a weight shift is not a step).
+//! Robust by method rather than by tuning:
+//!
+//! - the threshold follows an envelope of the recent peaks that decays with
+//!   time, so one violent movement cannot blind the detector;
+//! - the peaks within a refractory interval of a step's first peak are one
+//!   step (the largest is its heel strike), and that interval follows the
+//!   walker's own period, the median half stride, so that the secondary
+//!   peaks of a heel strike are not steps at any cadence, an uneven stride
+//!   (a phone in a back pocket) is two steps, and a missed step cannot
+//!   lock the detector onto strides;
+//! - a walking bout opens with three peaks in rhythm: a lone bump, a weight
+//!   shift, or the body settling after a walk is not a step, and the
+//!   push-off that starts a walk is told from its first heel strikes by
+//!   the third step's impact;
+//! - a step more than a few periods after the previous one is past a pause
+//!   and opens a new bout.
 
 /// Step detector settings.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -23,6 +33,9 @@ pub struct StepSettings {
     pub min_interval_s: f64,
     /// Longest time between steps of one walking bout, s.
     pub max_interval_s: f64,
+    /// A step more than this many step periods after the previous one
+    /// starts a new bout (and waits for its second): the walk paused.
+    pub pause_periods: f64,
     /// Within a bout, peaks closer than this fraction of the recent step
     /// period belong to the same step.
     pub refractory_fraction: f64,
@@ -44,9 +57,10 @@ impl Default for StepSettings {
             adaptive_fraction: 0.3,
             min_interval_s: 0.3,
             max_interval_s: 2.0,
+            pause_periods: 2.5,
             refractory_fraction: 0.6,
             initiation_fraction: 0.4,
-            max_refractory_s: 0.45,
+            max_refractory_s: 0.35,
             envelope_tau_s: 3.0,
         }
     }
@@ -70,6 +84,9 @@ impl StepSettings {
                 "steps.min_interval_s/max_interval_s",
                 "0.05 s < min < max",
             ));
+        }
+        if !(self.pause_periods > 1.0) {
+            return Err(OutOfRange("steps.pause_periods", "> 1"));
         }
         if !(0.0..0.95).contains(&self.refractory_fraction) {
             return Err(OutOfRange("steps.refractory_fraction", "0 <= f < 0.95"));
@@ -145,6 +162,101 @@ impl Accumulator {
     }
 }
 
+/// The peaks of one step: every peak within a refractory interval of the
+/// first belongs to it, and the largest is its heel strike; it is confirmed
+/// a refractory interval after that.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Candidate {
+    /// The group's first peak, ns: its members are within a refractory
+    /// interval of it, so a chain of ever larger peaks cannot swallow the
+    /// next step.
+    first_ns: u64,
+    /// The largest peak so far, ns.
+    t_ns: u64,
+    /// Its height, m/s².
+    peak: f64,
+}
+
+/// The first peaks of a walking bout, held until its third step shows
+/// which of them were steps.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Opening {
+    first: Peak,
+    second: Option<Peak>,
+}
+
+/// Confirmed steps, returned one a sample in order. A bout's opening
+/// confirms three at once and one more can come per sample at most, while
+/// one leaves per sample: three places always suffice, a fourth is margin.
+#[derive(Debug, Clone, Copy, Default)]
+struct Queue {
+    steps: [Option<DetectedStep>; 4],
+}
+
+impl Queue {
+    fn push(&mut self, step: DetectedStep) {
+        if let Some(slot) = self.steps.iter_mut().find(|s| s.is_none()) {
+            *slot = Some(step);
+        }
+    }
+
+    fn pop(&mut self) -> Option<DetectedStep> {
+        let first = self.steps.first_mut()?.take();
+        self.steps.rotate_left(1);
+        first
+    }
+
+    fn first_ns(&self) -> Option<u64> {
+        self.steps.first().copied().flatten().map(|s| s.t_ns)
+    }
+}
+
+/// How many recent step intervals the step period is taken from.
+const PERIOD_INTERVALS: usize = 6;
+
+/// The recent step intervals of a bout, s. Gait repeats with the stride
+/// (a left and a right step), and the two steps of a stride need not be
+/// alike: a phone in a back pocket, on one leg, feels one heel strike
+/// early and one late (intervals of 0.4 and 0.8 s). The step period is the
+/// median half stride (two consecutive intervals), which such an
+/// alternation, one missed or merged step, or one stray peak cannot move.
+#[derive(Debug, Clone, Copy, Default)]
+struct Intervals {
+    /// Ring buffer, oldest at `next` once full.
+    recent: [f64; PERIOD_INTERVALS],
+    len: usize,
+    next: usize,
+}
+
+impl Intervals {
+    fn push(&mut self, interval_s: f64) {
+        if let Some(slot) = self.recent.get_mut(self.next) {
+            *slot = interval_s;
+        }
+        self.next = (self.next + 1) % PERIOD_INTERVALS;
+        self.len = (self.len + 1).min(PERIOD_INTERVALS);
+    }
+
+    /// The lower median half stride, s (the one interval while there is
+    /// only one): a period too short lets a secondary peak through down to
+    /// `min_interval_s` at worst, one too long merges steps.
+    fn period_s(&self) -> Option<f64> {
+        let oldest = (self.next + PERIOD_INTERVALS - self.len) % PERIOD_INTERVALS;
+        let at = |k: usize| self.recent.get((oldest + k) % PERIOD_INTERVALS).copied();
+        if self.len == 1 {
+            return at(0);
+        }
+        let mut half_strides = [0.0; PERIOD_INTERVALS];
+        let n = self.len.checked_sub(1)?;
+        for (k, slot) in half_strides.iter_mut().take(n).enumerate() {
+            *slot = 0.5 * (at(k)? + at(k + 1)?);
+        }
+        let sorted = half_strides.get_mut(..n)?;
+        sorted.sort_by(f64::total_cmp);
+        sorted.get((n - 1) / 2).copied()
+    }
+}
+
 /// Peak detector with an adaptive threshold and a refractory interval.
 #[derive(Debug, Clone)]
 pub struct StepDetector {
@@ -154,13 +266,15 @@ pub struct StepDetector {
     previous: [f64; 2],
     previous_t_ns: u64,
     samples: u64,
-    candidate: Option<(u64, f64)>,
+    candidate: Option<Candidate>,
     last_step_ns: Option<u64>,
-    tentative: Option<Peak>,
-    queued: Option<DetectedStep>,
+    opening: Option<Opening>,
+    queued: Queue,
     peak_average: f64,
-    period_s: Option<f64>,
+    intervals: Intervals,
     next_index: u64,
+    peaks: u64,
+    last_peak_ns: u64,
     accumulator: Accumulator,
 }
 
@@ -176,24 +290,26 @@ impl StepDetector {
             samples: 0,
             candidate: None,
             last_step_ns: None,
-            tentative: None,
-            queued: None,
+            opening: None,
+            queued: Queue::default(),
             peak_average: 0.0,
-            period_s: None,
+            intervals: Intervals::default(),
             next_index: 0,
+            peaks: 0,
+            last_peak_ns: 0,
             accumulator: Accumulator::default(),
         }
     }
 
     /// Every step whose heel strike is before this time has been returned
-    /// already: the earliest peak still held (a candidate, a tentative
-    /// first step, a queued step), or else the last sample (a peak is seen
+    /// already: the earliest peak still held (a candidate, the opening of a
+    /// bout, a queued step), or else the last sample (a peak is seen
     /// one sample after it). Downstream merges other streams by this time.
     pub fn complete_before_ns(&self) -> u64 {
         [
-            self.candidate.map(|(t, _)| t),
-            self.tentative.map(|p| p.t_ns),
-            self.queued.map(|s| s.t_ns),
+            self.candidate.map(|c| c.t_ns),
+            self.opening.map(|o| o.first.t_ns),
+            self.queued.first_ns(),
         ]
         .into_iter()
         .flatten()
@@ -203,6 +319,18 @@ impl StepDetector {
     /// Steps detected so far.
     pub fn count(&self) -> u64 {
         self.next_index
+    }
+
+    /// Peaks confirmed so far, steps or not: a peak is confirmed a
+    /// refractory interval after it, and a bout's opening decides later
+    /// which of its peaks were steps.
+    pub fn peaks_confirmed(&self) -> u64 {
+        self.peaks
+    }
+
+    /// Time of the last confirmed peak, ns.
+    pub fn last_peak_ns(&self) -> u64 {
+        self.last_peak_ns
     }
 
     /// The smoothed vertical specific force of the last sample, m/s².
@@ -232,25 +360,23 @@ impl StepDetector {
     /// Feeds the vertical specific force above gravity (m/s², positive up)
     /// at `t_ns`, `dt_s` after the previous sample. Returns a step once its
     /// heel strike is confirmed, a refractory interval after it (`min_interval_s`,
-    /// or `refractory_fraction` of the step period if longer); the first step
-    /// of a walking bout comes with the second (at most one step late).
+    /// or `refractory_fraction` of the step period if longer); the first two
+    /// steps of a walking bout come with the third (at most two steps late),
+    /// one a sample.
     pub fn update(&mut self, t_ns: u64, up_accel_mps2: f64, dt_s: f64) -> Option<DetectedStep> {
-        let queued = self.queued.take();
         let confirmed = self.detect(t_ns, up_accel_mps2, dt_s);
-        match (queued, confirmed) {
-            (Some(q), Some(c)) => {
-                self.queued = Some(c);
-                Some(q)
-            }
-            (q, c) => q.or(c),
+        if let Some(step) = confirmed {
+            self.queued.push(step);
         }
+        self.queued.pop()
     }
 
     /// Peaks closer than this to the previous step are part of it, ns.
     fn refractory_ns(&self) -> u64 {
         let s = &self.settings;
         let adaptive = self
-            .period_s
+            .intervals
+            .period_s()
             .map_or(0.0, |p| (s.refractory_fraction * p).min(s.max_refractory_s));
         (s.min_interval_s.max(adaptive) * 1e9) as u64
     }
@@ -265,12 +391,22 @@ impl StepDetector {
         self.previous_t_ns = t_ns;
         self.samples += 1;
 
+        // An opening that no peak follows within `max_interval_s` is not a
+        // walk (a weight shift, a bump while standing): let it go.
+        let max_interval_ns = (self.settings.max_interval_s * 1e9) as u64;
+        if let Some(o) = self.opening
+            && t_ns.saturating_sub(o.second.unwrap_or(o.first).t_ns) > max_interval_ns
+        {
+            self.opening = None;
+        }
         let refractory_ns = self.refractory_ns();
         if self.samples >= 3 && last > before && last >= v {
             self.consider_peak(last_t_ns, last, refractory_ns);
         }
+        // Confirmed a refractory interval after the heel strike, at the same
+        // phase of every step (the windows downstream end here).
         match self.candidate {
-            Some((peak_t, _)) if t_ns.saturating_sub(peak_t) >= refractory_ns => self.confirm(),
+            Some(c) if t_ns.saturating_sub(c.t_ns) >= refractory_ns => self.confirm(),
             _ => None,
         }
     }
@@ -288,16 +424,31 @@ impl StepDetector {
         {
             return;
         }
-        match self.candidate {
-            Some((_, best)) if best >= value => {}
-            _ => self.candidate = Some((t_ns, value)),
+        match &mut self.candidate {
+            // Past the refractory interval of the group's first peak, and
+            // within that of its heel strike: neither this step nor the next.
+            Some(c) if c.peak >= value || t_ns.saturating_sub(c.first_ns) >= refractory_ns => {}
+            Some(c) => {
+                c.t_ns = t_ns;
+                c.peak = value;
+            }
+            None => {
+                self.candidate = Some(Candidate {
+                    first_ns: t_ns,
+                    t_ns,
+                    peak: value,
+                });
+            }
         }
     }
 
-    /// The candidate peak, confirmed: a step of the current bout, or the
-    /// first of a new bout, held until the next step shows it was one.
+    /// The candidate peak, confirmed: a step of the current bout, or one of
+    /// a new bout's opening, held until its third step (then all of the
+    /// opening's steps are queued).
     fn confirm(&mut self) -> Option<DetectedStep> {
-        let (t_ns, peak) = self.candidate.take()?;
+        let Candidate { t_ns, peak, .. } = self.candidate.take()?;
+        self.peaks += 1;
+        self.last_peak_ns = t_ns;
         let max_interval_ns = (self.settings.max_interval_s * 1e9) as u64;
         let peak = Peak {
             t_ns,
@@ -306,10 +457,18 @@ impl StepDetector {
             peak_to_peak_mps2: (self.accumulator.max - self.accumulator.min).max(0.0),
         };
         self.accumulator = Accumulator::default();
-        let in_bout = self
-            .last_step_ns
-            .is_some_and(|last| t_ns - last <= max_interval_ns);
         let previous = self.last_step_ns;
+        let interval_s = previous.map(|last| t_ns.saturating_sub(last) as f64 * 1e-9);
+        let within_max = previous.is_some_and(|last| t_ns.saturating_sub(last) <= max_interval_ns);
+        // A peak long after the walker's own period is past a pause (the
+        // walk has ended, a turn on the spot, a missed step): it starts a
+        // new bout. Lone bumps while standing, each under `max_interval_s`
+        // after the last, cannot then chain into steps.
+        let in_bout = within_max
+            && match (interval_s, self.intervals.period_s()) {
+                (Some(d), Some(period)) => d <= self.settings.pause_periods * period,
+                _ => true,
+            };
         self.last_step_ns = Some(t_ns);
         // The envelope follows every confirmed peak, steps or not; it
         // decays between them.
@@ -318,40 +477,67 @@ impl StepDetector {
         } else {
             peak.peak
         };
-        self.period_s = match (in_bout, previous) {
-            (true, Some(p)) => {
-                let d = (t_ns - p) as f64 * 1e-9;
-                match self.period_s {
-                    None => Some(d),
-                    // An interval much longer than the period is a missed
-                    // step or a pause, not a slower cadence.
-                    Some(old) if d > 1.6 * old => Some(old),
-                    Some(old) => Some(0.7 * old + 0.3 * d),
-                }
-            }
-            _ => None,
-        };
+        // The period spans short pauses (its median is robust to them) and
+        // starts afresh after a long one.
+        match interval_s {
+            Some(d) if within_max => self.intervals.push(d),
+            _ => self.intervals = Intervals::default(),
+        }
         if !in_bout {
-            // A lone peak (a weight shift, a bump) is not a step: the first
-            // step of a bout waits for the second. An older tentative one
-            // that never got its second is dropped here.
-            self.tentative = Some(peak);
+            // A lone peak (a weight shift, a bump) is not a step: a bout
+            // opens with two peaks held for the third. An older opening
+            // that never got its third is dropped here.
+            self.opening = Some(Opening {
+                first: peak,
+                second: None,
+            });
             return None;
         }
-        match self.tentative.take() {
-            Some(first) if first.peak >= self.settings.initiation_fraction * peak.peak => {
-                let duration = (t_ns - first.t_ns) as f64 * 1e-9;
-                let first = self.emit(first, 0.0);
-                self.queued = Some(self.emit(peak, duration));
-                Some(first)
-            }
-            // Gait initiation: a weak rise before the first heel strike.
-            Some(_) => Some(self.emit(peak, 0.0)),
-            None => {
-                let duration = previous.map_or(0.0, |p| (t_ns - p) as f64 * 1e-9);
-                Some(self.emit(peak, duration))
+        let Some(opening) = self.opening.take() else {
+            let duration = previous.map_or(0.0, |p| (t_ns - p) as f64 * 1e-9);
+            return Some(self.emit(peak, duration));
+        };
+        let Some(second) = opening.second else {
+            self.opening = Some(Opening {
+                first: opening.first,
+                second: Some(peak),
+            });
+            return None;
+        };
+        let since = |a: &Peak, b: &Peak| b.t_ns.saturating_sub(a.t_ns) as f64 * 1e-9;
+        let (early, late) = (since(&opening.first, &second), since(&second, &peak));
+        if early > self.settings.pause_periods * late {
+            // The first peak was a lone bump before a pause (the opening's
+            // own rhythm is the only period yet): the bout opens with the
+            // other two.
+            self.intervals = Intervals::default();
+            self.intervals.push(late);
+            self.opening = Some(Opening {
+                first: second,
+                second: Some(peak),
+            });
+            return None;
+        }
+        // Gait initiation: the push-off that starts the first swing lifts
+        // the body like a heel strike, but weaker, and so does the foot
+        // set down before it. The walker's first heel strikes are still
+        // weak too (the gait is accelerating), so the opening's peaks are
+        // judged against the third, not against each other.
+        let strong = |p: &Peak| p.peak >= self.settings.initiation_fraction * peak.peak;
+        let (first_is_step, second_is_step) = (strong(&opening.first), strong(&second));
+        let mut last_step: Option<Peak> = None;
+        for (p, is_step) in [(opening.first, first_is_step), (second, second_is_step)] {
+            if is_step {
+                let duration = last_step.map_or(0.0, |l| since(&l, &p));
+                let step = self.emit(p, duration);
+                self.queued.push(step);
+                last_step = Some(p);
             }
         }
+        let late = last_step.map_or(0.0, |l| since(&l, &peak));
+        let third = self.emit(peak, late);
+        self.queued.push(third);
+        None
     }
 
     fn emit(&mut self, peak: Peak, duration_s: f64) -> DetectedStep {
@@ -417,6 +603,115 @@ mod tests {
         assert!(steps[0].t_ns > 2_000_000_000);
         assert_eq!(steps[0].index, 0);
         assert_eq!(steps[9].index, 9);
+    }
+
+    /// A heel-strike pulse of `height` at `t_strike`, on the gait's shape.
+    fn strike(t: f64, t_strike: f64, height: f64) -> f64 {
+        let pulse = |c: f64, w: f64| (-((t - t_strike - c) / w).powi(2) / 2.0).exp();
+        height * (pulse(0.0, 0.025) - 0.5 * pulse(0.25, 0.08))
+    }
+
+    fn strikes(t: f64, at: &[(f64, f64)]) -> f64 {
+        at.iter().map(|&(ts, h)| strike(t, ts, h)).sum()
+    }
+
+    fn times(steps: &[DetectedStep]) -> Vec<f64> {
+        steps.iter().map(|s| s.t_ns as f64 * 1e-9).collect()
+    }
+
+    #[test]
+    fn an_uneven_stride_is_two_steps() {
+        // A phone in a back pocket: the pocket's heel strike strong, the
+        // other weak and early (0.42 s, then 0.73 s), from the first stride
+        // on. Judged by single intervals the weak one would sit inside the
+        // refractory interval of a 0.73-s step; the half stride says the
+        // walker's step is 0.58 s.
+        let at: Vec<(f64, f64)> = (0..20)
+            .flat_map(|k| {
+                let t = 1.0 + 1.15 * f64::from(k);
+                [(t, 4.0), (t + 0.73, 1.8)]
+            })
+            .collect();
+        let steps = run(|t| strikes(t, &at), 25.0);
+        assert_eq!(steps.len(), at.len(), "{:?}", times(&steps));
+    }
+
+    #[test]
+    fn a_weak_step_then_a_strong_one_are_two_steps() {
+        // Turning, an elderly walker's step can be a third of the next: a
+        // larger peak after the refractory interval of the first is the
+        // next step, not a better heel strike of the same one.
+        let mut at: Vec<(f64, f64)> = (0..8).map(|k| (1.0 + 0.62 * f64::from(k), 2.5)).collect();
+        at.extend([(6.05, 0.8), (6.43, 2.2)]);
+        at.extend((0..6).map(|k| (7.05 + 0.62 * f64::from(k), 2.5)));
+        let steps = run(|t| strikes(t, &at), 12.0);
+        assert_eq!(steps.len(), at.len(), "{:?}", times(&steps));
+    }
+
+    #[test]
+    fn two_peaks_of_one_heel_strike_are_one_step() {
+        // Some walkers' impacts peak twice, the second higher, 0.12 s apart.
+        let at: Vec<(f64, f64)> = (0..16)
+            .flat_map(|k| {
+                let t = 1.0 + 0.55 * f64::from(k);
+                [(t, 2.8), (t + 0.12, 3.0)]
+            })
+            .collect();
+        let steps = run(|t| strikes(t, &at), 10.5);
+        assert_eq!(steps.len(), 16, "{:?}", times(&steps));
+        for pair in steps.windows(2) {
+            assert!((pair[1].duration_s - 0.55).abs() < 0.02, "{pair:?}");
+        }
+    }
+
+    #[test]
+    fn the_push_off_that_starts_a_walk_is_not_a_step() {
+        // Gait initiation: the push-off (0.8), the first heel strikes still
+        // weak (1.5, 2.2), then the walk's (3.0). Against the second peak
+        // the push-off would pass; against the third it does not.
+        let mut at = vec![(2.0, 0.8), (2.45, 1.5), (3.0, 2.2)];
+        at.extend((1..10).map(|k| (3.0 + 0.55 * f64::from(k), 3.0)));
+        let steps = run(|t| strikes(t, &at), 10.0);
+        assert_eq!(steps.len(), at.len() - 1, "{:?}", times(&steps));
+        assert!((steps[0].t_ns as f64 * 1e-9 - 2.45).abs() < 0.05);
+        assert_eq!(steps[0].duration_s, 0.0);
+        assert!((steps[1].duration_s - 0.55).abs() < 0.02, "{:?}", steps[1]);
+        assert_eq!(steps.last().map(|s| s.index), Some(at.len() as u64 - 2));
+    }
+
+    #[test]
+    fn the_body_settling_after_a_walk_makes_no_steps() {
+        // Ten steps, then standing: sway bumps 1.5 and 1.9 s apart, each
+        // well past the walker's step period and within `max_interval_s`,
+        // must not chain into a walk.
+        let mut at: Vec<(f64, f64)> = (0..10).map(|k| (1.0 + 0.55 * f64::from(k), 3.0)).collect();
+        at.extend([(7.45, 0.9), (9.35, 0.9), (10.85, 0.9)]);
+        let steps = run(|t| strikes(t, &at), 14.0);
+        assert_eq!(steps.len(), 10, "{:?}", times(&steps));
+    }
+
+    #[test]
+    fn a_bump_before_a_pause_does_not_open_the_walk() {
+        // A weight shift, 1.9 s of standing, then a walk at 0.55 s.
+        let mut at = vec![(1.0, 2.0)];
+        at.extend((0..10).map(|k| (2.9 + 0.55 * f64::from(k), 2.5)));
+        let steps = run(|t| strikes(t, &at), 10.0);
+        assert_eq!(steps.len(), 10, "{:?}", times(&steps));
+        assert!(steps[0].t_ns > 2_800_000_000);
+    }
+
+    #[test]
+    fn the_period_is_the_median_half_stride() {
+        let mut intervals = Intervals::default();
+        assert_eq!(intervals.period_s(), None);
+        intervals.push(0.4);
+        assert_eq!(intervals.period_s(), Some(0.4));
+        // An uneven stride, one missed step (1.2 s) among them.
+        for d in [0.75, 0.4, 1.2, 0.4, 0.75, 0.4, 0.75] {
+            intervals.push(d);
+        }
+        let period = intervals.period_s().unwrap_or_default();
+        assert!((period - 0.575).abs() < 1e-9, "{period}");
     }
 
     #[test]

@@ -2,7 +2,9 @@
 //! a waist-worn Xsens with hand-checked foot contacts (ipol), phones held
 //! in front of the chest (ipin), texting, in a pocket and swinging (tyrex).
 //! The detector sees what the estimator gives it: the specific force
-//! projected on its low-pass-filtered direction, minus its norm.
+//! projected on the direction of gravity (low-pass filtered, turned with
+//! the gyroscope: `GravityTracker` with the estimator's `attitude_tau_s`),
+//! minus its norm.
 
 #![allow(
     clippy::unwrap_used,
@@ -12,7 +14,8 @@
 )]
 
 use nalgebra::Vector3;
-use pns_heading_core::attitude::LowPass3;
+use pns_heading_core::HeadingSettings;
+use pns_heading_core::attitude::GravityTracker;
 use pns_heading_core::steps::{StepDetector, StepSettings};
 use std::path::{Path, PathBuf};
 
@@ -21,35 +24,38 @@ fn data_dir() -> Option<PathBuf> {
     dir.is_dir().then_some(dir)
 }
 
-/// (t_s, specific force) rows of a CSV v1 file.
-fn read(path: &Path) -> Vec<(f64, [f64; 3])> {
+/// (t_s, specific force, angular rate) rows of a CSV v1 file.
+fn read(path: &Path) -> Vec<(f64, Vector3<f64>, Vector3<f64>)> {
     let text = std::fs::read_to_string(path).unwrap();
     let mut lines = text.lines().filter(|l| !l.starts_with('#'));
     let header: Vec<&str> = lines.next().unwrap().split(',').collect();
     let col = |name: &str| header.iter().position(|h| *h == name).unwrap();
-    let (t, ax, ay, az) = (col("t_s"), col("ax"), col("ay"), col("az"));
+    let t = col("t_s");
+    let acc = [col("ax"), col("ay"), col("az")];
+    let gyro = [col("gx"), col("gy"), col("gz")];
     lines
         .filter_map(|l| {
             let f: Vec<&str> = l.split(',').collect();
             let v = |i: usize| f.get(i).and_then(|s| s.parse::<f64>().ok());
-            Some((v(t)?, [v(ax)?, v(ay)?, v(az)?]))
+            let v3 = |c: [usize; 3]| Some(Vector3::new(v(c[0])?, v(c[1])?, v(c[2])?));
+            Some((v(t)?, v3(acc)?, v3(gyro)?))
         })
         .collect()
 }
 
 /// Detected step times of a recording, s.
 fn detect(path: &Path) -> Vec<f64> {
-    let mut lp = LowPass3::new(1.0);
+    let settings = HeadingSettings::default();
+    let mut gravity = GravityTracker::new(settings.attitude_tau_s);
     let mut detector = StepDetector::new(StepSettings::default());
     let mut last_t: Option<f64> = None;
     let mut steps = Vec::new();
-    for (t, acc) in read(path) {
+    for (t, f, w) in read(path) {
         let dt = last_t.map_or(0.01, |l| (t - l).clamp(1e-4, 0.2));
         last_t = Some(t);
-        let f = Vector3::from(acc);
-        let f_lp = lp.update(f, dt);
-        let g = f_lp.norm();
-        let up = f.dot(&f_lp) / g - g;
+        let down = gravity.update(Some(&f), Some(&w), dt).unwrap();
+        let g = gravity.filtered().unwrap().norm();
+        let up = -f.dot(&down) - g;
         if let Some(s) = detector.update((t * 1e9) as u64, up, dt) {
             steps.push(s.t_ns as f64 * 1e-9);
         }
@@ -64,6 +70,30 @@ fn json_number(text: &str, key: &str) -> f64 {
     rest[..end].trim().parse().unwrap()
 }
 
+/// The heel strikes of an ipol truth, s: the end of each hand-checked
+/// footstep `[lift, strike]` of either foot (the walk starts with the first
+/// lift and ends with the last strike), sorted.
+fn heel_strikes(text: &str) -> Vec<f64> {
+    let mut strikes = Vec::new();
+    for key in ["left_foot_events_s", "right_foot_events_s"] {
+        let at = text.find(&format!("\"{key}\"")).unwrap();
+        let rest = &text[at..];
+        let list = &rest[rest.find('[').unwrap()..rest.find("]\n").unwrap()];
+        let numbers: Vec<f64> = list
+            .split(|c: char| !(c.is_ascii_digit() || c == '.' || c == '-'))
+            .filter(|s| !s.is_empty())
+            .map(|s| s.parse().unwrap())
+            .collect();
+        strikes.extend(numbers.chunks(2).map(|pair| pair[1]));
+    }
+    strikes.sort_by(f64::total_cmp);
+    strikes
+}
+
+/// The walk of an ipol recording ends this long after its last heel
+/// strike, s (where `pns eval` closes the loop).
+const WALK_END_MARGIN_S: f64 = 1.0;
+
 #[test]
 fn waist_worn_walks_count_the_hand_checked_footsteps() {
     let Some(dir) = data_dir() else {
@@ -71,30 +101,41 @@ fn waist_worn_walks_count_the_hand_checked_footsteps() {
         return;
     };
     let (mut detected, mut footsteps) = (0.0, 0.0);
+    let mut failures = Vec::new();
     for entry in std::fs::read_dir(dir.join("ipol")).unwrap() {
         let walk = entry.unwrap().path();
         let truth = std::fs::read_to_string(walk.join("truth-ipol.json")).unwrap();
-        let expected = json_number(&truth, "n_footsteps");
+        let strikes = heel_strikes(&truth);
+        assert_eq!(strikes.len() as f64, json_number(&truth, "n_footsteps"));
         let start = json_number(&truth, "t_walk_start_s");
+        let end = json_number(&truth, "t_walk_end_s") + WALK_END_MARGIN_S;
         let steps = detect(&walk.join("input.csv"));
-        let n = steps.len() as f64;
-        eprintln!("{}: {n} steps, {expected} footsteps", walk.display());
-        // Walks of 33-39 footsteps: the first and the last (slower, weaker)
-        // are the hard ones.
-        assert!(
-            (n - expected).abs() <= 2.0,
-            "{}: {n} steps, {expected} footsteps",
-            walk.display()
+        // The protocol's walk (10 m, U-turn, 10 m back): the first and the
+        // last steps (slower, weaker) and the turn are the hard ones.
+        let n = steps.iter().filter(|t| **t <= end).count() as i64;
+        let expected = strikes.iter().filter(|t| **t <= end).count() as i64;
+        eprintln!(
+            "{}: {n} steps, {expected} footsteps in the walk; {} and {} in the recording",
+            walk.display(),
+            steps.len(),
+            strikes.len()
         );
+        if (n - expected).abs() > 2 {
+            failures.push(format!(
+                "{}: {n} steps, {expected} footsteps",
+                walk.display()
+            ));
+        }
         // Standing before the walk: no phantom steps long before it starts.
-        assert!(
-            steps.iter().all(|t| *t > start - 1.0),
-            "{}: {steps:?}",
-            walk.display()
-        );
-        detected += n;
-        footsteps += expected;
+        if let Some(early) = steps.iter().find(|t| **t < start - 1.0) {
+            failures.push(format!("{}: a step at {early} s", walk.display()));
+        }
+        detected += steps.len() as f64;
+        footsteps += strikes.len() as f64;
     }
+    assert!(failures.is_empty(), "{failures:#?}");
+    // Over whole recordings, with what the walkers did after the walk
+    // (turns on the spot, shuffles: the same foot twice in a row).
     assert!(footsteps > 0.0);
     assert!(
         (detected - footsteps).abs() <= 0.03 * footsteps,
@@ -118,22 +159,28 @@ fn hand_held_phones_give_a_plausible_cadence() {
             }
             let steps = detect(&walk.join("input.csv"));
             assert!(steps.len() > 50, "{}: {}", walk.display(), steps.len());
-            // Within a bout, steps are 0.3-2 s apart and mostly near a
-            // walking cadence (1.2-2.5 Hz).
-            let intervals: Vec<f64> = steps
+            // Within a bout, steps are 0.3-2 s apart and mostly at a walking
+            // cadence (1-2.5 steps/s; a slow walk between obstacles, as in
+            // the Tyrex walks with magnetic perturbations, is near 1). The
+            // two steps of a stride need not be alike (a phone in a back
+            // pocket, on one leg, feels one heel strike early and one
+            // late), so the cadence is judged by the half stride: the mean
+            // of two consecutive intervals.
+            let intervals: Vec<f64> = steps.windows(2).map(|w| w[1] - w[0]).collect();
+            let half_strides: Vec<f64> = intervals
                 .windows(2)
-                .map(|w| w[1] - w[0])
-                .filter(|d| *d < 2.0)
+                .filter(|w| w[0] < 2.0 && w[1] < 2.0)
+                .map(|w| 0.5 * (w[0] + w[1]))
                 .collect();
-            let walking = intervals
+            let walking = half_strides
                 .iter()
-                .filter(|d| (0.4..0.85).contains(*d))
+                .filter(|d| (0.4..1.0).contains(*d))
                 .count();
             assert!(
-                walking as f64 > 0.7 * intervals.len() as f64,
-                "{}: {walking} of {} intervals at a walking cadence",
+                walking as f64 > 0.8 * half_strides.len() as f64,
+                "{}: {walking} of {} half strides at a walking cadence",
                 walk.display(),
-                intervals.len()
+                half_strides.len()
             );
         }
     }
