@@ -52,6 +52,13 @@ impl CircularMean {
         self.sin.hypot(self.cos) / f64::from(self.count)
     }
 
+    /// Adds the angles of `other`.
+    pub fn merge(&mut self, other: &Self) {
+        self.sin += other.sin;
+        self.cos += other.cos;
+        self.count += other.count;
+    }
+
     /// Empties the mean.
     pub fn reset(&mut self) {
         *self = Self::default();

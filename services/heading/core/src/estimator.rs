@@ -94,6 +94,80 @@ struct Window {
     seconds: f64,
 }
 
+impl Window {
+    /// Adds a later window to this one.
+    fn merge(&mut self, later: &Window) {
+        if self.samples == 0 {
+            self.start_ns = later.start_ns;
+        }
+        self.samples += later.samples;
+        self.down_sum += later.down_sum;
+        self.down_samples += later.down_samples;
+        self.b_sum += later.b_sum;
+        self.b_samples += later.b_samples;
+        self.gyro.merge(&later.gyro);
+        self.pure.merge(&later.pure);
+        self.fused.merge(&later.fused);
+        self.compass.merge(&later.compass);
+        self.compass_sigma_sum += later.compass_sigma_sum;
+        self.raw_yaw_integral += later.raw_yaw_integral;
+        self.seconds += later.seconds;
+    }
+}
+
+/// Places for the windows of held peaks: a bout's opening holds two, and
+/// a third is margin (beyond, the oldest two are merged: nothing is lost).
+const HELD_WINDOWS: usize = 3;
+
+/// The windows of confirmed peaks not yet given out as steps, oldest first,
+/// each with the time of the peak that ended it, ns.
+#[derive(Debug, Clone, Copy, Default)]
+struct HeldWindows {
+    /// (peak time ns, window, angle turned at its end rad).
+    windows: [Option<(u64, Window, f64)>; HELD_WINDOWS],
+}
+
+impl HeldWindows {
+    fn push(&mut self, peak_ns: u64, window: Window, turned_rad: f64) {
+        if self.windows.iter().all(Option::is_some) {
+            let [first, second, ..] = &mut self.windows;
+            if let (Some((_, older, _)), Some((_, newer, _))) = (first.take(), second.as_mut()) {
+                let mut merged = older;
+                merged.merge(newer);
+                *newer = merged;
+            }
+            self.windows.rotate_left(1);
+        }
+        if let Some(slot) = self.windows.iter_mut().find(|w| w.is_none()) {
+            *slot = Some((peak_ns, window, turned_rad));
+        }
+    }
+
+    /// The held windows of peaks up to `peak_ns`, merged, with the angle
+    /// turned at the end of the last; None if none.
+    fn take_until(&mut self, peak_ns: u64) -> Option<(Window, f64)> {
+        let mut merged: Option<(Window, f64)> = None;
+        while let Some(Some((t, _, _))) = self.windows.first()
+            && *t <= peak_ns
+        {
+            let (_, window, turned_rad) = self.windows.first_mut()?.take()?;
+            self.windows.rotate_left(1);
+            match &mut merged {
+                Some((m, turned)) => {
+                    m.merge(&window);
+                    *turned = turned_rad;
+                }
+                None => merged = Some((window, turned_rad)),
+            }
+        }
+        merged
+    }
+
+    fn is_empty(&self) -> bool {
+        self.windows.iter().all(Option::is_none)
+    }
+}
+
 const HISTORY: usize = 8;
 
 /// Windows in a row a compass must agree with the bridged gyro to requalify.
@@ -229,6 +303,14 @@ pub struct HeadingEstimator {
     pure_gyro: f64,
     /// Heel-strike peak of steps outside turns.
     walking_peak: WalkingPeak,
+    /// The windows of confirmed peaks not yet given out as steps (a bout's
+    /// opening), each with the time of the peak that ended it.
+    held: HeldWindows,
+    /// Peaks the step detector had confirmed at the last sample.
+    peaks_seen: u64,
+    /// While a held step is given out: the angle turned when its peak was
+    /// confirmed, rad (its window ended there; the turn has gone on since).
+    step_turn_rad: Option<f64>,
     /// Share of recent windows judged disturbed (exponential, ~20 windows).
     disturbed_share: f64,
     /// Largest deflection of a steady field whose magnitude is off, rad (0: on).
@@ -300,6 +382,9 @@ impl HeadingEstimator {
             field_deflection_rad: 0.0,
             expected_horizontal_ut: None,
             walking_peak: WalkingPeak::default(),
+            held: HeldWindows::default(),
+            peaks_seen: 0,
+            step_turn_rad: None,
             quarantine: None,
             realign: false,
             refused: Refused::default(),
@@ -651,11 +736,7 @@ impl HeadingEstimator {
         // A second without steps (standing, turning) closes a window too, so
         // that the disturbance test and the bias updates go on.
         let window_s = imu.t_ns.saturating_sub(self.window.start_ns) as f64 * 1e-9;
-        let step_output = if step.is_some() || window_s >= 1.0 {
-            self.close_window(imu.t_ns, step)
-        } else {
-            None
-        };
+        let step_output = self.on_detector(imu.t_ns, step, window_s);
 
         let verdict = self.disturbance.verdict();
         let since_update = self.since_bias_update_s(imu.t_ns);
@@ -710,10 +791,16 @@ impl HeadingEstimator {
             .atan()
     }
 
+    /// The angle turned in the current turn, rad, as of the step being
+    /// given out (its window's end).
+    fn turned_rad(&self) -> f64 {
+        self.step_turn_rad.unwrap_or_else(|| self.turn.angle_rad())
+    }
+
     /// Turning on the spot: a long turn (beyond `turn_on_spot_deg`) and,
     /// for a step, a step as on the spot would be.
     fn on_spot(&self, step_peak_mps2: Option<f64>) -> bool {
-        let long_turn = self.turn.angle_rad().abs() > self.settings.turn_on_spot_deg.to_radians();
+        let long_turn = self.turned_rad().abs() > self.settings.turn_on_spot_deg.to_radians();
         long_turn && step_peak_mps2.is_none_or(|peak| self.pivot_step(peak))
     }
 
@@ -721,7 +808,8 @@ impl HeadingEstimator {
     /// one (any, before the walking one is known): on the spot, if the
     /// turn goes on long enough.
     fn pivot_step(&self, peak_mps2: f64) -> bool {
-        self.turn.in_turn()
+        // In a turn (or less than a second after it).
+        self.turned_rad() != 0.0
             && self
                 .walking_peak
                 .get()
@@ -1093,7 +1181,7 @@ impl HeadingEstimator {
 
         let detected = step?;
         self.walking_peak
-            .on_step(detected.peak_mps2, self.turn.angle_rad());
+            .on_step(detected.peak_mps2, self.turned_rad());
         let (unit_azimuth, sigma, mode) = self.step_azimuth(compass, gyro_mean, &w, stride);
         let sigma = sigma.min(core::f64::consts::PI);
         let mounting = self.settings.mounting_yaw_deg.to_radians() + self.misalignment_rad();
@@ -1120,6 +1208,49 @@ impl HeadingEstimator {
                 ..self.flags(false)
             },
         })
+    }
+
+    /// Windows follow the step detector: each confirmed peak ends one, and
+    /// a step is given out with the window of its own peak (merged with
+    /// those of the peaks before it that were not steps), even when the
+    /// detector gives it out later (a bout's opening confirms three at
+    /// once). A second without peaks closes a window too, so that the
+    /// disturbance test and the bias updates go on.
+    fn on_detector(
+        &mut self,
+        t_ns: u64,
+        step: Option<DetectedStep>,
+        window_s: f64,
+    ) -> Option<StepOutput> {
+        let peaks = self.steps.peaks_confirmed();
+        if peaks > self.peaks_seen {
+            self.peaks_seen = peaks;
+            let window = core::mem::take(&mut self.window);
+            self.held
+                .push(self.steps.last_peak_ns(), window, self.turn.angle_rad());
+        }
+        if let Some(step) = step {
+            let Some((own, turned_rad)) = self.held.take_until(step.t_ns) else {
+                return self.close_window(t_ns, Some(step));
+            };
+            let current = core::mem::replace(&mut self.window, own);
+            self.step_turn_rad = Some(turned_rad);
+            let output = self.close_window(t_ns, Some(step));
+            self.step_turn_rad = None;
+            self.window = current;
+            return output;
+        }
+        // Peaks the detector has let go without a step: their windows
+        // belong to what follows.
+        let resolved_ns = self.steps.complete_before_ns().saturating_sub(1);
+        if let Some((rejected, _)) = self.held.take_until(resolved_ns) {
+            let later = core::mem::replace(&mut self.window, rejected);
+            self.window.merge(&later);
+        }
+        if self.held.is_empty() && window_s >= 1.0 {
+            return self.close_window(t_ns, None);
+        }
+        None
     }
 
     /// Stride means (this window and the previous one) of the compass and
@@ -1274,6 +1405,44 @@ fn white_sigma(sigma_rad: f64, residual_rad: f64) -> f64 {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// A window of `samples` samples from `start_ns`, each 0.01 s.
+    fn window(start_ns: u64, samples: u32) -> Window {
+        Window {
+            start_ns,
+            samples,
+            seconds: 0.01 * f64::from(samples),
+            ..Window::default()
+        }
+    }
+
+    #[test]
+    fn a_held_step_gets_its_own_window_and_a_rejected_peak_joins_the_next() {
+        let mut held = HeldWindows::default();
+        // A bout's opening: a push-off at 1.0 s, heel strikes at 1.5 and 2.0 s.
+        held.push(1_000_000_000, window(0, 130), 0.0);
+        held.push(1_500_000_000, window(1_300_000_000, 50), 0.1);
+        held.push(2_000_000_000, window(1_800_000_000, 50), 0.2);
+        // The push-off was not a step: the first step takes both windows.
+        let (first, turned) = held.take_until(1_500_000_000).unwrap();
+        assert_eq!((first.start_ns, first.samples), (0, 180));
+        assert!((first.seconds - 1.8).abs() < 1e-12);
+        assert_eq!(turned, 0.1);
+        let (second, _) = held.take_until(2_000_000_000).unwrap();
+        assert_eq!((second.start_ns, second.samples), (1_800_000_000, 50));
+        assert!(held.is_empty());
+        assert!(held.take_until(u64::MAX).is_none());
+    }
+
+    #[test]
+    fn more_held_windows_than_places_merge_and_lose_nothing() {
+        let mut held = HeldWindows::default();
+        for k in 0..5u32 {
+            held.push(u64::from(k + 1) * 500_000_000, window(u64::from(k) * 500_000_000, 50), 0.0);
+        }
+        let (all, _) = held.take_until(u64::MAX).unwrap();
+        assert_eq!((all.start_ns, all.samples), (0, 250));
+    }
 
     #[test]
     fn invalid_sample_holds_the_last_heading_and_says_so() {

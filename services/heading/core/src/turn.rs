@@ -34,11 +34,6 @@ impl TurnTracker {
         self.angle_rad
     }
 
-    /// A turn is under way (or ended less than a second ago).
-    pub fn in_turn(&self) -> bool {
-        self.angle_rad != 0.0
-    }
-
     /// The raw horizontal field collected over the current turn.
     pub fn points(&self) -> &[Horizontal] {
         &self.points
