@@ -248,14 +248,6 @@ fn data_dir() -> Option<PathBuf> {
     dir.is_dir().then_some(dir)
 }
 
-/// A number of a truth file (not strict JSON: it may hold NaN elsewhere).
-fn json_number(text: &str, key: &str) -> f64 {
-    let at = text.find(&format!("\"{key}\"")).unwrap();
-    let rest = &text[at + key.len() + 3..];
-    let end = rest.find([',', '\n', '}']).unwrap();
-    rest[..end].trim().parse().unwrap()
-}
-
 #[test]
 fn every_real_recording_replays_and_waist_walks_count_their_footsteps() {
     let Some(data) = data_dir() else {
@@ -264,6 +256,7 @@ fn every_real_recording_replays_and_waist_walks_count_their_footsteps() {
     };
     let sb = Sandbox::new("navreal");
     let (mut detected, mut footsteps) = (0.0, 0.0);
+    let mut failures = Vec::new();
     let mut first = true;
     for collection in ["ipol", "ipin", "tyrex"] {
         for entry in std::fs::read_dir(data.join(collection)).unwrap() {
@@ -286,18 +279,25 @@ fn every_real_recording_replays_and_waist_walks_count_their_footsteps() {
             let steps = summary(&out)["steps"].as_f64().unwrap();
             assert!(steps > 10.0, "{}: {steps} steps", walk.display());
             if collection == "ipol" {
-                let truth = std::fs::read_to_string(walk.join("truth-ipol.json")).unwrap();
-                let n = json_number(&truth, "n_footsteps");
-                assert!(
-                    (steps - n).abs() <= 2.0,
-                    "{}: {steps} steps, {n} footsteps",
-                    walk.display()
-                );
+                // The protocol's walk (10 m, U-turn, 10 m back), to a second
+                // after its last heel strike as `pns eval` closes the loop:
+                // what some walkers did after it (turns on the spot,
+                // shuffles) only counts in the total.
+                let ev = pns::truth_eval::evaluate(&walk, &out.join("track.csv")).unwrap();
+                if ev.walk_step_count_error.unwrap().abs() > 2 {
+                    failures.push(format!(
+                        "{}: {:?} steps, {:?} footsteps in the walk",
+                        walk.display(),
+                        ev.walk_steps,
+                        ev.walk_footsteps
+                    ));
+                }
                 detected += steps;
-                footsteps += n;
+                footsteps += ev.truth_steps.unwrap() as f64;
             }
         }
     }
+    assert!(failures.is_empty(), "{failures:#?}");
     assert!(
         (detected - footsteps).abs() <= 0.03 * footsteps,
         "{detected} of {footsteps}"

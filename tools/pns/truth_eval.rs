@@ -238,6 +238,14 @@ pub struct Evaluation {
     pub truth_steps: Option<u64>,
     /// Track minus truth.
     pub step_count_error: Option<i64>,
+    /// IPOL: steps of the track over the protocol's walk (to a second after
+    /// its last heel strike, where the loop is closed).
+    pub walk_steps: Option<u64>,
+    /// IPOL: footsteps of the truth over the protocol's walk (some walkers
+    /// go on moving after it: turns on the spot, shuffles).
+    pub walk_footsteps: Option<u64>,
+    /// IPOL: the track minus the truth over the protocol's walk.
+    pub walk_step_count_error: Option<i64>,
     /// The recording's main metric.
     pub main_metric: Option<MainMetric>,
     /// Caveats of this evaluation.
@@ -611,6 +619,10 @@ struct IpolTruth {
     out_leg_m: f64,
     heading_change_deg: f64,
     n_footsteps: u64,
+    /// Hand-checked footsteps, `[lift, strike]` s: the walk starts with the
+    /// first lift and ends with the last strike.
+    left_foot_events_s: Vec<[f64; 2]>,
+    right_foot_events_s: Vec<[f64; 2]>,
 }
 
 /// JSON as Python writes it: bare `NaN`, `Infinity` and `-Infinity` (not
@@ -706,6 +718,23 @@ fn ipol(dir: &Path, track: &Track, ev: &mut Evaluation) -> Result<(), String> {
     ev.steps = steps;
     ev.truth_steps = Some(truth.n_footsteps);
     ev.step_count_error = Some(steps as i64 - truth.n_footsteps as i64);
+    let walk_end_s = truth.t_walk_end_s + 1.0;
+    let walk_steps = track
+        .rows
+        .iter()
+        .take_while(|r| r.t_s <= walk_end_s)
+        .map(|r| r.steps)
+        .max()
+        .unwrap_or(0);
+    let walk_footsteps = truth
+        .left_foot_events_s
+        .iter()
+        .chain(&truth.right_foot_events_s)
+        .filter(|[_, strike]| *strike <= walk_end_s)
+        .count() as u64;
+    ev.walk_steps = Some(walk_steps);
+    ev.walk_footsteps = Some(walk_footsteps);
+    ev.walk_step_count_error = Some(walk_steps as i64 - walk_footsteps as i64);
     ev.notes.push(
         "U-turn checkpoint: error of the distance from the start (the direction is unknown)"
             .to_owned(),
@@ -865,6 +894,13 @@ impl Evaluation {
             self.step_count_error
                 .map_or_else(|| "-".to_owned(), |s| format!("{s:+}")),
         );
+        if let (Some(steps), Some(truth), Some(error)) = (
+            self.walk_steps,
+            self.walk_footsteps,
+            self.walk_step_count_error,
+        ) {
+            out += &format!("steps over the walk {steps}, truth {truth}, error {error:+}\n");
+        }
         if let Some(m) = &self.main_metric {
             out += &format!("main metric: {} = {:.2} {}\n", m.name, m.value, m.unit);
         }
@@ -915,6 +951,39 @@ mod tests {
         assert!(v["a"].is_null() && v["b"][0].is_null());
         assert_eq!(v["b"][1], 1.5);
         assert_eq!(v["c"], "NaN \" Infinity");
+    }
+
+    #[test]
+    fn ipol_counts_the_walks_steps_apart_from_what_came_after_it() {
+        let dir = std::env::temp_dir().join(format!("pns-ipol-eval-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        // Three footsteps in the walk (it ends at 2.0 s), one shuffle at 9 s.
+        let truth = r#"{"t_walk_start_s": 0.5, "t_walk_end_s": 2.0,
+            "t_uturn_start_s": 1.0, "t_uturn_end_s": 1.5, "path_length_m": 2.0,
+            "out_leg_m": 1.0, "heading_change_deg": 180.0, "n_footsteps": 4,
+            "left_foot_events_s": [[0.5, 0.9], [1.6, 2.0]],
+            "right_foot_events_s": [[1.0, 1.4], [8.6, 9.0]], "note": NaN}"#;
+        std::fs::write(dir.join("truth-ipol.json"), truth).unwrap();
+        let track = Track {
+            rows: vec![
+                row(1.0, 0.7, 1),
+                row(1.5, 1.4, 2),
+                row(2.1, 2.1, 3),
+                row(2.9, 2.8, 4),
+                row(3.5, 3.5, 5),
+            ],
+        };
+        let mut ev = Evaluation::default();
+        ipol(&dir, &track, &mut ev).unwrap();
+        std::fs::remove_dir_all(&dir).unwrap();
+        // By 3.0 s (a second after the walk's last strike): 4 steps, 3 footsteps.
+        assert_eq!((ev.walk_steps, ev.walk_footsteps), (Some(4), Some(3)));
+        assert_eq!(ev.walk_step_count_error, Some(1));
+        assert_eq!(ev.step_count_error, Some(1));
+        assert!(
+            ev.to_text()
+                .contains("steps over the walk 4, truth 3, error +1")
+        );
     }
 
     #[test]

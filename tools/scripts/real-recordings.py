@@ -8,8 +8,9 @@ README's "Real recordings" table (Markdown) on stdout.
 Each recording's main metric (lower is better) is the one `pns eval` names:
 IPIN the 75th percentile of the landmark error (the competition's), Tyrex
 the heading RMS of the unit against motion capture, IPOL the loop closure
-(the walk ends at its start; distance and steps are shown beside it, the
-baseline uses the same step detector). `--json FILE` also writes every
+(the walk ends at its start; distance and steps, over the protocol's walk
+and over the whole recording, are shown beside it; the baseline uses the
+same step detector). `--json FILE` also writes every
 evaluation.
 """
 
@@ -51,8 +52,10 @@ def detail(e):
         return (f"walk dir {fmt(e['walk_direction_rms_deg'], 0)}°, "
                 f"p75 {fmt(e['horizontal_p75_m'], 1)} m")
     if f == "ipol":
-        return (f"steps {e['step_count_error']:+d}, distance {fmt(e['distance_error_m'], 1)} m, "
-                f"U-turn {fmt(e['turn_error_deg'], 0)}°")
+        walk = e.get("walk_step_count_error")
+        steps = (f"steps {walk:+d} in the walk ({e['step_count_error']:+d} in all)" if walk is not None
+                 else f"steps {e['step_count_error']:+d}")
+        return f"{steps}, distance {fmt(e['distance_error_m'], 1)} m, U-turn {fmt(e['turn_error_deg'], 0)}°"
     return f"p75 {fmt(e['horizontal_p75_m'], 1)} m"
 
 
