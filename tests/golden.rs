@@ -39,7 +39,15 @@ fn data_dir() -> Option<PathBuf> {
 }
 
 fn sim(name: &'static str, scenario: &str) -> Walk {
-    let args = ["run", "--source", scenario, "--seed", "7", "--duration", "300"];
+    let args = [
+        "run",
+        "--source",
+        scenario,
+        "--seed",
+        "7",
+        "--duration",
+        "300",
+    ];
     let mut args: Vec<String> = args.iter().map(|s| (*s).to_owned()).collect();
     args.extend(["--speed", "max", "--in-process"].map(str::to_owned));
     Walk { name, args }
@@ -89,7 +97,10 @@ fn check(sb: &Sandbox, walk: &Walk, bless: bool) -> Vec<String> {
     for (file, now) in [("track.csv", &track), ("counts.txt", &counts)] {
         let path = dir.join(file);
         let Ok(golden) = std::fs::read_to_string(&path) else {
-            differs.push(format!("{}: missing (PNS_BLESS=1 writes it)", path.display()));
+            differs.push(format!(
+                "{}: missing (PNS_BLESS=1 writes it)",
+                path.display()
+            ));
             continue;
         };
         if golden != *now {
@@ -125,7 +136,11 @@ fn golden_tracks_are_unchanged() {
     match data_dir() {
         Some(data) => {
             walks.push(recording("ipol-1-1", &data, "ipol/1-1"));
-            walks.push(recording("ipin-Trial21", &data, "ipin/Trial21_repetition01"));
+            walks.push(recording(
+                "ipin-Trial21",
+                &data,
+                "ipin/Trial21_repetition01",
+            ));
         }
         None => eprintln!("no ../shared/data beside the checkout: the two recordings skipped"),
     }

@@ -1438,7 +1438,11 @@ mod tests {
     fn more_held_windows_than_places_merge_and_lose_nothing() {
         let mut held = HeldWindows::default();
         for k in 0..5u32 {
-            held.push(u64::from(k + 1) * 500_000_000, window(u64::from(k) * 500_000_000, 50), 0.0);
+            held.push(
+                u64::from(k + 1) * 500_000_000,
+                window(u64::from(k) * 500_000_000, 50),
+                0.0,
+            );
         }
         let (all, _) = held.take_until(u64::MAX).unwrap();
         assert_eq!((all.start_ns, all.samples), (0, 250));
