@@ -115,9 +115,16 @@ impl Window {
     }
 }
 
-/// Places for the windows of held peaks: a bout's opening holds two, and
-/// a third is margin (beyond, the oldest two are merged: nothing is lost).
-const HELD_WINDOWS: usize = 3;
+/// Places for the windows of held peaks: a bout's opening completes with
+/// three at once, a fourth is margin (beyond, the oldest two are merged:
+/// nothing is lost).
+const HELD_WINDOWS: usize = 4;
+
+/// Longest a peak's window is held, ns. An opening's first peak waits for
+/// its third at most two of the longest step intervals of a bout and a
+/// refractory interval (4.35 s by default); a step released after this
+/// still comes out, with the window it is given out in.
+const HELD_LONGEST_NS: u64 = 10_000_000_000;
 
 /// The windows of confirmed peaks not yet given out as steps, oldest first,
 /// each with the time of the peak that ended it, ns.
@@ -161,6 +168,21 @@ impl HeldWindows {
             }
         }
         merged
+    }
+
+    /// Lets go of the windows of peaks up to `peak_ns` that were no steps:
+    /// merged into the oldest window still held, or returned (merged) when
+    /// none is, for the window that follows them.
+    fn release_until(&mut self, peak_ns: u64) -> Option<Window> {
+        let (mut rejected, _) = self.take_until(peak_ns)?;
+        match self.windows.first_mut() {
+            Some(Some((_, next, _))) => {
+                rejected.merge(next);
+                *next = rejected;
+                None
+            }
+            _ => Some(rejected),
+        }
     }
 
     fn is_empty(&self) -> bool {
@@ -1241,9 +1263,15 @@ impl HeadingEstimator {
             return output;
         }
         // Peaks the detector has let go without a step: their windows
-        // belong to what follows.
-        let resolved_ns = self.steps.complete_before_ns().saturating_sub(1);
-        if let Some((rejected, _)) = self.held.take_until(resolved_ns) {
+        // belong to what follows. Held windows older than any opening can
+        // be are let go too (the detector sees no samples while the
+        // accelerometer is invalid).
+        let resolved_ns = self
+            .steps
+            .complete_before_ns()
+            .saturating_sub(1)
+            .max(t_ns.saturating_sub(HELD_LONGEST_NS));
+        if let Some(rejected) = self.held.release_until(resolved_ns) {
             let later = core::mem::replace(&mut self.window, rejected);
             self.window.merge(&later);
         }
@@ -1432,6 +1460,22 @@ mod tests {
         assert_eq!((second.start_ns, second.samples), (1_800_000_000, 50));
         assert!(held.is_empty());
         assert!(held.take_until(u64::MAX).is_none());
+    }
+
+    #[test]
+    fn a_rejected_peak_joins_the_window_held_after_it() {
+        let mut held = HeldWindows::default();
+        held.push(1_000_000_000, window(0, 100), 0.0);
+        held.push(1_500_000_000, window(1_000_000_000, 50), 0.0);
+        // The first peak was let go: its window goes before the second's.
+        assert!(held.release_until(1_000_000_000).is_none());
+        let (next, _) = held.take_until(1_500_000_000).unwrap();
+        assert_eq!((next.start_ns, next.samples), (0, 150));
+        // With nothing held after it, the window is handed back.
+        held.push(2_000_000_000, window(1_500_000_000, 50), 0.0);
+        let back = held.release_until(2_000_000_000).unwrap();
+        assert_eq!((back.start_ns, back.samples), (1_500_000_000, 50));
+        assert!(held.is_empty());
     }
 
     #[test]

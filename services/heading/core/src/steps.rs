@@ -34,13 +34,14 @@ pub struct StepSettings {
     /// Longest time between steps of one walking bout, s.
     pub max_interval_s: f64,
     /// A step more than this many step periods after the previous one
-    /// starts a new bout (and waits for its second): the walk paused.
+    /// starts a new bout (and waits for its third): the walk paused.
     pub pause_periods: f64,
     /// Within a bout, peaks closer than this fraction of the recent step
     /// period belong to the same step.
     pub refractory_fraction: f64,
-    /// The first peak of a bout must reach this fraction of the second to
-    /// be a step (a weaker one is the rise before the first heel strike).
+    /// The first two peaks of a bout must each reach this fraction of the
+    /// third to be steps (a weaker one is the push-off before the first
+    /// heel strike).
     pub initiation_fraction: f64,
     /// Longest refractory interval, s: shorter than any walking step, so
     /// that a missed step cannot lock the detector onto strides.
@@ -392,10 +393,14 @@ impl StepDetector {
         self.samples += 1;
 
         // An opening that no peak follows within `max_interval_s` is not a
-        // walk (a weight shift, a bump while standing): let it go.
-        let max_interval_ns = (self.settings.max_interval_s * 1e9) as u64;
+        // walk (a weight shift, a bump while standing): let it go, once a
+        // peak within that time would have been confirmed (a refractory
+        // interval after it, at most the longest one).
+        let s = &self.settings;
+        let longest_refractory_s = s.min_interval_s.max(s.max_refractory_s);
+        let expiry_ns = ((s.max_interval_s + longest_refractory_s) * 1e9) as u64;
         if let Some(o) = self.opening
-            && t_ns.saturating_sub(o.second.unwrap_or(o.first).t_ns) > max_interval_ns
+            && t_ns.saturating_sub(o.second.unwrap_or(o.first).t_ns) > expiry_ns
         {
             self.opening = None;
         }
@@ -494,7 +499,7 @@ impl StepDetector {
             return None;
         }
         let Some(opening) = self.opening.take() else {
-            let duration = previous.map_or(0.0, |p| (t_ns - p) as f64 * 1e-9);
+            let duration = interval_s.unwrap_or(0.0);
             return Some(self.emit(peak, duration));
         };
         let Some(second) = opening.second else {
@@ -688,6 +693,21 @@ mod tests {
         at.extend([(7.45, 0.9), (9.35, 0.9), (10.85, 0.9)]);
         let steps = run(|t| strikes(t, &at), 14.0);
         assert_eq!(steps.len(), 10, "{:?}", times(&steps));
+    }
+
+    #[test]
+    fn a_bump_just_under_max_interval_after_an_opening_is_not_a_step() {
+        // From rest, a bump 1.95 s after another, or after an opening of
+        // two: it is confirmed a refractory interval after it, past the
+        // opening's `max_interval_s` if that were counted from the sample
+        // rather than from the peak, and must not then pass as a step.
+        for at in [
+            vec![(1.0, 1.5), (2.95, 1.5)],
+            vec![(1.0, 1.5), (1.6, 1.5), (3.55, 1.5)],
+        ] {
+            let steps = run(|t| strikes(t, &at), 6.0);
+            assert!(steps.is_empty(), "{at:?}: {:?}", times(&steps));
+        }
     }
 
     #[test]
