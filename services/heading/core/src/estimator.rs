@@ -328,11 +328,6 @@ pub struct HeadingEstimator {
     /// The windows of confirmed peaks not yet given out as steps (a bout's
     /// opening), each with the time of the peak that ended it.
     held: HeldWindows,
-    /// Peaks the step detector had confirmed at the last sample.
-    peaks_seen: u64,
-    /// While a held step is given out: the angle turned when its peak was
-    /// confirmed, rad (its window ended there; the turn has gone on since).
-    step_turn_rad: Option<f64>,
     /// Share of recent windows judged disturbed (exponential, ~20 windows).
     disturbed_share: f64,
     /// Largest deflection of a steady field whose magnitude is off, rad (0: on).
@@ -405,8 +400,6 @@ impl HeadingEstimator {
             expected_horizontal_ut: None,
             walking_peak: WalkingPeak::default(),
             held: HeldWindows::default(),
-            peaks_seen: 0,
-            step_turn_rad: None,
             quarantine: None,
             realign: false,
             refused: Refused::default(),
@@ -798,7 +791,7 @@ impl HeadingEstimator {
             // A compass in use with a magnitude off is still disturbed.
             disturbed: self.disturbed || self.field_deflection_rad > 0.0,
             standstill: self.standstill.still(),
-            turning_on_spot: self.on_spot(None),
+            turning_on_spot: self.on_spot(None, self.turn.angle_rad()),
             pivot: false,
             calibrated: self.calibrated,
             input_invalid,
@@ -813,25 +806,20 @@ impl HeadingEstimator {
             .atan()
     }
 
-    /// The angle turned in the current turn, rad, as of the step being
-    /// given out (its window's end).
-    fn turned_rad(&self) -> f64 {
-        self.step_turn_rad.unwrap_or_else(|| self.turn.angle_rad())
-    }
-
-    /// Turning on the spot: a long turn (beyond `turn_on_spot_deg`) and,
-    /// for a step, a step as on the spot would be.
-    fn on_spot(&self, step_peak_mps2: Option<f64>) -> bool {
-        let long_turn = self.turned_rad().abs() > self.settings.turn_on_spot_deg.to_radians();
-        long_turn && step_peak_mps2.is_none_or(|peak| self.pivot_step(peak))
+    /// Turning on the spot, `turned_rad` into the current turn: a long turn
+    /// (beyond `turn_on_spot_deg`) and, for a step, a step as on the spot
+    /// would be.
+    fn on_spot(&self, step_peak_mps2: Option<f64>, turned_rad: f64) -> bool {
+        let long_turn = turned_rad.abs() > self.settings.turn_on_spot_deg.to_radians();
+        long_turn && step_peak_mps2.is_none_or(|peak| self.pivot_step(peak, turned_rad))
     }
 
     /// A step in a turn whose acceleration peak is well below the walking
     /// one (any, before the walking one is known): on the spot, if the
     /// turn goes on long enough.
-    fn pivot_step(&self, peak_mps2: f64) -> bool {
+    fn pivot_step(&self, peak_mps2: f64, turned_rad: f64) -> bool {
         // In a turn (or less than a second after it).
-        self.turned_rad() != 0.0
+        turned_rad != 0.0
             && self
                 .walking_peak
                 .get()
@@ -924,8 +912,15 @@ impl HeadingEstimator {
     }
 
     /// Ends the current step window: disturbance verdict, bias filter,
-    /// online calibration, GNSS course, and the step (when one was detected).
-    fn close_window(&mut self, t_ns: u64, step: Option<DetectedStep>) -> Option<StepOutput> {
+    /// online calibration, GNSS course, and the step (when one was
+    /// detected), `turned_rad` into the current turn as of the window's end
+    /// (a step given out late: the turn has gone on since).
+    fn close_window(
+        &mut self,
+        t_ns: u64,
+        step: Option<DetectedStep>,
+        turned_rad: f64,
+    ) -> Option<StepOutput> {
         let w = self.window;
         self.window = Window::default();
         let n = f64::from(w.down_samples.max(1));
@@ -1202,8 +1197,7 @@ impl HeadingEstimator {
         });
 
         let detected = step?;
-        self.walking_peak
-            .on_step(detected.peak_mps2, self.turned_rad());
+        self.walking_peak.on_step(detected.peak_mps2, turned_rad);
         let (unit_azimuth, sigma, mode) = self.step_azimuth(compass, gyro_mean, &w, stride);
         let sigma = sigma.min(core::f64::consts::PI);
         let mounting = self.settings.mounting_yaw_deg.to_radians() + self.misalignment_rad();
@@ -1225,8 +1219,8 @@ impl HeadingEstimator {
             undetectable_azimuth_rad: undetectable,
             mode,
             flags: Flags {
-                turning_on_spot: self.on_spot(Some(detected.peak_mps2)),
-                pivot: self.pivot_step(detected.peak_mps2),
+                turning_on_spot: self.on_spot(Some(detected.peak_mps2), turned_rad),
+                pivot: self.pivot_step(detected.peak_mps2, turned_rad),
                 ..self.flags(false)
             },
         })
@@ -1244,21 +1238,16 @@ impl HeadingEstimator {
         step: Option<DetectedStep>,
         window_s: f64,
     ) -> Option<StepOutput> {
-        let peaks = self.steps.peaks_confirmed();
-        if peaks > self.peaks_seen {
-            self.peaks_seen = peaks;
+        if let Some(peak_ns) = self.steps.confirmed_peak_ns() {
             let window = core::mem::take(&mut self.window);
-            self.held
-                .push(self.steps.last_peak_ns(), window, self.turn.angle_rad());
+            self.held.push(peak_ns, window, self.turn.angle_rad());
         }
         if let Some(step) = step {
             let Some((own, turned_rad)) = self.held.take_until(step.t_ns) else {
-                return self.close_window(t_ns, Some(step));
+                return self.close_window(t_ns, Some(step), self.turn.angle_rad());
             };
             let current = core::mem::replace(&mut self.window, own);
-            self.step_turn_rad = Some(turned_rad);
-            let output = self.close_window(t_ns, Some(step));
-            self.step_turn_rad = None;
+            let output = self.close_window(t_ns, Some(step), turned_rad);
             self.window = current;
             return output;
         }
@@ -1276,7 +1265,7 @@ impl HeadingEstimator {
             self.window.merge(&later);
         }
         if self.held.is_empty() && window_s >= 1.0 {
-            return self.close_window(t_ns, None);
+            return self.close_window(t_ns, None, self.turn.angle_rad());
         }
         None
     }

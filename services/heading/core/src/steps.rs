@@ -274,8 +274,8 @@ pub struct StepDetector {
     peak_average: f64,
     intervals: Intervals,
     next_index: u64,
-    peaks: u64,
-    last_peak_ns: u64,
+    /// The peak the last update confirmed, steps or not, ns.
+    confirmed_ns: Option<u64>,
     accumulator: Accumulator,
 }
 
@@ -296,8 +296,7 @@ impl StepDetector {
             peak_average: 0.0,
             intervals: Intervals::default(),
             next_index: 0,
-            peaks: 0,
-            last_peak_ns: 0,
+            confirmed_ns: None,
             accumulator: Accumulator::default(),
         }
     }
@@ -322,16 +321,11 @@ impl StepDetector {
         self.next_index
     }
 
-    /// Peaks confirmed so far, steps or not: a peak is confirmed a
-    /// refractory interval after it, and a bout's opening decides later
-    /// which of its peaks were steps.
-    pub fn peaks_confirmed(&self) -> u64 {
-        self.peaks
-    }
-
-    /// Time of the last confirmed peak, ns.
-    pub fn last_peak_ns(&self) -> u64 {
-        self.last_peak_ns
+    /// The peak the last update confirmed, ns, step or not: a peak is
+    /// confirmed a refractory interval after it, and a bout's opening
+    /// decides later which of its peaks were steps.
+    pub fn confirmed_peak_ns(&self) -> Option<u64> {
+        self.confirmed_ns
     }
 
     /// The smoothed vertical specific force of the last sample, m/s².
@@ -365,10 +359,8 @@ impl StepDetector {
     /// steps of a walking bout come with the third (at most two steps late),
     /// one a sample.
     pub fn update(&mut self, t_ns: u64, up_accel_mps2: f64, dt_s: f64) -> Option<DetectedStep> {
-        let confirmed = self.detect(t_ns, up_accel_mps2, dt_s);
-        if let Some(step) = confirmed {
-            self.queued.push(step);
-        }
+        self.confirmed_ns = None;
+        self.detect(t_ns, up_accel_mps2, dt_s);
         self.queued.pop()
     }
 
@@ -382,7 +374,7 @@ impl StepDetector {
         (s.min_interval_s.max(adaptive) * 1e9) as u64
     }
 
-    fn detect(&mut self, t_ns: u64, up_accel_mps2: f64, dt_s: f64) -> Option<DetectedStep> {
+    fn detect(&mut self, t_ns: u64, up_accel_mps2: f64, dt_s: f64) {
         let v = self.smooth(up_accel_mps2, dt_s);
         self.accumulator.add(v);
         self.peak_average *= (-dt_s / self.settings.envelope_tau_s).exp();
@@ -410,9 +402,11 @@ impl StepDetector {
         }
         // Confirmed a refractory interval after the heel strike, at the same
         // phase of every step (the windows downstream end here).
-        match self.candidate {
-            Some(c) if t_ns.saturating_sub(c.t_ns) >= refractory_ns => self.confirm(),
-            _ => None,
+        if let Some(c) = self.candidate
+            && t_ns.saturating_sub(c.t_ns) >= refractory_ns
+        {
+            self.candidate = None;
+            self.confirm(c);
         }
     }
 
@@ -447,13 +441,12 @@ impl StepDetector {
         }
     }
 
-    /// The candidate peak, confirmed: a step of the current bout, or one of
-    /// a new bout's opening, held until its third step (then all of the
-    /// opening's steps are queued).
-    fn confirm(&mut self) -> Option<DetectedStep> {
-        let Candidate { t_ns, peak, .. } = self.candidate.take()?;
-        self.peaks += 1;
-        self.last_peak_ns = t_ns;
+    /// A candidate peak, confirmed: a step of the current bout (queued), or
+    /// one of a new bout's opening, held until its third step (then all of
+    /// the opening's steps are queued).
+    fn confirm(&mut self, candidate: Candidate) {
+        let Candidate { t_ns, peak, .. } = candidate;
+        self.confirmed_ns = Some(t_ns);
         let max_interval_ns = (self.settings.max_interval_s * 1e9) as u64;
         let peak = Peak {
             t_ns,
@@ -496,18 +489,18 @@ impl StepDetector {
                 first: peak,
                 second: None,
             });
-            return None;
+            return;
         }
         let Some(opening) = self.opening.take() else {
-            let duration = interval_s.unwrap_or(0.0);
-            return Some(self.emit(peak, duration));
+            self.emit(peak, interval_s.unwrap_or(0.0));
+            return;
         };
         let Some(second) = opening.second else {
             self.opening = Some(Opening {
                 first: opening.first,
                 second: Some(peak),
             });
-            return None;
+            return;
         };
         let since = |a: &Peak, b: &Peak| b.t_ns.saturating_sub(a.t_ns) as f64 * 1e-9;
         let (early, late) = (since(&opening.first, &second), since(&second, &peak));
@@ -521,31 +514,26 @@ impl StepDetector {
                 first: second,
                 second: Some(peak),
             });
-            return None;
+            return;
         }
         // Gait initiation: the push-off that starts the first swing lifts
         // the body like a heel strike, but weaker, and so does the foot
         // set down before it. The walker's first heel strikes are still
         // weak too (the gait is accelerating), so the opening's peaks are
         // judged against the third, not against each other.
-        let strong = |p: &Peak| p.peak >= self.settings.initiation_fraction * peak.peak;
-        let (first_is_step, second_is_step) = (strong(&opening.first), strong(&second));
+        let initiation = self.settings.initiation_fraction * peak.peak;
         let mut last_step: Option<Peak> = None;
-        for (p, is_step) in [(opening.first, first_is_step), (second, second_is_step)] {
-            if is_step {
-                let duration = last_step.map_or(0.0, |l| since(&l, &p));
-                let step = self.emit(p, duration);
-                self.queued.push(step);
+        for p in [opening.first, second] {
+            if p.peak >= initiation {
+                self.emit(p, last_step.map_or(0.0, |l| since(&l, &p)));
                 last_step = Some(p);
             }
         }
-        let late = last_step.map_or(0.0, |l| since(&l, &peak));
-        let third = self.emit(peak, late);
-        self.queued.push(third);
-        None
+        self.emit(peak, last_step.map_or(0.0, |l| since(&l, &peak)));
     }
 
-    fn emit(&mut self, peak: Peak, duration_s: f64) -> DetectedStep {
+    /// Queues `peak` as the next step.
+    fn emit(&mut self, peak: Peak, duration_s: f64) {
         let step = DetectedStep {
             index: self.next_index,
             t_ns: peak.t_ns,
@@ -555,7 +543,7 @@ impl StepDetector {
             peak_mps2: peak.peak,
         };
         self.next_index += 1;
-        step
+        self.queued.push(step);
     }
 }
 
