@@ -243,11 +243,6 @@ fn impossible_gnss_jumps_and_pressure_spikes_are_survived() {
     sb.assert_clean();
 }
 
-fn data_dir() -> Option<PathBuf> {
-    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared/data");
-    dir.is_dir().then_some(dir)
-}
-
 #[test]
 fn every_real_recording_replays_and_waist_walks_count_their_footsteps() {
     let Some(data) = data_dir() else {

@@ -14,14 +14,9 @@
 
 mod common;
 
-use common::{Sandbox, assert_success, summary};
+use common::{Sandbox, assert_success, data_dir, summary};
 use std::path::{Path, PathBuf};
 use std::time::Duration;
-
-fn data_dir() -> Option<PathBuf> {
-    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared/data");
-    dir.is_dir().then_some(dir)
-}
 
 /// The recordings of one collection, sorted.
 fn recordings(data: &Path, collection: &str) -> Vec<PathBuf> {

@@ -123,6 +123,13 @@ impl Drop for Sandbox {
     }
 }
 
+/// The third-party recordings beside the checkout (`../shared/data`), if
+/// they are there: the tests that use them skip, saying so, without.
+pub fn data_dir() -> Option<PathBuf> {
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared/data");
+    dir.is_dir().then_some(dir)
+}
+
 /// True when `program` is an executable file in a directory of `PATH`.
 pub fn on_path(program: &str) -> bool {
     std::env::var_os("PATH")
