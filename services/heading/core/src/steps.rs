@@ -227,6 +227,9 @@ struct Intervals {
     recent: [f64; PERIOD_INTERVALS],
     len: usize,
     next: usize,
+    /// The period of what is in the buffer, s (computed at each push: it is
+    /// read every sample).
+    period_s: Option<f64>,
 }
 
 impl Intervals {
@@ -236,12 +239,17 @@ impl Intervals {
         }
         self.next = (self.next + 1) % PERIOD_INTERVALS;
         self.len = (self.len + 1).min(PERIOD_INTERVALS);
+        self.period_s = self.median_half_stride();
     }
 
-    /// The lower median half stride, s (the one interval while there is
-    /// only one): a period too short lets a secondary peak through down to
-    /// `min_interval_s` at worst, one too long merges steps.
+    /// The step period, s: the lower median half stride (the one interval
+    /// while there is only one). A period too short lets a secondary peak
+    /// through down to `min_interval_s` at worst, one too long merges steps.
     fn period_s(&self) -> Option<f64> {
+        self.period_s
+    }
+
+    fn median_half_stride(&self) -> Option<f64> {
         let oldest = (self.next + PERIOD_INTERVALS - self.len) % PERIOD_INTERVALS;
         let at = |k: usize| self.recent.get((oldest + k) % PERIOD_INTERVALS).copied();
         if self.len == 1 {
