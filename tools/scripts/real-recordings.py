@@ -1,7 +1,7 @@
 #!/usr/bin/env python3
 """Replays every real recording with PNS and with the naive baseline
 (config/baseline.toml), scores both with `pns eval --json` and prints the
-README's "Real recordings" table (Markdown) on stdout.
+table of docs/real-recordings.md (Markdown) on stdout.
 
     tools/scripts/real-recordings.py [--data ../shared/data] [--pns target/release/pns] [--out out/real]
 
