@@ -428,34 +428,13 @@ pub struct HeadingUpdate {
     pub step: Option<StepOutput>,
 }
 
-/// Redundancy number of the azimuth, Table 1 of the paper: 0 % disturbed
-/// without a recent bias update, 25 % disturbed with one, 50 % stable
-/// without, 75 % stable with; +25 % when a GPS azimuth was computed.
-pub fn redundancy_pct(disturbed: bool, recent_bias_update: bool, gnss_azimuth: bool) -> f64 {
-    let base = match (disturbed, recent_bias_update) {
-        (true, false) => 0.0,
-        (true, true) => 25.0,
-        (false, false) => 50.0,
-        (false, true) => 75.0,
-    };
-    base + if gnss_azimuth { 25.0 } else { 0.0 }
-}
+/// Redundancy number of the azimuth, Table 1 of the paper (shared with
+/// navigation, which re-evaluates it per step).
+pub use pns_paper::redundancy_pct;
 
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    #[test]
-    fn table_1_redundancy_numbers() {
-        assert_eq!(redundancy_pct(true, false, false), 0.0);
-        assert_eq!(redundancy_pct(true, true, false), 25.0);
-        assert_eq!(redundancy_pct(false, false, false), 50.0);
-        assert_eq!(redundancy_pct(false, true, false), 75.0);
-        assert_eq!(redundancy_pct(true, false, true), 25.0);
-        assert_eq!(redundancy_pct(true, true, true), 50.0);
-        assert_eq!(redundancy_pct(false, false, true), 75.0);
-        assert_eq!(redundancy_pct(false, true, true), 100.0);
-    }
 
     #[test]
     fn default_settings_are_valid_and_nonsense_is_refused() {
