@@ -299,6 +299,59 @@ impl Altimeter {
     }
 }
 
+/// A height known at a point, up of the reference, m.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct KnownUp {
+    up_m: f64,
+    sigma_m: f64,
+}
+
+/// The navigator's barometer step: the altimeter, and the height a
+/// restarted navigator calibrates it to at its first pressure.
+#[derive(Debug, Clone, PartialEq)]
+pub(crate) struct BaroAiding {
+    /// The altimeter (steps read its height, floor and stairs; fixes
+    /// calibrate it).
+    pub altimeter: Altimeter,
+    /// Up to calibrate the barometer to at its first pressure (a resume).
+    resume_up: Option<KnownUp>,
+}
+
+impl BaroAiding {
+    /// An altimeter with `settings`, nothing to resume.
+    pub fn new(settings: BaroSettings) -> Self {
+        Self {
+            altimeter: Altimeter::new(settings),
+            resume_up: None,
+        }
+    }
+
+    /// A pressure sample; once one is used, a pending resume height
+    /// calibrates the altimeter.
+    pub fn on_pressure(
+        &mut self,
+        t_ns: u64,
+        pressure_pa: f64,
+        flagged_invalid: bool,
+    ) -> BaroOutcome {
+        let outcome = self
+            .altimeter
+            .on_pressure(t_ns, pressure_pa, flagged_invalid);
+        if outcome != BaroOutcome::Rejected
+            && let Some(known) = self.resume_up.take()
+        {
+            self.altimeter.calibrate(t_ns, known.up_m, known.sigma_m);
+        }
+        outcome
+    }
+
+    /// A predecessor's up (m, NaN: none), to calibrate to at the first
+    /// pressure; known to 1 m.
+    pub fn resume_at(&mut self, up_m: f64) {
+        self.resume_up = up_m.is_finite().then_some(KnownUp { up_m, sigma_m: 1.0 });
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

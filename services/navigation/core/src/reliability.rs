@@ -4,6 +4,9 @@
 //! the east/north effect of the largest disturbance that stays under the
 //! detection threshold, accumulated since the last absolute fix (Figure 8).
 
+use crate::gnss::GnssRecency;
+use crate::{AzimuthMode, NavSettings, StepInput, Trust};
+
 /// The paper's tables, shared with heading: Table 1 (the redundancy number
 /// of the azimuth, which heading computes per sample and navigation
 /// re-evaluates per step with what it knows of the inputs' health and its
@@ -12,6 +15,68 @@ pub use pns_paper::{
     BAROMETER_PCT, CALIBRATED_STEP_MODEL_PCT, ReliabilityInputs, SATELLITE_PCT,
     UNCALIBRATED_STEP_MODEL_PCT, altimetric_pct, planimetric_pct, redundancy_pct,
 };
+
+/// The paper's indicators of one step.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(crate) struct StepIndicators {
+    /// Redundancy number of the azimuth (Table 1), %.
+    pub redundancy_pct: f64,
+    /// Planimetric reliability (Table 2), %.
+    pub planimetric_pct: f64,
+    /// Altimetric reliability (Table 2), %.
+    pub altimetric_pct: f64,
+}
+
+/// What the position's state says about a step, for Table 2.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(crate) struct PositionStatus {
+    /// What of GNSS is recent.
+    pub gnss: GnssRecency,
+    /// The step scale's 1-sigma (fraction).
+    pub scale_sigma: f64,
+    /// The barometer's calibration is still valid.
+    pub barometer_calibrated: bool,
+}
+
+/// Tables 1 and 2 at `step`: Table 1 from what the heading says about it,
+/// re-evaluated with the inputs' health (`trust`) and GNSS's course.
+pub(crate) fn at_step(
+    settings: &NavSettings,
+    step: &StepInput,
+    trust: Trust,
+    status: &PositionStatus,
+) -> StepIndicators {
+    let disturbed = step.disturbed
+        || matches!(
+            step.mode,
+            AzimuthMode::GyroBridge | AzimuthMode::Initialising
+        );
+    let recent_bias = step.since_bias_update_s.is_finite()
+        && step.since_bias_update_s >= 0.0
+        && step.since_bias_update_s <= settings.recent_bias_update_s
+        && step.mode != AzimuthMode::Initialising;
+    let gnss_azimuth = step.mode == AzimuthMode::Gnss || status.gnss.course;
+    let redundancy = if trust.heading {
+        redundancy_pct(disturbed, recent_bias, gnss_azimuth)
+    } else {
+        redundancy_pct(true, false, gnss_azimuth)
+    };
+    let inputs = ReliabilityInputs {
+        satellites: status.gnss.fix,
+        satellite_height: status.gnss.height,
+        step_model_calibrated: settings.step_model.calibrated
+            || status.scale_sigma <= settings.step_model.calibrated_scale_sigma_pct / 100.0,
+        azimuth_redundancy_pct: redundancy,
+        barometer_calibrated: status.barometer_calibrated,
+        dead_reckoning_trusted: trust.heading,
+        barometer_trusted: trust.baro,
+    };
+    StepIndicators {
+        redundancy_pct: redundancy,
+        planimetric_pct: planimetric_pct(&inputs),
+        altimetric_pct: altimetric_pct(&inputs),
+    }
+}
 
 /// External reliability (Figure 8): each step walked with an azimuth
 /// error below the detection threshold displaces the track perpendicular

@@ -1,6 +1,8 @@
 //! Navigator behaviour: dead reckoning, GNSS aiding, barometer, bad input.
 
 use super::*;
+use crate::geodesy::Reference;
+use crate::step::MAX_PIVOTS;
 use approx::assert_abs_diff_eq;
 
 fn step(t_s: f64, azimuth_deg: f64) -> StepInput {
