@@ -113,57 +113,72 @@ mod tests {
     }
 
     #[test]
-    fn table_2_dead_reckoning_solution_is_50_and_50() {
-        // No satellite 0 %, calibrated step model 50 %, compass valid but
-        // no recent bias update 50 %: planimetry 50 %; barometer calibrated
-        // at a known point 50 %: altimetry 50 %.
-        assert_eq!(planimetric_pct(&dr()), 50.0);
-        assert_eq!(altimetric_pct(&dr()), 50.0);
-    }
-
-    #[test]
-    fn table_2_satellites_add_50() {
-        let with = ReliabilityInputs {
-            satellites: true,
-            satellite_height: true,
-            ..dr()
-        };
-        assert_eq!(planimetric_pct(&with), 100.0);
-        assert_eq!(altimetric_pct(&with), 100.0);
-    }
-
-    #[test]
-    fn table_2_altimetry_falls_to_zero_when_the_calibration_is_old() {
-        let old = ReliabilityInputs {
-            barometer_calibrated: false,
-            ..dr()
-        };
-        assert_eq!(altimetric_pct(&old), 0.0);
-    }
-
-    #[test]
-    fn table_2_step_model_and_azimuth_bound_the_dead_reckoning_part() {
-        let uncalibrated = ReliabilityInputs {
-            step_model_calibrated: false,
-            ..dr()
-        };
-        assert_eq!(planimetric_pct(&uncalibrated), 25.0);
-        let disturbed = ReliabilityInputs {
-            azimuth_redundancy_pct: redundancy_pct(true, true, false),
-            ..dr()
-        };
-        assert_eq!(planimetric_pct(&disturbed), 25.0);
-        let lost = ReliabilityInputs {
-            azimuth_redundancy_pct: redundancy_pct(true, false, false),
-            ..dr()
-        };
-        assert_eq!(planimetric_pct(&lost), 0.0);
-        let untrusted = ReliabilityInputs {
-            dead_reckoning_trusted: false,
-            barometer_trusted: false,
-            ..dr()
-        };
-        assert_eq!(planimetric_pct(&untrusted), 0.0);
-        assert_eq!(altimetric_pct(&untrusted), 0.0);
+    fn table_2_rows() {
+        let dr = dr();
+        // (inputs, planimetric %, altimetric %)
+        let rows = [
+            // No satellite 0 %, calibrated step model 50 %, compass valid
+            // but no recent bias update 50 %: planimetry 50 %; barometer
+            // calibrated at a known point 50 %: altimetry 50 %.
+            (dr, 50.0, 50.0),
+            // Satellites add 50 % to each.
+            (
+                ReliabilityInputs {
+                    satellites: true,
+                    satellite_height: true,
+                    ..dr
+                },
+                100.0,
+                100.0,
+            ),
+            // An old barometer calibration gives 0 %.
+            (
+                ReliabilityInputs {
+                    barometer_calibrated: false,
+                    ..dr
+                },
+                50.0,
+                0.0,
+            ),
+            // The step model and the azimuth bound the dead reckoning part.
+            (
+                ReliabilityInputs {
+                    step_model_calibrated: false,
+                    ..dr
+                },
+                25.0,
+                50.0,
+            ),
+            (
+                ReliabilityInputs {
+                    azimuth_redundancy_pct: redundancy_pct(true, true, false),
+                    ..dr
+                },
+                25.0,
+                50.0,
+            ),
+            (
+                ReliabilityInputs {
+                    azimuth_redundancy_pct: redundancy_pct(true, false, false),
+                    ..dr
+                },
+                0.0,
+                50.0,
+            ),
+            // Untrusted inputs count for nothing.
+            (
+                ReliabilityInputs {
+                    dead_reckoning_trusted: false,
+                    barometer_trusted: false,
+                    ..dr
+                },
+                0.0,
+                0.0,
+            ),
+        ];
+        for (inputs, plan, alt) in rows {
+            assert_eq!(planimetric_pct(&inputs), plan, "{inputs:?}");
+            assert_eq!(altimetric_pct(&inputs), alt, "{inputs:?}");
+        }
     }
 }

@@ -4,7 +4,7 @@
 //! heights, the floor with hysteresis, and the time since calibration that
 //! the altimetric reliability and the height's sigma grow with.
 
-use crate::SettingsError;
+use crate::{SettingsError, check_each, named, positive};
 
 /// Barometer settings (`[navigation.baro]`).
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -52,20 +52,12 @@ impl BaroSettings {
     /// Checks every range.
     pub fn validate(&self) -> Result<(), SettingsError> {
         use SettingsError::OutOfRange;
-        let positive = [
-            (self.noise_m, "baro.noise_m"),
-            (self.accel_sigma_mps2, "baro.accel_sigma_mps2"),
-            (self.spike_sigmas, "baro.spike_sigmas"),
-            (self.restart_after_s, "baro.restart_after_s"),
-            (self.calibration_valid_s, "baro.calibration_valid_s"),
-            (self.floor_height_m, "baro.floor_height_m"),
-            (self.stairs_speed_mps, "baro.stairs_speed_mps"),
-        ];
-        for (v, name) in positive {
-            if !(v > 0.0 && v.is_finite()) {
-                return Err(OutOfRange(name, "> 0"));
-            }
-        }
+        check_each(
+            &named!(self, "baro.": noise_m, accel_sigma_mps2, spike_sigmas, restart_after_s,
+                calibration_valid_s, floor_height_m, stairs_speed_mps),
+            positive,
+            "> 0",
+        )?;
         if !(self.drift_m_per_h >= 0.0 && self.drift_m_per_h < 1000.0) {
             return Err(OutOfRange("baro.drift_m_per_h", "0..1000"));
         }
@@ -328,15 +320,8 @@ impl BaroAiding {
 
     /// A pressure sample; once one is used, a pending resume height
     /// calibrates the altimeter.
-    pub fn on_pressure(
-        &mut self,
-        t_ns: u64,
-        pressure_pa: f64,
-        flagged_invalid: bool,
-    ) -> BaroOutcome {
-        let outcome = self
-            .altimeter
-            .on_pressure(t_ns, pressure_pa, flagged_invalid);
+    pub fn on_pressure(&mut self, t_ns: u64, pa: f64, invalid: bool) -> BaroOutcome {
+        let outcome = self.altimeter.on_pressure(t_ns, pa, invalid);
         if outcome != BaroOutcome::Rejected
             && let Some(known) = self.resume_up.take()
         {

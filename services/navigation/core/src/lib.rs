@@ -37,6 +37,48 @@ pub enum SettingsError {
     OutOfRange(&'static str, &'static str),
 }
 
+/// `[(settings.field, "prefix.field"), ...]`: each setting's value with
+/// the name it has in the configuration file.
+macro_rules! named {
+    ($settings:ident, $prefix:literal: $($field:ident),+ $(,)?) => {
+        [$(($settings.$field, concat!($prefix, stringify!($field)))),+]
+    };
+}
+pub(crate) use named;
+
+/// The first of `values` (value, setting's name) that `ok` refuses, as
+/// the error that names it and the `expected` range.
+pub(crate) fn check_each(
+    values: &[(f64, &'static str)],
+    ok: impl Fn(f64) -> bool,
+    expected: &'static str,
+) -> Result<(), SettingsError> {
+    match values.iter().find(|(v, _)| !ok(*v)) {
+        Some(&(_, name)) => Err(SettingsError::OutOfRange(name, expected)),
+        None => Ok(()),
+    }
+}
+
+/// `value` lies strictly between `lo` and `hi`; else the error that names
+/// it and the `expected` range.
+pub(crate) fn check_within(
+    value: f64,
+    (lo, hi): (f64, f64),
+    name: &'static str,
+    expected: &'static str,
+) -> Result<(), SettingsError> {
+    if value > lo && value < hi {
+        Ok(())
+    } else {
+        Err(SettingsError::OutOfRange(name, expected))
+    }
+}
+
+/// Positive and finite.
+pub(crate) fn positive(v: f64) -> bool {
+    v > 0.0 && v.is_finite()
+}
+
 /// GNSS aiding settings (`[navigation.gnss]`).
 #[derive(Debug, Clone, Copy, PartialEq)]
 #[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
@@ -99,21 +141,12 @@ impl GnssSettings {
     /// Checks every range.
     pub fn validate(&self) -> Result<(), SettingsError> {
         use SettingsError::OutOfRange;
-        for (v, name) in [
-            (self.white_sigma_m, "gnss.white_sigma_m"),
-            (self.correlation_s, "gnss.correlation_s"),
-            (self.correlation_m, "gnss.correlation_m"),
-            (self.gate_chi2, "gnss.gate_chi2"),
-            (self.scale_gate_chi2, "gnss.scale_gate_chi2"),
-            (self.max_hacc_m, "gnss.max_hacc_m"),
-            (self.max_speed_mps, "gnss.max_speed_mps"),
-            (self.recent_s, "gnss.recent_s"),
-            (self.course_min_speed_mps, "gnss.course_min_speed_mps"),
-        ] {
-            if !(v > 0.0 && v.is_finite()) {
-                return Err(OutOfRange(name, "> 0"));
-            }
-        }
+        check_each(
+            &named!(self, "gnss.": white_sigma_m, correlation_s, correlation_m, gate_chi2,
+                scale_gate_chi2, max_hacc_m, max_speed_mps, recent_s, course_min_speed_mps),
+            positive,
+            "> 0",
+        )?;
         if self.reset_after_rejections < 2 {
             return Err(OutOfRange("gnss.reset_after_rejections", ">= 2"));
         }

@@ -4,7 +4,7 @@
 //! alternative. Features are averaged over the last two steps (one stride)
 //! so the left/right asymmetry of a gait does not alternate the length.
 
-use crate::SettingsError;
+use crate::{SettingsError, check_each, check_within, named};
 
 /// Which step length model.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
@@ -95,33 +95,20 @@ impl StepModelSettings {
                 "0.1..2.5 m",
             ));
         }
-        if !(self.weinberg_k > 0.05 && self.weinberg_k < 2.0) {
-            return Err(OutOfRange("step_model.weinberg_k", "0.05..2"));
-        }
-        if !(self.constant_length_m > 0.1 && self.constant_length_m < 2.5) {
-            return Err(OutOfRange("step_model.constant_length_m", "0.1..2.5 m"));
-        }
-        if !(self.default_frequency_hz > 0.3 && self.default_frequency_hz < 4.0) {
-            return Err(OutOfRange("step_model.default_frequency_hz", "0.3..4 Hz"));
-        }
-        for (v, name) in [
-            (self.random_sigma_pct, "step_model.random_sigma_pct"),
-            (
-                self.uncalibrated_scale_sigma_pct,
-                "step_model.uncalibrated_scale_sigma_pct",
-            ),
-            (
-                self.calibrated_scale_sigma_pct,
-                "step_model.calibrated_scale_sigma_pct",
-            ),
-        ] {
-            if !(v > 0.0 && v < 50.0) {
-                return Err(OutOfRange(name, "0 < % < 50"));
-            }
-        }
-        if !(self.stair_length_m > 0.1 && self.stair_length_m < 1.0) {
-            return Err(OutOfRange("step_model.stair_length_m", "0.1..1 m"));
-        }
+        let (name, expected) = ("step_model.weinberg_k", "0.05..2");
+        check_within(self.weinberg_k, (0.05, 2.0), name, expected)?;
+        let (name, expected) = ("step_model.constant_length_m", "0.1..2.5 m");
+        check_within(self.constant_length_m, (0.1, 2.5), name, expected)?;
+        let (name, expected) = ("step_model.default_frequency_hz", "0.3..4 Hz");
+        check_within(self.default_frequency_hz, (0.3, 4.0), name, expected)?;
+        check_each(
+            &named!(self, "step_model.": random_sigma_pct, uncalibrated_scale_sigma_pct,
+                calibrated_scale_sigma_pct),
+            |v| v > 0.0 && v < 50.0,
+            "0 < % < 50",
+        )?;
+        let (name, expected) = ("step_model.stair_length_m", "0.1..1 m");
+        check_within(self.stair_length_m, (0.1, 1.0), name, expected)?;
         Ok(())
     }
 
