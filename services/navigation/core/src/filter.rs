@@ -47,6 +47,15 @@ pub enum Update {
     Rejected(f64),
 }
 
+/// A share per horizontal axis (0..1).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct AxisShare {
+    /// East.
+    pub east: f64,
+    /// North.
+    pub north: f64,
+}
+
 /// The horizontal filter.
 #[derive(Debug, Clone, PartialEq)]
 pub struct PositionFilter {
@@ -60,7 +69,7 @@ pub struct PositionFilter {
     turn_reference_rad: Option<f64>,
     /// Of a displacement made before the last accepted fix, the share per
     /// axis (east, north) that fix left in the position: 1 − K.
-    kept_by_last_fix: (f64, f64),
+    kept_by_last_fix: AxisShare,
 }
 
 impl PositionFilter {
@@ -76,14 +85,17 @@ impl PositionFilter {
             azimuth_level: 0.0,
             gnss_level: 0.0,
             turn_reference_rad: None,
-            kept_by_last_fix: (1.0, 1.0),
+            kept_by_last_fix: AxisShare {
+                east: 1.0,
+                north: 1.0,
+            },
         }
     }
 
     /// Of a displacement made before the last accepted fix, the share per
     /// axis (east, north) that the fix left in the position (1 − K; 0: the
     /// fix placed the position, 1: it did not move it).
-    pub fn kept_by_last_fix(&self) -> (f64, f64) {
+    pub fn kept_by_last_fix(&self) -> AxisShare {
         self.kept_by_last_fix
     }
 
@@ -250,10 +262,10 @@ impl PositionFilter {
             return Update::Rejected(d2);
         }
         let k = self.p * h.transpose() * s_inv;
-        self.kept_by_last_fix = (
-            (1.0 - k[(E, 0)]).clamp(0.0, 1.0),
-            (1.0 - k[(N, 1)]).clamp(0.0, 1.0),
-        );
+        self.kept_by_last_fix = AxisShare {
+            east: (1.0 - k[(E, 0)]).clamp(0.0, 1.0),
+            north: (1.0 - k[(N, 1)]).clamp(0.0, 1.0),
+        };
         self.x += k * y;
         let i_kh = M6::identity() - k * h;
         self.p = i_kh * self.p * i_kh.transpose() + k * r * k.transpose();

@@ -5,7 +5,7 @@
 //! falls between steps), the modelled distance walked and the pivot steps
 //! that a turn on the spot may still undo.
 
-use crate::filter::PositionFilter;
+use crate::filter::{AxisShare, PositionFilter};
 use crate::step_model::{FeatureSmoother, StepFeatures, model_length};
 use crate::{NavSettings, StepInput};
 
@@ -99,11 +99,11 @@ impl Pivots {
     }
 
     /// A fix corrected the position: of each pivot's displacement, the
-    /// share `kept` (east, north) is still in it.
-    fn corrected(&mut self, kept: (f64, f64)) {
+    /// share `kept` is still in it.
+    fn corrected(&mut self, kept: AxisShare) {
         for s in &mut self.steps {
-            s.east_m *= kept.0;
-            s.north_m *= kept.1;
+            s.east_m *= kept.east;
+            s.north_m *= kept.north;
         }
     }
 
@@ -267,7 +267,7 @@ impl DeadReckoning {
     }
 
     /// A fix corrected the position: the pivots keep their share of it.
-    pub fn fix_corrected(&mut self, kept: (f64, f64)) {
+    pub fn fix_corrected(&mut self, kept: AxisShare) {
         self.pivots.corrected(kept);
     }
 
