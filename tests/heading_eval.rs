@@ -8,8 +8,8 @@
 )]
 
 use pns::heading_eval::{Method, evaluate};
-use pns_acquisition_core::sim::{Scenario, SimSettings};
 use pns_heading_core::HeadingSettings;
+use pns_sim::{Scenario, SimSettings};
 
 fn mean_rms(scenario: Scenario, method: Method, seeds: std::ops::Range<u64>) -> f64 {
     let n = seeds.end - seeds.start;

@@ -459,7 +459,7 @@ fn iio_live_run_without_its_device_fails_naming_the_path() {
 /// The stadium walk of the simulator as IIO scans: a 16-bit IMU whose
 /// axes are x forward, y left, z up, and a barometer device of its own.
 fn stadium_as_iio(tree: &FakeIio, duration_s: f64) -> usize {
-    use pns_acquisition_core::sim::{Scenario, SimSettings, Simulator};
+    use pns_sim::{Scenario, SimSettings, Simulator};
     // No GNSS: the live run has none either.
     let mut settings = SimSettings::default();
     settings.gnss.enabled = false;
@@ -612,7 +612,7 @@ struct SimSettingsRef {
 
 impl Default for SimSettingsRef {
     fn default() -> Self {
-        let s = pns_acquisition_core::sim::SimSettings::default();
+        let s = pns_sim::SimSettings::default();
         Self {
             lat: s.reference_lat_deg,
             lon: s.reference_lon_deg,

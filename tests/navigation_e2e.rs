@@ -12,7 +12,7 @@
 mod common;
 
 use common::*;
-use pns_acquisition_core::sim::{Scenario, SimSettings, Simulator};
+use pns_sim::{Scenario, SimSettings, Simulator};
 use std::path::{Path, PathBuf};
 use std::time::Duration;
 

@@ -11,7 +11,7 @@
 mod common;
 
 use common::*;
-use pns_acquisition_core::sim::{Scenario, SimSettings, Simulator};
+use pns_sim::{Scenario, SimSettings, Simulator};
 use std::time::Duration;
 
 const TRACK_HEADER: &str = "t_s,east_m,north_m,up_m,lat_deg,lon_deg,alt_m,azimuth_deg,sigma_azimuth_deg,sigma_east_m,sigma_north_m,steps,distance_m,mode,disturbed,redundancy_pct,reliability_plan_pct,reliability_alt_pct,external_reliability_m,health_flags";

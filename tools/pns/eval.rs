@@ -11,8 +11,8 @@
 use crate::CliError;
 use crate::heading_eval::{Method, evaluate};
 use clap::{Args, Subcommand};
-use pns_acquisition_core::sim::Scenario;
 use pns_config::LoadedConfig;
+use pns_sim::Scenario;
 use std::path::{Path, PathBuf};
 
 /// `pns eval`.

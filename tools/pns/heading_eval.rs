@@ -4,11 +4,11 @@
 //! only the azimuth differs between the methods.
 
 use pns_acquisition_core::geomag::{CalendarDate, earth_field};
-use pns_acquisition_core::sim::{Activity, Scenario, SimSettings, Simulator};
 use pns_heading_core::angles::wrap_pi;
 use pns_heading_core::{
     AzimuthSource, BiasMethod, CourseInput, HeadingEstimator, HeadingSettings, ImuInput,
 };
+use pns_sim::{Activity, Scenario, SimSettings, Simulator};
 
 /// One way of making the azimuth.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]

@@ -209,7 +209,7 @@ fn replay(args: &ReplayArgs) -> Result<i32, CliError> {
 }
 
 fn sim(args: &SimArgs) -> Result<i32, CliError> {
-    use pns_acquisition_core::sim::{Scenario, Simulator};
+    use pns_sim::{Scenario, Simulator};
     let loaded = LoadedConfig::load(args.config.as_deref()).map_err(CliError::from)?;
     let scenario: Scenario = args.scenario.parse().map_err(CliError::from)?;
     let sim = Simulator::new(scenario, &loaded.config.sim, args.seed).map_err(CliError::from)?;

@@ -6,10 +6,10 @@
 //! gathers them with the process-level ones.
 
 pub use pns_acquisition_core::csv_v1::BadRows;
-pub use pns_acquisition_core::sim::SimSettings;
 pub use pns_heading_core::HeadingSettings;
 pub use pns_navigation_core::NavSettings;
 pub use pns_rt::{ProcessRt, RtSettings};
+pub use pns_sim::SimSettings;
 pub use pns_supervisor_core::SupervisorSettings;
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};

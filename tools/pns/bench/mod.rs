@@ -381,7 +381,7 @@ impl Bench {
 
 fn sim_source() -> SourceSpec {
     SourceSpec::Sim {
-        scenario: pns_acquisition_core::sim::Scenario::Stadium,
+        scenario: pns_sim::Scenario::Stadium,
         seed: 1,
     }
 }

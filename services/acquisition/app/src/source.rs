@@ -3,7 +3,7 @@
 //! named `*.pnsrec` means the same) or `live` (the IIO sensors and GNSS of
 //! `[live]` in the configuration).
 
-use pns_acquisition_core::sim::Scenario;
+use pns_sim::Scenario;
 use std::path::PathBuf;
 
 /// A sensor source.

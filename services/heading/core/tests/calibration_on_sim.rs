@@ -10,10 +10,10 @@
 )]
 
 use nalgebra::{Rotation3, Vector3};
-use pns_acquisition_core::sim::{Activity, Scenario, SimSettings, Simulator};
 use pns_heading_core::attitude::Attitude;
 use pns_heading_core::calibration::{HorizontalModel, fit_horizontal_with};
 use pns_heading_core::compass::{Horizontal, tilt_compensate};
+use pns_sim::{Activity, Scenario, SimSettings, Simulator};
 
 /// The turn-on-the-spot samples of a noise-free stadium walk, tilt
 /// compensated with the true attitude, and the true horizontal field for each.

@@ -14,9 +14,9 @@
 )]
 
 use nalgebra::{Matrix3, Rotation3, Vector3};
-use pns_acquisition_core::sim::{Activity, Scenario, SimOutput, SimSettings, Simulator};
 use pns_heading_core::angles::wrap_pi;
 use pns_heading_core::{AzimuthSource, HeadingEstimator, HeadingSettings, ImuInput};
+use pns_sim::{Activity, Scenario, SimOutput, SimSettings, Simulator};
 
 const DISTURBED_S: f64 = 120.0;
 

@@ -7,8 +7,8 @@
     clippy::indexing_slicing
 )]
 
-use pns_acquisition_core::sim::{Scenario, SimSettings, Simulator};
 use pns_heading_core::{HeadingEstimator, HeadingSettings, ImuInput};
+use pns_sim::{Scenario, SimSettings, Simulator};
 
 /// Detected step times and the true ones, over the whole scenario.
 fn detect(scenario: Scenario, seed: u64) -> (Vec<u64>, Vec<u64>) {

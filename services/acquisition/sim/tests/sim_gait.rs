@@ -13,7 +13,7 @@
 )]
 
 use nalgebra::{Rotation3, UnitQuaternion, Vector3};
-use pns_acquisition_core::sim::{Activity, Scenario, SimOutput, SimSettings, Simulator};
+use pns_sim::{Activity, Scenario, SimOutput, SimSettings, Simulator};
 
 /// Perfect inertial sensors.
 fn perfect(rate_hz: f64) -> SimSettings {

@@ -10,7 +10,7 @@
     clippy::field_reassign_with_default
 )]
 
-use pns_acquisition_core::sim::{
+use pns_sim::{
     STEPS_HEADER, Scenario, SimError, SimOutput, SimSettings, Simulator, TRUTH_HEADER, TruthWriter,
 };
 

@@ -12,7 +12,7 @@
     clippy::field_reassign_with_default
 )]
 
-use pns_acquisition_core::sim::{Scenario, SimOutput, SimSettings, Simulator};
+use pns_sim::{Scenario, SimOutput, SimSettings, Simulator};
 
 /// Every number of an output, as bits (NaN-safe comparison).
 fn bits(o: &SimOutput) -> Vec<u64> {

@@ -1,7 +1,7 @@
 //! Sensor error models: what a MEMS unit adds to the true quantities.
 
-use super::rng::{GaussMarkov, Rng};
-use super::settings::{
+use crate::rng::{GaussMarkov, Rng};
+use crate::settings::{
     AccelSettings, BaroSettings, GyroSettings, MagSettings, TemperatureSettings,
 };
 use nalgebra::{Matrix3, Vector3};

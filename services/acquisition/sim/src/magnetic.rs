@@ -1,9 +1,9 @@
 //! The magnetic world: the Earth field and the dipoles of the environment
 //! (cars, pillars, radiators...), B = µ0/4π·(3(m·r̂)r̂ − m)/r³.
 
-use super::rng::Rng;
-use super::route::Geometry;
-use super::scenario::DipoleRule;
+use crate::rng::Rng;
+use crate::route::Geometry;
+use crate::scenario::DipoleRule;
 use nalgebra::Vector3;
 
 /// µ0/4π in µT·m³/(A·m²).

@@ -12,7 +12,7 @@
     clippy::field_reassign_with_default
 )]
 
-use pns_acquisition_core::sim::{Activity, Scenario, SimOutput, SimSettings, Simulator};
+use pns_sim::{Activity, Scenario, SimOutput, SimSettings, Simulator};
 
 /// Iron-free, disturbance-free, noise-free sensors (mounting offsets and
 /// sway kept).

@@ -1,10 +1,10 @@
 //! GNSS receiver model and the ENU ↔ WGS84 mapping around the start point.
 
-use super::rng::{GaussMarkov, Rng};
-use super::scenario::Sky;
-use super::settings::GnssSettings;
-use super::smooth::wrap_deg;
-use crate::sample::GnssFix;
+use crate::rng::{GaussMarkov, Rng};
+use crate::scenario::Sky;
+use crate::settings::GnssSettings;
+use crate::smooth::wrap_deg;
+use pns_acquisition_core::sample::GnssFix;
 
 /// WGS84 semi-major axis, m.
 const WGS84_A: f64 = 6_378_137.0;

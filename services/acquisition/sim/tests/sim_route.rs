@@ -10,7 +10,7 @@
     clippy::field_reassign_with_default
 )]
 
-use pns_acquisition_core::sim::{Activity, Scenario, SimOutput, SimSettings, Simulator, TruthStep};
+use pns_sim::{Activity, Scenario, SimOutput, SimSettings, Simulator, TruthStep};
 
 fn run(scenario: Scenario, settings: &SimSettings, seed: u64) -> (Simulator, Vec<SimOutput>) {
     let sim = Simulator::new(scenario, settings, seed).unwrap();

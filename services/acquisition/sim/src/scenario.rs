@@ -1,9 +1,9 @@
 //! The three code-defined walks and what each place is like (GNSS sky,
 //! magnetic dipoles).
 
-use super::SimError;
-use super::settings::SimSettings;
-use super::smooth::plateau;
+use crate::SimError;
+use crate::settings::SimSettings;
+use crate::smooth::plateau;
 use std::f64::consts::PI;
 use std::fmt;
 use std::str::FromStr;

@@ -2,12 +2,12 @@
 //! functions of the distance walked) and as a timeline (the step schedule,
 //! distance and turns on the spot as smooth functions of time).
 
-use super::SimError;
-use super::gait::{Episode, StepClass};
-use super::rng::Rng;
-use super::scenario::{Action, LegKind, Plan};
-use super::settings::{GaitSettings, SimSettings};
-use super::smooth::{Jet, Node, curve, plateau};
+use crate::SimError;
+use crate::gait::{Episode, StepClass};
+use crate::rng::Rng;
+use crate::scenario::{Action, LegKind, Plan};
+use crate::settings::{GaitSettings, SimSettings};
+use crate::smooth::{Jet, Node, curve, plateau};
 
 /// Spacing of the precomputed position nodes, m.
 const GRID_M: f64 = 0.1;
@@ -637,8 +637,8 @@ pub(crate) fn build(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::sim::rng::{Stream, stream};
-    use crate::sim::scenario::Scenario;
+    use crate::rng::{Stream, stream};
+    use crate::scenario::Scenario;
 
     fn built(scenario: Scenario, seed: u64) -> (Geometry, Timeline) {
         let settings = SimSettings::default();

@@ -1,7 +1,7 @@
 //! What really happened: the truth the algorithms are scored against, and
 //! its CSV files.
 
-use super::SimOutput;
+use crate::SimOutput;
 use std::fmt;
 use std::io::{self, Write};
 
@@ -123,7 +123,7 @@ impl<W: Write> TruthWriter<W> {
     }
 
     /// A writer with one truth row per `period_ns` (see
-    /// [`super::Simulator::truth_period_ns`]); the first sample at or after
+    /// [`crate::Simulator::truth_period_ns`]); the first sample at or after
     /// each multiple gets a row.
     pub fn with_period_ns(truth: W, steps: W, period_ns: u64) -> Self {
         Self {

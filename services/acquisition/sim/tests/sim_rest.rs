@@ -11,7 +11,7 @@
 )]
 
 use nalgebra::{Matrix3, Vector3};
-use pns_acquisition_core::sim::{Activity, Scenario, SimOutput, SimSettings, Simulator};
+use pns_sim::{Activity, Scenario, SimOutput, SimSettings, Simulator};
 
 fn rest(scenario: Scenario, settings: &SimSettings, seed: u64) -> (Simulator, Vec<SimOutput>) {
     let sim = Simulator::new(scenario, settings, seed).unwrap();

@@ -40,11 +40,11 @@ pub use settings::{
 };
 pub use truth::{Activity, STEPS_HEADER, TRUTH_HEADER, TruthState, TruthStep, TruthWriter};
 
-use crate::sample::{Metadata, RawSample};
 use gait::Gait;
 use gnss::{LocalFrame, Receiver};
 use magnetic::{Environment, earth_field_ned};
 use nalgebra::{Rotation3, Vector3};
+use pns_acquisition_core::sample::{Metadata, RawSample};
 use rng::{Stream, stream};
 use route::{Doing, Geometry, Timeline};
 use scenario::{LegKind, Sky, SkyZone};

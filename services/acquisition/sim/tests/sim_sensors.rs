@@ -11,7 +11,7 @@
 )]
 
 use nalgebra::{Matrix3, Rotation3, Vector3};
-use pns_acquisition_core::sim::{Activity, Scenario, SimOutput, SimSettings, Simulator};
+use pns_sim::{Activity, Scenario, SimOutput, SimSettings, Simulator};
 
 const LAT0: f64 = 46.5191;
 const LON0: f64 = 6.5668;
@@ -238,7 +238,7 @@ fn disturbances_are_weak_at_the_stadium_strong_in_town_and_indoors() {
 #[test]
 fn the_magnetometer_sees_exactly_earth_plus_disturbance_through_the_iron_model() {
     let settings = SimSettings {
-        mag: pns_acquisition_core::sim::MagSettings {
+        mag: pns_sim::MagSettings {
             noise_ut: 0.0,
             ..Default::default()
         },

@@ -12,8 +12,8 @@
 //! scaled by smoothly interpolated per-step amplitudes, and differentiated
 //! exactly through φ(t).
 
-use super::settings::GaitSettings;
-use super::smooth::{Jet, Node, curve, smoothstep5};
+use crate::settings::GaitSettings;
+use crate::smooth::{Jet, Node, curve, smoothstep5};
 use std::f64::consts::{PI, TAU};
 
 /// Number of step classes.
