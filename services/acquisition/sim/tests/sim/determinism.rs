@@ -2,16 +2,6 @@
 //! output; another seed gives other noise and drawn parameters on the same
 //! route geometry.
 
-// Test code (helpers outside #[test] functions too): unwrap, index, and
-// tweak default settings field by field.
-#![allow(
-    clippy::unwrap_used,
-    clippy::expect_used,
-    clippy::panic,
-    clippy::indexing_slicing,
-    clippy::field_reassign_with_default
-)]
-
 use pns_sim::{Scenario, SimOutput, SimSettings, Simulator};
 
 /// Every number of an output, as bits (NaN-safe comparison).

@@ -1,15 +1,5 @@
 //! Settings validation, scenario names, metadata and the truth files.
 
-// Test code (helpers outside #[test] functions too): unwrap, index, and
-// tweak default settings field by field.
-#![allow(
-    clippy::unwrap_used,
-    clippy::expect_used,
-    clippy::panic,
-    clippy::indexing_slicing,
-    clippy::field_reassign_with_default
-)]
-
 use pns_sim::{
     STEPS_HEADER, Scenario, SimError, SimOutput, SimSettings, Simulator, TRUTH_HEADER, TruthWriter,
 };

@@ -1,26 +1,11 @@
 //! GNSS, barometer, temperature and the magnetic environment.
 
-// Test code (helpers outside #[test] functions too): unwrap, index, and
-// tweak default settings field by field.
-#![allow(
-    clippy::unwrap_used,
-    clippy::expect_used,
-    clippy::panic,
-    clippy::indexing_slicing,
-    clippy::field_reassign_with_default
-)]
-
+use super::run;
 use nalgebra::{Matrix3, Rotation3, Vector3};
-use pns_sim::{Activity, Scenario, SimOutput, SimSettings, Simulator};
+use pns_sim::{Activity, Scenario, SimOutput, SimSettings};
 
 const LAT0: f64 = 46.5191;
 const LON0: f64 = 6.5668;
-
-fn run(scenario: Scenario, settings: &SimSettings, seed: u64) -> (Simulator, Vec<SimOutput>) {
-    let sim = Simulator::new(scenario, settings, seed).unwrap();
-    let rows = sim.clone().collect();
-    (sim, rows)
-}
 
 /// Local east/north of a fix, m: WGS84 meridian and prime-vertical radii
 /// at the reference latitude and height (400 m).

@@ -2,16 +2,6 @@
 //! simulated data recovers the magnetic azimuth of the unit's x axis: the
 //! simulator's frames and signs agree with the formula.
 
-// Test code (helpers outside #[test] functions too): unwrap, index, and
-// tweak default settings field by field.
-#![allow(
-    clippy::unwrap_used,
-    clippy::expect_used,
-    clippy::panic,
-    clippy::indexing_slicing,
-    clippy::field_reassign_with_default
-)]
-
 use pns_sim::{Activity, Scenario, SimOutput, SimSettings, Simulator};
 
 /// Iron-free, disturbance-free, noise-free sensors (mounting offsets and

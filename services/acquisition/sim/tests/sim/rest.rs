@@ -1,15 +1,5 @@
 //! At rest: gravity, gyro bias, and the Earth field through the iron model.
 
-// Test code (helpers outside #[test] functions too): unwrap, index, and
-// tweak default settings field by field.
-#![allow(
-    clippy::unwrap_used,
-    clippy::expect_used,
-    clippy::panic,
-    clippy::indexing_slicing,
-    clippy::field_reassign_with_default
-)]
-
 use nalgebra::{Matrix3, Vector3};
 use pns_sim::{Activity, Scenario, SimOutput, SimSettings, Simulator};
 

@@ -2,16 +2,6 @@
 //! consistent with the truth (the accelerometer integrates to the true
 //! trajectory, the gyroscope to the true attitude).
 
-// Test code (helpers outside #[test] functions too): unwrap, index, and
-// tweak default settings field by field.
-#![allow(
-    clippy::unwrap_used,
-    clippy::expect_used,
-    clippy::panic,
-    clippy::indexing_slicing,
-    clippy::field_reassign_with_default
-)]
-
 use nalgebra::{Rotation3, UnitQuaternion, Vector3};
 use pns_sim::{Activity, Scenario, SimOutput, SimSettings, Simulator};
 

@@ -1,22 +1,7 @@
 //! Route geometry and the step schedule.
 
-// Test code (helpers outside #[test] functions too): unwrap, index, and
-// tweak default settings field by field.
-#![allow(
-    clippy::unwrap_used,
-    clippy::expect_used,
-    clippy::panic,
-    clippy::indexing_slicing,
-    clippy::field_reassign_with_default
-)]
-
+use super::run;
 use pns_sim::{Activity, Scenario, SimOutput, SimSettings, Simulator, TruthStep};
-
-fn run(scenario: Scenario, settings: &SimSettings, seed: u64) -> (Simulator, Vec<SimOutput>) {
-    let sim = Simulator::new(scenario, settings, seed).unwrap();
-    let rows = sim.clone().collect();
-    (sim, rows)
-}
 
 fn horizontal(a: &SimOutput, b: &SimOutput) -> f64 {
     (a.truth.east_m - b.truth.east_m).hypot(a.truth.north_m - b.truth.north_m)
