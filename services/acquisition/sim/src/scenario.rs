@@ -99,15 +99,7 @@ pub(crate) struct Leg {
 
 impl Leg {
     fn straight(length_m: f64) -> Self {
-        Self {
-            kind: LegKind::Straight,
-            length_m,
-            turn_deg: 0.0,
-            turn_ramp_m: 0.5 * length_m,
-            rise_m: 0.0,
-            rise_ramp_m: 0.5 * length_m,
-            steps: 0,
-        }
+        Self::bump(LegKind::Straight, length_m, 0.0)
     }
 
     fn bump(kind: LegKind, length_m: f64, turn_deg: f64) -> Self {
@@ -124,18 +116,16 @@ impl Leg {
 
     fn stairs(steps: u32, going_m: f64, rise_m: f64, up: bool) -> Self {
         let n = f64::from(steps);
+        let (kind, rise_m) = if up {
+            (LegKind::StairsUp, n * rise_m)
+        } else {
+            (LegKind::StairsDown, -n * rise_m)
+        };
         Self {
-            kind: if up {
-                LegKind::StairsUp
-            } else {
-                LegKind::StairsDown
-            },
-            length_m: n * going_m,
-            turn_deg: 0.0,
-            turn_ramp_m: 0.5 * n * going_m,
-            rise_m: if up { n * rise_m } else { -n * rise_m },
+            rise_m,
             rise_ramp_m: going_m.min(0.5 * n * going_m),
             steps,
+            ..Self::bump(kind, n * going_m, 0.0)
         }
     }
 
@@ -238,15 +228,32 @@ fn uturn_offset(length_m: f64) -> (f64, f64) {
     (side, forward)
 }
 
+/// Which sides of the path a kind of magnetic object stands on.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Sides {
+    /// Only at the offset drawn.
+    One,
+    /// At the offset drawn or mirrored to the other side, at random.
+    Both,
+}
+
+/// One kind of magnetic object, as a row of a scenario's table: spacing
+/// along the path (m), offset to the right (m), sides, height against the
+/// unit (m), moment (A·m²), alignment with the Earth field; see
+/// [`DipoleRule`] for each.
+type Objects = ((f64, f64), (f64, f64), Sides, (f64, f64), (f64, f64), f64);
+
 /// Builds a walk plan: the start of every scenario (standstill and optional
-/// calibration turns), its walk, and the final standstill.
+/// calibration turns), then what the scenario adds (walks, stops, sky
+/// zones, magnetic objects), then the final standstill.
 struct Builder {
-    actions: Vec<Action>,
+    plan: Plan,
+    /// Route distance walked so far, m.
     s_m: f64,
 }
 
 impl Builder {
-    fn new(settings: &SimSettings) -> Self {
+    fn new(settings: &SimSettings, start_heading_deg: f64, sky_default: Sky) -> Self {
         let route = &settings.route;
         let mut actions = vec![Action::Stand(route.start_standstill_s)];
         if route.calibration_turn {
@@ -260,31 +267,65 @@ impl Builder {
                 actions.push(Action::Stand(route.calibration_pause_s));
             }
         }
-        Self { actions, s_m: 0.0 }
+        let plan = Plan {
+            start_heading_deg,
+            actions,
+            sky_default,
+            sky_zones: Vec::new(),
+            dipoles: Vec::new(),
+        };
+        Self { plan, s_m: 0.0 }
     }
 
-    fn walk(&mut self, legs: Vec<Leg>) {
-        self.s_m += legs.iter().map(|l| l.length_m).sum::<f64>();
-        self.actions.push(Action::Walk(legs));
+    /// Walks the legs without stopping; returns where each leg starts
+    /// along the route, m.
+    fn walk(&mut self, legs: Vec<Leg>) -> Vec<f64> {
+        let starts = legs
+            .iter()
+            .map(|l| {
+                let here = self.s_m;
+                self.s_m += l.length_m;
+                here
+            })
+            .collect();
+        self.plan.actions.push(Action::Walk(legs));
+        starts
     }
 
-    fn finish(mut self, settings: &SimSettings) -> Vec<Action> {
-        self.actions
-            .push(Action::Stand(settings.route.end_standstill_s));
-        self.actions
+    fn act(&mut self, action: Action) {
+        self.plan.actions.push(action);
     }
-}
 
-/// Starts of each leg along the route, m.
-fn leg_starts(start_m: f64, legs: &[Leg]) -> Vec<f64> {
-    let mut s = start_m;
-    legs.iter()
-        .map(|l| {
-            let here = s;
-            s += l.length_m;
-            here
-        })
-        .collect()
+    /// No GNSS fix over [s0, s1] of the route.
+    fn outage(&mut self, s0_m: f64, s1_m: f64) {
+        self.plan.sky_zones.push(SkyZone {
+            s0_m,
+            s1_m,
+            sky: Sky::Outage,
+        });
+    }
+
+    /// Scatters each kind of object over [s0, s1] of the route.
+    fn objects(&mut self, s0_m: f64, s1_m: f64, table: &[Objects]) {
+        let rules = table.iter().map(
+            |&(spacing_m, lateral_m, sides, dz_m, moment_am2, alignment)| DipoleRule {
+                s0_m,
+                s1_m,
+                spacing_m,
+                lateral_m,
+                both_sides: sides == Sides::Both,
+                dz_m,
+                moment_am2,
+                alignment,
+            },
+        );
+        self.plan.dipoles.extend(rules);
+    }
+
+    fn finish(mut self, settings: &SimSettings) -> Plan {
+        self.act(Action::Stand(settings.route.end_standstill_s));
+        self.plan
+    }
 }
 
 impl Scenario {
@@ -300,58 +341,26 @@ impl Scenario {
 
 fn stadium(settings: &SimSettings) -> Plan {
     let route = &settings.route;
-    let mut b = Builder::new(settings);
+    let mut b = Builder::new(settings, 15.0, Sky::Open);
     let bend_len = PI * route.stadium_radius_m;
     let bend = Leg {
-        kind: LegKind::Bend,
-        length_m: bend_len,
-        turn_deg: -180.0,
         turn_ramp_m: 3.0_f64.min(0.25 * bend_len),
-        rise_m: 0.0,
-        rise_ramp_m: 0.5 * bend_len,
-        steps: 0,
+        ..Leg::bump(LegKind::Bend, bend_len, -180.0)
     };
-    let mut legs = Vec::new();
-    for _ in 0..route.stadium_laps {
-        legs.push(Leg::straight(route.stadium_straight_m));
-        legs.push(bend);
-        legs.push(Leg::straight(route.stadium_straight_m));
-        legs.push(bend);
-    }
-    let lap = 2.0 * (route.stadium_straight_m + bend_len);
-    b.walk(legs);
+    let straight = Leg::straight(route.stadium_straight_m);
+    let lap = [straight, bend, straight, bend];
+    let laps = usize::try_from(route.stadium_laps).unwrap_or(0);
+    b.walk(lap.repeat(laps));
     // Floodlight masts and a few steel objects well off the lane: weak
     // (< 1 µT) fields at the path. Placed along the first lap only, so every
     // lap passes the same ones.
-    let dipoles = vec![
-        DipoleRule {
-            s0_m: 0.0,
-            s1_m: lap,
-            spacing_m: (80.0, 120.0),
-            lateral_m: (8.0, 12.0),
-            both_sides: true,
-            dz_m: (-1.0, 1.0),
-            moment_am2: (500.0, 1500.0),
-            alignment: 1.5,
-        },
-        DipoleRule {
-            s0_m: 0.0,
-            s1_m: lap,
-            spacing_m: (60.0, 140.0),
-            lateral_m: (-9.0, -6.0),
-            both_sides: false,
-            dz_m: (-1.0, -0.5),
-            moment_am2: (30.0, 120.0),
-            alignment: 0.8,
-        },
+    #[rustfmt::skip]
+    let objects = [
+        ((80.0, 120.0), (8.0, 12.0), Sides::Both, (-1.0, 1.0), (500.0, 1500.0), 1.5),
+        ((60.0, 140.0), (-9.0, -6.0), Sides::One, (-1.0, -0.5), (30.0, 120.0), 0.8),
     ];
-    Plan {
-        start_heading_deg: 15.0,
-        actions: b.finish(settings),
-        sky_default: Sky::Open,
-        sky_zones: Vec::new(),
-        dipoles,
-    }
+    b.objects(0.0, 2.0 * (route.stadium_straight_m + bend_len), &objects);
+    b.finish(settings)
 }
 
 fn urban(settings: &SimSettings) -> Plan {
@@ -363,100 +372,50 @@ fn urban(settings: &SimSettings) -> Plan {
     // right: a corner turning right on the way out is on the outside there
     // (longer by d·π/2), and on the inside on the way back.
     let outer = c + d * 0.5 * PI;
-    let lines = [200.0 * k, 150.0 * k, 170.0 * k, 133.1 * k];
-    let turns = [90.0, -90.0, 90.0];
+    let [l1, l2, l3, l4] = [200.0 * k, 150.0 * k, 170.0 * k, 133.1 * k];
+    let [t1, t2, t3] = [90.0, -90.0, 90.0];
     let corner_out =
         |turn: f64| Leg::bump(LegKind::Corner, if turn > 0.0 { outer } else { c }, turn);
     let corner_back =
         |turn: f64| Leg::bump(LegKind::Corner, if turn > 0.0 { c } else { outer }, -turn);
-    let [l1, l2, l3, l4] = lines;
-    let [t1, t2, t3] = turns;
-    let mut legs = vec![
-        Leg::straight(l1),
-        corner_out(t1),
-        Leg::straight(l2),
-        corner_out(t2),
-        Leg::straight(l3),
-        corner_out(t3),
+    // Out along four streets, U-turn, back along the same streets.
+    let mut legs = Vec::new();
+    for (street, turn) in [l1, l2, l3].into_iter().zip([t1, t2, t3]) {
+        legs.extend([Leg::straight(street), corner_out(turn)]);
+    }
+    legs.extend([
         Leg::straight(l4),
         Leg::bump(LegKind::UTurn, route.uturn_length_m, 180.0),
         Leg::straight(l4 + f),
-        corner_back(t3),
-        Leg::straight(l3),
-        corner_back(t2),
-        Leg::straight(l2),
-        corner_back(t1),
-        Leg::straight(l1),
-    ];
+    ]);
+    for (turn, street) in [t3, t2, t1].into_iter().zip([l3, l2, l1]) {
+        legs.extend([corner_back(turn), Leg::straight(street)]);
+    }
     legs.retain(|l| l.length_m > 0.0);
-    let mut b = Builder::new(settings);
+    let lengths: Vec<f64> = legs.iter().map(|l| l.length_m).collect();
+    let mut b = Builder::new(settings, 35.0, Sky::Urban);
     let s0 = b.s_m;
-    let starts = leg_starts(s0, &legs);
+    let starts = b.walk(legs);
     let start = |i: usize| starts.get(i).copied().unwrap_or(s0);
-    let len = |i: usize| legs.get(i).map_or(0.0, |l| l.length_m);
+    let len = |i: usize| lengths.get(i).copied().unwrap_or(0.0);
     // Urban canyon on the second street (~60 s), arcade on the way back
     // along the third street and into the second (~150 s).
-    let sky_zones = vec![
-        SkyZone {
-            s0_m: start(2) + 0.25 * len(2),
-            s1_m: start(2) + 0.75 * len(2),
-            sky: Sky::Outage,
-        },
-        SkyZone {
-            s0_m: start(10) + 0.1 * len(10),
-            s1_m: start(12) + 0.2 * len(12),
-            sky: Sky::Outage,
-        },
+    b.outage(start(2) + 0.25 * len(2), start(2) + 0.75 * len(2));
+    b.outage(start(10) + 0.1 * len(10), start(12) + 0.2 * len(12));
+    // Parked cars on the outer side of the way out and of the way back;
+    // manhole covers, grates, posts between the two passes.
+    #[rustfmt::skip]
+    let objects = [
+        ((12.0, 40.0), (-3.0, -1.5), Sides::One, (-0.5, -0.3), (100.0, 1000.0), 0.6),
+        ((15.0, 45.0), (d + 1.5, d + 3.0), Sides::One, (-0.5, -0.3), (100.0, 1000.0), 0.6),
+        ((40.0, 90.0), (0.0, d), Sides::One, (-1.1, -0.8), (20.0, 120.0), 0.5),
     ];
-    let s_uturn = start(7);
-    let dipoles = vec![
-        // Parked cars on the outer side of the way out.
-        DipoleRule {
-            s0_m: s0,
-            s1_m: s_uturn,
-            spacing_m: (12.0, 40.0),
-            lateral_m: (-3.0, -1.5),
-            both_sides: false,
-            dz_m: (-0.5, -0.3),
-            moment_am2: (100.0, 1000.0),
-            alignment: 0.6,
-        },
-        // Parked cars on the outer side of the way back.
-        DipoleRule {
-            s0_m: s0,
-            s1_m: s_uturn,
-            spacing_m: (15.0, 45.0),
-            lateral_m: (d + 1.5, d + 3.0),
-            both_sides: false,
-            dz_m: (-0.5, -0.3),
-            moment_am2: (100.0, 1000.0),
-            alignment: 0.6,
-        },
-        // Manhole covers, grates, posts between the two passes.
-        DipoleRule {
-            s0_m: s0,
-            s1_m: s_uturn,
-            spacing_m: (40.0, 90.0),
-            lateral_m: (0.0, d),
-            both_sides: false,
-            dz_m: (-1.1, -0.8),
-            moment_am2: (20.0, 120.0),
-            alignment: 0.5,
-        },
-    ];
-    b.walk(legs);
-    Plan {
-        start_heading_deg: 35.0,
-        actions: b.finish(settings),
-        sky_default: Sky::Urban,
-        sky_zones,
-        dipoles,
-    }
+    b.objects(s0, start(7), &objects);
+    b.finish(settings)
 }
 
 fn indoor(settings: &SimSettings) -> Plan {
     let route = &settings.route;
-    let gait = &settings.gait;
     let k = route.indoor_scale;
     let c = route.corner_length_m;
     let corner = |turn: f64| Leg::bump(LegKind::Corner, c, turn);
@@ -466,7 +425,7 @@ fn indoor(settings: &SimSettings) -> Plan {
         route.stair_rise_m,
         true,
     );
-    let mut out = vec![
+    let out = vec![
         Leg::straight(30.0 * k),
         corner(90.0),
         Leg::straight(45.0 * k),
@@ -474,96 +433,58 @@ fn indoor(settings: &SimSettings) -> Plan {
         Leg::straight(20.0 * k),
         corner(-90.0),
         Leg::straight(25.0 * k),
-    ];
-    let stair_index = out.len();
-    out.push(stairs);
-    out.extend([
+        stairs,
         Leg::straight(2.0),
         corner(90.0),
         Leg::straight(40.0 * k),
         corner(-90.0),
         Leg::straight(30.0 * k),
-    ]);
+    ];
+    let stair_index = 7;
     let back: Vec<Leg> = out.iter().rev().map(|l| l.reversed()).collect();
-    let mut b = Builder::new(settings);
+    let mut b = Builder::new(settings, 80.0, Sky::Outage);
     let s0 = b.s_m;
-    let starts = leg_starts(s0, &out);
+    let starts = b.walk(out);
     let stairs_s0 = starts.get(stair_index).copied().unwrap_or(s0);
-    let stairs_s1 = stairs_s0 + stairs.length_m;
-    b.walk(out);
     let s_turn = b.s_m;
-    b.actions.push(Action::Stand(3.0));
-    b.actions.push(Action::TurnInPlace {
+    b.act(Action::Stand(3.0));
+    b.act(Action::TurnInPlace {
         angle_deg: 180.0,
         rate_dps: 90.0,
         ramp_s: 0.8,
-        step_rate_hz: 0.8 * gait.cadence_hz,
+        step_rate_hz: 0.8 * settings.gait.cadence_hz,
     });
-    b.actions.push(Action::Stand(2.0));
+    b.act(Action::Stand(2.0));
     b.walk(back);
-    let dipoles = vec![
-        // Steel-reinforced pillars on both sides of the corridors.
-        DipoleRule {
-            s0_m: s0,
-            s1_m: s_turn,
-            spacing_m: (5.0, 8.0),
-            lateral_m: (1.0, 2.0),
-            both_sides: true,
-            dz_m: (-0.2, 0.4),
-            moment_am2: (250.0, 900.0),
-            alignment: 2.0,
-        },
-        // Radiators on one wall.
-        DipoleRule {
-            s0_m: s0,
-            s1_m: s_turn,
-            spacing_m: (8.0, 15.0),
-            lateral_m: (0.8, 1.2),
-            both_sides: false,
-            dz_m: (-0.6, -0.3),
-            moment_am2: (50.0, 200.0),
-            alignment: 1.0,
-        },
-        // Rebar in the floor slab under the walker.
-        DipoleRule {
-            s0_m: s0,
-            s1_m: s_turn,
-            spacing_m: (2.0, 4.0),
-            lateral_m: (-0.6, 0.6),
-            both_sides: false,
-            dz_m: (-1.2, -1.0),
-            moment_am2: (30.0, 120.0),
-            alignment: 1.0,
-        },
-        // Stair stringers and the lift shaft beside the staircase.
-        DipoleRule {
-            s0_m: stairs_s0,
-            s1_m: stairs_s1,
-            spacing_m: (1.0, 2.0),
-            lateral_m: (0.7, 0.9),
-            both_sides: true,
-            dz_m: (-0.8, 0.0),
-            moment_am2: (50.0, 150.0),
-            alignment: 1.0,
-        },
-        DipoleRule {
-            s0_m: stairs_s0,
-            s1_m: stairs_s0 + 0.1,
-            spacing_m: (1.0, 1.0),
-            lateral_m: (-3.5, -3.0),
-            both_sides: false,
-            dz_m: (0.0, 1.0),
-            moment_am2: (3000.0, 5000.0),
-            alignment: 2.0,
-        },
+    // Along the corridors: steel-reinforced pillars on both sides,
+    // radiators on one wall, rebar in the floor slab under the walker.
+    #[rustfmt::skip]
+    let corridors = [
+        ((5.0, 8.0), (1.0, 2.0), Sides::Both, (-0.2, 0.4), (250.0, 900.0), 2.0),
+        ((8.0, 15.0), (0.8, 1.2), Sides::One, (-0.6, -0.3), (50.0, 200.0), 1.0),
+        ((2.0, 4.0), (-0.6, 0.6), Sides::One, (-1.2, -1.0), (30.0, 120.0), 1.0),
     ];
-    Plan {
-        start_heading_deg: 80.0,
-        actions: b.finish(settings),
-        sky_default: Sky::Outage,
-        sky_zones: Vec::new(),
-        dipoles,
-    }
+    b.objects(s0, s_turn, &corridors);
+    // Stair stringers, and the lift shaft beside the foot of the staircase.
+    let stringers = (
+        (1.0, 2.0),
+        (0.7, 0.9),
+        Sides::Both,
+        (-0.8, 0.0),
+        (50.0, 150.0),
+        1.0,
+    );
+    b.objects(stairs_s0, stairs_s0 + stairs.length_m, &[stringers]);
+    let lift = (
+        (1.0, 1.0),
+        (-3.5, -3.0),
+        Sides::One,
+        (0.0, 1.0),
+        (3000.0, 5000.0),
+        2.0,
+    );
+    b.objects(stairs_s0, stairs_s0 + 0.1, &[lift]);
+    b.finish(settings)
 }
 
 #[cfg(test)]
