@@ -5,7 +5,7 @@
 use crate::SimError;
 use crate::gait::{Episode, StepClass};
 use crate::rng::Rng;
-use crate::scenario::{Action, LegKind, Plan};
+use crate::scenario::{Action, Leg, LegKind, Plan};
 use crate::settings::{GaitSettings, SimSettings};
 use crate::smooth::{Jet, Node, curve, plateau};
 
@@ -48,21 +48,23 @@ impl Element {
     /// Heading (with the spot turns before), curvature, curvature rate at
     /// local distance `x`.
     fn heading(&self, x: f64) -> Jet {
-        if self.turn == 0.0 {
-            return [self.heading0, 0.0, 0.0];
-        }
-        let k = self.turn / (self.len - self.turn_ramp);
-        let [int, p, dp] = plateau(x, self.len, self.turn_ramp);
-        [self.heading0 + k * int, k * p, k * dp]
+        self.ramped(x, self.heading0, self.turn, self.turn_ramp)
     }
 
     fn up(&self, x: f64) -> Jet {
-        if self.rise == 0.0 {
-            return [self.up0, 0.0, 0.0];
+        self.ramped(x, self.up0, self.rise, self.rise_ramp)
+    }
+
+    /// A quantity that starts at `start` and changes by `change` over the
+    /// element, its rate ramping up and down over `ramp`; with its first
+    /// two derivatives at local distance `x`.
+    fn ramped(&self, x: f64, start: f64, change: f64, ramp: f64) -> Jet {
+        if change == 0.0 {
+            return [start, 0.0, 0.0];
         }
-        let k = self.rise / (self.len - self.rise_ramp);
-        let [int, p, dp] = plateau(x, self.len, self.rise_ramp);
-        [self.up0 + k * int, k * p, k * dp]
+        let k = change / (self.len - ramp);
+        let [int, p, dp] = plateau(x, self.len, ramp);
+        [start + k * int, k * p, k * dp]
     }
 
     /// ∫ (sin ψ, cos ψ) dx over [a, b] (east, north).
@@ -335,7 +337,6 @@ fn walking_run(
     rng: &mut Rng,
 ) -> Vec<Draft> {
     let dist = s1 - s0;
-    let v_mid = 0.5 * (gait.speed_min_mps + gait.speed_max_mps);
     let ramp: &[f64] = if from_rest {
         &[0.45, 0.75, 0.92]
     } else {
@@ -346,6 +347,44 @@ fn walking_run(
     } else {
         [0.7, 0.85, 0.95]
     };
+    let mut drafts = draft_level_steps(elements, s0, dist, ramp, gait, rng);
+    drafts.truncate(best_count(&drafts, dist, &taper));
+    let n = drafts.len();
+    let total: f64 = drafts
+        .iter()
+        .take(n)
+        .enumerate()
+        .map(|(k, d)| {
+            let from_end = n - 1 - k;
+            d.1 * taper.get(from_end).copied().unwrap_or(1.0)
+        })
+        .sum();
+    let scale = if total > 0.0 { dist / total } else { 1.0 };
+    for (k, d) in drafts.iter_mut().enumerate() {
+        let from_end = n - 1 - k;
+        d.1 *= taper.get(from_end).copied().unwrap_or(1.0) * scale;
+        // Starting from rest and stopping take a little longer.
+        if k == 0 && from_rest {
+            d.0 *= 1.3;
+        }
+        if from_end == 0 && to_rest {
+            d.0 *= 1.4;
+        }
+    }
+    drafts
+}
+
+/// Draws steps at the legs' speeds, the first ones shortened by `ramp`,
+/// until they reach a little past `dist`.
+fn draft_level_steps(
+    elements: &[(&Element, f64)],
+    s0: f64,
+    dist: f64,
+    ramp: &[f64],
+    gait: &GaitSettings,
+    rng: &mut Rng,
+) -> Vec<Draft> {
+    let v_mid = 0.5 * (gait.speed_min_mps + gait.speed_max_mps);
     let sd_t = gait.step_duration_std_pct / 100.0;
     let sd_l = gait.step_length_std_pct / 100.0;
     let speed_at = |s: f64| -> f64 {
@@ -372,18 +411,11 @@ fn walking_run(
         x += len;
         i += 1;
     }
-    // Choose the number of steps whose tapered sum best covers the run.
-    let tapered = |drafts: &[Draft], n: usize| -> f64 {
-        drafts
-            .iter()
-            .take(n)
-            .enumerate()
-            .map(|(k, d)| {
-                let from_end = n - 1 - k;
-                d.1 * taper.get(from_end).copied().unwrap_or(1.0)
-            })
-            .sum()
-    };
+    drafts
+}
+
+/// The number of steps whose tapered sum best covers `dist` (at least 1).
+fn best_count(drafts: &[Draft], dist: f64, taper: &[f64; 3]) -> usize {
     let mut best = (1, f64::INFINITY);
     let mut prefix = 0.0;
     let (mut prev1, mut prev2) = (0.0, 0.0);
@@ -398,23 +430,7 @@ fn walking_run(
         prefix += d.1;
         (prev1, prev2) = (d.1, prev1);
     }
-    let best = best.0;
-    drafts.truncate(best);
-    let n = drafts.len();
-    let total = tapered(&drafts, n);
-    let scale = if total > 0.0 { dist / total } else { 1.0 };
-    for (k, d) in drafts.iter_mut().enumerate() {
-        let from_end = n - 1 - k;
-        d.1 *= taper.get(from_end).copied().unwrap_or(1.0) * scale;
-        // Starting from rest and stopping take a little longer.
-        if k == 0 && from_rest {
-            d.0 *= 1.3;
-        }
-        if from_end == 0 && to_rest {
-            d.0 *= 1.4;
-        }
-    }
-    drafts
+    best.0
 }
 
 /// Steps of a flight of stairs: one tread per step.
@@ -435,6 +451,215 @@ fn stairs_run(e: &Element, gait: &GaitSettings, rng: &mut Rng, steps: u32) -> Ve
         .collect()
 }
 
+/// Splits a walk into level runs and flights of stairs and drafts the
+/// steps of each; returns the drafts and, for each run, the number of
+/// drafts up to its end and its end along the route.
+fn draft_walk(
+    els: &[Element],
+    legs: &[Leg],
+    speeds: &[f64],
+    gait: &GaitSettings,
+    rng: &mut Rng,
+) -> (Vec<Draft>, Vec<(usize, f64)>) {
+    let mut drafts: Vec<Draft> = Vec::new();
+    let mut run_ends: Vec<(usize, f64)> = Vec::new();
+    let mut i = 0;
+    while let Some(e) = els.get(i) {
+        let stairs_before = i > 0 && els.get(i - 1).is_some_and(Element::is_stairs);
+        if e.is_stairs() {
+            let n = legs.get(i).map_or(1, |l| l.steps);
+            drafts.extend(stairs_run(e, gait, rng, n));
+            run_ends.push((drafts.len(), e.s0 + e.len));
+            i += 1;
+            continue;
+        }
+        let mut j = i;
+        while els.get(j).is_some_and(|e| !e.is_stairs()) {
+            j += 1;
+        }
+        let run: Vec<(&Element, f64)> = els
+            .get(i..j)
+            .unwrap_or(&[])
+            .iter()
+            .zip(speeds.get(i..j).unwrap_or(&[]))
+            .map(|(e, v)| (e, *v))
+            .collect();
+        let (a, b) = match (run.first(), run.last()) {
+            (Some(f), Some(l)) => (f.0.s0, l.0.s0 + l.0.len),
+            _ => break,
+        };
+        let to_rest = els.get(j).is_none();
+        drafts.extend(walking_run(&run, a, b, !stairs_before, to_rest, gait, rng));
+        run_ends.push((drafts.len(), b));
+        i = j;
+    }
+    (drafts, run_ends)
+}
+
+/// Node speeds and accelerations of a bout from the neighbouring steps
+/// (`nodes[k]` is the heel strike that ends `drafts[k - 1]`).
+fn set_node_rates(nodes: &mut [Node], drafts: &[Draft]) {
+    let mean_speed = |k: usize| drafts.get(k).map(|d| d.1 / d.0);
+    let last = nodes.len().saturating_sub(1);
+    for k in 1..last {
+        let (Some(&(ta, la, _)), Some(&(tb, lb, _))) = (drafts.get(k - 1), drafts.get(k)) else {
+            continue;
+        };
+        let (Some(va), Some(vb)) = (mean_speed(k - 1), mean_speed(k)) else {
+            continue;
+        };
+        // Next to a standstill the step speeds up from (or slows down to)
+        // zero: the speed at its other end is at most about twice its mean.
+        let mut speed = (la + lb) / (ta + tb);
+        if k == 1 {
+            speed = speed.min(1.9 * va);
+        }
+        if k + 1 == last {
+            speed = speed.min(1.9 * vb);
+        }
+        if let Some(node) = nodes.get_mut(k) {
+            node.d1 = speed;
+            node.d2 = (vb - va) / (0.5 * (ta + tb));
+        }
+    }
+}
+
+/// The timeline as it is laid out, action by action.
+struct Schedule<'r> {
+    gait: &'r GaitSettings,
+    /// Step timing and lengths.
+    route_rng: &'r mut Rng,
+    /// Step amplitudes.
+    amp_rng: &'r mut Rng,
+    /// Time at the end of the actions so far, s.
+    t: f64,
+    /// Route distance at the end of the actions so far, m.
+    s: f64,
+    bouts: Vec<Bout>,
+    spots: Vec<SpotTurn>,
+    episodes: Vec<Episode>,
+    steps: Vec<PlannedStep>,
+}
+
+impl<'r> Schedule<'r> {
+    fn new(gait: &'r GaitSettings, route_rng: &'r mut Rng, amp_rng: &'r mut Rng) -> Self {
+        Self {
+            gait,
+            route_rng,
+            amp_rng,
+            t: 0.0,
+            s: 0.0,
+            bouts: Vec::new(),
+            spots: Vec::new(),
+            episodes: Vec::new(),
+            steps: Vec::new(),
+        }
+    }
+
+    /// A drawn step amplitude (relative to the gait's).
+    fn amplitude(&mut self) -> f64 {
+        let sd_a = self.gait.amplitude_std_pct / 100.0;
+        (1.0 + sd_a * self.amp_rng.gauss()).max(0.3)
+    }
+
+    /// Turns on the spot with small steps in place.
+    fn turn_in_place(&mut self, angle_deg: f64, rate_dps: f64, ramp_s: f64, step_rate_hz: f64) {
+        let t = self.t;
+        let dur = angle_deg.abs() / rate_dps + ramp_s;
+        let ramp = ramp_s.min(0.5 * dur);
+        self.spots.push(SpotTurn {
+            t0: t,
+            dur,
+            ramp,
+            angle: angle_deg.to_radians(),
+        });
+        let n = ((dur * step_rate_hz).round() as usize).max(1);
+        let every = dur / n as f64;
+        let sd_t = self.gait.step_duration_std_pct / 100.0;
+        let strikes: Vec<(f64, StepClass, f64)> = (1..=n)
+            .map(|k| {
+                let jitter = if k < n {
+                    (sd_t * self.route_rng.gauss()).clamp(-0.3, 0.3)
+                } else {
+                    0.0
+                };
+                let amp = self.amplitude();
+                (t + every * (k as f64 + jitter), StepClass::InPlace, amp)
+            })
+            .collect();
+        for &(ts, _, _) in &strikes {
+            self.steps.push(PlannedStep {
+                t: ts,
+                s: self.s,
+                length: 0.0,
+                in_place: true,
+            });
+        }
+        self.episodes.push(Episode::new(t, &strikes));
+        self.t += dur;
+    }
+
+    /// Walks the legs laid as these elements without stopping: one bout.
+    fn walk(&mut self, els: &[Element], legs: &[Leg]) {
+        let speeds = leg_speeds(els, self.gait, self.route_rng);
+        let (drafts, run_ends) = draft_walk(els, legs, &speeds, self.gait, self.route_rng);
+        let t0 = self.t;
+        let node = |t: f64, value: f64| Node {
+            t,
+            value,
+            d1: 0.0,
+            d2: 0.0,
+        };
+        let mut nodes = vec![node(t0, self.s)];
+        let mut strikes = Vec::with_capacity(drafts.len());
+        let mut ends = run_ends.iter().peekable();
+        for (k, &(dur, len, class)) in drafts.iter().enumerate() {
+            self.t += dur;
+            self.s += len;
+            if let Some(&&(end_k, end_s)) = ends.peek()
+                && end_k == k + 1
+            {
+                self.s = end_s;
+                ends.next();
+            }
+            nodes.push(node(self.t, self.s));
+            let amp = self.amplitude();
+            strikes.push((self.t, class, amp));
+            self.steps.push(PlannedStep {
+                t: self.t,
+                s: self.s,
+                length: len,
+                in_place: false,
+            });
+        }
+        set_node_rates(&mut nodes, &drafts);
+        self.bouts.push(Bout {
+            t0,
+            t1: self.t,
+            s1: self.s,
+            nodes,
+        });
+        self.episodes.push(Episode::new(t0, &strikes));
+    }
+
+    fn finish(self) -> Result<Timeline, SimError> {
+        let t = self.t;
+        if !(t.is_finite() && t > 0.0 && t < 86_400.0) {
+            return Err(SimError::InvalidRoute {
+                reason: format!("the walk lasts {t} s; it must be between 0 and 24 h"),
+            });
+        }
+        let end_t = self.episodes.iter().map(|e| e.t_end).fold(t, f64::max);
+        Ok(Timeline {
+            bouts: self.bouts,
+            spots: self.spots,
+            episodes: self.episodes,
+            steps: self.steps,
+            end_t,
+        })
+    }
+}
+
 /// Builds the geometry and the timeline of a plan.
 pub(crate) fn build(
     plan: &Plan,
@@ -443,57 +668,17 @@ pub(crate) fn build(
     amp_rng: &mut Rng,
 ) -> Result<(Geometry, Timeline), SimError> {
     let geometry = Geometry::new(plan);
-    let gait = &settings.gait;
-    let sd_a = gait.amplitude_std_pct / 100.0;
-    let mut t = 0.0;
-    let mut s = 0.0;
+    let mut schedule = Schedule::new(&settings.gait, route_rng, amp_rng);
     let mut element = 0usize;
-    let mut bouts = Vec::new();
-    let mut spots = Vec::new();
-    let mut episodes = Vec::new();
-    let mut steps = Vec::new();
     for action in &plan.actions {
         match action {
-            Action::Stand(d) => t += d,
+            Action::Stand(d) => schedule.t += d,
             Action::TurnInPlace {
                 angle_deg,
                 rate_dps,
                 ramp_s,
                 step_rate_hz,
-            } => {
-                let dur = angle_deg.abs() / rate_dps + ramp_s;
-                let ramp = ramp_s.min(0.5 * dur);
-                spots.push(SpotTurn {
-                    t0: t,
-                    dur,
-                    ramp,
-                    angle: angle_deg.to_radians(),
-                });
-                let n = ((dur * step_rate_hz).round() as usize).max(1);
-                let every = dur / n as f64;
-                let sd_t = gait.step_duration_std_pct / 100.0;
-                let strikes: Vec<(f64, StepClass, f64)> = (1..=n)
-                    .map(|k| {
-                        let jitter = if k < n {
-                            (sd_t * route_rng.gauss()).clamp(-0.3, 0.3)
-                        } else {
-                            0.0
-                        };
-                        let amp = (1.0 + sd_a * amp_rng.gauss()).max(0.3);
-                        (t + every * (k as f64 + jitter), StepClass::InPlace, amp)
-                    })
-                    .collect();
-                for &(ts, _, _) in &strikes {
-                    steps.push(PlannedStep {
-                        t: ts,
-                        s,
-                        length: 0.0,
-                        in_place: true,
-                    });
-                }
-                episodes.push(Episode::new(t, &strikes));
-                t += dur;
-            }
+            } => schedule.turn_in_place(*angle_deg, *rate_dps, *ramp_s, *step_rate_hz),
             Action::Walk(legs) => {
                 let els = geometry
                     .elements()
@@ -502,136 +687,11 @@ pub(crate) fn build(
                         reason: "route legs and geometry disagree".into(),
                     })?;
                 element += legs.len();
-                let speeds = leg_speeds(els, gait, route_rng);
-                let mut drafts: Vec<Draft> = Vec::new();
-                let mut run_ends: Vec<(usize, f64)> = Vec::new();
-                // Split into level runs and flights of stairs.
-                let mut i = 0;
-                while let Some(e) = els.get(i) {
-                    let stairs_before = i > 0 && els.get(i - 1).is_some_and(Element::is_stairs);
-                    if e.is_stairs() {
-                        let n = legs.get(i).map_or(1, |l| l.steps);
-                        drafts.extend(stairs_run(e, gait, route_rng, n));
-                        run_ends.push((drafts.len(), e.s0 + e.len));
-                        i += 1;
-                        continue;
-                    }
-                    let mut j = i;
-                    while els.get(j).is_some_and(|e| !e.is_stairs()) {
-                        j += 1;
-                    }
-                    let run: Vec<(&Element, f64)> = els
-                        .get(i..j)
-                        .unwrap_or(&[])
-                        .iter()
-                        .zip(speeds.get(i..j).unwrap_or(&[]))
-                        .map(|(e, v)| (e, *v))
-                        .collect();
-                    let (a, b) = match (run.first(), run.last()) {
-                        (Some(f), Some(l)) => (f.0.s0, l.0.s0 + l.0.len),
-                        _ => break,
-                    };
-                    let to_rest = els.get(j).is_none();
-                    drafts.extend(walking_run(
-                        &run,
-                        a,
-                        b,
-                        !stairs_before,
-                        to_rest,
-                        gait,
-                        route_rng,
-                    ));
-                    run_ends.push((drafts.len(), b));
-                    i = j;
-                }
-                let t0 = t;
-                let s0 = s;
-                let mut nodes = vec![Node {
-                    t: t0,
-                    value: s0,
-                    d1: 0.0,
-                    d2: 0.0,
-                }];
-                let mut strikes = Vec::with_capacity(drafts.len());
-                let mut ends = run_ends.iter().peekable();
-                for (k, &(dur, len, class)) in drafts.iter().enumerate() {
-                    t += dur;
-                    s += len;
-                    if let Some(&&(end_k, end_s)) = ends.peek()
-                        && end_k == k + 1
-                    {
-                        s = end_s;
-                        ends.next();
-                    }
-                    nodes.push(Node {
-                        t,
-                        value: s,
-                        d1: 0.0,
-                        d2: 0.0,
-                    });
-                    let amp = (1.0 + sd_a * amp_rng.gauss()).max(0.3);
-                    strikes.push((t, class, amp));
-                    steps.push(PlannedStep {
-                        t,
-                        s,
-                        length: len,
-                        in_place: false,
-                    });
-                }
-                // Node speeds and accelerations from the neighbouring steps.
-                let mean_speed = |k: usize| drafts.get(k).map(|d| d.1 / d.0);
-                let last = nodes.len().saturating_sub(1);
-                for k in 1..last {
-                    let (Some(&(ta, la, _)), Some(&(tb, lb, _))) =
-                        (drafts.get(k - 1), drafts.get(k))
-                    else {
-                        continue;
-                    };
-                    let (Some(va), Some(vb)) = (mean_speed(k - 1), mean_speed(k)) else {
-                        continue;
-                    };
-                    // Next to a standstill the step speeds up from (or
-                    // slows down to) zero: the speed at its other end is
-                    // at most about twice its mean.
-                    let mut speed = (la + lb) / (ta + tb);
-                    if k == 1 {
-                        speed = speed.min(1.9 * va);
-                    }
-                    if k + 1 == last {
-                        speed = speed.min(1.9 * vb);
-                    }
-                    if let Some(node) = nodes.get_mut(k) {
-                        node.d1 = speed;
-                        node.d2 = (vb - va) / (0.5 * (ta + tb));
-                    }
-                }
-                let s1 = s;
-                bouts.push(Bout {
-                    t0,
-                    t1: t,
-                    s1,
-                    nodes,
-                });
-                episodes.push(Episode::new(t0, &strikes));
+                schedule.walk(els, legs);
             }
         }
     }
-    if !(t.is_finite() && t > 0.0 && t < 86_400.0) {
-        return Err(SimError::InvalidRoute {
-            reason: format!("the walk lasts {t} s; it must be between 0 and 24 h"),
-        });
-    }
-    let end_t = episodes.iter().map(|e| e.t_end).fold(t, f64::max);
-    Ok((
-        geometry,
-        Timeline {
-            bouts,
-            spots,
-            episodes,
-            steps,
-            end_t,
-        },
-    ))
+    Ok((geometry, schedule.finish()?))
 }
 
 #[cfg(test)]
