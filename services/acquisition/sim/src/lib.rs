@@ -125,6 +125,18 @@ fn gravity(lat_deg: f64, alt_m: f64) -> f64 {
     g0 - 3.086e-6 * alt_m
 }
 
+/// Earth rotation rate in NED at the reference latitude, rad/s (zeros when
+/// the gyro model leaves it out).
+fn earth_rate_ned(settings: &SimSettings) -> Vector3<f64> {
+    let lat = settings.reference_lat_deg.to_radians();
+    let omega = 7.292_115e-5;
+    if settings.gyro.earth_rate {
+        Vector3::new(omega * lat.cos(), 0.0, -omega * lat.sin())
+    } else {
+        Vector3::zeros()
+    }
+}
+
 /// Standing sway: two incommensurate sinusoids per axis with drawn phases.
 #[derive(Debug, Clone)]
 struct Posture {
@@ -134,6 +146,15 @@ struct Posture {
 
 impl Posture {
     const FREQ_HZ: [[f64; 2]; 3] = [[0.071, 0.23], [0.13, 0.31], [0.17, 0.43]];
+
+    fn draw(settings: &SimSettings, seed: u64) -> Self {
+        let mut posture_rng = stream(seed, Stream::Posture);
+        let mut phase = || posture_rng.uniform(0.0, std::f64::consts::TAU);
+        Posture {
+            amp_rad: settings.gait.standing_sway_deg.to_radians(),
+            phases: [[phase(), phase()], [phase(), phase()], [phase(), phase()]],
+        }
+    }
 
     fn at(&self, t: f64) -> [f64; 3] {
         let mut out = [0.0; 3];
@@ -175,6 +196,74 @@ struct Kinematics {
 }
 
 impl World {
+    /// Lays out the scenario's route, step schedule and magnetic
+    /// environment, and draws the standing sway.
+    fn new(scenario: Scenario, settings: &SimSettings, seed: u64) -> Result<Self, SimError> {
+        let plan = scenario.plan(settings);
+        let mut route_rng = stream(seed, Stream::Route);
+        let mut amp_rng = stream(seed, Stream::GaitAmplitude);
+        let (geometry, timeline) = route::build(&plan, settings, &mut route_rng, &mut amp_rng)?;
+        let mag = &settings.mag;
+        let earth_field_ned =
+            earth_field_ned(mag.intensity_ut, mag.inclination_deg, mag.declination_deg);
+        let environment = if mag.disturbances && mag.disturbance_scale > 0.0 {
+            let earth_dir_enu =
+                Vector3::new(earth_field_ned.y, earth_field_ned.x, -earth_field_ned.z).normalize();
+            let mut env_rng = stream(
+                mag.environment_seed ^ (scenario as u64) << 56,
+                Stream::Environment,
+            );
+            Environment::generate(
+                &plan.dipoles,
+                &geometry,
+                &earth_dir_enu,
+                mag.disturbance_scale,
+                &mut env_rng,
+            )
+        } else {
+            Environment::default()
+        };
+        Ok(World {
+            gait: Gait::new(&settings.gait),
+            environment,
+            sky_default: plan.sky_default,
+            sky_zones: plan.sky_zones,
+            earth_field_ned,
+            earth_rate_ned: earth_rate_ned(settings),
+            gravity: gravity(settings.reference_lat_deg, settings.reference_alt_m),
+            mount: [
+                settings.mounting.yaw_misalignment_deg.to_radians(),
+                settings.mounting.pitch_deg.to_radians(),
+                settings.mounting.roll_deg.to_radians(),
+            ],
+            turn_lean: settings.gait.turn_lean,
+            posture: Posture::draw(settings, seed),
+            geometry,
+            timeline,
+        })
+    }
+
+    /// The heel strikes of the schedule, where they happen.
+    fn true_steps(&self) -> Vec<TruthStep> {
+        self.timeline
+            .steps
+            .iter()
+            .enumerate()
+            .map(|(i, st)| {
+                let p = self.geometry.at(st.s);
+                TruthStep {
+                    index: i as u64,
+                    t_ns: (st.t * 1e9).round() as u64,
+                    east_m: p.en[0],
+                    north_m: p.en[1],
+                    up_m: p.up[0],
+                    length_m: st.length,
+                    in_place: st.in_place,
+                }
+            })
+            .collect()
+    }
+
     fn sky(&self, s: f64) -> Sky {
         self.sky_zones
             .iter()
@@ -199,6 +288,28 @@ impl World {
         let psi = point.heading[0] + self.timeline.spot_at(t)[0];
         let g = self.gait.eval(&self.timeline.episodes, t, false);
         self.attitude(t, psi, point.heading[1], ds, g.sway)
+    }
+
+    /// Body rate (without the Earth's), rad/s: the central difference of
+    /// the attitude.
+    fn body_rate(&self, t: f64) -> Vector3<f64> {
+        let r_minus = rotation(self.attitude_at(t - RATE_H_S));
+        let r_plus = rotation(self.attitude_at(t + RATE_H_S));
+        (r_minus.transpose() * r_plus).scaled_axis() / (2.0 * RATE_H_S)
+    }
+
+    /// What the walker is doing at t, at route distance s.
+    fn activity(&self, t: f64, s: f64) -> Activity {
+        let stairs = matches!(
+            self.geometry.kind(s),
+            Some(LegKind::StairsUp | LegKind::StairsDown)
+        );
+        match self.timeline.doing(t) {
+            Doing::Standing => Activity::Standing,
+            Doing::TurningOnSpot => Activity::TurningOnSpot,
+            Doing::Walking if stairs => Activity::Stairs,
+            Doing::Walking => Activity::Walking,
+        }
     }
 
     fn kinematics(&self, t: f64) -> Kinematics {
@@ -256,6 +367,36 @@ struct Sensors {
     gnss: Receiver,
 }
 
+impl Sensors {
+    /// Draws every sensor's parameters and gives each its noise stream.
+    fn new(settings: &SimSettings, seed: u64) -> Self {
+        let mut gyro_params = stream(seed, Stream::GyroParams);
+        let mut accel_params = stream(seed, Stream::AccelParams);
+        let frame = LocalFrame::new(
+            settings.reference_lat_deg,
+            settings.reference_lon_deg,
+            settings.reference_alt_m,
+        );
+        Self {
+            gyro: Gyro::new(
+                &settings.gyro,
+                settings.rate_hz,
+                &mut gyro_params,
+                stream(seed, Stream::GyroNoise),
+            ),
+            accel: Accel::new(
+                &settings.accel,
+                &mut accel_params,
+                stream(seed, Stream::AccelNoise),
+            ),
+            mag: Magnetometer::new(&settings.mag, stream(seed, Stream::MagNoise)),
+            baro: Barometer::new(&settings.baro, stream(seed, Stream::Baro)),
+            thermometer: Thermometer::new(&settings.temperature, stream(seed, Stream::Temperature)),
+            gnss: Receiver::new(&settings.gnss, frame, stream(seed, Stream::Gnss)),
+        }
+    }
+}
+
 /// The walk simulator: an iterator of IMU samples with their truth.
 #[derive(Debug, Clone)]
 pub struct Simulator {
@@ -284,103 +425,8 @@ impl Simulator {
     /// Lays out the scenario and draws every per-run parameter from `seed`.
     pub fn new(scenario: Scenario, settings: &SimSettings, seed: u64) -> Result<Self, SimError> {
         settings.validate()?;
-        let plan = scenario.plan(settings);
-        let mut route_rng = stream(seed, Stream::Route);
-        let mut amp_rng = stream(seed, Stream::GaitAmplitude);
-        let (geometry, timeline) = route::build(&plan, settings, &mut route_rng, &mut amp_rng)?;
-        let mag = &settings.mag;
-        let earth_field_ned =
-            earth_field_ned(mag.intensity_ut, mag.inclination_deg, mag.declination_deg);
-        let earth_dir_enu =
-            Vector3::new(earth_field_ned.y, earth_field_ned.x, -earth_field_ned.z).normalize();
-        let environment = if mag.disturbances && mag.disturbance_scale > 0.0 {
-            let mut env_rng = stream(
-                mag.environment_seed ^ (scenario as u64) << 56,
-                Stream::Environment,
-            );
-            Environment::generate(
-                &plan.dipoles,
-                &geometry,
-                &earth_dir_enu,
-                mag.disturbance_scale,
-                &mut env_rng,
-            )
-        } else {
-            Environment::default()
-        };
-        let lat = settings.reference_lat_deg.to_radians();
-        let omega = 7.292_115e-5;
-        let earth_rate_ned = if settings.gyro.earth_rate {
-            Vector3::new(omega * lat.cos(), 0.0, -omega * lat.sin())
-        } else {
-            Vector3::zeros()
-        };
-        let mut posture_rng = stream(seed, Stream::Posture);
-        let mut phase = || posture_rng.uniform(0.0, std::f64::consts::TAU);
-        let posture = Posture {
-            amp_rad: settings.gait.standing_sway_deg.to_radians(),
-            phases: [[phase(), phase()], [phase(), phase()], [phase(), phase()]],
-        };
-        let world = World {
-            gait: Gait::new(&settings.gait),
-            environment,
-            sky_default: plan.sky_default,
-            sky_zones: plan.sky_zones,
-            earth_field_ned,
-            earth_rate_ned,
-            gravity: gravity(settings.reference_lat_deg, settings.reference_alt_m),
-            mount: [
-                settings.mounting.yaw_misalignment_deg.to_radians(),
-                settings.mounting.pitch_deg.to_radians(),
-                settings.mounting.roll_deg.to_radians(),
-            ],
-            turn_lean: settings.gait.turn_lean,
-            posture,
-            geometry,
-            timeline,
-        };
-        let steps = world
-            .timeline
-            .steps
-            .iter()
-            .enumerate()
-            .map(|(i, st)| {
-                let p = world.geometry.at(st.s);
-                TruthStep {
-                    index: i as u64,
-                    t_ns: (st.t * 1e9).round() as u64,
-                    east_m: p.en[0],
-                    north_m: p.en[1],
-                    up_m: p.up[0],
-                    length_m: st.length,
-                    in_place: st.in_place,
-                }
-            })
-            .collect();
-        let mut gyro_params = stream(seed, Stream::GyroParams);
-        let mut accel_params = stream(seed, Stream::AccelParams);
-        let frame = LocalFrame::new(
-            settings.reference_lat_deg,
-            settings.reference_lon_deg,
-            settings.reference_alt_m,
-        );
-        let sensors = Sensors {
-            gyro: Gyro::new(
-                &settings.gyro,
-                settings.rate_hz,
-                &mut gyro_params,
-                stream(seed, Stream::GyroNoise),
-            ),
-            accel: Accel::new(
-                &settings.accel,
-                &mut accel_params,
-                stream(seed, Stream::AccelNoise),
-            ),
-            mag: Magnetometer::new(&settings.mag, stream(seed, Stream::MagNoise)),
-            baro: Barometer::new(&settings.baro, stream(seed, Stream::Baro)),
-            thermometer: Thermometer::new(&settings.temperature, stream(seed, Stream::Temperature)),
-            gnss: Receiver::new(&settings.gnss, frame, stream(seed, Stream::Gnss)),
-        };
+        let world = World::new(scenario, settings, seed)?;
+        let steps = world.true_steps();
         let period = period_ns(settings.rate_hz);
         let samples = ((world.timeline.end_t * 1e9) / period as f64)
             .ceil()
@@ -390,7 +436,7 @@ impl Simulator {
             seed,
             settings: settings.clone(),
             world,
-            sensors,
+            sensors: Sensors::new(settings, seed),
             steps,
             period_ns: period,
             samples,
@@ -496,29 +542,15 @@ impl Simulator {
         let t = t_ns as f64 * 1e-9;
         let w = &self.world;
         let kin = w.kinematics(t);
-        let r = rotation(kin.attitude);
-        let r_minus = rotation(w.attitude_at(t - RATE_H_S));
-        let r_plus = rotation(w.attitude_at(t + RATE_H_S));
-        let body_rate = (r_minus.transpose() * r_plus).scaled_axis() / (2.0 * RATE_H_S);
-        let rt = r.transpose();
-        let true_rate = body_rate + rt * w.earth_rate_ned;
+        let rt = rotation(kin.attitude).transpose();
+        let true_rate = w.body_rate(t) + rt * w.earth_rate_ned;
         let [ae, an, au] = kin.accel_enu;
         let specific_force = rt * Vector3::new(an, ae, -au - w.gravity);
         let [pe, pn, pu] = kin.position_enu;
         let dip_enu = Vector3::from(w.environment.field_enu(kin.position_enu));
         let field_ned = w.earth_field_ned + Vector3::new(dip_enu.y, dip_enu.x, -dip_enu.z);
         let field_body = rt * field_ned;
-        let doing = w.timeline.doing(t);
-        let stairs = matches!(
-            w.geometry.kind(kin.s),
-            Some(LegKind::StairsUp | LegKind::StairsDown)
-        );
-        let activity = match doing {
-            Doing::Standing => Activity::Standing,
-            Doing::TurningOnSpot => Activity::TurningOnSpot,
-            Doing::Walking if stairs => Activity::Stairs,
-            Doing::Walking => Activity::Walking,
-        };
+        let activity = w.activity(t, kin.s);
         let sky = w.sky(kin.s);
 
         let sensors = &mut self.sensors;
@@ -527,32 +559,16 @@ impl Simulator {
         let acc = sensors.accel.measure(&specific_force);
         let mag = sensors.mag.measure(&field_body);
         let temperature_c = sensors.thermometer.measure(t);
-        let pressure_pa = if self.settings.baro.enabled && t_ns >= self.next_baro_ns {
-            self.next_baro_ns = self.next_baro_ns.saturating_add(self.baro_period_ns);
-            Some(sensors.baro.measure(t, self.settings.reference_alt_m + pu))
-        } else {
-            None
-        };
-        let gnss_available = sensors.gnss.track(t, sky);
+        let pressure_pa = self.baro_at(t_ns, t, pu);
+        let gnss_available = self.sensors.gnss.track(t, sky);
         let gnss = if t_ns >= self.next_gnss_ns {
             self.next_gnss_ns = self.next_gnss_ns.saturating_add(self.gnss_period_ns);
-            sensors
+            self.sensors
                 .gnss
                 .epoch(gnss_available, sky, kin.position_enu, kin.velocity_en)
         } else {
             None
         };
-
-        let mut step = None;
-        while let Some(st) = self.steps.get(self.step_cursor) {
-            if st.t_ns > t_ns {
-                break;
-            }
-            if t_ns - st.t_ns < self.period_ns {
-                step = Some(*st);
-            }
-            self.step_cursor += 1;
-        }
         let [yaw, pitch, roll] = kin.attitude;
         SimOutput {
             sample: RawSample {
@@ -578,8 +594,38 @@ impl Simulator {
                 disturbance_ut: dip_enu.norm(),
                 gyro_bias_radps: [bias.x, bias.y, bias.z],
             },
-            step,
+            step: self.step_at(t_ns),
         }
+    }
+
+    /// A barometer reading at height `up_m` over the reference when one is
+    /// due at `t_ns`.
+    fn baro_at(&mut self, t_ns: u64, t: f64, up_m: f64) -> Option<f64> {
+        if self.settings.baro.enabled && t_ns >= self.next_baro_ns {
+            self.next_baro_ns = self.next_baro_ns.saturating_add(self.baro_period_ns);
+            Some(
+                self.sensors
+                    .baro
+                    .measure(t, self.settings.reference_alt_m + up_m),
+            )
+        } else {
+            None
+        }
+    }
+
+    /// The heel strike in (t − period, t], if any.
+    fn step_at(&mut self, t_ns: u64) -> Option<TruthStep> {
+        let mut step = None;
+        while let Some(st) = self.steps.get(self.step_cursor) {
+            if st.t_ns > t_ns {
+                break;
+            }
+            if t_ns - st.t_ns < self.period_ns {
+                step = Some(*st);
+            }
+            self.step_cursor += 1;
+        }
+        step
     }
 }
 
