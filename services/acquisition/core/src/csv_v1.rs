@@ -134,6 +134,69 @@ struct Columns {
     count: usize,
 }
 
+/// The fields of one data row.
+struct Fields<'a>(&'a csv::StringRecord);
+
+impl Fields<'_> {
+    fn text(&self, index: usize) -> &str {
+        self.0.get(index).unwrap_or_default()
+    }
+
+    /// A required number: present, a number, finite.
+    fn number(&self, index: usize, name: &'static str) -> Result<f64, RowErrorKind> {
+        let text = self.text(index);
+        if text.is_empty() {
+            return Err(RowErrorKind::Empty(name));
+        }
+        let value = text.parse::<f64>().map_err(|_| RowErrorKind::NotANumber {
+            column: name,
+            value: text.to_owned(),
+        })?;
+        if value.is_finite() {
+            Ok(value)
+        } else {
+            Err(RowErrorKind::NotFinite(name))
+        }
+    }
+
+    /// An optional number: None when the column is absent or the field empty.
+    fn optional(
+        &self,
+        index: Option<usize>,
+        name: &'static str,
+    ) -> Result<Option<f64>, RowErrorKind> {
+        match index {
+            Some(i) if !self.text(i).is_empty() => self.number(i, name).map(Some),
+            _ => Ok(None),
+        }
+    }
+
+    /// The GNSS fix of the row: none without a latitude, an error when the
+    /// latitude comes without longitude or accuracy.
+    fn fix(&self, c: &Columns) -> Result<Option<GnssFix>, RowErrorKind> {
+        let Some(lat_deg) = self.optional(c.lat, "gnss_lat")? else {
+            return Ok(None);
+        };
+        let lon_deg = self
+            .optional(c.lon, "gnss_lon")?
+            .ok_or(RowErrorKind::IncompleteFix("gnss_lat without gnss_lon"))?;
+        let hacc_m = self
+            .optional(c.hacc, "gnss_hacc")?
+            .ok_or(RowErrorKind::IncompleteFix("gnss_lat without gnss_hacc"))?;
+        let or_nan =
+            |index, name| Ok::<f64, RowErrorKind>(self.optional(index, name)?.unwrap_or(f64::NAN));
+        Ok(Some(GnssFix {
+            lat_deg,
+            lon_deg,
+            alt_m: or_nan(c.alt, "gnss_alt")?,
+            hacc_m,
+            vacc_m: or_nan(c.vacc, "gnss_vacc")?,
+            speed_mps: or_nan(c.speed, "gnss_speed")?,
+            course_deg: or_nan(c.course, "gnss_course")?,
+        }))
+    }
+}
+
 /// Streaming CSV v1 reader.
 pub struct Reader<R: Read> {
     origin: String,
@@ -339,31 +402,9 @@ impl<R: Read> Reader<R> {
                 expected: c.count,
             });
         }
-        let field = |index: usize| record.get(index).unwrap_or_default();
-        let number = |index: usize, name: &'static str| -> Result<f64, RowErrorKind> {
-            let text = field(index);
-            if text.is_empty() {
-                return Err(RowErrorKind::Empty(name));
-            }
-            let value = text.parse::<f64>().map_err(|_| RowErrorKind::NotANumber {
-                column: name,
-                value: text.to_owned(),
-            })?;
-            if value.is_finite() {
-                Ok(value)
-            } else {
-                Err(RowErrorKind::NotFinite(name))
-            }
-        };
-        let optional =
-            |index: Option<usize>, name: &'static str| -> Result<Option<f64>, RowErrorKind> {
-                match index {
-                    Some(i) if !field(i).is_empty() => number(i, name).map(Some),
-                    _ => Ok(None),
-                }
-            };
+        let row = Fields(record);
         let [it, iax, iay, iaz, igx, igy, igz, imx, imy, imz] = c.required;
-        let t_text = field(it);
+        let t_text = row.text(it);
         if t_text.is_empty() {
             return Err(RowErrorKind::Empty("t_s"));
         }
@@ -379,38 +420,17 @@ impl<R: Read> Reader<R> {
                 previous_ns: previous,
             });
         }
-        let acc_mps2 = [number(iax, "ax")?, number(iay, "ay")?, number(iaz, "az")?];
-        let gyro_radps = [number(igx, "gx")?, number(igy, "gy")?, number(igz, "gz")?];
-        let mag_ut = [number(imx, "mx")?, number(imy, "my")?, number(imz, "mz")?];
-        let pressure_pa = optional(c.pressure, "pressure_pa")?;
-        let temperature_c = optional(c.temperature, "temperature_c")?.unwrap_or(f64::NAN);
-        let lat = optional(c.lat, "gnss_lat")?;
-        let gnss = match lat {
-            None => None,
-            Some(lat_deg) => {
-                let lon_deg = optional(c.lon, "gnss_lon")?
-                    .ok_or(RowErrorKind::IncompleteFix("gnss_lat without gnss_lon"))?;
-                let hacc_m = optional(c.hacc, "gnss_hacc")?
-                    .ok_or(RowErrorKind::IncompleteFix("gnss_lat without gnss_hacc"))?;
-                Some(GnssFix {
-                    lat_deg,
-                    lon_deg,
-                    alt_m: optional(c.alt, "gnss_alt")?.unwrap_or(f64::NAN),
-                    hacc_m,
-                    vacc_m: optional(c.vacc, "gnss_vacc")?.unwrap_or(f64::NAN),
-                    speed_mps: optional(c.speed, "gnss_speed")?.unwrap_or(f64::NAN),
-                    course_deg: optional(c.course, "gnss_course")?.unwrap_or(f64::NAN),
-                })
-            }
-        };
+        let number = |index: usize, name: &'static str| row.number(index, name);
         Ok(RawSample {
             t_ns,
-            acc_mps2,
-            gyro_radps,
-            mag_ut,
-            temperature_c,
-            pressure_pa,
-            gnss,
+            acc_mps2: [number(iax, "ax")?, number(iay, "ay")?, number(iaz, "az")?],
+            gyro_radps: [number(igx, "gx")?, number(igy, "gy")?, number(igz, "gz")?],
+            mag_ut: [number(imx, "mx")?, number(imy, "my")?, number(imz, "mz")?],
+            pressure_pa: row.optional(c.pressure, "pressure_pa")?,
+            temperature_c: row
+                .optional(c.temperature, "temperature_c")?
+                .unwrap_or(f64::NAN),
+            gnss: row.fix(c)?,
         })
     }
 }

@@ -175,7 +175,7 @@ impl Decoder {
         let report: Report<'_> =
             serde_json::from_slice(line).map_err(|e| GpsdError(e.to_string()))?;
         match report.class {
-            "VERSION" => return Ok(Event::Version),
+            "VERSION" => Ok(Event::Version),
             "GST" => {
                 let gst: Gst<'_> =
                     serde_json::from_slice(line).map_err(|e| GpsdError(e.to_string()))?;
@@ -191,27 +191,31 @@ impl Decoder {
                     }),
                     _ => None,
                 };
-                return Ok(Event::Other);
+                Ok(Event::Other)
             }
             "SKY" => {
                 if let Some(n) = report.used_satellites {
                     self.satellites = n;
                 }
-                return Ok(Event::Other);
+                Ok(Event::Other)
             }
-            "TPV" => {}
-            _ => return Ok(Event::Other),
+            "TPV" => Ok(self.tpv(&report)),
+            _ => Ok(Event::Other),
         }
+    }
+
+    /// A TPV report: a fix, a repeat of the last epoch, or no fix.
+    fn tpv(&mut self, report: &Report<'_>) -> Event {
         let mode = report.mode.unwrap_or(0);
         let (Some(lat), Some(lon)) = (finite(report.lat), finite(report.lon)) else {
-            return Ok(Event::NoFix);
+            return Event::NoFix;
         };
         if mode < 2 {
-            return Ok(Event::NoFix);
+            return Event::NoFix;
         }
         if let Some(time) = report.time {
             if self.repeats_last(time) && mode <= self.last_mode {
-                return Ok(Event::Repeat);
+                return Event::Repeat;
             }
             self.remember(time);
         }
@@ -240,7 +244,7 @@ impl Decoder {
             .filter(|v| v.is_finite())
             .or_else(|| finite(report.epv).map(|e| e * GPSD_95_TO_SIGMA))
             .unwrap_or(f64::NAN);
-        Ok(Event::Fix(GpsdFix {
+        Event::Fix(GpsdFix {
             fix: GnssFix {
                 lat_deg: lat,
                 lon_deg: lon,
@@ -251,7 +255,7 @@ impl Decoder {
                 course_deg: finite(report.track).unwrap_or(f64::NAN),
             },
             satellites: self.satellites,
-        }))
+        })
     }
 }
 
