@@ -246,13 +246,9 @@ impl Decoder {
             .unwrap_or(f64::NAN);
         Event::Fix(GpsdFix {
             fix: GnssFix {
-                lat_deg: lat,
-                lon_deg: lon,
-                alt_m: alt,
-                hacc_m: hacc,
-                vacc_m: if alt.is_finite() { vacc } else { f64::NAN },
                 speed_mps: finite(report.speed).unwrap_or(f64::NAN),
                 course_deg: finite(report.track).unwrap_or(f64::NAN),
+                ..GnssFix::reported(lat, lon, alt, hacc, vacc)
             },
             satellites: self.satellites,
         })

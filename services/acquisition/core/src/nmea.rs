@@ -263,13 +263,9 @@ impl Assembler {
         let velocity = self.velocity.filter(|v| same_epoch(v.time, gga.fix_time));
         Some(NmeaFix {
             fix: GnssFix {
-                lat_deg: lat,
-                lon_deg: lon,
-                alt_m: alt,
-                hacc_m: hacc,
-                vacc_m: if alt.is_finite() { vacc } else { f64::NAN },
                 speed_mps: velocity.map_or(f64::NAN, |v| v.speed_mps),
                 course_deg: velocity.map_or(f64::NAN, |v| v.course_deg),
+                ..GnssFix::reported(lat, lon, alt, hacc, vacc)
             },
             satellites: gga.fix_satellites.unwrap_or(0),
         })

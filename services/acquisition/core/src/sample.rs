@@ -34,6 +34,21 @@ impl GnssFix {
             course_deg: f64::NAN,
         }
     }
+
+    /// A receiver's position and accuracies, velocity unknown; the vertical
+    /// accuracy is kept only with a height (a 2-D fix has neither).
+    pub(crate) fn reported(
+        lat_deg: f64,
+        lon_deg: f64,
+        alt_m: f64,
+        hacc_m: f64,
+        vacc_m: f64,
+    ) -> Self {
+        Self {
+            vacc_m: if alt_m.is_finite() { vacc_m } else { f64::NAN },
+            ..Self::position_only(lat_deg, lon_deg, alt_m, hacc_m)
+        }
+    }
 }
 
 /// One IMU sample in the body frame FRD (x forward, y right, z down), SI units.

@@ -466,23 +466,12 @@ fn indoor(settings: &SimSettings) -> Plan {
     ];
     b.objects(s0, s_turn, &corridors);
     // Stair stringers, and the lift shaft beside the foot of the staircase.
-    let stringers = (
-        (1.0, 2.0),
-        (0.7, 0.9),
-        Sides::Both,
-        (-0.8, 0.0),
-        (50.0, 150.0),
-        1.0,
+    #[rustfmt::skip]
+    let (stringers, lift) = (
+        ((1.0, 2.0), (0.7, 0.9), Sides::Both, (-0.8, 0.0), (50.0, 150.0), 1.0),
+        ((1.0, 1.0), (-3.5, -3.0), Sides::One, (0.0, 1.0), (3000.0, 5000.0), 2.0),
     );
     b.objects(stairs_s0, stairs_s0 + stairs.length_m, &[stringers]);
-    let lift = (
-        (1.0, 1.0),
-        (-3.5, -3.0),
-        Sides::One,
-        (0.0, 1.0),
-        (3000.0, 5000.0),
-        2.0,
-    );
     b.objects(stairs_s0, stairs_s0 + 0.1, &[lift]);
     b.finish(settings)
 }
