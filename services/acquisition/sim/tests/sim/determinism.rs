@@ -2,17 +2,7 @@
 //! output; another seed gives other noise and drawn parameters on the same
 //! route geometry.
 
-// Test code (helpers outside #[test] functions too): unwrap, index, and
-// tweak default settings field by field.
-#![allow(
-    clippy::unwrap_used,
-    clippy::expect_used,
-    clippy::panic,
-    clippy::indexing_slicing,
-    clippy::field_reassign_with_default
-)]
-
-use pns_acquisition_core::sim::{Scenario, SimOutput, SimSettings, Simulator};
+use pns_sim::{Scenario, SimOutput, SimSettings, Simulator};
 
 /// Every number of an output, as bits (NaN-safe comparison).
 fn bits(o: &SimOutput) -> Vec<u64> {

@@ -1,26 +1,11 @@
 //! GNSS, barometer, temperature and the magnetic environment.
 
-// Test code (helpers outside #[test] functions too): unwrap, index, and
-// tweak default settings field by field.
-#![allow(
-    clippy::unwrap_used,
-    clippy::expect_used,
-    clippy::panic,
-    clippy::indexing_slicing,
-    clippy::field_reassign_with_default
-)]
-
+use super::run;
 use nalgebra::{Matrix3, Rotation3, Vector3};
-use pns_acquisition_core::sim::{Activity, Scenario, SimOutput, SimSettings, Simulator};
+use pns_sim::{Activity, Scenario, SimOutput, SimSettings};
 
 const LAT0: f64 = 46.5191;
 const LON0: f64 = 6.5668;
-
-fn run(scenario: Scenario, settings: &SimSettings, seed: u64) -> (Simulator, Vec<SimOutput>) {
-    let sim = Simulator::new(scenario, settings, seed).unwrap();
-    let rows = sim.clone().collect();
-    (sim, rows)
-}
 
 /// Local east/north of a fix, m: WGS84 meridian and prime-vertical radii
 /// at the reference latitude and height (400 m).
@@ -238,7 +223,7 @@ fn disturbances_are_weak_at_the_stadium_strong_in_town_and_indoors() {
 #[test]
 fn the_magnetometer_sees_exactly_earth_plus_disturbance_through_the_iron_model() {
     let settings = SimSettings {
-        mag: pns_acquisition_core::sim::MagSettings {
+        mag: pns_sim::MagSettings {
             noise_ut: 0.0,
             ..Default::default()
         },
