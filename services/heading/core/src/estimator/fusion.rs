@@ -1,0 +1,254 @@
+//! Bias fusion (paper §3): the bias filter's step prediction, the compass
+//! fixes it considers, the bridge restarted from the last good window when
+//! a disturbance begins, and the bias initialised on a straight line.
+
+use super::HeadingEstimator;
+use super::measurement::CompassReading;
+use super::output::Stride;
+use super::window::{StepRecord, Window};
+use crate::angles::{wrap_pi, wrap_two_pi};
+use crate::bias::{AzimuthFix, BiasFilter, Considered, initial_bias};
+use crate::{AzimuthSource, HeadingSettings};
+
+/// A bias measured at rest (eq. 3.5).
+#[derive(Debug, Clone, Copy)]
+pub(super) struct RestBias {
+    pub(super) t_ns: u64,
+    pub(super) bias_radps: f64,
+    pub(super) sigma_radps: f64,
+}
+
+/// The bias filter and what its updates left.
+#[derive(Debug, Clone, Copy)]
+pub(super) struct BiasFusion {
+    pub(super) filter: BiasFilter,
+    /// What a bridge restart or a realignment moved the gyro azimuth by,
+    /// rad, still to apply to the window's mean.
+    pub(super) restart_offset_rad: f64,
+    pub(super) last_bias_update_ns: Option<u64>,
+    pub(super) last_rest: Option<RestBias>,
+}
+
+impl BiasFusion {
+    pub(super) fn new(settings: &HeadingSettings) -> Self {
+        Self {
+            filter: BiasFilter::new(settings.bias),
+            restart_offset_rad: 0.0,
+            last_bias_update_ns: None,
+            last_rest: None,
+        }
+    }
+}
+
+/// A compass sigma without its residual, which the bias filter carries as
+/// the compass deviation (correlated from fix to fix), not as fix noise.
+fn white_sigma(sigma_rad: f64, residual_rad: f64) -> f64 {
+    (sigma_rad * sigma_rad - residual_rad * residual_rad)
+        .max(0.0)
+        .sqrt()
+}
+
+impl HeadingEstimator {
+    pub(super) fn since_bias_update_s(&self, t_ns: u64) -> f64 {
+        self.fusion
+            .last_bias_update_ns
+            .map_or(f64::INFINITY, |u| t_ns.saturating_sub(u) as f64 * 1e-9)
+    }
+
+    /// The bias filter's prediction over the window (since the previous
+    /// one ended), unless the compass alone is in use.
+    pub(super) fn predict_bias(&mut self, t_ns: u64, w: &Window, previous: Option<StepRecord>) {
+        let duration = previous.map_or(w.seconds, |p| t_ns.saturating_sub(p.t_ns) as f64 * 1e-9);
+        if self.settings.azimuth_source != AzimuthSource::Compass {
+            self.fusion.filter.predict_step(duration);
+        }
+    }
+
+    /// A clean window's compass offered to the bias filter, over the stride
+    /// when there is one.
+    pub(super) fn fuse_compass(
+        &mut self,
+        t_ns: u64,
+        reading: CompassReading,
+        stride: Option<Stride>,
+        gyro_mean: f64,
+        rms_ut: f64,
+    ) {
+        let (c_stride, g_stride) =
+            stride.map_or((reading.azimuth_rad, gyro_mean), |s| (s.compass, s.gyro));
+        let fix = self.compass_fix(t_ns, reading, c_stride, rms_ut);
+        let threshold = self.requalify_threshold();
+        let quarantined = self.quarantined(t_ns);
+        let considered =
+            self.consider_compass(fix, c_stride, g_stride, quarantined.is_some(), threshold);
+        self.requalify(quarantined, considered);
+        match considered {
+            Considered::Updated(_) => {
+                self.fusion.last_bias_update_ns = Some(t_ns);
+                self.stats.compass_updates += 1;
+                self.gate.refused = Default::default();
+            }
+            Considered::Rejected { innovation_rad } => {
+                self.on_refused(t_ns, innovation_rad, fix.sigma_rad);
+            }
+            Considered::NotDue => {}
+        }
+    }
+
+    /// The fix of a clean window. A field whose magnitude wanders by `rms`
+    /// below the threshold may turn by as much: atan(rms / H) joins the
+    /// compass's sigma (the fixes of a hand-held unit in a building are not
+    /// the clean ones of a belt outdoors). The residual and the deflection
+    /// are in the filter's deviation, not in the fix's sigma.
+    fn compass_fix(
+        &self,
+        t_ns: u64,
+        reading: CompassReading,
+        azimuth_rad: f64,
+        rms_ut: f64,
+    ) -> AzimuthFix {
+        let horizontal = self.calibration.current.apply(reading.raw).norm().max(1.0);
+        let wander = (rms_ut / horizontal).atan();
+        AzimuthFix {
+            azimuth_rad,
+            sigma_rad: white_sigma(
+                reading.sigma_rad,
+                self.settings.compass_residual_deg.to_radians(),
+            )
+            .hypot(wander),
+            t_ns,
+        }
+    }
+
+    /// At rest, an azimuth-only update. A requalifying compass (Kalman)
+    /// within the threshold corrects the azimuth only too: a bias learned
+    /// from a fix that may still be disturbed, over the long baseline of a
+    /// bridge, would carry its error into every bridge after it; beyond
+    /// the threshold it is gated by it.
+    fn consider_compass(
+        &mut self,
+        fix: AzimuthFix,
+        c_stride: f64,
+        g_stride: f64,
+        quarantined: bool,
+        threshold: f64,
+    ) -> Considered {
+        let kalman = self.settings.bias.method == crate::BiasMethod::Kalman;
+        let filter = &mut self.fusion.filter;
+        if self.standstill.still() {
+            filter.consider_at_rest(fix, g_stride)
+        } else if quarantined && kalman {
+            let innovation = wrap_pi(c_stride - g_stride - filter.deviation());
+            if innovation.abs() > threshold {
+                filter.consider_gated(fix, g_stride, Some(threshold))
+            } else {
+                filter.consider_at_rest(fix, g_stride)
+            }
+        } else {
+            filter.consider_gated(fix, g_stride, quarantined.then_some(threshold))
+        }
+    }
+
+    /// A disturbance just began. The detection looks at the last windows,
+    /// so the compass may already have pulled the filter for a few of them:
+    /// the bias filter restarts from its state at the end of the last good
+    /// window and carries on with the gyroscope alone (paper §3.1: from the
+    /// last good azimuth). A bias measured at rest since then owes nothing
+    /// to the compass: it applies first, so that the bridge integrates with
+    /// it.
+    pub(super) fn restart_bridge(&mut self) {
+        let back = self
+            .settings
+            .disturbance
+            .window_steps
+            .max(self.settings.disturbance.rate_window_steps);
+        // The current window is not in the history yet: `back - 1` back is
+        // the oldest window of the detection, one more is the last good one.
+        let Some(good) = self.windows.history.back(back.saturating_sub(1)) else {
+            return;
+        };
+        let mut filter = good.filter;
+        if let Some(rest) = self.fusion.last_rest
+            && rest.t_ns > good.t_ns
+        {
+            filter.observe_bias(rest.bias_radps, rest.sigma_radps);
+        }
+        let m = &self.motion;
+        filter.propagate_block(
+            m.raw_integral_rad - good.raw_integral,
+            m.seconds_s - good.seconds,
+            m.samples.saturating_sub(good.samples) as f64,
+        );
+        filter.predict_step(m.seconds_s - good.seconds);
+        self.fusion.restart_offset_rad = wrap_pi(filter.azimuth() - self.fusion.filter.azimuth());
+        self.fusion.filter = filter;
+    }
+
+    /// The window's mean gyro azimuth, moved by a bridge restart (when the
+    /// filter fuses).
+    pub(super) fn window_gyro_after_restart(&mut self, gyro_mean: f64) -> f64 {
+        if !self.fusing() {
+            return gyro_mean;
+        }
+        let moved = wrap_two_pi(gyro_mean + self.fusion.restart_offset_rad);
+        self.fusion.restart_offset_rad = 0.0;
+        moved
+    }
+
+    /// Eq. (3.5) on a straight line: while the bias is still unknown, a few
+    /// steps walked straight (the compass steady) give the mean raw rate
+    /// over the whole stretch, less the compass's own change over it. One
+    /// window alone would not do: a hand-held or pocketed unit sways by
+    /// tens of degrees within a step, so one window's mean rate is off by
+    /// degrees per second. The sigma is what the compass can tell over the
+    /// stretch (its spread, at least the residual, at both ends).
+    pub(super) fn straight_line_initialisation(&mut self, w: &Window, compass: Option<f64>) {
+        if self.fusion.filter.bias_known() || self.gate.disturbed || w.seconds <= 0.0 {
+            return;
+        }
+        let Some(now) = compass else {
+            return;
+        };
+        let Some((start, spread)) = self.straight_stretch(now) else {
+            return;
+        };
+        let m = &self.motion;
+        let seconds = m.seconds_s - start.seconds;
+        let turned = start.compass.map_or(0.0, |c| wrap_pi(now - c));
+        let rate = (m.raw_integral_rad - start.raw_integral - turned) / seconds;
+        if spread < 3f64.to_radians() && seconds > 0.0 && rate.is_finite() {
+            let samples = m.samples.saturating_sub(start.samples);
+            let (b, sigma) = initial_bias(
+                rate,
+                samples,
+                self.settings.bias.gyro_noise_dps.to_radians(),
+            );
+            let compass = std::f64::consts::SQRT_2
+                * spread.max(self.settings.compass_residual_deg.to_radians())
+                / seconds;
+            self.fusion
+                .filter
+                .initialise_bias(b, sigma.hypot(compass).max(0.2f64.to_radians()));
+            self.fusion.last_bias_update_ns = Some(w.start_ns);
+            self.stats.bias_initialisations += 1;
+        }
+    }
+
+    /// The oldest of the last windows, all with a compass, and the
+    /// compass's largest distance from `now` over them, rad.
+    fn straight_stretch(&self, now: f64) -> Option<(StepRecord, f64)> {
+        const STEPS: usize = 6;
+        let mut spread: f64 = 0.0;
+        let mut oldest = None;
+        for k in 0..STEPS {
+            match self.windows.history.back(k) {
+                Some(r) if r.compass.is_some() => {
+                    spread = spread.max(r.compass.map_or(0.0, |c| wrap_pi(c - now).abs()));
+                    oldest = Some(r);
+                }
+                _ => return None,
+            }
+        }
+        Some((oldest?, spread))
+    }
+}
