@@ -26,8 +26,15 @@
 //! filter carries the gyro azimuth φ* (integrated with its bias estimate
 //! and corrected at updates) and reports σ(φ*) and σ(b).
 
+mod exponential;
+mod kalman;
+mod unweighted;
+
 use crate::angles::{wrap_pi, wrap_two_pi};
-use nalgebra::{Matrix4, RowVector4, Vector4};
+use exponential::ExponentialBias;
+use kalman::KalmanBias;
+use nalgebra::RowVector4;
+use unweighted::UnweightedBias;
 
 /// Which update method.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
@@ -315,28 +322,15 @@ pub enum Considered {
     Updated(UpdateOutcome),
 }
 
-/// The bias filter: one of the three methods behind one interface.
+/// What every method carries: the gyro azimuth φ*, the bias b and the
+/// bookkeeping of the updates.
 #[derive(Debug, Clone, Copy)]
-pub struct BiasFilter {
-    settings: BiasSettings,
+struct Track {
     /// Gyro azimuth φ*, rad.
     azimuth: f64,
     /// Bias b (b* for the exponential filter), rad/s; for the Kalman
     /// filter the offset o plus the wander w.
     bias: f64,
-    /// Kalman: the wander w, rad/s.
-    wander: f64,
-    /// Kalman: the compass deviation d (compass = φ + d + noise), rad.
-    deviation: f64,
-    /// Kalman covariance of (φ, o, w, d) (rad, rad/s, rad/s, rad); `m23` is
-    /// row 2, column 3 (nalgebra's names).
-    p: Matrix4<f64>,
-    /// Kalman: yaw turned (raw rate less bias) since the last prediction, rad.
-    turned_rad: f64,
-    /// Sigma of the bias right after initialisation or the last update, rad/s.
-    sigma_bias0: f64,
-    /// Sigma of the measurement of the last update, rad.
-    sigma_last_fix: f64,
     /// Updates since initialisation (j).
     updates: u32,
     /// Time of the last update, ns.
@@ -344,18 +338,24 @@ pub struct BiasFilter {
     /// Rate samples since the last update (m) and their mean interval.
     samples_since_update: f64,
     dt_mean_s: f64,
-    /// Mean update interval (ΔT in 3.18/3.19), s.
-    dt_update_s: f64,
     initialised: bool,
     aligned: bool,
-    /// Innovations of the consecutive gated-out fixes: count, min, max.
-    rejected: (u32, f64, f64),
-    /// Exponential: covariance of (azimuth error, bias error) right after
-    /// the last update, propagated exactly through (3.14)-(3.16).
-    exp_c: [[f64; 2]; 2],
-    /// Sigma of the compass deviation, rad: the part of a fix's error that
-    /// the next fix shares (the stationary sigma of the deviation state).
-    systematic_rad: f64,
+}
+
+/// The method in use, with its own state.
+#[derive(Debug, Clone, Copy)]
+enum Method {
+    Unweighted(UnweightedBias),
+    Exponential(ExponentialBias),
+    Kalman(KalmanBias),
+}
+
+/// The bias filter: one of the three methods behind one interface.
+#[derive(Debug, Clone, Copy)]
+pub struct BiasFilter {
+    settings: BiasSettings,
+    track: Track,
+    method: Method,
 }
 
 impl BiasFilter {
@@ -363,39 +363,36 @@ impl BiasFilter {
     pub fn new(settings: BiasSettings) -> Self {
         let sigma_b0 = settings.initial_bias_sigma_dps.to_radians();
         let sigma_a0 = settings.initial_azimuth_sigma_deg.to_radians();
+        let method = match settings.method {
+            BiasMethod::Unweighted => Method::Unweighted(UnweightedBias::new(sigma_a0, sigma_b0)),
+            BiasMethod::Exponential => {
+                Method::Exponential(ExponentialBias::new(&settings, sigma_a0, sigma_b0))
+            }
+            BiasMethod::Kalman => Method::Kalman(KalmanBias::new(&settings, sigma_a0, sigma_b0)),
+        };
         Self {
             settings,
-            azimuth: 0.0,
-            bias: 0.0,
-            deviation: 0.0,
-            wander: 0.0,
-            p: Matrix4::from_diagonal(&Vector4::new(
-                sigma_a0 * sigma_a0,
-                sigma_b0 * sigma_b0,
-                wander_variance(&settings),
-                0.0,
-            )),
-            turned_rad: 0.0,
-            sigma_bias0: sigma_b0,
-            sigma_last_fix: sigma_a0,
-            updates: 0,
-            last_update_ns: None,
-            samples_since_update: 0.0,
-            dt_mean_s: 0.01,
-            dt_update_s: settings.update_interval_s,
-            initialised: false,
-            aligned: false,
-            rejected: (0, 0.0, 0.0),
-            exp_c: [[sigma_a0 * sigma_a0, 0.0], [0.0, sigma_b0 * sigma_b0]],
-            systematic_rad: 0.0,
+            track: Track {
+                azimuth: 0.0,
+                bias: 0.0,
+                updates: 0,
+                last_update_ns: None,
+                samples_since_update: 0.0,
+                dt_mean_s: 0.01,
+                initialised: false,
+                aligned: false,
+            },
+            method,
         }
     }
 
     /// The compass fixes share an error of 1-sigma `sigma_rad`, correlated
     /// from one fix to the next (the Kalman filter's deviation state).
     pub fn set_systematic_sigma(&mut self, sigma_rad: f64) {
-        if sigma_rad.is_finite() {
-            self.systematic_rad = sigma_rad.max(0.0);
+        if sigma_rad.is_finite()
+            && let Method::Kalman(k) = &mut self.method
+        {
+            k.set_systematic_sigma(sigma_rad.max(0.0));
         }
     }
 
@@ -406,37 +403,38 @@ impl BiasFilter {
 
     /// The gyro azimuth φ*, rad in [0, 2π).
     pub fn azimuth(&self) -> f64 {
-        wrap_two_pi(self.azimuth)
+        wrap_two_pi(self.track.azimuth)
     }
 
     /// The bias estimate, rad/s.
     pub fn bias(&self) -> f64 {
-        self.bias
+        self.track.bias
     }
 
     /// True once the bias was initialised (3.5) or updated.
     pub fn bias_known(&self) -> bool {
-        self.initialised || self.updates > 0
+        self.track.initialised || self.track.updates > 0
     }
 
     /// True once the azimuth was aligned to an absolute azimuth.
     pub fn aligned(&self) -> bool {
-        self.aligned
+        self.track.aligned
     }
 
     /// Updates since the last initialisation (j).
     pub fn updates(&self) -> u32 {
-        self.updates
+        self.track.updates
     }
 
     /// Time of the last update, ns.
     pub fn last_update_ns(&self) -> Option<u64> {
-        self.last_update_ns
+        self.track.last_update_ns
     }
 
     /// Seconds since the last update (or since alignment), at `t_ns`.
     pub fn since_update_s(&self, t_ns: u64) -> f64 {
-        self.last_update_ns
+        self.track
+            .last_update_ns
             .map_or(f64::INFINITY, |t| t_ns.saturating_sub(t) as f64 * 1e-9)
     }
 
@@ -446,48 +444,21 @@ impl BiasFilter {
 
     /// σ(b), rad/s, by the method's propagation.
     pub fn sigma_bias(&self) -> f64 {
-        match self.settings.method {
-            BiasMethod::Kalman => (self.p.m22 + 2.0 * self.p.m23 + self.p.m33).max(0.0).sqrt(),
-            BiasMethod::Unweighted => self.sigma_bias0,
-            BiasMethod::Exponential => self.exp_c[1][1].max(0.0).sqrt(),
+        match &self.method {
+            Method::Kalman(k) => k.sigma_bias(),
+            Method::Unweighted(u) => u.sigma_bias(),
+            Method::Exponential(e) => e.sigma_bias(),
         }
     }
 
-    /// Exponential: the covariance of (azimuth error, bias error) `tau`
-    /// seconds (`m` samples) after the last update: e grows by −β·τ and the
-    /// angular random walk.
-    fn exponential_covariance_after(&self, tau: f64, m: f64) -> [[f64; 2]; 2] {
-        let [[c00, c01], [_, c11]] = self.exp_c;
-        let dt = if m > 0.0 { tau / m } else { self.dt_mean_s };
-        [
-            [
-                c00 - 2.0 * tau * c01 + tau * tau * c11 + m * dt * dt * self.sigma_rate().powi(2),
-                c01 - tau * c11,
-            ],
-            [c01 - tau * c11, c11],
-        ]
-    }
-
-    /// σ(φ*), rad, by the method's propagation.
+    /// σ(φ*), rad, by the method's propagation: the Kalman covariance, or
+    /// from the last fix's whole sigma for the other two.
     pub fn sigma_azimuth(&self) -> f64 {
-        let m = self.samples_since_update;
-        let dt = self.dt_mean_s;
-        match self.settings.method {
-            // The Kalman covariance holds the deviation it could not tell
-            // from the azimuth; the unweighted and exponential propagations
-            // start from the last fix's whole sigma.
-            BiasMethod::Kalman => self.p.m11.max(0.0).sqrt(),
-            BiasMethod::Unweighted => unweighted_azimuth_variance(
-                self.sigma_last_fix,
-                m,
-                dt,
-                self.sigma_rate(),
-                self.sigma_bias0,
-            )
-            .sqrt(),
-            BiasMethod::Exponential => self.exponential_covariance_after(m * dt, m)[0][0]
-                .max(0.0)
-                .sqrt(),
+        let (m, dt) = (self.track.samples_since_update, self.track.dt_mean_s);
+        match &self.method {
+            Method::Kalman(k) => k.sigma_azimuth(),
+            Method::Unweighted(u) => u.sigma_azimuth(m, dt, self.sigma_rate()),
+            Method::Exponential(e) => e.sigma_azimuth(m, dt, self.sigma_rate()),
         }
     }
 
@@ -497,25 +468,15 @@ impl BiasFilter {
         if !(bias_radps.is_finite() && sigma_radps.is_finite()) {
             return;
         }
-        self.bias = bias_radps;
-        self.wander = 0.0;
-        self.sigma_bias0 = sigma_radps.max(1e-9);
-        // The sum o + w is known to σ, its split not: Var(o) = σ² + σ_w²,
-        // Cov(o, w) = −σ_w², Var(w) = σ_w².
-        let (b, w) = (self.sigma_bias0.powi(2), wander_variance(&self.settings));
-        for k in [1, 2] {
-            self.p.fill_row(k, 0.0);
-            self.p.fill_column(k, 0.0);
+        self.track.bias = bias_radps;
+        let sigma_bias0 = sigma_radps.max(1e-9);
+        match &mut self.method {
+            Method::Kalman(k) => k.initialise_bias(&self.settings, sigma_bias0),
+            Method::Unweighted(u) => u.set_bias_sigma(sigma_bias0),
+            Method::Exponential(e) => e.initialise_bias(sigma_bias0),
         }
-        self.p.m22 = b + w;
-        self.p.m23 = -w;
-        self.p.m32 = -w;
-        self.p.m33 = w;
-        self.exp_c[1][1] = self.sigma_bias0 * self.sigma_bias0;
-        self.exp_c[0][1] = 0.0;
-        self.exp_c[1][0] = 0.0;
-        self.updates = 0;
-        self.initialised = true;
+        self.track.updates = 0;
+        self.track.initialised = true;
     }
 
     /// A direct measurement of the bias (at rest, eq. 3.5) with its sigma:
@@ -531,24 +492,20 @@ impl BiasFilter {
             return;
         }
         let r = sigma_radps * sigma_radps;
-        match self.settings.method {
-            BiasMethod::Kalman => {
-                let innovation = bias_radps - self.bias;
-                let h = RowVector4::new(0.0, 1.0, 1.0, 0.0);
-                let k = self.gain(&h, r);
-                self.kalman_correct(&h, &k, innovation, r);
-            }
-            BiasMethod::Unweighted | BiasMethod::Exponential => {
-                let current = self.sigma_bias().max(1e-9).powi(2);
-                let weight = current / (current + r);
-                self.bias += weight * (bias_radps - self.bias);
-                self.sigma_bias0 = (current * r / (current + r)).sqrt();
-                self.exp_c[1][1] = self.sigma_bias0 * self.sigma_bias0;
-                self.exp_c[0][1] *= 1.0 - weight;
-                self.exp_c[1][0] = self.exp_c[0][1];
-                self.updates = 0;
-            }
+        if let Method::Kalman(k) = &mut self.method {
+            k.observe_bias(&mut self.track, bias_radps, r);
+            return;
         }
+        let current = self.sigma_bias().max(1e-9).powi(2);
+        let weight = current / (current + r);
+        self.track.bias += weight * (bias_radps - self.track.bias);
+        let sigma_bias0 = (current * r / (current + r)).sqrt();
+        match &mut self.method {
+            Method::Unweighted(u) => u.set_bias_sigma(sigma_bias0),
+            Method::Exponential(e) => e.observe_bias(weight, sigma_bias0),
+            Method::Kalman(_) => {}
+        }
+        self.track.updates = 0;
     }
 
     /// Sets the azimuth (first alignment, or re-anchoring to the last good
@@ -556,102 +513,49 @@ impl BiasFilter {
     /// The fix is a compass's: the Kalman filter's deviation starts afresh
     /// (zero, with its prior sigma), and φ* is off by it.
     pub fn align(&mut self, fix: AzimuthFix) {
-        self.azimuth = fix.azimuth_rad;
-        self.sigma_last_fix = fix.sigma_rad;
-        let d = self.systematic_rad * self.systematic_rad;
-        // Errors of (φ, d) after φ := φ + d + n and d := 0: (d + n, −d).
-        self.deviation = 0.0;
-        for k in [0, 3] {
-            self.p.fill_row(k, 0.0);
-            self.p.fill_column(k, 0.0);
+        self.track.azimuth = fix.azimuth_rad;
+        match &mut self.method {
+            Method::Kalman(k) => k.align(&fix),
+            Method::Unweighted(u) => u.align(&fix),
+            Method::Exponential(e) => e.align(&fix),
         }
-        self.p.m11 = fix.sigma_rad * fix.sigma_rad + d;
-        self.p.m14 = -d;
-        self.p.m41 = -d;
-        self.p.m44 = d;
-        self.exp_c[0][0] = fix.sigma_rad * fix.sigma_rad;
-        self.exp_c[0][1] = 0.0;
-        self.exp_c[1][0] = 0.0;
-        self.samples_since_update = 0.0;
-        self.aligned = true;
+        self.track.samples_since_update = 0.0;
+        self.track.aligned = true;
         // The unweighted and exponential estimates measure drift from here.
-        self.last_update_ns = Some(fix.t_ns);
+        self.track.last_update_ns = Some(fix.t_ns);
     }
 
     /// Integrates one raw yaw-rate sample (rad/s) over `dt_s`.
     pub fn propagate(&mut self, yaw_rate_radps: f64, dt_s: f64) {
-        let turn = (yaw_rate_radps - self.bias) * dt_s;
-        self.azimuth = wrap_two_pi(self.azimuth + turn);
-        self.turned_rad += turn;
-        self.samples_since_update += 1.0;
-        self.dt_mean_s = 0.99 * self.dt_mean_s + 0.01 * dt_s;
-        if self.settings.method == BiasMethod::Kalman {
-            // Angular random walk of the rate noise, per sample.
-            self.p.m11 += dt_s * dt_s * self.sigma_rate().powi(2);
+        let sigma_rate = self.sigma_rate();
+        let t = &mut self.track;
+        let turn = (yaw_rate_radps - t.bias) * dt_s;
+        t.azimuth = wrap_two_pi(t.azimuth + turn);
+        t.samples_since_update += 1.0;
+        t.dt_mean_s = 0.99 * t.dt_mean_s + 0.01 * dt_s;
+        if let Method::Kalman(k) = &mut self.method {
+            k.propagate(turn, dt_s, sigma_rate);
         }
     }
 
     /// Kalman prediction over one step of `step_s` seconds (k → k+1 in
-    /// (3.20)) of (φ, o, w, d): φ turns by −(o + w)·T, the offset holds,
-    /// the wander decays by e^{−βT} and the deviation by ρ = e^{−T/τ_d −
-    /// |Δψ|/ψ_d} (the time and the net turn of the step). Q: q·T·[[1, a],
-    /// [a, ·]] on (φ, w) as in (3.20), at least the noise floor on the
-    /// azimuth, the wander's σ_w²(1 − e^{−2βT}) and the deviation's
-    /// σ_d²(1 − ρ²).
+    /// (3.20)); nothing for the other methods.
     pub fn predict_step(&mut self, step_s: f64) {
-        let turned = core::mem::take(&mut self.turned_rad);
-        if self.settings.method != BiasMethod::Kalman || !(step_s > 0.0) {
-            return;
+        if let Method::Kalman(k) = &mut self.method {
+            k.predict_step(&self.settings, &mut self.track, step_s);
         }
-        let t = step_s.min(5.0);
-        let decay = (-t / self.settings.kalman_correlation_time_s).exp();
-        let rho = (-t / self.settings.kalman_deviation_correlation_s
-            - turned.abs() / self.settings.kalman_deviation_turn_deg.to_radians())
-        .exp();
-        #[rustfmt::skip]
-        let phi = Matrix4::new(
-            1.0, -t,  -t,    0.0,
-            0.0, 1.0, 0.0,   0.0,
-            0.0, 0.0, decay, 0.0,
-            0.0, 0.0, 0.0,   rho,
-        );
-        self.bias -= (1.0 - decay) * self.wander;
-        self.wander *= decay;
-        self.deviation *= rho;
-        let q = self
-            .settings
-            .kalman_driving_noise_deg2ps
-            .to_radians()
-            .to_radians()
-            * t;
-        let a = self.settings.kalman_a;
-        let floor = self
-            .settings
-            .kalman_noise_floor_deg2
-            .to_radians()
-            .to_radians();
-        let w = wander_variance(&self.settings) * (1.0 - decay * decay);
-        let d = self.systematic_rad.powi(2) * (1.0 - rho * rho);
-        #[rustfmt::skip]
-        let noise = Matrix4::new(
-            q.max(floor), 0.0, a * q, 0.0,
-            0.0,          0.0, 0.0,   0.0,
-            a * q,        0.0, w,     0.0,
-            0.0,          0.0, 0.0,   d,
-        );
-        self.p = phi * self.p * phi.transpose() + noise;
     }
 
     /// Integrates a block of raw yaw rate: `integral_rad` = ∫ω dt over
     /// `seconds` in `samples` samples (re-propagating a restored state).
     pub fn propagate_block(&mut self, integral_rad: f64, seconds: f64, samples: f64) {
-        let turn = integral_rad - self.bias * seconds;
-        self.azimuth = wrap_two_pi(self.azimuth + turn);
-        self.turned_rad += turn;
-        self.samples_since_update += samples;
-        if self.settings.method == BiasMethod::Kalman && samples > 0.0 {
-            let dt = seconds / samples;
-            self.p.m11 += samples * dt * dt * self.sigma_rate().powi(2);
+        let sigma_rate = self.sigma_rate();
+        let t = &mut self.track;
+        let turn = integral_rad - t.bias * seconds;
+        t.azimuth = wrap_two_pi(t.azimuth + turn);
+        t.samples_since_update += samples;
+        if let Method::Kalman(k) = &mut self.method {
+            k.propagate_block(turn, seconds, samples, sigma_rate);
         }
     }
 
@@ -686,6 +590,8 @@ impl BiasFilter {
         self.consider_from(fix, gyro_reference_rad, gate_rad, Source::Compass)
     }
 
+    /// An explicit gate first, then the method's; an update that would
+    /// imply more than the largest plausible bias is undone and rejected.
     fn consider_from(
         &mut self,
         fix: AzimuthFix,
@@ -693,7 +599,7 @@ impl BiasFilter {
         gate_rad: Option<f64>,
         source: Source,
     ) -> Considered {
-        if !self.aligned {
+        if !self.track.aligned {
             return Considered::NotDue;
         }
         let innovation = self.innovation(&fix, gyro_reference_rad, source);
@@ -707,7 +613,7 @@ impl BiasFilter {
         let before = *self;
         let considered = self.consider_unchecked(fix, gyro_reference_rad, source);
         if let Considered::Updated(outcome) = considered
-            && self.bias.abs() > self.settings.max_bias_dps.to_radians()
+            && self.track.bias.abs() > self.settings.max_bias_dps.to_radians()
         {
             *self = before;
             return Considered::Rejected {
@@ -722,24 +628,19 @@ impl BiasFilter {
     /// its noise into the bias: the Kalman filter corrects φ* (and the
     /// deviation) alone; the other methods wait for the walk.
     pub fn consider_at_rest(&mut self, fix: AzimuthFix, gyro_reference_rad: f64) -> Considered {
-        if !self.aligned || self.settings.method != BiasMethod::Kalman {
+        if !self.track.aligned {
             return Considered::NotDue;
         }
         let innovation = self.innovation(&fix, gyro_reference_rad, Source::Compass);
-        let r = fix.sigma_rad * fix.sigma_rad;
-        let h = Source::Compass.h();
-        let threshold = self.settings.kalman_update_threshold_deg.to_radians();
-        let gate = threshold.max(3.0 * self.innovation_variance(&h, r).sqrt());
-        if innovation.abs() > gate && self.sigma_azimuth() <= threshold {
+        let Method::Kalman(k) = &mut self.method else {
+            return Considered::NotDue;
+        };
+        if !k.admits_at_rest(&self.settings, &fix, innovation) {
             return Considered::Rejected {
                 innovation_rad: innovation,
             };
         }
-        let mut k = self.gain(&h, r);
-        k.y = 0.0;
-        k.z = 0.0;
-        self.kalman_correct(&h, &k, innovation, r);
-        self.sigma_last_fix = fix.sigma_rad;
+        k.update_azimuth(&mut self.track, &fix, innovation);
         Considered::Updated(UpdateOutcome {
             innovation_rad: innovation,
             bias_change_radps: 0.0,
@@ -752,84 +653,39 @@ impl BiasFilter {
         gyro_reference_rad: f64,
         source: Source,
     ) -> Considered {
-        match self.settings.method {
-            BiasMethod::Unweighted | BiasMethod::Exponential => {
-                if self.since_update_s(fix.t_ns) >= self.settings.update_interval_s {
-                    Considered::Updated(self.update_from(fix, gyro_reference_rad, source))
-                } else {
-                    Considered::NotDue
-                }
+        let innovation = self.innovation(&fix, gyro_reference_rad, source);
+        let due = match &mut self.method {
+            Method::Kalman(k) => k.admits(&self.settings, &fix, innovation, source),
+            Method::Unweighted(_) | Method::Exponential(_) => {
+                self.since_update_s(fix.t_ns) >= self.settings.update_interval_s
             }
-            BiasMethod::Kalman => {
-                let threshold = self.settings.kalman_update_threshold_deg.to_radians();
-                let innovation = self.innovation(&fix, gyro_reference_rad, source);
-                let s = self.innovation_variance(&source.h(), fix.sigma_rad.powi(2));
-                let gate = threshold.max(3.0 * s.sqrt());
-                let (count, low, high) = self.rejected;
-                let consistent = self.settings.kalman_max_rejections > 0
-                    && count >= self.settings.kalman_max_rejections
-                    && innovation.max(high) - innovation.min(low) < 6f64.to_radians();
-                if consistent {
-                    // The filter drifted (or started wrong): accept, with
-                    // the disagreement as its own uncertainty.
-                    self.p.m11 += innovation * innovation;
-                }
-                // Beyond the threshold of the paper the filter wants the fix,
-                // but only one its own uncertainty can explain: a fix 3
-                // sigmas off is a disturbance the detection missed.
-                if innovation.abs() <= gate || consistent {
-                    self.rejected = (0, 0.0, 0.0);
-                    Considered::Updated(self.update_from(fix, gyro_reference_rad, source))
-                } else {
-                    self.rejected = if count == 0 {
-                        (1, innovation, innovation)
-                    } else {
-                        (count + 1, low.min(innovation), high.max(innovation))
-                    };
-                    Considered::Rejected {
-                        innovation_rad: innovation,
-                    }
-                }
-            }
+        };
+        match (due, self.settings.method) {
+            (true, _) => Considered::Updated(self.update_from(fix, gyro_reference_rad, source)),
+            (false, BiasMethod::Kalman) => Considered::Rejected {
+                innovation_rad: innovation,
+            },
+            (false, _) => Considered::NotDue,
         }
     }
 
     /// The Kalman filter's compass deviation, rad (0 for the other methods):
     /// what it expects a compass fix to read above φ*.
     pub fn deviation(&self) -> f64 {
-        self.deviation
+        match &self.method {
+            Method::Kalman(k) => k.deviation,
+            _ => 0.0,
+        }
     }
 
     /// Measurement less its prediction: φ* (averaged as the fix is, in
     /// `gyro_reference_rad`), plus the deviation for a Kalman compass fix.
     fn innovation(&self, fix: &AzimuthFix, gyro_reference_rad: f64, source: Source) -> f64 {
-        let deviation = match (self.settings.method, source) {
-            (BiasMethod::Kalman, Source::Compass) => self.deviation,
-            _ => 0.0,
+        let deviation = match source {
+            Source::Compass => self.deviation(),
+            Source::Course => 0.0,
         };
         wrap_pi(fix.azimuth_rad - gyro_reference_rad - deviation)
-    }
-
-    /// H P Hᵀ + r.
-    fn innovation_variance(&self, h: &RowVector4<f64>, r: f64) -> f64 {
-        (h * self.p).dot(h) + r
-    }
-
-    /// The Kalman gain P Hᵀ / (H P Hᵀ + r).
-    fn gain(&self, h: &RowVector4<f64>, r: f64) -> Vector4<f64> {
-        self.p * h.transpose() / self.innovation_variance(h, r)
-    }
-
-    /// Applies gain `k` to `innovation`; Joseph form, which keeps P
-    /// symmetric and positive for any gain (also one with a state held).
-    fn kalman_correct(&mut self, h: &RowVector4<f64>, k: &Vector4<f64>, innovation: f64, r: f64) {
-        self.azimuth = wrap_two_pi(self.azimuth + k.x * innovation);
-        self.bias += (k.y + k.z) * innovation;
-        self.wander += k.z * innovation;
-        self.deviation += k.w * innovation;
-        let a = Matrix4::identity() - k * h;
-        let p = a * self.p * a.transpose() + k * k.transpose() * r;
-        self.p = (p + p.transpose()) * 0.5;
     }
 
     /// Updates with a compass azimuth. `gyro_reference_rad` is the gyro
@@ -847,67 +703,29 @@ impl BiasFilter {
     ) -> UpdateOutcome {
         let innovation = self.innovation(&fix, gyro_reference_rad, source);
         let interval = self.since_update_s(fix.t_ns).max(1e-3);
-        let bias_before = self.bias;
-        match self.settings.method {
-            BiasMethod::Unweighted => {
-                // (3.8): the drift accumulated since the last update is the
-                // mean bias change times ΔT; (3.9): φ* back onto the compass.
-                let delta_b = -innovation / interval;
-                self.bias += delta_b;
-                self.sigma_bias0 = unweighted_bias_variance(
-                    fix.sigma_rad,
+        let bias_before = self.track.bias;
+        let sigma_rate = self.sigma_rate();
+        let track = &mut self.track;
+        match &mut self.method {
+            Method::Unweighted(u) => u.update(track, &fix, innovation, interval, sigma_rate),
+            Method::Exponential(e) => {
+                e.update(
+                    &self.settings,
+                    track,
+                    &fix,
+                    innovation,
                     interval,
-                    self.samples_since_update.max(1.0),
-                    self.sigma_rate(),
-                )
-                .sqrt();
-                self.initialised = true;
-                self.azimuth = wrap_two_pi(self.azimuth + innovation);
-                self.updates = self.updates.saturating_add(1);
+                    sigma_rate,
+                );
             }
-            BiasMethod::Exponential => {
-                // (3.14): b* = (1−α)·b_{j+1} + α·b*_j with b_{j+1} = b*_j + Δb;
-                // (3.16): φ* corrected by (1−α) of the drift.
-                let alpha = self.settings.exponential_alpha;
-                let delta_b = -innovation / interval;
-                // Law of variance propagation through (3.14) and (3.16):
-                // e⁺ = α·e⁻ + (1−α)·n, β⁺ = β + (1−α)(e⁻ − n)/ΔT, with e⁻
-                // the azimuth error before the update and n the fix error.
-                let [[c00, c01], [_, c11]] =
-                    self.exponential_covariance_after(interval, self.samples_since_update);
-                let a = (1.0 - alpha) / interval;
-                let (h0, h1) = (1.0 - alpha, -(1.0 - alpha) / interval);
-                let r = fix.sigma_rad * fix.sigma_rad;
-                let n01 = alpha * (a * c00 + c01) + h0 * h1 * r;
-                let next = [
-                    [alpha * alpha * c00 + h0 * h0 * r, n01],
-                    [n01, a * a * c00 + 2.0 * a * c01 + c11 + h1 * h1 * r],
-                ];
-                self.exp_c = next;
-                self.bias += (1.0 - alpha) * delta_b;
-                self.azimuth = wrap_two_pi(self.azimuth + (1.0 - alpha) * innovation);
-                self.updates = self.updates.saturating_add(1);
-                self.dt_update_s = if self.updates == 1 {
-                    interval
-                } else {
-                    0.7 * self.dt_update_s + 0.3 * interval
-                };
-            }
-            BiasMethod::Kalman => {
-                let r = fix.sigma_rad * fix.sigma_rad;
-                let h = source.h();
-                let k = self.gain(&h, r);
-                self.kalman_correct(&h, &k, innovation, r);
-                self.updates = self.updates.saturating_add(1);
-            }
+            Method::Kalman(k) => k.update(track, &fix, innovation, source),
         }
-        self.sigma_last_fix = fix.sigma_rad;
-        self.samples_since_update = 0.0;
-        self.last_update_ns = Some(fix.t_ns);
-        self.aligned = true;
+        track.samples_since_update = 0.0;
+        track.last_update_ns = Some(fix.t_ns);
+        track.aligned = true;
         UpdateOutcome {
             innovation_rad: innovation,
-            bias_change_radps: self.bias - bias_before,
+            bias_change_radps: track.bias - bias_before,
         }
     }
 }
@@ -1012,7 +830,10 @@ mod tests {
             }
         }
         let floor = settings.kalman_noise_floor_deg2.to_radians().to_radians();
-        assert!(f.p.m11 >= floor, "P_φφ {} under the floor {floor}", f.p.m11);
+        let Method::Kalman(k) = f.method else {
+            panic!("not the Kalman filter");
+        };
+        assert!(k.p.m11 >= floor, "P_φφ {} under the floor {floor}", k.p.m11);
     }
 
     #[test]
