@@ -451,48 +451,12 @@ impl StepDetector {
 
     /// A candidate peak, confirmed: a step of the current bout (queued), or
     /// one of a new bout's opening, held until its third step (then all of
-    /// the opening's steps are queued).
+    /// the opening's steps are queued). A lone peak (a weight shift, a
+    /// bump) is not a step: a bout opens with two peaks held for the third,
+    /// and an older opening that never got its third is dropped.
     fn confirm(&mut self, candidate: Candidate) {
-        let Candidate { t_ns, peak, .. } = candidate;
-        self.confirmed_ns = Some(t_ns);
-        let max_interval_ns = (self.settings.max_interval_s * 1e9) as u64;
-        let peak = Peak {
-            t_ns,
-            peak,
-            variance_m2ps4: self.accumulator.variance(),
-            peak_to_peak_mps2: (self.accumulator.max - self.accumulator.min).max(0.0),
-        };
-        self.accumulator = Accumulator::default();
-        let previous = self.last_step_ns;
-        let interval_s = previous.map(|last| t_ns.saturating_sub(last) as f64 * 1e-9);
-        let within_max = previous.is_some_and(|last| t_ns.saturating_sub(last) <= max_interval_ns);
-        // A peak long after the walker's own period is past a pause (the
-        // walk has ended, a turn on the spot, a missed step): it starts a
-        // new bout. Lone bumps while standing, each under `max_interval_s`
-        // after the last, cannot then chain into steps.
-        let in_bout = within_max
-            && match (interval_s, self.intervals.period_s()) {
-                (Some(d), Some(period)) => d <= self.settings.pause_periods * period,
-                _ => true,
-            };
-        self.last_step_ns = Some(t_ns);
-        // The envelope follows every confirmed peak, steps or not; it
-        // decays between them.
-        self.peak_average = if self.peak_average > 0.0 {
-            0.8 * self.peak_average + 0.2 * peak.peak
-        } else {
-            peak.peak
-        };
-        // The period spans short pauses (its median is robust to them) and
-        // starts afresh after a long one.
-        match interval_s {
-            Some(d) if within_max => self.intervals.push(d),
-            _ => self.intervals = Intervals::default(),
-        }
+        let (peak, interval_s, in_bout) = self.register(candidate);
         if !in_bout {
-            // A lone peak (a weight shift, a bump) is not a step: a bout
-            // opens with two peaks held for the third. An older opening
-            // that never got its third is dropped here.
             self.opening = Some(Opening {
                 first: peak,
                 second: None,
@@ -510,12 +474,61 @@ impl StepDetector {
             });
             return;
         };
+        self.complete_opening(opening.first, second, peak);
+    }
+
+    /// The confirmed peak, the interval since the last one, s, and whether
+    /// it continues the bout. A peak long after the walker's own period is
+    /// past a pause (the walk has ended, a turn on the spot, a missed step):
+    /// it starts a new bout, so that lone bumps while standing, each under
+    /// `max_interval_s` after the last, cannot chain into steps. The
+    /// envelope follows every confirmed peak, steps or not, and decays
+    /// between them; the period spans short pauses (its median is robust to
+    /// them) and starts afresh after a long one.
+    fn register(&mut self, candidate: Candidate) -> (Peak, Option<f64>, bool) {
+        let Candidate { t_ns, peak, .. } = candidate;
+        self.confirmed_ns = Some(t_ns);
+        let max_interval_ns = (self.settings.max_interval_s * 1e9) as u64;
+        let peak = Peak {
+            t_ns,
+            peak,
+            variance_m2ps4: self.accumulator.variance(),
+            peak_to_peak_mps2: (self.accumulator.max - self.accumulator.min).max(0.0),
+        };
+        self.accumulator = Accumulator::default();
+        let previous = self.last_step_ns;
+        let interval_s = previous.map(|last| t_ns.saturating_sub(last) as f64 * 1e-9);
+        let within_max = previous.is_some_and(|last| t_ns.saturating_sub(last) <= max_interval_ns);
+        let in_bout = within_max
+            && match (interval_s, self.intervals.period_s()) {
+                (Some(d), Some(period)) => d <= self.settings.pause_periods * period,
+                _ => true,
+            };
+        self.last_step_ns = Some(t_ns);
+        self.peak_average = if self.peak_average > 0.0 {
+            0.8 * self.peak_average + 0.2 * peak.peak
+        } else {
+            peak.peak
+        };
+        match interval_s {
+            Some(d) if within_max => self.intervals.push(d),
+            _ => self.intervals = Intervals::default(),
+        }
+        (peak, interval_s, in_bout)
+    }
+
+    /// An opening's third peak. When the first came long before the other
+    /// two, it was a lone bump before a pause (the opening's own rhythm is
+    /// the only period yet): the bout opens with the other two. Otherwise
+    /// gait initiation: the push-off that starts the first swing lifts the
+    /// body like a heel strike, but weaker, and so does the foot set down
+    /// before it; the walker's first heel strikes are still weak too (the
+    /// gait is accelerating), so the opening's peaks are judged against the
+    /// third, not against each other.
+    fn complete_opening(&mut self, first: Peak, second: Peak, peak: Peak) {
         let since = |a: &Peak, b: &Peak| b.t_ns.saturating_sub(a.t_ns) as f64 * 1e-9;
-        let (early, late) = (since(&opening.first, &second), since(&second, &peak));
+        let (early, late) = (since(&first, &second), since(&second, &peak));
         if early > self.settings.pause_periods * late {
-            // The first peak was a lone bump before a pause (the opening's
-            // own rhythm is the only period yet): the bout opens with the
-            // other two.
             self.intervals = Intervals::default();
             self.intervals.push(late);
             self.opening = Some(Opening {
@@ -524,14 +537,9 @@ impl StepDetector {
             });
             return;
         }
-        // Gait initiation: the push-off that starts the first swing lifts
-        // the body like a heel strike, but weaker, and so does the foot
-        // set down before it. The walker's first heel strikes are still
-        // weak too (the gait is accelerating), so the opening's peaks are
-        // judged against the third, not against each other.
         let initiation = self.settings.initiation_fraction * peak.peak;
         let mut last_step: Option<Peak> = None;
-        for p in [opening.first, second] {
+        for p in [first, second] {
             if p.peak >= initiation {
                 self.emit(p, last_step.map_or(0.0, |l| since(&l, &p)));
                 last_step = Some(p);
