@@ -83,6 +83,36 @@ pub fn fit_horizontal_with(
     let (mx, my) = points
         .iter()
         .fold((0.0, 0.0), |(x, y), p| (x + p.hx_ut / n, y + p.hy_ut / n));
+    let (ata, atb) = normal_equations(points, model, mx, my);
+    let sol = ata.lu().solve(&atb).ok_or(FitError::Degenerate)?;
+    let (calibration, centre) = calibration_of_conic(sol.into(), model, Vector2::new(mx, my))?;
+    let coverage_deg = coverage_deg(points, centre.x, centre.y);
+    if coverage_deg < MIN_COVERAGE_DEG {
+        return Err(FitError::PoorCoverage(coverage_deg));
+    }
+    let residual = radius_residual(points, &calibration, n);
+    if residual > max_residual {
+        return Err(FitError::PoorResidual {
+            residual,
+            limit: max_residual,
+        });
+    }
+    Ok(CalibrationFit {
+        calibration,
+        residual,
+        coverage_deg,
+        samples: points.len(),
+    })
+}
+
+/// The normal equations of the conic's least squares, the points centred
+/// on (`mx`, `my`); the paper's model fixes the cross term at zero.
+fn normal_equations(
+    points: &[Horizontal],
+    model: HorizontalModel,
+    mx: f64,
+    my: f64,
+) -> (Matrix5<f64>, Vector5<f64>) {
     let mut ata = Matrix5::<f64>::zeros();
     let mut atb = Vector5::<f64>::zeros();
     for p in points {
@@ -97,11 +127,19 @@ pub fn fit_horizontal_with(
         atb -= row * (x * x);
     }
     if model == HorizontalModel::Paper {
-        // The cross term is fixed at zero.
         ata.m11 = 1.0;
     }
-    let sol = ata.lu().solve(&atb).ok_or(FitError::Degenerate)?;
-    let [b, c, d, e, f]: [f64; 5] = sol.into();
+    (ata, atb)
+}
+
+/// The correction of the conic [B, C, D, E, F] fitted about `mean`, and
+/// the ellipse's centre. The semi-axes are 1/√λ; their geometric mean is
+/// the radius kept.
+fn calibration_of_conic(
+    [b, c, d, e, f]: [f64; 5],
+    model: HorizontalModel,
+    mean: Vector2<f64>,
+) -> Result<(HorizontalCalibration, Vector2<f64>), FitError> {
     let q = Matrix2::new(1.0, b / 2.0, b / 2.0, c);
     if !(q.determinant() > 0.0) {
         return Err(FitError::Degenerate);
@@ -116,7 +154,6 @@ pub fn fit_horizontal_with(
     if eigen.eigenvalues.iter().any(|l| !(*l > 0.0)) {
         return Err(FitError::Degenerate);
     }
-    // Semi-axes 1/√λ; their geometric mean is the radius kept.
     let radius = eigen
         .eigenvalues
         .iter()
@@ -127,7 +164,7 @@ pub fn fit_horizontal_with(
         * Matrix2::from_diagonal(&eigen.eigenvalues.map(f64::sqrt))
         * eigen.eigenvectors.transpose()
         * radius;
-    let centre = centre + Vector2::new(mx, my);
+    let centre = centre + mean;
     let offset = -(m * centre);
     let calibration = HorizontalCalibration {
         x_sf: m.m11,
@@ -143,28 +180,17 @@ pub fn fit_horizontal_with(
     if !calibration.is_valid() {
         return Err(FitError::Degenerate);
     }
-    let coverage_deg = coverage_deg(points, centre.x, centre.y);
-    if coverage_deg < MIN_COVERAGE_DEG {
-        return Err(FitError::PoorCoverage(coverage_deg));
-    }
+    Ok((calibration, centre))
+}
+
+/// The relative spread of the calibrated intensity over the `n` points.
+fn radius_residual(points: &[Horizontal], calibration: &HorizontalCalibration, n: f64) -> f64 {
     let (sum, sum_sq) = points.iter().fold((0.0, 0.0), |(s, s2), p| {
         let r = calibration.apply(*p).norm();
         (s + r, s2 + r * r)
     });
     let mean = sum / n;
-    let residual = ((sum_sq / n - mean * mean).max(0.0)).sqrt() / mean;
-    if residual > max_residual {
-        return Err(FitError::PoorResidual {
-            residual,
-            limit: max_residual,
-        });
-    }
-    Ok(CalibrationFit {
-        calibration,
-        residual,
-        coverage_deg,
-        samples: points.len(),
-    })
+    ((sum_sq / n - mean * mean).max(0.0)).sqrt() / mean
 }
 
 /// 360° minus the largest angular gap between samples seen from the centre.
