@@ -109,6 +109,30 @@ pub fn fit_ellipsoid(
     if !(scale > 1e-9) {
         return Err(EllipsoidError::Degenerate);
     }
+    let (ata, atb) = quadric_normal_equations(points, mean, scale);
+    let v = ata.lu().solve(&atb).ok_or(EllipsoidError::Degenerate)?;
+    let calibration = calibration_of_quadric(v.into(), mean, scale)?;
+    let (coverage, residual) = coverage_and_residual(points, &calibration, n);
+    if coverage < 0.03 {
+        return Err(EllipsoidError::PoorCoverage(coverage));
+    }
+    if residual > max_residual {
+        return Err(EllipsoidError::PoorResidual(residual));
+    }
+    Ok(EllipsoidFit {
+        calibration,
+        residual,
+        coverage,
+    })
+}
+
+/// The normal equations of the quadric's least squares, the points
+/// centred on `mean` and divided by `scale`.
+fn quadric_normal_equations(
+    points: &[Vector3<f64>],
+    mean: Vector3<f64>,
+    scale: f64,
+) -> (SMatrix<f64, 9, 9>, SVector<f64, 9>) {
     let mut ata = SMatrix::<f64, 9, 9>::zeros();
     let mut atb = SVector::<f64, 9>::zeros();
     for p in points {
@@ -127,8 +151,17 @@ pub fn fit_ellipsoid(
         ata += row * row.transpose();
         atb += row;
     }
-    let v = ata.lu().solve(&atb).ok_or(EllipsoidError::Degenerate)?;
-    let [xx, yy, zz, xy, xz, yz, gx, gy, gz]: [f64; 9] = v.into();
+    (ata, atb)
+}
+
+/// The correction of the quadric fitted about `mean` at `scale`: W =
+/// M^{1/2} scaled to the mean radius, a sphere of the radius the unit
+/// measured on average (the geometric mean of the semi-axes).
+fn calibration_of_quadric(
+    [xx, yy, zz, xy, xz, yz, gx, gy, gz]: [f64; 9],
+    mean: Vector3<f64>,
+    scale: f64,
+) -> Result<IronCalibration, EllipsoidError> {
     let a = Matrix3::new(xx, xy, xz, xy, yy, yz, xz, yz, zz);
     let g = Vector3::new(gx, gy, gz);
     let a_inv = a.try_inverse().ok_or(EllipsoidError::Degenerate)?;
@@ -142,8 +175,6 @@ pub fn fit_ellipsoid(
     if eigen.eigenvalues.iter().any(|l| !(*l > 0.0)) {
         return Err(EllipsoidError::Degenerate);
     }
-    // W = M^{1/2} scaled to the mean radius: a sphere of the radius the
-    // unit measured on average (the geometric mean of the semi-axes).
     let sqrt_m = eigen.eigenvectors
         * Matrix3::from_diagonal(&eigen.eigenvalues.map(f64::sqrt))
         * eigen.eigenvectors.transpose();
@@ -157,14 +188,22 @@ pub fn fit_ellipsoid(
     let offset = mean + centre_q * scale;
     // Row-major, as the configuration writes it (nalgebra's arrays are columns).
     let matrix: [[f64; 3]; 3] = w.transpose().into();
-    let calibration = IronCalibration {
+    Ok(IronCalibration {
         enabled: true,
         offset_ut: [offset.x, offset.y, offset.z],
         matrix,
-    };
-    // Coverage: spread of the corrected directions about their mean, along
-    // the weakest axis. A turn about one axis leaves the directions on a
-    // cone, flat along that axis, where scale and offset trade off.
+    })
+}
+
+/// Coverage: spread of the corrected directions about their mean, along
+/// the weakest axis (a turn about one axis leaves the directions on a
+/// cone, flat along that axis, where scale and offset trade off); and the
+/// relative spread of the corrected radius, over the `n` points.
+fn coverage_and_residual(
+    points: &[Vector3<f64>],
+    calibration: &IronCalibration,
+    n: f64,
+) -> (f64, f64) {
     let mut directions = Vec::with_capacity(points.len());
     let (mut sum_r, mut sum_r2) = (0.0, 0.0);
     for p in points {
@@ -182,19 +221,9 @@ pub fn fit_ellipsoid(
         a + d * d.transpose()
     }) / n;
     let coverage = SymmetricEigen::new(spread).eigenvalues.min();
-    if coverage < 0.03 {
-        return Err(EllipsoidError::PoorCoverage(coverage));
-    }
     let mean_r = sum_r / n;
     let residual = (sum_r2 / n - mean_r * mean_r).max(0.0).sqrt() / mean_r;
-    if residual > max_residual {
-        return Err(EllipsoidError::PoorResidual(residual));
-    }
-    Ok(EllipsoidFit {
-        calibration,
-        residual,
-        coverage,
-    })
+    (coverage, residual)
 }
 
 #[cfg(test)]
