@@ -342,6 +342,14 @@ struct Track {
     aligned: bool,
 }
 
+/// What is known before any measurement: the sigmas of the azimuth (rad)
+/// and of the bias (rad/s).
+#[derive(Debug, Clone, Copy)]
+struct Prior {
+    azimuth_sigma_rad: f64,
+    bias_sigma_radps: f64,
+}
+
 /// The method in use, with its own state.
 #[derive(Debug, Clone, Copy)]
 enum Method {
@@ -361,14 +369,14 @@ pub struct BiasFilter {
 impl BiasFilter {
     /// A filter with `settings`, azimuth unknown until the first alignment.
     pub fn new(settings: BiasSettings) -> Self {
-        let sigma_b0 = settings.initial_bias_sigma_dps.to_radians();
-        let sigma_a0 = settings.initial_azimuth_sigma_deg.to_radians();
+        let prior = Prior {
+            azimuth_sigma_rad: settings.initial_azimuth_sigma_deg.to_radians(),
+            bias_sigma_radps: settings.initial_bias_sigma_dps.to_radians(),
+        };
         let method = match settings.method {
-            BiasMethod::Unweighted => Method::Unweighted(UnweightedBias::new(sigma_a0, sigma_b0)),
-            BiasMethod::Exponential => {
-                Method::Exponential(ExponentialBias::new(&settings, sigma_a0, sigma_b0))
-            }
-            BiasMethod::Kalman => Method::Kalman(KalmanBias::new(&settings, sigma_a0, sigma_b0)),
+            BiasMethod::Unweighted => Method::Unweighted(UnweightedBias::new(prior)),
+            BiasMethod::Exponential => Method::Exponential(ExponentialBias::new(&settings, prior)),
+            BiasMethod::Kalman => Method::Kalman(KalmanBias::new(&settings, prior)),
         };
         Self {
             settings,

@@ -2,7 +2,7 @@
 //! bias, φ* corrected by (1−α) of the drift, its error covariance
 //! propagated exactly through the update.
 
-use super::{AzimuthFix, BiasSettings, Track};
+use super::{AzimuthFix, BiasSettings, Prior, Track};
 use crate::angles::wrap_two_pi;
 
 /// Covariance of (azimuth error, bias error), (rad, rad/s).
@@ -19,15 +19,11 @@ pub(super) struct ExponentialBias {
 }
 
 impl ExponentialBias {
-    pub(super) fn new(
-        settings: &BiasSettings,
-        sigma_azimuth0_rad: f64,
-        sigma_bias0_radps: f64,
-    ) -> Self {
+    pub(super) fn new(settings: &BiasSettings, prior: Prior) -> Self {
         Self {
             c: [
-                [sigma_azimuth0_rad * sigma_azimuth0_rad, 0.0],
-                [0.0, sigma_bias0_radps * sigma_bias0_radps],
+                [prior.azimuth_sigma_rad * prior.azimuth_sigma_rad, 0.0],
+                [0.0, prior.bias_sigma_radps * prior.bias_sigma_radps],
             ],
             dt_update_s: settings.update_interval_s,
         }

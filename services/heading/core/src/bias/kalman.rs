@@ -2,7 +2,7 @@
 //! azimuth, the bias's turn-on offset (held), its first-order Gauss-Markov
 //! wander, and the compass deviation (see the parent module).
 
-use super::{AzimuthFix, BiasSettings, Source, Track, wander_variance};
+use super::{AzimuthFix, BiasSettings, Prior, Source, Track, wander_variance};
 use crate::angles::wrap_two_pi;
 use nalgebra::{Matrix4, RowVector4, Vector4};
 
@@ -33,17 +33,13 @@ pub(super) struct KalmanBias {
 }
 
 impl KalmanBias {
-    pub(super) fn new(
-        settings: &BiasSettings,
-        sigma_azimuth0_rad: f64,
-        sigma_bias0_radps: f64,
-    ) -> Self {
+    pub(super) fn new(settings: &BiasSettings, prior: Prior) -> Self {
         Self {
             wander: 0.0,
             deviation: 0.0,
             p: Matrix4::from_diagonal(&Vector4::new(
-                sigma_azimuth0_rad * sigma_azimuth0_rad,
-                sigma_bias0_radps * sigma_bias0_radps,
+                prior.azimuth_sigma_rad * prior.azimuth_sigma_rad,
+                prior.bias_sigma_radps * prior.bias_sigma_radps,
                 wander_variance(settings),
                 0.0,
             )),

@@ -1,7 +1,7 @@
 //! The unweighted method, eqs. (3.6)-(3.13): the compass taken as true at
 //! each update, the drift since the last one read as the bias change.
 
-use super::{AzimuthFix, Track, unweighted_azimuth_variance, unweighted_bias_variance};
+use super::{AzimuthFix, Prior, Track, unweighted_azimuth_variance, unweighted_bias_variance};
 use crate::angles::wrap_two_pi;
 
 /// The unweighted method's own state.
@@ -14,10 +14,10 @@ pub(super) struct UnweightedBias {
 }
 
 impl UnweightedBias {
-    pub(super) fn new(sigma_azimuth0_rad: f64, sigma_bias0_radps: f64) -> Self {
+    pub(super) fn new(prior: Prior) -> Self {
         Self {
-            sigma_bias0_radps,
-            sigma_last_fix_rad: sigma_azimuth0_rad,
+            sigma_bias0_radps: prior.bias_sigma_radps,
+            sigma_last_fix_rad: prior.azimuth_sigma_rad,
         }
     }
 
