@@ -12,6 +12,14 @@
 //! verdict over the last steps, the bias filter's prediction and update,
 //! online hard-iron refinement, GNSS course use, and the step's azimuth of
 //! walk.
+//!
+//! One file per step, each with its own state, in the order they run:
+//! [`propagation`] (sample checks, attitude, gyro), [`measurement`] (the
+//! compass and its sigma), [`window`] (step windows and their history),
+//! [`gate`] (disturbance verdict, quarantine, refusals, realignment),
+//! [`fusion`] (the bias filter's prediction and fixes), [`calibration`]
+//! (turn, profile, online hard iron), [`course`] (GNSS-course aiding) and
+//! [`output`] (the fused azimuth, the step's azimuth and flags).
 
 mod calibration;
 mod course;
