@@ -327,10 +327,10 @@ pub enum Considered {
 #[derive(Debug, Clone, Copy)]
 struct Track {
     /// Gyro azimuth φ*, rad.
-    azimuth: f64,
+    azimuth_rad: f64,
     /// Bias b (b* for the exponential filter), rad/s; for the Kalman
     /// filter the offset o plus the wander w.
-    bias: f64,
+    bias_radps: f64,
     /// Updates since initialisation (j).
     updates: u32,
     /// Time of the last update, ns.
@@ -381,8 +381,8 @@ impl BiasFilter {
         Self {
             settings,
             track: Track {
-                azimuth: 0.0,
-                bias: 0.0,
+                azimuth_rad: 0.0,
+                bias_radps: 0.0,
                 updates: 0,
                 last_update_ns: None,
                 samples_since_update: 0.0,
@@ -411,12 +411,12 @@ impl BiasFilter {
 
     /// The gyro azimuth φ*, rad in [0, 2π).
     pub fn azimuth(&self) -> f64 {
-        wrap_two_pi(self.track.azimuth)
+        wrap_two_pi(self.track.azimuth_rad)
     }
 
     /// The bias estimate, rad/s.
     pub fn bias(&self) -> f64 {
-        self.track.bias
+        self.track.bias_radps
     }
 
     /// True once the bias was initialised (3.5) or updated.
@@ -476,7 +476,7 @@ impl BiasFilter {
         if !(bias_radps.is_finite() && sigma_radps.is_finite()) {
             return;
         }
-        self.track.bias = bias_radps;
+        self.track.bias_radps = bias_radps;
         let sigma_bias0 = sigma_radps.max(1e-9);
         match &mut self.method {
             Method::Kalman(k) => k.initialise_bias(&self.settings, sigma_bias0),
@@ -506,7 +506,7 @@ impl BiasFilter {
         }
         let current = self.sigma_bias().max(1e-9).powi(2);
         let weight = current / (current + r);
-        self.track.bias += weight * (bias_radps - self.track.bias);
+        self.track.bias_radps += weight * (bias_radps - self.track.bias_radps);
         let sigma_bias0 = (current * r / (current + r)).sqrt();
         match &mut self.method {
             Method::Unweighted(u) => u.set_bias_sigma(sigma_bias0),
@@ -521,7 +521,7 @@ impl BiasFilter {
     /// The fix is a compass's: the Kalman filter's deviation starts afresh
     /// (zero, with its prior sigma), and φ* is off by it.
     pub fn align(&mut self, fix: AzimuthFix) {
-        self.track.azimuth = fix.azimuth_rad;
+        self.track.azimuth_rad = fix.azimuth_rad;
         match &mut self.method {
             Method::Kalman(k) => k.align(&fix),
             Method::Unweighted(u) => u.align(&fix),
@@ -537,8 +537,8 @@ impl BiasFilter {
     pub fn propagate(&mut self, yaw_rate_radps: f64, dt_s: f64) {
         let sigma_rate = self.sigma_rate();
         let t = &mut self.track;
-        let turn = (yaw_rate_radps - t.bias) * dt_s;
-        t.azimuth = wrap_two_pi(t.azimuth + turn);
+        let turn = (yaw_rate_radps - t.bias_radps) * dt_s;
+        t.azimuth_rad = wrap_two_pi(t.azimuth_rad + turn);
         t.samples_since_update += 1.0;
         t.dt_mean_s = 0.99 * t.dt_mean_s + 0.01 * dt_s;
         if let Method::Kalman(k) = &mut self.method {
@@ -559,8 +559,8 @@ impl BiasFilter {
     pub fn propagate_block(&mut self, integral_rad: f64, seconds: f64, samples: f64) {
         let sigma_rate = self.sigma_rate();
         let t = &mut self.track;
-        let turn = integral_rad - t.bias * seconds;
-        t.azimuth = wrap_two_pi(t.azimuth + turn);
+        let turn = integral_rad - t.bias_radps * seconds;
+        t.azimuth_rad = wrap_two_pi(t.azimuth_rad + turn);
         t.samples_since_update += samples;
         if let Method::Kalman(k) = &mut self.method {
             k.propagate_block(turn, seconds, samples, sigma_rate);
@@ -621,7 +621,7 @@ impl BiasFilter {
         let before = *self;
         let considered = self.consider_unchecked(fix, gyro_reference_rad, source);
         if let Considered::Updated(outcome) = considered
-            && self.track.bias.abs() > self.settings.max_bias_dps.to_radians()
+            && self.track.bias_radps.abs() > self.settings.max_bias_dps.to_radians()
         {
             *self = before;
             return Considered::Rejected {
@@ -681,7 +681,7 @@ impl BiasFilter {
     /// what it expects a compass fix to read above φ*.
     pub fn deviation(&self) -> f64 {
         match &self.method {
-            Method::Kalman(k) => k.deviation,
+            Method::Kalman(k) => k.deviation_rad,
             _ => 0.0,
         }
     }
@@ -711,7 +711,7 @@ impl BiasFilter {
     ) -> UpdateOutcome {
         let innovation = self.innovation(&fix, gyro_reference_rad, source);
         let interval = self.since_update_s(fix.t_ns).max(1e-3);
-        let bias_before = self.track.bias;
+        let bias_before = self.track.bias_radps;
         let sigma_rate = self.sigma_rate();
         let track = &mut self.track;
         match &mut self.method {
@@ -733,7 +733,7 @@ impl BiasFilter {
         track.aligned = true;
         UpdateOutcome {
             innovation_rad: innovation,
-            bias_change_radps: track.bias - bias_before,
+            bias_change_radps: track.bias_radps - bias_before,
         }
     }
 }

@@ -105,8 +105,8 @@ impl ExponentialBias {
             [alpha * alpha * c00 + h0 * h0 * r, n01],
             [n01, a * a * c00 + 2.0 * a * c01 + c11 + h1 * h1 * r],
         ];
-        track.bias += (1.0 - alpha) * delta_b;
-        track.azimuth = wrap_two_pi(track.azimuth + (1.0 - alpha) * innovation);
+        track.bias_radps += (1.0 - alpha) * delta_b;
+        track.azimuth_rad = wrap_two_pi(track.azimuth_rad + (1.0 - alpha) * innovation);
         track.updates = track.updates.saturating_add(1);
         self.dt_update_s = if track.updates == 1 {
             interval

@@ -18,9 +18,9 @@ struct Rejections {
 #[derive(Debug, Clone, Copy)]
 pub(super) struct KalmanBias {
     /// The wander w, rad/s (the bias b is o + w).
-    wander: f64,
+    wander_radps: f64,
     /// The compass deviation d (compass = φ + d + noise), rad.
-    pub(super) deviation: f64,
+    pub(super) deviation_rad: f64,
     /// Covariance of (φ, o, w, d) (rad, rad/s, rad/s, rad); `m23` is row 2,
     /// column 3 (nalgebra's names).
     pub(super) p: Matrix4<f64>,
@@ -35,8 +35,8 @@ pub(super) struct KalmanBias {
 impl KalmanBias {
     pub(super) fn new(settings: &BiasSettings, prior: Prior) -> Self {
         Self {
-            wander: 0.0,
-            deviation: 0.0,
+            wander_radps: 0.0,
+            deviation_rad: 0.0,
             p: Matrix4::from_diagonal(&Vector4::new(
                 prior.azimuth_sigma_rad * prior.azimuth_sigma_rad,
                 prior.bias_sigma_radps * prior.bias_sigma_radps,
@@ -67,7 +67,7 @@ impl KalmanBias {
     /// The sum o + w is known to σ, its split not: Var(o) = σ² + σ_w²,
     /// Cov(o, w) = −σ_w², Var(w) = σ_w².
     pub(super) fn initialise_bias(&mut self, settings: &BiasSettings, sigma_bias0_radps: f64) {
-        self.wander = 0.0;
+        self.wander_radps = 0.0;
         let (b, w) = (sigma_bias0_radps.powi(2), wander_variance(settings));
         for k in [1, 2] {
             self.p.fill_row(k, 0.0);
@@ -81,7 +81,7 @@ impl KalmanBias {
 
     /// A direct measurement of the bias state, variance `r`.
     pub(super) fn observe_bias(&mut self, track: &mut Track, bias_radps: f64, r: f64) {
-        let innovation = bias_radps - track.bias;
+        let innovation = bias_radps - track.bias_radps;
         let h = RowVector4::new(0.0, 1.0, 1.0, 0.0);
         let k = self.gain(&h, r);
         self.correct(track, &h, &k, innovation, r);
@@ -90,7 +90,7 @@ impl KalmanBias {
     /// Errors of (φ, d) after φ := φ + d + n and d := 0: (d + n, −d).
     pub(super) fn align(&mut self, fix: &AzimuthFix) {
         let d = self.systematic_rad * self.systematic_rad;
-        self.deviation = 0.0;
+        self.deviation_rad = 0.0;
         for k in [0, 3] {
             self.p.fill_row(k, 0.0);
             self.p.fill_column(k, 0.0);
@@ -145,9 +145,9 @@ impl KalmanBias {
             0.0, 0.0, decay, 0.0,
             0.0, 0.0, 0.0,   rho,
         );
-        track.bias -= (1.0 - decay) * self.wander;
-        self.wander *= decay;
-        self.deviation *= rho;
+        track.bias_radps -= (1.0 - decay) * self.wander_radps;
+        self.wander_radps *= decay;
+        self.deviation_rad *= rho;
         let q = settings
             .kalman_driving_noise_deg2ps
             .to_radians()
@@ -277,10 +277,10 @@ impl KalmanBias {
         innovation: f64,
         r: f64,
     ) {
-        track.azimuth = wrap_two_pi(track.azimuth + k.x * innovation);
-        track.bias += (k.y + k.z) * innovation;
-        self.wander += k.z * innovation;
-        self.deviation += k.w * innovation;
+        track.azimuth_rad = wrap_two_pi(track.azimuth_rad + k.x * innovation);
+        track.bias_radps += (k.y + k.z) * innovation;
+        self.wander_radps += k.z * innovation;
+        self.deviation_rad += k.w * innovation;
         let a = Matrix4::identity() - k * h;
         let p = a * self.p * a.transpose() + k * k.transpose() * r;
         self.p = (p + p.transpose()) * 0.5;

@@ -59,7 +59,7 @@ impl UnweightedBias {
         sigma_rate: f64,
     ) {
         let delta_b = -innovation / interval;
-        track.bias += delta_b;
+        track.bias_radps += delta_b;
         self.sigma_bias0_radps = unweighted_bias_variance(
             fix.sigma_rad,
             interval,
@@ -68,7 +68,7 @@ impl UnweightedBias {
         )
         .sqrt();
         track.initialised = true;
-        track.azimuth = wrap_two_pi(track.azimuth + innovation);
+        track.azimuth_rad = wrap_two_pi(track.azimuth_rad + innovation);
         track.updates = track.updates.saturating_add(1);
         self.sigma_last_fix_rad = fix.sigma_rad;
     }

@@ -58,7 +58,7 @@ impl HeadingEstimator {
     /// The bias filter's prediction over the window (since the previous
     /// one ended), unless the compass alone is in use.
     pub(super) fn predict_bias(&mut self, t_ns: u64, w: &Window, previous: Option<StepRecord>) {
-        let duration = previous.map_or(w.seconds, |p| t_ns.saturating_sub(p.t_ns) as f64 * 1e-9);
+        let duration = previous.map_or(w.seconds_s, |p| t_ns.saturating_sub(p.t_ns) as f64 * 1e-9);
         if self.settings.azimuth_source != AzimuthSource::Compass {
             self.fusion.filter.predict_step(duration);
         }
@@ -74,8 +74,9 @@ impl HeadingEstimator {
         gyro_mean: f64,
         rms_ut: f64,
     ) {
-        let (c_stride, g_stride) =
-            stride.map_or((reading.azimuth_rad, gyro_mean), |s| (s.compass, s.gyro));
+        let (c_stride, g_stride) = stride.map_or((reading.azimuth_rad, gyro_mean), |s| {
+            (s.compass_rad, s.gyro_rad)
+        });
         let fix = self.compass_fix(t_ns, reading, c_stride, rms_ut);
         let threshold = self.requalify_threshold();
         let quarantined = self.quarantined(t_ns);
@@ -175,11 +176,11 @@ impl HeadingEstimator {
         }
         let m = &self.motion;
         filter.propagate_block(
-            m.raw_integral_rad - good.raw_integral,
-            m.seconds_s - good.seconds,
+            m.raw_integral_rad - good.raw_integral_rad,
+            m.seconds_s - good.seconds_s,
             m.samples.saturating_sub(good.samples) as f64,
         );
-        filter.predict_step(m.seconds_s - good.seconds);
+        filter.predict_step(m.seconds_s - good.seconds_s);
         self.fusion.restart_offset_rad = wrap_pi(filter.azimuth() - self.fusion.filter.azimuth());
         self.fusion.filter = filter;
     }
@@ -203,7 +204,7 @@ impl HeadingEstimator {
     /// degrees per second. The sigma is what the compass can tell over the
     /// stretch (its spread, at least the residual, at both ends).
     pub(super) fn straight_line_initialisation(&mut self, w: &Window, compass: Option<f64>) {
-        if self.fusion.filter.bias_known() || self.gate.disturbed || w.seconds <= 0.0 {
+        if self.fusion.filter.bias_known() || self.gate.disturbed || w.seconds_s <= 0.0 {
             return;
         }
         let Some(now) = compass else {
@@ -213,9 +214,9 @@ impl HeadingEstimator {
             return;
         };
         let m = &self.motion;
-        let seconds = m.seconds_s - start.seconds;
-        let turned = start.compass.map_or(0.0, |c| wrap_pi(now - c));
-        let rate = (m.raw_integral_rad - start.raw_integral - turned) / seconds;
+        let seconds = m.seconds_s - start.seconds_s;
+        let turned = start.compass_rad.map_or(0.0, |c| wrap_pi(now - c));
+        let rate = (m.raw_integral_rad - start.raw_integral_rad - turned) / seconds;
         if spread < 3f64.to_radians() && seconds > 0.0 && rate.is_finite() {
             let samples = m.samples.saturating_sub(start.samples);
             let (b, sigma) = initial_bias(
@@ -242,8 +243,8 @@ impl HeadingEstimator {
         let mut oldest = None;
         for k in 0..STEPS {
             match self.windows.history.back(k) {
-                Some(r) if r.compass.is_some() => {
-                    spread = spread.max(r.compass.map_or(0.0, |c| wrap_pi(c - now).abs()));
+                Some(r) if r.compass_rad.is_some() => {
+                    spread = spread.max(r.compass_rad.map_or(0.0, |c| wrap_pi(c - now).abs()));
                     oldest = Some(r);
                 }
                 _ => return None,

@@ -159,8 +159,8 @@ impl HeadingEstimator {
     ) -> Judged {
         let (dc, dg) = match (previous, compass) {
             (Some(p), Some(c)) => (
-                p.compass.map_or(0.0, |pc| wrap_pi(c.azimuth_rad - pc)),
-                wrap_pi(pure_mean - p.pure),
+                p.compass_rad.map_or(0.0, |pc| wrap_pi(c.azimuth_rad - pc)),
+                wrap_pi(pure_mean - p.pure_rad),
             ),
             _ => (0.0, 0.0),
         };

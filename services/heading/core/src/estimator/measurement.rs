@@ -121,7 +121,7 @@ impl HeadingEstimator {
                 match w.compass.mean() {
                     Some(mean) => CompassReading {
                         azimuth_rad: mean,
-                        sigma_rad: w.compass_sigma_sum / n,
+                        sigma_rad: w.compass_sigma_sum_rad / n,
                         ..reading
                     },
                     None => reading,

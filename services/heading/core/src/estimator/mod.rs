@@ -302,18 +302,18 @@ impl HeadingEstimator {
                 self.refine_hard_iron(reading.raw);
                 self.learn_misalignment(t_ns, reading.azimuth_rad, judged.gyro_turn_rad);
             }
-            _ if self.fusing() => self.fuse_course(t_ns, stride.map_or(gyro_mean, |s| s.gyro)),
+            _ if self.fusing() => self.fuse_course(t_ns, stride.map_or(gyro_mean, |s| s.gyro_rad)),
             _ => {}
         }
         let compass_rad = compass.map(|c| c.azimuth_rad);
         self.straight_line_initialisation(&w, compass_rad);
         self.windows.history.push(StepRecord {
             t_ns,
-            compass: compass_rad,
-            pure: pure_mean,
+            compass_rad,
+            pure_rad: pure_mean,
             filter: self.fusion.filter,
-            raw_integral: self.motion.raw_integral_rad,
-            seconds: self.motion.seconds_s,
+            raw_integral_rad: self.motion.raw_integral_rad,
+            seconds_s: self.motion.seconds_s,
             samples: self.motion.samples,
         });
         let detected = step?;

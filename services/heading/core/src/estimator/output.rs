@@ -14,8 +14,8 @@ use crate::{AzimuthSource, Flags, HeadingState, Mode, StepOutput, redundancy_pct
 /// Stride-mean azimuths at a step, rad.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub(super) struct Stride {
-    pub(super) compass: f64,
-    pub(super) gyro: f64,
+    pub(super) compass_rad: f64,
+    pub(super) gyro_rad: f64,
 }
 
 /// An azimuth with its sigma and the mode it came from.
@@ -178,21 +178,24 @@ impl HeadingEstimator {
         let previous = previous?;
         let before = self.windows.history.back(1)?;
         let c = compass?;
-        let pc = previous.compass?;
-        let turn = wrap_pi(pure - before.pure) / 4.0;
+        let pc = previous.compass_rad?;
+        let turn = wrap_pi(pure - before.pure_rad) / 4.0;
         Some(Stride {
-            compass: wrap_two_pi(c - wrap_pi(c - pc) / 2.0 + turn),
-            gyro: wrap_two_pi(gyro - wrap_pi(pure - previous.pure) / 2.0 + turn),
+            compass_rad: wrap_two_pi(c - wrap_pi(c - pc) / 2.0 + turn),
+            gyro_rad: wrap_two_pi(gyro - wrap_pi(pure - previous.pure_rad) / 2.0 + turn),
         })
     }
 
     /// The unit's azimuth over a step, its sigma and mode.
     fn step_azimuth(&self, sw: &StepWindow) -> Azimuth {
         let stride = sw.stride;
-        let compass = sw
-            .compass
-            .map(|c| (stride.map_or(c.azimuth_rad, |st| st.compass), c.sigma_rad));
-        let gyro_mean = stride.map_or(sw.gyro_mean, |st| st.gyro);
+        let compass = sw.compass.map(|c| {
+            (
+                stride.map_or(c.azimuth_rad, |st| st.compass_rad),
+                c.sigma_rad,
+            )
+        });
+        let gyro_mean = stride.map_or(sw.gyro_mean, |st| st.gyro_rad);
         let filter = &self.fusion.filter;
         let gyro = (gyro_mean, filter.sigma_azimuth());
         let pi = core::f64::consts::PI;

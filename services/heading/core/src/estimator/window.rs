@@ -15,16 +15,16 @@ use nalgebra::Vector3;
 pub(super) struct StepRecord {
     pub(super) t_ns: u64,
     /// Compass azimuth from the window's mean field and attitude, true north.
-    pub(super) compass: Option<f64>,
+    pub(super) compass_rad: Option<f64>,
     /// Mean of the gyro integrated without updates (ψ): differences of it
     /// are rotations, free of the filter's update jumps.
-    pub(super) pure: f64,
+    pub(super) pure_rad: f64,
     /// The bias filter at the end of the window, and the raw yaw integral,
     /// time and samples so far: a disturbance found later restarts the
     /// bridge from here.
     pub(super) filter: BiasFilter,
-    pub(super) raw_integral: f64,
-    pub(super) seconds: f64,
+    pub(super) raw_integral_rad: f64,
+    pub(super) seconds_s: f64,
     pub(super) samples: u64,
 }
 
@@ -43,9 +43,9 @@ pub(super) struct Window {
     pub(super) fused: CircularMean,
     /// The compass of every sample (true north) and the sum of its sigmas.
     pub(super) compass: CircularMean,
-    pub(super) compass_sigma_sum: f64,
-    pub(super) raw_yaw_integral: f64,
-    pub(super) seconds: f64,
+    pub(super) compass_sigma_sum_rad: f64,
+    pub(super) raw_yaw_integral_rad: f64,
+    pub(super) seconds_s: f64,
 }
 
 impl Window {
@@ -63,9 +63,9 @@ impl Window {
         self.pure.merge(&later.pure);
         self.fused.merge(&later.fused);
         self.compass.merge(&later.compass);
-        self.compass_sigma_sum += later.compass_sigma_sum;
-        self.raw_yaw_integral += later.raw_yaw_integral;
-        self.seconds += later.seconds;
+        self.compass_sigma_sum_rad += later.compass_sigma_sum_rad;
+        self.raw_yaw_integral_rad += later.raw_yaw_integral_rad;
+        self.seconds_s += later.seconds_s;
     }
 }
 
@@ -216,11 +216,11 @@ impl HeadingEstimator {
         w.gyro.add(self.fusion.filter.azimuth());
         if let Some(reading) = self.compass.reading {
             w.compass.add(reading.azimuth_rad);
-            w.compass_sigma_sum += reading.sigma_rad;
+            w.compass_sigma_sum_rad += reading.sigma_rad;
         }
         w.pure.add(self.motion.pure_gyro_rad);
-        w.raw_yaw_integral += motion.yaw_rate_radps * s.dt_s;
-        w.seconds += s.dt_s;
+        w.raw_yaw_integral_rad += motion.yaw_rate_radps * s.dt_s;
+        w.seconds_s += s.dt_s;
     }
 
     /// Windows follow the step detector: each confirmed peak ends one, and
@@ -278,7 +278,7 @@ mod tests {
         Window {
             start_ns,
             samples,
-            seconds: 0.01 * f64::from(samples),
+            seconds_s: 0.01 * f64::from(samples),
             ..Window::default()
         }
     }
@@ -293,7 +293,7 @@ mod tests {
         // The push-off was not a step: the first step takes both windows.
         let first = held.take_until(1_500_000_000).unwrap();
         assert_eq!((first.window.start_ns, first.window.samples), (0, 180));
-        assert!((first.window.seconds - 1.8).abs() < 1e-12);
+        assert!((first.window.seconds_s - 1.8).abs() < 1e-12);
         assert_eq!(first.turned_rad, 0.1);
         let second = held.take_until(2_000_000_000).unwrap().window;
         assert_eq!((second.start_ns, second.samples), (1_800_000_000, 50));
