@@ -49,6 +49,11 @@ fn white_sigma(sigma_rad: f64, residual_rad: f64) -> f64 {
 }
 
 impl HeadingEstimator {
+    /// True when the bias filter fuses the compass (the fused source).
+    pub(super) fn fusing(&self) -> bool {
+        self.settings.azimuth_source == AzimuthSource::Fused
+    }
+
     pub(super) fn since_bias_update_s(&self, t_ns: u64) -> f64 {
         self.fusion
             .last_bias_update_ns

@@ -7,11 +7,11 @@
 use super::HeadingEstimator;
 use super::measurement::CompassReading;
 use super::window::StepRecord;
+use crate::HeadingSettings;
 use crate::angles::{wrap_pi, wrap_two_pi};
 use crate::bias::{AzimuthFix, Considered};
 use crate::compass::Horizontal;
 use crate::disturbance::{DisturbanceDetector, Verdict};
-use crate::{AzimuthSource, HeadingSettings};
 
 /// Windows in a row a compass must agree with the bridged gyro to requalify.
 const REQUALIFY_WINDOWS: u32 = 3;
@@ -225,11 +225,6 @@ impl HeadingEstimator {
         (d.rms_threshold_ut.max(d.norm_threshold_ut)
             / self.calibration.current.apply(raw).norm().max(1.0))
         .atan()
-    }
-
-    /// True when the bias filter fuses the compass (the fused source).
-    pub(super) fn fusing(&self) -> bool {
-        self.settings.azimuth_source == AzimuthSource::Fused
     }
 
     /// A disturbed window: when the disturbance just began the bridge
