@@ -151,14 +151,8 @@ fn calibration_of_conic(
         return Err(FitError::Degenerate);
     }
     let eigen = SymmetricEigen::new(q / k);
-    if eigen.eigenvalues.iter().any(|l| !(*l > 0.0)) {
-        return Err(FitError::Degenerate);
-    }
-    let radius = eigen
-        .eigenvalues
-        .iter()
-        .map(|l| 1.0 / l.sqrt())
-        .product::<f64>()
+    let radius = semi_axes_product(eigen.eigenvalues.as_slice())
+        .ok_or(FitError::Degenerate)?
         .sqrt();
     let m = eigen.eigenvectors
         * Matrix2::from_diagonal(&eigen.eigenvalues.map(f64::sqrt))
@@ -181,6 +175,16 @@ fn calibration_of_conic(
         return Err(FitError::Degenerate);
     }
     Ok((calibration, centre))
+}
+
+/// The product of the semi-axes 1/√λ of a conic or quadric whose form has
+/// the eigenvalues λ; None unless every λ is positive (an ellipse, an
+/// ellipsoid). Its geometric mean is the radius a calibration keeps.
+pub(crate) fn semi_axes_product(eigenvalues: &[f64]) -> Option<f64> {
+    if eigenvalues.iter().any(|l| !(*l > 0.0)) {
+        return None;
+    }
+    Some(eigenvalues.iter().map(|l| 1.0 / l.sqrt()).product::<f64>())
 }
 
 /// The relative spread of the calibrated intensity over the `n` points.

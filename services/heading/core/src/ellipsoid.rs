@@ -4,6 +4,7 @@
 //! mean radius. Needs samples over many attitudes, not only a horizontal
 //! turn; the fit says so when they do not cover enough.
 
+use crate::calibration::semi_axes_product;
 use nalgebra::{Matrix3, SMatrix, SVector, SymmetricEigen, Vector3};
 
 /// A 3-D magnetometer calibration: b = W·(m − h).
@@ -172,18 +173,12 @@ fn calibration_of_quadric(
     }
     let m = a / k;
     let eigen = SymmetricEigen::new(m);
-    if eigen.eigenvalues.iter().any(|l| !(*l > 0.0)) {
-        return Err(EllipsoidError::Degenerate);
-    }
+    let radius = semi_axes_product(eigen.eigenvalues.as_slice())
+        .ok_or(EllipsoidError::Degenerate)?
+        .cbrt();
     let sqrt_m = eigen.eigenvectors
         * Matrix3::from_diagonal(&eigen.eigenvalues.map(f64::sqrt))
         * eigen.eigenvectors.transpose();
-    let radius = eigen
-        .eigenvalues
-        .iter()
-        .map(|l| 1.0 / l.sqrt())
-        .product::<f64>()
-        .cbrt();
     let w = sqrt_m * radius;
     let offset = mean + centre_q * scale;
     // Row-major, as the configuration writes it (nalgebra's arrays are columns).
