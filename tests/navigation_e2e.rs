@@ -278,7 +278,7 @@ fn every_real_recording_replays_and_waist_walks_count_their_footsteps() {
                 // after its last heel strike as `pns eval` closes the loop:
                 // what some walkers did after it (turns on the spot,
                 // shuffles) only counts in the total.
-                let ev = pns::truth_eval::evaluate(&walk, &out.join("track.csv")).unwrap();
+                let ev = pns_datasets::truth_eval::evaluate(&walk, &out.join("track.csv")).unwrap();
                 if ev.walk_step_count_error.unwrap().abs() > 2 {
                     failures.push(format!(
                         "{}: {:?} steps, {:?} footsteps in the walk",

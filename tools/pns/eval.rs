@@ -2,7 +2,7 @@
 //!
 //! - `pns eval --truth DIR --track track.csv [--json]` scores a track
 //!   against the truth in DIR (the formats of `../shared/data` and of
-//!   `pns sim`; see [`crate::truth_eval`]).
+//!   `pns sim`; see [`pns_datasets::truth_eval`]).
 //! - `pns eval heading` runs the simulator scenarios through every way of
 //!   making the azimuth — compass only, gyro only and each fused bias
 //!   method — side by side in one run, and prints heading RMS and
@@ -77,7 +77,7 @@ pub fn run(args: &EvalArgs) -> Result<i32, CliError> {
 }
 
 fn against_truth(truth: &Path, track: &Path, json: bool) -> Result<i32, CliError> {
-    let evaluation = crate::truth_eval::evaluate(truth, track).map_err(CliError)?;
+    let evaluation = pns_datasets::truth_eval::evaluate(truth, track).map_err(CliError)?;
     if json {
         let text = serde_json::to_string_pretty(&evaluation).map_err(CliError::from)?;
         println!("{text}");

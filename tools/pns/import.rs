@@ -3,12 +3,12 @@
 //! - `pns import ipin LOGFILE --axes upright --out input.csv [--landmarks truth-ipin.csv]`
 //! - `pns import csv FILE --mapping map.toml --out input.csv`
 //!
-//! The parsing lives in `pns_formats::import`; this is the command line:
+//! The parsing lives in `pns_datasets::import`; this is the command line:
 //! axis mappings from flags or a mapping file, the report on stderr.
 
 use crate::CliError;
 use clap::{Args, Subcommand};
-use pns_formats::import::{
+use pns_datasets::import::{
     AxisMap, BadRows, ImportReport, Imported, ipin,
     mapped_csv::{self, Directory, Mapping},
 };

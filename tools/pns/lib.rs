@@ -14,7 +14,6 @@ pub mod import;
 pub mod inprocess;
 mod launch;
 pub mod tools;
-pub mod truth_eval;
 
 use cli::{
     Cli, Command, ConfigArgs, DeliveryArg, ReplayArgs, RunArgs, ServiceArgs, ServiceName, SimArgs,

@@ -38,11 +38,12 @@
 //! hacc = "acc"
 //! ```
 
+mod read;
+
 use super::merge::{Series, Streams, merge};
-use super::{
-    AxisMap, BadLine, BadRows, ImportError, ImportReport, Imported, StreamCounts, set_metadata,
-};
+use super::{AxisMap, BadRows, ImportError, ImportReport, Imported, StreamCounts, set_metadata};
 use pns_acquisition_core::GnssFix;
+use read::{Read1, read_file};
 use serde::Deserialize;
 use std::collections::BTreeMap;
 use std::io::Read;
@@ -497,256 +498,6 @@ impl Mapping {
     }
 }
 
-/// One stream's samples as read: time (s, before the shift) and values.
-#[derive(Debug, Default)]
-struct Read1 {
-    samples: Vec<(f64, Vec<f64>)>,
-}
-
-fn resolve(
-    column: &Column,
-    header: Option<&csv::StringRecord>,
-    file: &str,
-    kind: Kind,
-) -> Result<usize, ImportError> {
-    match column {
-        Column::Index(i) => Ok(*i),
-        Column::Name(name) => header
-            .and_then(|h| h.iter().position(|c| c == name))
-            .ok_or_else(|| ImportError::Mapping {
-                origin: file.to_owned(),
-                reason: format!(
-                    "{}: no column named {name:?} in the header{}",
-                    kind.name(),
-                    if header.is_none() {
-                        " (the mapping says there is no header: use indices)"
-                    } else {
-                        ""
-                    }
-                ),
-            }),
-    }
-}
-
-/// Reads the streams of one file (all plans share its layout: the first one's).
-fn read_file(
-    files: &dyn Files,
-    plans: &[&Plan],
-    policy: BadRows,
-    report: &mut ImportReport,
-    out: &mut BTreeMap<u8, Read1>,
-) -> Result<(), ImportError> {
-    let Some(first) = plans.first() else {
-        return Ok(());
-    };
-    let (name, reader) = files
-        .open(first.file.as_deref())
-        .map_err(|source| ImportError::Io {
-            file: files.name(first.file.as_deref()),
-            source,
-        })?;
-    let mut records = csv::ReaderBuilder::new()
-        .has_headers(false)
-        .flexible(true)
-        .trim(csv::Trim::All)
-        .delimiter(first.delimiter)
-        .comment(first.comment)
-        .from_reader(reader)
-        .into_records();
-    let mut header = None;
-    if first.header {
-        match records.next() {
-            Some(Ok(h)) => header = Some(h),
-            Some(Err(e)) => {
-                return Err(ImportError::Mapping {
-                    origin: name,
-                    reason: format!("unreadable header: {e}"),
-                });
-            }
-            None => {
-                return Err(ImportError::MissingStream {
-                    file: name,
-                    stream: "any",
-                });
-            }
-        }
-    }
-    struct Columns {
-        key: u8,
-        kind: Kind,
-        time: usize,
-        time_scale: f64,
-        values: Vec<Option<usize>>,
-        scale: f64,
-        last_t: Option<f64>,
-    }
-    let mut resolved = Vec::with_capacity(plans.len());
-    for p in plans {
-        let mut values = Vec::with_capacity(p.columns.len());
-        for c in &p.columns {
-            values.push(match c {
-                Some(c) => Some(resolve(c, header.as_ref(), &name, p.kind)?),
-                None => None,
-            });
-        }
-        resolved.push(Columns {
-            key: p.kind as u8,
-            kind: p.kind,
-            time: resolve(&p.time, header.as_ref(), &name, p.kind)?,
-            time_scale: p.time_scale,
-            values,
-            scale: p.scale,
-            last_t: None,
-        });
-    }
-    let fields_needed = resolved
-        .iter()
-        .flat_map(|c| c.values.iter().flatten().copied().chain([c.time]))
-        .max()
-        .map_or(0, |m| m + 1);
-    let bad = |report: &mut ImportReport, line: u64, reason: String| {
-        report.bad.push(
-            BadLine {
-                file: name.clone(),
-                line,
-                reason,
-            },
-            policy,
-        )
-    };
-    for record in records {
-        let record = match record {
-            Ok(r) => r,
-            Err(e) => {
-                if let csv::ErrorKind::Io(io) = e.kind() {
-                    return Err(ImportError::Io {
-                        file: name.clone(),
-                        source: std::io::Error::new(io.kind(), io.to_string()),
-                    });
-                }
-                let line = e.position().map_or(0, |p| p.line());
-                bad(report, line, format!("unreadable row: {e}"))?;
-                continue;
-            }
-        };
-        let line = record.position().map_or(0, |p| p.line());
-        if record.iter().all(str::is_empty) {
-            continue;
-        }
-        if record.len() < fields_needed {
-            bad(
-                report,
-                line,
-                format!(
-                    "row has {} fields, the mapping reads {fields_needed} (truncated line?)",
-                    record.len()
-                ),
-            )?;
-            continue;
-        }
-        for c in resolved.iter_mut() {
-            // A stream has a sample on this row when its first value cell is filled.
-            let required = if c.kind == Kind::Gnss {
-                3
-            } else {
-                c.values.len()
-            };
-            let cells: Vec<Option<&str>> = c
-                .values
-                .iter()
-                .map(|i| i.and_then(|i| record.get(i)))
-                .collect();
-            let filled = cells
-                .iter()
-                .take(required)
-                .filter(|s| s.is_some_and(|s| !s.is_empty()))
-                .count();
-            if filled == 0 {
-                continue;
-            }
-            if filled < required {
-                bad(
-                    report,
-                    line,
-                    format!(
-                        "{}: {} of {required} values present (truncated line?)",
-                        c.kind.name(),
-                        filled
-                    ),
-                )?;
-                continue;
-            }
-            let number = |text: Option<&str>, what: &str| -> Result<f64, String> {
-                let text = text.unwrap_or_default();
-                match text.parse::<f64>() {
-                    Ok(v) if v.is_finite() => Ok(v),
-                    Ok(_) => Err(format!("{} {what} is not finite ({text})", c.kind.name())),
-                    Err(_) => Err(format!(
-                        "{} {what} is not a number: {text:?}",
-                        c.kind.name()
-                    )),
-                }
-            };
-            let t = match number(record.get(c.time), "time") {
-                Ok(t) => t * c.time_scale,
-                Err(reason) => {
-                    bad(report, line, reason)?;
-                    continue;
-                }
-            };
-            let mut values = Vec::with_capacity(cells.len());
-            let mut failure = None;
-            for (k, cell) in cells.iter().enumerate() {
-                match cell {
-                    Some(s) if !s.is_empty() => match number(Some(s), "value") {
-                        Ok(v) => values.push(v),
-                        Err(reason) => {
-                            failure = Some(reason);
-                            break;
-                        }
-                    },
-                    // Optional GNSS columns left empty.
-                    _ if k >= required => values.push(f64::NAN),
-                    _ => {
-                        failure = Some(format!("{} value missing", c.kind.name()));
-                        break;
-                    }
-                }
-            }
-            if let Some(reason) = failure {
-                bad(report, line, reason)?;
-                continue;
-            }
-            if let Some(previous) = c.last_t
-                && t <= previous
-            {
-                let what = if t == previous {
-                    "repeats"
-                } else {
-                    "goes back from"
-                };
-                bad(
-                    report,
-                    line,
-                    format!(
-                        "{} time {t} s {what} the previous sample's ({previous} s)",
-                        c.kind.name()
-                    ),
-                )?;
-                continue;
-            }
-            c.last_t = Some(t);
-            if c.kind != Kind::Gnss {
-                for v in values.iter_mut() {
-                    *v *= c.scale;
-                }
-            }
-            out.entry(c.key).or_default().samples.push((t, values));
-        }
-    }
-    Ok(())
-}
-
 /// Imports the files a mapping names. `origin` names the mapping in errors.
 pub fn import(
     files: &dyn Files,
@@ -761,28 +512,7 @@ pub fn import(
     };
     let plans = mapping.plans(origin)?;
     let mut report = ImportReport::default();
-    let mut read: BTreeMap<u8, Read1> = BTreeMap::new();
-    // Streams sharing a file are read together, in one pass.
-    let mut done = vec![false; plans.len()];
-    for (i, plan) in plans.iter().enumerate() {
-        if done.get(i).copied().unwrap_or(true) {
-            continue;
-        }
-        let group: Vec<&Plan> = plans
-            .iter()
-            .enumerate()
-            .filter(|(j, p)| !done.get(*j).copied().unwrap_or(true) && p.file == plan.file)
-            .map(|(_, p)| p)
-            .collect();
-        for (j, p) in plans.iter().enumerate() {
-            if p.file == plan.file
-                && let Some(d) = done.get_mut(j)
-            {
-                *d = true;
-            }
-        }
-        read_file(files, &group, policy, &mut report, &mut read)?;
-    }
+    let read = read_all(files, &plans, policy, &mut report)?;
     let take = |kind: Kind| -> Vec<(f64, Vec<f64>)> {
         read.get(&(kind as u8))
             .map(|r| r.samples.clone())
@@ -807,42 +537,16 @@ pub fn import(
     } else {
         0.0
     };
-    let vectors = |s: &[(f64, Vec<f64>)]| -> Series<[f64; 3]> {
-        s.iter()
-            .filter_map(|(t, v)| match v.as_slice() {
-                [x, y, z, ..] => Some((t - start, [*x, *y, *z])),
-                _ => None,
-            })
-            .collect()
-    };
-    let pressure = take(Kind::Pressure);
-    let gnss = take(Kind::Gnss);
+    let (pressure, gnss) = (take(Kind::Pressure), take(Kind::Gnss));
     let streams = Streams {
-        acc: vectors(&acc),
-        gyro: vectors(&gyro),
-        mag: vectors(&mag),
+        acc: vectors(&acc, start),
+        gyro: vectors(&gyro, start),
+        mag: vectors(&mag, start),
         pressure: pressure
             .iter()
             .filter_map(|(t, v)| v.first().map(|p| (t - start, *p)))
             .collect(),
-        gnss: gnss
-            .iter()
-            .filter_map(|(t, v)| match v.as_slice() {
-                [lat, lon, hacc, alt, speed, course] => Some((
-                    t - start,
-                    GnssFix {
-                        lat_deg: *lat,
-                        lon_deg: *lon,
-                        alt_m: *alt,
-                        hacc_m: *hacc,
-                        vacc_m: f64::NAN,
-                        speed_mps: *speed,
-                        course_deg: *course,
-                    },
-                )),
-                _ => None,
-            })
-            .collect(),
+        gnss: fixes(&gnss, start),
     };
     if streams.acc.iter().any(|(t, _)| *t < 0.0) {
         return Err(ImportError::Mapping {
@@ -862,6 +566,84 @@ pub fn import(
         gnss: gnss.len() as u64,
     };
     report.merge = counts;
+    let metadata = metadata(mapping, origin, &main_name, &axes)?;
+    Ok(Imported {
+        rows,
+        metadata,
+        report,
+    })
+}
+
+/// Reads every stream; streams sharing a file are read together, in one pass.
+fn read_all(
+    files: &dyn Files,
+    plans: &[Plan],
+    policy: BadRows,
+    report: &mut ImportReport,
+) -> Result<BTreeMap<u8, Read1>, ImportError> {
+    let mut read: BTreeMap<u8, Read1> = BTreeMap::new();
+    let mut done = vec![false; plans.len()];
+    for (i, plan) in plans.iter().enumerate() {
+        if done.get(i).copied().unwrap_or(true) {
+            continue;
+        }
+        let group: Vec<&Plan> = plans
+            .iter()
+            .enumerate()
+            .filter(|(j, p)| !done.get(*j).copied().unwrap_or(true) && p.file == plan.file)
+            .map(|(_, p)| p)
+            .collect();
+        for (j, p) in plans.iter().enumerate() {
+            if p.file == plan.file
+                && let Some(d) = done.get_mut(j)
+            {
+                *d = true;
+            }
+        }
+        read_file(files, &group, policy, report, &mut read)?;
+    }
+    Ok(read)
+}
+
+/// Three-axis samples, times shifted by `start`.
+fn vectors(s: &[(f64, Vec<f64>)], start: f64) -> Series<[f64; 3]> {
+    s.iter()
+        .filter_map(|(t, v)| match v.as_slice() {
+            [x, y, z, ..] => Some((t - start, [*x, *y, *z])),
+            _ => None,
+        })
+        .collect()
+}
+
+/// GNSS fixes (lat, lon, hacc, alt, speed, course), times shifted by `start`.
+fn fixes(s: &[(f64, Vec<f64>)], start: f64) -> Series<GnssFix> {
+    s.iter()
+        .filter_map(|(t, v)| match v.as_slice() {
+            [lat, lon, hacc, alt, speed, course] => Some((
+                t - start,
+                GnssFix {
+                    lat_deg: *lat,
+                    lon_deg: *lon,
+                    alt_m: *alt,
+                    hacc_m: *hacc,
+                    vacc_m: f64::NAN,
+                    speed_mps: *speed,
+                    course_deg: *course,
+                },
+            )),
+            _ => None,
+        })
+        .collect()
+}
+
+/// The recording's metadata: where it came from, its axes, and the
+/// mapping's own `[metadata]` keys.
+fn metadata(
+    mapping: &Mapping,
+    origin: &str,
+    main_name: &str,
+    axes: &AxisMap,
+) -> Result<pns_acquisition_core::Metadata, ImportError> {
     let mut metadata = pns_acquisition_core::Metadata::default();
     set_metadata(
         &mut metadata,
@@ -882,11 +664,7 @@ pub fn import(
         }
         set_metadata(&mut metadata, key, text);
     }
-    Ok(Imported {
-        rows,
-        metadata,
-        report,
-    })
+    Ok(metadata)
 }
 
 #[cfg(test)]

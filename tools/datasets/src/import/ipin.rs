@@ -219,41 +219,28 @@ impl Parser<'_> {
             self.report.ignored_lines += 1;
             return Ok(());
         };
-        let needed = tag.needed();
-        let values = fields.get(1..).unwrap_or_default();
-        if values.len() < needed {
-            return self.bad(
-                line,
-                format!(
-                    "{} record has {} fields, needs at least {needed} (truncated line?)",
-                    tag.name(),
-                    values.len()
-                ),
-            );
-        }
-        let mut numbers = Vec::with_capacity(needed);
-        for (k, field) in values.iter().take(needed).enumerate() {
-            match field.parse::<f64>() {
-                Ok(v) if v.is_finite() => numbers.push(v),
-                Ok(_) => {
-                    return self.bad(
-                        line,
-                        format!("{} field {} is not finite ({field})", tag.name(), k + 2),
-                    );
-                }
-                Err(_) => {
-                    return self.bad(
-                        line,
-                        format!("{} field {} is not a number: {field:?}", tag.name(), k + 2),
-                    );
-                }
-            }
-        }
+        let numbers = match numbers(tag, fields.get(1..).unwrap_or_default()) {
+            Ok(numbers) => numbers,
+            Err(reason) => return self.bad(line, reason),
+        };
         let (app, sensor) = match numbers.as_slice() {
             [a, s, ..] => (*a, *s),
             _ => return Ok(()),
         };
         let rest = numbers.get(2..).unwrap_or_default().to_vec();
+        self.push(line, tag, app, sensor, rest)
+    }
+
+    /// Adds one record to its stream, unless it repeats a fix or its time
+    /// does not increase.
+    fn push(
+        &mut self,
+        line: u64,
+        tag: Tag,
+        app: f64,
+        sensor: f64,
+        rest: Vec<f64>,
+    ) -> Result<(), ImportError> {
         let stream = match tag {
             Tag::Acc => &mut self.acc,
             Tag::Gyro => &mut self.gyro,
@@ -308,6 +295,39 @@ impl Parser<'_> {
     }
 }
 
+/// The numbers a record of `tag` needs, or why its fields are unusable.
+fn numbers(tag: Tag, values: &[&str]) -> Result<Vec<f64>, String> {
+    let needed = tag.needed();
+    if values.len() < needed {
+        return Err(format!(
+            "{} record has {} fields, needs at least {needed} (truncated line?)",
+            tag.name(),
+            values.len()
+        ));
+    }
+    let mut numbers = Vec::with_capacity(needed);
+    for (k, field) in values.iter().take(needed).enumerate() {
+        match field.parse::<f64>() {
+            Ok(v) if v.is_finite() => numbers.push(v),
+            Ok(_) => {
+                return Err(format!(
+                    "{} field {} is not finite ({field})",
+                    tag.name(),
+                    k + 2
+                ));
+            }
+            Err(_) => {
+                return Err(format!(
+                    "{} field {} is not a number: {field:?}",
+                    tag.name(),
+                    k + 2
+                ));
+            }
+        }
+    }
+    Ok(numbers)
+}
+
 /// `Wed Jun 14 10:00:58 GMT+02:00 2023` → `2023-06-14`.
 fn parse_header_date(text: &str) -> Option<String> {
     let parts: Vec<&str> = text.split_whitespace().collect();
@@ -354,13 +374,79 @@ fn vectors(raw: &Raw, offset: f64) -> Vec<(f64, [f64; 3])> {
 
 /// Reads an IPIN logfile from `input`; `origin` names it in every message.
 pub fn import<R: BufRead>(
-    mut input: R,
+    input: R,
     origin: &str,
     options: &IpinOptions,
 ) -> Result<IpinImport, ImportError> {
+    let parser = parse(input, origin, options.bad_rows)?;
+    let missing = |stream| ImportError::MissingStream {
+        file: origin.to_owned(),
+        stream,
+    };
+    if parser.acc.sensor.is_empty() {
+        return Err(missing("accelerometer (ACCE)"));
+    }
+    if parser.gyro.sensor.is_empty() {
+        return Err(missing("gyroscope (GYRO)"));
+    }
+    if parser.mag.sensor.is_empty() {
+        return Err(missing("magnetometer (MAGN)"));
+    }
+    let mut delays: Vec<f64> = parser
+        .acc
+        .app
+        .iter()
+        .zip(&parser.acc.sensor)
+        .map(|(a, s)| a - s)
+        .collect();
+    let sensor_to_app = quantile(&mut delays, 0.01).unwrap_or(0.0);
+    let first = parser.acc.sensor.first().copied().unwrap_or(0.0) + sensor_to_app;
+    let shift = (-first).max(0.0);
+
+    let streams = streams(&parser, sensor_to_app + shift, shift, options.without_gnss);
+    let (rows, counts) = merge(&streams, &options.axes);
+    if rows.is_empty() {
+        return Err(ImportError::NoOverlap {
+            file: origin.to_owned(),
+        });
+    }
+    let landmarks = landmarks(&parser.posi, shift);
+    let metadata = metadata(&parser, origin, options, &landmarks, sensor_to_app, shift);
+    let mut report = parser.report;
+    report.samples = StreamCounts {
+        acc: parser.acc.sensor.len() as u64,
+        gyro: parser.gyro.sensor.len() as u64,
+        mag: parser.mag.sensor.len() as u64,
+        pressure: parser.pressure.sensor.len() as u64,
+        gnss: if options.without_gnss {
+            0
+        } else {
+            parser.gnss.sensor.len() as u64
+        },
+    };
+    report.merge = counts;
+    Ok(IpinImport {
+        imported: Imported {
+            rows,
+            metadata,
+            report,
+        },
+        landmarks,
+        phone_model: parser.phone_model,
+        sensor_to_app_s: sensor_to_app,
+        shift_s: shift,
+    })
+}
+
+/// Reads every line: `%` headers, then the records of each stream.
+fn parse<'a, R: BufRead>(
+    mut input: R,
+    origin: &'a str,
+    policy: BadRows,
+) -> Result<Parser<'a>, ImportError> {
     let mut parser = Parser {
         origin,
-        policy: options.bad_rows,
+        policy,
         report: ImportReport::default(),
         acc: Raw::default(),
         gyro: Raw::default(),
@@ -397,32 +483,12 @@ pub fn import<R: BufRead>(
         }
         parser.record(line, text)?;
     }
+    Ok(parser)
+}
 
-    let missing = |stream| ImportError::MissingStream {
-        file: origin.to_owned(),
-        stream,
-    };
-    if parser.acc.sensor.is_empty() {
-        return Err(missing("accelerometer (ACCE)"));
-    }
-    if parser.gyro.sensor.is_empty() {
-        return Err(missing("gyroscope (GYRO)"));
-    }
-    if parser.mag.sensor.is_empty() {
-        return Err(missing("magnetometer (MAGN)"));
-    }
-    let mut delays: Vec<f64> = parser
-        .acc
-        .app
-        .iter()
-        .zip(&parser.acc.sensor)
-        .map(|(a, s)| a - s)
-        .collect();
-    let sensor_to_app = quantile(&mut delays, 0.01).unwrap_or(0.0);
-    let first = parser.acc.sensor.first().copied().unwrap_or(0.0) + sensor_to_app;
-    let shift = (-first).max(0.0);
-    let offset = sensor_to_app + shift;
-
+/// The streams on the app clock: sensors at their sensor time plus
+/// `offset`, GNSS fixes at their app time plus `shift`.
+fn streams(parser: &Parser<'_>, offset: f64, shift: f64, without_gnss: bool) -> Streams {
     let mut streams = Streams {
         acc: vectors(&parser.acc, offset),
         gyro: vectors(&parser.gyro, offset),
@@ -436,7 +502,7 @@ pub fn import<R: BufRead>(
             .collect(),
         gnss: Vec::new(),
     };
-    if !options.without_gnss {
+    if !without_gnss {
         streams.gnss = parser
             .gnss
             .app
@@ -460,19 +526,15 @@ pub fn import<R: BufRead>(
             })
             .collect();
     }
-    let (rows, counts) = merge(&streams, &options.axes);
-    if rows.is_empty() {
-        return Err(ImportError::NoOverlap {
-            file: origin.to_owned(),
-        });
-    }
+    streams
+}
 
-    let landmarks: Vec<Landmark> = parser
-        .posi
-        .app
+/// The POSI records, at their app time plus `shift`.
+fn landmarks(posi: &Raw, shift: f64) -> Vec<Landmark> {
+    posi.app
         .iter()
-        .zip(&parser.posi.sensor)
-        .zip(&parser.posi.values)
+        .zip(&posi.sensor)
+        .zip(&posi.values)
         .filter_map(|((t, counter), v)| match v.as_slice() {
             [lat, lon, floor, building, ..] => Some(Landmark {
                 t_s: t + shift,
@@ -484,31 +546,27 @@ pub fn import<R: BufRead>(
             }),
             _ => None,
         })
-        .collect();
+        .collect()
+}
 
-    let mut report = parser.report;
-    report.samples = StreamCounts {
-        acc: parser.acc.sensor.len() as u64,
-        gyro: parser.gyro.sensor.len() as u64,
-        mag: parser.mag.sensor.len() as u64,
-        pressure: parser.pressure.sensor.len() as u64,
-        gnss: if options.without_gnss {
-            0
-        } else {
-            parser.gnss.sensor.len() as u64
-        },
-    };
-    report.merge = counts;
-
+/// The recording's metadata: its source, axes and time base, and the
+/// date, declination and reference point when they are known.
+fn metadata(
+    parser: &Parser<'_>,
+    origin: &str,
+    options: &IpinOptions,
+    landmarks: &[Landmark],
+    sensor_to_app: f64,
+    shift: f64,
+) -> pns_acquisition_core::Metadata {
     let mut metadata = pns_acquisition_core::Metadata::default();
     let file_name = std::path::Path::new(origin)
         .file_name()
         .map_or_else(|| origin.to_owned(), |n| n.to_string_lossy().into_owned());
-    let model = parser.phone_model.clone();
     set_metadata(
         &mut metadata,
         "source",
-        match &model {
+        match &parser.phone_model {
             Some(m) => format!("IPIN logfile {file_name} ({m})"),
             None => format!("IPIN logfile {file_name}"),
         },
@@ -549,18 +607,7 @@ pub fn import<R: BufRead>(
             set_metadata(&mut metadata, "reference_alt_m", format!("{alt:.3}"));
         }
     }
-
-    Ok(IpinImport {
-        imported: Imported {
-            rows,
-            metadata,
-            report,
-        },
-        landmarks,
-        phone_model: model,
-        sensor_to_app_s: sensor_to_app,
-        shift_s: shift,
-    })
+    metadata
 }
 
 #[cfg(test)]
