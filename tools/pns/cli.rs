@@ -1,5 +1,6 @@
 //! The command line.
 
+pub use crate::options::SystemArgs;
 use clap::{Args, Parser, Subcommand, ValueEnum};
 use std::path::PathBuf;
 
@@ -48,23 +49,6 @@ pub enum Command {
     /// A process of the benchmark (`pns bench` starts these).
     #[command(hide = true)]
     BenchWorker(crate::bench::BenchWorkerArgs),
-}
-
-/// Options every process of a system shares.
-#[derive(Debug, Clone, Args)]
-pub struct SystemArgs {
-    /// Configuration file (default: the built-in config/pns.toml).
-    #[arg(long, value_name = "FILE")]
-    pub config: Option<PathBuf>,
-    /// User profile laid over the configuration (calibrations; `pns calibrate` writes it).
-    #[arg(long, value_name = "FILE")]
-    pub profile: Option<PathBuf>,
-    /// Service-name prefix (overrides [ipc] service_prefix), e.g. `walk2/`.
-    #[arg(long, value_name = "PREFIX")]
-    pub prefix: Option<String>,
-    /// iceoryx2 domain (file prefix; overrides [ipc] domain): a separate system.
-    #[arg(long, value_name = "NAME")]
-    pub domain: Option<String>,
 }
 
 /// How samples travel when a reader falls behind.

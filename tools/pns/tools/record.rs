@@ -13,7 +13,7 @@
 
 use super::{tool_domain, tool_node};
 use crate::CliError;
-use crate::cli::SystemArgs;
+use crate::options::SystemArgs;
 use clap::Args;
 use pns_acquisition::{AcquisitionStage, SourceSpec};
 use pns_acquisition_core::{GnssFix, RawSample};

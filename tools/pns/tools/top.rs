@@ -11,7 +11,7 @@
 
 use super::{tool_domain, tool_node};
 use crate::CliError;
-use crate::cli::SystemArgs;
+use crate::options::SystemArgs;
 use clap::Args;
 use pns_ipc::telemetry::LatencyHistogram;
 use pns_ipc::{Domain, Node, Subscriber, TopicService, WaitSetBuilder, idle, ipc};
