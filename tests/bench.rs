@@ -18,21 +18,10 @@ use std::time::Duration;
 fn pns_bench_measures_all_three_transports_on_the_same_walk() {
     let sb = Sandbox::new("bench");
     let json = sb.path("bench.json");
+    let bench = ["bench", "--duration", "1", "--rates", "1000", "--no-load"];
+    let system = ["--prefix", &sb.prefix, "--domain", TEST_DOMAIN];
     let out = sb.run(
-        &[
-            "bench",
-            "--duration",
-            "1",
-            "--rates",
-            "1000",
-            "--no-load",
-            "--prefix",
-            &sb.prefix,
-            "--domain",
-            TEST_DOMAIN,
-            "--json",
-            json.to_str().unwrap(),
-        ],
+        &[&bench[..], &system, &["--json", arg(&json)]].concat(),
         Duration::from_secs(120),
     );
     assert_success(&out);

@@ -224,22 +224,11 @@ fn deploy_a_refused_rt_setting_stops_pns_run_when_required_and_warns_otherwise()
     )
     .unwrap();
     let run = |config: &Path, out: &str| {
-        sb.run(
-            &[
-                "run",
-                "--config",
-                config.to_str().unwrap(),
-                "--source",
-                "sim:stadium",
-                "--duration",
-                "2",
-                "--speed",
-                "max",
-                "--out",
-                sb.path(out).to_str().unwrap(),
-            ],
-            Duration::from_secs(60),
-        )
+        let args = [
+            &["run", "--config", arg(config)][..],
+            &run_args("sim:stadium", "2", "max")[1..],
+        ];
+        sb.run_out(&args.concat(), &sb.path(out), Duration::from_secs(60))
     };
     let out = run(&strict, "strict");
     let stderr = String::from_utf8_lossy(&out.stderr);

@@ -13,7 +13,7 @@
 
 mod common;
 
-use common::watch::{Watcher, service_pid, signal};
+use common::watch::{self, Seen, Watcher, service_pid, signal};
 use common::*;
 use nix::sys::signal::Signal;
 use pns_acquisition_core::sim::{Scenario, SimSettings, Simulator};
@@ -42,29 +42,32 @@ fn write_config(sb: &Sandbox, name: &str, text: &str) -> PathBuf {
     path
 }
 
-struct Row {
-    t_ns: u64,
-    east: f64,
-    north: f64,
-    health_flags: u32,
+/// A fault test: alone (the serial guard), in its own sandbox, with a
+/// configuration whose walk starts soon.
+fn walk_soon(test: &str) -> (std::sync::MutexGuard<'static, ()>, Sandbox, PathBuf) {
+    let serial = serial();
+    let sb = Sandbox::new(test);
+    let config = write_config(&sb, "walk.toml", WALK_SOON);
+    (serial, sb, config)
 }
 
-fn track(dir: &Path) -> Vec<Row> {
-    let (header, rows) = read_csv(&dir.join("track.csv"));
-    let col = |n: &str| header.iter().position(|h| h == n).unwrap();
-    let (e, n, f) = (col("east_m"), col("north_m"), col("health_flags"));
-    rows.iter()
-        .map(|r| Row {
-            t_ns: pns_acquisition_core::csv_v1::parse_seconds_to_ns(&r[0]).unwrap(),
-            east: r[e].parse().unwrap(),
-            north: r[n].parse().unwrap(),
-            health_flags: r[f].parse().unwrap(),
-        })
-        .collect()
+/// Stops navigation 3 s into `run` for 2 s, then waits for the run to
+/// succeed: when it was stopped and continued, and what `watcher` saw.
+fn stop_navigation(sb: &Sandbox, run: watch::Background, watcher: Watcher) -> (u64, u64, Seen) {
+    let navigation = service_pid(&sb.prefix, "navigation", Duration::from_secs(10));
+    std::thread::sleep(Duration::from_secs(3));
+    let stopped_at = monotonic_ns();
+    signal(navigation, Signal::SIGSTOP);
+    std::thread::sleep(Duration::from_secs(2));
+    let continued_at = monotonic_ns();
+    signal(navigation, Signal::SIGCONT);
+    let (status, stderr) = run.wait(Duration::from_secs(60));
+    assert!(status.success(), "{status:?}\n{stderr}");
+    (stopped_at, continued_at, watcher.stop())
 }
 
 /// Horizontal error of the last row against the simulator's truth.
-fn end_error(settings: &SimSettings, rows: &[Row]) -> f64 {
+fn end_error(settings: &SimSettings, rows: &[TrackRow]) -> f64 {
     let last = rows.last().unwrap();
     let truth = Simulator::new(Scenario::Stadium, settings, 1)
         .unwrap()
@@ -83,9 +86,7 @@ fn sim_settings(config: &Path) -> SimSettings {
 
 #[test]
 fn a_killed_heading_is_seen_dead_restarted_within_a_second_and_the_track_does_not_jump() {
-    let _serial = serial();
-    let sb = Sandbox::new("kill");
-    let config = write_config(&sb, "walk.toml", WALK_SOON);
+    let (_serial, sb, config) = walk_soon("kill");
     let config_s = config.to_str().unwrap();
     let common = [
         "--source",
@@ -161,7 +162,7 @@ fn a_killed_heading_is_seen_dead_restarted_within_a_second_and_the_track_does_no
 
     // Navigation's solutions say the heading was away...
     let rows = track(&out);
-    let flagged: Vec<&Row> = rows
+    let flagged: Vec<&TrackRow> = rows
         .iter()
         .filter(|r| r.health_flags & health_flags::HEADING_DEGRADED != 0)
         .collect();
@@ -199,61 +200,45 @@ fn a_killed_heading_is_seen_dead_restarted_within_a_second_and_the_track_does_no
 
 #[test]
 fn a_stopped_navigation_is_stalled_within_five_periods_and_a_lossless_replay_loses_nothing() {
-    let _serial = serial();
-    let sb = Sandbox::new("stop");
-    let config = write_config(&sb, "walk.toml", WALK_SOON);
+    let (_serial, sb, config) = walk_soon("stop");
     let recording = sb.path("walk");
-    assert_success(&sb.run(
+    let config_s = config.to_str().unwrap();
+    sb.sim(
         &[
-            "sim",
             "--scenario",
             "stadium",
             "--duration",
             "9",
             "--config",
-            config.to_str().unwrap(),
-            "--out",
-            recording.to_str().unwrap(),
+            config_s,
         ],
-        Duration::from_secs(60),
-    ));
+        &recording,
+    );
     let input = recording.join("input.csv");
     let source = format!("replay:{}", input.display());
     let reference = sb.path("reference");
-    assert_success(&sb.run(
-        &[
-            "replay",
-            input.to_str().unwrap(),
-            "--in-process",
-            "--out",
-            reference.to_str().unwrap(),
-        ],
+    assert_success(&sb.replay(
+        &input,
+        &reference,
+        &["--in-process"],
         Duration::from_secs(60),
     ));
 
     let watcher = Watcher::start(&sb.prefix);
     let out = sb.path("stopped");
-    let run = sb.spawn(&[
-        "run",
-        "--source",
-        &source,
-        "--speed",
-        "realtime",
-        "--delivery",
-        "lossless",
-        "--out",
-        out.to_str().unwrap(),
-    ]);
-    let navigation = service_pid(&sb.prefix, "navigation", Duration::from_secs(10));
-    std::thread::sleep(Duration::from_secs(3));
-    let stopped_at = monotonic_ns();
-    signal(navigation, Signal::SIGSTOP);
-    std::thread::sleep(Duration::from_secs(2));
-    let continued_at = monotonic_ns();
-    signal(navigation, Signal::SIGCONT);
-    let (status, stderr) = run.wait(Duration::from_secs(60));
-    assert!(status.success(), "{status:?}\n{stderr}");
-    let seen = watcher.stop();
+    let run = sb.spawn_out(
+        &[
+            "run",
+            "--source",
+            &source,
+            "--speed",
+            "realtime",
+            "--delivery",
+            "lossless",
+        ],
+        &out,
+    );
+    let (stopped_at, continued_at, seen) = stop_navigation(&sb, run, watcher);
 
     // 100 Hz: five sensor periods are 50 ms. Every verdict the supervisor
     // judged from then until SIGCONT says stalled. When it got to judge is
@@ -297,35 +282,17 @@ fn a_stopped_navigation_is_stalled_within_five_periods_and_a_lossless_replay_los
 
 #[test]
 fn a_stopped_navigation_in_live_delivery_drops_samples_and_says_so() {
-    let _serial = serial();
-    let sb = Sandbox::new("stoplive");
-    let config = write_config(&sb, "walk.toml", WALK_SOON);
+    let (_serial, sb, config) = walk_soon("stoplive");
     let watcher = Watcher::start(&sb.prefix);
     let out = sb.path("live");
     // Twice real time: 2 s stopped is 4 s of samples, more than the
     // subscriber buffers hold.
-    let run = sb.spawn(&[
-        "run",
-        "--source",
-        "sim:stadium",
-        "--duration",
-        "16",
-        "--speed",
-        "2x",
-        "--config",
-        config.to_str().unwrap(),
-        "--out",
-        out.to_str().unwrap(),
-    ]);
-    let navigation = service_pid(&sb.prefix, "navigation", Duration::from_secs(10));
-    std::thread::sleep(Duration::from_secs(3));
-    let stopped_at = monotonic_ns();
-    signal(navigation, Signal::SIGSTOP);
-    std::thread::sleep(Duration::from_secs(2));
-    signal(navigation, Signal::SIGCONT);
-    let (status, stderr) = run.wait(Duration::from_secs(60));
-    assert!(status.success(), "{status:?}\n{stderr}");
-    let seen = watcher.stop();
+    let args = run_args("sim:stadium", "16", "2x");
+    let run = sb.spawn_out(
+        &[&args[..], &["--config", config.to_str().unwrap()]].concat(),
+        &out,
+    );
+    let (stopped_at, _, seen) = stop_navigation(&sb, run, watcher);
     assert!(
         seen.first_state(process::NAVIGATION, health_state::STALLED, stopped_at)
             .is_some()
@@ -403,23 +370,10 @@ fn a_cpu_hog_makes_stages_late_or_stalled_but_nothing_dies_and_all_recover() {
     command
         .args(["-n", "19"])
         .arg(env!("CARGO_BIN_EXE_pns"))
-        .args([
-            "run",
-            "--source",
-            "sim:stadium",
-            "--duration",
-            "12",
-            "--speed",
-            "realtime",
-            "--config",
-            config.to_str().unwrap(),
-            "--out",
-            out.to_str().unwrap(),
-            "--prefix",
-            &sb.prefix,
-            "--domain",
-            TEST_DOMAIN,
-        ])
+        .args(run_args("sim:stadium", "12", "realtime"))
+        .args(["--config", arg(&config)])
+        .args(with_out(&["--prefix", &sb.prefix], &out))
+        .args(["--domain", TEST_DOMAIN])
         .env("RUST_LOG", "warn")
         .stdout(std::process::Stdio::null())
         .stderr(std::fs::File::create(sb.path("stderr.txt")).unwrap());
@@ -479,17 +433,7 @@ fn a_process_that_dies_at_every_start_is_backed_off_then_failed_and_the_rest_run
     let _serial = serial();
     let sb = Sandbox::new("crashloop");
     let out = sb.path("crashing");
-    let mut command = sb.pns(&[
-        "run",
-        "--source",
-        "sim:stadium",
-        "--duration",
-        "60",
-        "--speed",
-        "max",
-        "--out",
-        out.to_str().unwrap(),
-    ]);
+    let mut command = sb.pns(&with_out(&run_args("sim:stadium", "60", "max"), &out));
     command.env("FAILPOINTS", "navigation-start=panic");
     let output = wait_with_timeout(
         command

@@ -17,13 +17,12 @@
 )]
 
 mod common;
-mod fake_iio;
 
+use common::fake_iio::*;
 use common::*;
-use fake_iio::*;
 use nix::sys::signal::{Signal, kill};
 use nix::unistd::Pid;
-use pns_ipc::{Delivery, Domain, ipc};
+use pns_ipc::ipc;
 use pns_msgs::{Gnss, fix_type};
 use std::io::Write as _;
 use std::os::unix::process::CommandExt as _;
@@ -242,14 +241,7 @@ fn gpsd_fixes_from_gpsfake_reach_the_gnss_topic_and_survive_a_gpsd_restart() {
             let mut k = 0i64;
             // At most two minutes, whatever happens to the test.
             while !stop.load(Ordering::Relaxed) && k < 12_000 {
-                let mut w = ScanWriter::default();
-                imu_scan(
-                    &mut w,
-                    [0, 0, 4098],
-                    [0; 3],
-                    [2000, 0, 4000],
-                    BOOT_NS + k * 10_000_000,
-                );
+                let w = still_imu_scan(k);
                 if writer.write_all(w.bytes()).is_err() {
                     break;
                 }
@@ -265,15 +257,10 @@ fn gpsd_fixes_from_gpsfake_reach_the_gnss_topic_and_survive_a_gpsd_restart() {
     let log = sb.path("pns.stderr");
     let mut pns = Killed {
         child: sb
-            .pns(&[
-                "run",
-                "--config",
-                config.to_str().unwrap(),
-                "--source",
-                "live",
-                "--out",
-                out_dir.to_str().unwrap(),
-            ])
+            .pns(&with_out(
+                &["run", "--config", arg(&config), "--source", "live"],
+                &out_dir,
+            ))
             .stdout(Stdio::null())
             .stderr(std::fs::File::create(&log).unwrap())
             .spawn()
@@ -282,16 +269,7 @@ fn gpsd_fixes_from_gpsfake_reach_the_gnss_topic_and_survive_a_gpsd_restart() {
     };
 
     // Attach to `gnss` once the supervisor created it.
-    let domain = Domain::new(
-        test_config(),
-        &sb.prefix,
-        Delivery::Live,
-        Duration::from_secs(1),
-    )
-    .unwrap();
-    let node = domain
-        .node::<ipc::Service>(&format!("{}gpsdtest", sb.prefix))
-        .unwrap();
+    let (domain, node) = sb.live_node("gpsdtest", Duration::from_secs(1));
     let start = Instant::now();
     let service = loop {
         match domain.attach::<ipc::Service, Gnss>(&node) {

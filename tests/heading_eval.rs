@@ -32,25 +32,25 @@ fn mean_rms(scenario: Scenario, method: Method, seeds: std::ops::Range<u64>) -> 
 
 /// The default fused heading (Kalman) against the compass alone, where
 /// disturbances matter: the issue asks for 3× (on these seeds urban is at
-/// 3.3×, indoor at 4.4×).
-#[test]
-fn fused_heading_is_three_times_as_good_as_the_compass_alone_on_urban() {
-    let compass = mean_rms(Scenario::Urban, Method::Compass, 2..4);
-    let fused = mean_rms(Scenario::Urban, Method::Kalman, 2..4);
+/// 3.3×, indoor at 4.4×): on seeds 2 and 3 of `scenario`, the fused
+/// heading's RMS is at most a third of the compass alone's.
+fn assert_three_times_as_good(scenario: Scenario, name: &str) {
+    let compass = mean_rms(scenario, Method::Compass, 2..4);
+    let fused = mean_rms(scenario, Method::Kalman, 2..4);
     assert!(
         fused * 3.0 <= compass,
-        "urban: fused {fused:.2}° vs compass only {compass:.2}°"
+        "{name}: fused {fused:.2}° vs compass only {compass:.2}°"
     );
 }
 
 #[test]
+fn fused_heading_is_three_times_as_good_as_the_compass_alone_on_urban() {
+    assert_three_times_as_good(Scenario::Urban, "urban");
+}
+
+#[test]
 fn fused_heading_is_three_times_as_good_as_the_compass_alone_indoors() {
-    let compass = mean_rms(Scenario::Indoor, Method::Compass, 2..4);
-    let fused = mean_rms(Scenario::Indoor, Method::Kalman, 2..4);
-    assert!(
-        fused * 3.0 <= compass,
-        "indoor: fused {fused:.2}° vs compass only {compass:.2}°"
-    );
+    assert_three_times_as_good(Scenario::Indoor, "indoor");
 }
 
 #[test]

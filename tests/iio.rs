@@ -12,11 +12,10 @@
 )]
 
 mod common;
-mod fake_iio;
 
 use approx::assert_relative_eq;
+use common::fake_iio::*;
 use common::*;
-use fake_iio::*;
 use pns_acquisition::live::{LivePull, LiveSample, LiveSource};
 use pns_config::PnsConfig;
 use std::time::Duration;
@@ -164,13 +163,7 @@ fn iio_reads_big_endian_unsigned_shifted_scans_with_offset_and_no_timestamp() {
 fn iio_merges_a_barometer_and_a_magnetometer_device_by_timestamp() {
     let sb = Sandbox::new("iiomerge");
     let tree = FakeIio::new(&sb.dir);
-    let imu = Device::new(0, "acc-gyro")
-        .with(chan("in_accel_x", 0, S16))
-        .with(chan("in_accel_y", 1, S16))
-        .with(chan("in_accel_z", 2, S16))
-        .with(chan("in_anglvel_x", 3, S16))
-        .with(chan("in_anglvel_y", 4, S16))
-        .with(chan("in_anglvel_z", 5, S16))
+    let imu = with_accel_gyro(Device::new(0, "acc-gyro"))
         .with(chan("in_timestamp", 6, TS))
         .attr("in_accel_scale", &ACC_SCALE.to_string())
         .attr("in_anglvel_scale", &GYRO_SCALE.to_string());
@@ -432,16 +425,9 @@ fn iio_live_run_without_its_device_fails_naming_the_path() {
     let tree = FakeIio::new(&sb.dir);
     let config = sb.path("live.toml");
     std::fs::write(&config, tree.config() + IMU_ENTRY).unwrap();
-    let out = sb.run(
-        &[
-            "run",
-            "--config",
-            config.to_str().unwrap(),
-            "--source",
-            "live",
-            "--out",
-            sb.path("run").to_str().unwrap(),
-        ],
+    let out = sb.run_out(
+        &["run", "--config", arg(&config), "--source", "live"],
+        &sb.path("run"),
         Duration::from_secs(60),
     );
     let stderr = String::from_utf8_lossy(&out.stderr);
@@ -523,18 +509,17 @@ fn iio_live_run_streams_a_fake_buffer_through_the_whole_pipeline() {
     )
     .unwrap();
     let live_out = sb.path("live");
-    let result = sb.run(
+    let result = sb.run_out(
         &[
             "run",
             "--config",
-            config.to_str().unwrap(),
+            arg(&config),
             "--source",
             "live",
             "--speed",
             "max",
-            "--out",
-            live_out.to_str().unwrap(),
         ],
+        &live_out,
         Duration::from_secs(120),
     );
     assert_success(&result);
@@ -549,20 +534,17 @@ fn iio_live_run_streams_a_fake_buffer_through_the_whole_pipeline() {
     let sim_out = sb.path("sim");
     let sim_config = sb.path("sim.toml");
     std::fs::write(&sim_config, "[sim.gnss]\nenabled = false\n").unwrap();
-    let result = sb.run(
-        &[
-            "run",
-            "--config",
-            sim_config.to_str().unwrap(),
-            "--source",
-            "sim:stadium",
-            "--duration",
-            &duration.to_string(),
-            "--speed",
-            "max",
-            "--out",
-            sim_out.to_str().unwrap(),
-        ],
+    let duration = duration.to_string();
+    let head = [
+        "run",
+        "--config",
+        arg(&sim_config),
+        "--source",
+        "sim:stadium",
+    ];
+    let result = sb.run_out(
+        &[&head[..], &["--duration", &duration, "--speed", "max"]].concat(),
+        &sim_out,
         Duration::from_secs(120),
     );
     assert_success(&result);
@@ -657,14 +639,7 @@ fn iio_with_a_serial_nmea_receiver_fixes_join_the_next_samples() {
         .unwrap();
     let mut fixes = Vec::new();
     for k in 0..500 {
-        let mut w = ScanWriter::default();
-        imu_scan(
-            &mut w,
-            [0, 0, 4098],
-            [0; 3],
-            [2000, 0, 4000],
-            BOOT_NS + k * 10_000_000,
-        );
+        let w = still_imu_scan(k);
         imu.write_all(w.bytes()).unwrap();
         if let LivePull::Sample(s) = source.pull(Duration::from_millis(100)).unwrap()
             && let Some(fix) = s.raw.gnss

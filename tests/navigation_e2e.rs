@@ -27,38 +27,7 @@ fn truth(scenario: Scenario, seed: u64) -> (Vec<(u64, f64, f64)>, usize) {
     (rows, steps)
 }
 
-struct Row {
-    t_ns: u64,
-    east: f64,
-    north: f64,
-    sigma_east: f64,
-    sigma_north: f64,
-    distance: f64,
-}
-
-fn track(dir: &Path) -> Vec<Row> {
-    let (header, rows) = read_csv(&dir.join("track.csv"));
-    let col = |n: &str| header.iter().position(|h| h == n).unwrap();
-    let (e, n, se, sn, d) = (
-        col("east_m"),
-        col("north_m"),
-        col("sigma_east_m"),
-        col("sigma_north_m"),
-        col("distance_m"),
-    );
-    rows.iter()
-        .map(|r| Row {
-            t_ns: pns_acquisition_core::csv_v1::parse_seconds_to_ns(&r[0]).unwrap(),
-            east: r[e].parse().unwrap(),
-            north: r[n].parse().unwrap(),
-            sigma_east: r[se].parse().unwrap(),
-            sigma_north: r[sn].parse().unwrap(),
-            distance: r[d].parse().unwrap(),
-        })
-        .collect()
-}
-
-fn error_at(truth: &[(u64, f64, f64)], r: &Row) -> f64 {
+fn error_at(truth: &[(u64, f64, f64)], r: &TrackRow) -> f64 {
     let i = truth.partition_point(|t| t.0 < r.t_ns).min(truth.len() - 1);
     (r.east - truth[i].1).hypot(r.north - truth[i].2)
 }
@@ -83,6 +52,21 @@ fn run_sim(sb: &Sandbox, name: &str, scenario: &str, seed: u64, duration: Option
     }
     assert_success(&sb.run(&args, Duration::from_secs(300)));
     out
+}
+
+/// Runs the whole stadium and urban walks (seed 1) in-process and hands
+/// each to `check` with its source name, output directory and route length.
+fn each_whole_walk(sb: &Sandbox, mut check: impl FnMut(Scenario, &str, &Path, f64)) {
+    for (scenario, name) in [
+        (Scenario::Stadium, "sim:stadium"),
+        (Scenario::Urban, "sim:urban"),
+    ] {
+        let out = run_sim(sb, &name.replace(':', "-"), name, 1, None);
+        let walked = Simulator::new(scenario, &SimSettings::default(), 1)
+            .unwrap()
+            .route_length_m();
+        check(scenario, name, &out, walked);
+    }
 }
 
 #[test]
@@ -124,17 +108,10 @@ fn the_reported_sigma_is_honest_over_many_seeds() {
 #[test]
 fn stadium_and_urban_end_within_one_percent_and_count_every_step() {
     let sb = Sandbox::new("navacc");
-    for (scenario, name) in [
-        (Scenario::Stadium, "sim:stadium"),
-        (Scenario::Urban, "sim:urban"),
-    ] {
-        let out = run_sim(&sb, &name.replace(':', "-"), name, 1, None);
+    each_whole_walk(&sb, |scenario, name, out, walked| {
         let (truth, true_steps) = truth(scenario, 1);
-        let t = track(&out);
+        let t = track(out);
         let last = t.last().unwrap();
-        let walked = Simulator::new(scenario, &SimSettings::default(), 1)
-            .unwrap()
-            .route_length_m();
         let error = error_at(&truth, last);
         assert!(
             error < 0.01 * walked,
@@ -146,27 +123,20 @@ fn stadium_and_urban_end_within_one_percent_and_count_every_step() {
             "{name}: {steps} steps, {true_steps} true"
         );
         assert!(last.distance > 0.0);
-    }
+    });
     sb.assert_clean();
 }
 
 #[test]
 fn stadium_and_urban_distance_within_two_percent() {
     let sb = Sandbox::new("navdist");
-    for (scenario, name) in [
-        (Scenario::Stadium, "sim:stadium"),
-        (Scenario::Urban, "sim:urban"),
-    ] {
-        let out = run_sim(&sb, &name.replace(':', "-"), name, 1, None);
-        let walked = Simulator::new(scenario, &SimSettings::default(), 1)
-            .unwrap()
-            .route_length_m();
-        let d = track(&out).last().unwrap().distance;
+    each_whole_walk(&sb, |_, name, out, walked| {
+        let d = track(out).last().unwrap().distance;
         assert!(
             (d - walked).abs() < 0.02 * walked,
             "{name}: {d:.1} m of {walked:.1} m"
         );
-    }
+    });
     sb.assert_clean();
 }
 
@@ -174,20 +144,8 @@ fn stadium_and_urban_distance_within_two_percent() {
 fn impossible_gnss_jumps_and_pressure_spikes_are_survived() {
     let sb = Sandbox::new("navbad");
     let sim_dir = sb.path("sim");
-    assert_success(&sb.run(
-        &[
-            "sim",
-            "--scenario",
-            "stadium",
-            "--duration",
-            "200",
-            "--out",
-            sim_dir.to_str().unwrap(),
-        ],
-        Duration::from_secs(60),
-    ));
-    let text = std::fs::read_to_string(sim_dir.join("input.csv")).unwrap();
-    let mut lines: Vec<String> = text.lines().map(String::from).collect();
+    sb.sim(&["--scenario", "stadium", "--duration", "200"], &sim_dir);
+    let mut lines = input_lines(&sim_dir);
     let header: Vec<String> = lines
         .iter()
         .find(|l| !l.starts_with('#'))
@@ -220,15 +178,7 @@ fn impossible_gnss_jumps_and_pressure_spikes_are_survived() {
     let input = sb.path("bad.csv");
     std::fs::write(&input, lines.join("\n") + "\n").unwrap();
     let out = sb.path("out");
-    assert_success(&sb.run(
-        &[
-            "replay",
-            input.to_str().unwrap(),
-            "--out",
-            out.to_str().unwrap(),
-        ],
-        Duration::from_secs(120),
-    ));
+    assert_success(&sb.replay(&input, &out, &[], Duration::from_secs(120)));
     let (truth, _) = truth(Scenario::Stadium, 1);
     let t = track(&out);
     assert!(!t.is_empty());
@@ -245,11 +195,9 @@ fn impossible_gnss_jumps_and_pressure_spikes_are_survived() {
 
 #[test]
 fn every_real_recording_replays_and_waist_walks_count_their_footsteps() {
-    let Some(data) = data_dir() else {
-        eprintln!("no ../shared/data: skipped");
+    let Some((data, sb)) = data_sandbox("navreal") else {
         return;
     };
-    let sb = Sandbox::new("navreal");
     let (mut detected, mut footsteps) = (0.0, 0.0);
     let mut failures = Vec::new();
     let mut first = true;
@@ -259,18 +207,10 @@ fn every_real_recording_replays_and_waist_walks_count_their_footsteps() {
             let name = walk.file_name().unwrap().to_string_lossy().into_owned();
             let out = sb.path(&format!("{collection}-{name}"));
             let input = walk.join("input.csv");
-            let mut args = vec![
-                "replay",
-                input.to_str().unwrap(),
-                "--out",
-                out.to_str().unwrap(),
-            ];
             // One through the multi-process pipeline, the rest in-process.
-            if !first {
-                args.push("--in-process");
-            }
+            let extra: &[&str] = if first { &[] } else { &["--in-process"] };
             first = false;
-            assert_success(&sb.run(&args, Duration::from_secs(300)));
+            assert_success(&sb.replay(&input, &out, extra, Duration::from_secs(300)));
             let steps = summary(&out)["steps"].as_f64().unwrap();
             assert!(steps > 10.0, "{}: {steps} steps", walk.display());
             if collection == "ipol" {
@@ -304,64 +244,31 @@ fn every_real_recording_replays_and_waist_walks_count_their_footsteps() {
 fn calibrate_steps_writes_the_profile_that_runs_then_use() {
     let sb = Sandbox::new("navcal");
     let sim_dir = sb.path("sim");
-    assert_success(&sb.run(
-        &[
-            "sim",
-            "--scenario",
-            "stadium",
-            "--duration",
-            "120",
-            "--out",
-            sim_dir.to_str().unwrap(),
-        ],
-        Duration::from_secs(60),
-    ));
+    sb.sim(&["--scenario", "stadium", "--duration", "120"], &sim_dir);
     let profile = sb.path("me.toml");
     let input = sim_dir.join("input.csv");
-    let result = sb.run(
-        &[
+    let calibrate = |distance: &str| {
+        let args = [
             "calibrate",
             "steps",
             "--input",
             input.to_str().unwrap(),
             "--distance",
-            "100",
+            distance,
             "--profile",
             profile.to_str().unwrap(),
-        ],
-        Duration::from_secs(120),
-    );
-    assert_success(&result);
+        ];
+        sb.run(&args, Duration::from_secs(120))
+    };
+    assert_success(&calibrate("100"));
     let text = std::fs::read_to_string(&profile).unwrap();
     assert!(text.contains("[navigation.step_model]"), "{text}");
     assert!(text.contains("calibrated = true"), "{text}");
     let out = sb.path("out");
-    assert_success(&sb.run(
-        &[
-            "replay",
-            input.to_str().unwrap(),
-            "--in-process",
-            "--profile",
-            profile.to_str().unwrap(),
-            "--out",
-            out.to_str().unwrap(),
-        ],
-        Duration::from_secs(120),
-    ));
+    let extra = ["--in-process", "--profile", profile.to_str().unwrap()];
+    assert_success(&sb.replay(&input, &out, &extra, Duration::from_secs(120)));
     // A bad distance is a usage error naming the problem.
-    let bad = sb.run(
-        &[
-            "calibrate",
-            "steps",
-            "--input",
-            input.to_str().unwrap(),
-            "--distance",
-            "0",
-            "--profile",
-            profile.to_str().unwrap(),
-        ],
-        Duration::from_secs(120),
-    );
+    let bad = calibrate("0");
     assert_eq!(bad.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&bad.stderr).contains("distance"));
     sb.assert_clean();

@@ -31,7 +31,7 @@ use pns_config::PnsConfig;
 use pns_heading::HeadingStage;
 use pns_ipc::clock::monotonic_ns;
 use pns_ipc::telemetry::ProcessStats;
-use pns_ipc::{Delivery, Domain, Publisher, Subscriber, WaitSetBuilder, idle, ipc};
+use pns_ipc::{Publisher, Subscriber, WaitSetBuilder, idle, ipc};
 use pns_msgs::{Baro, Gnss, Header, Heading, Imu, Message, Nav, Step, process};
 use pns_navigation::NavigationStage;
 use stats_alloc::{INSTRUMENTED_SYSTEM, StatsAlloc};
@@ -206,17 +206,7 @@ impl Pipeline {
 #[test]
 fn the_per_sample_path_of_every_service_allocates_nothing() {
     let sb = common::Sandbox::new("noalloc");
-    let config_ipc = common::test_config();
-    let domain = Domain::new(
-        config_ipc,
-        &sb.prefix,
-        Delivery::Live,
-        Duration::from_millis(100),
-    )
-    .unwrap();
-    let node = domain
-        .node::<ipc::Service>(&format!("{}noalloc", sb.prefix))
-        .unwrap();
+    let (domain, node) = sb.live_node("noalloc", Duration::from_millis(100));
     let imu_s = domain.open::<ipc::Service, Imu>(&node).unwrap();
     let baro_s = domain.open::<ipc::Service, Baro>(&node).unwrap();
     let gnss_s = domain.open::<ipc::Service, Gnss>(&node).unwrap();

@@ -33,20 +33,8 @@ fn stadium_truth_at(t_ns: u64) -> (f64, f64) {
 fn pns_run_spawns_four_processes_and_follows_the_stadium() {
     let sb = Sandbox::new("four");
     let out = sb.path("run");
-    let args = [
-        "run",
-        "--source",
-        "sim:stadium",
-        "--duration",
-        "120",
-        "--speed",
-        "max",
-        "--out",
-    ];
-    let result = sb.run(
-        &[&args[..], &[out.to_str().unwrap()]].concat(),
-        Duration::from_secs(120),
-    );
+    let args = run_args("sim:stadium", "120", "max");
+    let result = sb.run_out(&args, &out, Duration::from_secs(120));
     assert_success(&result);
 
     let s = summary(&out);
@@ -123,21 +111,13 @@ fn in_process_and_multi_process_tracks_are_identical() {
     let sb = Sandbox::new("same");
     let run = |dir: &str, extra: &[&str]| {
         let out = sb.path(dir);
-        let mut args = vec![
-            "run",
-            "--source",
-            "sim:urban",
-            "--duration",
-            "90",
-            "--speed",
-            "max",
-            "--seed",
-            "7",
-        ];
-        args.extend_from_slice(extra);
-        let out_s = out.to_str().unwrap().to_owned();
-        args.extend_from_slice(&["--out", &out_s]);
-        assert_success(&sb.run(&args, Duration::from_secs(120)));
+        let args = [
+            &run_args("sim:urban", "90", "max")[..],
+            &["--seed", "7"],
+            extra,
+        ]
+        .concat();
+        assert_success(&sb.run_out(&args, &out, Duration::from_secs(120)));
         out
     };
     let multi = run("multi", &[]);
@@ -168,20 +148,10 @@ fn sim_then_replay_reproduces_the_run() {
     let sim_dir = sb.path("sim");
     let run_dir = sb.path("run");
     let replay_dir = sb.path("replay");
-    assert_success(&sb.run(
-        &[
-            "sim",
-            "--scenario",
-            "indoor",
-            "--seed",
-            "3",
-            "--duration",
-            "60",
-            "--out",
-            sim_dir.to_str().unwrap(),
-        ],
-        Duration::from_secs(60),
-    ));
+    sb.sim(
+        &["--scenario", "indoor", "--seed", "3", "--duration", "60"],
+        &sim_dir,
+    );
     for f in ["input.csv", "truth.csv", "truth-steps.csv"] {
         assert!(sim_dir.join(f).is_file(), "pns sim wrote no {f}");
     }
@@ -190,32 +160,13 @@ fn sim_then_replay_reproduces_the_run() {
         truth_header.join(","),
         "t_s,east_m,north_m,up_m,heading_deg"
     );
-    assert_success(&sb.run(
-        &[
-            "run",
-            "--source",
-            "sim:indoor",
-            "--seed",
-            "3",
-            "--duration",
-            "60",
-            "--speed",
-            "max",
-            "--out",
-            run_dir.to_str().unwrap(),
-        ],
+    assert_success(&sb.run_out(
+        &[&run_args("sim:indoor", "60", "max")[..], &["--seed", "3"]].concat(),
+        &run_dir,
         Duration::from_secs(120),
     ));
     let input = sim_dir.join("input.csv");
-    assert_success(&sb.run(
-        &[
-            "replay",
-            input.to_str().unwrap(),
-            "--out",
-            replay_dir.to_str().unwrap(),
-        ],
-        Duration::from_secs(120),
-    ));
+    assert_success(&sb.replay(&input, &replay_dir, &[], Duration::from_secs(120)));
     let a = std::fs::read(run_dir.join("track.csv")).unwrap();
     let b = std::fs::read(replay_dir.join("track.csv")).unwrap();
     assert!(a.len() > TRACK_HEADER.len() + 100);
@@ -226,20 +177,8 @@ fn sim_then_replay_reproduces_the_run() {
 
 fn csv_with_a_bad_row(sb: &Sandbox) -> std::path::PathBuf {
     let sim_dir = sb.path("sim");
-    assert_success(&sb.run(
-        &[
-            "sim",
-            "--scenario",
-            "stadium",
-            "--duration",
-            "20",
-            "--out",
-            sim_dir.to_str().unwrap(),
-        ],
-        Duration::from_secs(60),
-    ));
-    let text = std::fs::read_to_string(sim_dir.join("input.csv")).unwrap();
-    let mut lines: Vec<String> = text.lines().map(String::from).collect();
+    sb.sim(&["--scenario", "stadium", "--duration", "20"], &sim_dir);
+    let mut lines = input_lines(&sim_dir);
     // Line 501 (1-based) becomes a row with a NaN.
     let fields: Vec<&str> = lines[500].split(',').collect();
     let mut broken: Vec<String> = fields.iter().map(|s| s.to_string()).collect();
@@ -255,15 +194,7 @@ fn a_bad_csv_row_is_skipped_counted_and_reported_with_its_line_number() {
     let sb = Sandbox::new("badrow");
     let input = csv_with_a_bad_row(&sb);
     let out = sb.path("out");
-    assert_success(&sb.run(
-        &[
-            "replay",
-            input.to_str().unwrap(),
-            "--out",
-            out.to_str().unwrap(),
-        ],
-        Duration::from_secs(60),
-    ));
+    assert_success(&sb.replay(&input, &out, &[], Duration::from_secs(60)));
     let s = summary(&out);
     assert_eq!(s["rows_rejected"], 1);
     let rejected = s["rejected_rows"][0].as_str().unwrap();
@@ -279,18 +210,8 @@ fn a_bad_csv_row_rejects_the_file_when_configured() {
     let config = sb.path("strict.toml");
     std::fs::write(&config, "[acquisition]\nbad_rows = \"reject\"\n").unwrap();
     let out = sb.path("out");
-    let result = sb.run(
-        &[
-            "replay",
-            input.to_str().unwrap(),
-            "--out",
-            out.to_str().unwrap(),
-            "--in-process",
-            "--config",
-            config.to_str().unwrap(),
-        ],
-        Duration::from_secs(60),
-    );
+    let extra = ["--in-process", "--config", config.to_str().unwrap()];
+    let result = sb.replay(&input, &out, &extra, Duration::from_secs(60));
     assert_eq!(result.status.code(), Some(2));
     let stderr = String::from_utf8_lossy(&result.stderr);
     assert!(stderr.contains("bad.csv:501:"), "{stderr}");
@@ -321,15 +242,10 @@ fn children_of(pid: u32) -> Vec<u32> {
 }
 
 fn start_realtime(sb: &Sandbox, out: &std::path::Path) -> std::process::Child {
-    let mut cmd = sb.pns(&[
-        "run",
-        "--source",
-        "sim:stadium",
-        "--speed",
-        "realtime",
-        "--out",
-        out.to_str().unwrap(),
-    ]);
+    let mut cmd = sb.pns(&with_out(
+        &["run", "--source", "sim:stadium", "--speed", "realtime"],
+        out,
+    ));
     use std::os::unix::process::CommandExt;
     cmd.process_group(0);
     cmd.stdout(std::process::Stdio::null())
@@ -373,69 +289,45 @@ fn assert_shuts_down_cleanly(
     sb.assert_clean();
 }
 
-#[test]
-fn sigterm_to_the_supervisor_stops_every_process_and_leaves_nothing_behind() {
-    let sb = Sandbox::new("sigterm");
+/// Starts a realtime system, lets it walk 1.5 s, then `send` a signal to
+/// the supervisor's PID; every process must stop and leave nothing behind.
+fn stops_cleanly_on(test: &str, send: fn(nix::unistd::Pid) -> nix::Result<()>) {
+    let sb = Sandbox::new(test);
     let out = sb.path("out");
     let child = start_realtime(&sb, &out);
     let pid = child.id();
     let children = wait_for_children(pid);
     std::thread::sleep(Duration::from_millis(1500));
-    nix::sys::signal::kill(
-        nix::unistd::Pid::from_raw(pid as i32),
-        nix::sys::signal::Signal::SIGTERM,
-    )
-    .unwrap();
+    send(nix::unistd::Pid::from_raw(pid as i32)).unwrap();
     assert_shuts_down_cleanly(&sb, child, &children, &out);
 }
 
 #[test]
+fn sigterm_to_the_supervisor_stops_every_process_and_leaves_nothing_behind() {
+    stops_cleanly_on("sigterm", |pid| {
+        nix::sys::signal::kill(pid, nix::sys::signal::Signal::SIGTERM)
+    });
+}
+
+#[test]
 fn ctrl_c_on_the_process_group_stops_every_process_and_leaves_nothing_behind() {
-    let sb = Sandbox::new("sigint");
-    let out = sb.path("out");
-    let child = start_realtime(&sb, &out);
-    let pid = child.id();
-    let children = wait_for_children(pid);
-    std::thread::sleep(Duration::from_millis(1500));
     // What a terminal does on Ctrl-C: SIGINT to the whole foreground group.
-    nix::sys::signal::killpg(
-        nix::unistd::Pid::from_raw(pid as i32),
-        nix::sys::signal::Signal::SIGINT,
-    )
-    .unwrap();
-    assert_shuts_down_cleanly(&sb, child, &children, &out);
+    stops_cleanly_on("sigint", |pid| {
+        nix::sys::signal::killpg(pid, nix::sys::signal::Signal::SIGINT)
+    });
 }
 
 #[test]
 fn a_second_system_under_the_same_prefix_is_refused_and_the_first_runs_on() {
     let sb = Sandbox::new("twice");
     let first_out = sb.path("first");
-    let first = sb.spawn(&[
-        "run",
-        "--source",
-        "sim:stadium",
-        "--duration",
-        "5",
-        "--speed",
-        "realtime",
-        "--out",
-        first_out.to_str().unwrap(),
-    ]);
+    let first = sb.spawn_out(&run_args("sim:stadium", "5", "realtime"), &first_out);
     // The first system is up once its last stage is.
     let _ = watch::service_pid(&sb.prefix, "navigation", Duration::from_secs(10));
     let second_out = sb.path("second");
-    let second = sb.run(
-        &[
-            "run",
-            "--source",
-            "sim:stadium",
-            "--duration",
-            "2",
-            "--speed",
-            "max",
-            "--out",
-            second_out.to_str().unwrap(),
-        ],
+    let second = sb.run_out(
+        &run_args("sim:stadium", "2", "max"),
+        &second_out,
         Duration::from_secs(30),
     );
     let stderr = String::from_utf8_lossy(&second.stderr);

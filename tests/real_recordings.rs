@@ -14,7 +14,7 @@
 
 mod common;
 
-use common::{Sandbox, assert_success, data_dir, summary};
+use common::{Sandbox, arg, assert_success, data_sandbox, summary, with_out};
 use std::path::{Path, PathBuf};
 use std::time::Duration;
 
@@ -87,29 +87,20 @@ fn assert_same_rows(got: &Path, want: &Path) {
 
 #[test]
 fn pns_import_ipin_reproduces_the_converted_recordings_and_their_landmarks() {
-    let Some(data) = data_dir() else {
-        eprintln!("no ../shared/data beside the checkout: skipped");
+    let Some((data, sb)) = data_sandbox("importipin") else {
         return;
     };
-    let sb = Sandbox::new("importipin");
     let all = recordings(&data, "ipin");
     assert!(!all.is_empty());
     for dir in all {
         let name = dir.file_name().unwrap().to_string_lossy().into_owned();
         let out = sb.path(&format!("{name}.csv"));
         let landmarks = sb.path(&format!("{name}-truth.csv"));
+        let (logfile, axes) = (dir.join("logfile.txt"), dir.join("truth-meta.json"));
+        let args = ["import", "ipin", arg(&logfile), "--axes-file", arg(&axes)];
         let o = sb
-            .pns(&[
-                "import",
-                "ipin",
-                dir.join("logfile.txt").to_str().unwrap(),
-                "--axes-file",
-                dir.join("truth-meta.json").to_str().unwrap(),
-                "--out",
-                out.to_str().unwrap(),
-                "--landmarks",
-                landmarks.to_str().unwrap(),
-            ])
+            .pns(&with_out(&args, &out))
+            .args(["--landmarks", arg(&landmarks)])
             .output()
             .unwrap();
         assert_success(&o);
@@ -129,11 +120,9 @@ fn pns_import_ipin_reproduces_the_converted_recordings_and_their_landmarks() {
 
 #[test]
 fn pns_import_csv_with_a_mapping_reproduces_a_converted_recording() {
-    let Some(data) = data_dir() else {
-        eprintln!("no ../shared/data beside the checkout: skipped");
+    let Some((data, sb)) = data_sandbox("importcsv") else {
         return;
     };
-    let sb = Sandbox::new("importcsv");
     // A converted Tyrex file, read as "any CSV": its own columns, FRD axes,
     // seconds; the mapping must give back the same rows.
     let dir = data.join("tyrex/Jakob_Nexus5_NoDist_Texting");
@@ -158,18 +147,9 @@ unit = "uT"
     )
     .unwrap();
     let out = sb.path("tyrex.csv");
-    let o = sb
-        .pns(&[
-            "import",
-            "csv",
-            dir.join("input.csv").to_str().unwrap(),
-            "--mapping",
-            mapping.to_str().unwrap(),
-            "--out",
-            out.to_str().unwrap(),
-        ])
-        .output()
-        .unwrap();
+    let input = dir.join("input.csv");
+    let args = ["import", "csv", arg(&input), "--mapping", arg(&mapping)];
+    let o = sb.pns(&with_out(&args, &out)).output().unwrap();
     assert_success(&o);
     assert_same_rows(&out, &dir.join("input.csv"));
 }
@@ -204,25 +184,15 @@ fn logfile_with_bad_lines(logfile: &Path, lines: usize) -> (String, Vec<usize>) 
 
 #[test]
 fn bad_lines_of_a_real_logfile_are_counted_and_named_by_line_and_strict_refuses_them() {
-    let Some(data) = data_dir() else {
-        eprintln!("no ../shared/data beside the checkout: skipped");
+    let Some((data, sb)) = data_sandbox("importbad") else {
         return;
     };
-    let sb = Sandbox::new("importbad");
     let dir = data.join("ipin/Trial21_repetition01");
     let (text, bad) = logfile_with_bad_lines(&dir.join("logfile.txt"), 6000);
     let log = sb.path("bad.txt");
     std::fs::write(&log, text).unwrap();
     let out = sb.path("bad.csv");
-    let args = [
-        "import",
-        "ipin",
-        log.to_str().unwrap(),
-        "--axes",
-        "upright",
-        "--out",
-        out.to_str().unwrap(),
-    ];
+    let args = with_out(&["import", "ipin", arg(&log), "--axes", "upright"], &out);
     let o = sb.pns(&args).output().unwrap();
     assert_success(&o);
     let stderr = String::from_utf8_lossy(&o.stderr);
@@ -253,11 +223,9 @@ fn bad_lines_of_a_real_logfile_are_counted_and_named_by_line_and_strict_refuses_
 
 #[test]
 fn bad_rows_of_a_real_csv_are_rejected_by_replay_with_their_line_numbers() {
-    let Some(data) = data_dir() else {
-        eprintln!("no ../shared/data beside the checkout: skipped");
+    let Some((data, sb)) = data_sandbox("replaybad") else {
         return;
     };
-    let sb = Sandbox::new("replaybad");
     let text = std::fs::read_to_string(data.join("ipol/1-1/input.csv")).unwrap();
     let mut lines: Vec<String> = text.lines().map(str::to_owned).collect();
     let first = lines
@@ -277,16 +245,7 @@ fn bad_rows_of_a_real_csv_are_rejected_by_replay_with_their_line_numbers() {
     let input = sb.path("input.csv");
     std::fs::write(&input, lines.join("\n") + "\n").unwrap();
     let out = sb.path("out");
-    let o = sb.run(
-        &[
-            "replay",
-            input.to_str().unwrap(),
-            "--out",
-            out.to_str().unwrap(),
-            "--in-process",
-        ],
-        Duration::from_secs(300),
-    );
+    let o = sb.replay(&input, &out, &["--in-process"], Duration::from_secs(300));
     assert_success(&o);
     let s = summary(&out);
     assert_eq!(s["rows_rejected"], 4, "{s}");
@@ -310,39 +269,26 @@ fn bad_rows_of_a_real_csv_are_rejected_by_replay_with_their_line_numbers() {
 /// `pns replay` then `pns eval --truth DIR --json` of one recording.
 fn replay_and_eval(sb: &Sandbox, dir: &Path, name: &str) -> serde_json::Value {
     let out = sb.path(name);
-    let o = sb.run(
-        &[
-            "replay",
-            dir.join("input.csv").to_str().unwrap(),
-            "--out",
-            out.to_str().unwrap(),
-            "--in-process",
-        ],
-        Duration::from_secs(600),
-    );
+    let input = dir.join("input.csv");
+    let o = sb.replay(&input, &out, &["--in-process"], Duration::from_secs(600));
     assert_success(&o);
-    let o = sb
-        .pns(&[
-            "eval",
-            "--truth",
-            dir.to_str().unwrap(),
-            "--track",
-            out.join("track.csv").to_str().unwrap(),
-            "--json",
-        ])
-        .output()
-        .unwrap();
-    assert_success(&o);
+    let o = eval(sb, dir, &out.join("track.csv"), &["--json"]);
     serde_json::from_slice(&o.stdout).unwrap()
+}
+
+/// `pns eval --truth DIR --track FILE <extra>`, which must succeed.
+fn eval(sb: &Sandbox, truth: &Path, track: &Path, extra: &[&str]) -> std::process::Output {
+    let args = ["eval", "--truth", arg(truth), "--track", arg(track)];
+    let o = sb.pns(&[&args[..], extra].concat()).output().unwrap();
+    assert_success(&o);
+    o
 }
 
 #[test]
 fn a_waist_worn_walk_counts_its_footsteps_and_closes_its_loop() {
-    let Some(data) = data_dir() else {
-        eprintln!("no ../shared/data beside the checkout: skipped");
+    let Some((data, sb)) = data_sandbox("realipol") else {
         return;
     };
-    let sb = Sandbox::new("realipol");
     // 10 m out, a U-turn, 10 m back, about 35 hand-checked footsteps.
     let e = replay_and_eval(&sb, &data.join("ipol/1-1"), "ipol");
     assert_eq!(e["truth_format"], "ipol");
@@ -357,35 +303,27 @@ fn a_waist_worn_walk_counts_its_footsteps_and_closes_its_loop() {
     let distance = e["distance_error_m"].as_f64().unwrap();
     assert!(distance.abs() < 6.0, "distance off by {distance} m: {e}");
     // The text report says the same.
-    let o = sb
-        .pns(&[
-            "eval",
-            "--truth",
-            data.join("ipol/1-1").to_str().unwrap(),
-            "--track",
-            sb.path("ipol").join("track.csv").to_str().unwrap(),
-        ])
-        .output()
-        .unwrap();
-    assert_success(&o);
+    let track = sb.path("ipol").join("track.csv");
+    let o = eval(&sb, &data.join("ipol/1-1"), &track, &[]);
     let text = String::from_utf8_lossy(&o.stdout);
     assert!(text.contains("p75") && text.contains("steps"), "{text}");
 }
 
+/// [`replay_and_eval`] of the Tyrex walk `walk` in a sandbox of its own
+/// (kept for the assertions), or `None` without the data.
+fn eval_tyrex(test: &str, walk: &str) -> Option<(Sandbox, serde_json::Value)> {
+    let (data, sb) = data_sandbox(test)?;
+    let e = replay_and_eval(&sb, &data.join("tyrex").join(walk), test);
+    Some((sb, e))
+}
+
 #[test]
 fn a_hand_held_walk_keeps_the_unit_heading_against_motion_capture() {
-    let Some(data) = data_dir() else {
-        eprintln!("no ../shared/data beside the checkout: skipped");
-        return;
-    };
-    let sb = Sandbox::new("realtyrex");
     // Two minutes of texting while walking loops in a capture room: turns
     // all the time, an undisturbed field.
-    let e = replay_and_eval(
-        &sb,
-        &data.join("tyrex/Jakob_Nexus5_NoDist_Texting"),
-        "tyrex",
-    );
+    let Some((_sb, e)) = eval_tyrex("realtyrex", "Jakob_Nexus5_NoDist_Texting") else {
+        return;
+    };
     assert_eq!(e["truth_format"], "tyrex");
     let rms = e["heading_rms_deg"].as_f64().unwrap();
     assert!(rms < 10.0, "heading RMS {rms}°: {e}");
@@ -397,20 +335,13 @@ fn a_hand_held_walk_keeps_the_unit_heading_against_motion_capture() {
 
 #[test]
 fn a_phone_swung_in_the_hand_keeps_its_heading_against_motion_capture() {
-    let Some(data) = data_dir() else {
-        eprintln!("no ../shared/data beside the checkout: skipped");
-        return;
-    };
-    let sb = Sandbox::new("realswing");
     // Two minutes of walking loops with the phone swinging in the hand:
     // ±40° of roll and ±30° of pitch every step. A yaw rate taken from a
     // filtered attitude drifted here by 0.5 °/s (RMS 54°); the compass
     // alone scatters by about 15°.
-    let e = replay_and_eval(
-        &sb,
-        &data.join("tyrex/Jakob_Nexus5_NoDist_Swinging"),
-        "swing",
-    );
+    let Some((_sb, e)) = eval_tyrex("realswing", "Jakob_Nexus5_NoDist_Swinging") else {
+        return;
+    };
     let rms = e["heading_rms_deg"].as_f64().unwrap();
     assert!(rms < 22.0, "heading RMS {rms}°: {e}");
 }

@@ -43,17 +43,7 @@ fn signal(child: &Child, s: Signal) {
 /// A simulated walk in real time, in the background (its own process group).
 fn start_realtime(sb: &Sandbox, out: &Path) -> Child {
     use std::os::unix::process::CommandExt;
-    let mut cmd = sb.pns(&[
-        "run",
-        "--source",
-        "sim:stadium",
-        "--speed",
-        "realtime",
-        "--duration",
-        "120",
-        "--out",
-        out.to_str().unwrap(),
-    ]);
+    let mut cmd = sb.pns(&with_out(&run_args("sim:stadium", "120", "realtime"), out));
     cmd.process_group(0)
         .stdout(Stdio::null())
         .stderr(Stdio::piped());
@@ -240,17 +230,7 @@ fn a_stopped_tool_never_holds_up_a_lossless_run() {
         .unwrap();
     let out = sb.path("run");
     let run = sb
-        .pns(&[
-            "run",
-            "--source",
-            "sim:stadium",
-            "--duration",
-            "600",
-            "--speed",
-            "max",
-            "--out",
-            out.to_str().unwrap(),
-        ])
+        .pns(&with_out(&run_args("sim:stadium", "600", "max"), &out))
         .stdout(Stdio::null())
         .stderr(Stdio::piped())
         .spawn()
@@ -309,20 +289,9 @@ fn record_then_replay_reproduces_the_run_byte_for_byte() {
     .spawn()
     .unwrap();
     let run_dir = sb.path("run");
-    assert_success(&sb.run(
-        &[
-            "run",
-            "--source",
-            "sim:indoor",
-            "--seed",
-            "3",
-            "--duration",
-            "60",
-            "--speed",
-            "max",
-            "--out",
-            run_dir.to_str().unwrap(),
-        ],
+    assert_success(&sb.run_out(
+        &[&run_args("sim:indoor", "60", "max")[..], &["--seed", "3"]].concat(),
+        &run_dir,
         Duration::from_secs(120),
     ));
     // It stops by itself once the system has gone.
@@ -342,14 +311,7 @@ fn record_then_replay_reproduces_the_run_byte_for_byte() {
     assert!(track.len() > 2000);
     let replay = |dir: &str, extra: &[&str]| {
         let out = sb.path(dir);
-        let mut args = vec![
-            "replay",
-            rec.to_str().unwrap(),
-            "--out",
-            out.to_str().unwrap(),
-        ];
-        args.extend_from_slice(extra);
-        assert_success(&sb.run(&args, Duration::from_secs(120)));
+        assert_success(&sb.replay(&rec, &out, extra, Duration::from_secs(120)));
         out
     };
     let first = replay("replay1", &[]);
@@ -377,30 +339,19 @@ fn record_then_replay_reproduces_the_run_byte_for_byte() {
 
     // `--source recording:` is the same source.
     let via_run = sb.path("via-run");
-    assert_success(&sb.run(
-        &[
-            "run",
-            "--source",
-            &format!("recording:{}", rec.display()),
-            "--speed",
-            "max",
-            "--in-process",
-            "--out",
-            via_run.to_str().unwrap(),
-        ],
+    let source = format!("recording:{}", rec.display());
+    assert_success(&sb.run_out(
+        &["run", "--source", &source, "--speed", "max", "--in-process"],
+        &via_run,
         Duration::from_secs(120),
     ));
     assert!(read(&via_run.join("track.csv")) == track);
 
     // Exported to CSV v1, the inputs replay to the same track.
     let csv = sb.path("input.csv");
-    assert_success(&sb.run(
-        &[
-            "export",
-            rec.to_str().unwrap(),
-            "--out",
-            csv.to_str().unwrap(),
-        ],
+    assert_success(&sb.run_out(
+        &["export", rec.to_str().unwrap()],
+        &csv,
         Duration::from_secs(60),
     ));
     let text = String::from_utf8(read(&csv)).unwrap();
@@ -416,16 +367,7 @@ fn record_then_replay_reproduces_the_run_byte_for_byte() {
     let rows = text.lines().skip(1).filter(|l| !l.starts_with('#')).count();
     assert_eq!(rows, 6001);
     let from_csv = sb.path("from-csv");
-    assert_success(&sb.run(
-        &[
-            "replay",
-            csv.to_str().unwrap(),
-            "--out",
-            from_csv.to_str().unwrap(),
-            "--in-process",
-        ],
-        Duration::from_secs(120),
-    ));
+    assert_success(&sb.replay(&csv, &from_csv, &["--in-process"], Duration::from_secs(120)));
     assert!(
         read(&from_csv.join("track.csv")) == track,
         "the CSV export loses something"
@@ -480,14 +422,7 @@ fn a_recording_of_another_layout_is_refused_naming_the_topic() {
     small_recording(&path, Some(entries), 0);
     for extra in [&[][..], &["--in-process"][..]] {
         let out = sb.path("o");
-        let mut args = vec![
-            "replay",
-            path.to_str().unwrap(),
-            "--out",
-            out.to_str().unwrap(),
-        ];
-        args.extend_from_slice(extra);
-        let result = sb.run(&args, Duration::from_secs(60));
+        let result = sb.replay(&path, &out, extra, Duration::from_secs(60));
         assert_eq!(result.status.code(), Some(2), "{result:?}");
         let err = String::from_utf8_lossy(&result.stderr);
         assert!(
@@ -517,26 +452,13 @@ fn a_truncated_or_corrupt_recording_names_the_record_and_offset() {
         (&corrupt, "flip.pnsrec: corrupt record 50 at byte"),
     ] {
         let out = sb.path("o");
-        let result = sb.run(
-            &[
-                "replay",
-                file.to_str().unwrap(),
-                "--out",
-                out.to_str().unwrap(),
-                "--in-process",
-            ],
-            Duration::from_secs(60),
-        );
+        let result = sb.replay(file, &out, &["--in-process"], Duration::from_secs(60));
         assert_eq!(result.status.code(), Some(2));
         let err = String::from_utf8_lossy(&result.stderr);
         assert!(err.contains(expect), "{err}");
-        let export = sb.run(
-            &[
-                "export",
-                file.to_str().unwrap(),
-                "--out",
-                sb.path("x.csv").to_str().unwrap(),
-            ],
+        let export = sb.run_out(
+            &["export", file.to_str().unwrap()],
+            &sb.path("x.csv"),
             Duration::from_secs(60),
         );
         assert_eq!(export.status.code(), Some(2));
@@ -544,26 +466,11 @@ fn a_truncated_or_corrupt_recording_names_the_record_and_offset() {
     }
     // A CSV v1 file still replays as before (dispatch on the magic).
     let csv = sb.path("input.csv");
-    assert_success(&sb.run(
-        &[
-            "sim",
-            "--scenario",
-            "stadium",
-            "--duration",
-            "5",
-            "--out",
-            sb.dir.to_str().unwrap(),
-        ],
-        Duration::from_secs(60),
-    ));
-    assert_success(&sb.run(
-        &[
-            "replay",
-            csv.to_str().unwrap(),
-            "--out",
-            sb.path("csv").to_str().unwrap(),
-            "--in-process",
-        ],
+    sb.sim(&["--scenario", "stadium", "--duration", "5"], &sb.dir);
+    assert_success(&sb.replay(
+        &csv,
+        &sb.path("csv"),
+        &["--in-process"],
         Duration::from_secs(60),
     ));
 }
@@ -572,32 +479,11 @@ fn a_truncated_or_corrupt_recording_names_the_record_and_offset() {
 fn plot_writes_png_and_svg_of_a_run_with_its_truth() {
     let sb = Sandbox::new("plot");
     let dir = sb.path("run");
-    assert_success(&sb.run(
-        &[
-            "sim",
-            "--scenario",
-            "urban",
-            "--duration",
-            "60",
-            "--out",
-            dir.to_str().unwrap(),
-        ],
-        Duration::from_secs(60),
-    ));
-    let out = sb.run(
-        &[
-            "run",
-            "--source",
-            "sim:urban",
-            "--duration",
-            "60",
-            "--speed",
-            "max",
-            "--in-process",
-            "--plot",
-            "--out",
-            dir.to_str().unwrap(),
-        ],
+    sb.sim(&["--scenario", "urban", "--duration", "60"], &dir);
+    let args = run_args("sim:urban", "60", "max");
+    let out = sb.run_out(
+        &[&args[..], &["--in-process", "--plot"]].concat(),
+        &dir,
         Duration::from_secs(120),
     );
     assert_success(&out);
@@ -644,19 +530,10 @@ fn plot_writes_png_and_svg_of_a_run_with_its_truth() {
 
     // A plain run directory (track.csv only) still plots, saying what is missing.
     let plain = sb.path("plain");
-    assert_success(&sb.run(
-        &[
-            "run",
-            "--source",
-            "sim:stadium",
-            "--duration",
-            "30",
-            "--speed",
-            "max",
-            "--in-process",
-            "--out",
-            plain.to_str().unwrap(),
-        ],
+    let args = run_args("sim:stadium", "30", "max");
+    assert_success(&sb.run_out(
+        &[&args[..], &["--in-process"]].concat(),
+        &plain,
         Duration::from_secs(120),
     ));
     assert_success(&sb.run(&["plot", plain.to_str().unwrap()], Duration::from_secs(60)));

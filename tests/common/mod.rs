@@ -11,6 +11,7 @@
     clippy::indexing_slicing
 )]
 
+pub mod fake_iio;
 pub mod watch;
 
 use iceoryx2::node::NodeView;
@@ -83,6 +84,58 @@ impl Sandbox {
         wait_with_timeout(child, timeout)
     }
 
+    /// `pns <args> --out <out>` to completion (killed after `timeout`).
+    pub fn run_out(&self, args: &[&str], out: &Path, timeout: Duration) -> Output {
+        self.run(&with_out(args, out), timeout)
+    }
+
+    /// `pns <args> --out <out>` in the background.
+    pub fn spawn_out(&self, args: &[&str], out: &Path) -> watch::Background {
+        self.spawn(&with_out(args, out))
+    }
+
+    /// `pns sim <args> --out <out>`, which must succeed within a minute.
+    pub fn sim(&self, args: &[&str], out: &Path) {
+        let args = [&["sim"][..], args].concat();
+        assert_success(&self.run_out(&args, out, Duration::from_secs(60)));
+    }
+
+    /// `pns replay <input> --out <out> <extra>` to completion (killed
+    /// after `timeout`).
+    pub fn replay(&self, input: &Path, out: &Path, extra: &[&str], timeout: Duration) -> Output {
+        let args = [
+            &[
+                "replay",
+                input.to_str().unwrap(),
+                "--out",
+                out.to_str().unwrap(),
+            ][..],
+            extra,
+        ]
+        .concat();
+        self.run(&args, timeout)
+    }
+
+    /// The sandbox's system in the test domain, live delivery, and a node
+    /// `{prefix}{name}` of the test's own in it.
+    pub fn live_node(
+        &self,
+        name: &str,
+        timeout: Duration,
+    ) -> (pns_ipc::Domain, pns_ipc::Node<ipc::Service>) {
+        let domain = pns_ipc::Domain::new(
+            test_config(),
+            &self.prefix,
+            pns_ipc::Delivery::Live,
+            timeout,
+        )
+        .unwrap();
+        let node = domain
+            .node::<ipc::Service>(&format!("{}{name}", self.prefix))
+            .unwrap();
+        (domain, node)
+    }
+
     /// Asserts that no service or node of this sandbox is left.
     pub fn assert_clean(&self) {
         let config = test_config();
@@ -130,6 +183,47 @@ pub fn data_dir() -> Option<PathBuf> {
     dir.is_dir().then_some(dir)
 }
 
+/// `run --source <source> --duration <duration> --speed <speed>`.
+pub fn run_args<'a>(source: &'a str, duration: &'a str, speed: &'a str) -> Vec<&'a str> {
+    vec![
+        "run",
+        "--source",
+        source,
+        "--duration",
+        duration,
+        "--speed",
+        speed,
+    ]
+}
+
+/// `args`, then `--out <out>`.
+pub fn with_out<'a>(args: &[&'a str], out: &'a Path) -> Vec<&'a str> {
+    let mut all = args.to_vec();
+    all.extend(["--out", out.to_str().unwrap()]);
+    all
+}
+
+/// The lines of the `input.csv` that `pns sim` wrote into `sim_dir`.
+pub fn input_lines(sim_dir: &Path) -> Vec<String> {
+    let text = std::fs::read_to_string(sim_dir.join("input.csv")).unwrap();
+    text.lines().map(String::from).collect()
+}
+
+/// [`data_dir`] and a sandbox for `test`, or `None`, saying that the test
+/// is skipped, when the data is not there.
+pub fn data_sandbox(test: &str) -> Option<(PathBuf, Sandbox)> {
+    let Some(data) = data_dir() else {
+        eprintln!("no ../shared/data beside the checkout: skipped");
+        return None;
+    };
+    Some((data, Sandbox::new(test)))
+}
+
+/// A path as a command-line argument.
+pub fn arg(path: &Path) -> &str {
+    path.to_str().unwrap()
+}
+
 /// True when `program` is an executable file in a directory of `PATH`.
 pub fn on_path(program: &str) -> bool {
     std::env::var_os("PATH")
@@ -174,6 +268,49 @@ pub fn assert_success(out: &Output) {
 pub fn summary(dir: &Path) -> serde_json::Value {
     let text = std::fs::read_to_string(dir.join("summary.json")).expect("summary.json");
     serde_json::from_str(&text).unwrap()
+}
+
+/// One row of a run's `track.csv`: the columns the tests judge.
+#[derive(Debug, Clone, Copy)]
+pub struct TrackRow {
+    /// Sensor time, ns.
+    pub t_ns: u64,
+    /// East, m.
+    pub east: f64,
+    /// North, m.
+    pub north: f64,
+    /// 1-sigma east, m.
+    pub sigma_east: f64,
+    /// 1-sigma north, m.
+    pub sigma_north: f64,
+    /// Distance walked so far, m.
+    pub distance: f64,
+    /// `health_flags` of the solution.
+    pub health_flags: u32,
+}
+
+/// The rows of `dir/track.csv`.
+pub fn track(dir: &Path) -> Vec<TrackRow> {
+    let (header, rows) = read_csv(&dir.join("track.csv"));
+    let col = |n: &str| header.iter().position(|h| h == n).unwrap();
+    let (e, n, se, sn) = (
+        col("east_m"),
+        col("north_m"),
+        col("sigma_east_m"),
+        col("sigma_north_m"),
+    );
+    let (d, f) = (col("distance_m"), col("health_flags"));
+    rows.iter()
+        .map(|r| TrackRow {
+            t_ns: pns_acquisition_core::csv_v1::parse_seconds_to_ns(&r[0]).unwrap(),
+            east: r[e].parse().unwrap(),
+            north: r[n].parse().unwrap(),
+            sigma_east: r[se].parse().unwrap(),
+            sigma_north: r[sn].parse().unwrap(),
+            distance: r[d].parse().unwrap(),
+            health_flags: r[f].parse().unwrap(),
+        })
+        .collect()
 }
 
 /// Rows of a CSV file as string records, with its header.

@@ -5,14 +5,6 @@
 //! `/dev/iio:deviceN`. Scans are written with the kernel's alignment rules,
 //! computed here independently of the code under test.
 
-#![allow(
-    dead_code,
-    clippy::unwrap_used,
-    clippy::expect_used,
-    clippy::panic,
-    clippy::indexing_slicing
-)]
-
 use std::path::{Path, PathBuf};
 
 /// One scan element of a fake device.
@@ -237,15 +229,20 @@ pub const GYRO_SCALE: f64 = 0.000266; // ±500 °/s, rad/s per LSB
 pub const MAG_SCALE: f64 = 0.0001; // gauss per LSB (0.01 µT)
 pub const BOOT_NS: i64 = 5_000_000_000;
 
-/// An IMU with accel, gyro, magnetometer, an unused voltage channel and a timestamp.
-pub fn imu_device() -> Device {
-    Device::new(0, "fake-imu")
+/// Accelerometer then gyroscope x, y, z, 16-bit, at scan indices 0 to 5.
+pub fn with_accel_gyro(device: Device) -> Device {
+    device
         .with(chan("in_accel_x", 0, S16))
         .with(chan("in_accel_y", 1, S16))
         .with(chan("in_accel_z", 2, S16))
         .with(chan("in_anglvel_x", 3, S16))
         .with(chan("in_anglvel_y", 4, S16))
         .with(chan("in_anglvel_z", 5, S16))
+}
+
+/// An IMU with accel, gyro, magnetometer, an unused voltage channel and a timestamp.
+pub fn imu_device() -> Device {
+    with_accel_gyro(Device::new(0, "fake-imu"))
         .with(chan("in_magn_x", 6, S16))
         .with(chan("in_magn_y", 7, S16))
         .with(chan("in_magn_z", 8, S16))
@@ -257,6 +254,19 @@ pub fn imu_device() -> Device {
 }
 
 pub const IMU_ENTRY: &str = "[[live.iio.devices]]\nname = \"fake-imu\"\nsampling_frequency_hz = 100.0\naccel_axes = [\"x\", \"-y\", \"-z\"]\nanglvel_axes = [\"x\", \"-y\", \"-z\"]\nmagn_axes = [\"y\", \"x\", \"-z\"]\n";
+
+/// One scan of [`imu_device`] at rest, level, at period `k` (100 Hz) after boot.
+pub fn still_imu_scan(k: i64) -> ScanWriter {
+    let mut w = ScanWriter::default();
+    imu_scan(
+        &mut w,
+        [0, 0, 4098],
+        [0; 3],
+        [2000, 0, 4000],
+        BOOT_NS + k * 10_000_000,
+    );
+    w
+}
 
 /// One IMU scan (the voltage channel is disabled, so not in the scan).
 pub fn imu_scan(w: &mut ScanWriter, acc: [i64; 3], gyro: [i64; 3], mag: [i64; 3], t_ns: i64) {
