@@ -58,6 +58,17 @@ pub fn attach_waiting<M: Message>(
     }
 }
 
+/// The error of a tool that found no service of a system within `wait`.
+pub fn no_system(domain: &Domain, wait: Duration) -> CliError {
+    CliError(format!(
+        "no system runs here: no service under prefix {:?} in domain {:?} (waited {:.1} s; \
+         check --prefix and --domain)",
+        domain.prefix(),
+        domain.file_prefix(),
+        wait.as_secs_f64()
+    ))
+}
+
 /// The topic named `name`, or an error listing the topics.
 pub fn parse_topic(name: &str) -> Result<Topic, CliError> {
     Topic::from_name(name).ok_or_else(|| {

@@ -17,7 +17,7 @@
 
 use crate::CliError;
 use clap::Args;
-use plotters::coord::Shift;
+use plotters::coord::{CoordTranslate, Shift};
 use plotters::prelude::*;
 use std::collections::HashMap;
 use std::path::{Path, PathBuf};
@@ -181,32 +181,20 @@ pub fn plot_dir(dir: &Path, truth: Option<&Path>) -> Result<Vec<String>, CliErro
     let data = load(dir, truth)?;
     let mut written = Vec::new();
     let draw_err = |path: &Path, e: String| CliError(format!("{}: {e}", path.display()));
-    let track_png = dir.join("plot-track.png");
-    draw_track(
-        BitMapBackend::new(&track_png, (1100, 1000)).into_drawing_area(),
-        &data,
-    )
-    .map_err(|e| draw_err(&track_png, e))?;
-    let track_svg = dir.join("plot-track.svg");
-    draw_track(
-        SVGBackend::new(&track_svg, (1100, 1000)).into_drawing_area(),
-        &data,
-    )
-    .map_err(|e| draw_err(&track_svg, e))?;
-    let time_png = dir.join("plot-time.png");
-    draw_time(
-        BitMapBackend::new(&time_png, (1400, 1300)).into_drawing_area(),
-        &data,
-    )
-    .map_err(|e| draw_err(&time_png, e))?;
-    let time_svg = dir.join("plot-time.svg");
-    draw_time(
-        SVGBackend::new(&time_svg, (1400, 1300)).into_drawing_area(),
-        &data,
-    )
-    .map_err(|e| draw_err(&time_svg, e))?;
-    for p in [track_png, track_svg, time_png, time_svg] {
-        written.push(p.display().to_string());
+    // Each figure as PNG, then as SVG.
+    for (name, size, figure) in [
+        ("plot-track", (1100, 1000), Figure::Track),
+        ("plot-time", (1400, 1300), Figure::Time),
+    ] {
+        let png = dir.join(format!("{name}.png"));
+        figure
+            .draw(BitMapBackend::new(&png, size).into_drawing_area(), &data)
+            .map_err(|e| draw_err(&png, e))?;
+        let svg = dir.join(format!("{name}.svg"));
+        figure
+            .draw(SVGBackend::new(&svg, size).into_drawing_area(), &data)
+            .map_err(|e| draw_err(&svg, e))?;
+        written.extend([png, svg].map(|p| p.display().to_string()));
     }
     Ok(written)
 }
@@ -310,8 +298,42 @@ fn ellipse(e: f64, n: f64, se: f64, sn: f64, c: f64) -> Vec<(f64, f64)> {
 
 type DrawResult = Result<(), String>;
 
+/// The two figures of a run.
+#[derive(Debug, Clone, Copy)]
+enum Figure {
+    /// The track with its sigma ellipses, the truth and the GNSS fixes.
+    Track,
+    /// Azimuth, bias and reliability over time.
+    Time,
+}
+
+impl Figure {
+    fn draw<DB: DrawingBackend>(self, root: DrawingArea<DB, Shift>, d: &RunData) -> DrawResult {
+        match self {
+            Figure::Track => draw_track(root, d),
+            Figure::Time => draw_time(root, d),
+        }
+    }
+}
+
 fn err<E: std::fmt::Display>(e: E) -> String {
     e.to_string()
+}
+
+/// The legend of a chart: the series labels in a framed white box.
+fn legend<'a, DB: DrawingBackend + 'a, CT: CoordTranslate>(
+    chart: &mut ChartContext<'a, DB, CT>,
+    font_size: i32,
+    position: SeriesLabelPosition,
+) -> DrawResult {
+    chart
+        .configure_series_labels()
+        .label_font(("sans-serif", font_size))
+        .background_style(WHITE.mix(0.85))
+        .border_style(BLACK)
+        .position(position)
+        .draw()
+        .map_err(err)
 }
 
 fn draw_track<DB: DrawingBackend>(root: DrawingArea<DB, Shift>, d: &RunData) -> DrawResult {
@@ -456,14 +478,7 @@ fn draw_track<DB: DrawingBackend>(root: DrawingArea<DB, Shift>, d: &RunData) -> 
             .label("start")
             .legend(|(x, y)| Circle::new((x + 10, y), 5, BLACK.filled()));
     }
-    chart
-        .configure_series_labels()
-        .label_font(("sans-serif", 16))
-        .background_style(WHITE.mix(0.85))
-        .border_style(BLACK)
-        .position(SeriesLabelPosition::UpperLeft)
-        .draw()
-        .map_err(err)?;
+    legend(&mut chart, 16, SeriesLabelPosition::UpperLeft)?;
     root.present().map_err(err)
 }
 
@@ -547,14 +562,7 @@ fn draw_panel<DB: DrawingBackend>(
             .map_err(err)?;
     }
     if !p.curves.is_empty() {
-        chart
-            .configure_series_labels()
-            .label_font(("sans-serif", 14))
-            .background_style(WHITE.mix(0.85))
-            .border_style(BLACK)
-            .position(SeriesLabelPosition::UpperRight)
-            .draw()
-            .map_err(err)?;
+        legend(&mut chart, 14, SeriesLabelPosition::UpperRight)?;
     }
     Ok(())
 }

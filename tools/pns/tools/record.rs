@@ -11,7 +11,7 @@
 //! the services, `--wait`) to get the run from its first sample; it stops
 //! when the system has gone, after `--duration`, or on Ctrl-C.
 
-use super::{tool_domain, tool_node};
+use super::{no_system, tool_domain, tool_node};
 use crate::CliError;
 use crate::options::SystemArgs;
 use clap::Args;
@@ -96,6 +96,7 @@ impl<M: Message> Recorded<M> {
 }
 
 /// Every topic, each when it exists.
+#[derive(Default)]
 struct All {
     session: Option<Recorded<Session>>,
     imu: Option<Recorded<Imu>>,
@@ -207,17 +208,7 @@ pub fn run(args: &RecordArgs) -> Result<i32, CliError> {
     let domain = tool_domain(&args.system)?;
     let node = tool_node(&domain, "record")?;
     let path = args.out.display().to_string();
-    let mut all = All {
-        session: None,
-        imu: None,
-        baro: None,
-        gnss: None,
-        heading: None,
-        steps: None,
-        nav: None,
-        heartbeat: None,
-        health: None,
-    };
+    let mut all = All::default();
     // The supervisor creates every service at once: wait for all of them,
     // and settle for those that exist when the wait is over.
     let wait = Duration::from_secs_f64(args.wait.max(0.0));
@@ -229,13 +220,7 @@ pub fn run(args: &RecordArgs) -> Result<i32, CliError> {
             break;
         }
         if start.elapsed() >= wait {
-            return Err(CliError(format!(
-                "no system runs here: no service under prefix {:?} in domain {:?} (waited {:.1} s; \
-                 check --prefix and --domain)",
-                domain.prefix(),
-                domain.file_prefix(),
-                wait.as_secs_f64()
-            )));
+            return Err(no_system(&domain, wait));
         }
         std::thread::sleep(Duration::from_millis(5));
     }

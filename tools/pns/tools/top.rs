@@ -9,7 +9,7 @@
 //! come from the `heartbeat` topic (what each says of itself) and the
 //! `health` topic (what the supervisor says of each).
 
-use super::{tool_domain, tool_node};
+use super::{no_system, tool_domain, tool_node};
 use crate::CliError;
 use crate::options::SystemArgs;
 use clap::Args;
@@ -102,6 +102,7 @@ fn drain<M: Message>(a: &Option<Attached<M>>, stats: &mut TopicStats, mut each: 
     stats.subscribers = a.service.subscriber_count();
 }
 
+#[derive(Default)]
 struct Topics {
     session: Option<Attached<Session>>,
     imu: Option<Attached<Imu>>,
@@ -165,17 +166,7 @@ pub fn run(args: &TopArgs) -> Result<i32, CliError> {
     use std::io::IsTerminal as _;
     let redraw = frames.is_none() && std::io::stdout().is_terminal();
 
-    let mut topics = Topics {
-        session: None,
-        imu: None,
-        baro: None,
-        gnss: None,
-        heading: None,
-        steps: None,
-        nav: None,
-        heartbeat: None,
-        health: None,
-    };
+    let mut topics = Topics::default();
     let wait = Duration::from_secs_f64(args.wait.max(0.0));
     let start = Instant::now();
     loop {
@@ -184,13 +175,7 @@ pub fn run(args: &TopArgs) -> Result<i32, CliError> {
             break;
         }
         if start.elapsed() >= wait {
-            return Err(CliError(format!(
-                "no system runs here: no service under prefix {:?} in domain {:?} (waited {:.1} s; \
-                 check --prefix and --domain)",
-                domain.prefix(),
-                domain.file_prefix(),
-                wait.as_secs_f64()
-            )));
+            return Err(no_system(&domain, wait));
         }
         std::thread::sleep(Duration::from_millis(20));
     }
