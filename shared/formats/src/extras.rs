@@ -24,11 +24,14 @@ pub const COVARIANCE_FILE: &str = "covariance.csv";
 pub const COVARIANCE_HEADER: &str =
     "t_s,east_m,north_m,sigma_east_m,sigma_north_m,cov_east_north_m2";
 
-fn create(dir: &Path, name: &str) -> std::io::Result<BufWriter<File>> {
+/// Creates `dir/name` (its path in the error) and writes its header line.
+fn create(dir: &Path, name: &str, header: &str) -> std::io::Result<BufWriter<File>> {
     let path = dir.join(name);
-    File::create(&path)
+    let mut out = File::create(&path)
         .map(BufWriter::new)
-        .map_err(|e| std::io::Error::new(e.kind(), format!("{}: {e}", path.display())))
+        .map_err(|e| std::io::Error::new(e.kind(), format!("{}: {e}", path.display())))?;
+    writeln!(out, "{header}")?;
+    Ok(out)
 }
 
 /// Writes `heading.csv`: one row per `period_ns` of sensor time, plus one
@@ -44,8 +47,7 @@ pub struct HeadingWriter {
 impl HeadingWriter {
     /// Creates `dir/heading.csv`.
     pub fn create(dir: &Path, period_ns: u64) -> std::io::Result<Self> {
-        let mut out = create(dir, HEADING_FILE)?;
-        writeln!(out, "{HEADING_HEADER}")?;
+        let out = create(dir, HEADING_FILE, HEADING_HEADER)?;
         Ok(Self {
             out,
             period_ns: period_ns.max(1),
@@ -121,8 +123,7 @@ pub struct GnssWriter {
 impl GnssWriter {
     /// Creates `dir/gnss.csv`.
     pub fn create(dir: &Path) -> std::io::Result<Self> {
-        let mut out = create(dir, GNSS_FILE)?;
-        writeln!(out, "{GNSS_HEADER}")?;
+        let out = create(dir, GNSS_FILE, GNSS_HEADER)?;
         Ok(Self { out })
     }
 
@@ -162,8 +163,7 @@ pub struct CovarianceWriter {
 impl CovarianceWriter {
     /// Creates `dir/covariance.csv`.
     pub fn create(dir: &Path) -> std::io::Result<Self> {
-        let mut out = create(dir, COVARIANCE_FILE)?;
-        writeln!(out, "{COVARIANCE_HEADER}")?;
+        let out = create(dir, COVARIANCE_FILE, COVARIANCE_HEADER)?;
         Ok(Self { out })
     }
 

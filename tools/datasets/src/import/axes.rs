@@ -152,22 +152,14 @@ mod tests {
 
     #[test]
     fn mirrors_and_nonsense_are_refused() {
-        assert!(matches!(
-            AxisMap::parse("x,y,-z"),
-            Err(AxisMapError::NotRotation(_))
-        ));
-        assert!(matches!(
-            AxisMap::parse("x,x,z"),
-            Err(AxisMapError::NotRotation(_))
-        ));
-        assert!(matches!(
-            AxisMap::parse("x,y"),
-            Err(AxisMapError::Syntax(_))
-        ));
-        assert!(matches!(
-            AxisMap::parse("x,y,w"),
-            Err(AxisMapError::Syntax(_))
-        ));
+        for mirror in ["x,y,-z", "x,x,z"] {
+            let e = AxisMap::parse(mirror);
+            assert!(matches!(e, Err(AxisMapError::NotRotation(_))), "{mirror}");
+        }
+        for nonsense in ["x,y", "x,y,w"] {
+            let e = AxisMap::parse(nonsense);
+            assert!(matches!(e, Err(AxisMapError::Syntax(_))), "{nonsense}");
+        }
         assert!(AxisMap::parse("1,0,0;0,1,0").is_err());
     }
 }

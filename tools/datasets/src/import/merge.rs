@@ -141,28 +141,38 @@ pub fn merge(streams: &Streams, axes: &AxisMap) -> (Vec<RawSample>, MergeCounts)
     }
     // The first row at or after each event's time.
     let row_of = |t: f64| times.partition_point(|&r| r < t);
-    for &(t, p) in &streams.pressure {
-        match rows.get_mut(row_of(t)) {
-            Some(row) => {
-                if row.pressure_pa.replace(p).is_some() {
-                    counts.pressure_superseded += 1;
-                }
-            }
-            None => counts.pressure_after_end += 1,
-        }
-    }
-    for &(t, fix) in &streams.gnss {
-        match rows.get_mut(row_of(t)) {
-            Some(row) => {
-                if row.gnss.replace(fix).is_some() {
-                    counts.gnss_superseded += 1;
-                }
-            }
-            None => counts.gnss_after_end += 1,
-        }
-    }
+    let (superseded, after_end) =
+        place(&mut rows, row_of, &streams.pressure, |r| &mut r.pressure_pa);
+    counts.pressure_superseded += superseded;
+    counts.pressure_after_end += after_end;
+    let (superseded, after_end) = place(&mut rows, row_of, &streams.gnss, |r| &mut r.gnss);
+    counts.gnss_superseded += superseded;
+    counts.gnss_after_end += after_end;
     counts.rows = rows.len() as u64;
     (rows, counts)
+}
+
+/// Puts each event into the slot of the row `row_of` its time; how many
+/// replaced an earlier event of the same row, and how many came after the
+/// last row.
+fn place<T: Copy>(
+    rows: &mut [RawSample],
+    row_of: impl Fn(f64) -> usize,
+    events: &[(f64, T)],
+    slot: impl Fn(&mut RawSample) -> &mut Option<T>,
+) -> (u64, u64) {
+    let (mut superseded, mut after_end) = (0, 0);
+    for &(t, event) in events {
+        match rows.get_mut(row_of(t)) {
+            Some(row) => {
+                if slot(row).replace(event).is_some() {
+                    superseded += 1;
+                }
+            }
+            None => after_end += 1,
+        }
+    }
+    (superseded, after_end)
 }
 
 #[cfg(test)]
