@@ -73,27 +73,7 @@ type CaptureSample = (f64, f64, f64, Option<f64>, Option<f64>);
 /// Tyrex: 60 Hz motion capture in a room, east/north/up and true north.
 pub(super) fn tyrex(dir: &Path, track: &Track, ev: &mut Evaluation) -> Result<(), String> {
     let path = dir.join("truth-tyrex.csv");
-    let rows = read_table(
-        &path,
-        &[
-            "t_s",
-            "valid",
-            "east_m",
-            "north_m",
-            "yaw_fwd_deg",
-            "walk_dir_deg",
-        ],
-    )?;
-    // (t, east, north, yaw, walk direction), valid samples only.
-    let truth: Vec<CaptureSample> = rows
-        .iter()
-        .filter_map(|r| match r.as_slice() {
-            [Some(t), Some(v), Some(e), Some(n), yaw, walk] if *v > 0.5 => {
-                Some((*t, *e, *n, *yaw, *walk))
-            }
-            _ => None,
-        })
-        .collect();
+    let truth = read_capture(&path)?;
     let first_step = track.rows.first().map_or(0.0, |r| r.t_s);
     // The first valid sample before the walk's first step (the start point).
     let Some(&(ta, ea, na, _, _)) = truth
@@ -112,17 +92,7 @@ pub(super) fn tyrex(dir: &Path, track: &Track, ev: &mut Evaluation) -> Result<()
     ev.alignment = format!(
         "translated so that the track at {ta:.2} s (the last valid capture before the first step) is on the capture; not rotated (the capture is east/north, true north)"
     );
-    // The capture sample nearest a time, if within one capture interval.
-    let nearest = |t: f64| {
-        let i = truth.partition_point(|s| s.0 < t);
-        [i.checked_sub(1), Some(i)]
-            .into_iter()
-            .flatten()
-            .filter_map(|k| truth.get(k))
-            .filter(|s| (s.0 - t).abs() <= 0.02)
-            .min_by(|a, b| (a.0 - t).abs().total_cmp(&(b.0 - t).abs()))
-            .copied()
-    };
+    let nearest = |t: f64| nearest(&truth, t);
     let mut h = Horizontal::default();
     let mut heading = Heading::default();
     let mut walk = Vec::new();
@@ -159,14 +129,7 @@ pub(super) fn tyrex(dir: &Path, track: &Track, ev: &mut Evaluation) -> Result<()
             ev.end_error_m = Some((pe + de - e).hypot(pn + dn - n));
         }
     }
-    let truth_distance: f64 = truth
-        .windows(2)
-        .filter_map(|w| match w {
-            // Consecutive valid samples only (gaps are untracked stretches).
-            [a, b] if b.0 - a.0 < 0.05 => Some((b.1 - a.1).hypot(b.2 - a.2)),
-            _ => None,
-        })
-        .sum();
+    let truth_distance = captured_path_m(&truth);
     let (t0, t1) = (
         truth.first().map_or(0.0, |s| s.0),
         truth.last().map_or(0.0, |s| s.0),
@@ -184,6 +147,55 @@ pub(super) fn tyrex(dir: &Path, track: &Track, ev: &mut Evaluation) -> Result<()
         unit: "°",
     });
     Ok(())
+}
+
+/// The valid samples of a Tyrex truth file.
+fn read_capture(path: &Path) -> Result<Vec<CaptureSample>, String> {
+    let rows = read_table(
+        path,
+        &[
+            "t_s",
+            "valid",
+            "east_m",
+            "north_m",
+            "yaw_fwd_deg",
+            "walk_dir_deg",
+        ],
+    )?;
+    // (t, east, north, yaw, walk direction), valid samples only.
+    Ok(rows
+        .iter()
+        .filter_map(|r| match r.as_slice() {
+            [Some(t), Some(v), Some(e), Some(n), yaw, walk] if *v > 0.5 => {
+                Some((*t, *e, *n, *yaw, *walk))
+            }
+            _ => None,
+        })
+        .collect())
+}
+
+/// The capture sample nearest a time, if within one capture interval.
+fn nearest(truth: &[CaptureSample], t: f64) -> Option<CaptureSample> {
+    let i = truth.partition_point(|s| s.0 < t);
+    [i.checked_sub(1), Some(i)]
+        .into_iter()
+        .flatten()
+        .filter_map(|k| truth.get(k))
+        .filter(|s| (s.0 - t).abs() <= 0.02)
+        .min_by(|a, b| (a.0 - t).abs().total_cmp(&(b.0 - t).abs()))
+        .copied()
+}
+
+/// Length of the captured path, m.
+fn captured_path_m(truth: &[CaptureSample]) -> f64 {
+    truth
+        .windows(2)
+        .filter_map(|w| match w {
+            // Consecutive valid samples only (gaps are untracked stretches).
+            [a, b] if b.0 - a.0 < 0.05 => Some((b.1 - a.1).hypot(b.2 - a.2)),
+            _ => None,
+        })
+        .sum()
 }
 
 #[derive(Debug, serde::Deserialize)]
@@ -328,6 +340,21 @@ pub(super) fn ipol(dir: &Path, track: &Track, ev: &mut Evaluation) -> Result<(),
     Ok(())
 }
 
+/// The simulator's truth at `t`: east and north linearly between two
+/// samples, the heading of the one before.
+fn sim_truth_at(truth: &[(f64, f64, f64, f64)], t: f64) -> Option<(f64, f64, f64)> {
+    let i = truth.partition_point(|s| s.0 <= t);
+    match (i.checked_sub(1).and_then(|k| truth.get(k)), truth.get(i)) {
+        (Some(a), Some(b)) if b.0 > a.0 => {
+            let w = (t - a.0) / (b.0 - a.0);
+            Some((a.1 + (b.1 - a.1) * w, a.2 + (b.2 - a.2) * w, a.3))
+        }
+        (Some(a), _) => Some((a.1, a.2, a.3)),
+        (None, Some(b)) => Some((b.1, b.2, b.3)),
+        (None, None) => None,
+    }
+}
+
 /// `pns sim`: truth.csv at the truth rate, truth-steps.csv per step.
 pub(super) fn sim(dir: &Path, track: &Track, ev: &mut Evaluation) -> Result<(), String> {
     let rows = read_table(
@@ -342,18 +369,7 @@ pub(super) fn sim(dir: &Path, track: &Track, ev: &mut Evaluation) -> Result<(), 
         })
         .collect();
     ev.alignment = "none: the simulator's frame is PNS's (start point, true north)".to_owned();
-    let at = |t: f64| {
-        let i = truth.partition_point(|s| s.0 <= t);
-        match (i.checked_sub(1).and_then(|k| truth.get(k)), truth.get(i)) {
-            (Some(a), Some(b)) if b.0 > a.0 => {
-                let w = (t - a.0) / (b.0 - a.0);
-                Some((a.1 + (b.1 - a.1) * w, a.2 + (b.2 - a.2) * w, a.3))
-            }
-            (Some(a), _) => Some((a.1, a.2, a.3)),
-            (None, Some(b)) => Some((b.1, b.2, b.3)),
-            (None, None) => None,
-        }
-    };
+    let at = |t: f64| sim_truth_at(&truth, t);
     let steps_path = dir.join("truth-steps.csv");
     let true_steps = if steps_path.is_file() {
         read_table(&steps_path, &["t_s", "length_m", "in_place"])?
