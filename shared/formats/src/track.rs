@@ -208,6 +208,21 @@ mod tests {
         }
     }
 
+    fn geojson(dir: &std::path::Path) -> serde_json::Value {
+        serde_json::from_str(&std::fs::read_to_string(dir.join("track.geojson")).unwrap()).unwrap()
+    }
+
+    /// A fresh directory with a `track.csv` of three steps (with a
+    /// reference point), the writer still open.
+    fn three_steps(name: &str) -> (std::path::PathBuf, TrackWriter) {
+        let dir = temp_dir(name);
+        let mut w = TrackWriter::create(&dir, true).unwrap();
+        for k in 0..3 {
+            w.write(&nav(k, true)).unwrap();
+        }
+        (dir, w)
+    }
+
     fn temp_dir(name: &str) -> std::path::PathBuf {
         let dir = std::env::temp_dir().join(format!("pns-formats-{}-{name}", std::process::id()));
         std::fs::create_dir_all(&dir).unwrap();
@@ -216,11 +231,7 @@ mod tests {
 
     #[test]
     fn a_resumed_track_keeps_the_complete_rows_and_rebuilds_the_geojson() {
-        let dir = temp_dir("resume");
-        let mut w = TrackWriter::create(&dir, true).unwrap();
-        for k in 0..3 {
-            w.write(&nav(k, true)).unwrap();
-        }
+        let (dir, w) = three_steps("resume");
         // Killed: no finish, and half a row at the end.
         drop(w);
         let path = dir.join("track.csv");
@@ -235,9 +246,7 @@ mod tests {
         assert_eq!(rows.len(), 5, "{text}");
         assert!(rows[3].starts_with("2.1,1.400,"), "{}", rows[3]);
         assert!(rows[4].starts_with("2.65,2.100,"), "{}", rows[4]);
-        let geojson: serde_json::Value =
-            serde_json::from_str(&std::fs::read_to_string(dir.join("track.geojson")).unwrap())
-                .unwrap();
+        let geojson = geojson(&dir);
         let line = &geojson["features"][0]["geometry"]["coordinates"];
         assert_eq!(line.as_array().unwrap().len(), 4);
         let _ = std::fs::remove_dir_all(&dir);
@@ -245,11 +254,7 @@ mod tests {
 
     #[test]
     fn track_csv_has_the_contract_header_and_one_row_per_step() {
-        let dir = temp_dir("csv");
-        let mut w = TrackWriter::create(&dir, true).unwrap();
-        for k in 0..3 {
-            w.write(&nav(k, true)).unwrap();
-        }
+        let (dir, w) = three_steps("csv");
         w.finish().unwrap();
         let text = std::fs::read_to_string(dir.join("track.csv")).unwrap();
         let mut reader = csv::Reader::from_reader(text.as_bytes());
@@ -262,9 +267,7 @@ mod tests {
         assert_eq!(&rows[1][13], "compass");
         assert_eq!(&rows[1][14], "1");
         assert_eq!(&rows[1][19], "2");
-        let geojson: serde_json::Value =
-            serde_json::from_str(&std::fs::read_to_string(dir.join("track.geojson")).unwrap())
-                .unwrap();
+        let geojson = geojson(&dir);
         let features = geojson["features"].as_array().unwrap();
         assert_eq!(features.len(), 3);
         assert_eq!(
@@ -287,9 +290,7 @@ mod tests {
         let text = std::fs::read_to_string(dir.join("track.csv")).unwrap();
         let row = text.lines().nth(1).unwrap();
         assert!(row.contains(",0.000,0.000,0.000,,,,"), "{row}");
-        let geojson: serde_json::Value =
-            serde_json::from_str(&std::fs::read_to_string(dir.join("track.geojson")).unwrap())
-                .unwrap();
+        let geojson = geojson(&dir);
         assert!(geojson["features"][0]["geometry"].is_null());
         std::fs::remove_dir_all(dir).unwrap();
     }
