@@ -134,15 +134,9 @@ time = "t_s"
 time_unit = "s"
 start_at_zero = false
 axes = "x,y,z"
-[acc]
-columns = ["ax", "ay", "az"]
-unit = "m/s2"
-[gyro]
-columns = ["gx", "gy", "gz"]
-unit = "rad/s"
-[mag]
-columns = ["mx", "my", "mz"]
-unit = "uT"
+acc = { columns = ["ax", "ay", "az"], unit = "m/s2" }
+gyro = { columns = ["gx", "gy", "gz"], unit = "rad/s" }
+mag = { columns = ["mx", "my", "mz"], unit = "uT" }
 "#,
     )
     .unwrap();
