@@ -97,3 +97,24 @@ macro_rules! with_message_type {
     };
 }
 pub(crate) use with_message_type;
+
+/// Declares `struct $name` with one `Option<$wrap<M>>` per topic, named
+/// after the topic: each `None` until the tool has its service.
+macro_rules! per_topic {
+    ($(#[$meta:meta])* $name:ident<$wrap:ident>) => {
+        $(#[$meta])*
+        #[derive(Default)]
+        struct $name {
+            session: Option<$wrap<pns_msgs::Session>>,
+            imu: Option<$wrap<pns_msgs::Imu>>,
+            baro: Option<$wrap<pns_msgs::Baro>>,
+            gnss: Option<$wrap<pns_msgs::Gnss>>,
+            heading: Option<$wrap<pns_msgs::Heading>>,
+            steps: Option<$wrap<pns_msgs::Step>>,
+            nav: Option<$wrap<pns_msgs::Nav>>,
+            heartbeat: Option<$wrap<pns_msgs::Heartbeat>>,
+            health: Option<$wrap<pns_msgs::Health>>,
+        }
+    };
+}
+pub(crate) use per_topic;

@@ -20,7 +20,7 @@ use pns_acquisition_core::{GnssFix, RawSample};
 use pns_formats::pnsrec::Writer;
 use pns_ipc::clock::monotonic_ns;
 use pns_ipc::{Domain, Node, Subscriber, TopicService, WaitSet, WaitSetBuilder, idle, ipc};
-use pns_msgs::{Baro, Gnss, Heading, Health, Heartbeat, Imu, Message, Nav, Session, Step, Topic};
+use pns_msgs::{Baro, Gnss, Imu, Message, Topic};
 use std::cell::Cell;
 use std::fs::File;
 use std::io::BufWriter;
@@ -95,19 +95,10 @@ impl<M: Message> Recorded<M> {
     }
 }
 
-/// Every topic, each when it exists.
-#[derive(Default)]
-struct All {
-    session: Option<Recorded<Session>>,
-    imu: Option<Recorded<Imu>>,
-    baro: Option<Recorded<Baro>>,
-    gnss: Option<Recorded<Gnss>>,
-    heading: Option<Recorded<Heading>>,
-    steps: Option<Recorded<Step>>,
-    nav: Option<Recorded<Nav>>,
-    heartbeat: Option<Recorded<Heartbeat>>,
-    health: Option<Recorded<Health>>,
-}
+super::per_topic!(
+    /// Every topic, each when it exists.
+    All<Recorded>
+);
 
 /// Applies `$body` to every attached topic as `$r` (with the topic).
 macro_rules! each_topic {

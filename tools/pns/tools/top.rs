@@ -16,8 +16,7 @@ use clap::Args;
 use pns_ipc::telemetry::LatencyHistogram;
 use pns_ipc::{Domain, Node, Subscriber, TopicService, WaitSetBuilder, idle, ipc};
 use pns_msgs::{
-    Baro, Gnss, Heading, Health, Heartbeat, Imu, Message, Nav, Session, Step, Topic, health_state,
-    process, run_state, system_flags,
+    Health, Heartbeat, Message, Nav, Session, Topic, health_state, process, run_state, system_flags,
 };
 use std::fmt::Write as _;
 use std::time::{Duration, Instant};
@@ -102,18 +101,7 @@ fn drain<M: Message>(a: &Option<Attached<M>>, stats: &mut TopicStats, mut each: 
     stats.subscribers = a.service.subscriber_count();
 }
 
-#[derive(Default)]
-struct Topics {
-    session: Option<Attached<Session>>,
-    imu: Option<Attached<Imu>>,
-    baro: Option<Attached<Baro>>,
-    gnss: Option<Attached<Gnss>>,
-    heading: Option<Attached<Heading>>,
-    steps: Option<Attached<Step>>,
-    nav: Option<Attached<Nav>>,
-    heartbeat: Option<Attached<Heartbeat>>,
-    health: Option<Attached<Health>>,
-}
+super::per_topic!(Topics<Attached>);
 
 impl Topics {
     fn attach_missing(&mut self, domain: &Domain, node: &Node<ipc::Service>) {
