@@ -100,46 +100,22 @@ super::per_topic!(
     All<Recorded>
 );
 
-/// Applies `$body` to every attached topic as `$r` (with the topic).
+/// Applies `$body` to every attached topic as `$r` (with the topic), in
+/// the order of `Topic::ALL`.
 macro_rules! each_topic {
-    ($all:expr, |$r:ident, $topic:ident| $body:expr) => {{
-        if let Some($r) = $all.session.as_ref() {
-            let $topic = Topic::Session;
+    (@each $all:expr, $r:ident, $topic:ident, $body:expr, $($field:ident $variant:ident),*) => {{
+        $(if let Some($r) = $all.$field.as_ref() {
+            let $topic = Topic::$variant;
             $body;
-        }
-        if let Some($r) = $all.imu.as_ref() {
-            let $topic = Topic::Imu;
-            $body;
-        }
-        if let Some($r) = $all.baro.as_ref() {
-            let $topic = Topic::Baro;
-            $body;
-        }
-        if let Some($r) = $all.gnss.as_ref() {
-            let $topic = Topic::Gnss;
-            $body;
-        }
-        if let Some($r) = $all.heading.as_ref() {
-            let $topic = Topic::Heading;
-            $body;
-        }
-        if let Some($r) = $all.steps.as_ref() {
-            let $topic = Topic::Steps;
-            $body;
-        }
-        if let Some($r) = $all.nav.as_ref() {
-            let $topic = Topic::Nav;
-            $body;
-        }
-        if let Some($r) = $all.heartbeat.as_ref() {
-            let $topic = Topic::Heartbeat;
-            $body;
-        }
-        if let Some($r) = $all.health.as_ref() {
-            let $topic = Topic::Health;
-            $body;
-        }
+        })*
     }};
+    ($all:expr, |$r:ident, $topic:ident| $body:expr) => {
+        each_topic!(
+            @each $all, $r, $topic, $body,
+            session Session, imu Imu, baro Baro, gnss Gnss, heading Heading, steps Steps,
+            nav Nav, heartbeat Heartbeat, health Health
+        )
+    };
 }
 
 impl All {
