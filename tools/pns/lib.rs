@@ -13,8 +13,8 @@ pub mod heading_eval;
 pub mod import;
 pub mod inprocess;
 mod launch;
+pub mod options;
 pub mod tools;
-pub mod truth_eval;
 
 use cli::{
     Cli, Command, ConfigArgs, DeliveryArg, ReplayArgs, RunArgs, ServiceArgs, ServiceName, SimArgs,

@@ -14,7 +14,7 @@ pub mod record;
 pub mod top;
 
 use crate::CliError;
-use crate::cli::SystemArgs;
+use crate::options::SystemArgs;
 use pns_ipc::{Delivery, Domain, Node, TopicService, ipc};
 use pns_msgs::{Message, Topic};
 use std::time::{Duration, Instant};
@@ -58,6 +58,17 @@ pub fn attach_waiting<M: Message>(
     }
 }
 
+/// The error of a tool that found no service of a system within `wait`.
+pub fn no_system(domain: &Domain, wait: Duration) -> CliError {
+    CliError(format!(
+        "no system runs here: no service under prefix {:?} in domain {:?} (waited {:.1} s; \
+         check --prefix and --domain)",
+        domain.prefix(),
+        domain.file_prefix(),
+        wait.as_secs_f64()
+    ))
+}
+
 /// The topic named `name`, or an error listing the topics.
 pub fn parse_topic(name: &str) -> Result<Topic, CliError> {
     Topic::from_name(name).ok_or_else(|| {
@@ -86,3 +97,24 @@ macro_rules! with_message_type {
     };
 }
 pub(crate) use with_message_type;
+
+/// Declares `struct $name` with one `Option<$wrap<M>>` per topic, named
+/// after the topic: each `None` until the tool has its service.
+macro_rules! per_topic {
+    ($(#[$meta:meta])* $name:ident<$wrap:ident>) => {
+        $(#[$meta])*
+        #[derive(Default)]
+        struct $name {
+            session: Option<$wrap<pns_msgs::Session>>,
+            imu: Option<$wrap<pns_msgs::Imu>>,
+            baro: Option<$wrap<pns_msgs::Baro>>,
+            gnss: Option<$wrap<pns_msgs::Gnss>>,
+            heading: Option<$wrap<pns_msgs::Heading>>,
+            steps: Option<$wrap<pns_msgs::Step>>,
+            nav: Option<$wrap<pns_msgs::Nav>>,
+            heartbeat: Option<$wrap<pns_msgs::Heartbeat>>,
+            health: Option<$wrap<pns_msgs::Health>>,
+        }
+    };
+}
+pub(crate) use per_topic;

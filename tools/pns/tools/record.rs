@@ -11,16 +11,16 @@
 //! the services, `--wait`) to get the run from its first sample; it stops
 //! when the system has gone, after `--duration`, or on Ctrl-C.
 
-use super::{tool_domain, tool_node};
+use super::{no_system, tool_domain, tool_node};
 use crate::CliError;
-use crate::cli::SystemArgs;
+use crate::options::SystemArgs;
 use clap::Args;
 use pns_acquisition::{AcquisitionStage, SourceSpec};
 use pns_acquisition_core::{GnssFix, RawSample};
 use pns_formats::pnsrec::Writer;
 use pns_ipc::clock::monotonic_ns;
 use pns_ipc::{Domain, Node, Subscriber, TopicService, WaitSet, WaitSetBuilder, idle, ipc};
-use pns_msgs::{Baro, Gnss, Heading, Health, Heartbeat, Imu, Message, Nav, Session, Step, Topic};
+use pns_msgs::{Baro, Gnss, Imu, Message, Topic};
 use std::cell::Cell;
 use std::fs::File;
 use std::io::BufWriter;
@@ -95,59 +95,27 @@ impl<M: Message> Recorded<M> {
     }
 }
 
-/// Every topic, each when it exists.
-struct All {
-    session: Option<Recorded<Session>>,
-    imu: Option<Recorded<Imu>>,
-    baro: Option<Recorded<Baro>>,
-    gnss: Option<Recorded<Gnss>>,
-    heading: Option<Recorded<Heading>>,
-    steps: Option<Recorded<Step>>,
-    nav: Option<Recorded<Nav>>,
-    heartbeat: Option<Recorded<Heartbeat>>,
-    health: Option<Recorded<Health>>,
-}
+super::per_topic!(
+    /// Every topic, each when it exists.
+    All<Recorded>
+);
 
-/// Applies `$body` to every attached topic as `$r` (with the topic).
+/// Applies `$body` to every attached topic as `$r` (with the topic), in
+/// the order of `Topic::ALL`.
 macro_rules! each_topic {
-    ($all:expr, |$r:ident, $topic:ident| $body:expr) => {{
-        if let Some($r) = $all.session.as_ref() {
-            let $topic = Topic::Session;
+    (@each $all:expr, $r:ident, $topic:ident, $body:expr, $($field:ident $variant:ident),*) => {{
+        $(if let Some($r) = $all.$field.as_ref() {
+            let $topic = Topic::$variant;
             $body;
-        }
-        if let Some($r) = $all.imu.as_ref() {
-            let $topic = Topic::Imu;
-            $body;
-        }
-        if let Some($r) = $all.baro.as_ref() {
-            let $topic = Topic::Baro;
-            $body;
-        }
-        if let Some($r) = $all.gnss.as_ref() {
-            let $topic = Topic::Gnss;
-            $body;
-        }
-        if let Some($r) = $all.heading.as_ref() {
-            let $topic = Topic::Heading;
-            $body;
-        }
-        if let Some($r) = $all.steps.as_ref() {
-            let $topic = Topic::Steps;
-            $body;
-        }
-        if let Some($r) = $all.nav.as_ref() {
-            let $topic = Topic::Nav;
-            $body;
-        }
-        if let Some($r) = $all.heartbeat.as_ref() {
-            let $topic = Topic::Heartbeat;
-            $body;
-        }
-        if let Some($r) = $all.health.as_ref() {
-            let $topic = Topic::Health;
-            $body;
-        }
+        })*
     }};
+    ($all:expr, |$r:ident, $topic:ident| $body:expr) => {
+        each_topic!(
+            @each $all, $r, $topic, $body,
+            session Session, imu Imu, baro Baro, gnss Gnss, heading Heading, steps Steps,
+            nav Nav, heartbeat Heartbeat, health Health
+        )
+    };
 }
 
 impl All {
@@ -207,17 +175,7 @@ pub fn run(args: &RecordArgs) -> Result<i32, CliError> {
     let domain = tool_domain(&args.system)?;
     let node = tool_node(&domain, "record")?;
     let path = args.out.display().to_string();
-    let mut all = All {
-        session: None,
-        imu: None,
-        baro: None,
-        gnss: None,
-        heading: None,
-        steps: None,
-        nav: None,
-        heartbeat: None,
-        health: None,
-    };
+    let mut all = All::default();
     // The supervisor creates every service at once: wait for all of them,
     // and settle for those that exist when the wait is over.
     let wait = Duration::from_secs_f64(args.wait.max(0.0));
@@ -229,13 +187,7 @@ pub fn run(args: &RecordArgs) -> Result<i32, CliError> {
             break;
         }
         if start.elapsed() >= wait {
-            return Err(CliError(format!(
-                "no system runs here: no service under prefix {:?} in domain {:?} (waited {:.1} s; \
-                 check --prefix and --domain)",
-                domain.prefix(),
-                domain.file_prefix(),
-                wait.as_secs_f64()
-            )));
+            return Err(no_system(&domain, wait));
         }
         std::thread::sleep(Duration::from_millis(5));
     }

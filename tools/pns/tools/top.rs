@@ -9,15 +9,14 @@
 //! come from the `heartbeat` topic (what each says of itself) and the
 //! `health` topic (what the supervisor says of each).
 
-use super::{tool_domain, tool_node};
+use super::{no_system, tool_domain, tool_node};
 use crate::CliError;
-use crate::cli::SystemArgs;
+use crate::options::SystemArgs;
 use clap::Args;
 use pns_ipc::telemetry::LatencyHistogram;
 use pns_ipc::{Domain, Node, Subscriber, TopicService, WaitSetBuilder, idle, ipc};
 use pns_msgs::{
-    Baro, Gnss, Heading, Health, Heartbeat, Imu, Message, Nav, Session, Step, Topic, health_state,
-    process, run_state, system_flags,
+    Health, Heartbeat, Message, Nav, Session, Topic, health_state, process, run_state, system_flags,
 };
 use std::fmt::Write as _;
 use std::time::{Duration, Instant};
@@ -102,17 +101,7 @@ fn drain<M: Message>(a: &Option<Attached<M>>, stats: &mut TopicStats, mut each: 
     stats.subscribers = a.service.subscriber_count();
 }
 
-struct Topics {
-    session: Option<Attached<Session>>,
-    imu: Option<Attached<Imu>>,
-    baro: Option<Attached<Baro>>,
-    gnss: Option<Attached<Gnss>>,
-    heading: Option<Attached<Heading>>,
-    steps: Option<Attached<Step>>,
-    nav: Option<Attached<Nav>>,
-    heartbeat: Option<Attached<Heartbeat>>,
-    health: Option<Attached<Health>>,
-}
+super::per_topic!(Topics<Attached>);
 
 impl Topics {
     fn attach_missing(&mut self, domain: &Domain, node: &Node<ipc::Service>) {
@@ -165,17 +154,7 @@ pub fn run(args: &TopArgs) -> Result<i32, CliError> {
     use std::io::IsTerminal as _;
     let redraw = frames.is_none() && std::io::stdout().is_terminal();
 
-    let mut topics = Topics {
-        session: None,
-        imu: None,
-        baro: None,
-        gnss: None,
-        heading: None,
-        steps: None,
-        nav: None,
-        heartbeat: None,
-        health: None,
-    };
+    let mut topics = Topics::default();
     let wait = Duration::from_secs_f64(args.wait.max(0.0));
     let start = Instant::now();
     loop {
@@ -184,13 +163,7 @@ pub fn run(args: &TopArgs) -> Result<i32, CliError> {
             break;
         }
         if start.elapsed() >= wait {
-            return Err(CliError(format!(
-                "no system runs here: no service under prefix {:?} in domain {:?} (waited {:.1} s; \
-                 check --prefix and --domain)",
-                domain.prefix(),
-                domain.file_prefix(),
-                wait.as_secs_f64()
-            )));
+            return Err(no_system(&domain, wait));
         }
         std::thread::sleep(Duration::from_millis(20));
     }
