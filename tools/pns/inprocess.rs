@@ -4,16 +4,18 @@
 //! same track as the multi-process system.
 
 use crossbeam_channel::{Receiver, Sender, bounded};
-use pns_acquisition::{AcquisitionError, AcquisitionStage, SourceSpec};
-use pns_config::PnsConfig;
-use pns_formats::{LatencySummary, ProcessSummary, StateSpan, Summary, TrackWriter};
-use pns_heading::HeadingStage;
-use pns_ipc::clock::monotonic_ns;
-use pns_ipc::telemetry::ProcessStats;
-use pns_msgs::{
-    Baro, FLAG_END_OF_STREAM, Gnss, Header, Heading, Imu, Message, Nav, Session, Step, process,
+use pns_acquisition::{
+    AcquisitionDriver, AcquisitionError, AcquisitionPorts, AcquisitionStage, SourceSpec, Speed,
 };
-use pns_navigation::NavigationStage;
+use pns_config::PnsConfig;
+use pns_formats::{LatencySummary, ProcessSummary, StateSpan, Summary};
+use pns_heading::{HeadingDriver, HeadingPorts, HeadingStage};
+use pns_ipc::PublishError;
+use pns_ipc::clock::monotonic_ns;
+use pns_ipc::driver::{Direct, Inbox, Outbox, Outcome, Stage, drive};
+use pns_ipc::telemetry::ProcessStats;
+use pns_msgs::{Baro, Gnss, Heading, Imu, Message, Nav, Session, Step, process};
+use pns_navigation::{NavigationDriver, NavigationInputs, NavigationStage, Output};
 use std::path::Path;
 
 /// Why an in-process run failed.
@@ -36,212 +38,203 @@ pub enum InProcessError {
 /// Channel capacity between stages, in messages.
 const CHANNEL: usize = 1024;
 
-enum HeadingIn {
-    Session(Session),
-    Gnss(Gnss),
-    Imu(Imu),
+/// A topic's senders, one channel per reader: stamps the header as a
+/// publisher does; a send waits while the reader is full (lossless).
+struct ChannelOut<M> {
+    to: Vec<Sender<M>>,
+    seq: u64,
 }
 
-enum NavIn {
-    Session(Session),
-    Gnss(Gnss),
-    Baro(Baro),
-    Step(Step),
-    Heading(Heading),
+impl<M> ChannelOut<M> {
+    fn new(to: Vec<Sender<M>>) -> Self {
+        Self { to, seq: 0 }
+    }
 }
 
-/// Stamps the publish time and counts the sample, as a publisher would.
-fn stamp<M: Message>(mut m: M, stats: &mut ProcessStats) -> M {
-    m.header_mut().publish_ns = monotonic_ns();
-    stats.published(m.header());
-    m
-}
-
-fn acquisition(
-    mut stage: AcquisitionStage,
-    heading: Sender<HeadingIn>,
-    nav: Sender<NavIn>,
-) -> Result<(ProcessStats, AcquisitionStage), InProcessError> {
-    let mut stats = ProcessStats::new(process::ACQUISITION, std::process::id());
-    let broken = || InProcessError::Pipeline("acquisition: downstream stopped");
-    let mut first = true;
-    let mut last_t = 0;
-    while let Some(row) = stage.next_row()? {
-        let origin = monotonic_ns();
-        if first {
-            first = false;
-            let mut session = stage.session();
-            session.header.sensor_time_ns = row.t_ns;
-            session.header.origin_ns = origin;
-            heading
-                .send(HeadingIn::Session(session))
-                .map_err(|_| broken())?;
-            nav.send(NavIn::Session(session)).map_err(|_| broken())?;
+impl<M: Message> Outbox<M> for ChannelOut<M> {
+    fn send(&mut self, mut sample: M) -> Result<M, PublishError> {
+        let header = sample.header_mut();
+        header.seq = self.seq;
+        header.publish_ns = monotonic_ns();
+        for to in &self.to {
+            to.send(sample).map_err(|_| PublishError::Send)?;
         }
-        let origin_of = |h: Header| Header {
-            origin_ns: origin,
-            ..h
+        self.seq += 1;
+        Ok(sample)
+    }
+}
+
+/// A topic's receiving end. The input a stage sleeps on blocks until a
+/// sample comes; the others only take what is there.
+struct ChannelIn<M> {
+    from: Receiver<M>,
+    blocking: bool,
+    closed: bool,
+}
+
+impl<M: Message> Inbox<M> for ChannelIn<M> {
+    fn receive(&mut self) -> Option<M> {
+        let received = if self.blocking {
+            self.from.recv().ok()
+        } else {
+            self.from.try_recv().ok()
         };
-        if let Some(mut b) = row.baro {
-            b.header = origin_of(b.header);
-            nav.send(NavIn::Baro(stamp(b, &mut stats)))
-                .map_err(|_| broken())?;
-        }
-        if let Some(mut g) = row.gnss {
-            g.header = origin_of(g.header);
-            let g = stamp(g, &mut stats);
-            heading.send(HeadingIn::Gnss(g)).map_err(|_| broken())?;
-            nav.send(NavIn::Gnss(g)).map_err(|_| broken())?;
-        }
-        let mut imu = row.imu;
-        imu.header = origin_of(imu.header);
-        heading
-            .send(HeadingIn::Imu(stamp(imu, &mut stats)))
-            .map_err(|_| broken())?;
-        stats.samples_in += 1;
-        last_t = row.t_ns;
+        self.closed |= received.is_none() && self.blocking;
+        received
     }
-    let eos = Header {
-        sensor_time_ns: last_t,
-        origin_ns: monotonic_ns(),
-        flags: FLAG_END_OF_STREAM,
-        ..Header::default()
+
+    fn closed(&self) -> bool {
+        self.closed
+    }
+}
+
+/// A bounded channel: the sender, and the receiving end (`blocking`: the
+/// input its stage sleeps on).
+fn channel<M>(blocking: bool) -> (Sender<M>, ChannelIn<M>) {
+    let (tx, rx) = bounded(CHANNEL);
+    let inbox = ChannelIn {
+        from: rx,
+        blocking,
+        closed: false,
     };
-    heading
-        .send(HeadingIn::Imu(Imu {
-            header: eos,
-            ..Imu::default()
-        }))
-        .map_err(|_| broken())?;
-    stats.rows_rejected = stage.rows_rejected();
-    stats.last_sensor_time_ns = last_t;
-    Ok((stats, stage))
+    (tx, inbox)
 }
 
-fn heading(
-    mut stage: HeadingStage,
-    input: Receiver<HeadingIn>,
-    nav: Sender<NavIn>,
-) -> Result<ProcessStats, InProcessError> {
-    let mut stats = ProcessStats::new(process::HEADING, std::process::id());
-    let broken = || InProcessError::Pipeline("heading: navigation stopped");
-    for message in input {
-        match message {
-            HeadingIn::Session(s) => stage.on_session(&s),
-            HeadingIn::Gnss(g) => stage.on_gnss(&g),
-            HeadingIn::Imu(imu) => {
-                stats.samples_in += 1;
-                if imu.header.is_end_of_stream() {
-                    let end = Heading {
-                        header: imu.header,
-                        ..Heading::default()
-                    };
-                    nav.send(NavIn::Heading(end)).map_err(|_| broken())?;
-                    return Ok(stats);
-                }
-                let out = stage.on_imu(&imu);
-                if let Some(step) = out.step {
-                    nav.send(NavIn::Step(stamp(step, &mut stats)))
-                        .map_err(|_| broken())?;
-                }
-                nav.send(NavIn::Heading(stamp(out.heading, &mut stats)))
-                    .map_err(|_| broken())?;
-            }
+/// Navigation's `nav` outbox: nobody reads it; the last solution is kept
+/// for the summary.
+#[derive(Default)]
+struct LastNav {
+    last: Option<Nav>,
+}
+
+impl Outbox<Nav> for LastNav {
+    fn send(&mut self, mut nav: Nav) -> Result<Nav, PublishError> {
+        nav.header.publish_ns = monotonic_ns();
+        if !nav.header.is_end_of_stream() {
+            self.last = Some(nav);
         }
+        Ok(nav)
     }
-    Err(InProcessError::Pipeline(
-        "heading: input ended without end of stream",
-    ))
 }
 
-fn navigation(
-    mut stage: NavigationStage,
-    input: Receiver<NavIn>,
+type AcquisitionIo =
+    AcquisitionDriver<ChannelOut<Session>, ChannelOut<Imu>, ChannelOut<Baro>, ChannelOut<Gnss>>;
+type HeadingIo = HeadingDriver<
+    ChannelIn<Session>,
+    ChannelIn<Imu>,
+    ChannelIn<Gnss>,
+    ChannelOut<Heading>,
+    ChannelOut<Step>,
+>;
+type NavigationIo = NavigationDriver<
+    ChannelIn<Session>,
+    ChannelIn<Heading>,
+    ChannelIn<Step>,
+    ChannelIn<Gnss>,
+    ChannelIn<Baro>,
+    LastNav,
+>;
+
+/// The three stages wired to each other's channels.
+struct Pipeline {
+    acquisition: AcquisitionIo,
+    heading: HeadingIo,
+    navigation: NavigationIo,
+}
+
+fn pipeline(
+    acquisition: AcquisitionStage,
+    heading: HeadingStage,
+    navigation: NavigationStage,
     out: &Path,
     extras: bool,
-) -> Result<(ProcessStats, Option<Nav>), InProcessError> {
-    let mut stats = ProcessStats::new(process::NAVIGATION, std::process::id());
-    let mut extras = if extras {
-        Some(pns_navigation::ExtrasWriter::create(out)?)
-    } else {
-        None
+) -> Result<Pipeline, InProcessError> {
+    let (session_h, session_h_in) = channel(false);
+    let (session_n, session_n_in) = channel(false);
+    let (imu, imu_in) = channel(true);
+    let (baro, baro_in) = channel(false);
+    let (gnss_h, gnss_h_in) = channel(false);
+    let (gnss_n, gnss_n_in) = channel(false);
+    let (heading_out, heading_in) = channel(true);
+    let (steps, steps_in) = channel(false);
+    let acquisition_ports = AcquisitionPorts {
+        session: ChannelOut::new(vec![session_h, session_n]),
+        imu: ChannelOut::new(vec![imu]),
+        baro: ChannelOut::new(vec![baro]),
+        gnss: ChannelOut::new(vec![gnss_h, gnss_n]),
     };
-    let mut track: Option<TrackWriter> = None;
-    let mut last: Option<Nav> = None;
-    let mut io_error: Option<std::io::Error> = None;
-    let mut emit = |nav: Nav,
-                    track: &mut Option<TrackWriter>,
-                    extras: &mut Option<pns_navigation::ExtrasWriter>,
-                    stats: &mut ProcessStats| {
-        if track.is_none() {
-            match TrackWriter::create(out, false) {
-                Ok(w) => *track = Some(w),
-                Err(e) => {
-                    io_error.get_or_insert(e);
-                }
-            }
-        }
-        if let Some(w) = track.as_mut()
-            && let Err(e) = w.write(&nav)
-        {
-            io_error.get_or_insert(e);
-        }
-        if let Some(x) = extras.as_mut() {
-            x.on_nav(&nav);
-        }
-        last = Some(stamp(nav, stats));
+    let heading_ports = HeadingPorts {
+        session: session_h_in,
+        imu: imu_in,
+        gnss: gnss_h_in,
+        heading: ChannelOut::new(vec![heading_out]),
+        steps: ChannelOut::new(vec![steps]),
     };
-    for message in input {
-        match message {
-            NavIn::Session(s) => {
-                stage.on_session(&s);
-                if track.is_none() {
-                    let geodetic =
-                        s.reference_lat_deg.is_finite() && s.reference_lon_deg.is_finite();
-                    track = Some(TrackWriter::create(out, geodetic)?);
-                }
-            }
-            NavIn::Gnss(g) => {
-                stage.on_gnss(&g);
-                if let Some(x) = extras.as_mut() {
-                    x.on_gnss(&g, stage.navigator().reference());
-                }
-            }
-            NavIn::Baro(b) => stage.on_baro(&b),
-            NavIn::Step(s) => {
-                stage.on_step(&s, &mut |n| emit(n, &mut track, &mut extras, &mut stats))
-            }
-            NavIn::Heading(h) => {
-                stats.samples_in += 1;
-                if h.header.is_end_of_stream() {
-                    stage.finish(&mut |n| emit(n, &mut track, &mut extras, &mut stats));
-                    if track.is_none() {
-                        track = Some(TrackWriter::create(out, false)?);
-                    }
-                    if let Some(w) = track.take() {
-                        w.finish()?;
-                    }
-                    if let Some(e) = io_error {
-                        return Err(e.into());
-                    }
-                    if let Some(x) = extras.take() {
-                        x.finish()?;
-                    }
-                    return Ok((stats, last));
-                }
-                if let Some(x) = extras.as_mut() {
-                    x.on_heading(&h);
-                }
-                stats.last_sensor_time_ns = h.header.sensor_time_ns;
-                stage.advance(h.steps_complete_ns, &mut |n| {
-                    emit(n, &mut track, &mut extras, &mut stats)
-                });
-            }
+    let inputs = NavigationInputs {
+        session: session_n_in,
+        heading: heading_in,
+        steps: steps_in,
+        gnss: gnss_n_in,
+        baro: baro_in,
+    };
+    let output = Output::new(LastNav::default(), Some(out.to_path_buf()), false, extras)?;
+    Ok(Pipeline {
+        acquisition: AcquisitionDriver::new(acquisition, acquisition_ports, Speed::Max, None),
+        // Nobody sleeps on a channel's wake-ups: any cadence will do.
+        heading: HeadingDriver::new(heading, heading_ports, 1),
+        navigation: NavigationDriver::new(navigation, inputs, output),
+    })
+}
+
+/// Runs one stage on its thread; a stage that stopped before its end of
+/// stream lost its input.
+fn run_stage<St: Stage<Direct>>(
+    stage: &mut St,
+    name: &'static str,
+) -> Result<ProcessStats, InProcessError>
+where
+    InProcessError: From<St::Error>,
+{
+    let (process, broken) = match name {
+        "acquisition" => (process::ACQUISITION, "acquisition: stopped"),
+        "heading" => (
+            process::HEADING,
+            "heading: input ended without end of stream",
+        ),
+        _ => (
+            process::NAVIGATION,
+            "navigation: input ended without end of stream",
+        ),
+    };
+    let mut stats = ProcessStats::new(process, std::process::id());
+    match drive(stage, &mut Direct, &mut stats)? {
+        Outcome::Finished => Ok(stats),
+        Outcome::Stopped => Err(InProcessError::Pipeline(broken)),
+    }
+}
+
+impl From<pns_acquisition::RunError> for InProcessError {
+    fn from(e: pns_acquisition::RunError) -> Self {
+        match e {
+            pns_acquisition::RunError::Source(e) => Self::Source(e),
+            other => Self::Settings(other.to_string()),
         }
     }
-    Err(InProcessError::Pipeline(
-        "navigation: input ended without end of stream",
-    ))
+}
+
+impl From<pns_heading::RunError> for InProcessError {
+    fn from(e: pns_heading::RunError) -> Self {
+        Self::Settings(e.to_string())
+    }
+}
+
+impl From<pns_navigation::RunError> for InProcessError {
+    fn from(e: pns_navigation::RunError) -> Self {
+        match e {
+            pns_navigation::RunError::Track(e) => Self::Io(e),
+            other => Self::Settings(other.to_string()),
+        }
+    }
 }
 
 fn process_summary(stats: &ProcessStats) -> ProcessSummary {
@@ -295,21 +288,24 @@ pub fn run_with_extras(
         HeadingStage::new(config.heading).map_err(|e| InProcessError::Settings(e.to_string()))?;
     let nav_stage = NavigationStage::new(config.navigation)
         .map_err(|e| InProcessError::Settings(e.to_string()))?;
-    let (to_heading, heading_in) = bounded(CHANNEL);
-    let (to_nav, nav_in) = bounded(CHANNEL);
-    let to_nav_from_acquisition = to_nav.clone();
+    let Pipeline {
+        mut acquisition,
+        mut heading,
+        mut navigation,
+    } = pipeline(acquisition_stage, heading_stage, nav_stage, out, extras)?;
     let (acq, head, nav) = std::thread::scope(|scope| {
-        let acq = scope
-            .spawn(move || acquisition(acquisition_stage, to_heading, to_nav_from_acquisition));
-        let head = scope.spawn(move || heading(heading_stage, heading_in, to_nav));
-        let nav = scope.spawn(move || navigation(nav_stage, nav_in, out, extras));
+        let acq = scope.spawn(|| run_stage(&mut acquisition, "acquisition"));
+        let head = scope.spawn(|| run_stage(&mut heading, "heading"));
+        let nav = scope.spawn(|| run_stage(&mut navigation, "navigation"));
         (acq.join(), head.join(), nav.join())
     });
     // Upstream first: a source error is the cause of the downstream ones.
     let panicked = |_| InProcessError::Pipeline("a stage thread panicked");
-    let (acq_stats, stage) = acq.map_err(panicked)??;
+    let acq_stats = acq.map_err(panicked)??;
     let head_stats = head.map_err(panicked)??;
-    let (nav_stats, last) = nav.map_err(panicked)??;
+    let nav_stats = nav.map_err(panicked)??;
+    let last = navigation.output().publisher().last;
+    let stage = acquisition.stage();
     stage.write_rejected_rows(out);
 
     let mut summary = Summary {

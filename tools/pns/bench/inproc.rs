@@ -5,7 +5,7 @@
 use super::Placement;
 use super::report::StageReport;
 use super::rt;
-use super::stages::{self, Inbox, Outbox, StageError, Wire};
+use super::stages::{self, StageError, Wire, WireIn, WireOut};
 use crossbeam_channel::{Receiver, Sender, bounded};
 use pns_acquisition::{AcquisitionStage, SourceSpec, Speed};
 use pns_config::PnsConfig;
@@ -17,7 +17,7 @@ const CHANNEL: usize = 1024;
 
 struct ChannelOut(Sender<Wire>, &'static str);
 
-impl Outbox for ChannelOut {
+impl WireOut for ChannelOut {
     fn send(&mut self, message: &Wire) -> Result<(), StageError> {
         self.0.send(*message).map_err(|_| StageError::Transport {
             stage: self.1,
@@ -28,7 +28,7 @@ impl Outbox for ChannelOut {
 
 struct ChannelIn(Receiver<Wire>, &'static str);
 
-impl Inbox for ChannelIn {
+impl WireIn for ChannelIn {
     fn recv(&mut self) -> Result<Wire, StageError> {
         self.0.recv().map_err(|_| StageError::Transport {
             stage: self.1,
@@ -54,36 +54,35 @@ pub fn run(
     duration_s: f64,
     placement: Placement,
 ) -> Result<Vec<StageReport>, String> {
-    let mut acquisition =
+    let acquisition =
         AcquisitionStage::open(source, config, Some(duration_s)).map_err(|e| e.to_string())?;
-    let mut heading = HeadingStage::new(config.heading).map_err(|e| e.to_string())?;
-    let mut navigation = NavigationStage::new(config.navigation).map_err(|e| e.to_string())?;
+    let heading = HeadingStage::new(config.heading).map_err(|e| e.to_string())?;
+    let navigation = NavigationStage::new(config.navigation).map_err(|e| e.to_string())?;
     let (to_heading, heading_in) = bounded(CHANNEL);
     let (to_nav, nav_in) = bounded(CHANNEL);
     let to_nav_from_acquisition = to_nav.clone();
     let (acq, head, nav) = std::thread::scope(|scope| {
         let nav = scope.spawn(move || {
             placed(placement, || {
-                stages::navigation(&mut navigation, &mut ChannelIn(nav_in, "navigation"))
-                    .map(|(r, _)| r)
+                stages::navigation(navigation, ChannelIn(nav_in, "navigation")).map(|(r, _)| r)
             })
         });
         let head = scope.spawn(move || {
             placed(placement, || {
                 stages::heading(
-                    &mut heading,
-                    &mut ChannelIn(heading_in, "heading"),
-                    &mut ChannelOut(to_nav, "heading"),
+                    heading,
+                    ChannelIn(heading_in, "heading"),
+                    ChannelOut(to_nav, "heading"),
                 )
             })
         });
         let acq = scope.spawn(move || {
             placed(placement, || {
                 stages::acquisition(
-                    &mut acquisition,
+                    acquisition,
                     speed,
-                    &mut ChannelOut(to_heading, "acquisition"),
-                    &mut ChannelOut(to_nav_from_acquisition, "acquisition"),
+                    ChannelOut(to_heading, "acquisition"),
+                    ChannelOut(to_nav_from_acquisition, "acquisition"),
                 )
             })
         });

@@ -1,23 +1,25 @@
-//! The three pipeline stages as the socket and in-process transports run
-//! them: the same transport-free stages as the iceoryx2 services
-//! (`AcquisitionStage`, `HeadingStage`, `NavigationStage`), the same
-//! publish order, pacing and time stamps, and the same latency accounting
-//! (`ProcessStats`), over any [`Outbox`]/[`Inbox`] pair.
+//! The three pipeline stages as the socket and in-process transports of
+//! the benchmark run them: the services' own drivers
+//! (`AcquisitionDriver`, `HeadingDriver`, `NavigationDriver`, run by
+//! [`pns_ipc::driver::drive`]) over one ordered stream of [`Wire`]
+//! messages per stage, split into per-topic inboxes as it is read.
 //!
-//! Nothing here allocates per sample: messages are `Copy`, histograms are
-//! allocated up front.
+//! Nothing here allocates per sample: messages are `Copy`, queues and
+//! histograms are allocated up front.
 
 use super::report::{Latency, StageCpu, StageReport};
 use super::rt;
-use pns_acquisition::{AcquisitionStage, Speed};
-use pns_heading::HeadingStage;
+use pns_acquisition::{AcquisitionDriver, AcquisitionPorts, AcquisitionStage, Speed};
+use pns_heading::{HeadingDriver, HeadingPorts, HeadingStage};
+use pns_ipc::PublishError;
 use pns_ipc::clock::monotonic_ns;
+use pns_ipc::driver::{Inbox, Outbox, Outcome, Sleeping, Stage, drive};
 use pns_ipc::telemetry::{LatencyHistogram, ProcessStats};
-use pns_msgs::{
-    Baro, FLAG_END_OF_STREAM, Gnss, Header, Heading, Imu, Message, Nav, Session, Step, process,
-};
-use pns_navigation::NavigationStage;
-use std::time::Duration;
+use pns_msgs::{Baro, Gnss, Heading, Imu, Message, Nav, Session, Step, process};
+use pns_navigation::{NavigationDriver, NavigationInputs, NavigationStage, Output};
+use std::cell::RefCell;
+use std::collections::VecDeque;
+use std::rc::Rc;
 
 /// A message between stages.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -36,6 +38,37 @@ pub enum Wire {
     Step(Step),
 }
 
+/// A sample type that travels as a [`Wire`] message.
+pub trait OnWire: Message {
+    /// Wrapped.
+    fn wrap(self) -> Wire;
+    /// Unwrapped, when it is one of these.
+    fn unwrap_from(wire: &Wire) -> Option<Self>;
+}
+
+macro_rules! on_wire {
+    ($ty:ty, $variant:ident) => {
+        impl OnWire for $ty {
+            fn wrap(self) -> Wire {
+                Wire::$variant(self)
+            }
+            fn unwrap_from(wire: &Wire) -> Option<Self> {
+                match wire {
+                    Wire::$variant(m) => Some(*m),
+                    _ => None,
+                }
+            }
+        }
+    };
+}
+
+on_wire!(Session, Session);
+on_wire!(Imu, Imu);
+on_wire!(Baro, Baro);
+on_wire!(Gnss, Gnss);
+on_wire!(Heading, Heading);
+on_wire!(Step, Step);
+
 /// Why a stage stopped.
 #[derive(Debug, thiserror::Error)]
 pub enum StageError {
@@ -47,56 +80,33 @@ pub enum StageError {
         /// What failed.
         reason: String,
     },
-    /// The source failed.
-    #[error(transparent)]
-    Source(#[from] pns_acquisition::AcquisitionError),
+    /// The stage failed (source, settings, start).
+    #[error("{0}")]
+    Stage(String),
 }
 
-/// Where a stage sends.
-pub trait Outbox {
+/// Where a stage's stream of messages goes.
+pub trait WireOut {
     /// Sends, waiting while the receiver is full (lossless).
     fn send(&mut self, message: &Wire) -> Result<(), StageError>;
 }
 
-/// Where a stage receives.
-pub trait Inbox {
+/// Where a stage's stream of messages comes from.
+pub trait WireIn {
     /// The next message, waiting for it.
     fn recv(&mut self) -> Result<Wire, StageError>;
 }
 
-/// Per-topic sequence numbers and publish stamps, as a publisher keeps them.
-#[derive(Debug, Default)]
-struct Stamper {
-    seq: [u64; 9],
-}
-
-impl Stamper {
-    fn stamp<M: Message>(&mut self, mut m: M, stats: &mut ProcessStats) -> M {
-        let index = pns_msgs::Topic::ALL
-            .iter()
-            .position(|t| *t == M::TOPIC)
-            .unwrap_or(0);
-        let header = m.header_mut();
-        if let Some(seq) = self.seq.get_mut(index) {
-            header.seq = *seq;
-            *seq += 1;
-        }
-        header.publish_ns = monotonic_ns();
-        stats.published(m.header());
-        m
-    }
-}
+/// Messages read from the stream ahead of the topic asked for.
+const QUEUED: usize = 4096;
 
 /// CPU and wall time from a stage's first input to its end.
+#[derive(Default)]
 struct CpuWindow {
     start: Option<(u64, u64)>,
 }
 
 impl CpuWindow {
-    fn new() -> Self {
-        Self { start: None }
-    }
-
     fn begin(&mut self) {
         if self.start.is_none() {
             self.start = Some((rt::current_thread_cpu_ns().unwrap_or(0), monotonic_ns()));
@@ -112,139 +122,6 @@ impl CpuWindow {
             monotonic_ns().saturating_sub(wall0),
         )
     }
-}
-
-fn report(stats: &ProcessStats, cpu: StageCpu, hop: Latency) -> StageReport {
-    StageReport {
-        process: cpu.process.clone(),
-        samples_in: stats.samples_in,
-        samples_out: stats.samples_out,
-        latency: stats.latency().into(),
-        hop,
-        cpu,
-        refused: Vec::new(),
-    }
-}
-
-/// Streams the source at `speed`, as the acquisition service does: the
-/// session first, then per row baro → navigation, gnss → heading and
-/// navigation, imu → heading, all stamped with the row's origin time.
-pub fn acquisition(
-    stage: &mut AcquisitionStage,
-    speed: Speed,
-    to_heading: &mut impl Outbox,
-    to_nav: &mut impl Outbox,
-) -> Result<StageReport, StageError> {
-    let mut stats = ProcessStats::new(process::ACQUISITION, std::process::id());
-    let mut stamper = Stamper::default();
-    let mut cpu = CpuWindow::new();
-    let start_ns = monotonic_ns();
-    let mut first_t: Option<u64> = None;
-    let mut last_t = 0;
-    while let Some(row) = stage.next_row()? {
-        cpu.begin();
-        let t0 = match first_t {
-            Some(t0) => t0,
-            None => {
-                let mut session = stage.session();
-                session.header.sensor_time_ns = row.t_ns;
-                session.header.origin_ns = monotonic_ns();
-                let session = stamper.stamp(session, &mut stats);
-                to_heading.send(&Wire::Session(session))?;
-                to_nav.send(&Wire::Session(session))?;
-                first_t = Some(row.t_ns);
-                row.t_ns
-            }
-        };
-        if let Speed::Factor(factor) = speed {
-            let due = start_ns + ((row.t_ns - t0) as f64 / factor) as u64;
-            let now = monotonic_ns();
-            if due > now {
-                std::thread::sleep(Duration::from_nanos(due - now));
-            }
-        }
-        let origin = monotonic_ns();
-        let with_origin = |h: Header| Header {
-            origin_ns: origin,
-            ..h
-        };
-        if let Some(mut baro) = row.baro {
-            baro.header = with_origin(baro.header);
-            to_nav.send(&Wire::Baro(stamper.stamp(baro, &mut stats)))?;
-        }
-        if let Some(mut gnss) = row.gnss {
-            gnss.header = with_origin(gnss.header);
-            let gnss = stamper.stamp(gnss, &mut stats);
-            to_heading.send(&Wire::Gnss(gnss))?;
-            to_nav.send(&Wire::Gnss(gnss))?;
-        }
-        let mut imu = row.imu;
-        imu.header = with_origin(imu.header);
-        to_heading.send(&Wire::Imu(stamper.stamp(imu, &mut stats)))?;
-        stats.samples_in += 1;
-        last_t = row.t_ns;
-    }
-    let eos = Header {
-        sensor_time_ns: last_t,
-        origin_ns: monotonic_ns(),
-        flags: FLAG_END_OF_STREAM,
-        ..Header::default()
-    };
-    let eos_imu = Imu {
-        header: eos,
-        ..Imu::default()
-    };
-    to_heading.send(&Wire::Imu(stamper.stamp(eos_imu, &mut stats)))?;
-    Ok(report(
-        &stats,
-        cpu.end(process::name(process::ACQUISITION)),
-        Latency::default(),
-    ))
-}
-
-/// Heading fusion, as the heading service does it: a step goes out before
-/// the heading of the same sample.
-pub fn heading(
-    stage: &mut HeadingStage,
-    input: &mut impl Inbox,
-    to_nav: &mut impl Outbox,
-) -> Result<StageReport, StageError> {
-    let mut stats = ProcessStats::new(process::HEADING, std::process::id());
-    let mut stamper = Stamper::default();
-    let mut cpu = CpuWindow::new();
-    loop {
-        match input.recv()? {
-            Wire::Session(s) => stage.on_session(&s),
-            Wire::Gnss(g) if !g.header.is_end_of_stream() => stage.on_gnss(&g),
-            Wire::Imu(imu) => {
-                cpu.begin();
-                stats.samples_in += 1;
-                if imu.header.is_end_of_stream() {
-                    let header = Header {
-                        flags: FLAG_END_OF_STREAM,
-                        ..imu.header
-                    };
-                    let end = Heading {
-                        header,
-                        ..Heading::default()
-                    };
-                    to_nav.send(&Wire::Heading(stamper.stamp(end, &mut stats)))?;
-                    break;
-                }
-                let out = stage.on_imu(&imu);
-                if let Some(step) = out.step {
-                    to_nav.send(&Wire::Step(stamper.stamp(step, &mut stats)))?;
-                }
-                to_nav.send(&Wire::Heading(stamper.stamp(out.heading, &mut stats)))?;
-            }
-            _ => {}
-        }
-    }
-    Ok(report(
-        &stats,
-        cpu.end(process::name(process::HEADING)),
-        Latency::default(),
-    ))
 }
 
 /// Publish times of the most recent steps, by origin, so that navigation
@@ -277,68 +154,286 @@ impl StepTimes {
     }
 }
 
-/// What navigation does with a solution: stamp, time and keep it.
-struct NavSink {
-    stats: ProcessStats,
-    stamper: Stamper,
-    hop: LatencyHistogram,
+/// One stage's input stream, read on demand and queued by topic.
+struct Demux<R> {
+    input: R,
+    queued: VecDeque<Wire>,
+    failed: Option<StageError>,
+    cpu: CpuWindow,
     steps: StepTimes,
+}
+
+impl<R: WireIn> Demux<R> {
+    fn new(input: R) -> Rc<RefCell<Self>> {
+        Rc::new(RefCell::new(Self {
+            input,
+            queued: VecDeque::with_capacity(QUEUED),
+            failed: None,
+            cpu: CpuWindow::default(),
+            steps: StepTimes::new(),
+        }))
+    }
+
+    fn take_queued<M: OnWire>(&mut self) -> Option<M> {
+        let at = self
+            .queued
+            .iter()
+            .position(|w| M::unwrap_from(w).is_some())?;
+        self.queued.remove(at).and_then(|w| M::unwrap_from(&w))
+    }
+
+    /// Reads until a message of `M` comes, queueing the others.
+    fn read_until<M: OnWire>(&mut self) -> Option<M> {
+        while self.failed.is_none() {
+            match self.input.recv() {
+                Ok(wire) => {
+                    self.cpu.begin();
+                    if let Wire::Step(step) = &wire {
+                        self.steps.remember(step);
+                    }
+                    if let Some(m) = M::unwrap_from(&wire) {
+                        return Some(m);
+                    }
+                    self.queued.push_back(wire);
+                }
+                Err(e) => self.failed = Some(e),
+            }
+        }
+        None
+    }
+}
+
+/// One topic of a stage's input stream; the input the stage sleeps on
+/// (`main`) reads the stream, the others take what was queued.
+struct TopicIn<R, M> {
+    demux: Rc<RefCell<Demux<R>>>,
+    main: bool,
+    _topic: std::marker::PhantomData<M>,
+}
+
+fn topic_in<R, M>(demux: &Rc<RefCell<Demux<R>>>, main: bool) -> TopicIn<R, M> {
+    TopicIn {
+        demux: Rc::clone(demux),
+        main,
+        _topic: std::marker::PhantomData,
+    }
+}
+
+impl<R: WireIn, M: OnWire> Inbox<M> for TopicIn<R, M> {
+    fn receive(&mut self) -> Option<M> {
+        let mut demux = self.demux.borrow_mut();
+        match demux.take_queued() {
+            Some(m) => Some(m),
+            None if self.main => demux.read_until(),
+            None => None,
+        }
+    }
+
+    fn closed(&self) -> bool {
+        self.demux.borrow().failed.is_some()
+    }
+}
+
+/// One topic's senders: stamps the header as a publisher does.
+struct TopicOut<W> {
+    to: Vec<Rc<RefCell<W>>>,
+    seq: u64,
+    cpu: Option<Rc<RefCell<CpuWindow>>>,
+    failed: Rc<RefCell<Option<StageError>>>,
+}
+
+impl<W: WireOut, M: OnWire> Outbox<M> for TopicOut<W> {
+    fn send(&mut self, mut sample: M) -> Result<M, PublishError> {
+        if let Some(cpu) = &self.cpu {
+            cpu.borrow_mut().begin();
+        }
+        let header = sample.header_mut();
+        header.seq = self.seq;
+        header.publish_ns = monotonic_ns();
+        let wire = sample.wrap();
+        for to in &self.to {
+            if let Err(e) = to.borrow_mut().send(&wire) {
+                self.failed.borrow_mut().get_or_insert(e);
+                return Err(PublishError::Send);
+            }
+        }
+        self.seq += 1;
+        Ok(sample)
+    }
+}
+
+/// Builds the outboxes of one stage.
+struct Senders {
+    cpu: Option<Rc<RefCell<CpuWindow>>>,
+    failed: Rc<RefCell<Option<StageError>>>,
+}
+
+impl Senders {
+    fn new(cpu: Option<Rc<RefCell<CpuWindow>>>) -> Self {
+        Self {
+            cpu,
+            failed: Rc::new(RefCell::new(None)),
+        }
+    }
+
+    fn to<W>(&self, to: &[&Rc<RefCell<W>>]) -> TopicOut<W> {
+        TopicOut {
+            to: to.iter().map(|w| Rc::clone(w)).collect(),
+            seq: 0,
+            cpu: self.cpu.clone(),
+            failed: Rc::clone(&self.failed),
+        }
+    }
+
+    fn failed(&self) -> Option<StageError> {
+        self.failed.borrow_mut().take()
+    }
+}
+
+fn report(stats: &ProcessStats, cpu: StageCpu, hop: Latency) -> StageReport {
+    StageReport {
+        process: cpu.process.clone(),
+        samples_in: stats.samples_in,
+        samples_out: stats.samples_out,
+        latency: stats.latency().into(),
+        hop,
+        cpu,
+        refused: Vec::new(),
+    }
+}
+
+/// Drives `stage`; a stop before the end of stream is the transport's failure.
+fn run<St: Stage<Sleeping>>(
+    stage: &mut St,
+    process: u32,
+    failed: impl Fn() -> Option<StageError>,
+) -> Result<ProcessStats, StageError>
+where
+    St::Error: std::fmt::Display,
+{
+    let mut stats = ProcessStats::new(process, std::process::id());
+    let outcome =
+        drive(stage, &mut Sleeping, &mut stats).map_err(|e| StageError::Stage(e.to_string()))?;
+    if let Some(e) = failed() {
+        return Err(e);
+    }
+    match outcome {
+        Outcome::Finished => Ok(stats),
+        Outcome::Stopped => Err(StageError::Transport {
+            stage: process::name(process),
+            reason: "input ended without end of stream".to_owned(),
+        }),
+    }
+}
+
+/// Streams the source at `speed`, as the acquisition service does: the
+/// session first, then per row baro → navigation, gnss → heading and
+/// navigation, imu → heading, all stamped with the row's origin time.
+pub fn acquisition<W: WireOut>(
+    stage: AcquisitionStage,
+    speed: Speed,
+    to_heading: W,
+    to_nav: W,
+) -> Result<StageReport, StageError> {
+    let (heading, nav) = (
+        Rc::new(RefCell::new(to_heading)),
+        Rc::new(RefCell::new(to_nav)),
+    );
+    let cpu = Rc::new(RefCell::new(CpuWindow::default()));
+    let senders = Senders::new(Some(Rc::clone(&cpu)));
+    let ports = AcquisitionPorts {
+        session: senders.to(&[&heading, &nav]),
+        imu: senders.to(&[&heading]),
+        baro: senders.to(&[&nav]),
+        gnss: senders.to(&[&heading, &nav]),
+    };
+    let mut driver = AcquisitionDriver::new(stage, ports, speed, None);
+    let stats = run(&mut driver, process::ACQUISITION, || senders.failed())?;
+    let cpu = cpu.borrow().end(process::name(process::ACQUISITION));
+    Ok(report(&stats, cpu, Latency::default()))
+}
+
+/// Heading fusion, as the heading service does it: a step goes out before
+/// the heading of the same sample.
+pub fn heading<R: WireIn, W: WireOut>(
+    stage: HeadingStage,
+    input: R,
+    to_nav: W,
+) -> Result<StageReport, StageError> {
+    let demux = Demux::new(input);
+    let nav = Rc::new(RefCell::new(to_nav));
+    let senders = Senders::new(None);
+    let ports = HeadingPorts {
+        session: topic_in(&demux, false),
+        imu: topic_in(&demux, true),
+        gnss: topic_in(&demux, false),
+        heading: senders.to(&[&nav]),
+        steps: senders.to(&[&nav]),
+    };
+    // Nobody sleeps on the stream's wake-ups: any cadence will do.
+    let mut driver = HeadingDriver::new(stage, ports, 1);
+    let stats = run(&mut driver, process::HEADING, || {
+        senders
+            .failed()
+            .or_else(|| demux.borrow_mut().failed.take())
+    })?;
+    let cpu = demux.borrow().cpu.end(process::name(process::HEADING));
+    Ok(report(&stats, cpu, Latency::default()))
+}
+
+/// What navigation does with a solution: time the step → solution hop
+/// and keep the last one.
+struct NavSink<R> {
+    demux: Rc<RefCell<Demux<R>>>,
+    seq: u64,
+    hop: LatencyHistogram,
     last: Option<Nav>,
 }
 
-impl NavSink {
-    fn emit(&mut self, nav: Nav) {
-        let nav = self.stamper.stamp(nav, &mut self.stats);
-        if let Some(step_ns) = self.steps.published(nav.header.origin_ns) {
+impl<R> Outbox<Nav> for NavSink<R> {
+    fn send(&mut self, mut nav: Nav) -> Result<Nav, PublishError> {
+        nav.header.seq = self.seq;
+        nav.header.publish_ns = monotonic_ns();
+        self.seq += 1;
+        if nav.header.is_end_of_stream() {
+            return Ok(nav);
+        }
+        if let Some(step_ns) = self.demux.borrow().steps.published(nav.header.origin_ns) {
             self.hop
                 .record(nav.header.publish_ns.saturating_sub(step_ns));
         }
         self.last = Some(nav);
+        Ok(nav)
     }
 }
 
 /// Navigation, as the navigation service does it: events held until the
 /// heading watermark passes them; returns the last solution too.
-pub fn navigation(
-    stage: &mut NavigationStage,
-    input: &mut impl Inbox,
+pub fn navigation<R: WireIn>(
+    stage: NavigationStage,
+    input: R,
 ) -> Result<(StageReport, Option<Nav>), StageError> {
-    let mut sink = NavSink {
-        stats: ProcessStats::new(process::NAVIGATION, std::process::id()),
-        stamper: Stamper::default(),
+    let demux = Demux::new(input);
+    let inputs = NavigationInputs {
+        session: topic_in(&demux, false),
+        heading: topic_in(&demux, true),
+        steps: topic_in(&demux, false),
+        gnss: topic_in(&demux, false),
+        baro: topic_in(&demux, false),
+    };
+    let sink = NavSink {
+        demux: Rc::clone(&demux),
+        seq: 0,
         hop: LatencyHistogram::new(),
-        steps: StepTimes::new(),
         last: None,
     };
-    let mut cpu = CpuWindow::new();
-    loop {
-        match input.recv()? {
-            Wire::Session(s) => stage.on_session(&s),
-            Wire::Gnss(g) if !g.header.is_end_of_stream() => stage.on_gnss(&g),
-            Wire::Baro(b) if !b.header.is_end_of_stream() => stage.on_baro(&b),
-            Wire::Step(s) if !s.header.is_end_of_stream() => {
-                sink.steps.remember(&s);
-                stage.on_step(&s, &mut |n| sink.emit(n));
-            }
-            Wire::Heading(h) => {
-                cpu.begin();
-                sink.stats.samples_in += 1;
-                if h.header.is_end_of_stream() {
-                    stage.finish(&mut |n| sink.emit(n));
-                    break;
-                }
-                stage.advance(h.steps_complete_ns, &mut |n| sink.emit(n));
-            }
-            _ => {}
-        }
-    }
-    let hop = (&sink.hop).into();
-    Ok((
-        report(
-            &sink.stats,
-            cpu.end(process::name(process::NAVIGATION)),
-            hop,
-        ),
-        sink.last,
-    ))
+    let output =
+        Output::new(sink, None, false, false).map_err(|e| StageError::Stage(e.to_string()))?;
+    let mut driver = NavigationDriver::new(stage, inputs, output);
+    let stats = run(&mut driver, process::NAVIGATION, || {
+        demux.borrow_mut().failed.take()
+    })?;
+    let cpu = demux.borrow().cpu.end(process::name(process::NAVIGATION));
+    let sink = driver.output().publisher();
+    Ok((report(&stats, cpu, (&sink.hop).into()), sink.last))
 }

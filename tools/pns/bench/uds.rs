@@ -5,7 +5,7 @@
 //! shares); a full receiver blocks the sender, so nothing is lost.
 
 use super::report::StageReport;
-use super::stages::{self, Inbox, Outbox, StageError, Wire};
+use super::stages::{self, StageError, Wire, WireIn, WireOut};
 use crate::cli::ServiceName;
 use clap::Args;
 use pns_msgs::{Baro, Gnss, Heading, Imu, Session, Step};
@@ -98,7 +98,7 @@ struct SocketOut {
     stage: &'static str,
 }
 
-impl Outbox for SocketOut {
+impl WireOut for SocketOut {
     fn send(&mut self, message: &Wire) -> Result<(), StageError> {
         let n = encode(message, &mut self.buf);
         let datagram = self.buf.get(..n).unwrap_or_default();
@@ -125,7 +125,7 @@ struct SocketIn {
     stage: &'static str,
 }
 
-impl Inbox for SocketIn {
+impl WireIn for SocketIn {
     fn recv(&mut self) -> Result<Wire, StageError> {
         let err = |reason: String| StageError::Transport {
             stage: self.stage,
@@ -186,30 +186,29 @@ pub fn worker(args: &UdsArgs, refused: Vec<String>) -> Result<(), String> {
     let dir = &args.dir;
     let mut report: StageReport = match args.stage {
         ServiceName::Navigation => {
-            let mut input = bind(dir, ServiceName::Navigation)?;
-            let mut stage = pns_navigation::NavigationStage::new(config.navigation)
+            let input = bind(dir, ServiceName::Navigation)?;
+            let stage = pns_navigation::NavigationStage::new(config.navigation)
                 .map_err(|e| e.to_string())?;
-            stages::navigation(&mut stage, &mut input)
+            stages::navigation(stage, input)
                 .map_err(|e| e.to_string())?
                 .0
         }
         ServiceName::Heading => {
-            let mut input = bind(dir, ServiceName::Heading)?;
-            let mut out = connect(dir, ServiceName::Heading, ServiceName::Navigation)?;
-            let mut stage =
+            let input = bind(dir, ServiceName::Heading)?;
+            let out = connect(dir, ServiceName::Heading, ServiceName::Navigation)?;
+            let stage =
                 pns_heading::HeadingStage::new(config.heading).map_err(|e| e.to_string())?;
-            stages::heading(&mut stage, &mut input, &mut out).map_err(|e| e.to_string())?
+            stages::heading(stage, input, out).map_err(|e| e.to_string())?
         }
         ServiceName::Acquisition => {
             let source = pns_acquisition::SourceSpec::parse(&args.source, args.seed)
                 .map_err(|e| e.to_string())?;
             let speed = pns_acquisition::Speed::parse(&args.speed)?;
-            let mut stage = pns_acquisition::AcquisitionStage::open(&source, config, args.duration)
+            let stage = pns_acquisition::AcquisitionStage::open(&source, config, args.duration)
                 .map_err(|e| e.to_string())?;
-            let mut to_heading = connect(dir, ServiceName::Acquisition, ServiceName::Heading)?;
-            let mut to_nav = connect(dir, ServiceName::Acquisition, ServiceName::Navigation)?;
-            stages::acquisition(&mut stage, speed, &mut to_heading, &mut to_nav)
-                .map_err(|e| e.to_string())?
+            let to_heading = connect(dir, ServiceName::Acquisition, ServiceName::Heading)?;
+            let to_nav = connect(dir, ServiceName::Acquisition, ServiceName::Navigation)?;
+            stages::acquisition(stage, speed, to_heading, to_nav).map_err(|e| e.to_string())?
         }
     };
     report.refused = refused;

@@ -7,12 +7,14 @@
 //! crossbeam channels.
 
 mod convert;
+mod drive;
 pub mod live;
 pub mod recording;
 mod run;
 mod source;
 mod stage;
 
+pub use drive::{AcquisitionDriver, AcquisitionPorts};
 pub use recording::{RecordingError, is_recording_file};
 pub use run::{RunError, RunOptions, Speed, run};
 pub use source::{SourceSpec, SourceSpecError};

@@ -2,16 +2,14 @@
 //! chosen speed (live sensors pace themselves), started when the
 //! supervisor says the pipeline is ready.
 
+use crate::drive::{AcquisitionDriver, AcquisitionPorts};
 use crate::source::SourceSpec;
-use crate::stage::{AcquisitionError, AcquisitionStage, Pull, SourceRow};
+use crate::stage::{AcquisitionError, AcquisitionStage};
 use pns_config::PnsConfig;
-use pns_ipc::clock::monotonic_ns;
+use pns_ipc::driver::drive;
 use pns_ipc::telemetry::{Heartbeats, ProcessStats};
-use pns_ipc::{Domain, IpcError, Publisher, Service, WaitSet, WaitSetBuilder, idle};
-use pns_msgs::{
-    Baro, FLAG_END_OF_STREAM, Gnss, Health, Heartbeat, Imu, Message, Session, process, run_state,
-    system_flags,
-};
+use pns_ipc::{Domain, Handshake, IoxLink, IpcError, Service, WaitSetBuilder};
+use pns_msgs::{Baro, Gnss, Health, Heartbeat, Imu, Session, process};
 use std::time::Duration;
 
 /// How fast a source is replayed.
@@ -69,90 +67,6 @@ pub enum RunError {
     Source(#[from] AcquisitionError),
 }
 
-struct Ports<S: Service> {
-    session: Publisher<S, Session>,
-    imu: Publisher<S, Imu>,
-    baro: Publisher<S, Baro>,
-    gnss: Publisher<S, Gnss>,
-    heartbeats: Heartbeats<S>,
-    stats: ProcessStats,
-}
-
-impl<S: Service> Ports<S> {
-    fn publish<M: Message>(publisher: &mut Publisher<S, M>, stats: &mut ProcessStats, sample: M) {
-        match publisher.publish(sample) {
-            Ok(sent) => stats.published(sent.header()),
-            Err(_) => stats.samples_dropped += 1,
-        }
-    }
-
-    fn publish_row(&mut self, row: &SourceRow) {
-        let origin = monotonic_ns();
-        let stamp = |mut m: pns_msgs::Header| {
-            m.origin_ns = origin;
-            m
-        };
-        if let Some(mut baro) = row.baro {
-            baro.header = stamp(baro.header);
-            Self::publish(&mut self.baro, &mut self.stats, baro);
-        }
-        if let Some(mut gnss) = row.gnss {
-            gnss.header = stamp(gnss.header);
-            Self::publish(&mut self.gnss, &mut self.stats, gnss);
-        }
-        let mut imu = row.imu;
-        imu.header = stamp(imu.header);
-        Self::publish(&mut self.imu, &mut self.stats, imu);
-        self.stats.samples_in += 1;
-        self.stats.last_sensor_time_ns = row.t_ns;
-    }
-
-    fn publish_end_of_stream(&mut self, t_ns: u64) {
-        let header = pns_msgs::Header {
-            sensor_time_ns: t_ns,
-            origin_ns: monotonic_ns(),
-            flags: FLAG_END_OF_STREAM,
-            ..pns_msgs::Header::default()
-        };
-        Self::publish(
-            &mut self.baro,
-            &mut self.stats,
-            Baro {
-                header,
-                ..Baro::default()
-            },
-        );
-        Self::publish(
-            &mut self.gnss,
-            &mut self.stats,
-            Gnss {
-                header,
-                ..Gnss::default()
-            },
-        );
-        Self::publish(
-            &mut self.imu,
-            &mut self.stats,
-            Imu {
-                header,
-                ..Imu::default()
-            },
-        );
-    }
-
-    /// Beats if due; then also hands the session to readers that connected
-    /// since (a restarted stage, a tool attached mid-run).
-    fn beat_if_due(&mut self) {
-        self.heartbeats
-            .beat_if_due(&mut self.stats, run_state::RUNNING);
-        self.session.update_connections();
-    }
-
-    fn undelivered(&self) -> u64 {
-        self.imu.undelivered() + self.baro.undelivered() + self.gnss.undelivered()
-    }
-}
-
 /// Runs the acquisition process until the source ends or a termination
 /// request arrives.
 pub fn run<S: Service>(
@@ -165,7 +79,7 @@ where
 {
     let node = domain.node::<S>(&format!("{}acquisition", domain.prefix()))?;
     // Open the source first: a bad file fails before anything waits on it.
-    let mut stage = AcquisitionStage::open(&options.source, config, options.duration_s)?;
+    let stage = AcquisitionStage::open(&options.source, config, options.duration_s)?;
     let period = Duration::from_millis(config.ipc.heartbeat_period_ms);
     let session_service = domain.open::<S, Session>(&node)?;
     let imu_service = domain.open::<S, Imu>(&node)?;
@@ -173,14 +87,14 @@ where
     let gnss_service = domain.open::<S, Gnss>(&node)?;
     let heartbeat_service = domain.open::<S, Heartbeat>(&node)?;
     let health_service = domain.open::<S, Health>(&node)?;
-    let mut ports = Ports {
+    let ports = AcquisitionPorts {
         session: session_service.publisher()?,
         imu: imu_service.publisher()?,
         baro: baro_service.publisher()?,
         gnss: gnss_service.publisher()?,
-        heartbeats: Heartbeats::new(&heartbeat_service, period)?,
-        stats: ProcessStats::new(process::ACQUISITION, std::process::id()),
     };
+    let heartbeats = Heartbeats::new(&heartbeat_service, period)?;
+    let mut stats = ProcessStats::new(process::ACQUISITION, std::process::id());
     let health = health_service.subscriber()?;
     let waitset = WaitSetBuilder::new()
         .create::<S>()
@@ -188,151 +102,21 @@ where
     let _tick = waitset
         .attach_interval(period)
         .map_err(|e| IpcError::WaitSet(format!("{e:?}")))?;
-
-    // Acquisition has no inputs: it runs as soon as its publishers exist,
-    // but streams only once every stage downstream has connected (the
+    // Streams only once every stage downstream has connected (the
     // supervisor judges how long that may take).
-    ports.heartbeats.beat(&mut ports.stats, run_state::RUNNING);
-    if options.supervised {
-        let _health_guard = waitset
-            .attach_notification(health.listener())
-            .map_err(|e| IpcError::WaitSet(format!("{e:?}")))?;
-        loop {
-            if health
-                .latest()
-                .is_some_and(|h| h.flags & system_flags::PIPELINE_READY != 0)
-            {
-                break;
-            }
-            if !idle(&waitset, period) {
-                return Ok(());
-            }
-            ports
-                .heartbeats
-                .beat_if_due(&mut ports.stats, run_state::RUNNING);
-        }
-    }
-
-    let first = match options.resume_after_ns {
-        Some(t) => {
-            tracing::info!(after_s = t as f64 * 1e-9, "acquisition: resuming");
-            stage.skip_through(t)?
-        }
-        None => None,
+    let handshake = if options.supervised {
+        Handshake::PipelineReady
+    } else {
+        Handshake::Now
     };
-    let stopped = stream(
-        &mut stage,
-        first,
-        &mut ports,
-        &waitset,
-        &node,
-        options.speed,
-    )?;
-    if let Some(dir) = &options.out_dir {
-        stage.write_rejected_rows(dir);
-    }
-    ports.stats.rows_rejected = stage.rows_rejected();
-    ports.stats.samples_dropped += ports.undelivered();
-    if stopped {
-        ports.heartbeats.beat(&mut ports.stats, run_state::STOPPING);
-        return Ok(());
-    }
-    let last_t = stage.first_t_ns().unwrap_or(0) + stage.span_ns();
-    ports.publish_end_of_stream(last_t);
-    ports.stats.samples_dropped = ports.undelivered();
-    ports.heartbeats.beat(&mut ports.stats, run_state::FINISHED);
-    tracing::info!(
-        samples = stage.samples_read(),
-        rejected = stage.rows_rejected(),
-        "acquisition: end of stream"
-    );
-    if options.supervised {
-        let _health_guard = waitset
-            .attach_notification(health.listener())
-            .map_err(|e| IpcError::WaitSet(format!("{e:?}")))?;
-        pns_ipc::linger(
-            &health,
-            process::HEADING,
-            &waitset,
-            &mut ports.heartbeats,
-            &mut ports.stats,
-            config.supervisor.linger_limit(),
+    let mut link = IoxLink::new(&node, &waitset, heartbeats, &health, None, handshake)?
+        .with_linger(
+            options
+                .supervised
+                .then(|| (process::HEADING, config.supervisor.linger_limit())),
         );
-    }
+    let mut driver = AcquisitionDriver::new(stage, ports, options.speed, options.out_dir.clone())
+        .resuming_after(options.resume_after_ns);
+    drive(&mut driver, &mut link, &mut stats)?;
     Ok(())
-}
-
-/// Streams `first` and every row after it; returns true when stopped by a
-/// termination request. Pacing sleeps on the node (a plain nanosleep that
-/// also sees termination requests): the WaitSet's epoll rounds timeouts up
-/// to whole milliseconds and costs more system calls per sample.
-fn stream<S: Service>(
-    stage: &mut AcquisitionStage,
-    first: Option<SourceRow>,
-    ports: &mut Ports<S>,
-    waitset: &WaitSet<S>,
-    node: &pns_ipc::Node<S>,
-    speed: Speed,
-) -> Result<bool, RunError> {
-    let start_ns = monotonic_ns();
-    let mut first_t: Option<u64> = None;
-    let mut rows: u64 = 0;
-    // Live sensors come at the hardware's pace; waiting on them is the pacing.
-    let pacing = if stage.is_live() { Speed::Max } else { speed };
-    let wait = ports.heartbeats.period();
-    if !idle(waitset, Duration::ZERO) {
-        return Ok(true);
-    }
-    let mut pending = first;
-    loop {
-        let pulled = match pending.take() {
-            Some(row) => Pull::Row(row),
-            None => stage.pull(wait)?,
-        };
-        let row = match pulled {
-            Pull::Row(row) => row,
-            Pull::End => break,
-            Pull::Idle => {
-                if !idle(waitset, Duration::ZERO) {
-                    return Ok(true);
-                }
-                ports.stats.rows_rejected = stage.rows_rejected();
-                ports.beat_if_due();
-                continue;
-            }
-        };
-        let t0 = *first_t.get_or_insert_with(|| {
-            let mut session = stage.session();
-            session.header.sensor_time_ns = row.t_ns;
-            session.header.origin_ns = monotonic_ns();
-            let _ = ports.session.publish(session);
-            row.t_ns
-        });
-        if let Speed::Factor(factor) = pacing {
-            let due = start_ns + ((row.t_ns - t0) as f64 / factor) as u64;
-            loop {
-                let now = monotonic_ns();
-                if now >= due {
-                    break;
-                }
-                if node
-                    .wait(Duration::from_nanos(due - now).min(wait))
-                    .is_err()
-                {
-                    return Ok(true);
-                }
-                ports.beat_if_due();
-            }
-        } else if rows.is_multiple_of(64) && !idle(waitset, Duration::ZERO) {
-            return Ok(true);
-        }
-        ports.publish_row(&row);
-        rows += 1;
-        if rows.is_multiple_of(16) {
-            ports.stats.rows_rejected = stage.rows_rejected();
-            ports.stats.samples_dropped = ports.undelivered();
-            ports.beat_if_due();
-        }
-    }
-    Ok(false)
 }

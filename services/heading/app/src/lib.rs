@@ -2,8 +2,10 @@
 //! [`HeadingStage`] is transport-free; [`run`] wires it to iceoryx2.
 
 mod convert;
+mod drive;
 mod run;
 mod stage;
 
+pub use drive::{HeadingDriver, HeadingPorts};
 pub use run::{RunError, RunOptions, run};
 pub use stage::{HeadingOutputs, HeadingStage};

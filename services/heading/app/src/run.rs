@@ -1,16 +1,12 @@
 //! The heading-fusion process: the stage wired to iceoryx2.
 
+use crate::drive::{HeadingDriver, HeadingPorts};
 use crate::stage::HeadingStage;
 use pns_config::PnsConfig;
+use pns_ipc::driver::drive;
 use pns_ipc::telemetry::{Heartbeats, ProcessStats};
-use pns_ipc::{
-    DeadlineMisses, Domain, IpcError, Publisher, Service, WaitSetBuilder, idle, wait,
-    wait_for_publishers,
-};
-use pns_msgs::{
-    FLAG_END_OF_STREAM, Gnss, Header, Heading, Health, Heartbeat, Imu, Message, Session, Step,
-    process, run_state,
-};
+use pns_ipc::{DeadlinePlan, Domain, Handshake, IoxLink, IpcError, Service, WaitSetBuilder};
+use pns_msgs::{Gnss, Heading, Health, Heartbeat, Imu, Session, Step, process};
 use std::time::Duration;
 
 /// Why the process stopped with an error.
@@ -27,13 +23,6 @@ pub enum RunError {
     StartTimeout(Duration),
 }
 
-fn publish<S: Service, M: Message>(p: &mut Publisher<S, M>, stats: &mut ProcessStats, m: M) {
-    match p.publish(m) {
-        Ok(sent) => stats.published(sent.header()),
-        Err(_) => stats.samples_dropped += 1,
-    }
-}
-
 /// What the heading process is asked to do.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct RunOptions {
@@ -47,13 +36,6 @@ pub struct RunOptions {
     pub resume: Option<pns_heading_core::ResumeState>,
     /// A restart: the predecessor took imu samples up to this sequence number.
     pub after_input_seq: Option<u64>,
-}
-
-fn publish_quiet<S: Service, M: Message>(p: &mut Publisher<S, M>, stats: &mut ProcessStats, m: M) {
-    match p.publish_quiet(m) {
-        Ok(sent) => stats.published(sent.header()),
-        Err(_) => stats.samples_dropped += 1,
-    }
 }
 
 /// Runs heading fusion until its input ends or a termination request arrives.
@@ -79,160 +61,55 @@ where
     let imu_sub = imu_service.subscriber()?;
     let gnss_sub = gnss_service.subscriber()?;
     let health_sub = health_service.subscriber()?;
-    let mut heading_pub = heading_service.publisher()?;
-    let mut steps_pub = steps_service.publisher()?;
-    let mut heartbeats = Heartbeats::new(&heartbeat_service, period)?;
     let mut stats = ProcessStats::new(process::HEADING, std::process::id());
     let mut stage = HeadingStage::new(config.heading)?;
     if let Some(resume) = &options.resume {
         stage.resume(resume);
     }
+    if let Some(seq) = options.after_input_seq {
+        imu_sub.expect_seq(seq.saturating_add(1));
+    }
+    let ports = HeadingPorts {
+        session: &session_sub,
+        imu: &imu_sub,
+        gnss: &gnss_sub,
+        heading: heading_service.publisher()?,
+        steps: steps_service.publisher()?,
+    };
+    // Navigation sleeps on the steps event (see `steps_wake_every`).
+    let mut driver = HeadingDriver::new(stage, ports, pns_ipc::steps_wake_every(domain.delivery()));
 
     let waitset = WaitSetBuilder::new()
         .create::<S>()
         .map_err(|e| IpcError::WaitSet(format!("{e:?}")))?;
-    let mut imu_guard = Some(
-        waitset
-            .attach_notification(imu_sub.listener())
-            .map_err(|e| IpcError::WaitSet(format!("{e:?}")))?,
-    );
-    let mut deadline_guard = None;
-    let mut misses = DeadlineMisses::default();
-
-    heartbeats.beat(&mut stats, run_state::STARTING);
     // Supervised, the supervisor decides how long is too long.
     let timeout = if options.supervised {
         Duration::MAX
     } else {
         Duration::from_secs_f64(config.supervisor.start_timeout_s)
     };
-    let mut stopped = false;
-    let connected = wait_for_publishers(
-        &[&imu_service, &gnss_service, &session_service],
+    let handshake = Handshake::Inputs {
+        services: vec![&imu_service, &gnss_service, &session_service],
+        subscribers: vec![&session_sub, &imu_sub, &gnss_sub],
         timeout,
-        || {
-            heartbeats.beat_if_due(&mut stats, run_state::STARTING);
-            stopped = !idle(&waitset, Duration::from_millis(10));
-            !stopped
-        },
+    };
+    let mut link = IoxLink::new(
+        &node,
+        &waitset,
+        Heartbeats::new(&heartbeat_service, period)?,
+        &health_sub,
+        Some(imu_sub.listener()),
+        handshake,
+    )?
+    .with_deadline(options.paced.then_some(DeadlinePlan {
+        periods: config.supervisor.deadline_periods,
+        extra: 0.0,
+    }))
+    .with_linger(
+        options
+            .supervised
+            .then(|| (process::NAVIGATION, config.supervisor.linger_limit())),
     );
-    if stopped {
-        return Ok(());
-    }
-    if !connected {
-        return Err(RunError::StartTimeout(timeout));
-    }
-    for result in [session_sub.connect(), imu_sub.connect(), gnss_sub.connect()] {
-        result?;
-    }
-    if let Some(seq) = options.after_input_seq {
-        imu_sub.expect_seq(seq.saturating_add(1));
-    }
-    heartbeats.beat(&mut stats, run_state::RUNNING);
-
-    // Navigation sleeps on the steps event (see `steps_wake_every`).
-    let wake_every = pns_ipc::steps_wake_every(domain.delivery());
-    let mut quiet = 0u32;
-    let mut finished = false;
-    while !finished {
-        // No fixed tick: asleep at most until the next heartbeat is due,
-        // so a stage fed every period wakes once per sample.
-        let wake = wait(&waitset, heartbeats.until_due(), deadline_guard.as_ref());
-        if wake.stop {
-            heartbeats.beat(&mut stats, run_state::STOPPING);
-            return Ok(());
-        }
-        imu_sub.drain_events();
-        let received_before = stats.samples_in;
-        while let Some(imu) = imu_sub.receive() {
-            if let Some(session) = session_sub.newest() {
-                stage.on_session(&session);
-                // The sensor period is known now: watch the imu input.
-                if options.paced && deadline_guard.is_none() && session.imu_rate_hz > 0.0 {
-                    let deadline = Duration::from_secs_f64(
-                        config.supervisor.deadline_periods / session.imu_rate_hz,
-                    );
-                    imu_guard = None;
-                    deadline_guard = Some(
-                        waitset
-                            .attach_deadline(imu_sub.listener(), deadline)
-                            .map_err(|e| IpcError::WaitSet(format!("{e:?}")))?,
-                    );
-                }
-            }
-            // Fixes of a row are published before its imu sample: once the
-            // imu sample is here, so are they.
-            while let Some(gnss) = gnss_sub.receive() {
-                if !gnss.header.is_end_of_stream() {
-                    stage.on_gnss(&gnss);
-                }
-            }
-            stats.last_input_seq = imu.header.seq;
-            if imu.header.is_end_of_stream() {
-                let header = Header {
-                    flags: FLAG_END_OF_STREAM,
-                    ..imu.header
-                };
-                publish_quiet(
-                    &mut steps_pub,
-                    &mut stats,
-                    Step {
-                        header,
-                        ..Step::default()
-                    },
-                );
-                publish(
-                    &mut heading_pub,
-                    &mut stats,
-                    Heading {
-                        header,
-                        ..Heading::default()
-                    },
-                );
-                steps_pub.notify();
-                finished = true;
-                break;
-            }
-            stats.samples_in += 1;
-            stats.last_sensor_time_ns = imu.header.sensor_time_ns;
-            let out = stage.on_imu(&imu);
-            // A step goes out before the heading of the same sample, so
-            // that a reader holding that heading also holds the step.
-            let stepped = out.step.is_some();
-            if let Some(step) = out.step {
-                publish_quiet(&mut steps_pub, &mut stats, step);
-            }
-            publish_quiet(&mut heading_pub, &mut stats, out.heading);
-            quiet += 1;
-            if stepped || quiet >= wake_every {
-                // Readers of `heading` alone (tools) are woken at the same
-                // cadence: a wake-up per sample is a system call here and a
-                // context switch there, for samples they read in batches.
-                heading_pub.notify();
-                steps_pub.notify();
-                quiet = 0;
-            }
-            heartbeats.beat_if_due(&mut stats, run_state::RUNNING);
-        }
-        stats.samples_dropped =
-            imu_sub.lost() + heading_pub.undelivered() + steps_pub.undelivered();
-        misses.update(wake, stats.samples_in > received_before);
-        stats.deadline_misses = misses.count;
-        stats.resume = stage.resume_wire();
-        heartbeats.beat_if_due(&mut stats, run_state::RUNNING);
-    }
-    drop(imu_guard);
-    heartbeats.beat(&mut stats, run_state::FINISHED);
-    tracing::info!(samples = stats.samples_in, "heading: end of stream");
-    if options.supervised {
-        pns_ipc::linger(
-            &health_sub,
-            process::NAVIGATION,
-            &waitset,
-            &mut heartbeats,
-            &mut stats,
-            config.supervisor.linger_limit(),
-        );
-    }
+    drive(&mut driver, &mut link, &mut stats)?;
     Ok(())
 }

@@ -3,10 +3,12 @@
 //! writes `track.csv`/`track.geojson` when given an output directory.
 
 mod convert;
+mod drive;
 mod extras;
 mod run;
 mod stage;
 
+pub use drive::{NavigationDriver, NavigationInputs, Output};
 pub use extras::{ExtrasWriter, HEADING_PERIOD_NS};
 pub use run::{RunError, RunOptions, run};
 pub use stage::NavigationStage;

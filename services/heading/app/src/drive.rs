@@ -1,0 +1,169 @@
+//! The heading stage as [`pns_ipc::driver::drive`] runs it, over any
+//! transport: imu and gnss (and the session) in, steps and heading out.
+
+use crate::run::RunError;
+use crate::stage::HeadingStage;
+use pns_ipc::Wake;
+use pns_ipc::driver::{
+    Flow, Inbox, Link, Outbox, Stage, end_of_stream, send_counted, send_quiet_counted,
+};
+use pns_ipc::telemetry::ProcessStats;
+use pns_msgs::{Gnss, Header, Heading, Imu, Session, Step, run_state};
+use std::time::Duration;
+
+/// The heading stage's ports.
+pub struct HeadingPorts<Se, Im, Gn, He, St> {
+    /// `session` in.
+    pub session: Se,
+    /// `imu` in: the input the stage sleeps on.
+    pub imu: Im,
+    /// `gnss` in.
+    pub gnss: Gn,
+    /// `heading` out.
+    pub heading: He,
+    /// `steps` out.
+    pub steps: St,
+}
+
+/// [`HeadingStage`] with its ports.
+pub struct HeadingDriver<Se, Im, Gn, He, St> {
+    stage: HeadingStage,
+    ports: HeadingPorts<Se, Im, Gn, He, St>,
+    /// Readers are woken after a step and every this many samples.
+    wake_every: u32,
+    quiet: u32,
+    end: Header,
+}
+
+impl<Se, Im, Gn, He, St> HeadingDriver<Se, Im, Gn, He, St>
+where
+    Se: Inbox<Session>,
+    Im: Inbox<Imu>,
+    Gn: Inbox<Gnss>,
+    He: Outbox<Heading>,
+    St: Outbox<Step>,
+{
+    /// `stage` over `ports`, waking its readers every `wake_every` samples
+    /// (see `pns_ipc::steps_wake_every`).
+    pub fn new(
+        stage: HeadingStage,
+        ports: HeadingPorts<Se, Im, Gn, He, St>,
+        wake_every: u32,
+    ) -> Self {
+        Self {
+            stage,
+            ports,
+            wake_every,
+            quiet: 0,
+            end: Header::default(),
+        }
+    }
+
+    /// The stage.
+    pub fn stage(&self) -> &HeadingStage {
+        &self.stage
+    }
+
+    fn on_imu(&mut self, imu: &Imu, stats: &mut ProcessStats) {
+        stats.samples_in += 1;
+        stats.last_sensor_time_ns = imu.header.sensor_time_ns;
+        let out = self.stage.on_imu(imu);
+        // A step goes out before the heading of the same sample, so that a
+        // reader holding that heading also holds the step.
+        let stepped = out.step.is_some();
+        if let Some(step) = out.step {
+            send_quiet_counted(&mut self.ports.steps, stats, step);
+        }
+        send_quiet_counted(&mut self.ports.heading, stats, out.heading);
+        self.quiet += 1;
+        if stepped || self.quiet >= self.wake_every {
+            // Readers of `heading` alone (tools) are woken at the same
+            // cadence: a wake-up per sample is a system call here and a
+            // context switch there, for samples they read in batches.
+            self.ports.heading.wake();
+            self.ports.steps.wake();
+            self.quiet = 0;
+        }
+    }
+
+    fn take_aiding<L: Link>(&mut self, link: &mut L) -> Result<(), RunError> {
+        if let Some(session) = self.ports.session.newest() {
+            self.stage.on_session(&session);
+            // The sensor period is known now: watch the imu input.
+            link.watch_rate(session.imu_rate_hz)?;
+        }
+        // Fixes of a row are published before its imu sample: once the imu
+        // sample is here, so are they.
+        while let Some(gnss) = self.ports.gnss.receive() {
+            if !gnss.header.is_end_of_stream() {
+                self.stage.on_gnss(&gnss);
+            }
+        }
+        Ok(())
+    }
+
+    fn account(&self, stats: &mut ProcessStats) {
+        stats.samples_dropped = self.ports.imu.lost()
+            + self.ports.heading.undelivered()
+            + self.ports.steps.undelivered();
+        stats.resume = self.stage.resume_wire();
+    }
+}
+
+impl<L, Se, Im, Gn, He, St> Stage<L> for HeadingDriver<Se, Im, Gn, He, St>
+where
+    L: Link,
+    Se: Inbox<Session>,
+    Im: Inbox<Imu>,
+    Gn: Inbox<Gnss>,
+    He: Outbox<Heading>,
+    St: Outbox<Step>,
+{
+    type Error = RunError;
+
+    fn start_timeout(&self, timeout: Duration) -> RunError {
+        RunError::StartTimeout(timeout)
+    }
+
+    fn poll(
+        &mut self,
+        _wake: Wake,
+        link: &mut L,
+        stats: &mut ProcessStats,
+    ) -> Result<Flow, RunError> {
+        self.ports.imu.drain_wakeups();
+        let mut flow = Flow::Continue;
+        while let Some(imu) = self.ports.imu.receive() {
+            self.take_aiding(link)?;
+            stats.last_input_seq = imu.header.seq;
+            if imu.header.is_end_of_stream() {
+                self.end = imu.header;
+                flow = Flow::EndOfStream;
+                break;
+            }
+            self.on_imu(&imu, stats);
+            link.beat_if_due(stats, run_state::RUNNING);
+        }
+        if flow == Flow::Continue && self.ports.imu.closed() {
+            flow = Flow::Stop;
+        }
+        self.account(stats);
+        Ok(flow)
+    }
+
+    fn end_of_stream(&mut self, _link: &mut L, stats: &mut ProcessStats) -> Result<(), RunError> {
+        send_quiet_counted(
+            &mut self.ports.steps,
+            stats,
+            end_of_stream::<Step>(self.end),
+        );
+        send_counted(
+            &mut self.ports.heading,
+            stats,
+            end_of_stream::<Heading>(self.end),
+        );
+        self.ports.steps.wake();
+        tracing::info!(samples = stats.samples_in, "heading: end of stream");
+        Ok(())
+    }
+}

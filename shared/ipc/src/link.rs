@@ -1,0 +1,350 @@
+//! The iceoryx2 side of [`crate::driver`]: ports as inboxes and outboxes,
+//! and [`IoxLink`], a stage's WaitSet, heartbeats and the supervisor's
+//! health.
+
+use crate::driver::{HealthNews, Inbox, Link, Outbox, Start};
+use crate::telemetry::{Heartbeats, ProcessStats};
+use crate::{
+    DeadlineMisses, HasPublishers, IpcError, Listener, Node, PublishError, Publisher, Service,
+    Subscriber, WaitSet, WaitSetGuard, Wake, idle, wait, wait_for_publishers,
+};
+use pns_msgs::{Health, Message, run_state, system_flags};
+use std::time::{Duration, Instant};
+
+impl<S: Service, M: Message> Outbox<M> for Publisher<S, M> {
+    fn send(&mut self, sample: M) -> Result<M, PublishError> {
+        self.publish(sample)
+    }
+
+    fn send_quiet(&mut self, sample: M) -> Result<M, PublishError> {
+        self.publish_quiet(sample)
+    }
+
+    fn wake(&mut self) {
+        self.notify();
+    }
+
+    fn update_connections(&mut self) {
+        Publisher::update_connections(self);
+    }
+
+    fn undelivered(&self) -> u64 {
+        Publisher::undelivered(self)
+    }
+}
+
+impl<S: Service, M: Message> Inbox<M> for &Subscriber<S, M> {
+    fn receive(&mut self) -> Option<M> {
+        Subscriber::receive(self)
+    }
+
+    fn newest(&mut self) -> Option<M> {
+        Subscriber::newest(self)
+    }
+
+    fn drain_wakeups(&mut self) {
+        self.drain_events();
+    }
+
+    fn lost(&self) -> u64 {
+        Subscriber::lost(self)
+    }
+}
+
+/// Anything whose connections can be brought up to date.
+pub trait Connects {
+    /// Connects to the publishers that appeared since the last call.
+    fn connect(&self) -> Result<(), IpcError>;
+}
+
+impl<S: Service, M: Message> Connects for Subscriber<S, M> {
+    fn connect(&self) -> Result<(), IpcError> {
+        Subscriber::connect(self)
+    }
+}
+
+/// How a stage starts.
+pub enum Handshake<'a> {
+    /// Once every input has a publisher (at most `timeout`), connected to
+    /// each subscriber.
+    Inputs {
+        /// The input services.
+        services: Vec<&'a dyn HasPublishers>,
+        /// The subscribers to connect.
+        subscribers: Vec<&'a dyn Connects>,
+        /// How long to wait.
+        timeout: Duration,
+    },
+    /// Once the supervisor's health says `PIPELINE_READY` (a source).
+    PipelineReady,
+    /// At once (unsupervised source).
+    Now,
+}
+
+/// How long the input deadline is in a paced run: `periods` sensor
+/// periods, plus `extra` ones.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct DeadlinePlan {
+    /// `supervisor.deadline_periods`.
+    pub periods: f64,
+    /// Periods the input may be quiet by design (wake-ups in batches).
+    pub extra: f64,
+}
+
+/// A stage's iceoryx2 link.
+pub struct IoxLink<'a, S: Service>
+where
+    Listener<S>: crate::SynchronousMultiplexing,
+{
+    node: &'a Node<S>,
+    waitset: &'a WaitSet<S>,
+    heartbeats: Heartbeats<S>,
+    health: &'a Subscriber<S, Health>,
+    input: Option<&'a Listener<S>>,
+    notification: Option<WaitSetGuard<'a, 'a, S>>,
+    deadline: Option<WaitSetGuard<'a, 'a, S>>,
+    deadline_plan: Option<DeadlinePlan>,
+    misses: DeadlineMisses,
+    handshake: Handshake<'a>,
+    /// Supervised: after the end of stream, wait for this process
+    /// (`pns_msgs::process`) at most this long.
+    linger: Option<(u32, Duration)>,
+    /// Live delivery: no health for this long means nobody watches.
+    silence: Option<Duration>,
+    last_health: Instant,
+}
+
+impl<'a, S: Service> IoxLink<'a, S>
+where
+    Listener<S>: crate::SynchronousMultiplexing,
+{
+    /// A link sleeping on `input` (None: polling, a source), heartbeats on
+    /// `heartbeats`.
+    pub fn new(
+        node: &'a Node<S>,
+        waitset: &'a WaitSet<S>,
+        heartbeats: Heartbeats<S>,
+        health: &'a Subscriber<S, Health>,
+        input: Option<&'a Listener<S>>,
+        handshake: Handshake<'a>,
+    ) -> Result<Self, IpcError> {
+        let notification = match input {
+            Some(listener) => Some(
+                waitset
+                    .attach_notification(listener)
+                    .map_err(|e| IpcError::WaitSet(format!("{e:?}")))?,
+            ),
+            None => None,
+        };
+        Ok(Self {
+            node,
+            waitset,
+            heartbeats,
+            health,
+            input,
+            notification,
+            deadline: None,
+            deadline_plan: None,
+            misses: DeadlineMisses::default(),
+            handshake,
+            linger: None,
+            silence: None,
+            last_health: Instant::now(),
+        })
+    }
+
+    /// A paced run: the input gets a deadline once its rate is known.
+    pub fn with_deadline(mut self, plan: Option<DeadlinePlan>) -> Self {
+        self.deadline_plan = plan;
+        self
+    }
+
+    /// Supervised: linger for `consumer` after the end of stream.
+    pub fn with_linger(mut self, linger: Option<(u32, Duration)>) -> Self {
+        self.linger = linger;
+        self
+    }
+
+    /// Live delivery: report the supervisor silent after `silence`.
+    pub fn with_silence(mut self, silence: Option<Duration>) -> Self {
+        self.silence = silence;
+        self
+    }
+
+    fn attach_health(&self) -> Result<WaitSetGuard<'a, 'a, S>, IpcError> {
+        self.waitset
+            .attach_notification(self.health.listener())
+            .map_err(|e| IpcError::WaitSet(format!("{e:?}")))
+    }
+
+    fn wait_for_inputs(
+        &mut self,
+        stats: &mut ProcessStats,
+        services: &[&dyn HasPublishers],
+        timeout: Duration,
+    ) -> Option<bool> {
+        let mut stopped = false;
+        let (waitset, heartbeats) = (self.waitset, &mut self.heartbeats);
+        let connected = wait_for_publishers(services, timeout, || {
+            heartbeats.beat_if_due(stats, run_state::STARTING);
+            stopped = !idle(waitset, Duration::from_millis(10));
+            !stopped
+        });
+        (!stopped).then_some(connected)
+    }
+
+    fn wait_until_ready(&mut self, stats: &mut ProcessStats) -> Result<Start, IpcError> {
+        let _guard = self.attach_health()?;
+        let period = self.heartbeats.period();
+        loop {
+            if self
+                .health
+                .latest()
+                .is_some_and(|h| h.flags & system_flags::PIPELINE_READY != 0)
+            {
+                return Ok(Start::Ready);
+            }
+            if !idle(self.waitset, period) {
+                return Ok(Start::Stopped);
+            }
+            self.heartbeats.beat_if_due(stats, run_state::RUNNING);
+        }
+    }
+}
+
+impl<S: Service> Link for IoxLink<'_, S>
+where
+    Listener<S>: crate::SynchronousMultiplexing,
+{
+    fn start(&mut self, stats: &mut ProcessStats) -> Result<Start, IpcError> {
+        match std::mem::replace(&mut self.handshake, Handshake::Now) {
+            Handshake::Now => Ok(Start::Ready),
+            Handshake::PipelineReady => self.wait_until_ready(stats),
+            Handshake::Inputs {
+                services,
+                subscribers,
+                timeout,
+            } => match self.wait_for_inputs(stats, &services, timeout) {
+                None => Ok(Start::Stopped),
+                Some(false) => Ok(Start::TimedOut(timeout)),
+                Some(true) => {
+                    for subscriber in subscribers {
+                        subscriber.connect()?;
+                    }
+                    Ok(Start::Ready)
+                }
+            },
+        }
+    }
+
+    fn wait(&mut self) -> Wake {
+        // No fixed tick: asleep at most until the next heartbeat is due,
+        // so a stage fed every period wakes once per sample. A source
+        // only looks for a termination request.
+        let timeout = match self.input {
+            Some(_) => self.heartbeats.until_due(),
+            None => Duration::ZERO,
+        };
+        wait(
+            self.waitset,
+            timeout,
+            self.deadline.as_ref().or(self.notification.as_ref()),
+        )
+    }
+
+    fn handled(&mut self, wake: Wake, received: bool, stats: &mut ProcessStats) {
+        if self.input.is_some() {
+            self.misses.update(wake, received);
+            stats.deadline_misses = self.misses.count;
+        }
+    }
+
+    fn beat(&mut self, stats: &mut ProcessStats, state: u32) {
+        self.heartbeats.beat(stats, state);
+    }
+
+    fn beat_if_due(&mut self, stats: &mut ProcessStats, state: u32) {
+        self.heartbeats.beat_if_due(stats, state);
+    }
+
+    fn period(&self) -> Duration {
+        self.heartbeats.period()
+    }
+
+    fn stop_requested(&mut self) -> bool {
+        !idle(self.waitset, Duration::ZERO)
+    }
+
+    /// Sleeps on the node (a plain nanosleep that also sees termination
+    /// requests): the WaitSet's epoll rounds timeouts up to whole
+    /// milliseconds and costs more system calls per sample.
+    fn sleep_until(&mut self, due_ns: u64, stats: &mut ProcessStats) -> bool {
+        let period = self.heartbeats.period();
+        loop {
+            let now = crate::clock::monotonic_ns();
+            if now >= due_ns {
+                return true;
+            }
+            if self
+                .node
+                .wait(Duration::from_nanos(due_ns - now).min(period))
+                .is_err()
+            {
+                return false;
+            }
+            self.heartbeats.beat_if_due(stats, run_state::RUNNING);
+        }
+    }
+
+    fn watch_rate(&mut self, rate_hz: f64) -> Result<(), IpcError> {
+        let (Some(plan), Some(listener)) = (self.deadline_plan, self.input) else {
+            return Ok(());
+        };
+        if self.deadline.is_some() || rate_hz <= 0.0 {
+            return Ok(());
+        }
+        let deadline = Duration::from_secs_f64((plan.periods + plan.extra) / rate_hz);
+        self.notification = None;
+        self.deadline = Some(
+            self.waitset
+                .attach_deadline(listener, deadline)
+                .map_err(|e| IpcError::WaitSet(format!("{e:?}")))?,
+        );
+        Ok(())
+    }
+
+    fn health(&mut self) -> HealthNews {
+        if let Some(health) = self.health.newest() {
+            self.last_health = Instant::now();
+            HealthNews::Fresh(health)
+        } else if self
+            .silence
+            .is_some_and(|silence| self.last_health.elapsed() > silence)
+        {
+            HealthNews::Silent
+        } else {
+            HealthNews::Nothing
+        }
+    }
+
+    fn linger(&mut self, stats: &mut ProcessStats) {
+        let Some((consumer, limit)) = self.linger else {
+            return;
+        };
+        self.notification = None;
+        self.deadline = None;
+        let guard = match self.input {
+            None => self.attach_health().ok(),
+            Some(_) => None,
+        };
+        crate::linger(
+            self.health,
+            consumer,
+            self.waitset,
+            &mut self.heartbeats,
+            stats,
+            limit,
+        );
+        drop(guard);
+    }
+}
