@@ -73,6 +73,10 @@ pub struct Outcome {
     pub failure: Option<String>,
 }
 
+mod lifecycle;
+
+use lifecycle::{HealthOut, Inputs};
+
 /// Exit status of a process that refused its input (a bad file, bad
 /// settings): restarting it cannot help.
 const EXIT_BAD_INPUT: i32 = 2;
@@ -510,73 +514,28 @@ where
         });
     }
     let node = domain.node::<S>(&node_name)?;
-    let services = Services {
-        session: domain.open::<S, Session>(&node)?,
-        imu: domain.open::<S, Imu>(&node)?,
-        baro: domain.open::<S, Baro>(&node)?,
-        gnss: domain.open::<S, Gnss>(&node)?,
-        heading: domain.open::<S, Heading>(&node)?,
-        steps: domain.open::<S, Step>(&node)?,
-        nav: domain.open::<S, Nav>(&node)?,
-        heartbeat: domain.open::<S, Heartbeat>(&node)?,
-        health: domain.open::<S, Health>(&node)?,
+    let services = Services::open(domain, &node)?;
+    let inputs = Inputs::new(&services)?;
+    let mut health = HealthOut {
+        health: services.health.publisher()?,
+        last_health: None,
     };
-    let heartbeat_sub = services.heartbeat.subscriber()?;
-    let nav_sub = services.nav.subscriber()?;
-    let session_sub = services.session.subscriber()?;
-    let mut health_pub = services.health.publisher()?;
-    let settings = config.supervisor;
-    let tick = Duration::from_millis(settings.tick_ms);
+    let tick = Duration::from_millis(config.supervisor.tick_ms);
     let waitset = WaitSetBuilder::new()
         .create::<S>()
         .map_err(|e| IpcError::WaitSet(format!("{e:?}")))?;
     // Heartbeats wake nobody; the tick reads them. Navigation's output is
     // drained as it comes, so that a lossless run never waits on us.
     let _nav_guard = waitset
-        .attach_notification(nav_sub.listener())
+        .attach_notification(inputs.nav.listener())
         .map_err(|e| IpcError::WaitSet(format!("{e:?}")))?;
     let _tick = waitset
         .attach_interval(tick)
         .map_err(|e| IpcError::WaitSet(format!("{e:?}")))?;
 
-    let start_ns = monotonic_ns();
-    let mut sup = Supervisor {
-        config,
-        options,
-        node_prefix: domain.prefix().to_owned(),
-        watched: (0..process::COUNT)
-            .map(|_| Watched::new(config, start_ns))
-            .collect(),
-        start_ns,
-        lossless: domain.delivery() == pns_ipc::Delivery::Lossless,
-        sensor_period_ns: 10_000_000,
-        first_sensor_ns: None,
-        last_nav: None,
-        nav_finished: false,
-        ready: false,
-        shutdown_since: None,
-        failure: None,
-    };
-    for spec in &options.children {
-        if let Some(w) = sup.get_mut(spec.process) {
-            w.spec = Some(spec.clone());
-        }
-        sup.spawn(spec.process, None)?;
-    }
-    if let Some(me) = sup.get_mut(process::SUPERVISOR) {
-        me.pids.push(std::process::id());
-        me.health.on_beat(
-            Beat {
-                running: true,
-                finished: false,
-                window_latency_ns: 0,
-            },
-            start_ns,
-        );
-    }
-
+    let mut sup = Supervisor::new(config, options, domain);
+    sup.start_children()?;
     let mut terminated = false;
-    let mut last_health: Option<Health> = None;
     loop {
         if terminated {
             std::thread::sleep(tick);
@@ -586,146 +545,18 @@ where
                 .get_or_insert_with(|| "stopped by a termination request".to_owned());
         }
         let now = monotonic_ns();
-        heartbeat_sub.drain_events();
-        while let Some(hb) = heartbeat_sub.receive() {
-            sup.on_heartbeat(hb, now);
-        }
-        nav_sub.drain_events();
-        while let Some(nav) = nav_sub.receive() {
-            if nav.header.is_end_of_stream() {
-                sup.nav_finished = true;
-            } else {
-                sup.last_nav = Some(nav);
-            }
-        }
-        if let Some(session) = session_sub.latest() {
-            sup.first_sensor_ns
-                .get_or_insert(session.header.sensor_time_ns);
-            if session.imu_rate_hz.is_finite() && session.imu_rate_hz > 0.0 {
-                sup.sensor_period_ns = (1e9 / session.imu_rate_hz) as u64;
-            }
-        }
-
-        // A dead process's ports hold up lossless publishers and count
-        // against the services' port limits until they are cleaned up.
-        let mut died = sup.reap(now);
-        let stall_ns = sup.thresholds().stall_ns;
-        for p in PIPELINE {
-            let silent_and_alive = sup.get(p).is_some_and(|w| {
-                w.alive() && w.health.is_running() && w.health.is_silent(now, stall_ns)
-            });
-            if silent_and_alive && sup.node_is_dead::<S>(domain, p) {
-                tracing::warn!(process = process::name(p), "node dead");
-                if let Some(w) = sup.get_mut(p)
-                    && let Some(c) = &w.child
-                {
-                    c.signal(Signal::SIGKILL);
-                }
-                died = true;
-            }
-        }
-        if died {
-            let cleaned = node.try_cleanup_dead_nodes();
-            tracing::debug!(cleanups = cleaned.cleanups, "dead nodes cleaned up");
-        }
-        sup.restart_due(now)?;
-        sup.judge(now);
-        sup.measure_lag();
-        if let Some(me) = sup.get_mut(process::SUPERVISOR) {
-            me.health.on_beat(
-                Beat {
-                    running: true,
-                    finished: false,
-                    window_latency_ns: 0,
-                },
-                now,
-            );
-        }
-
-        // Ready once every process runs, or has been given up on: the rest
-        // keeps running without it.
-        let children: Vec<u32> = sup.children().collect();
-        sup.ready |= children.iter().all(|p| {
-            sup.get(*p).is_some_and(|w| {
-                matches!(w.health.state(), State::Ok | State::Late | State::Failed)
-            })
-        }) && children
-            .iter()
-            .any(|p| sup.get(*p).is_some_and(|w| w.health.is_running()));
-        if !sup.ready
-            && sup.shutdown_since.is_none()
-            && wall.elapsed().as_secs_f64() > settings.start_timeout_s
-        {
-            sup.failure
-                .get_or_insert_with(|| "the pipeline did not connect in time".to_owned());
-        }
-        // Navigation's end of stream drained, unless it cannot come.
-        let nav_done = sup.nav_finished
-            || sup.orphaned(process::NAVIGATION)
-            || sup
-                .get(process::NAVIGATION)
-                .is_none_or(|w| w.spec.is_none() || w.health.state() == State::Failed);
-        let done = sup.all_done() && nav_done;
-        let failed_stop = sup.failure.is_some() && sup.ready_to_abandon();
-        if sup.shutdown_since.is_none() && (done || failed_stop || terminated) {
-            sup.shutdown_since = Some(Instant::now());
-            if terminated || failed_stop {
-                sup.signal_all(Signal::SIGTERM);
-            }
-        }
-        // Every tick, for readers that poll; a wake-up only on a change.
-        let health = sup.health_sample(now);
-        let changed = last_health.is_none_or(|h: Health| {
-            h.states != health.states || h.restarts != health.restarts || h.flags != health.flags
-        });
-        let _ = if changed {
-            health_pub.publish(health)
-        } else {
-            health_pub.publish_quiet(health)
-        };
-        last_health = Some(health);
-
-        let alive = sup.watched.iter().filter(|w| w.alive()).count();
-        let restarting = sup.watched.iter().any(|w| w.restart_at_ns.is_some());
-        if alive == 0 && !restarting && !options.children.is_empty() {
+        inputs.read(&mut sup, now);
+        sup.watch::<S>(domain, &node, now)?;
+        sup.decide_shutdown(wall, terminated);
+        health.publish(&sup, now);
+        if sup.enforce_shutdown() {
             break;
         }
-        if let Some(since) = sup.shutdown_since {
-            let grace = Duration::from_secs_f64(settings.shutdown_timeout_s);
-            let elapsed = since.elapsed();
-            if elapsed > grace * 2 {
-                sup.signal_all(Signal::SIGKILL);
-            } else if elapsed > grace {
-                sup.signal_all(Signal::SIGTERM);
-            }
-            if restarting {
-                for w in &mut sup.watched {
-                    w.restart_at_ns = None;
-                }
-            }
-        }
     }
-
     // Anything that died left its iceoryx2 node behind: clean it up.
     let _ = node.try_cleanup_dead_nodes();
-    let end_ns = monotonic_ns();
+    sup.close();
     let failure = sup.failure.clone();
-    if failure.is_none()
-        && let Some(me) = sup.get_mut(process::SUPERVISOR)
-    {
-        me.health.on_beat(
-            Beat {
-                running: true,
-                finished: true,
-                window_latency_ns: 0,
-            },
-            end_ns,
-        );
-        me.health.on_exit(true, end_ns);
-    }
-    for w in &mut sup.watched {
-        w.health.close(end_ns);
-    }
     let summary = summarise(&sup, domain, wall.elapsed().as_secs_f64())?;
     Ok(Outcome {
         summary,
