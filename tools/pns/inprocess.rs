@@ -293,19 +293,28 @@ pub fn run_with_extras(
         mut heading,
         mut navigation,
     } = pipeline(acquisition_stage, heading_stage, nav_stage, out, extras)?;
+    // Each thread owns its stage and drops its senders when it ends, so
+    // that a failed stage ends the ones it feeds.
     let (acq, head, nav) = std::thread::scope(|scope| {
-        let acq = scope.spawn(|| run_stage(&mut acquisition, "acquisition"));
-        let head = scope.spawn(|| run_stage(&mut heading, "heading"));
-        let nav = scope.spawn(|| run_stage(&mut navigation, "navigation"));
+        let acq = scope.spawn(move || {
+            let stats = run_stage(&mut acquisition, "acquisition");
+            (stats, acquisition.into_stage())
+        });
+        let head = scope.spawn(move || run_stage(&mut heading, "heading"));
+        let nav = scope.spawn(move || {
+            let stats = run_stage(&mut navigation, "navigation");
+            (stats, navigation.output().publisher().last)
+        });
         (acq.join(), head.join(), nav.join())
     });
     // Upstream first: a source error is the cause of the downstream ones.
     let panicked = |_| InProcessError::Pipeline("a stage thread panicked");
-    let acq_stats = acq.map_err(panicked)??;
+    let (acq_stats, stage) = acq.map_err(panicked)?;
+    let acq_stats = acq_stats?;
     let head_stats = head.map_err(panicked)??;
-    let nav_stats = nav.map_err(panicked)??;
-    let last = navigation.output().publisher().last;
-    let stage = acquisition.stage();
+    let (nav_stats, last) = nav.map_err(panicked)?;
+    let nav_stats = nav_stats?;
+    let stage = &stage;
     stage.write_rejected_rows(out);
 
     let mut summary = Summary {

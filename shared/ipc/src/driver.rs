@@ -175,14 +175,17 @@ pub enum Outcome {
     Stopped,
 }
 
+/// The inputs did not appear within this long.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, thiserror::Error)]
+#[error("{0:?}")]
+pub struct StartTimedOut(pub Duration);
+
 /// A transport-free stage as [`drive`] runs it.
 pub trait Stage<L: Link> {
     /// Why it fails.
-    type Error: From<IpcError>;
+    type Error: From<IpcError> + From<StartTimedOut>;
     /// The heartbeat state while starting up.
     const START_STATE: u32 = run_state::STARTING;
-    /// The error for inputs that did not appear in time.
-    fn start_timeout(&self, timeout: Duration) -> Self::Error;
     /// Handles the input pending after a wake-up.
     fn poll(
         &mut self,
@@ -212,7 +215,7 @@ pub fn drive<L: Link, St: Stage<L>>(
     match link.start(stats)? {
         Start::Ready => {}
         Start::Stopped => return Ok(Outcome::Stopped),
-        Start::TimedOut(timeout) => return Err(stage.start_timeout(timeout)),
+        Start::TimedOut(timeout) => return Err(StartTimedOut(timeout).into()),
     }
     if St::START_STATE != run_state::RUNNING {
         link.beat(stats, run_state::RUNNING);

@@ -348,3 +348,63 @@ where
         drop(guard);
     }
 }
+
+/// What every stage process opens besides its topics: its node, the
+/// heartbeat and health services, a health subscriber and a WaitSet.
+pub struct StageBase<S: Service> {
+    /// The process's node.
+    pub node: Node<S>,
+    /// Where its heartbeats go.
+    pub heartbeat: crate::TopicService<S, pns_msgs::Heartbeat>,
+    /// The supervisor's health.
+    pub health: Subscriber<S, Health>,
+    /// The WaitSet the stage sleeps on.
+    pub waitset: WaitSet<S>,
+    /// The heartbeat period.
+    pub period: Duration,
+    _health_service: crate::TopicService<S, Health>,
+}
+
+impl<S: Service> StageBase<S> {
+    /// Opens the node `<prefix><name>` and the services every stage uses.
+    pub fn open(domain: &crate::Domain, name: &str, period: Duration) -> Result<Self, IpcError> {
+        let node = domain.node::<S>(&format!("{}{name}", domain.prefix()))?;
+        let heartbeat = domain.open::<S, pns_msgs::Heartbeat>(&node)?;
+        let health_service = domain.open::<S, Health>(&node)?;
+        let health = health_service.subscriber()?;
+        let waitset = crate::WaitSetBuilder::new()
+            .create::<S>()
+            .map_err(|e| IpcError::WaitSet(format!("{e:?}")))?;
+        Ok(Self {
+            node,
+            heartbeat,
+            health,
+            waitset,
+            period,
+            _health_service: health_service,
+        })
+    }
+
+    /// A heartbeat publisher at the period.
+    pub fn heartbeats(&self) -> Result<Heartbeats<S>, IpcError> {
+        Heartbeats::new(&self.heartbeat, self.period)
+    }
+
+    /// Opens one of the stage's topics.
+    pub fn open_topic<M: Message>(
+        &self,
+        domain: &crate::Domain,
+    ) -> Result<crate::TopicService<S, M>, IpcError> {
+        domain.open::<S, M>(&self.node)
+    }
+}
+
+/// How long a stage waits for its inputs: supervised, as long as it
+/// takes (the supervisor decides how long is too long).
+pub fn start_timeout(supervised: bool, start_timeout_s: f64) -> Duration {
+    if supervised {
+        Duration::MAX
+    } else {
+        Duration::from_secs_f64(start_timeout_s)
+    }
+}

@@ -9,7 +9,6 @@ use pns_ipc::clock::monotonic_ns;
 use pns_ipc::driver::{Flow, Link, Outbox, Stage, end_of_stream, send_counted};
 use pns_ipc::telemetry::ProcessStats;
 use pns_msgs::{Baro, Gnss, Header, Imu, Session, run_state};
-use std::time::Duration;
 
 /// The acquisition stage's outboxes.
 pub struct AcquisitionPorts<Se, Im, Ba, Gn> {
@@ -207,12 +206,6 @@ where
     // A source has no inputs: it runs as soon as its outputs exist (and
     // streams once the pipeline is ready).
     const START_STATE: u32 = run_state::RUNNING;
-
-    fn start_timeout(&self, _timeout: Duration) -> RunError {
-        RunError::Ipc(pns_ipc::IpcError::WaitSet(
-            "acquisition: no start signal".to_owned(),
-        ))
-    }
 
     fn poll(
         &mut self,

@@ -7,9 +7,9 @@ use crate::source::SourceSpec;
 use crate::stage::{AcquisitionError, AcquisitionStage};
 use pns_config::PnsConfig;
 use pns_ipc::driver::drive;
-use pns_ipc::telemetry::{Heartbeats, ProcessStats};
-use pns_ipc::{Domain, Handshake, IoxLink, IpcError, Service, WaitSetBuilder};
-use pns_msgs::{Baro, Gnss, Health, Heartbeat, Imu, Session, process};
+use pns_ipc::telemetry::ProcessStats;
+use pns_ipc::{Domain, Handshake, IoxLink, IpcError, Service, StageBase};
+use pns_msgs::{Baro, Gnss, Imu, Session, process};
 use std::time::Duration;
 
 /// How fast a source is replayed.
@@ -65,6 +65,9 @@ pub enum RunError {
     /// The source failed.
     #[error(transparent)]
     Source(#[from] AcquisitionError),
+    /// No start signal came (a source never waits for one with a timeout).
+    #[error("acquisition: no start signal within {0}")]
+    StartTimeout(#[from] pns_ipc::driver::StartTimedOut),
 }
 
 /// Runs the acquisition process until the source ends or a termination
@@ -77,29 +80,23 @@ pub fn run<S: Service>(
 where
     pns_ipc::Listener<S>: pns_ipc::SynchronousMultiplexing,
 {
-    let node = domain.node::<S>(&format!("{}acquisition", domain.prefix()))?;
     // Open the source first: a bad file fails before anything waits on it.
     let stage = AcquisitionStage::open(&options.source, config, options.duration_s)?;
     let period = Duration::from_millis(config.ipc.heartbeat_period_ms);
-    let session_service = domain.open::<S, Session>(&node)?;
-    let imu_service = domain.open::<S, Imu>(&node)?;
-    let baro_service = domain.open::<S, Baro>(&node)?;
-    let gnss_service = domain.open::<S, Gnss>(&node)?;
-    let heartbeat_service = domain.open::<S, Heartbeat>(&node)?;
-    let health_service = domain.open::<S, Health>(&node)?;
+    let base = StageBase::<S>::open(domain, "acquisition", period)?;
+    let session_service = base.open_topic::<Session>(domain)?;
+    let imu_service = base.open_topic::<Imu>(domain)?;
+    let baro_service = base.open_topic::<Baro>(domain)?;
+    let gnss_service = base.open_topic::<Gnss>(domain)?;
     let ports = AcquisitionPorts {
         session: session_service.publisher()?,
         imu: imu_service.publisher()?,
         baro: baro_service.publisher()?,
         gnss: gnss_service.publisher()?,
     };
-    let heartbeats = Heartbeats::new(&heartbeat_service, period)?;
     let mut stats = ProcessStats::new(process::ACQUISITION, std::process::id());
-    let health = health_service.subscriber()?;
-    let waitset = WaitSetBuilder::new()
-        .create::<S>()
-        .map_err(|e| IpcError::WaitSet(format!("{e:?}")))?;
-    let _tick = waitset
+    let _tick = base
+        .waitset
         .attach_interval(period)
         .map_err(|e| IpcError::WaitSet(format!("{e:?}")))?;
     // Streams only once every stage downstream has connected (the
@@ -109,12 +106,19 @@ where
     } else {
         Handshake::Now
     };
-    let mut link = IoxLink::new(&node, &waitset, heartbeats, &health, None, handshake)?
-        .with_linger(
-            options
-                .supervised
-                .then(|| (process::HEADING, config.supervisor.linger_limit())),
-        );
+    let mut link = IoxLink::new(
+        &base.node,
+        &base.waitset,
+        base.heartbeats()?,
+        &base.health,
+        None,
+        handshake,
+    )?
+    .with_linger(
+        options
+            .supervised
+            .then(|| (process::HEADING, config.supervisor.linger_limit())),
+    );
     let mut driver = AcquisitionDriver::new(stage, ports, options.speed, options.out_dir.clone())
         .resuming_after(options.resume_after_ns);
     drive(&mut driver, &mut link, &mut stats)?;

@@ -9,7 +9,6 @@ use pns_ipc::driver::{
 };
 use pns_ipc::telemetry::ProcessStats;
 use pns_msgs::{Gnss, Header, Heading, Imu, Session, Step, run_state};
-use std::time::Duration;
 
 /// The heading stage's ports.
 pub struct HeadingPorts<Se, Im, Gn, He, St> {
@@ -120,10 +119,6 @@ where
     St: Outbox<Step>,
 {
     type Error = RunError;
-
-    fn start_timeout(&self, timeout: Duration) -> RunError {
-        RunError::StartTimeout(timeout)
-    }
 
     fn poll(
         &mut self,

@@ -4,9 +4,11 @@ use crate::drive::{HeadingDriver, HeadingPorts};
 use crate::stage::HeadingStage;
 use pns_config::PnsConfig;
 use pns_ipc::driver::drive;
-use pns_ipc::telemetry::{Heartbeats, ProcessStats};
-use pns_ipc::{DeadlinePlan, Domain, Handshake, IoxLink, IpcError, Service, WaitSetBuilder};
-use pns_msgs::{Gnss, Heading, Health, Heartbeat, Imu, Session, Step, process};
+use pns_ipc::telemetry::ProcessStats;
+use pns_ipc::{
+    DeadlinePlan, Domain, Handshake, IoxLink, IpcError, Service, StageBase, start_timeout,
+};
+use pns_msgs::{Gnss, Heading, Imu, Session, Step, process};
 use std::time::Duration;
 
 /// Why the process stopped with an error.
@@ -19,8 +21,8 @@ pub enum RunError {
     #[error(transparent)]
     Settings(#[from] pns_heading_core::SettingsError),
     /// The inputs did not appear.
-    #[error("heading: no publisher on imu/gnss/session within {0:?}")]
-    StartTimeout(Duration),
+    #[error("heading: no publisher on imu/gnss/session within {0}")]
+    StartTimeout(#[from] pns_ipc::driver::StartTimedOut),
 }
 
 /// What the heading process is asked to do.
@@ -47,58 +49,34 @@ pub fn run<S: Service>(
 where
     pns_ipc::Listener<S>: pns_ipc::SynchronousMultiplexing,
 {
-    let node = domain.node::<S>(&format!("{}heading", domain.prefix()))?;
     let period = Duration::from_millis(config.ipc.heartbeat_period_ms);
-    let session_service = domain.open::<S, Session>(&node)?;
-    let imu_service = domain.open::<S, Imu>(&node)?;
-    let gnss_service = domain.open::<S, Gnss>(&node)?;
-    let heading_service = domain.open::<S, Heading>(&node)?;
-    let steps_service = domain.open::<S, Step>(&node)?;
-    let heartbeat_service = domain.open::<S, Heartbeat>(&node)?;
-    let health_service = domain.open::<S, Health>(&node)?;
-
-    let session_sub = session_service.subscriber()?;
-    let imu_sub = imu_service.subscriber()?;
-    let gnss_sub = gnss_service.subscriber()?;
-    let health_sub = health_service.subscriber()?;
-    let mut stats = ProcessStats::new(process::HEADING, std::process::id());
-    let mut stage = HeadingStage::new(config.heading)?;
-    if let Some(resume) = &options.resume {
-        stage.resume(resume);
-    }
-    if let Some(seq) = options.after_input_seq {
-        imu_sub.expect_seq(seq.saturating_add(1));
-    }
+    let base = StageBase::<S>::open(domain, "heading", period)?;
+    let session_service = base.open_topic::<Session>(domain)?;
+    let imu_service = base.open_topic::<Imu>(domain)?;
+    let gnss_service = base.open_topic::<Gnss>(domain)?;
+    let heading_service = base.open_topic::<Heading>(domain)?;
+    let steps_service = base.open_topic::<Step>(domain)?;
     let ports = HeadingPorts {
-        session: &session_sub,
-        imu: &imu_sub,
-        gnss: &gnss_sub,
+        session: &session_service.subscriber()?,
+        imu: &imu_service.subscriber()?,
+        gnss: &gnss_service.subscriber()?,
         heading: heading_service.publisher()?,
         steps: steps_service.publisher()?,
     };
-    // Navigation sleeps on the steps event (see `steps_wake_every`).
-    let mut driver = HeadingDriver::new(stage, ports, pns_ipc::steps_wake_every(domain.delivery()));
-
-    let waitset = WaitSetBuilder::new()
-        .create::<S>()
-        .map_err(|e| IpcError::WaitSet(format!("{e:?}")))?;
-    // Supervised, the supervisor decides how long is too long.
-    let timeout = if options.supervised {
-        Duration::MAX
-    } else {
-        Duration::from_secs_f64(config.supervisor.start_timeout_s)
-    };
+    if let Some(seq) = options.after_input_seq {
+        ports.imu.expect_seq(seq.saturating_add(1));
+    }
     let handshake = Handshake::Inputs {
         services: vec![&imu_service, &gnss_service, &session_service],
-        subscribers: vec![&session_sub, &imu_sub, &gnss_sub],
-        timeout,
+        subscribers: vec![ports.session, ports.imu, ports.gnss],
+        timeout: start_timeout(options.supervised, config.supervisor.start_timeout_s),
     };
     let mut link = IoxLink::new(
-        &node,
-        &waitset,
-        Heartbeats::new(&heartbeat_service, period)?,
-        &health_sub,
-        Some(imu_sub.listener()),
+        &base.node,
+        &base.waitset,
+        base.heartbeats()?,
+        &base.health,
+        Some(ports.imu.listener()),
         handshake,
     )?
     .with_deadline(options.paced.then_some(DeadlinePlan {
@@ -110,6 +88,14 @@ where
             .supervised
             .then(|| (process::NAVIGATION, config.supervisor.linger_limit())),
     );
+    let mut stage = HeadingStage::new(config.heading)?;
+    if let Some(resume) = &options.resume {
+        stage.resume(resume);
+    }
+    // Navigation sleeps on the steps event (see `steps_wake_every`).
+    let wake_every = pns_ipc::steps_wake_every(domain.delivery());
+    let mut driver = HeadingDriver::new(stage, ports, wake_every);
+    let mut stats = ProcessStats::new(process::HEADING, std::process::id());
     drive(&mut driver, &mut link, &mut stats)?;
     Ok(())
 }

@@ -10,7 +10,6 @@ use pns_ipc::driver::{Flow, HealthNews, Inbox, Link, Outbox, Stage, end_of_strea
 use pns_ipc::telemetry::ProcessStats;
 use pns_msgs::{Baro, Gnss, Header, Heading, Nav, Session, Step};
 use std::path::PathBuf;
-use std::time::Duration;
 
 /// The `nav` outbox and the track files, fed by the stage.
 pub struct Output<O> {
@@ -228,10 +227,6 @@ where
     O: Outbox<Nav>,
 {
     type Error = RunError;
-
-    fn start_timeout(&self, timeout: Duration) -> RunError {
-        RunError::StartTimeout(timeout)
-    }
 
     fn poll(
         &mut self,

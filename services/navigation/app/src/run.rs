@@ -4,9 +4,9 @@ use crate::drive::{NavigationDriver, NavigationInputs, Output};
 use crate::stage::NavigationStage;
 use pns_config::PnsConfig;
 use pns_ipc::driver::drive;
-use pns_ipc::telemetry::{Heartbeats, ProcessStats};
-use pns_ipc::{DeadlinePlan, Domain, Handshake, IoxLink, IpcError, Service, WaitSetBuilder};
-use pns_msgs::{Baro, Gnss, Heading, Health, Heartbeat, Nav, Session, Step, process};
+use pns_ipc::telemetry::ProcessStats;
+use pns_ipc::{DeadlinePlan, Domain, Handshake, IoxLink, Service, StageBase, start_timeout};
+use pns_msgs::{Baro, Gnss, Heading, Nav, Session, Step, process};
 use std::path::PathBuf;
 use std::time::Duration;
 
@@ -35,7 +35,7 @@ pub struct RunOptions {
 pub enum RunError {
     /// IPC set-up failed.
     #[error(transparent)]
-    Ipc(#[from] IpcError),
+    Ipc(#[from] pns_ipc::IpcError),
     /// The navigation settings are invalid.
     #[error(transparent)]
     Settings(#[from] pns_navigation_core::SettingsError),
@@ -43,8 +43,8 @@ pub enum RunError {
     #[error("track: {0}")]
     Track(#[from] std::io::Error),
     /// The inputs did not appear.
-    #[error("navigation: no publisher on heading/steps/gnss/baro/session within {0:?}")]
-    StartTimeout(Duration),
+    #[error("navigation: no publisher on heading/steps/gnss/baro/session within {0}")]
+    StartTimeout(#[from] pns_ipc::driver::StartTimedOut),
 }
 
 /// Runs navigation until its input ends or a termination request arrives.
@@ -56,57 +56,31 @@ pub fn run<S: Service>(
 where
     pns_ipc::Listener<S>: pns_ipc::SynchronousMultiplexing,
 {
-    let node = domain.node::<S>(&format!("{}navigation", domain.prefix()))?;
     let period = Duration::from_millis(config.ipc.heartbeat_period_ms);
-    let session_service = domain.open::<S, Session>(&node)?;
-    let heading_service = domain.open::<S, Heading>(&node)?;
-    let steps_service = domain.open::<S, Step>(&node)?;
-    let gnss_service = domain.open::<S, Gnss>(&node)?;
-    let baro_service = domain.open::<S, Baro>(&node)?;
-    let nav_service = domain.open::<S, Nav>(&node)?;
-    let heartbeat_service = domain.open::<S, Heartbeat>(&node)?;
-    let health_service = domain.open::<S, Health>(&node)?;
-
-    let session_sub = session_service.subscriber()?;
-    let heading_sub = heading_service.subscriber()?;
-    let steps_sub = steps_service.subscriber()?;
-    let gnss_sub = gnss_service.subscriber()?;
-    let baro_sub = baro_service.subscriber()?;
-    let health_sub = health_service.subscriber()?;
-    let mut stats = ProcessStats::new(process::NAVIGATION, std::process::id());
-    let mut stage = NavigationStage::new(config.navigation)?;
-    if let Some(resume) = &options.resume {
-        stage.resume(resume);
+    let base = StageBase::<S>::open(domain, "navigation", period)?;
+    let session_service = base.open_topic::<Session>(domain)?;
+    let heading_service = base.open_topic::<Heading>(domain)?;
+    let steps_service = base.open_topic::<Step>(domain)?;
+    let gnss_service = base.open_topic::<Gnss>(domain)?;
+    let baro_service = base.open_topic::<Baro>(domain)?;
+    let nav_service = base.open_topic::<Nav>(domain)?;
+    let inputs = NavigationInputs {
+        session: &session_service.subscriber()?,
+        heading: &heading_service.subscriber()?,
+        steps: &steps_service.subscriber()?,
+        gnss: &gnss_service.subscriber()?,
+        baro: &baro_service.subscriber()?,
+    };
+    if let Some(seq) = options.after_input_seq {
+        inputs.heading.expect_seq(seq.saturating_add(1));
     }
     let live = domain.delivery() == pns_ipc::Delivery::Live;
-    stage.set_live_delivery(live);
-    if let Some(seq) = options.after_input_seq {
-        heading_sub.expect_seq(seq.saturating_add(1));
-    }
     let output = Output::new(
         nav_service.publisher()?,
         options.out_dir.clone(),
         options.resume.is_some(),
         options.extras,
     )?;
-    let inputs = NavigationInputs {
-        session: &session_sub,
-        heading: &heading_sub,
-        steps: &steps_sub,
-        gnss: &gnss_sub,
-        baro: &baro_sub,
-    };
-    let mut driver = NavigationDriver::new(stage, inputs, output);
-
-    let waitset = WaitSetBuilder::new()
-        .create::<S>()
-        .map_err(|e| IpcError::WaitSet(format!("{e:?}")))?;
-    // Supervised, the supervisor decides how long is too long.
-    let timeout = if options.supervised {
-        Duration::MAX
-    } else {
-        Duration::from_secs_f64(config.supervisor.start_timeout_s)
-    };
     let handshake = Handshake::Inputs {
         services: vec![
             &session_service,
@@ -115,21 +89,67 @@ where
             &gnss_service,
             &baro_service,
         ],
-        subscribers: vec![&session_sub, &heading_sub, &steps_sub, &gnss_sub, &baro_sub],
-        timeout,
+        subscribers: vec![
+            inputs.session,
+            inputs.heading,
+            inputs.steps,
+            inputs.gnss,
+            inputs.baro,
+        ],
+        timeout: start_timeout(options.supervised, config.supervisor.start_timeout_s),
     };
-    // Heading wakes navigation through the steps event: after a step's
-    // heading sample, and every few samples (`pns_ipc::steps_wake_every`),
-    // so the deadline allows for the samples between two wake-ups.
-    let cadence = f64::from(pns_ipc::steps_wake_every(domain.delivery()));
+    let mut link = link(
+        &base,
+        inputs.steps.listener(),
+        handshake,
+        config,
+        options,
+        domain.delivery(),
+    )?;
+    let mut driver = NavigationDriver::new(stage(config, options, live)?, inputs, output);
+    let mut stats = ProcessStats::new(process::NAVIGATION, std::process::id());
+    drive(&mut driver, &mut link, &mut stats)?;
+    Ok(())
+}
+
+fn stage(
+    config: &PnsConfig,
+    options: &RunOptions,
+    live: bool,
+) -> Result<NavigationStage, RunError> {
+    let mut stage = NavigationStage::new(config.navigation)?;
+    if let Some(resume) = &options.resume {
+        stage.resume(resume);
+    }
+    stage.set_live_delivery(live);
+    Ok(stage)
+}
+
+/// Navigation sleeps on the steps event: heading notifies it after a
+/// step's heading sample and every few samples
+/// (`pns_ipc::steps_wake_every`), so the deadline allows for the samples
+/// between two wake-ups.
+fn link<'a, S: Service>(
+    base: &'a StageBase<S>,
+    input: &'a pns_ipc::Listener<S>,
+    handshake: Handshake<'a>,
+    config: &PnsConfig,
+    options: &RunOptions,
+    delivery: pns_ipc::Delivery,
+) -> Result<IoxLink<'a, S>, RunError>
+where
+    pns_ipc::Listener<S>: pns_ipc::SynchronousMultiplexing,
+{
+    let live = delivery == pns_ipc::Delivery::Live;
+    let cadence = f64::from(pns_ipc::steps_wake_every(delivery));
     // No health for this long: nobody is watching (live delivery only).
     let silence = Duration::from_millis(config.supervisor.tick_ms.saturating_mul(25).max(500));
-    let mut link = IoxLink::new(
-        &node,
-        &waitset,
-        Heartbeats::new(&heartbeat_service, period)?,
-        &health_sub,
-        Some(steps_sub.listener()),
+    let link = IoxLink::new(
+        &base.node,
+        &base.waitset,
+        base.heartbeats()?,
+        &base.health,
+        Some(input),
         handshake,
     )?
     .with_deadline(options.paced.then_some(DeadlinePlan {
@@ -142,6 +162,5 @@ where
             .then(|| (process::SUPERVISOR, config.supervisor.linger_limit())),
     )
     .with_silence(live.then_some(silence));
-    drive(&mut driver, &mut link, &mut stats)?;
-    Ok(())
+    Ok(link)
 }
