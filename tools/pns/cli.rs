@@ -3,6 +3,8 @@
 use clap::{Args, Parser, Subcommand, ValueEnum};
 use std::path::PathBuf;
 
+pub use crate::args::{ServiceName, SystemArgs};
+
 /// PNS, a pedestrian navigation system: tilt-compensated compass and
 /// gyroscope, step-based dead reckoning, GNSS and barometer aiding, as
 /// separate processes over iceoryx2.
@@ -48,23 +50,6 @@ pub enum Command {
     /// A process of the benchmark (`pns bench` starts these).
     #[command(hide = true)]
     BenchWorker(crate::bench::BenchWorkerArgs),
-}
-
-/// Options every process of a system shares.
-#[derive(Debug, Clone, Args)]
-pub struct SystemArgs {
-    /// Configuration file (default: the built-in config/pns.toml).
-    #[arg(long, value_name = "FILE")]
-    pub config: Option<PathBuf>,
-    /// User profile laid over the configuration (calibrations; `pns calibrate` writes it).
-    #[arg(long, value_name = "FILE")]
-    pub profile: Option<PathBuf>,
-    /// Service-name prefix (overrides [ipc] service_prefix), e.g. `walk2/`.
-    #[arg(long, value_name = "PREFIX")]
-    pub prefix: Option<String>,
-    /// iceoryx2 domain (file prefix; overrides [ipc] domain): a separate system.
-    #[arg(long, value_name = "NAME")]
-    pub domain: Option<String>,
 }
 
 /// How samples travel when a reader falls behind.
@@ -159,37 +144,6 @@ pub struct ConfigArgs {
     /// Configuration file (default: the built-in one).
     #[arg(long, value_name = "FILE")]
     pub config: Option<PathBuf>,
-}
-
-/// The pipeline processes.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
-pub enum ServiceName {
-    /// Sensor acquisition.
-    Acquisition,
-    /// Heading fusion.
-    Heading,
-    /// Navigation.
-    Navigation,
-}
-
-impl ServiceName {
-    /// The process name.
-    pub fn as_str(self) -> &'static str {
-        match self {
-            ServiceName::Acquisition => "acquisition",
-            ServiceName::Heading => "heading",
-            ServiceName::Navigation => "navigation",
-        }
-    }
-
-    /// The fault-injection point at its start (`FAILPOINTS=heading-start=panic`).
-    pub fn start_failpoint(self) -> &'static str {
-        match self {
-            ServiceName::Acquisition => "acquisition-start",
-            ServiceName::Heading => "heading-start",
-            ServiceName::Navigation => "navigation-start",
-        }
-    }
 }
 
 /// `pns service`.

@@ -4,6 +4,7 @@
 //! `pns service acquisition|heading|navigation` as children) or, with
 //! `--in-process`, the same stages as threads over crossbeam channels.
 
+pub mod args;
 pub mod bench;
 pub mod calibrate;
 pub mod calibrate_heading;

@@ -22,7 +22,7 @@ mod stages;
 mod uds;
 
 use crate::CliError;
-use crate::cli::{ServiceName, SystemArgs};
+use crate::args::{ServiceName, SystemArgs};
 use clap::{Args, Subcommand, ValueEnum};
 use pns_acquisition::{SourceSpec, Speed};
 use pns_ipc::{Delivery, Domain};

@@ -6,7 +6,7 @@
 
 use super::report::StageReport;
 use super::stages::{self, StageError, Wire, WireIn, WireOut};
-use crate::cli::ServiceName;
+use crate::args::ServiceName;
 use clap::Args;
 use pns_msgs::{Baro, Gnss, Heading, Imu, Session, Step};
 use std::os::unix::net::UnixDatagram;

@@ -117,6 +117,81 @@ fn recording_metadata(session: Option<&Session>) -> Metadata {
     }
 }
 
+/// A source just opened, with what describes it.
+struct Opened {
+    source: Source,
+    metadata: Metadata,
+    kind: u32,
+    nominal_rate_hz: f64,
+}
+
+impl Opened {
+    fn sim(
+        scenario: pns_acquisition_core::sim::Scenario,
+        seed: u64,
+        config: &PnsConfig,
+    ) -> Result<Self, AcquisitionError> {
+        let sim = Simulator::new(scenario, &config.sim, seed)?;
+        Ok(Self {
+            metadata: sim.metadata(),
+            nominal_rate_hz: 1e9 / sim.sample_period_ns() as f64,
+            source: Source::Sim(Box::new(sim)),
+            kind: source_kind::SIMULATOR,
+        })
+    }
+
+    fn replay(path: &std::path::Path, config: &PnsConfig) -> Result<Self, AcquisitionError> {
+        let shown = path.display().to_string();
+        let file = File::open(path).map_err(|source| AcquisitionError::Open {
+            path: shown.clone(),
+            source,
+        })?;
+        let reader =
+            csv_v1::Reader::new(BufReader::new(file), &shown, config.acquisition.bad_rows)?;
+        let metadata = reader.metadata().clone();
+        let rate = metadata
+            .entries
+            .iter()
+            .find(|(k, _)| k == "rate_hz")
+            .and_then(|(_, v)| v.parse::<f64>().ok())
+            .unwrap_or(f64::NAN);
+        Ok(Self {
+            source: Source::Csv(Box::new(reader)),
+            metadata,
+            kind: source_kind::RECORDING,
+            nominal_rate_hz: rate,
+        })
+    }
+
+    fn recording(path: &std::path::Path) -> Result<Self, AcquisitionError> {
+        let recording = RecordingSource::open(path)?;
+        let session = recording.session();
+        Ok(Self {
+            nominal_rate_hz: session.map_or(f64::NAN, |s| s.imu_rate_hz),
+            metadata: recording_metadata(session.as_ref()),
+            source: Source::Recording(Box::new(recording)),
+            kind: source_kind::RECORDING,
+        })
+    }
+
+    fn live(config: &PnsConfig) -> Result<Self, AcquisitionError> {
+        let live = LiveSource::open(&config.live)?;
+        let l = &config.live;
+        Ok(Self {
+            nominal_rate_hz: live.nominal_rate_hz(),
+            metadata: Metadata {
+                declination_deg: l.declination_deg,
+                reference_lat_deg: l.reference_lat_deg,
+                reference_lon_deg: l.reference_lon_deg,
+                reference_alt_m: l.reference_alt_m,
+                entries: Vec::new(),
+            },
+            source: Source::Live(Box::new(live)),
+            kind: source_kind::LIVE,
+        })
+    }
+}
+
 /// Reads a source and turns its rows into wire samples.
 pub struct AcquisitionStage {
     source: Source,
@@ -141,69 +216,16 @@ impl AcquisitionStage {
         config: &PnsConfig,
         duration_s: Option<f64>,
     ) -> Result<Self, AcquisitionError> {
-        let (source, metadata, kind, nominal_rate_hz) = match spec {
-            SourceSpec::Sim { scenario, seed } => {
-                let sim = Simulator::new(*scenario, &config.sim, *seed)?;
-                let metadata = sim.metadata();
-                let rate = 1e9 / sim.sample_period_ns() as f64;
-                (
-                    Source::Sim(Box::new(sim)),
-                    metadata,
-                    source_kind::SIMULATOR,
-                    rate,
-                )
-            }
-            SourceSpec::Replay { path } => {
-                let shown = path.display().to_string();
-                let file = File::open(path).map_err(|source| AcquisitionError::Open {
-                    path: shown.clone(),
-                    source,
-                })?;
-                let reader =
-                    csv_v1::Reader::new(BufReader::new(file), &shown, config.acquisition.bad_rows)?;
-                let metadata = reader.metadata().clone();
-                let rate = metadata
-                    .entries
-                    .iter()
-                    .find(|(k, _)| k == "rate_hz")
-                    .and_then(|(_, v)| v.parse::<f64>().ok())
-                    .unwrap_or(f64::NAN);
-                (
-                    Source::Csv(Box::new(reader)),
-                    metadata,
-                    source_kind::RECORDING,
-                    rate,
-                )
-            }
-            SourceSpec::Recording { path } => {
-                let recording = RecordingSource::open(path)?;
-                let session = recording.session();
-                let rate = session.map_or(f64::NAN, |s| s.imu_rate_hz);
-                (
-                    Source::Recording(Box::new(recording)),
-                    recording_metadata(session.as_ref()),
-                    source_kind::RECORDING,
-                    rate,
-                )
-            }
-            SourceSpec::Live => {
-                let live = LiveSource::open(&config.live)?;
-                let rate = live.nominal_rate_hz();
-                let l = &config.live;
-                let metadata = Metadata {
-                    declination_deg: l.declination_deg,
-                    reference_lat_deg: l.reference_lat_deg,
-                    reference_lon_deg: l.reference_lon_deg,
-                    reference_alt_m: l.reference_alt_m,
-                    entries: Vec::new(),
-                };
-                (
-                    Source::Live(Box::new(live)),
-                    metadata,
-                    source_kind::LIVE,
-                    rate,
-                )
-            }
+        let Opened {
+            source,
+            metadata,
+            kind,
+            nominal_rate_hz,
+        } = match spec {
+            SourceSpec::Sim { scenario, seed } => Opened::sim(*scenario, *seed, config)?,
+            SourceSpec::Replay { path } => Opened::replay(path, config)?,
+            SourceSpec::Recording { path } => Opened::recording(path)?,
+            SourceSpec::Live => Opened::live(config)?,
         };
         Ok(Self {
             source,
