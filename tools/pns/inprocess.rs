@@ -126,14 +126,30 @@ type HeadingIo = HeadingDriver<
     ChannelOut<Heading>,
     ChannelOut<Step>,
 >;
-type NavigationIo = NavigationDriver<
-    ChannelIn<Session>,
-    ChannelIn<Heading>,
-    ChannelIn<Step>,
-    ChannelIn<Gnss>,
-    ChannelIn<Baro>,
-    LastNav,
->;
+/// Navigation's ends of the channels and its output, moved to its thread
+/// (the driver's boxed inboxes stay on the thread that reads them).
+struct NavigationIo {
+    stage: NavigationStage,
+    session: ChannelIn<Session>,
+    heading: ChannelIn<Heading>,
+    steps: ChannelIn<Step>,
+    gnss: ChannelIn<Gnss>,
+    baro: ChannelIn<Baro>,
+    output: Output<LastNav>,
+}
+
+impl NavigationIo {
+    fn driver(self) -> NavigationDriver<'static, LastNav> {
+        let inputs = NavigationInputs {
+            session: Box::new(self.session),
+            heading: Box::new(self.heading),
+            steps: Box::new(self.steps),
+            gnss: Box::new(self.gnss),
+            baro: Box::new(self.baro),
+        };
+        NavigationDriver::new(self.stage, inputs, self.output)
+    }
+}
 
 /// The three stages wired to each other's channels.
 struct Pipeline {
@@ -170,19 +186,20 @@ fn pipeline(
         heading: ChannelOut::new(vec![heading_out]),
         steps: ChannelOut::new(vec![steps]),
     };
-    let inputs = NavigationInputs {
-        session: session_n_in,
-        heading: heading_in,
-        steps: steps_in,
-        gnss: gnss_n_in,
-        baro: baro_in,
-    };
     let output = Output::new(LastNav::default(), Some(out.to_path_buf()), false, extras)?;
     Ok(Pipeline {
         acquisition: AcquisitionDriver::new(acquisition, acquisition_ports, Speed::Max, None),
         // Nobody sleeps on a channel's wake-ups: any cadence will do.
         heading: HeadingDriver::new(heading, heading_ports, 1),
-        navigation: NavigationDriver::new(navigation, inputs, output),
+        navigation: NavigationIo {
+            stage: navigation,
+            session: session_n_in,
+            heading: heading_in,
+            steps: steps_in,
+            gnss: gnss_n_in,
+            baro: baro_in,
+            output,
+        },
     })
 }
 
@@ -291,7 +308,7 @@ pub fn run_with_extras(
     let Pipeline {
         mut acquisition,
         mut heading,
-        mut navigation,
+        navigation,
     } = pipeline(acquisition_stage, heading_stage, nav_stage, out, extras)?;
     // Each thread owns its stage and drops its senders when it ends, so
     // that a failed stage ends the ones it feeds.
@@ -302,6 +319,7 @@ pub fn run_with_extras(
         });
         let head = scope.spawn(move || run_stage(&mut heading, "heading"));
         let nav = scope.spawn(move || {
+            let mut navigation = navigation.driver();
             let stats = run_stage(&mut navigation, "navigation");
             (stats, navigation.output().publisher().last)
         });

@@ -415,11 +415,11 @@ pub fn navigation<R: WireIn>(
 ) -> Result<(StageReport, Option<Nav>), StageError> {
     let demux = Demux::new(input);
     let inputs = NavigationInputs {
-        session: topic_in(&demux, false),
-        heading: topic_in(&demux, true),
-        steps: topic_in(&demux, false),
-        gnss: topic_in(&demux, false),
-        baro: topic_in(&demux, false),
+        session: Box::new(topic_in::<R, Session>(&demux, false)),
+        heading: Box::new(topic_in::<R, Heading>(&demux, true)),
+        steps: Box::new(topic_in::<R, Step>(&demux, false)),
+        gnss: Box::new(topic_in::<R, Gnss>(&demux, false)),
+        baro: Box::new(topic_in::<R, Baro>(&demux, false)),
     };
     let sink = NavSink {
         demux: Rc::clone(&demux),

@@ -207,12 +207,7 @@ where
     // streams once the pipeline is ready).
     const START_STATE: u32 = run_state::RUNNING;
 
-    fn poll(
-        &mut self,
-        _wake: Wake,
-        link: &mut L,
-        stats: &mut ProcessStats,
-    ) -> Result<Flow, RunError> {
+    fn poll(&mut self, _: Wake, link: &mut L, stats: &mut ProcessStats) -> Result<Flow, RunError> {
         let ended = self.stream(link, stats)?;
         if let Some(dir) = &self.out_dir {
             self.stage.write_rejected_rows(dir);

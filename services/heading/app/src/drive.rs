@@ -120,12 +120,7 @@ where
 {
     type Error = RunError;
 
-    fn poll(
-        &mut self,
-        _wake: Wake,
-        link: &mut L,
-        stats: &mut ProcessStats,
-    ) -> Result<Flow, RunError> {
+    fn poll(&mut self, _: Wake, link: &mut L, stats: &mut ProcessStats) -> Result<Flow, RunError> {
         self.ports.imu.drain_wakeups();
         let mut flow = Flow::Continue;
         while let Some(imu) = self.ports.imu.receive() {

@@ -96,43 +96,32 @@ impl<O: Outbox<Nav>> Output<O> {
     }
 }
 
-/// The navigation stage's inputs.
-pub struct NavigationInputs<Se, He, St, Gn, Ba> {
+/// The navigation stage's inputs (boxed: whatever the transport, one
+/// call through a pointer per sample).
+pub struct NavigationInputs<'a> {
     /// `session`.
-    pub session: Se,
+    pub session: Box<dyn Inbox<Session> + 'a>,
     /// `heading`: the watermark.
-    pub heading: He,
+    pub heading: Box<dyn Inbox<Heading> + 'a>,
     /// `steps`: the input the stage sleeps on.
-    pub steps: St,
+    pub steps: Box<dyn Inbox<Step> + 'a>,
     /// `gnss`.
-    pub gnss: Gn,
+    pub gnss: Box<dyn Inbox<Gnss> + 'a>,
     /// `baro`.
-    pub baro: Ba,
+    pub baro: Box<dyn Inbox<Baro> + 'a>,
 }
 
 /// [`NavigationStage`] with its inputs and output.
-pub struct NavigationDriver<Se, He, St, Gn, Ba, O> {
+pub struct NavigationDriver<'a, O> {
     stage: NavigationStage,
-    inputs: NavigationInputs<Se, He, St, Gn, Ba>,
+    inputs: NavigationInputs<'a>,
     output: Output<O>,
     watermark: u64,
 }
 
-impl<Se, He, St, Gn, Ba, O> NavigationDriver<Se, He, St, Gn, Ba, O>
-where
-    Se: Inbox<Session>,
-    He: Inbox<Heading>,
-    St: Inbox<Step>,
-    Gn: Inbox<Gnss>,
-    Ba: Inbox<Baro>,
-    O: Outbox<Nav>,
-{
+impl<'a, O: Outbox<Nav>> NavigationDriver<'a, O> {
     /// `stage` reading `inputs`, writing `output`.
-    pub fn new(
-        stage: NavigationStage,
-        inputs: NavigationInputs<Se, He, St, Gn, Ba>,
-        output: Output<O>,
-    ) -> Self {
+    pub fn new(stage: NavigationStage, inputs: NavigationInputs<'a>, output: Output<O>) -> Self {
         Self {
             stage,
             inputs,
@@ -216,24 +205,11 @@ where
     }
 }
 
-impl<L, Se, He, St, Gn, Ba, O> Stage<L> for NavigationDriver<Se, He, St, Gn, Ba, O>
-where
-    L: Link,
-    Se: Inbox<Session>,
-    He: Inbox<Heading>,
-    St: Inbox<Step>,
-    Gn: Inbox<Gnss>,
-    Ba: Inbox<Baro>,
-    O: Outbox<Nav>,
-{
+impl<L: Link, O: Outbox<Nav>> Stage<L> for NavigationDriver<'_, O> {
     type Error = RunError;
 
-    fn poll(
-        &mut self,
-        wake: Wake,
-        link: &mut L,
-        stats: &mut ProcessStats,
-    ) -> Result<Flow, RunError> {
+    fn poll(&mut self, wake: Wake, link: &mut L, st: &mut ProcessStats) -> Result<Flow, RunError> {
+        let stats = st;
         // Heading notifies both events together; a tick leaves nothing to
         // drain (and each drain is a system call, most often for nothing).
         if wake.input_notified {

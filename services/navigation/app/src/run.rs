@@ -64,15 +64,14 @@ where
     let gnss_service = base.open_topic::<Gnss>(domain)?;
     let baro_service = base.open_topic::<Baro>(domain)?;
     let nav_service = base.open_topic::<Nav>(domain)?;
-    let inputs = NavigationInputs {
-        session: &session_service.subscriber()?,
-        heading: &heading_service.subscriber()?,
-        steps: &steps_service.subscriber()?,
-        gnss: &gnss_service.subscriber()?,
-        baro: &baro_service.subscriber()?,
-    };
+    let (session, heading) = (session_service.subscriber()?, heading_service.subscriber()?);
+    let (steps, gnss, baro) = (
+        steps_service.subscriber()?,
+        gnss_service.subscriber()?,
+        baro_service.subscriber()?,
+    );
     if let Some(seq) = options.after_input_seq {
-        inputs.heading.expect_seq(seq.saturating_add(1));
+        heading.expect_seq(seq.saturating_add(1));
     }
     let live = domain.delivery() == pns_ipc::Delivery::Live;
     let output = Output::new(
@@ -89,23 +88,24 @@ where
             &gnss_service,
             &baro_service,
         ],
-        subscribers: vec![
-            inputs.session,
-            inputs.heading,
-            inputs.steps,
-            inputs.gnss,
-            inputs.baro,
-        ],
+        subscribers: vec![&session, &heading, &steps, &gnss, &baro],
         timeout: start_timeout(options.supervised, config.supervisor.start_timeout_s),
     };
     let mut link = link(
         &base,
-        inputs.steps.listener(),
+        steps.listener(),
         handshake,
         config,
         options,
         domain.delivery(),
     )?;
+    let inputs = NavigationInputs {
+        session: Box::new(&session),
+        heading: Box::new(&heading),
+        steps: Box::new(&steps),
+        gnss: Box::new(&gnss),
+        baro: Box::new(&baro),
+    };
     let mut driver = NavigationDriver::new(stage(config, options, live)?, inputs, output);
     let mut stats = ProcessStats::new(process::NAVIGATION, std::process::id());
     drive(&mut driver, &mut link, &mut stats)?;
