@@ -252,29 +252,11 @@ pub fn drive<L: Link, St: Stage<L>>(
 
 /// The link of a stage whose transport blocks in its inbox and has no
 /// supervisor (the in-process twin, the benchmark): no heartbeats, no
-/// handshake, never a stop request.
+/// handshake, never a stop request; a paced source sleeps.
 #[derive(Debug, Clone, Copy, Default)]
 pub struct Direct;
 
 impl Link for Direct {
-    fn start(&mut self, _stats: &mut ProcessStats) -> Result<Start, IpcError> {
-        Ok(Start::Ready)
-    }
-
-    fn wait(&mut self) -> Wake {
-        Wake::default()
-    }
-
-    fn beat(&mut self, _stats: &mut ProcessStats, _state: u32) {}
-
-    fn beat_if_due(&mut self, _stats: &mut ProcessStats, _state: u32) {}
-}
-
-/// [`Direct`], pacing with a plain sleep (the benchmark's paced runs).
-#[derive(Debug, Clone, Copy, Default)]
-pub struct Sleeping;
-
-impl Link for Sleeping {
     fn start(&mut self, _stats: &mut ProcessStats) -> Result<Start, IpcError> {
         Ok(Start::Ready)
     }

@@ -390,6 +390,25 @@ impl<S: Service> StageBase<S> {
         Heartbeats::new(&self.heartbeat, self.period)
     }
 
+    /// The stage's link, sleeping on `input` (None: a source, polling).
+    pub fn link<'a>(
+        &'a self,
+        input: Option<&'a Listener<S>>,
+        handshake: Handshake<'a>,
+    ) -> Result<IoxLink<'a, S>, IpcError>
+    where
+        Listener<S>: crate::SynchronousMultiplexing,
+    {
+        IoxLink::new(
+            &self.node,
+            &self.waitset,
+            self.heartbeats()?,
+            &self.health,
+            input,
+            handshake,
+        )
+    }
+
     /// Opens one of the stage's topics.
     pub fn open_topic<M: Message>(
         &self,

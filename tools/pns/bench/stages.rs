@@ -13,7 +13,7 @@ use pns_acquisition::{AcquisitionDriver, AcquisitionPorts, AcquisitionStage, Spe
 use pns_heading::{HeadingDriver, HeadingPorts, HeadingStage};
 use pns_ipc::PublishError;
 use pns_ipc::clock::monotonic_ns;
-use pns_ipc::driver::{Inbox, Outbox, Outcome, Sleeping, Stage, drive};
+use pns_ipc::driver::{Direct, Inbox, Outbox, Outcome, Stage, drive};
 use pns_ipc::telemetry::{LatencyHistogram, ProcessStats};
 use pns_msgs::{Baro, Gnss, Heading, Imu, Message, Nav, Session, Step, process};
 use pns_navigation::{NavigationDriver, NavigationInputs, NavigationStage, Output};
@@ -303,7 +303,7 @@ fn report(stats: &ProcessStats, cpu: StageCpu, hop: Latency) -> StageReport {
 }
 
 /// Drives `stage`; a stop before the end of stream is the transport's failure.
-fn run<St: Stage<Sleeping>>(
+fn run<St: Stage<Direct>>(
     stage: &mut St,
     process: u32,
     failed: impl Fn() -> Option<StageError>,
@@ -313,7 +313,7 @@ where
 {
     let mut stats = ProcessStats::new(process, std::process::id());
     let outcome =
-        drive(stage, &mut Sleeping, &mut stats).map_err(|e| StageError::Stage(e.to_string()))?;
+        drive(stage, &mut Direct, &mut stats).map_err(|e| StageError::Stage(e.to_string()))?;
     if let Some(e) = failed() {
         return Err(e);
     }

@@ -8,7 +8,7 @@ use crate::stage::{AcquisitionError, AcquisitionStage};
 use pns_config::PnsConfig;
 use pns_ipc::driver::drive;
 use pns_ipc::telemetry::ProcessStats;
-use pns_ipc::{Domain, Handshake, IoxLink, IpcError, Service, StageBase};
+use pns_ipc::{Domain, Handshake, IpcError, Service, StageBase};
 use pns_msgs::{Baro, Gnss, Imu, Session, process};
 use std::time::Duration;
 
@@ -106,15 +106,7 @@ where
     } else {
         Handshake::Now
     };
-    let mut link = IoxLink::new(
-        &base.node,
-        &base.waitset,
-        base.heartbeats()?,
-        &base.health,
-        None,
-        handshake,
-    )?
-    .with_linger(
+    let mut link = base.link(None, handshake)?.with_linger(
         options
             .supervised
             .then(|| (process::HEADING, config.supervisor.linger_limit())),

@@ -5,9 +5,7 @@ use crate::stage::HeadingStage;
 use pns_config::PnsConfig;
 use pns_ipc::driver::drive;
 use pns_ipc::telemetry::ProcessStats;
-use pns_ipc::{
-    DeadlinePlan, Domain, Handshake, IoxLink, IpcError, Service, StageBase, start_timeout,
-};
+use pns_ipc::{DeadlinePlan, Domain, Handshake, IpcError, Service, StageBase, start_timeout};
 use pns_msgs::{Gnss, Heading, Imu, Session, Step, process};
 use std::time::Duration;
 
@@ -71,23 +69,17 @@ where
         subscribers: vec![ports.session, ports.imu, ports.gnss],
         timeout: start_timeout(options.supervised, config.supervisor.start_timeout_s),
     };
-    let mut link = IoxLink::new(
-        &base.node,
-        &base.waitset,
-        base.heartbeats()?,
-        &base.health,
-        Some(ports.imu.listener()),
-        handshake,
-    )?
-    .with_deadline(options.paced.then_some(DeadlinePlan {
-        periods: config.supervisor.deadline_periods,
-        extra: 0.0,
-    }))
-    .with_linger(
-        options
-            .supervised
-            .then(|| (process::NAVIGATION, config.supervisor.linger_limit())),
-    );
+    let mut link = base
+        .link(Some(ports.imu.listener()), handshake)?
+        .with_deadline(options.paced.then_some(DeadlinePlan {
+            periods: config.supervisor.deadline_periods,
+            extra: 0.0,
+        }))
+        .with_linger(
+            options
+                .supervised
+                .then(|| (process::NAVIGATION, config.supervisor.linger_limit())),
+        );
     let mut stage = HeadingStage::new(config.heading)?;
     if let Some(resume) = &options.resume {
         stage.resume(resume);

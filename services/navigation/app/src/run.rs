@@ -144,23 +144,17 @@ where
     let cadence = f64::from(pns_ipc::steps_wake_every(delivery));
     // No health for this long: nobody is watching (live delivery only).
     let silence = Duration::from_millis(config.supervisor.tick_ms.saturating_mul(25).max(500));
-    let link = IoxLink::new(
-        &base.node,
-        &base.waitset,
-        base.heartbeats()?,
-        &base.health,
-        Some(input),
-        handshake,
-    )?
-    .with_deadline(options.paced.then_some(DeadlinePlan {
-        periods: config.supervisor.deadline_periods,
-        extra: cadence - 1.0,
-    }))
-    .with_linger(
-        options
-            .supervised
-            .then(|| (process::SUPERVISOR, config.supervisor.linger_limit())),
-    )
-    .with_silence(live.then_some(silence));
+    let link = base
+        .link(Some(input), handshake)?
+        .with_deadline(options.paced.then_some(DeadlinePlan {
+            periods: config.supervisor.deadline_periods,
+            extra: cadence - 1.0,
+        }))
+        .with_linger(
+            options
+                .supervised
+                .then(|| (process::SUPERVISOR, config.supervisor.linger_limit())),
+        )
+        .with_silence(live.then_some(silence));
     Ok(link)
 }
