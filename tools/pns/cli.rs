@@ -4,6 +4,8 @@ pub use crate::options::SystemArgs;
 use clap::{Args, Parser, Subcommand, ValueEnum};
 use std::path::PathBuf;
 
+pub use crate::args::{ServiceName, SystemArgs};
+
 /// PNS, a pedestrian navigation system: tilt-compensated compass and
 /// gyroscope, step-based dead reckoning, GNSS and barometer aiding, as
 /// separate processes over iceoryx2.
@@ -143,37 +145,6 @@ pub struct ConfigArgs {
     /// Configuration file (default: the built-in one).
     #[arg(long, value_name = "FILE")]
     pub config: Option<PathBuf>,
-}
-
-/// The pipeline processes.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
-pub enum ServiceName {
-    /// Sensor acquisition.
-    Acquisition,
-    /// Heading fusion.
-    Heading,
-    /// Navigation.
-    Navigation,
-}
-
-impl ServiceName {
-    /// The process name.
-    pub fn as_str(self) -> &'static str {
-        match self {
-            ServiceName::Acquisition => "acquisition",
-            ServiceName::Heading => "heading",
-            ServiceName::Navigation => "navigation",
-        }
-    }
-
-    /// The fault-injection point at its start (`FAILPOINTS=heading-start=panic`).
-    pub fn start_failpoint(self) -> &'static str {
-        match self {
-            ServiceName::Acquisition => "acquisition-start",
-            ServiceName::Heading => "heading-start",
-            ServiceName::Navigation => "navigation-start",
-        }
-    }
 }
 
 /// `pns service`.
