@@ -1,6 +1,5 @@
 //! The command line.
 
-pub use crate::options::SystemArgs;
 use clap::{Args, Parser, Subcommand, ValueEnum};
 use std::path::PathBuf;
 

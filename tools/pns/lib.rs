@@ -14,7 +14,6 @@ pub mod heading_eval;
 pub mod import;
 pub mod inprocess;
 mod launch;
-pub mod options;
 pub mod tools;
 
 use cli::{

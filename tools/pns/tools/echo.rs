@@ -4,7 +4,7 @@
 
 use super::{attach_waiting, parse_topic, tool_domain, tool_node, with_message_type};
 use crate::CliError;
-use crate::options::SystemArgs;
+use crate::args::SystemArgs;
 use clap::Args;
 use pns_ipc::{Domain, WaitSetBuilder, idle};
 use pns_msgs::Message;

@@ -14,7 +14,7 @@ pub mod record;
 pub mod top;
 
 use crate::CliError;
-use crate::options::SystemArgs;
+use crate::args::SystemArgs;
 use pns_ipc::{Delivery, Domain, Node, TopicService, ipc};
 use pns_msgs::{Message, Topic};
 use std::time::{Duration, Instant};

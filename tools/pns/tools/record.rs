@@ -13,7 +13,7 @@
 
 use super::{no_system, tool_domain, tool_node};
 use crate::CliError;
-use crate::options::SystemArgs;
+use crate::args::SystemArgs;
 use clap::Args;
 use pns_acquisition::{AcquisitionStage, SourceSpec};
 use pns_acquisition_core::{GnssFix, RawSample};

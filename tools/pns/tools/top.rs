@@ -11,7 +11,7 @@
 
 use super::{no_system, tool_domain, tool_node};
 use crate::CliError;
-use crate::options::SystemArgs;
+use crate::args::SystemArgs;
 use clap::Args;
 use pns_ipc::telemetry::LatencyHistogram;
 use pns_ipc::{Domain, Node, Subscriber, TopicService, WaitSetBuilder, idle, ipc};
