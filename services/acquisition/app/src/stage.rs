@@ -127,7 +127,7 @@ struct Opened {
 
 impl Opened {
     fn sim(
-        scenario: pns_acquisition_core::sim::Scenario,
+        scenario: pns_sim::Scenario,
         seed: u64,
         config: &PnsConfig,
     ) -> Result<Self, AcquisitionError> {
