@@ -14,12 +14,15 @@ pub use pns_supervisor_core::SupervisorSettings;
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 
+mod commented;
+
 /// The project's `config/pns.toml`, compiled in: the defaults when no file is given.
 pub const EMBEDDED_PNS_CONFIG: &str = include_str!("../../../config/pns.toml");
 
 /// Inter-process communication.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
+#[derive(documented::DocumentedFields)]
 pub struct IpcSettings {
     /// Prefix of every service name (`pns/` → `pns/imu`, `pns/heading`, ...).
     pub service_prefix: String,
@@ -48,6 +51,7 @@ impl Default for IpcSettings {
 /// Sensor acquisition.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
+#[derive(documented::DocumentedFields)]
 pub struct AcquisitionSettings {
     /// Bad rows in a recording: `skip` (count and report them) or `reject` (refuse the file).
     pub bad_rows: BadRows,
@@ -71,6 +75,7 @@ impl Default for AcquisitionSettings {
 /// One IIO device of the live source (`[[live.iio.devices]]`).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
+#[derive(documented::DocumentedFields)]
 pub struct IioDeviceSettings {
     /// The device: its `name` attribute (e.g. `bmi160`) or its directory (`iio:device0`).
     pub name: String,
@@ -105,6 +110,7 @@ impl Default for IioDeviceSettings {
 /// Linux IIO sensors of the live source (`[live.iio]`).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
+#[derive(documented::DocumentedFields)]
 pub struct IioSettings {
     /// Where the IIO devices are listed (sysfs).
     pub sysfs_root: String,
@@ -115,7 +121,9 @@ pub struct IioSettings {
     pub buffer_length: u32,
     /// Scans read per system call at most (the preallocated read buffer).
     pub read_scans: u32,
-    /// The devices. The first one with an accelerometer clocks the IMU
+    /// The devices, as `[[live.iio.devices]]` tables (`name`,
+    /// `sampling_frequency_hz`, `trigger`, `accel_axes`, `anglvel_axes`,
+    /// `magn_axes`). The first one with an accelerometer clocks the IMU
     /// samples; the others' latest magnetometer, pressure and temperature
     /// values join them.
     pub devices: Vec<IioDeviceSettings>,
@@ -148,6 +156,7 @@ pub enum GnssSource {
 /// GNSS of the live source (`[live.gnss]`).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
+#[derive(documented::DocumentedFields)]
 pub struct LiveGnssSettings {
     /// `none`, `gpsd` or `nmea`.
     pub source: GnssSource,
@@ -188,6 +197,7 @@ impl Default for LiveGnssSettings {
 /// The live source (`pns run --source live`): IIO sensors and GNSS.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
 #[serde(deny_unknown_fields, default)]
+#[derive(documented::DocumentedFields)]
 pub struct LiveSettings {
     /// Latitude of the start point, degrees (unset: unknown). With the
     /// longitude it gives the session its World Magnetic Model declination
@@ -274,22 +284,25 @@ impl LiveSettings {
 /// Everything in `pns.toml`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
 #[serde(deny_unknown_fields, default)]
+#[derive(documented::DocumentedFields)]
 pub struct PnsConfig {
-    /// Inter-process communication.
+    /// Inter-process communication: service prefix, iceoryx2 configuration and domain, delivery budgets.
     pub ipc: IpcSettings,
-    /// Sensor acquisition.
+    /// Sensor acquisition: what to do with bad rows of a recording, time-gap detection.
     pub acquisition: AcquisitionSettings,
-    /// The built-in walk simulator.
+    /// The built-in walk simulator (the default source). Units are in the key names.
     pub sim: SimSettings,
-    /// Heading fusion.
+    /// Heading fusion (paper sections 1 and 3): declination, attitude filter, compass, calibration, turns.
     pub heading: HeadingSettings,
-    /// Navigation.
+    /// Navigation: step length, position, aiding.
     pub navigation: NavSettings,
-    /// Supervisor.
+    /// Supervisor: timing thresholds (in sensor periods), start and shutdown timeouts.
     pub supervisor: SupervisorSettings,
-    /// The live source: IIO sensors and GNSS (only read by `--source live`).
+    /// The live source (`pns run --source live`): Linux IIO sensors and GNSS.
+    /// config/wearable.toml is an example.
     pub live: LiveSettings,
-    /// Real-time settings per process (the defaults change nothing).
+    /// Real-time settings per process, applied at start (the defaults change
+    /// nothing). With `required`, a refused setting stops the process.
     pub rt: RtSettings,
 }
 
@@ -468,9 +481,11 @@ impl PnsConfig {
         Ok(())
     }
 
-    /// The whole configuration as TOML (`pns config` prints it).
+    /// The whole configuration as TOML, every key under the doc comment of
+    /// its settings field (`pns config` prints it; `config/pns.toml` is the
+    /// defaults' rendering).
     pub fn to_toml(&self) -> String {
-        toml::to_string_pretty(self).unwrap_or_default()
+        commented::render(self)
     }
 }
 
@@ -529,7 +544,10 @@ mod tests {
 
     #[test]
     fn the_shipped_file_is_exactly_the_defaults() {
-        // config/pns.toml documents every knob; it must not drift from the code.
+        // config/pns.toml documents every knob; it must not drift from the
+        // code, neither in a value nor in a key nor in a comment.
+        // Regenerate: cargo run -q -- config > config/pns.toml
+        assert_eq!(EMBEDDED_PNS_CONFIG, PnsConfig::default().to_toml());
         let shipped = LoadedConfig::load(None).unwrap();
         assert_eq!(shipped.config, PnsConfig::default());
     }

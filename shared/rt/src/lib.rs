@@ -30,6 +30,7 @@ pub const MAX_FIFO_PRIORITY: u8 = 99;
 /// The real-time settings of one process.
 #[derive(Debug, Clone, PartialEq, Eq, Default, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
+#[derive(documented::DocumentedFields)]
 pub struct ProcessRt {
     /// CPUs the process may run on (e.g. `[1]`); empty: keep the affinity it
     /// was started with (the supervisor's, or a `taskset` around `pns`).
@@ -69,6 +70,7 @@ impl ProcessRt {
 /// `[rt]`: real-time settings per process.
 #[derive(Debug, Clone, PartialEq, Eq, Default, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
+#[derive(documented::DocumentedFields)]
 pub struct RtSettings {
     /// A setting that cannot be applied (missing permission, no such CPU)
     /// stops the process with an error; false: a warning, and it runs without.

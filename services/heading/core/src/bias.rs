@@ -47,6 +47,7 @@ pub enum BiasMethod {
 #[derive(Debug, Clone, Copy, PartialEq)]
 #[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 #[cfg_attr(feature = "serde", serde(deny_unknown_fields, default))]
+#[derive(documented::DocumentedFields)]
 pub struct BiasSettings {
     /// Update method.
     pub method: BiasMethod,

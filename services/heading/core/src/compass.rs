@@ -80,6 +80,7 @@ pub fn azimuth_sigma(
 #[derive(Debug, Clone, Copy, PartialEq)]
 #[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 #[cfg_attr(feature = "serde", serde(deny_unknown_fields, default))]
+#[derive(documented::DocumentedFields)]
 pub struct HorizontalCalibration {
     /// Scale factor of Hx.
     pub x_sf: f64,

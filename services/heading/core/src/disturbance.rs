@@ -17,6 +17,7 @@
 #[derive(Debug, Clone, Copy, PartialEq)]
 #[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 #[cfg_attr(feature = "serde", serde(deny_unknown_fields, default))]
+#[derive(documented::DocumentedFields)]
 pub struct DisturbanceSettings {
     /// Threshold on the RMS of the field magnitude over the window, µT (paper: 3).
     pub rms_threshold_ut: f64,

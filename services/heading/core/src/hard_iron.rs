@@ -11,6 +11,7 @@ use nalgebra::{Matrix3, Vector3};
 #[derive(Debug, Clone, Copy, PartialEq)]
 #[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 #[cfg_attr(feature = "serde", serde(deny_unknown_fields, default))]
+#[derive(documented::DocumentedFields)]
 pub struct OnlineHardIronSettings {
     /// Refine the offsets online.
     pub enabled: bool,

@@ -60,6 +60,7 @@ pub enum AzimuthSource {
 #[derive(Debug, Clone, Copy, PartialEq)]
 #[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 #[cfg_attr(feature = "serde", serde(deny_unknown_fields, default))]
+#[derive(documented::DocumentedFields)]
 pub struct GnssCourseSettings {
     /// Use GNSS course at all.
     pub enabled: bool,
@@ -95,6 +96,7 @@ impl Default for GnssCourseSettings {
 #[derive(Debug, Clone, Copy, PartialEq)]
 #[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 #[cfg_attr(feature = "serde", serde(deny_unknown_fields, default))]
+#[derive(documented::DocumentedFields)]
 pub struct HeadingSettings {
     /// Magnetic declination, degrees east (true = magnetic + declination);
     /// a recording's own declination wins over this.

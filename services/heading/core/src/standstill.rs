@@ -9,6 +9,7 @@
 #[derive(Debug, Clone, Copy, PartialEq)]
 #[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 #[cfg_attr(feature = "serde", serde(deny_unknown_fields, default))]
+#[derive(documented::DocumentedFields)]
 pub struct StandstillSettings {
     /// Largest smoothed angular rate (of the low-passed rate vector) of a unit at rest, °/s.
     pub gyro_threshold_dps: f64,

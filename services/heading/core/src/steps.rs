@@ -22,6 +22,7 @@
 #[derive(Debug, Clone, Copy, PartialEq)]
 #[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 #[cfg_attr(feature = "serde", serde(deny_unknown_fields, default))]
+#[derive(documented::DocumentedFields)]
 pub struct StepSettings {
     /// Time constant of each of the two low-pass stages smoothing the vertical specific force, s.
     pub smoothing_tau_s: f64,

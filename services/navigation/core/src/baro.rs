@@ -10,6 +10,7 @@ use crate::SettingsError;
 #[derive(Debug, Clone, Copy, PartialEq)]
 #[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 #[cfg_attr(feature = "serde", serde(deny_unknown_fields, default))]
+#[derive(documented::DocumentedFields)]
 pub struct BaroSettings {
     /// Use the barometer (default true).
     pub enabled: bool,

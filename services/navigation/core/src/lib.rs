@@ -36,6 +36,7 @@ pub enum SettingsError {
 #[derive(Debug, Clone, Copy, PartialEq)]
 #[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 #[cfg_attr(feature = "serde", serde(deny_unknown_fields, default))]
+#[derive(documented::DocumentedFields)]
 pub struct GnssSettings {
     /// Fuse GNSS fixes (default true).
     pub enabled: bool,
@@ -120,6 +121,7 @@ impl GnssSettings {
 #[derive(Debug, Clone, Copy, PartialEq)]
 #[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 #[cfg_attr(feature = "serde", serde(deny_unknown_fields, default))]
+#[derive(documented::DocumentedFields)]
 pub struct NavSettings {
     /// Correlation time of the azimuth error of walk, s (default 60): a
     /// compass deviation or an undetected disturbance lasts many steps.

@@ -25,6 +25,7 @@ pub enum StepModelKind {
 #[derive(Debug, Clone, Copy, PartialEq)]
 #[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 #[cfg_attr(feature = "serde", serde(deny_unknown_fields, default))]
+#[derive(documented::DocumentedFields)]
 pub struct StepModelSettings {
     /// Which model (`linear`, `weinberg` or `constant`).
     pub model: StepModelKind,

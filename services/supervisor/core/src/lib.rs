@@ -25,6 +25,7 @@ pub enum SettingsError {
 #[derive(Debug, Clone, Copy, PartialEq)]
 #[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 #[cfg_attr(feature = "serde", serde(deny_unknown_fields, default))]
+#[derive(documented::DocumentedFields)]
 pub struct SupervisorSettings {
     /// Period of the supervisor's checks and `health` samples, ms.
     pub tick_ms: u64,

@@ -6,6 +6,7 @@
 #[derive(Debug, Clone, Copy, PartialEq)]
 #[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 #[cfg_attr(feature = "serde", serde(deny_unknown_fields, default))]
+#[derive(documented::DocumentedFields)]
 pub struct RestartSettings {
     /// Restart dead processes at all.
     pub enabled: bool,

@@ -11,6 +11,7 @@ use super::SimError;
     derive(serde::Serialize, serde::Deserialize),
     serde(deny_unknown_fields, default)
 )]
+#[derive(documented::DocumentedFields)]
 pub struct SimSettings {
     /// IMU (accelerometer, gyroscope, magnetometer) sample rate, Hz. Default 100.
     pub rate_hz: f64,
@@ -70,6 +71,7 @@ impl Default for SimSettings {
     derive(serde::Serialize, serde::Deserialize),
     serde(deny_unknown_fields, default)
 )]
+#[derive(documented::DocumentedFields)]
 pub struct RouteSettings {
     /// Standing still at the start, s. Default 10.
     pub start_standstill_s: f64,
@@ -135,6 +137,7 @@ impl Default for RouteSettings {
     derive(serde::Serialize, serde::Deserialize),
     serde(deny_unknown_fields, default)
 )]
+#[derive(documented::DocumentedFields)]
 pub struct GaitSettings {
     /// Slowest leg speed, m/s (drawn uniformly per leg). Default 1.2.
     pub speed_min_mps: f64,
@@ -221,6 +224,7 @@ impl Default for GaitSettings {
     derive(serde::Serialize, serde::Deserialize),
     serde(deny_unknown_fields, default)
 )]
+#[derive(documented::DocumentedFields)]
 pub struct MountingSettings {
     /// Pitch offset (nose up positive), degrees. Default 2.0.
     pub pitch_deg: f64,
@@ -250,6 +254,7 @@ impl Default for MountingSettings {
     derive(serde::Serialize, serde::Deserialize),
     serde(deny_unknown_fields, default)
 )]
+#[derive(documented::DocumentedFields)]
 pub struct GyroSettings {
     /// White-noise density, °/s/√Hz (per-sample σ = density·√rate). Default 0.01.
     pub noise_density_dps_per_rthz: f64,
@@ -291,6 +296,7 @@ impl Default for GyroSettings {
     derive(serde::Serialize, serde::Deserialize),
     serde(deny_unknown_fields, default)
 )]
+#[derive(documented::DocumentedFields)]
 pub struct AccelSettings {
     /// White noise per sample (1σ), m/s². Default 0.02.
     pub noise_mps2: f64,
@@ -321,6 +327,7 @@ impl Default for AccelSettings {
     derive(serde::Serialize, serde::Deserialize),
     serde(deny_unknown_fields, default)
 )]
+#[derive(documented::DocumentedFields)]
 pub struct MagSettings {
     /// Total intensity of the Earth field, µT. Default 47.5.
     pub intensity_ut: f64,
@@ -375,6 +382,7 @@ impl Default for MagSettings {
     derive(serde::Serialize, serde::Deserialize),
     serde(deny_unknown_fields, default)
 )]
+#[derive(documented::DocumentedFields)]
 pub struct BaroSettings {
     /// Produce pressure samples. Default true.
     pub enabled: bool,
@@ -406,6 +414,7 @@ impl Default for BaroSettings {
     derive(serde::Serialize, serde::Deserialize),
     serde(deny_unknown_fields, default)
 )]
+#[derive(documented::DocumentedFields)]
 pub struct GnssSettings {
     /// Produce fixes where the scenario has sky. Default true.
     pub enabled: bool,
@@ -453,6 +462,7 @@ impl Default for GnssSettings {
     derive(serde::Serialize, serde::Deserialize),
     serde(deny_unknown_fields, default)
 )]
+#[derive(documented::DocumentedFields)]
 pub struct TemperatureSettings {
     /// Temperature at the start, °C. Default 25.
     pub start_c: f64,
