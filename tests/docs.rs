@@ -2,6 +2,9 @@
 //! docs/*.md names a file that exists (and, with `#anchor`, a heading of
 //! it), and the README stays a map (at most 300 lines).
 
+// A test's helpers fail the test on an unreadable file: that is their job.
+#![allow(clippy::unwrap_used)]
+
 use pulldown_cmark::{Event, Parser, Tag, TagEnd};
 use std::path::{Path, PathBuf};
 

@@ -546,8 +546,17 @@ mod tests {
     fn the_shipped_file_is_exactly_the_defaults() {
         // config/pns.toml documents every knob; it must not drift from the
         // code, neither in a value nor in a key nor in a comment.
-        // Regenerate: cargo run -q -- config > config/pns.toml
-        assert_eq!(EMBEDDED_PNS_CONFIG, PnsConfig::default().to_toml());
+        let rendered = PnsConfig::default().to_toml();
+        let first_difference = EMBEDDED_PNS_CONFIG
+            .lines()
+            .zip(rendered.lines())
+            .position(|(shipped, code)| shipped != code);
+        assert!(
+            EMBEDDED_PNS_CONFIG == rendered,
+            "config/pns.toml is not what the code renders (first different line: {:?}); \
+             regenerate it: cargo run -q -- config > config/pns.toml",
+            first_difference.map(|i| i + 1)
+        );
         let shipped = LoadedConfig::load(None).unwrap();
         assert_eq!(shipped.config, PnsConfig::default());
     }
