@@ -7,7 +7,8 @@
 //! stale key or comment fails a test.
 
 use crate::{
-    AcquisitionSettings, IioSettings, IpcSettings, LiveGnssSettings, LiveSettings, PnsConfig,
+    AcquisitionSettings, IioDeviceSettings, IioSettings, IpcSettings, LiveGnssSettings,
+    LiveSettings, PnsConfig,
 };
 use documented::DocumentedFields;
 use pns_acquisition_core::sim;
@@ -80,6 +81,7 @@ fn fields(path: &str) -> Option<Fields> {
         "supervisor.restart" => Fields::of::<supervisor::RestartSettings>(),
         "live" => Fields::of::<LiveSettings>(),
         "live.iio" => Fields::of::<IioSettings>(),
+        "live.iio.devices" => Fields::of::<IioDeviceSettings>(),
         "live.gnss" => Fields::of::<LiveGnssSettings>(),
         "rt" => Fields::of::<RtSettings>(),
         "rt.supervisor" | "rt.acquisition" | "rt.heading" | "rt.navigation" => {
@@ -93,14 +95,20 @@ fn fields(path: &str) -> Option<Fields> {
 pub(crate) fn render(config: &PnsConfig) -> String {
     let table = toml::Table::try_from(config).unwrap_or_default();
     let mut out = String::from(HEADER);
-    write_table(&mut out, &table, "", None);
+    write_table(&mut out, &table, "", None, false);
     out
 }
 
 /// One table: its header under its doc, its keys under theirs (in the
 /// struct's order; keys the struct does not name, if any, last), then its
-/// sub-tables.
-fn write_table(out: &mut String, table: &toml::Table, path: &str, doc: Option<&str>) {
+/// sub-tables and arrays of tables (`[[path]]`, each element a table).
+fn write_table(
+    out: &mut String,
+    table: &toml::Table,
+    path: &str,
+    doc: Option<&str>,
+    element: bool,
+) {
     let fields = fields(path);
     let declared = fields.map_or(&[][..], |f| f.names);
     let extra = table.keys().filter(|k| !declared.contains(&k.as_str()));
@@ -113,11 +121,12 @@ fn write_table(out: &mut String, table: &toml::Table, path: &str, doc: Option<&s
     if !path.is_empty() {
         out.push('\n');
         write_comment(out, doc);
-        let _ = writeln!(out, "[{path}]");
+        let (open, close) = if element { ("[[", "]]") } else { ("[", "]") };
+        let _ = writeln!(out, "{open}{path}{close}");
     }
     for name in &names {
         match table.get(*name) {
-            Some(toml::Value::Table(_)) => {}
+            Some(value) if tables_of(value).is_some() => {}
             Some(value) => {
                 write_comment(out, doc_of(name));
                 let _ = writeln!(out, "{name} = {value}");
@@ -129,14 +138,33 @@ fn write_table(out: &mut String, table: &toml::Table, path: &str, doc: Option<&s
         }
     }
     for name in &names {
-        if let Some(toml::Value::Table(sub)) = table.get(*name) {
-            let sub_path = if path.is_empty() {
-                (*name).to_owned()
-            } else {
-                format!("{path}.{name}")
-            };
-            write_table(out, sub, &sub_path, doc_of(name));
+        let Some((tables, element)) = table.get(*name).and_then(tables_of) else {
+            continue;
+        };
+        let sub_path = if path.is_empty() {
+            (*name).to_owned()
+        } else {
+            format!("{path}.{name}")
+        };
+        for (i, sub) in tables.into_iter().enumerate() {
+            // An array's doc once, above its first element.
+            let doc = doc_of(name).filter(|_| i == 0);
+            write_table(out, sub, &sub_path, doc, element);
         }
+    }
+}
+
+/// The tables a value is written as: itself (a sub-table), or its elements
+/// (a non-empty array of tables, `[[...]]`); None for a value written inline.
+fn tables_of(value: &toml::Value) -> Option<(Vec<&toml::Table>, bool)> {
+    match value {
+        toml::Value::Table(table) => Some((vec![table], false)),
+        toml::Value::Array(items) if !items.is_empty() => {
+            let tables: Option<Vec<&toml::Table>> =
+                items.iter().map(toml::Value::as_table).collect();
+            tables.map(|t| (t, true))
+        }
+        _ => None,
     }
 }
 
@@ -181,6 +209,9 @@ mod tests {
             ..crate::IioDeviceSettings::default()
         });
         config.rt.heading.cpus = vec![1];
+        let text = render(&config);
+        assert!(text.contains("\n[[live.iio.devices]]\n"), "{text}");
+        assert!(text.contains("\nname = \"bmi160\"\n"), "{text}");
         for config in [PnsConfig::default(), config] {
             let text = render(&config);
             assert_eq!(PnsConfig::parse(&text, "rendered").unwrap(), config);
