@@ -83,6 +83,7 @@ pub(crate) fn positive(v: f64) -> bool {
 #[derive(Debug, Clone, Copy, PartialEq)]
 #[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 #[cfg_attr(feature = "serde", serde(deny_unknown_fields, default))]
+#[derive(documented::DocumentedFields)]
 pub struct GnssSettings {
     /// Fuse GNSS fixes (default true).
     pub enabled: bool,
@@ -158,6 +159,7 @@ impl GnssSettings {
 #[derive(Debug, Clone, Copy, PartialEq)]
 #[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 #[cfg_attr(feature = "serde", serde(deny_unknown_fields, default))]
+#[derive(documented::DocumentedFields)]
 pub struct NavSettings {
     /// Correlation time of the azimuth error of walk, s (default 60): a
     /// compass deviation or an undetected disturbance lasts many steps.
