@@ -11,10 +11,10 @@ use crate::{
     LiveSettings, PnsConfig,
 };
 use documented::DocumentedFields;
-use pns_sim as sim;
 use pns_heading_core as heading;
 use pns_navigation_core as navigation;
 use pns_rt::{ProcessRt, RtSettings};
+use pns_sim as sim;
 use pns_supervisor_core as supervisor;
 use std::fmt::Write as _;
 

@@ -87,80 +87,87 @@ pub struct Layout {
     pub time_unit: Option<String>,
 }
 
-/// A three-axis sensor.
-#[derive(Debug, Clone, PartialEq, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct VectorStream {
-    /// Device x, y, z columns.
-    pub columns: [Column; 3],
-    /// Unit of the values.
-    pub unit: Option<String>,
-    /// Extra factor applied after the unit.
-    pub scale: Option<f64>,
-    /// Own file.
-    pub file: Option<PathBuf>,
-    /// Own delimiter.
-    pub delimiter: Option<String>,
-    /// Own comment marker.
-    pub comment: Option<String>,
-    /// Own header flag.
-    pub header: Option<bool>,
-    /// Own time column.
-    pub time: Option<Column>,
-    /// Own time unit.
-    pub time_unit: Option<String>,
+/// Declares a stream's mapping: its own fields, then the [`Layout`] fields
+/// every stream may set for itself (file, delimiter, comment, header, time
+/// column and unit), and `layout()` to read them as one.
+macro_rules! stream {
+    (
+        $(#[$doc:meta])*
+        $name:ident { $($(#[$fdoc:meta])* $field:ident: $ty:ty,)* }
+    ) => {
+        $(#[$doc])*
+        #[derive(Debug, Clone, PartialEq, Deserialize)]
+        #[serde(deny_unknown_fields)]
+        pub struct $name {
+            $($(#[$fdoc])* pub $field: $ty,)*
+            /// Own file.
+            pub file: Option<PathBuf>,
+            /// Own delimiter.
+            pub delimiter: Option<String>,
+            /// Own comment marker.
+            pub comment: Option<String>,
+            /// Own header flag.
+            pub header: Option<bool>,
+            /// Own time column.
+            pub time: Option<Column>,
+            /// Own time unit.
+            pub time_unit: Option<String>,
+        }
+
+        impl $name {
+            /// Where this stream's samples are, as the mapping set it.
+            fn layout(&self) -> Layout {
+                Layout {
+                    file: self.file.clone(),
+                    delimiter: self.delimiter.clone(),
+                    comment: self.comment.clone(),
+                    header: self.header,
+                    time: self.time.clone(),
+                    time_unit: self.time_unit.clone(),
+                }
+            }
+        }
+    };
 }
 
-/// The barometer.
-#[derive(Debug, Clone, PartialEq, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct PressureStream {
-    /// The pressure column.
-    pub column: Column,
-    /// Its unit: `Pa`, `hPa`, `mbar`, `kPa`.
-    pub unit: Option<String>,
-    /// Own file.
-    pub file: Option<PathBuf>,
-    /// Own delimiter.
-    pub delimiter: Option<String>,
-    /// Own comment marker.
-    pub comment: Option<String>,
-    /// Own header flag.
-    pub header: Option<bool>,
-    /// Own time column.
-    pub time: Option<Column>,
-    /// Own time unit.
-    pub time_unit: Option<String>,
+stream! {
+    /// A three-axis sensor.
+    VectorStream {
+        /// Device x, y, z columns.
+        columns: [Column; 3],
+        /// Unit of the values.
+        unit: Option<String>,
+        /// Extra factor applied after the unit.
+        scale: Option<f64>,
+    }
 }
 
-/// GNSS fixes.
-#[derive(Debug, Clone, PartialEq, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct GnssStream {
-    /// Latitude, degrees.
-    pub lat: Column,
-    /// Longitude, degrees.
-    pub lon: Column,
-    /// Horizontal accuracy (1-sigma), m.
-    pub hacc: Column,
-    /// Height, m.
-    pub alt: Option<Column>,
-    /// Ground speed, m/s.
-    pub speed: Option<Column>,
-    /// Course over ground, degrees.
-    pub course: Option<Column>,
-    /// Own file.
-    pub file: Option<PathBuf>,
-    /// Own delimiter.
-    pub delimiter: Option<String>,
-    /// Own comment marker.
-    pub comment: Option<String>,
-    /// Own header flag.
-    pub header: Option<bool>,
-    /// Own time column.
-    pub time: Option<Column>,
-    /// Own time unit.
-    pub time_unit: Option<String>,
+stream! {
+    /// The barometer.
+    PressureStream {
+        /// The pressure column.
+        column: Column,
+        /// Its unit: `Pa`, `hPa`, `mbar`, `kPa`.
+        unit: Option<String>,
+    }
+}
+
+stream! {
+    /// GNSS fixes.
+    GnssStream {
+        /// Latitude, degrees.
+        lat: Column,
+        /// Longitude, degrees.
+        lon: Column,
+        /// Horizontal accuracy (1-sigma), m.
+        hacc: Column,
+        /// Height, m.
+        alt: Option<Column>,
+        /// Ground speed, m/s.
+        speed: Option<Column>,
+        /// Course over ground, degrees.
+        course: Option<Column>,
+    }
 }
 
 /// The mapping file.
@@ -441,14 +448,7 @@ impl Mapping {
 
     fn plans(&self, origin: &str) -> Result<Vec<Plan>, ImportError> {
         let vector = |kind: Kind, s: &VectorStream| {
-            let layout = Layout {
-                file: s.file.clone(),
-                delimiter: s.delimiter.clone(),
-                comment: s.comment.clone(),
-                header: s.header,
-                time: s.time.clone(),
-                time_unit: s.time_unit.clone(),
-            };
+            let layout = s.layout();
             let columns = s.columns.iter().cloned().map(Some).collect();
             self.plan(kind, layout, columns, s.unit.as_deref(), s.scale, origin)
         };
@@ -458,14 +458,7 @@ impl Mapping {
             vector(Kind::Mag, &self.mag)?,
         ];
         if let Some(p) = &self.pressure {
-            let layout = Layout {
-                file: p.file.clone(),
-                delimiter: p.delimiter.clone(),
-                comment: p.comment.clone(),
-                header: p.header,
-                time: p.time.clone(),
-                time_unit: p.time_unit.clone(),
-            };
+            let layout = p.layout();
             plans.push(self.plan(
                 Kind::Pressure,
                 layout,
@@ -476,14 +469,7 @@ impl Mapping {
             )?);
         }
         if let Some(g) = &self.gnss {
-            let layout = Layout {
-                file: g.file.clone(),
-                delimiter: g.delimiter.clone(),
-                comment: g.comment.clone(),
-                header: g.header,
-                time: g.time.clone(),
-                time_unit: g.time_unit.clone(),
-            };
+            let layout = g.layout();
             let columns = vec![
                 Some(g.lat.clone()),
                 Some(g.lon.clone()),
