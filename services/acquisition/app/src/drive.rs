@@ -2,13 +2,51 @@
 //! transport: source rows in, `session`, `imu`, `baro` and `gnss` out,
 //! paced to the chosen speed (live sensors pace themselves).
 
-use crate::run::{RunError, Speed};
 use crate::stage::{AcquisitionStage, Pull, SourceRow};
 use pns_ipc::Wake;
 use pns_ipc::clock::monotonic_ns;
 use pns_ipc::driver::{Flow, Link, Outbox, Stage, end_of_stream, send_counted};
 use pns_ipc::telemetry::ProcessStats;
 use pns_msgs::{Baro, Gnss, Header, Imu, Session, run_state};
+
+/// How fast a source is replayed.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Speed {
+    /// Sensor time runs this many times faster than wall time (1 = real time).
+    Factor(f64),
+    /// As fast as the pipeline takes it.
+    Max,
+}
+
+impl Speed {
+    /// Parses `realtime`, `Nx` (e.g. `4x`, `0.5x`) or `max`.
+    pub fn parse(text: &str) -> Result<Self, String> {
+        match text {
+            "realtime" => Ok(Speed::Factor(1.0)),
+            "max" => Ok(Speed::Max),
+            _ => text
+                .strip_suffix('x')
+                .and_then(|n| n.parse::<f64>().ok())
+                .filter(|f| f.is_finite() && *f > 0.0)
+                .map(Speed::Factor)
+                .ok_or_else(|| format!("--speed {text:?}: expected realtime, Nx (e.g. 4x) or max")),
+        }
+    }
+}
+
+/// Why the process stopped with an error.
+#[derive(Debug, thiserror::Error)]
+pub enum RunError {
+    /// IPC set-up failed.
+    #[error(transparent)]
+    Ipc(#[from] pns_ipc::IpcError),
+    /// The source failed.
+    #[error(transparent)]
+    Source(#[from] crate::stage::AcquisitionError),
+    /// No start signal came (a source never waits for one with a timeout).
+    #[error("acquisition: no start signal within {0}")]
+    StartTimeout(#[from] pns_ipc::driver::StartTimedOut),
+}
 
 /// The acquisition stage's outboxes.
 pub struct AcquisitionPorts<Se, Im, Ba, Gn> {

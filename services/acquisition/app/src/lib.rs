@@ -15,7 +15,8 @@ mod source;
 mod stage;
 
 pub use drive::{AcquisitionDriver, AcquisitionPorts};
+pub use drive::{RunError, Speed};
 pub use recording::{RecordingError, is_recording_file};
-pub use run::{RunError, RunOptions, Speed, run};
+pub use run::{RunOptions, run};
 pub use source::{SourceSpec, SourceSpecError};
 pub use stage::{AcquisitionError, AcquisitionStage, Pull, SourceRow};

@@ -2,40 +2,15 @@
 //! chosen speed (live sensors pace themselves), started when the
 //! supervisor says the pipeline is ready.
 
-use crate::drive::{AcquisitionDriver, AcquisitionPorts};
+use crate::drive::{AcquisitionDriver, AcquisitionPorts, RunError, Speed};
 use crate::source::SourceSpec;
-use crate::stage::{AcquisitionError, AcquisitionStage};
+use crate::stage::AcquisitionStage;
 use pns_config::PnsConfig;
 use pns_ipc::driver::drive;
 use pns_ipc::telemetry::ProcessStats;
 use pns_ipc::{Domain, Handshake, IpcError, Service, StageBase};
 use pns_msgs::{Baro, Gnss, Imu, Session, process};
 use std::time::Duration;
-
-/// How fast a source is replayed.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub enum Speed {
-    /// Sensor time runs this many times faster than wall time (1 = real time).
-    Factor(f64),
-    /// As fast as the pipeline takes it.
-    Max,
-}
-
-impl Speed {
-    /// Parses `realtime`, `Nx` (e.g. `4x`, `0.5x`) or `max`.
-    pub fn parse(text: &str) -> Result<Self, String> {
-        match text {
-            "realtime" => Ok(Speed::Factor(1.0)),
-            "max" => Ok(Speed::Max),
-            _ => text
-                .strip_suffix('x')
-                .and_then(|n| n.parse::<f64>().ok())
-                .filter(|f| f.is_finite() && *f > 0.0)
-                .map(Speed::Factor)
-                .ok_or_else(|| format!("--speed {text:?}: expected realtime, Nx (e.g. 4x) or max")),
-        }
-    }
-}
 
 /// What the acquisition process is asked to do.
 #[derive(Debug, Clone, PartialEq)]
@@ -54,20 +29,6 @@ pub struct RunOptions {
     /// A restart: the predecessor published everything up to this sensor
     /// time, ns; carry on after it.
     pub resume_after_ns: Option<u64>,
-}
-
-/// Why the process stopped with an error.
-#[derive(Debug, thiserror::Error)]
-pub enum RunError {
-    /// IPC set-up failed.
-    #[error(transparent)]
-    Ipc(#[from] IpcError),
-    /// The source failed.
-    #[error(transparent)]
-    Source(#[from] AcquisitionError),
-    /// No start signal came (a source never waits for one with a timeout).
-    #[error("acquisition: no start signal within {0}")]
-    StartTimeout(#[from] pns_ipc::driver::StartTimedOut),
 }
 
 /// Runs the acquisition process until the source ends or a termination

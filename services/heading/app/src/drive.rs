@@ -1,7 +1,6 @@
 //! The heading stage as [`pns_ipc::driver::drive`] runs it, over any
 //! transport: imu and gnss (and the session) in, steps and heading out.
 
-use crate::run::RunError;
 use crate::stage::HeadingStage;
 use pns_ipc::Wake;
 use pns_ipc::driver::{
@@ -9,6 +8,20 @@ use pns_ipc::driver::{
 };
 use pns_ipc::telemetry::ProcessStats;
 use pns_msgs::{Gnss, Header, Heading, Imu, Session, Step, run_state};
+
+/// Why the process stopped with an error.
+#[derive(Debug, thiserror::Error)]
+pub enum RunError {
+    /// IPC set-up failed.
+    #[error(transparent)]
+    Ipc(#[from] pns_ipc::IpcError),
+    /// The heading settings are invalid.
+    #[error(transparent)]
+    Settings(#[from] pns_heading_core::SettingsError),
+    /// The inputs did not appear.
+    #[error("heading: no publisher on imu/gnss/session within {0}")]
+    StartTimeout(#[from] pns_ipc::driver::StartTimedOut),
+}
 
 /// The heading stage's ports.
 pub struct HeadingPorts<Se, Im, Gn, He, St> {

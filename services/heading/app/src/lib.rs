@@ -6,6 +6,7 @@ mod drive;
 mod run;
 mod stage;
 
+pub use drive::RunError;
 pub use drive::{HeadingDriver, HeadingPorts};
-pub use run::{RunError, RunOptions, run};
+pub use run::{RunOptions, run};
 pub use stage::{HeadingOutputs, HeadingStage};

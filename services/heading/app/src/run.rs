@@ -1,27 +1,13 @@
 //! The heading-fusion process: the stage wired to iceoryx2.
 
-use crate::drive::{HeadingDriver, HeadingPorts};
+use crate::drive::{HeadingDriver, HeadingPorts, RunError};
 use crate::stage::HeadingStage;
 use pns_config::PnsConfig;
 use pns_ipc::driver::drive;
 use pns_ipc::telemetry::ProcessStats;
-use pns_ipc::{DeadlinePlan, Domain, Handshake, IpcError, Service, StageBase, start_timeout};
+use pns_ipc::{DeadlinePlan, Domain, Handshake, Service, StageBase, start_timeout};
 use pns_msgs::{Gnss, Heading, Imu, Session, Step, process};
 use std::time::Duration;
-
-/// Why the process stopped with an error.
-#[derive(Debug, thiserror::Error)]
-pub enum RunError {
-    /// IPC set-up failed.
-    #[error(transparent)]
-    Ipc(#[from] IpcError),
-    /// The heading settings are invalid.
-    #[error(transparent)]
-    Settings(#[from] pns_heading_core::SettingsError),
-    /// The inputs did not appear.
-    #[error("heading: no publisher on imu/gnss/session within {0}")]
-    StartTimeout(#[from] pns_ipc::driver::StartTimedOut),
-}
 
 /// What the heading process is asked to do.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]

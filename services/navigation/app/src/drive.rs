@@ -2,7 +2,6 @@
 //! transport: heading, steps, gnss, baro (and the session, the health) in;
 //! `nav` and the track files out.
 
-use crate::run::RunError;
 use crate::stage::NavigationStage;
 use pns_formats::TrackWriter;
 use pns_ipc::Wake;
@@ -10,6 +9,23 @@ use pns_ipc::driver::{Flow, HealthNews, Inbox, Link, Outbox, Stage, end_of_strea
 use pns_ipc::telemetry::ProcessStats;
 use pns_msgs::{Baro, Gnss, Header, Heading, Nav, Session, Step};
 use std::path::PathBuf;
+
+/// Why the process stopped with an error.
+#[derive(Debug, thiserror::Error)]
+pub enum RunError {
+    /// IPC set-up failed.
+    #[error(transparent)]
+    Ipc(#[from] pns_ipc::IpcError),
+    /// The navigation settings are invalid.
+    #[error(transparent)]
+    Settings(#[from] pns_navigation_core::SettingsError),
+    /// The track cannot be written.
+    #[error("track: {0}")]
+    Track(#[from] std::io::Error),
+    /// The inputs did not appear.
+    #[error("navigation: no publisher on heading/steps/gnss/baro/session within {0}")]
+    StartTimeout(#[from] pns_ipc::driver::StartTimedOut),
+}
 
 /// The `nav` outbox and the track files, fed by the stage.
 pub struct Output<O> {

@@ -8,7 +8,8 @@ mod extras;
 mod run;
 mod stage;
 
+pub use drive::RunError;
 pub use drive::{NavigationDriver, NavigationInputs, Output};
 pub use extras::{ExtrasWriter, HEADING_PERIOD_NS};
-pub use run::{RunError, RunOptions, run};
+pub use run::{RunOptions, run};
 pub use stage::NavigationStage;

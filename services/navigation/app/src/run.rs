@@ -1,6 +1,6 @@
 //! The navigation process: the stage wired to iceoryx2, writing the track.
 
-use crate::drive::{NavigationDriver, NavigationInputs, Output};
+use crate::drive::{NavigationDriver, NavigationInputs, Output, RunError};
 use crate::stage::NavigationStage;
 use pns_config::PnsConfig;
 use pns_ipc::driver::drive;
@@ -28,23 +28,6 @@ pub struct RunOptions {
     pub after_input_seq: Option<u64>,
     /// Also write `heading.csv` and `gnss.csv` into `out_dir` (plots).
     pub extras: bool,
-}
-
-/// Why the process stopped with an error.
-#[derive(Debug, thiserror::Error)]
-pub enum RunError {
-    /// IPC set-up failed.
-    #[error(transparent)]
-    Ipc(#[from] pns_ipc::IpcError),
-    /// The navigation settings are invalid.
-    #[error(transparent)]
-    Settings(#[from] pns_navigation_core::SettingsError),
-    /// The track cannot be written.
-    #[error("track: {0}")]
-    Track(#[from] std::io::Error),
-    /// The inputs did not appear.
-    #[error("navigation: no publisher on heading/steps/gnss/baro/session within {0}")]
-    StartTimeout(#[from] pns_ipc::driver::StartTimedOut),
 }
 
 /// Runs navigation until its input ends or a termination request arrives.

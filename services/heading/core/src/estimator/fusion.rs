@@ -30,6 +30,17 @@ pub(super) struct BiasFusion {
 }
 
 impl BiasFusion {
+    /// A bias measured at rest at `t_ns` (eq. 3.5) goes into the filter.
+    pub(super) fn observe_rest(&mut self, t_ns: u64, bias_radps: f64, sigma_radps: f64) {
+        self.filter.observe_bias(bias_radps, sigma_radps);
+        self.last_rest = Some(RestBias {
+            t_ns,
+            bias_radps,
+            sigma_radps,
+        });
+        self.last_bias_update_ns = Some(t_ns);
+    }
+
     pub(super) fn new(settings: &HeadingSettings) -> Self {
         Self {
             filter: BiasFilter::new(settings.bias),

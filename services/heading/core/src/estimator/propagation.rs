@@ -4,7 +4,6 @@
 //! gyro azimuth propagated by the bias filter.
 
 use super::HeadingEstimator;
-use super::fusion::RestBias;
 use crate::angles::wrap_two_pi;
 use crate::attitude::{Attitude, GravityTracker, YawIntegrator};
 use crate::bias::initial_bias;
@@ -236,13 +235,7 @@ impl HeadingEstimator {
         let sigma = sigma
             .max(rest.batch_sigma_radps)
             .max(REST_BIAS_FLOOR_DPS.to_radians());
-        self.fusion.filter.observe_bias(b, sigma);
-        self.fusion.last_rest = Some(RestBias {
-            t_ns: s.t_ns,
-            bias_radps: b,
-            sigma_radps: sigma,
-        });
-        self.fusion.last_bias_update_ns = Some(s.t_ns);
+        self.fusion.observe_rest(s.t_ns, b, sigma);
         self.stats.bias_initialisations += 1;
     }
 }
