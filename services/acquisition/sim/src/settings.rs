@@ -15,7 +15,7 @@ use super::SimError;
 pub struct SimSettings {
     /// IMU (accelerometer, gyroscope, magnetometer) sample rate, Hz. Default 100.
     pub rate_hz: f64,
-    /// Rate of the rows [`super::TruthWriter`] writes to truth.csv, Hz. Default 10.
+    /// Rate of the rows the truth writer writes to truth.csv, Hz. Default 10.
     pub truth_rate_hz: f64,
     /// Latitude of the start point, degrees. Default 46.5191 (Lausanne).
     pub reference_lat_deg: f64,
