@@ -14,14 +14,22 @@ fn no_negative_zero(v: f64) -> f64 {
     v + 0.0
 }
 
+/// A GeoJSON position.
+#[derive(Debug, Clone, Copy)]
+struct GeoPoint {
+    lon_deg: f64,
+    lat_deg: f64,
+    alt_m: f64,
+}
+
 /// Writes `track.csv` and `track.geojson` into a directory.
 pub struct TrackWriter {
     csv: BufWriter<File>,
     geojson: BufWriter<File>,
     with_coordinates: bool,
     points: u64,
-    first: Option<(f64, f64, f64)>,
-    last: Option<(f64, f64, f64)>,
+    first: Option<GeoPoint>,
+    last: Option<GeoPoint>,
     line: String,
 }
 
@@ -87,14 +95,18 @@ impl TrackWriter {
             let fields: Vec<&str> = row.split(',').collect();
             let number = |k: usize| fields.get(k).and_then(|v| v.parse::<f64>().ok());
             if let (Some(lat), Some(lon), Some(alt)) = (number(4), number(5), number(6)) {
-                writer.point((lon, lat, alt))?;
+                writer.point(GeoPoint {
+                    lon_deg: lon,
+                    lat_deg: lat,
+                    alt_m: alt,
+                })?;
             }
         }
         writer.csv.flush().map_err(annotate)?;
         Ok(writer)
     }
 
-    fn point(&mut self, point: (f64, f64, f64)) -> std::io::Result<()> {
+    fn point(&mut self, point: GeoPoint) -> std::io::Result<()> {
         if !self.with_coordinates {
             return Ok(());
         }
@@ -102,7 +114,7 @@ impl TrackWriter {
         write!(
             self.geojson,
             "{separator}[{:.8},{:.8},{:.3}]",
-            point.0, point.1, point.2
+            point.lon_deg, point.lat_deg, point.alt_m
         )?;
         self.points += 1;
         self.first.get_or_insert(point);
@@ -154,7 +166,11 @@ impl TrackWriter {
         self.csv.write_all(line.as_bytes())?;
         self.csv.flush()?;
         if geodetic {
-            self.point((nav.lon_deg, nav.lat_deg, nav.alt_m))?;
+            self.point(GeoPoint {
+                lon_deg: nav.lon_deg,
+                lat_deg: nav.lat_deg,
+                alt_m: nav.alt_m,
+            })?;
         }
         Ok(())
     }
@@ -164,7 +180,12 @@ impl TrackWriter {
         if self.with_coordinates {
             write!(self.geojson, "]}}}}")?;
             for (name, point) in [("start", self.first), ("end", self.last)] {
-                if let Some((lon, lat, alt)) = point {
+                if let Some(GeoPoint {
+                    lon_deg: lon,
+                    lat_deg: lat,
+                    alt_m: alt,
+                }) = point
+                {
                     write!(
                         self.geojson,
                         ",{{\"type\":\"Feature\",\"properties\":{{\"name\":\"{name}\"}},\"geometry\":{{\"type\":\"Point\",\"coordinates\":[{lon:.8},{lat:.8},{alt:.3}]}}}}"

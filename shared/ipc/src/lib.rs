@@ -15,7 +15,7 @@ pub mod telemetry;
 pub mod topics;
 
 pub use domain::{Domain, EMBEDDED_ICEORYX2_CONFIG, load_iceoryx2_config};
-pub use link::{Connects, DeadlinePlan, Handshake, IoxLink, StageBase, start_timeout};
+pub use link::{Connects, DeadlinePlan, Handshake, IoxLink, Linger, StageBase, start_timeout};
 pub use ports::{PublishError, Publisher, Subscriber, TOOL_PORT_NAME, TopicService};
 pub use topics::{Delivery, ServiceSettings, service_settings, steps_wake_every};
 

@@ -91,6 +91,16 @@ pub struct DeadlinePlan {
     pub extra: f64,
 }
 
+/// Supervised: after its end of stream a stage waits for its consumer to
+/// finish before it exits, at most `limit`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Linger {
+    /// The consumer (`pns_msgs::process`).
+    pub consumer: u32,
+    /// The longest wait.
+    pub limit: Duration,
+}
+
 /// A stage's iceoryx2 link.
 pub struct IoxLink<'a, S: Service>
 where
@@ -106,9 +116,8 @@ where
     deadline_plan: Option<DeadlinePlan>,
     misses: DeadlineMisses,
     handshake: Handshake<'a>,
-    /// Supervised: after the end of stream, wait for this process
-    /// (`pns_msgs::process`) at most this long.
-    linger: Option<(u32, Duration)>,
+    /// Supervised: whom to wait for after the end of stream.
+    linger: Option<Linger>,
     /// Live delivery: no health for this long means nobody watches.
     silence: Option<Duration>,
     last_health: Instant,
@@ -160,7 +169,7 @@ where
     }
 
     /// Supervised: linger for `consumer` after the end of stream.
-    pub fn with_linger(mut self, linger: Option<(u32, Duration)>) -> Self {
+    pub fn with_linger(mut self, linger: Option<Linger>) -> Self {
         self.linger = linger;
         self
     }
@@ -328,7 +337,7 @@ where
     }
 
     fn linger(&mut self, stats: &mut ProcessStats) {
-        let Some((consumer, limit)) = self.linger else {
+        let Some(Linger { consumer, limit }) = self.linger else {
             return;
         };
         self.notification = None;

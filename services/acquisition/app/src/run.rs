@@ -8,7 +8,7 @@ use crate::stage::AcquisitionStage;
 use pns_config::PnsConfig;
 use pns_ipc::driver::drive;
 use pns_ipc::telemetry::ProcessStats;
-use pns_ipc::{Domain, Handshake, IpcError, Service, StageBase};
+use pns_ipc::{Domain, Handshake, IpcError, Linger, Service, StageBase};
 use pns_msgs::{Baro, Gnss, Imu, Session, process};
 use std::time::Duration;
 
@@ -67,11 +67,12 @@ where
     } else {
         Handshake::Now
     };
-    let mut link = base.link(None, handshake)?.with_linger(
-        options
-            .supervised
-            .then(|| (process::HEADING, config.supervisor.linger_limit())),
-    );
+    let mut link = base
+        .link(None, handshake)?
+        .with_linger(options.supervised.then(|| Linger {
+            consumer: process::HEADING,
+            limit: config.supervisor.linger_limit(),
+        }));
     let mut driver = AcquisitionDriver::new(stage, ports, options.speed, options.out_dir.clone())
         .resuming_after(options.resume_after_ns);
     drive(&mut driver, &mut link, &mut stats)?;

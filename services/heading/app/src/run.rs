@@ -5,7 +5,7 @@ use crate::stage::HeadingStage;
 use pns_config::PnsConfig;
 use pns_ipc::driver::drive;
 use pns_ipc::telemetry::ProcessStats;
-use pns_ipc::{DeadlinePlan, Domain, Handshake, Service, StageBase, start_timeout};
+use pns_ipc::{DeadlinePlan, Domain, Handshake, Linger, Service, StageBase, start_timeout};
 use pns_msgs::{Gnss, Heading, Imu, Session, Step, process};
 use std::time::Duration;
 
@@ -61,11 +61,10 @@ where
             periods: config.supervisor.deadline_periods,
             extra: 0.0,
         }))
-        .with_linger(
-            options
-                .supervised
-                .then(|| (process::NAVIGATION, config.supervisor.linger_limit())),
-        );
+        .with_linger(options.supervised.then(|| Linger {
+            consumer: process::NAVIGATION,
+            limit: config.supervisor.linger_limit(),
+        }));
     let mut stage = HeadingStage::new(config.heading)?;
     if let Some(resume) = &options.resume {
         stage.resume(resume);

@@ -5,7 +5,9 @@ use crate::stage::NavigationStage;
 use pns_config::PnsConfig;
 use pns_ipc::driver::drive;
 use pns_ipc::telemetry::ProcessStats;
-use pns_ipc::{DeadlinePlan, Domain, Handshake, IoxLink, Service, StageBase, start_timeout};
+use pns_ipc::{
+    DeadlinePlan, Domain, Handshake, IoxLink, Linger, Service, StageBase, start_timeout,
+};
 use pns_msgs::{Baro, Gnss, Heading, Nav, Session, Step, process};
 use std::path::PathBuf;
 use std::time::Duration;
@@ -133,11 +135,10 @@ where
             periods: config.supervisor.deadline_periods,
             extra: cadence - 1.0,
         }))
-        .with_linger(
-            options
-                .supervised
-                .then(|| (process::SUPERVISOR, config.supervisor.linger_limit())),
-        )
+        .with_linger(options.supervised.then(|| Linger {
+            consumer: process::SUPERVISOR,
+            limit: config.supervisor.linger_limit(),
+        }))
         .with_silence(live.then_some(silence));
     Ok(link)
 }
