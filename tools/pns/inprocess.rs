@@ -3,7 +3,7 @@
 //! tests and as the benchmark baseline; on the same input it writes the
 //! same track as the multi-process system.
 
-use crossbeam_channel::{Receiver, Sender, bounded};
+use crossbeam_channel::{Receiver, Sender, TryRecvError, bounded};
 use pns_acquisition::{
     AcquisitionDriver, AcquisitionError, AcquisitionPorts, AcquisitionStage, SourceSpec, Speed,
 };
@@ -38,16 +38,28 @@ pub enum InProcessError {
 /// Channel capacity between stages, in messages.
 const CHANNEL: usize = 1024;
 
+/// Capacity of the GNSS channels: below the heading stage's queue of
+/// pending fixes (64), so that a fix waits in the channel (the source
+/// waits for it) rather than pushing an unapplied one out of that queue,
+/// however far the source runs ahead of heading.
+const GNSS_CHANNEL: usize = 32;
+
 /// A topic's senders, one channel per reader: stamps the header as a
 /// publisher does; a send waits while the reader is full (lossless).
 struct ChannelOut<M> {
     to: Vec<Sender<M>>,
     seq: u64,
+    /// Sends a reader was gone for.
+    undelivered: u64,
 }
 
 impl<M> ChannelOut<M> {
     fn new(to: Vec<Sender<M>>) -> Self {
-        Self { to, seq: 0 }
+        Self {
+            to,
+            seq: 0,
+            undelivered: 0,
+        }
     }
 }
 
@@ -57,29 +69,49 @@ impl<M: Message> Outbox<M> for ChannelOut<M> {
         header.seq = self.seq;
         header.publish_ns = monotonic_ns();
         for to in &self.to {
-            to.send(sample).map_err(|_| PublishError::Send)?;
+            if to.send(sample).is_err() {
+                self.undelivered += 1;
+                return Err(PublishError::Send);
+            }
         }
         self.seq += 1;
         Ok(sample)
     }
+
+    fn undelivered(&self) -> u64 {
+        self.undelivered
+    }
 }
 
-/// A topic's receiving end. The input a stage sleeps on blocks until a
-/// sample comes; the others only take what is there.
+/// A topic's receiving end. The input a stage sleeps on blocks for the
+/// first sample of a batch, as a process sleeps until its input wakes it;
+/// the rest of the batch, and the other inputs, only take what is there.
+/// A stage's poll therefore ends when its batch does, as it does over
+/// iceoryx2.
 struct ChannelIn<M> {
     from: Receiver<M>,
     blocking: bool,
+    in_batch: bool,
     closed: bool,
 }
 
 impl<M: Message> Inbox<M> for ChannelIn<M> {
     fn receive(&mut self) -> Option<M> {
-        let received = if self.blocking {
-            self.from.recv().ok()
+        let received = if self.blocking && !self.in_batch {
+            let received = self.from.recv().ok();
+            self.closed |= received.is_none();
+            received
         } else {
-            self.from.try_recv().ok()
+            match self.from.try_recv() {
+                Ok(sample) => Some(sample),
+                Err(TryRecvError::Empty) => None,
+                Err(TryRecvError::Disconnected) => {
+                    self.closed |= self.blocking;
+                    None
+                }
+            }
         };
-        self.closed |= received.is_none() && self.blocking;
+        self.in_batch = received.is_some();
         received
     }
 
@@ -88,13 +120,14 @@ impl<M: Message> Inbox<M> for ChannelIn<M> {
     }
 }
 
-/// A bounded channel: the sender, and the receiving end (`blocking`: the
-/// input its stage sleeps on).
-fn channel<M>(blocking: bool) -> (Sender<M>, ChannelIn<M>) {
-    let (tx, rx) = bounded(CHANNEL);
+/// A bounded channel of `capacity`: the sender, and the receiving end
+/// (`blocking`: the input its stage sleeps on).
+fn channel<M>(capacity: usize, blocking: bool) -> (Sender<M>, ChannelIn<M>) {
+    let (tx, rx) = bounded(capacity);
     let inbox = ChannelIn {
         from: rx,
         blocking,
+        in_batch: false,
         closed: false,
     };
     (tx, inbox)
@@ -165,14 +198,14 @@ fn pipeline(
     out: &Path,
     extras: bool,
 ) -> Result<Pipeline, InProcessError> {
-    let (session_h, session_h_in) = channel(false);
-    let (session_n, session_n_in) = channel(false);
-    let (imu, imu_in) = channel(true);
-    let (baro, baro_in) = channel(false);
-    let (gnss_h, gnss_h_in) = channel(false);
-    let (gnss_n, gnss_n_in) = channel(false);
-    let (heading_out, heading_in) = channel(true);
-    let (steps, steps_in) = channel(false);
+    let (session_h, session_h_in) = channel(CHANNEL, false);
+    let (session_n, session_n_in) = channel(CHANNEL, false);
+    let (imu, imu_in) = channel(CHANNEL, true);
+    let (baro, baro_in) = channel(CHANNEL, false);
+    let (gnss_h, gnss_h_in) = channel(GNSS_CHANNEL, false);
+    let (gnss_n, gnss_n_in) = channel(GNSS_CHANNEL, false);
+    let (heading_out, heading_in) = channel(CHANNEL, true);
+    let (steps, steps_in) = channel(CHANNEL, false);
     let acquisition_ports = AcquisitionPorts {
         session: ChannelOut::new(vec![session_h, session_n]),
         imu: ChannelOut::new(vec![imu]),

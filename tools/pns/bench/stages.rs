@@ -204,10 +204,13 @@ impl<R: WireIn> Demux<R> {
 }
 
 /// One topic of a stage's input stream; the input the stage sleeps on
-/// (`main`) reads the stream, the others take what was queued.
+/// (`main`) reads the stream for the first sample of a batch, as a
+/// process sleeps until its input wakes it; the rest of the batch, and
+/// the other topics, take what was queued.
 struct TopicIn<R, M> {
     demux: Rc<RefCell<Demux<R>>>,
     main: bool,
+    in_batch: bool,
     _topic: std::marker::PhantomData<M>,
 }
 
@@ -215,6 +218,7 @@ fn topic_in<R, M>(demux: &Rc<RefCell<Demux<R>>>, main: bool) -> TopicIn<R, M> {
     TopicIn {
         demux: Rc::clone(demux),
         main,
+        in_batch: false,
         _topic: std::marker::PhantomData,
     }
 }
@@ -222,11 +226,13 @@ fn topic_in<R, M>(demux: &Rc<RefCell<Demux<R>>>, main: bool) -> TopicIn<R, M> {
 impl<R: WireIn, M: OnWire> Inbox<M> for TopicIn<R, M> {
     fn receive(&mut self) -> Option<M> {
         let mut demux = self.demux.borrow_mut();
-        match demux.take_queued() {
+        let received = match demux.take_queued() {
             Some(m) => Some(m),
-            None if self.main => demux.read_until(),
+            None if self.main && !self.in_batch => demux.read_until(),
             None => None,
-        }
+        };
+        self.in_batch = received.is_some();
+        received
     }
 
     fn closed(&self) -> bool {
@@ -240,6 +246,8 @@ struct TopicOut<W> {
     seq: u64,
     cpu: Option<Rc<RefCell<CpuWindow>>>,
     failed: Rc<RefCell<Option<StageError>>>,
+    /// Sends that failed.
+    undelivered: u64,
 }
 
 impl<W: WireOut, M: OnWire> Outbox<M> for TopicOut<W> {
@@ -254,11 +262,16 @@ impl<W: WireOut, M: OnWire> Outbox<M> for TopicOut<W> {
         for to in &self.to {
             if let Err(e) = to.borrow_mut().send(&wire) {
                 self.failed.borrow_mut().get_or_insert(e);
+                self.undelivered += 1;
                 return Err(PublishError::Send);
             }
         }
         self.seq += 1;
         Ok(sample)
+    }
+
+    fn undelivered(&self) -> u64 {
+        self.undelivered
     }
 }
 
@@ -282,6 +295,7 @@ impl Senders {
             seq: 0,
             cpu: self.cpu.clone(),
             failed: Rc::clone(&self.failed),
+            undelivered: 0,
         }
     }
 

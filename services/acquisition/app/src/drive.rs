@@ -251,7 +251,7 @@ where
             self.stage.write_rejected_rows(dir);
         }
         stats.rows_rejected = self.stage.rows_rejected();
-        stats.samples_dropped += self.ports.undelivered();
+        stats.samples_dropped = self.ports.undelivered();
         Ok(if ended { Flow::EndOfStream } else { Flow::Stop })
     }
 

@@ -234,12 +234,20 @@ impl<L: Link, O: Outbox<Nav>> Stage<L> for NavigationDriver<'_, O> {
         }
         self.take_news(link)?;
         let mut flow = Flow::Continue;
+        let mut headings = 0_u32;
         while let Some(heading) = self.inputs.heading.receive() {
+            headings += 1;
             self.take_news(link)?;
             if self.on_heading(&heading, stats) {
                 flow = Flow::EndOfStream;
                 break;
             }
+        }
+        if headings == 0 {
+            // A tick, or heading is late: the aiding still leaves the
+            // subscribers' small buffers for the stage's queues, where it
+            // waits for heading's watermark.
+            self.take_events(stats);
         }
         if flow == Flow::Continue && self.inputs.heading.closed() {
             flow = Flow::Stop;
