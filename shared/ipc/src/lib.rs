@@ -24,7 +24,7 @@ pub use topics::{Delivery, ServiceSettings, service_settings, steps_wake_every};
 /// lossless publisher waits only for connected readers. Between checks it
 /// calls `idle`, which waits a little (heartbeats, signals) and returns
 /// false to give up. Returns false on timeout or when `idle` gave up.
-pub fn wait_for_publishers(
+pub(crate) fn wait_for_publishers(
     services: &[&dyn HasPublishers],
     timeout: std::time::Duration,
     mut idle: impl FnMut() -> bool,
@@ -47,7 +47,7 @@ const LINGER_POLL: std::time::Duration = std::time::Duration::from_millis(20);
 /// consumer (`consumer`, a `pns_msgs::process` value) has finished, died,
 /// or the supervisor shuts down, at most `limit`; it keeps beating
 /// `FINISHED` meanwhile. Returns early on a termination request.
-pub fn linger<S: Service>(
+pub(crate) fn linger<S: Service>(
     health: &Subscriber<S, pns_msgs::Health>,
     consumer: u32,
     waitset: &WaitSet<S>,
@@ -127,7 +127,7 @@ pub struct Wake {
 /// Waits on `waitset` up to `timeout`; `input` is the guard of the input
 /// the stage sleeps on, attached with [`WaitSet::attach_notification`] or
 /// [`WaitSet::attach_deadline`] (whose misses are reported).
-pub fn wait<S: Service>(
+pub(crate) fn wait<S: Service>(
     waitset: &WaitSet<S>,
     timeout: std::time::Duration,
     input: Option<&WaitSetGuard<'_, '_, S>>,
@@ -168,7 +168,7 @@ pub fn wait<S: Service>(
 /// Counts an input's deadline misses as episodes: one miss per silence,
 /// however many deadline periods it lasts.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
-pub struct DeadlineMisses {
+pub(crate) struct DeadlineMisses {
     armed: bool,
     /// Episodes so far.
     pub count: u64,

@@ -129,7 +129,7 @@ where
 {
     /// A link sleeping on `input` (None: polling, a source), heartbeats on
     /// `heartbeats`.
-    pub fn new(
+    pub(crate) fn new(
         node: &'a Node<S>,
         waitset: &'a WaitSet<S>,
         heartbeats: Heartbeats<S>,
@@ -395,7 +395,7 @@ impl<S: Service> StageBase<S> {
     }
 
     /// A heartbeat publisher at the period.
-    pub fn heartbeats(&self) -> Result<Heartbeats<S>, IpcError> {
+    pub(crate) fn heartbeats(&self) -> Result<Heartbeats<S>, IpcError> {
         Heartbeats::new(&self.heartbeat, self.period)
     }
 

@@ -146,11 +146,6 @@ where
         })
     }
 
-    /// The stage (what it read, what it rejected).
-    pub fn stage(&self) -> &AcquisitionStage {
-        &self.stage
-    }
-
     /// The stage, given back.
     pub fn into_stage(self) -> AcquisitionStage {
         self.stage

@@ -71,11 +71,6 @@ where
         }
     }
 
-    /// The stage.
-    pub fn stage(&self) -> &HeadingStage {
-        &self.stage
-    }
-
     fn on_imu(&mut self, imu: &Imu, stats: &mut ProcessStats) {
         stats.samples_in += 1;
         stats.last_sensor_time_ns = imu.header.sensor_time_ns;
@@ -115,9 +110,12 @@ where
     }
 
     fn account(&self, stats: &mut ProcessStats) {
+        // A fix pushed out of the stage's queue before an imu sample could
+        // apply it is lost as surely as one its subscriber overwrote.
         stats.samples_dropped = self.ports.imu.lost()
             + self.ports.heading.undelivered()
-            + self.ports.steps.undelivered();
+            + self.ports.steps.undelivered()
+            + self.stage.gnss_overflow();
         stats.resume = self.stage.resume_wire();
     }
 }
