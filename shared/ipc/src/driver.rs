@@ -222,6 +222,7 @@ pub fn drive<L: Link, St: Stage<L>>(
     }
     loop {
         let wake = link.wait();
+        stats.loop_count += 1;
         let before = stats.samples_in;
         let flow = if wake.stop {
             Flow::Stop
