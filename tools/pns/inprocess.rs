@@ -12,7 +12,7 @@ use pns_formats::{LatencySummary, ProcessSummary, StateSpan, Summary};
 use pns_heading::{HeadingDriver, HeadingPorts, HeadingStage};
 use pns_ipc::PublishError;
 use pns_ipc::clock::monotonic_ns;
-use pns_ipc::driver::{Direct, Inbox, Outbox, Outcome, Stage, drive};
+use pns_ipc::driver::{Direct, Inbox, Outbox, Outcome, SendCount, Stage, drive};
 use pns_ipc::telemetry::ProcessStats;
 use pns_msgs::{Baro, Gnss, Heading, Imu, Message, Nav, Session, Step, process};
 use pns_navigation::{NavigationDriver, NavigationInputs, NavigationStage, Output};
@@ -48,38 +48,30 @@ const GNSS_CHANNEL: usize = 32;
 /// publisher does; a send waits while the reader is full (lossless).
 struct ChannelOut<M> {
     to: Vec<Sender<M>>,
-    seq: u64,
-    /// Sends a reader was gone for.
-    undelivered: u64,
+    count: SendCount,
 }
 
 impl<M> ChannelOut<M> {
     fn new(to: Vec<Sender<M>>) -> Self {
         Self {
             to,
-            seq: 0,
-            undelivered: 0,
+            count: SendCount::default(),
         }
     }
 }
 
 impl<M: Message> Outbox<M> for ChannelOut<M> {
-    fn send(&mut self, mut sample: M) -> Result<M, PublishError> {
-        let header = sample.header_mut();
-        header.seq = self.seq;
-        header.publish_ns = monotonic_ns();
-        for to in &self.to {
-            if to.send(sample).is_err() {
-                self.undelivered += 1;
-                return Err(PublishError::Send);
-            }
+    fn send(&mut self, sample: M) -> Result<M, PublishError> {
+        let sample = self.count.stamp(sample);
+        if self.to.iter().any(|to| to.send(sample).is_err()) {
+            return Err(self.count.failed());
         }
-        self.seq += 1;
+        self.count.sent();
         Ok(sample)
     }
 
     fn undelivered(&self) -> u64 {
-        self.undelivered
+        self.count.undelivered()
     }
 }
 

@@ -64,6 +64,42 @@ pub trait Inbox<M: Message> {
     }
 }
 
+/// What an outbox without a publisher of its own keeps of its sends (the
+/// in-process twin's channels, the benchmark's sockets): the next
+/// sequence number, and the sends that failed.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct SendCount {
+    seq: u64,
+    undelivered: u64,
+}
+
+impl SendCount {
+    /// `sample` stamped as a publisher stamps it: the next `seq`, and
+    /// `publish_ns` now.
+    pub fn stamp<M: Message>(&self, mut sample: M) -> M {
+        let header = sample.header_mut();
+        header.seq = self.seq;
+        header.publish_ns = crate::clock::monotonic_ns();
+        sample
+    }
+
+    /// The stamped sample went out.
+    pub fn sent(&mut self) {
+        self.seq += 1;
+    }
+
+    /// The stamped sample did not go out: counted, and the error to return.
+    pub fn failed(&mut self) -> PublishError {
+        self.undelivered += 1;
+        PublishError::Send
+    }
+
+    /// Sends that failed so far.
+    pub fn undelivered(&self) -> u64 {
+        self.undelivered
+    }
+}
+
 /// Sends `sample` and counts it: published (with its latency) or dropped.
 pub fn send_counted<M: Message>(out: &mut impl Outbox<M>, stats: &mut ProcessStats, sample: M) {
     match out.send(sample) {

@@ -13,7 +13,7 @@ use pns_acquisition::{AcquisitionDriver, AcquisitionPorts, AcquisitionStage, Spe
 use pns_heading::{HeadingDriver, HeadingPorts, HeadingStage};
 use pns_ipc::PublishError;
 use pns_ipc::clock::monotonic_ns;
-use pns_ipc::driver::{Direct, Inbox, Outbox, Outcome, Stage, drive};
+use pns_ipc::driver::{Direct, Inbox, Outbox, Outcome, SendCount, Stage, drive};
 use pns_ipc::telemetry::{LatencyHistogram, ProcessStats};
 use pns_msgs::{Baro, Gnss, Heading, Imu, Message, Nav, Session, Step, process};
 use pns_navigation::{NavigationDriver, NavigationInputs, NavigationStage, Output};
@@ -243,35 +243,30 @@ impl<R: WireIn, M: OnWire> Inbox<M> for TopicIn<R, M> {
 /// One topic's senders: stamps the header as a publisher does.
 struct TopicOut<W> {
     to: Vec<Rc<RefCell<W>>>,
-    seq: u64,
     cpu: Option<Rc<RefCell<CpuWindow>>>,
     failed: Rc<RefCell<Option<StageError>>>,
-    /// Sends that failed.
-    undelivered: u64,
+    count: SendCount,
 }
 
 impl<W: WireOut, M: OnWire> Outbox<M> for TopicOut<W> {
-    fn send(&mut self, mut sample: M) -> Result<M, PublishError> {
+    fn send(&mut self, sample: M) -> Result<M, PublishError> {
         if let Some(cpu) = &self.cpu {
             cpu.borrow_mut().begin();
         }
-        let header = sample.header_mut();
-        header.seq = self.seq;
-        header.publish_ns = monotonic_ns();
+        let sample = self.count.stamp(sample);
         let wire = sample.wrap();
         for to in &self.to {
             if let Err(e) = to.borrow_mut().send(&wire) {
                 self.failed.borrow_mut().get_or_insert(e);
-                self.undelivered += 1;
-                return Err(PublishError::Send);
+                return Err(self.count.failed());
             }
         }
-        self.seq += 1;
+        self.count.sent();
         Ok(sample)
     }
 
     fn undelivered(&self) -> u64 {
-        self.undelivered
+        self.count.undelivered()
     }
 }
 
@@ -292,10 +287,9 @@ impl Senders {
     fn to<W>(&self, to: &[&Rc<RefCell<W>>]) -> TopicOut<W> {
         TopicOut {
             to: to.iter().map(|w| Rc::clone(w)).collect(),
-            seq: 0,
             cpu: self.cpu.clone(),
             failed: Rc::clone(&self.failed),
-            undelivered: 0,
+            count: SendCount::default(),
         }
     }
 
