@@ -67,7 +67,7 @@ fn fields(path: &str) -> Option<Fields> {
         "heading" => Fields::of::<heading::HeadingSettings>(),
         "heading.calibration" => Fields::of::<heading::HorizontalCalibration>(),
         "heading.iron" => Fields::of::<heading::IronCalibration>(),
-        "heading.online_hard_iron" => Fields::of::<heading::OnlineHardIronSettings>(),
+        "heading.walking_calibration" => Fields::of::<heading::WalkingCalibrationSettings>(),
         "heading.disturbance" => Fields::of::<heading::DisturbanceSettings>(),
         "heading.bias" => Fields::of::<heading::BiasSettings>(),
         "heading.standstill" => Fields::of::<heading::StandstillSettings>(),

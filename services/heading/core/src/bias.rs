@@ -534,6 +534,15 @@ impl BiasFilter {
         self.track.last_update_ns = Some(fix.t_ns);
     }
 
+    /// The compass's frame moved by `delta_rad` (a calibration learnt while
+    /// walking changed): the azimuth moves along, its sigma stays (what the
+    /// frame itself does not know is the calibration's sigma).
+    pub fn shift_azimuth(&mut self, delta_rad: f64) {
+        if delta_rad.is_finite() {
+            self.track.azimuth_rad = wrap_two_pi(self.track.azimuth_rad + delta_rad);
+        }
+    }
+
     /// Integrates one raw yaw-rate sample (rad/s) over `dt_s`.
     pub fn propagate(&mut self, yaw_rate_radps: f64, dt_s: f64) {
         let sigma_rate = self.sigma_rate();

@@ -1,7 +1,7 @@
 //! Heading fusion for PNS as pure code, after Ladetto & Merminod: attitude
 //! from filtered accelerations, the tilt-compensated compass (eqs. 1.1,
-//! 1.2) with its error (1.5) and calibrations (1.6, 3-D, online hard iron,
-//! per-person attitude offsets), magnetic disturbance detection, the gyro
+//! 1.2) with its error (1.5) and calibrations (1.6, 3-D, learnt while
+//! walking, per-person attitude offsets), magnetic disturbance detection, the gyro
 //! bias initialisation (3.5) and its three update methods (3.6)-(3.20), gyro
 //! bridging, GNSS course as a third azimuth, the redundancy number of
 //! Table 1, and step detection. Time comes in as data (sample timestamps);
@@ -20,19 +20,19 @@ pub mod disturbance;
 pub mod dynamic;
 pub mod ellipsoid;
 mod estimator;
-pub mod hard_iron;
 mod standstill;
 pub mod steps;
 mod turn;
+pub mod walking_calibration;
 
 pub use bias::{BiasMethod, BiasSettings};
 pub use compass::HorizontalCalibration;
 pub use disturbance::DisturbanceSettings;
 pub use ellipsoid::IronCalibration;
 pub use estimator::{EstimatorStats, HeadingEstimator, ResumeState};
-pub use hard_iron::OnlineHardIronSettings;
 pub use standstill::StandstillSettings;
 use steps::StepSettings;
+pub use walking_calibration::WalkingCalibrationSettings;
 
 /// A setting out of its range.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -141,9 +141,10 @@ pub struct HeadingSettings {
     pub calibration_model: calibration::HorizontalModel,
     /// Largest relative RMS radius residual a calibration fit may have.
     pub calibration_max_residual: f64,
-    /// Refine the hard-iron offsets online (while no static calibration,
-    /// fitted or from the profile, is in use).
-    pub online_hard_iron: OnlineHardIronSettings,
+    /// Learn the calibration while walking (while no static calibration,
+    /// fitted or from the profile, is in use), and the compass sigma until
+    /// it is known.
+    pub walking_calibration: WalkingCalibrationSettings,
     /// Yaw rate above which the unit counts as turning, °/s.
     pub turn_rate_dps: f64,
     /// Rotation of one turn beyond which its steps are steps on the spot, degrees.
@@ -187,7 +188,7 @@ impl Default for HeadingSettings {
             auto_calibration: true,
             calibration_model: calibration::HorizontalModel::Ellipse,
             calibration_max_residual: 0.05,
-            online_hard_iron: OnlineHardIronSettings::default(),
+            walking_calibration: WalkingCalibrationSettings::default(),
             turn_rate_dps: 8.0,
             turn_on_spot_deg: 120.0,
             turn_on_spot_peak_ratio: 0.6,
@@ -263,7 +264,7 @@ impl HeadingSettings {
         {
             return Err(OutOfRange("gnss", "positive speeds, sigmas and times"));
         }
-        self.online_hard_iron.validate()?;
+        self.walking_calibration.validate()?;
         self.disturbance.validate()?;
         self.bias.validate()?;
         self.standstill.validate()?;
@@ -352,6 +353,69 @@ pub struct Flags {
     pub input_invalid: bool,
 }
 
+/// How far the compass calibration has come.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum CalibrationPhase {
+    /// No calibration is known: the compass sigma covers what an unknown
+    /// hard iron of the unit's class can do.
+    #[default]
+    Uncalibrated,
+    /// Learning while walking: the sigma shrinks with the headings seen.
+    Calibrating,
+    /// Known (see the source).
+    Calibrated,
+}
+
+/// Where the calibration in use comes from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum CalibrationSource {
+    /// None: the raw field (or what the walk has taught so far).
+    #[default]
+    None,
+    /// Fitted from a turn on the spot of this run.
+    Turn,
+    /// The user profile's.
+    Profile,
+    /// Learnt while walking.
+    Online,
+    /// Carried over from the process this one replaced.
+    Resumed,
+}
+
+/// Why the calibration is not (or no longer) known.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum CalibrationReason {
+    /// Nothing to say: calibrated, or learning.
+    #[default]
+    None,
+    /// No clean window seen yet.
+    NoData,
+    /// A turn on the spot was refused (its fit's residual was too poor: a
+    /// disturbed field, or no full turn in it).
+    TurnRefused,
+    /// The field stopped fitting the learnt calibration: learning started over.
+    Diverged,
+    /// Learning while walking is disabled, and there is no static calibration.
+    Disabled,
+}
+
+/// The calibration state a heading carries.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct CalibrationStatus {
+    /// Phase.
+    pub phase: CalibrationPhase,
+    /// Source of the calibration in use.
+    pub source: CalibrationSource,
+    /// Why it is not known, when it is not.
+    pub reason: CalibrationReason,
+    /// RMS residual of the fit it rests on, µT.
+    pub residual_ut: f64,
+    /// Step windows (or, for a turn, samples) it rests on.
+    pub samples: u32,
+    /// Largest azimuth 1-sigma the calibration leaves at any heading, rad.
+    pub sigma_rad: f64,
+}
+
 /// The heading after one sample.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct HeadingState {
@@ -394,6 +458,8 @@ pub struct HeadingState {
     pub mode: Mode,
     /// Flags.
     pub flags: Flags,
+    /// The compass calibration.
+    pub calibration: CalibrationStatus,
 }
 
 /// A step with its azimuth of walk.

@@ -1,84 +1,279 @@
 //! Calibration of the horizontal compass: from the profile, fitted from a
-//! turn on the spot, carried over a restart, or refined online (hard iron).
+//! turn on the spot, carried over a restart, or learnt while walking; and
+//! what the compass knows until one of them is there.
 
 use super::HeadingEstimator;
-use crate::HeadingSettings;
 use crate::calibration::{CalibrationFit, fit_horizontal_with};
 use crate::compass::{Horizontal, HorizontalCalibration};
-use crate::hard_iron::OnlineHardIron;
+use crate::walking_calibration::{Learnt, WalkingCalibration, WindowField};
+use crate::{
+    CalibrationPhase, CalibrationReason, CalibrationSource, CalibrationStatus, HeadingSettings,
+};
+
+/// The horizontal intensity a turn fit's residual is scaled by when the
+/// Earth field here is not known, µT (mid latitudes).
+const DEFAULT_HORIZONTAL_UT: f64 = 20.0;
 
 /// The calibration in use and where it came from.
 #[derive(Debug, Clone)]
 pub(super) struct CalibrationState {
     pub(super) current: HorizontalCalibration,
-    /// Fitted from a turn or carried over (not the profile's alone).
-    pub(super) calibrated: bool,
+    pub(super) source: CalibrationSource,
     pub(super) last_fit: Option<CalibrationFit>,
-    pub(super) online: OnlineHardIron,
+    /// The last full turn on the spot was refused.
+    turn_refused: bool,
+    /// The fit while walking (also the prior's sigma before it learnt).
+    pub(super) walking: WalkingCalibration,
+    diverged: bool,
+    /// The state as of the last change.
+    pub(super) status: CalibrationStatus,
+    /// The last GNSS course the walking fit used, ns.
+    course_used_ns: Option<u64>,
 }
 
 impl CalibrationState {
-    /// The profile's calibration.
+    /// The profile's calibration, when it has one; none otherwise.
     pub(super) fn new(settings: &HeadingSettings) -> Self {
+        let profile = settings.calibration != HorizontalCalibration::IDENTITY
+            || settings.iron != crate::IronCalibration::default();
         Self {
             current: settings.calibration,
-            calibrated: false,
+            source: if profile {
+                CalibrationSource::Profile
+            } else {
+                CalibrationSource::None
+            },
             last_fit: None,
-            online: OnlineHardIron::new(settings.online_hard_iron),
+            turn_refused: false,
+            walking: WalkingCalibration::new(settings.walking_calibration, settings.calibration),
+            diverged: false,
+            status: CalibrationStatus::default(),
+            course_used_ns: None,
+        }
+        .with_status(settings)
+    }
+
+    fn with_status(mut self, settings: &HeadingSettings) -> Self {
+        self.status = self.status(settings, DEFAULT_HORIZONTAL_UT);
+        self
+    }
+
+    /// No static calibration (turn, profile, restart): the walk's own
+    /// calibration is in use, learnt or still being learnt.
+    pub(super) fn learning(&self) -> bool {
+        matches!(
+            self.source,
+            CalibrationSource::None | CalibrationSource::Online
+        )
+    }
+
+    /// A calibration fitted on this run is in use.
+    pub(super) fn fitted_on_this_run(&self) -> bool {
+        matches!(
+            self.source,
+            CalibrationSource::Turn | CalibrationSource::Online
+        )
+    }
+
+    /// 1-sigma of the azimuth the calibration in use gives `raw`, rad: what
+    /// the walk has not yet taught; 0 for a static calibration (its
+    /// residual is the compass's residual setting).
+    pub(super) fn sigma_rad(&self, raw: Horizontal) -> f64 {
+        if self.learning() {
+            self.walking.azimuth_sigma(raw)
+        } else {
+            0.0
+        }
+    }
+
+    /// The state a heading carries.
+    /// `horizontal_ut`: the horizontal intensity a turn fit's relative
+    /// residual is scaled by.
+    pub(super) fn status(
+        &self,
+        settings: &HeadingSettings,
+        horizontal_ut: f64,
+    ) -> CalibrationStatus {
+        let fit = self
+            .last_fit
+            .filter(|_| self.source == CalibrationSource::Turn);
+        let walking = &self.walking;
+        let (phase, reason) = match self.source {
+            CalibrationSource::Turn | CalibrationSource::Profile | CalibrationSource::Resumed => {
+                (CalibrationPhase::Calibrated, CalibrationReason::None)
+            }
+            CalibrationSource::Online => (CalibrationPhase::Calibrated, CalibrationReason::None),
+            CalibrationSource::None if walking.windows() > 0 && !self.diverged => {
+                (CalibrationPhase::Calibrating, CalibrationReason::None)
+            }
+            CalibrationSource::None => (
+                CalibrationPhase::Uncalibrated,
+                if self.diverged {
+                    CalibrationReason::Diverged
+                } else if self.turn_refused {
+                    CalibrationReason::TurnRefused
+                } else if !settings.walking_calibration.enabled {
+                    CalibrationReason::Disabled
+                } else {
+                    CalibrationReason::NoData
+                },
+            ),
+        };
+        CalibrationStatus {
+            phase,
+            source: self.source,
+            reason,
+            residual_ut: fit.map_or(walking.residual_ut(), |f| f.residual * horizontal_ut),
+            samples: fit.map_or(walking.windows(), |f| {
+                u32::try_from(f.samples).unwrap_or(u32::MAX)
+            }),
+            sigma_rad: if self.learning() {
+                walking.worst_sigma()
+            } else {
+                fit.map_or(0.0, |f| f.residual)
+            },
         }
     }
 }
 
 impl HeadingEstimator {
+    /// Brings the calibration state the headings carry up to date.
+    pub(super) fn refresh_calibration_status(&mut self) {
+        let horizontal = self
+            .gate
+            .expected_horizontal_ut
+            .unwrap_or(DEFAULT_HORIZONTAL_UT);
+        self.calibration.status = self.calibration.status(&self.settings, horizontal);
+    }
+
     /// A predecessor's calibration, when valid.
     pub(super) fn resume_calibration(&mut self, calibration: HorizontalCalibration) {
         if calibration.is_valid() {
             self.calibration.current = calibration;
-            self.calibration.calibrated = true;
+            self.calibration.source = CalibrationSource::Resumed;
             self.gate.disturbance.relearn_reference();
+            self.refresh_calibration_status();
         }
     }
 
     /// A turn ended: a full one calibrates the compass (when enabled). The
     /// compass changed, so whatever the filter learnt from the uncalibrated
     /// one goes, its azimuth comes back at the next fix, and windows
-    /// measured with the old compass are forgotten.
+    /// measured with the old compass are forgotten. A full turn whose fit
+    /// is refused (a disturbed field) leaves the calibration as it was,
+    /// with the reason.
     pub(super) fn finish_turn(&mut self) {
         let full_turn = self.turn.angle_rad().abs() >= 330f64.to_radians();
-        if self.settings.auto_calibration
-            && full_turn
-            && let Ok(fit) = fit_horizontal_with(
+        if self.settings.auto_calibration && full_turn {
+            match fit_horizontal_with(
                 self.turn.points(),
                 self.settings.calibration_max_residual,
                 self.settings.calibration_model,
-            )
-        {
-            self.calibration.current = fit.calibration;
-            self.calibration.calibrated = true;
-            self.calibration.last_fit = Some(fit);
-            self.stats.calibrations += 1;
-            self.calibration.online.reset();
-            self.gate.disturbance.relearn_reference();
-            self.gate.realign = true;
-            self.windows.history.forget();
+            ) {
+                Ok(fit) => self.use_static_fit(fit),
+                Err(_) => self.calibration.turn_refused = true,
+            }
+            self.refresh_calibration_status();
         }
         self.turn.reset();
     }
 
-    /// Online hard-iron refinement from a clean window's field. A static
-    /// calibration beats the online circle fit (walking tilts and soft iron
-    /// bias it): the online fit is for a unit without one.
-    pub(super) fn refine_hard_iron(&mut self, raw: Horizontal) {
-        let uncalibrated = !self.calibration.calibrated
-            && self.settings.calibration == HorizontalCalibration::IDENTITY;
-        if uncalibrated
-            && let Some(refined) = self
-                .calibration
-                .online
-                .on_step(raw, &self.calibration.current)
+    fn use_static_fit(&mut self, fit: CalibrationFit) {
+        let c = &mut self.calibration;
+        c.current = fit.calibration;
+        c.source = CalibrationSource::Turn;
+        c.last_fit = Some(fit);
+        c.turn_refused = false;
+        c.diverged = false;
+        c.walking.reset_to(fit.calibration);
+        self.stats.calibrations += 1;
+        self.gate.disturbance.relearn_reference();
+        self.gate.realign = true;
+        self.windows.history.forget();
+    }
+
+    /// A window's field for the calibration while walking (when no static
+    /// calibration is in use). Its disturbance verdict only counts once the
+    /// calibration is known: before, the field magnitude the detection
+    /// judges by wanders with the heading by as much as the hard iron,
+    /// and the fit's own tests (the vertical field, the innovation) judge.
+    pub(super) fn learn_calibration(&mut self, field: WindowField) {
+        if !(self.calibration.learning() && self.settings.walking_calibration.enabled)
+            || self.standstill.still()
         {
-            self.calibration.current = refined;
-            self.stats.hard_iron_corrections += 1;
+            return;
+        }
+        let was_calibrated = self.calibration.walking.calibrated();
+        let field = WindowField {
+            disturbed: field.disturbed && was_calibrated,
+            ..field
+        };
+        match self.calibration.walking.learn(&field) {
+            Learnt::Used => {
+                self.follow_new_calibration(field.raw);
+                let c = &mut self.calibration;
+                c.diverged = false;
+                self.stats.hard_iron_corrections += 1;
+                if !was_calibrated && c.walking.calibrated() {
+                    c.source = CalibrationSource::Online;
+                    self.gate.disturbance.relearn_reference();
+                    self.gate.realign = true;
+                }
+            }
+            Learnt::Restarted => {
+                self.follow_new_calibration(field.raw);
+                let c = &mut self.calibration;
+                c.source = CalibrationSource::None;
+                c.diverged = true;
+                self.gate.disturbance.relearn_reference();
+            }
+            Learnt::Refused(_) => {}
+        }
+    }
+
+    /// The calibration learnt moved: the compass's frame with it. The
+    /// bias filter follows the compass, so its azimuth moves by what the
+    /// compass moved at the window's field (the frame's change at the
+    /// current heading); nothing else it learnt changes.
+    fn follow_new_calibration(&mut self, raw: Horizontal) {
+        let new = self.calibration.walking.calibration();
+        let before = self.calibration.current.apply(raw).azimuth();
+        let after = new.apply(raw).azimuth();
+        self.calibration.current = new;
+        if self.fusion.filter.aligned() && !self.gate.disturbed {
+            self.fusion
+                .filter
+                .shift_azimuth(crate::angles::wrap_pi(after - before));
+        }
+    }
+
+    /// A GNSS course on a straight window, `gyro_rad` the window's
+    /// relative gyro azimuth: an absolute azimuth for the walking fit
+    /// (each fix once). The course is the walking direction; the unit
+    /// points `mounting_yaw_deg` off it, and the compass is magnetic.
+    pub(super) fn calibrate_on_course(&mut self, t_ns: u64, gyro_rad: f64, turned_rad: f64) {
+        if !(self.calibration.learning() && self.settings.walking_calibration.enabled)
+            || turned_rad.abs() > 2f64.to_radians()
+        {
+            return;
+        }
+        let Some(course) = self.recent_course(t_ns, 1.0) else {
+            return;
+        };
+        if self.calibration.course_used_ns == Some(course.t_ns) {
+            return;
+        }
+        self.calibration.course_used_ns = Some(course.t_ns);
+        let s = &self.settings;
+        let magnetic = course.course_rad + (s.mounting_yaw_deg - s.declination_deg).to_radians();
+        let sigma = self.course_sigma(&course);
+        if self
+            .calibration
+            .walking
+            .observe_azimuth(gyro_rad, magnetic, sigma)
+            == Learnt::Used
+        {
+            self.stats.calibration_course_updates += 1;
         }
     }
 }

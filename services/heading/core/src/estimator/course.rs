@@ -70,7 +70,7 @@ impl HeadingEstimator {
         }
     }
 
-    fn course_sigma(&self, course: &CourseInput) -> f64 {
+    pub(super) fn course_sigma(&self, course: &CourseInput) -> f64 {
         let g = &self.settings.gnss;
         (g.speed_sigma_mps / course.speed_mps.max(0.1)).max(g.min_course_sigma_deg.to_radians())
     }
@@ -84,8 +84,11 @@ impl HeadingEstimator {
     /// A clean compass window on a straight line (`turned_rad` since the
     /// last window) against a recent course: one more misalignment sample.
     pub(super) fn learn_misalignment(&mut self, t_ns: u64, compass_rad: f64, turned_rad: f64) {
+        // While the calibration is learnt, compass − course is its error,
+        // not the unit's misalignment.
         if let Some(course) = self.recent_course(t_ns, 1.0)
             && turned_rad.abs() < 2f64.to_radians()
+            && self.calibration.status.phase == crate::CalibrationPhase::Calibrated
         {
             self.course
                 .misalignment

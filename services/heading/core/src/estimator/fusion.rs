@@ -51,8 +51,9 @@ impl BiasFusion {
     }
 }
 
-/// A compass sigma without its residual, which the bias filter carries as
-/// the compass deviation (correlated from fix to fix), not as fix noise.
+/// A compass sigma without its residual (and what the calibration does not
+/// know yet), which the bias filter carries as the compass deviation
+/// (correlated from fix to fix), not as fix noise.
 fn white_sigma(sigma_rad: f64, residual_rad: f64) -> f64 {
     (sigma_rad * sigma_rad - residual_rad * residual_rad)
         .max(0.0)
@@ -130,7 +131,10 @@ impl HeadingEstimator {
             azimuth_rad,
             sigma_rad: white_sigma(
                 reading.sigma_rad,
-                self.settings.compass_residual_deg.to_radians(),
+                self.settings
+                    .compass_residual_deg
+                    .to_radians()
+                    .hypot(reading.calibration_sigma_rad),
             )
             .hypot(wander),
             t_ns,

@@ -16,8 +16,12 @@ use nalgebra::Vector3;
 pub(super) struct CompassReading {
     /// Azimuth, true north, rad.
     pub(super) azimuth_rad: f64,
-    /// Its 1-sigma, rad.
+    /// Its 1-sigma, rad: eq. (1.5), the residual, and what the calibration
+    /// does not know yet.
     pub(super) sigma_rad: f64,
+    /// The part of the sigma the calibration leaves (correlated from one
+    /// reading to the next, like the residual), rad.
+    pub(super) calibration_sigma_rad: f64,
     /// The raw (uncalibrated) horizontal components, µT.
     pub(super) raw: Horizontal,
 }
@@ -28,6 +32,8 @@ pub(super) struct CompassState {
     pub(super) reading: Option<CompassReading>,
     /// Inclination of the field, rad (down positive).
     pub(super) inclination_rad: f64,
+    /// The calibration's part of the last reading's sigma, rad.
+    pub(super) calibration_sigma_rad: f64,
 }
 
 /// The compass of a window.
@@ -36,6 +42,8 @@ pub(super) struct WindowCompass {
     /// Attitude from the window's mean direction of gravity.
     pub(super) attitude: Attitude,
     pub(super) reading: Option<CompassReading>,
+    /// Vertical field of the window's mean, level frame, µT.
+    pub(super) vertical_ut: f64,
 }
 
 impl HeadingEstimator {
@@ -54,6 +62,7 @@ impl HeadingEstimator {
         }
         let tan_incl = vertical(b, attitude).abs() / horizontal;
         let s = &self.settings;
+        let calibration_sigma = self.calibration.sigma_rad(raw);
         let sigma = azimuth_sigma(
             s.attitude_sigma_deg.to_radians(),
             s.attitude_sigma_deg.to_radians(),
@@ -61,17 +70,26 @@ impl HeadingEstimator {
             h.azimuth(),
             s.mag_noise_ut / horizontal,
         )
-        .hypot(s.compass_residual_deg.to_radians());
+        .hypot(s.compass_residual_deg.to_radians())
+        .hypot(calibration_sigma);
         Some(CompassReading {
             azimuth_rad: wrap_two_pi(h.azimuth() + s.declination_deg.to_radians()),
             sigma_rad: sigma,
+            calibration_sigma_rad: calibration_sigma,
             raw,
         })
     }
 
+    /// The calibrated field's magnitude: while the calibration is learnt
+    /// on the walk, less the vertical hard iron it found.
     fn field_norm(&self, b: &Vector3<f64>, raw: Horizontal) -> f64 {
         let h = self.calibration.current.apply(raw);
-        (h.norm().powi(2) + vertical(b, &self.motion.attitude).powi(2)).sqrt()
+        let offset = if self.calibration.learning() {
+            self.calibration.walking.vertical_offset_ut()
+        } else {
+            0.0
+        };
+        (h.norm().powi(2) + (vertical(b, &self.motion.attitude) - offset).powi(2)).sqrt()
     }
 
     /// The sample's compass: the reading, the inclination, the turn tracker
@@ -88,6 +106,7 @@ impl HeadingEstimator {
         let mut field_norm = self.last.field_norm_ut;
         if let Some(reading) = self.compass.reading {
             let raw = reading.raw;
+            self.compass.calibration_sigma_rad = reading.calibration_sigma_rad;
             let h = self.calibration.current.apply(raw).norm();
             self.compass.inclination_rad = vertical(&b, &self.motion.attitude).atan2(h);
             if self.turn.update(
@@ -130,6 +149,10 @@ impl HeadingEstimator {
         } else {
             None
         };
-        WindowCompass { attitude, reading }
+        WindowCompass {
+            attitude,
+            reading,
+            vertical_ut: vertical(&b_mean, &attitude),
+        }
     }
 }

@@ -37,6 +37,7 @@ use crate::disturbance::Verdict;
 use crate::standstill::StandstillDetector;
 use crate::steps::{DetectedStep, StepDetector};
 use crate::turn::{TurnTracker, WalkingPeak};
+use crate::walking_calibration::WindowField;
 use crate::{HeadingSettings, HeadingState, HeadingUpdate, ImuInput, SettingsError, StepOutput};
 use calibration::CalibrationState;
 use course::CourseAiding;
@@ -58,8 +59,10 @@ pub struct EstimatorStats {
     pub gaps: u64,
     /// Calibrations fitted (turns on the spot).
     pub calibrations: u32,
-    /// Online hard-iron corrections.
+    /// Calibration updates learnt while walking.
     pub hard_iron_corrections: u64,
+    /// GNSS courses the calibration learnt while walking used.
+    pub calibration_course_updates: u64,
     /// Bias updates from the compass.
     pub compass_updates: u64,
     /// Bias updates from the GNSS course.
@@ -86,7 +89,7 @@ pub struct HeadingEstimator {
     compass: CompassState,
     /// The compass gate: disturbance, quarantine, refusals, realignment.
     gate: CompassGate,
-    /// Calibration: profile, turn, restart, online hard iron.
+    /// Calibration: profile, turn, restart, learnt while walking.
     calibration: CalibrationState,
     /// Bias fusion.
     fusion: BiasFusion,
@@ -165,7 +168,12 @@ impl HeadingEstimator {
     pub fn set_expected_field(&mut self, field_ut: f64, inclination_deg: f64) {
         self.gate.disturbance.set_expected_field(field_ut);
         if field_ut.is_finite() && field_ut > 0.0 && inclination_deg.abs() < 90.0 {
-            self.gate.expected_horizontal_ut = Some(field_ut * inclination_deg.to_radians().cos());
+            let horizontal = field_ut * inclination_deg.to_radians().cos();
+            self.gate.expected_horizontal_ut = Some(horizontal);
+            let vertical = field_ut * inclination_deg.to_radians().sin();
+            self.calibration
+                .walking
+                .set_expected_field(horizontal, vertical);
         }
     }
 
@@ -299,12 +307,27 @@ impl HeadingEstimator {
                 if self.fusing() {
                     self.fuse_compass(t_ns, reading, stride, gyro_mean, judged.verdict.rms_ut);
                 }
-                self.refine_hard_iron(reading.raw);
                 self.learn_misalignment(t_ns, reading.azimuth_rad, judged.gyro_turn_rad);
             }
             _ if self.fusing() => self.fuse_course(t_ns, stride.map_or(gyro_mean, |s| s.gyro_rad)),
             _ => {}
         }
+        // Over a stride, where the hip's sway cancels.
+        let stride_turn = self.windows.history.back(1).map_or(f64::INFINITY, |r| {
+            crate::angles::wrap_pi(pure_mean - r.pure_rad)
+        });
+        self.calibrate_on_course(t_ns, pure_mean, stride_turn);
+        if let Some(reading) = compass {
+            self.learn_calibration(WindowField {
+                t_ns,
+                raw: reading.raw,
+                gyro_rad: pure_mean,
+                vertical_ut: measured.vertical_ut,
+                bias_sigma_radps: self.fusion.filter.sigma_bias(),
+                disturbed: self.gate.disturbed,
+            });
+        }
+        self.refresh_calibration_status();
         let compass_rad = compass.map(|c| c.azimuth_rad);
         self.straight_line_initialisation(&w, compass_rad);
         self.windows.history.push(StepRecord {

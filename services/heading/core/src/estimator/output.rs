@@ -53,7 +53,7 @@ impl HeadingEstimator {
     pub(super) fn fused(&self) -> Azimuth {
         let compass = self.compass.reading;
         let filter = &self.fusion.filter;
-        let gyro = (filter.azimuth(), filter.sigma_azimuth());
+        let gyro = (filter.azimuth(), self.gyro_sigma());
         match self.settings.azimuth_source {
             AzimuthSource::Compass => match compass {
                 Some(c) => Azimuth::new(c.azimuth_rad, c.sigma_rad, Mode::Compass),
@@ -78,6 +78,16 @@ impl HeadingEstimator {
                 ),
             },
         }
+    }
+
+    /// The gyro azimuth's sigma: the bias filter's, which is relative to
+    /// the compass it follows, and what the calibration of that compass
+    /// does not know yet.
+    fn gyro_sigma(&self) -> f64 {
+        self.fusion
+            .filter
+            .sigma_azimuth()
+            .hypot(self.compass.calibration_sigma_rad)
     }
 
     fn fused_mode(&self) -> Mode {
@@ -121,6 +131,7 @@ impl HeadingEstimator {
             steps_complete_ns: self.steps.complete_before_ns().saturating_sub(1),
             mode: fused.mode,
             flags: self.flags(s.invalid || s.gap),
+            calibration: self.calibration.status,
         }
     }
 
@@ -130,7 +141,7 @@ impl HeadingEstimator {
             standstill: self.standstill.still(),
             turning_on_spot: self.on_spot(None, self.turn.angle_rad()),
             pivot: false,
-            calibrated: self.calibration.calibrated,
+            calibrated: self.calibration.fitted_on_this_run(),
             input_invalid,
         }
     }
@@ -197,7 +208,7 @@ impl HeadingEstimator {
         });
         let gyro_mean = stride.map_or(sw.gyro_mean, |st| st.gyro_rad);
         let filter = &self.fusion.filter;
-        let gyro = (gyro_mean, filter.sigma_azimuth());
+        let gyro = (gyro_mean, self.gyro_sigma());
         let pi = core::f64::consts::PI;
         match (self.settings.azimuth_source, compass) {
             (AzimuthSource::Compass, Some((c, s))) => Azimuth::new(c, s, Mode::Compass),
