@@ -76,6 +76,10 @@ pub struct GnssCourseSettings {
     pub misalignment_min_samples: u32,
     /// A course this recent counts for the redundancy number, s.
     pub recent_s: f64,
+    /// Shortest chord between two fixes a course is taken from, for a
+    /// receiver that reports positions only, m (and at least three times
+    /// the fixes' combined accuracy).
+    pub chord_min_length_m: f64,
 }
 
 impl Default for GnssCourseSettings {
@@ -88,6 +92,7 @@ impl Default for GnssCourseSettings {
             estimate_misalignment: true,
             misalignment_min_samples: 30,
             recent_s: 10.0,
+            chord_min_length_m: 15.0,
         }
     }
 }
@@ -319,6 +324,20 @@ pub struct CourseInput {
     pub course_rad: f64,
     /// Ground speed, m/s.
     pub speed_mps: f64,
+}
+
+/// A GNSS position fix (for the course over ground when the receiver
+/// reports no course of its own).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PositionInput {
+    /// Time of the fix, ns.
+    pub t_ns: u64,
+    /// Latitude, degrees.
+    pub lat_deg: f64,
+    /// Longitude, degrees.
+    pub lon_deg: f64,
+    /// Horizontal accuracy (1-sigma), m.
+    pub hacc_m: f64,
 }
 
 /// Which source carries the azimuth.

@@ -3,9 +3,9 @@
 //! walking direction learnt from it on straight walking.
 
 use super::HeadingEstimator;
-use crate::CourseInput;
 use crate::angles::{wrap_pi, wrap_two_pi};
 use crate::bias::{AzimuthFix, Considered};
+use crate::{CourseInput, PositionInput};
 
 /// GNSS course minus the unit's compass azimuth, averaged on straight
 /// walking (Welford).
@@ -39,11 +39,119 @@ impl Misalignment {
     }
 }
 
+/// Fixes kept for a course from positions.
+const CHORD_FIXES: usize = 64;
+
+/// Longest chord a course from positions is taken over, s.
+const CHORD_MAX_S: f64 = 60.0;
+
+/// Largest turn of the gyro along a chord, rad (5°): a chord is the walking
+/// direction only on a straight line.
+const CHORD_MAX_TURN_RAD: f64 = 0.087;
+
+/// A fix in a local east/north frame, with the gyro azimuth at its time.
+#[derive(Debug, Clone, Copy, Default)]
+struct ChordFix {
+    t_ns: u64,
+    east_m: f64,
+    north_m: f64,
+    hacc_m: f64,
+    gyro_rad: f64,
+}
+
+/// Successive fixes and the course of the chord between them: positions
+/// as an azimuth source, for receivers that report no course. The chord
+/// must be long against the fixes' accuracy (its sigma is their combined
+/// accuracy over its length) and walked straight (the gyro says so).
+/// Chords do not overlap, so that no fix counts twice.
+#[derive(Debug, Clone, Copy)]
+pub(super) struct Chords {
+    origin: Option<(f64, f64)>,
+    fixes: [ChordFix; CHORD_FIXES],
+    len: usize,
+}
+
+impl Default for Chords {
+    fn default() -> Self {
+        Self {
+            origin: None,
+            fixes: [ChordFix::default(); CHORD_FIXES],
+            len: 0,
+        }
+    }
+}
+
+impl Chords {
+    /// A fix; the course of the chord it ends, with its sigma, when there
+    /// is one.
+    fn on_fix(
+        &mut self,
+        fix: &PositionInput,
+        gyro_rad: f64,
+        min_length_m: f64,
+    ) -> Option<(CourseInput, f64)> {
+        const EARTH_RADIUS_M: f64 = 6_371_000.0;
+        if !(fix.lat_deg.is_finite() && fix.lon_deg.is_finite() && fix.hacc_m > 0.0) {
+            return None;
+        }
+        let (lat0, lon0) = *self.origin.get_or_insert((fix.lat_deg, fix.lon_deg));
+        let now = ChordFix {
+            t_ns: fix.t_ns,
+            east_m: (fix.lon_deg - lon0).to_radians() * lat0.to_radians().cos() * EARTH_RADIUS_M,
+            north_m: (fix.lat_deg - lat0).to_radians() * EARTH_RADIUS_M,
+            hacc_m: fix.hacc_m,
+            gyro_rad,
+        };
+        let kept = self.fixes.get(..self.len).unwrap_or_default();
+        // The chord starts at the oldest fix from which on every fix is
+        // recent and the gyro's azimuth stayed within the turn allowed.
+        let first = kept
+            .iter()
+            .rposition(|f| {
+                now.t_ns.saturating_sub(f.t_ns) as f64 * 1e-9 > CHORD_MAX_S
+                    || wrap_pi(now.gyro_rad - f.gyro_rad).abs() > CHORD_MAX_TURN_RAD
+            })
+            .map_or(0, |k| k + 1);
+        let chord = kept.get(first).copied().and_then(|s| {
+            let (de, dn) = (now.east_m - s.east_m, now.north_m - s.north_m);
+            let length = de.hypot(dn);
+            let seconds = now.t_ns.saturating_sub(s.t_ns) as f64 * 1e-9;
+            let sigma = s.hacc_m.hypot(now.hacc_m) / length.max(1e-3);
+            (length >= min_length_m.max(3.0 * s.hacc_m.hypot(now.hacc_m)) && seconds > 0.0).then(
+                || {
+                    (
+                        CourseInput {
+                            t_ns: now.t_ns,
+                            course_rad: wrap_two_pi(de.atan2(dn)),
+                            speed_mps: length / seconds,
+                        },
+                        sigma,
+                    )
+                },
+            )
+        });
+        // What may still start a chord: nothing before the one just ended,
+        // and at most the newest fixes.
+        let keep_from = if chord.is_some() { self.len } else { first };
+        let keep_from = keep_from.max((self.len + 1).saturating_sub(CHORD_FIXES));
+        self.fixes.copy_within(keep_from.min(self.len)..self.len, 0);
+        self.len -= keep_from.min(self.len);
+        if let Some(slot) = self.fixes.get_mut(self.len) {
+            *slot = now;
+            self.len += 1;
+        }
+        chord
+    }
+}
+
 /// The GNSS course in use.
 #[derive(Debug, Clone, Copy, Default)]
 pub(super) struct CourseAiding {
     /// The latest usable course.
     pub(super) latest: Option<CourseInput>,
+    /// Its sigma when it came from positions, rad.
+    pub(super) latest_sigma_rad: Option<f64>,
+    pub(super) chords: Chords,
     pub(super) misalignment: Misalignment,
     /// The last bias update was the course's.
     pub(super) last_update_from_gnss: bool,
@@ -55,6 +163,29 @@ impl HeadingEstimator {
         let g = &self.settings.gnss;
         if g.enabled && course.course_rad.is_finite() && course.speed_mps >= g.min_speed_mps {
             self.course.latest = Some(course);
+            self.course.latest_sigma_rad = None;
+        }
+    }
+
+    /// A GNSS position: with the ones before it, the course over ground of
+    /// a straight chord, for a receiver that reports no course (used at
+    /// the next steps like one that does).
+    pub fn on_position(&mut self, fix: PositionInput) {
+        let g = &self.settings.gnss;
+        if !g.enabled {
+            return;
+        }
+        // The last window's mean: the hip's sway averaged out.
+        let gyro = self
+            .windows
+            .history
+            .back(0)
+            .map_or(self.motion.pure_gyro_rad, |r| r.pure_rad);
+        if let Some((course, sigma)) = self.course.chords.on_fix(&fix, gyro, g.chord_min_length_m)
+            && course.speed_mps >= g.min_speed_mps
+        {
+            self.course.latest = Some(course);
+            self.course.latest_sigma_rad = Some(sigma.max(g.min_course_sigma_deg.to_radians()));
         }
     }
 
@@ -71,6 +202,9 @@ impl HeadingEstimator {
     }
 
     pub(super) fn course_sigma(&self, course: &CourseInput) -> f64 {
+        if let Some(sigma) = self.course.latest_sigma_rad {
+            return sigma;
+        }
         let g = &self.settings.gnss;
         (g.speed_sigma_mps / course.speed_mps.max(0.1)).max(g.min_course_sigma_deg.to_radians())
     }
@@ -124,6 +258,56 @@ impl HeadingEstimator {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    fn fix(t_s: f64, north_m: f64, east_m: f64) -> PositionInput {
+        PositionInput {
+            t_ns: (t_s * 1e9) as u64,
+            lat_deg: 46.5 + north_m / 111_195.0,
+            lon_deg: 6.5 + east_m / (111_195.0 * 46.5f64.to_radians().cos()),
+            hacc_m: 2.0,
+        }
+    }
+
+    #[test]
+    fn a_straight_chord_gives_its_course_and_a_turn_none() {
+        let mut chords = Chords::default();
+        // North-east at 1.3 m/s, the gyro steady.
+        let mut course = None;
+        for k in 0..20 {
+            let d = 1.3 * f64::from(k);
+            if let Some(c) = chords.on_fix(
+                &fix(
+                    f64::from(k),
+                    d * core::f64::consts::FRAC_1_SQRT_2,
+                    d * core::f64::consts::FRAC_1_SQRT_2,
+                ),
+                0.2,
+                15.0,
+            ) {
+                course = Some(c);
+                break;
+            }
+        }
+        let (c, sigma) = course.expect("a 15 m straight chord");
+        assert!((c.course_rad - 45f64.to_radians()).abs() < 0.01, "{c:?}");
+        assert!((c.speed_mps - 1.3).abs() < 0.05, "{c:?}");
+        // Its sigma: the two fixes' accuracy over the chord's length.
+        assert!(
+            sigma > 2.0 * 2f64.sqrt() / 25.0 && sigma < 2.0 * 2f64.sqrt() / 15.0,
+            "{sigma}"
+        );
+        // Then a walk that turns all along: no chord.
+        let mut chords = Chords::default();
+        for k in 0..40 {
+            let d = 1.3 * f64::from(k);
+            let turned = 0.05 * f64::from(k);
+            assert!(
+                chords
+                    .on_fix(&fix(f64::from(k), d, 0.0), turned, 15.0)
+                    .is_none()
+            );
+        }
+    }
 
     #[test]
     fn misalignment_applies_only_when_significant() {
