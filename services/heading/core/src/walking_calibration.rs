@@ -118,88 +118,109 @@ impl Default for WalkingCalibrationSettings {
 impl WalkingCalibrationSettings {
     /// Checks every range.
     pub fn validate(&self) -> Result<(), crate::SettingsError> {
-        use crate::SettingsError::OutOfRange;
-        let checks: [(&'static str, f64, f64, f64, &'static str); 10] = [
-            (
-                "walking_calibration.steady_threshold_ut",
-                self.steady_threshold_ut,
-                0.1,
-                100.0,
-                "0.1..100",
-            ),
-            (
-                "walking_calibration.hard_iron_prior_ut",
-                self.hard_iron_prior_ut,
-                0.1,
-                500.0,
-                "0.1..500",
-            ),
-            (
-                "walking_calibration.soft_iron_prior_pct",
-                self.soft_iron_prior_pct,
-                0.1,
-                50.0,
-                "0.1..50",
-            ),
-            (
-                "walking_calibration.window_noise_ut",
-                self.window_noise_ut,
-                0.01,
-                20.0,
-                "0.01..20",
-            ),
-            (
-                "walking_calibration.gyro_scale_pct",
-                self.gyro_scale_pct,
-                0.0,
-                20.0,
-                "0..20",
-            ),
-            (
-                "walking_calibration.bias_correlation_s",
-                self.bias_correlation_s,
-                1.0,
-                3600.0,
-                "1..3600",
-            ),
-            (
-                "walking_calibration.field_sigma_pct",
-                self.field_sigma_pct,
-                0.1,
-                100.0,
-                "0.1..100",
-            ),
-            (
-                "walking_calibration.calibrated_sigma_deg",
-                self.calibrated_sigma_deg,
-                0.1,
-                30.0,
-                "0.1..30",
-            ),
-            (
-                "walking_calibration.gate_chi2",
-                self.gate_chi2,
-                2.0,
-                1000.0,
-                "2..1000",
-            ),
-            (
-                "walking_calibration.vertical_threshold_ut",
-                self.vertical_threshold_ut,
-                0.1,
-                100.0,
-                "0.1..100",
-            ),
-        ];
-        for (name, value, low, high, range) in checks {
-            if !(value >= low && value <= high) {
-                return Err(OutOfRange(name, range));
-            }
-        }
+        self.validate_model()?;
+        self.validate_tests()
+    }
+
+    /// The prior and the noise model.
+    fn validate_model(&self) -> Result<(), crate::SettingsError> {
+        check(
+            "walking_calibration.hard_iron_prior_ut",
+            self.hard_iron_prior_ut,
+            0.1,
+            500.0,
+            "0.1..500",
+        )?;
+        check(
+            "walking_calibration.soft_iron_prior_pct",
+            self.soft_iron_prior_pct,
+            0.1,
+            50.0,
+            "0.1..50",
+        )?;
+        check(
+            "walking_calibration.window_noise_ut",
+            self.window_noise_ut,
+            0.01,
+            20.0,
+            "0.01..20",
+        )?;
+        check(
+            "walking_calibration.gyro_scale_pct",
+            self.gyro_scale_pct,
+            0.0,
+            20.0,
+            "0..20",
+        )?;
+        check(
+            "walking_calibration.bias_correlation_s",
+            self.bias_correlation_s,
+            1.0,
+            3600.0,
+            "1..3600",
+        )?;
+        check(
+            "walking_calibration.field_sigma_pct",
+            self.field_sigma_pct,
+            0.1,
+            100.0,
+            "0.1..100",
+        )?;
+        Ok(())
+    }
+
+    /// What the fit's tests judge by.
+    fn validate_tests(&self) -> Result<(), crate::SettingsError> {
+        check(
+            "walking_calibration.calibrated_sigma_deg",
+            self.calibrated_sigma_deg,
+            0.1,
+            30.0,
+            "0.1..30",
+        )?;
+        check(
+            "walking_calibration.gate_chi2",
+            self.gate_chi2,
+            2.0,
+            1000.0,
+            "2..1000",
+        )?;
+        check(
+            "walking_calibration.vertical_threshold_ut",
+            self.vertical_threshold_ut,
+            0.1,
+            100.0,
+            "0.1..100",
+        )?;
+        check(
+            "walking_calibration.steady_threshold_ut",
+            self.steady_threshold_ut,
+            0.1,
+            100.0,
+            "0.1..100",
+        )?;
         if self.max_refusals == 0 {
-            return Err(OutOfRange("walking_calibration.max_refusals", ">= 1"));
+            return Err(crate::SettingsError::OutOfRange(
+                "walking_calibration.max_refusals",
+                ">= 1",
+            ));
         }
         Ok(())
+    }
+}
+
+/// `value` within [low, high], or the setting `name` is out of `range`.
+fn check(
+    name: &'static str,
+    value: f64,
+    low: f64,
+    high: f64,
+    range: &'static str,
+) -> Result<(), crate::SettingsError> {
+    if value >= low && value <= high {
+        Ok(())
+    } else {
+        Err(crate::SettingsError::OutOfRange(name, range))
     }
 }
 
