@@ -64,6 +64,7 @@ fn fields(path: &str) -> Option<Fields> {
         "sim.baro" => Fields::of::<sim::BaroSettings>(),
         "sim.gnss" => Fields::of::<sim::GnssSettings>(),
         "sim.temperature" => Fields::of::<sim::TemperatureSettings>(),
+        "sim.variation" => Fields::of::<sim::UnitVariation>(),
         "heading" => Fields::of::<heading::HeadingSettings>(),
         "heading.calibration" => Fields::of::<heading::HorizontalCalibration>(),
         "heading.iron" => Fields::of::<heading::IronCalibration>(),

@@ -32,6 +32,7 @@ mod sensors;
 mod settings;
 mod smooth;
 mod truth;
+mod variation;
 
 pub use scenario::Scenario;
 pub use settings::{
@@ -39,6 +40,9 @@ pub use settings::{
     MountingSettings, RouteSettings, SimSettings, TemperatureSettings,
 };
 pub use truth::{Activity, STEPS_HEADER, TRUTH_HEADER, TruthState, TruthStep, TruthWriter};
+pub use variation::{
+    Drawn, DrawnReceiver, DrawnUnit, DrawnWalker, STEP_LENGTH_PER_HEIGHT, UnitVariation,
+};
 
 use gait::Gait;
 use gnss::{LocalFrame, Receiver};
@@ -105,6 +109,12 @@ pub struct SensorTruth {
     pub soft_iron: [[f64; 3]; 3],
     /// Magnetometer axes against the body axes, (roll, pitch, yaw) degrees.
     pub mag_misalignment_deg: [f64; 3],
+    /// Mounting pitch of the unit on the walker (nose up positive), degrees.
+    pub mounting_pitch_deg: f64,
+    /// Mounting roll (right side down positive), degrees.
+    pub mounting_roll_deg: f64,
+    /// Yaw of the unit's x axis against the walking direction, degrees.
+    pub mounting_yaw_deg: f64,
     /// Earth field, NED, µT.
     pub earth_field_ned_ut: [f64; 3],
     /// Gravity magnitude used, m/s².
@@ -402,7 +412,11 @@ impl Sensors {
 pub struct Simulator {
     scenario: Scenario,
     seed: u64,
+    /// As given.
     settings: SimSettings,
+    /// In force: as given, with the scenario's and the seed's draws in place.
+    in_force: SimSettings,
+    drawn: Option<Drawn>,
     world: World,
     sensors: Sensors,
     steps: Vec<TruthStep>,
@@ -416,6 +430,23 @@ pub struct Simulator {
     next_gnss_ns: u64,
 }
 
+/// The settings in force for `seed` (checked) and what was drawn for it.
+fn in_force(given: &SimSettings, seed: u64) -> Result<(SimSettings, Option<Drawn>), SimError> {
+    if !given.variation.enabled {
+        return Ok((given.clone(), None));
+    }
+    let drawn = given.variation.draw(seed);
+    let settings = drawn.apply(given);
+    settings.validate().map_err(|e| match e {
+        SimError::InvalidSetting { name, reason } => SimError::InvalidSetting {
+            name,
+            reason: format!("{reason} (as [sim.variation] drew it for seed {seed})"),
+        },
+        other => other,
+    })?;
+    Ok((settings, Some(drawn)))
+}
+
 /// Nanoseconds of one period at `rate_hz` (rounded).
 fn period_ns(rate_hz: f64) -> u64 {
     (1e9 / rate_hz).round().max(1.0) as u64
@@ -423,20 +454,28 @@ fn period_ns(rate_hz: f64) -> u64 {
 
 impl Simulator {
     /// Lays out the scenario and draws every per-run parameter from `seed`.
-    pub fn new(scenario: Scenario, settings: &SimSettings, seed: u64) -> Result<Self, SimError> {
-        settings.validate()?;
-        let world = World::new(scenario, settings, seed)?;
+    pub fn new(scenario: Scenario, given: &SimSettings, seed: u64) -> Result<Self, SimError> {
+        given.validate()?;
+        let (settings, drawn) = in_force(given, seed)?;
+        let world = World::new(scenario, &settings, seed)?;
         let steps = world.true_steps();
         let period = period_ns(settings.rate_hz);
         let samples = ((world.timeline.end_t * 1e9) / period as f64)
             .ceil()
             .max(1.0) as u64;
+        let mut sensors = Sensors::new(&settings, seed);
+        if let Some(d) = &drawn {
+            let unit = &d.unit;
+            sensors
+                .gyro
+                .set_unit(unit.gyro_turn_on_bias_dps, unit.gyro_scale_factor_pct);
+        }
         Ok(Self {
             scenario,
             seed,
-            settings: settings.clone(),
+            settings: given.clone(),
             world,
-            sensors: Sensors::new(settings, seed),
+            sensors,
             steps,
             period_ns: period,
             samples,
@@ -446,27 +485,36 @@ impl Simulator {
             next_baro_ns: 0,
             gnss_period_ns: period_ns(settings.gnss.rate_hz),
             next_gnss_ns: 0,
+            in_force: settings,
+            drawn,
         })
     }
 
-    /// What a recording of this run says about itself.
+    /// What a recording of this run says about itself: the run, its
+    /// reference and, when drawn, the true unit, walker and receiver.
     pub fn metadata(&self) -> Metadata {
-        let s = &self.settings;
+        let s = &self.in_force;
+        let mut entries = vec![
+            ("source".into(), "pns-sim".into()),
+            ("scenario".into(), self.scenario.name().into()),
+            ("seed".into(), self.seed.to_string()),
+            ("rate_hz".into(), s.rate_hz.to_string()),
+            ("declination_deg".into(), s.mag.declination_deg.to_string()),
+            ("reference_lat_deg".into(), s.reference_lat_deg.to_string()),
+            ("reference_lon_deg".into(), s.reference_lon_deg.to_string()),
+            ("reference_alt_m".into(), s.reference_alt_m.to_string()),
+            (
+                "calibration_turn".into(),
+                s.route.calibration_turn.to_string(),
+            ),
+        ];
+        entries.extend(self.drawn.iter().flat_map(Drawn::metadata));
         Metadata {
             declination_deg: Some(s.mag.declination_deg),
             reference_lat_deg: Some(s.reference_lat_deg),
             reference_lon_deg: Some(s.reference_lon_deg),
             reference_alt_m: Some(s.reference_alt_m),
-            entries: vec![
-                ("source".into(), "pns-sim".into()),
-                ("scenario".into(), self.scenario.name().into()),
-                ("seed".into(), self.seed.to_string()),
-                ("rate_hz".into(), s.rate_hz.to_string()),
-                ("declination_deg".into(), s.mag.declination_deg.to_string()),
-                ("reference_lat_deg".into(), s.reference_lat_deg.to_string()),
-                ("reference_lon_deg".into(), s.reference_lon_deg.to_string()),
-                ("reference_alt_m".into(), s.reference_alt_m.to_string()),
-            ],
+            entries,
         }
     }
 
@@ -482,7 +530,7 @@ impl Simulator {
 
     /// Period of the truth.csv rows, ns (from `truth_rate_hz`).
     pub fn truth_period_ns(&self) -> u64 {
-        period_ns(self.settings.truth_rate_hz)
+        period_ns(self.in_force.truth_rate_hz)
     }
 
     /// A [`TruthWriter`] with truth rows at this run's `truth_rate_hz`.
@@ -505,9 +553,21 @@ impl Simulator {
         self.scenario
     }
 
-    /// The settings in use.
+    /// The settings as given to [`Simulator::new`].
     pub fn settings(&self) -> &SimSettings {
         &self.settings
+    }
+
+    /// The settings in force: as given, with what the scenario fixes and
+    /// what was drawn for the seed in place (the truth of every setting).
+    pub fn settings_in_force(&self) -> &SimSettings {
+        &self.in_force
+    }
+
+    /// The unit, walker and receiver drawn for this seed; `None` when
+    /// `variation.enabled` is false (the fixed settings are in force).
+    pub fn drawn(&self) -> Option<&Drawn> {
+        self.drawn.as_ref()
     }
 
     /// The sensor parameters drawn for this run (what calibrations should find).
@@ -526,7 +586,10 @@ impl Simulator {
             accel_bias_mps2: v(&self.sensors.accel.bias),
             hard_iron_ut: v(&self.sensors.mag.hard_iron),
             soft_iron: rows(&self.sensors.mag.soft_iron),
-            mag_misalignment_deg: self.settings.mag.misalignment_deg,
+            mag_misalignment_deg: self.in_force.mag.misalignment_deg,
+            mounting_pitch_deg: self.in_force.mounting.pitch_deg,
+            mounting_roll_deg: self.in_force.mounting.roll_deg,
+            mounting_yaw_deg: self.in_force.mounting.yaw_misalignment_deg,
             earth_field_ned_ut: v(&self.world.earth_field_ned),
             gravity_mps2: self.world.gravity,
             earth_rate_ned_radps: v(&self.world.earth_rate_ned),
@@ -601,12 +664,12 @@ impl Simulator {
     /// A barometer reading at height `up_m` over the reference when one is
     /// due at `t_ns`.
     fn baro_at(&mut self, t_ns: u64, t: f64, up_m: f64) -> Option<f64> {
-        if self.settings.baro.enabled && t_ns >= self.next_baro_ns {
+        if self.in_force.baro.enabled && t_ns >= self.next_baro_ns {
             self.next_baro_ns = self.next_baro_ns.saturating_add(self.baro_period_ns);
             Some(
                 self.sensors
                     .baro
-                    .measure(t, self.settings.reference_alt_m + up_m),
+                    .measure(t, self.in_force.reference_alt_m + up_m),
             )
         } else {
             None

@@ -33,6 +33,12 @@ pub(crate) enum Stream {
     Temperature,
     /// Dipole layout (seeded by the environment seed, not the run seed).
     Environment,
+    /// The sensor unit drawn per seed (`variation`).
+    Unit,
+    /// The walker drawn per seed.
+    Walker,
+    /// The GNSS receiver drawn per seed.
+    Receiver,
 }
 
 /// One SplitMix64 step.

@@ -51,6 +51,15 @@ impl Gyro {
         }
     }
 
+    /// Puts a drawn unit's turn-on bias (°/s) and scale-factor errors (%)
+    /// in place of the ones drawn from the gyro settings; the cross-axis
+    /// terms stay.
+    pub(crate) fn set_unit(&mut self, turn_on_bias_dps: [f64; 3], scale_factor_pct: [f64; 3]) {
+        self.turn_on_bias = Vector3::from(turn_on_bias_dps.map(f64::to_radians));
+        self.gain
+            .set_diagonal(&Vector3::from(scale_factor_pct.map(|k| 1.0 + k / 100.0)));
+    }
+
     /// Bias now, at `delta_temp_c` from the start temperature, rad/s.
     pub(crate) fn bias(&self, delta_temp_c: f64) -> Vector3<f64> {
         let [x, y, z] = &self.walk;

@@ -2,6 +2,7 @@
 //! defaults and `validate()`.
 
 use super::SimError;
+use crate::variation::UnitVariation;
 
 /// Everything the simulator can be told. `Default` is a realistic belt-worn
 /// MEMS unit on an average adult walker near Lausanne.
@@ -25,22 +26,26 @@ pub struct SimSettings {
     pub reference_alt_m: f64,
     /// Route shape: standstills, calibration turn, scenario sizes.
     pub route: RouteSettings,
-    /// The walker: speed, cadence, variability, impacts, sway.
+    /// The walker: speed, cadence, variability, impacts, sway (speed and
+    /// cadence drawn per seed while `variation.enabled`).
     pub gait: GaitSettings,
-    /// How the unit sits on the belt.
+    /// How the unit sits on the belt (pitch and roll drawn per seed while `variation.enabled`).
     pub mounting: MountingSettings,
-    /// Gyroscope errors.
+    /// Gyroscope errors (turn-on bias and scale factors drawn by `variation` while enabled).
     pub gyro: GyroSettings,
     /// Accelerometer errors.
     pub accel: AccelSettings,
-    /// Earth field, environment disturbances and magnetometer errors.
+    /// Earth field, environment disturbances and magnetometer errors (hard
+    /// iron, soft iron and misalignment drawn per seed while `variation.enabled`).
     pub mag: MagSettings,
     /// Barometer.
     pub baro: BaroSettings,
-    /// GNSS receiver.
+    /// GNSS receiver (sigmas and correlation time drawn per seed while `variation.enabled`).
     pub gnss: GnssSettings,
     /// Sensor temperature.
     pub temperature: TemperatureSettings,
+    /// A unit, walker and GNSS receiver of their own for every seed.
+    pub variation: UnitVariation,
 }
 
 impl Default for SimSettings {
@@ -60,6 +65,7 @@ impl Default for SimSettings {
             baro: BaroSettings::default(),
             gnss: GnssSettings::default(),
             temperature: TemperatureSettings::default(),
+            variation: UnitVariation::default(),
         }
     }
 }
@@ -486,7 +492,7 @@ impl Default for TemperatureSettings {
 }
 
 /// Checks one value: finite and inside `[min, max]`.
-fn in_range(name: &'static str, value: f64, min: f64, max: f64) -> Result<(), SimError> {
+pub(crate) fn in_range(name: &'static str, value: f64, min: f64, max: f64) -> Result<(), SimError> {
     if value.is_finite() && value >= min && value <= max {
         Ok(())
     } else {
@@ -526,7 +532,8 @@ impl SimSettings {
         self.mag.validate()?;
         self.baro.validate(self.rate_hz)?;
         self.gnss.validate(self.rate_hz)?;
-        self.temperature.validate()
+        self.temperature.validate()?;
+        self.variation.validate()
     }
 }
 

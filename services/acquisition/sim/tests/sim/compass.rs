@@ -4,10 +4,11 @@
 
 use pns_sim::{Activity, Scenario, SimOutput, SimSettings, Simulator};
 
-/// Iron-free, disturbance-free, noise-free sensors (mounting offsets and
-/// sway kept).
+/// Iron-free, disturbance-free, noise-free sensors (the fixed mounting
+/// offsets and sway kept; no unit drawn per seed).
 fn clean() -> SimSettings {
     let mut s = SimSettings::default();
+    s.variation.enabled = false;
     s.mag.hard_iron_ut = [0.0; 3];
     s.mag.soft_iron = [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]];
     s.mag.noise_ut = 0.0;

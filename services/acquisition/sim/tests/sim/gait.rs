@@ -8,6 +8,7 @@ use pns_sim::{Activity, Scenario, SimOutput, SimSettings, Simulator};
 /// Perfect inertial sensors.
 fn perfect(rate_hz: f64) -> SimSettings {
     let mut s = SimSettings::default();
+    s.variation.enabled = false;
     s.rate_hz = rate_hz;
     s.accel.noise_mps2 = 0.0;
     s.accel.bias_std_mps2 = 0.0;

@@ -1,6 +1,6 @@
 //! At rest: gravity, gyro bias, and the Earth field through the iron model.
 
-use nalgebra::{Matrix3, Vector3};
+use nalgebra::Vector3;
 use pns_sim::{Activity, Scenario, SimOutput, SimSettings, Simulator};
 
 fn rest(scenario: Scenario, settings: &SimSettings, seed: u64) -> (Simulator, Vec<SimOutput>) {
@@ -84,11 +84,7 @@ fn at_rest_the_calibrated_magnetometer_has_the_configured_inclination_and_intens
     let settings = SimSettings::default();
     for scenario in Scenario::ALL {
         let (sim, rows) = rest(scenario, &settings, 9);
-        let truth = sim.sensor_truth();
-        let soft = Matrix3::from(truth.soft_iron).transpose();
-        let hard = Vector3::from(truth.hard_iron_ut);
-        let inv = soft.try_inverse().unwrap();
-        let m = inv * (mean3(&rows, |r| r.sample.mag_ut) - hard);
+        let m = crate::calibrated(&sim.sensor_truth(), mean3(&rows, |r| r.sample.mag_ut));
         let down = -mean3(&rows, |r| r.sample.acc_mps2).normalize();
         let inclination = (m.dot(&down) / m.norm()).asin().to_degrees();
         // indoors the start is in a disturbed building: compare with the total field there

@@ -195,6 +195,7 @@ fn cadence_is_about_1_8_hz_with_the_configured_variability() {
 #[test]
 fn the_calibration_turn_is_two_slow_turns_on_the_spot() {
     let mut clean = SimSettings::default();
+    clean.variation.enabled = false;
     clean.gyro.scale_factor_std_pct = 0.0;
     clean.gyro.cross_axis_std_pct = 0.0;
     clean.gyro.turn_on_bias_std_dps = 0.0;

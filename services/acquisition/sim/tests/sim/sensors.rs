@@ -1,7 +1,7 @@
 //! GNSS, barometer, temperature and the magnetic environment.
 
 use super::run;
-use nalgebra::{Matrix3, Rotation3, Vector3};
+use nalgebra::{Rotation3, Vector3};
 use pns_sim::{Activity, Scenario, SimOutput, SimSettings};
 
 const LAT0: f64 = 46.5191;
@@ -231,9 +231,6 @@ fn the_magnetometer_sees_exactly_earth_plus_disturbance_through_the_iron_model()
     };
     let (sim, rows) = run(Scenario::Indoor, &settings, 2);
     let truth = sim.sensor_truth();
-    let soft = Matrix3::from(truth.soft_iron).transpose();
-    let inv = soft.try_inverse().unwrap();
-    let hard = Vector3::from(truth.hard_iron_ut);
     let earth = Vector3::from(truth.earth_field_ned_ut);
     for o in rows.iter().step_by(13) {
         let r = Rotation3::from_euler_angles(
@@ -241,7 +238,7 @@ fn the_magnetometer_sees_exactly_earth_plus_disturbance_through_the_iron_model()
             o.truth.pitch_deg.to_radians(),
             o.truth.yaw_deg.to_radians(),
         );
-        let body = inv * (Vector3::from(o.sample.mag_ut) - hard);
+        let body = crate::calibrated(&truth, Vector3::from(o.sample.mag_ut));
         let disturbance_ned = r * body - earth;
         assert!((disturbance_ned.norm() - o.truth.disturbance_ut).abs() < 1e-6);
         let [e, n, u] = sim.disturbance_enu_ut(o.truth.east_m, o.truth.north_m, o.truth.up_m);
