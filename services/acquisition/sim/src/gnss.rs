@@ -123,19 +123,24 @@ impl Receiver {
         let (lat, lon, alt) = self
             .frame
             .lla(pos[0] + err_e, pos[1] + err_n, pos[2] + err_u);
+        let fix = GnssFix {
+            vacc_m: vf * hacc,
+            ..GnssFix::position_only(lat, lon, alt, hacc)
+        };
+        // The velocity noise was drawn all the same: positions-only fixes
+        // have the position errors of the fixes with velocity.
+        if !self.settings.velocity {
+            return Some(fix);
+        }
         let speed = ve.hypot(vn);
         Some(GnssFix {
-            lat_deg: lat,
-            lon_deg: lon,
-            alt_m: alt,
-            hacc_m: hacc,
-            vacc_m: vf * hacc,
             speed_mps: speed,
             course_deg: if speed < 0.3 {
                 f64::NAN
             } else {
                 wrap_deg(ve.atan2(vn).to_degrees())
             },
+            ..fix
         })
     }
 }

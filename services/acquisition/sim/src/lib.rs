@@ -507,6 +507,7 @@ impl Simulator {
                 "calibration_turn".into(),
                 s.route.calibration_turn.to_string(),
             ),
+            ("gnss_velocity".into(), s.gnss.velocity.to_string()),
         ];
         entries.extend(self.drawn.iter().flat_map(Drawn::metadata));
         Metadata {

@@ -436,6 +436,9 @@ pub struct GnssSettings {
     pub correlation_time_s: f64,
     /// Vertical error and vacc relative to the horizontal. Default 1.5.
     pub vertical_factor: f64,
+    /// Report speed and course over ground with each fix; false gives
+    /// positions only (speed and course NaN, as many receivers' logs). Default true.
+    pub velocity: bool,
     /// Velocity noise per horizontal axis (1σ), m/s. Default 0.1.
     pub speed_noise_mps: f64,
     /// Jitter of the reported accuracy (1σ), %. Default 10.
@@ -454,6 +457,7 @@ impl Default for GnssSettings {
             white_sigma_m: 0.5,
             correlation_time_s: 30.0,
             vertical_factor: 1.5,
+            velocity: true,
             speed_noise_mps: 0.1,
             hacc_jitter_pct: 10.0,
             reacquisition_s: 5.0,

@@ -131,6 +131,33 @@ fn gnss_speed_and_course_follow_the_walk() {
     assert!(moving.1 as f64 > 0.95 * moving.0 as f64, "{moving:?}");
 }
 
+#[test]
+fn positions_only_fixes_have_no_speed_or_course_and_the_same_positions() {
+    let with = SimSettings::default();
+    let mut without = with.clone();
+    without.gnss.velocity = false;
+    let (_, a) = run(Scenario::Stadium, &with, 6);
+    let (_, b) = run(Scenario::Stadium, &without, 6);
+    let mut fixes = 0;
+    for (x, y) in a.iter().zip(&b) {
+        assert_eq!(x.sample.acc_mps2, y.sample.acc_mps2);
+        match (x.sample.gnss, y.sample.gnss) {
+            (Some(f), Some(g)) => {
+                assert_eq!(
+                    (f.lat_deg, f.lon_deg, f.alt_m),
+                    (g.lat_deg, g.lon_deg, g.alt_m)
+                );
+                assert_eq!((f.hacc_m, f.vacc_m), (g.hacc_m, g.vacc_m));
+                assert!(g.speed_mps.is_nan() && g.course_deg.is_nan(), "{g:?}");
+                fixes += 1;
+            }
+            (None, None) => {}
+            other => panic!("fixes differ at {} ns: {other:?}", x.sample.t_ns),
+        }
+    }
+    assert!(fixes > 500, "{fixes} fixes");
+}
+
 /// Inverse of the standard atmosphere used by the simulator.
 fn baro_height(p: f64) -> f64 {
     (1.0 - (p / 101_325.0).powf(1.0 / 5.255_88)) / 2.255_77e-5
