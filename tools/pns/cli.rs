@@ -69,7 +69,7 @@ pub struct RunArgs {
     /// Shared options.
     #[command(flatten)]
     pub system: SystemArgs,
-    /// Sensor source: sim:stadium | sim:urban | sim:indoor | replay:FILE | recording:FILE.pnsrec | live (IIO + GNSS of [live]).
+    /// Sensor source: sim:stadium | sim:urban | sim:indoor | sim:commute | replay:FILE | recording:FILE.pnsrec | live (IIO + GNSS of [live]).
     #[arg(long, default_value = "sim:stadium")]
     pub source: String,
     /// Seed of the simulator.
@@ -121,7 +121,8 @@ pub struct ReplayArgs {
 /// `pns sim`.
 #[derive(Debug, Clone, Args)]
 pub struct SimArgs {
-    /// stadium, urban or indoor.
+    /// stadium, urban, indoor or commute (urban without a calibration turn,
+    /// GNSS positions only).
     #[arg(long)]
     pub scenario: String,
     /// Output directory.

@@ -69,10 +69,10 @@ impl SourceSpec {
                     SourceSpec::Replay { path }
                 })
             }
-            _ => Err(err(
-                "expected sim:NAME (stadium, urban, indoor), replay:FILE, recording:FILE.pnsrec or live"
-                    .to_owned(),
-            )),
+            _ => Err(err(format!(
+                "expected sim:NAME ({}), replay:FILE, recording:FILE.pnsrec or live",
+                Scenario::ALL.map(Scenario::name).join(", ")
+            ))),
         }
     }
 

@@ -220,7 +220,7 @@ impl World {
             let earth_dir_enu =
                 Vector3::new(earth_field_ned.y, earth_field_ned.x, -earth_field_ned.z).normalize();
             let mut env_rng = stream(
-                mag.environment_seed ^ (scenario as u64) << 56,
+                mag.environment_seed ^ (scenario.place() as u64) << 56,
                 Stream::Environment,
             );
             Environment::generate(
@@ -456,7 +456,7 @@ impl Simulator {
     /// Lays out the scenario and draws every per-run parameter from `seed`.
     pub fn new(scenario: Scenario, given: &SimSettings, seed: u64) -> Result<Self, SimError> {
         given.validate()?;
-        let (settings, drawn) = in_force(given, seed)?;
+        let (settings, drawn) = in_force(&scenario.settings(given), seed)?;
         let world = World::new(scenario, &settings, seed)?;
         let steps = world.true_steps();
         let period = period_ns(settings.rate_hz);

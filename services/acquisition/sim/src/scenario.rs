@@ -1,4 +1,4 @@
-//! The three code-defined walks and what each place is like (GNSS sky,
+//! The four code-defined walks and what each place is like (GNSS sky,
 //! magnetic dipoles).
 
 use crate::SimError;
@@ -25,11 +25,21 @@ pub enum Scenario {
     /// Corridors, one floor up a staircase and back, strongly disturbed
     /// field, no GNSS at all.
     Indoor,
+    /// The urban walk as a commuter does it: switched on and walked, no
+    /// calibration turn whatever `route.calibration_turn` says, and a
+    /// receiver that reports positions only (no speed, no course). The same
+    /// streets and parked cars as `urban`.
+    Commute,
 }
 
 impl Scenario {
     /// Every scenario, in a stable order.
-    pub const ALL: [Scenario; 3] = [Scenario::Stadium, Scenario::Urban, Scenario::Indoor];
+    pub const ALL: [Scenario; 4] = [
+        Scenario::Stadium,
+        Scenario::Urban,
+        Scenario::Indoor,
+        Scenario::Commute,
+    ];
 
     /// The lower-case name used on command lines and in metadata.
     pub fn name(self) -> &'static str {
@@ -37,6 +47,37 @@ impl Scenario {
             Scenario::Stadium => "stadium",
             Scenario::Urban => "urban",
             Scenario::Indoor => "indoor",
+            Scenario::Commute => "commute",
+        }
+    }
+
+    /// The calibration turn when the scenario decides it; `None` when
+    /// `route.calibration_turn` does.
+    pub fn calibration_turn(self) -> Option<bool> {
+        match self {
+            Scenario::Commute => Some(false),
+            Scenario::Stadium | Scenario::Urban | Scenario::Indoor => None,
+        }
+    }
+
+    /// `settings` with what the scenario fixes in place (the commute's
+    /// missing calibration turn and positions-only GNSS).
+    pub fn settings(self, settings: &SimSettings) -> SimSettings {
+        let mut s = settings.clone();
+        if let Some(turn) = self.calibration_turn() {
+            s.route.calibration_turn = turn;
+        }
+        if self == Scenario::Commute {
+            s.gnss.velocity = false;
+        }
+        s
+    }
+
+    /// The place walked (whose magnetic objects the run meets).
+    pub(crate) fn place(self) -> Scenario {
+        match self {
+            Scenario::Commute => Scenario::Urban,
+            other => other,
         }
     }
 }
@@ -333,7 +374,7 @@ impl Scenario {
     pub(crate) fn plan(self, settings: &SimSettings) -> Plan {
         match self {
             Scenario::Stadium => stadium(settings),
-            Scenario::Urban => urban(settings),
+            Scenario::Urban | Scenario::Commute => urban(settings),
             Scenario::Indoor => indoor(settings),
         }
     }

@@ -202,7 +202,10 @@ fn the_calibration_turn_is_two_slow_turns_on_the_spot() {
     clean.gyro.bias_instability_dps = 0.0;
     clean.gyro.temperature_coeff_dps_per_c = 0.0;
     for (settings, tolerance_deg) in [(clean, 0.5_f64), (SimSettings::default(), 45.0)] {
-        for scenario in Scenario::ALL {
+        let turning = Scenario::ALL
+            .into_iter()
+            .filter(|s| s.calibration_turn() != Some(false));
+        for scenario in turning {
             let sim = Simulator::new(scenario, &settings, 8).unwrap();
             let rows: Vec<SimOutput> = sim
                 .clone()
@@ -292,6 +295,59 @@ fn without_the_calibration_turn_the_walk_starts_after_the_standstill() {
     assert!((t - 4.0).abs() < 0.05, "{t}");
     let s = sim.true_steps().first().unwrap();
     assert!(s.t_ns > 4_300_000_000 && s.t_ns < 5_000_000_000);
+}
+
+#[test]
+fn commute_is_the_urban_walk_switched_on_and_walked_with_positions_only() {
+    // The settings ask for a calibration turn; the commute has none.
+    let settings = SimSettings::default();
+    assert!(settings.route.calibration_turn && settings.gnss.velocity);
+    let (sim, rows) = run(Scenario::Commute, &settings, 3);
+    let urban = Simulator::new(Scenario::Urban, &settings, 3).unwrap();
+    assert_eq!(sim.route_length_m(), urban.route_length_m());
+    assert!(
+        rows.iter()
+            .all(|o| o.truth.activity != Activity::TurningOnSpot)
+    );
+    assert!(sim.true_steps().iter().all(|s| !s.in_place));
+    let first_move = rows
+        .iter()
+        .position(|o| o.truth.activity != Activity::Standing)
+        .unwrap();
+    let t = rows[first_move].truth.t_ns as f64 * 1e-9;
+    assert!((t - settings.route.start_standstill_s).abs() < 0.05, "{t}");
+    // Fixes, but none with a speed or a course.
+    let fixes: Vec<_> = rows.iter().filter_map(|o| o.sample.gnss).collect();
+    assert!(fixes.len() > 600, "{} fixes", fixes.len());
+    assert!(
+        fixes
+            .iter()
+            .all(|f| f.course_deg.is_nan() && f.speed_mps.is_nan() && f.hacc_m > 0.0)
+    );
+    // The same streets and the same parked cars as urban (to rounding: the
+    // urban route's heading has the calibration turns' 720° in it).
+    for o in rows.iter().step_by(997) {
+        let (e, n, u) = (o.truth.east_m, o.truth.north_m, o.truth.up_m);
+        let [a, b] = [&sim, &urban].map(|s| s.disturbance_enu_ut(e, n, u));
+        let diff = a
+            .iter()
+            .zip(&b)
+            .map(|(x, y)| (x - y).abs())
+            .fold(0.0, f64::max);
+        assert!(diff < 1e-9 * (1.0 + a[0].abs()), "{a:?} vs {b:?}");
+    }
+    let in_force = sim.settings_in_force();
+    assert!(!in_force.route.calibration_turn && !in_force.gnss.velocity);
+    let get = |k: &str| {
+        let m = sim.metadata();
+        m.entries
+            .iter()
+            .find(|(key, _)| key == k)
+            .map(|(_, v)| v.clone())
+    };
+    assert_eq!(get("calibration_turn").as_deref(), Some("false"));
+    assert_eq!(get("gnss_velocity").as_deref(), Some("false"));
+    assert_eq!(get("scenario").as_deref(), Some("commute"));
 }
 
 #[test]

@@ -58,9 +58,10 @@ fn scenario_names_parse_and_print() {
         assert_eq!(s.to_string().parse::<Scenario>().unwrap(), s);
     }
     assert_eq!("Stadium".parse::<Scenario>().unwrap(), Scenario::Stadium);
+    assert_eq!("commute".parse::<Scenario>().unwrap(), Scenario::Commute);
     let err = "moon".parse::<Scenario>().unwrap_err().to_string();
     assert!(
-        err.contains("moon") && err.contains("stadium, urban, indoor"),
+        err.contains("moon") && err.contains("stadium, urban, indoor, commute"),
         "{err}"
     );
 }
