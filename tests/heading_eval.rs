@@ -7,6 +7,7 @@
     clippy::indexing_slicing
 )]
 
+use pns::eval::{TurnArg, cells, run_grid};
 use pns::heading_eval::{Method, evaluate};
 use pns_heading_core::HeadingSettings;
 use pns_sim::{Scenario, SimSettings};
@@ -62,4 +63,31 @@ fn fused_heading_is_no_worse_than_the_compass_where_the_field_is_clean() {
         "stadium: fused {fused:.2}° vs compass {compass:.2}°"
     );
     assert!(fused < 2.5, "stadium: fused {fused:.2}°");
+}
+
+/// `pns eval heading --seeds N` runs its walks on several threads: what it
+/// reports must be what one thread computes, and one simulation shared by
+/// every method must score each as a run of its own does.
+#[test]
+fn the_evaluation_grid_does_not_depend_on_the_thread_count() {
+    let mut sim = SimSettings::default();
+    sim.route.stadium_laps = 1;
+    let heading = HeadingSettings::default();
+    let grid = cells(&[Scenario::Stadium], TurnArg::Both);
+    let one = run_grid(&grid, 1..3, &sim, &heading, 1).unwrap();
+    let three = run_grid(&grid, 1..3, &sim, &heading, 3).unwrap();
+    // Debug text: NaN (a walk that never settled) compares equal to itself.
+    assert_eq!(format!("{one:?}"), format!("{three:?}"));
+    assert_eq!(one.len(), 2);
+    let without_turn = &one[1];
+    assert_eq!(without_turn.len(), Method::ALL.len());
+    let kalman = Method::ALL
+        .iter()
+        .position(|m| *m == Method::Kalman)
+        .unwrap();
+    let scored = without_turn[kalman][1];
+    assert_eq!(scored.seed, 2);
+    sim.route.calibration_turn = false;
+    let (alone, _) = evaluate(Scenario::Stadium, 2, &sim, &heading, Method::Kalman).unwrap();
+    assert_eq!(format!("{:?}", scored.score), format!("{alone:?}"));
 }

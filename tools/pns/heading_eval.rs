@@ -2,13 +2,27 @@
 //! only, gyro only and each fused bias method, side by side, scored against
 //! the simulator's truth. The end point uses the true step lengths so that
 //! only the azimuth differs between the methods.
+//!
+//! A walk is scored on its walking steps (the azimuth of walk each step
+//! carries against the true walking direction at the step): over the whole
+//! walk, and from where an estimator has had its chance to settle, after
+//! [`SETTLED_WALKING_S`] of walking and after [`SETTLED_TURNING_DEG`] of
+//! turning (both counted on the truth).
 
 use pns_acquisition_core::geomag::{CalendarDate, earth_field};
+use pns_acquisition_core::sample::GnssFix;
 use pns_heading_core::angles::wrap_pi;
 use pns_heading_core::{
-    AzimuthSource, BiasMethod, CourseInput, HeadingEstimator, HeadingSettings, ImuInput,
+    AzimuthSource, BiasMethod, CourseInput, HeadingEstimator, HeadingSettings, ImuInput, StepOutput,
 };
-use pns_sim::{Activity, Scenario, SimSettings, Simulator};
+use pns_sim::{Activity, Scenario, SimOutput, SimSettings, Simulator, TruthStep};
+
+/// Walking time (truth) after which a walk counts as settled, s: 3 minutes.
+pub const SETTLED_WALKING_S: f64 = 180.0;
+
+/// Accumulated true turning (walking or on the spot) after which a walk
+/// counts as settled, degrees: every heading seen once.
+pub const SETTLED_TURNING_DEG: f64 = 360.0;
 
 /// One way of making the azimuth.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -69,6 +83,12 @@ pub struct Score {
     pub heading_rms_deg: f64,
     /// Largest azimuth-of-walk error, degrees.
     pub heading_max_deg: f64,
+    /// RMS over the steps after the first [`SETTLED_WALKING_S`] of
+    /// walking, degrees (NaN when the walk is shorter).
+    pub rms_after_walking_deg: f64,
+    /// RMS over the steps after the first [`SETTLED_TURNING_DEG`] of
+    /// turning, degrees (NaN when the walk turns less).
+    pub rms_after_turning_deg: f64,
     /// Share of walking steps whose error is inside 2·sigma.
     pub inside_two_sigma: f64,
     /// End-point error with the true step lengths, m.
@@ -86,6 +106,10 @@ pub struct StepErrors {
     pub errors_rad: Vec<f64>,
     /// Reported 1-sigma, rad.
     pub sigmas_rad: Vec<f64>,
+    /// Walking time (truth) before the step, s.
+    pub walked_s: Vec<f64>,
+    /// Accumulated true turning before the step, degrees.
+    pub turned_deg: Vec<f64>,
 }
 
 /// The World Magnetic Model date of the evaluation (as `[acquisition] wmm_date`).
@@ -99,133 +123,292 @@ pub fn evaluate(
     heading: &HeadingSettings,
     method: Method,
 ) -> Result<(Score, StepErrors), String> {
-    let wmm_date = WMM_DATE;
+    evaluate_methods(scenario, seed, sim_settings, heading, &[method])?
+        .pop()
+        .ok_or_else(|| "no method evaluated".to_owned())
+}
+
+/// Runs every one of `methods` on the same simulated walk (simulated once)
+/// and scores each, in the order given.
+pub fn evaluate_methods(
+    scenario: Scenario,
+    seed: u64,
+    sim_settings: &SimSettings,
+    heading: &HeadingSettings,
+    methods: &[Method],
+) -> Result<Vec<(Score, StepErrors)>, String> {
     let sim = Simulator::new(scenario, sim_settings, seed).map_err(|e| e.to_string())?;
-    let mut settings = method.apply(heading);
-    let metadata = sim.metadata();
-    if let Some(d) = metadata.declination_deg {
-        settings.declination_deg = d;
-    }
-    // As acquisition's session would: the expected field at the reference point.
-    let expected = match (metadata.reference_lat_deg, metadata.reference_lon_deg) {
-        (Some(lat), Some(lon)) => CalendarDate::parse(wmm_date)
-            .and_then(|d| earth_field(lat, lon, metadata.reference_alt_m.unwrap_or(0.0), d)),
-        _ => None,
-    };
+    let mut runs = methods
+        .iter()
+        .map(|m| Run::new(&sim, m.apply(heading)))
+        .collect::<Result<Vec<_>, _>>()?;
     let true_steps = sim.true_steps().to_vec();
-    let mut estimator = HeadingEstimator::new(settings).map_err(|e| e.to_string())?;
-    if let Some(e) = expected {
-        estimator.set_expected_field(e.intensity_ut, e.inclination_deg);
-    }
-    let mut truth_heading = Vec::with_capacity(sim.len());
-    let mut detected = Vec::new();
+    let period_s = sim.sample_period_ns() as f64 * 1e-9;
+    let mut track = TruthTrack::with_capacity(sim.len());
     for output in sim {
-        let s = output.sample;
-        if let Some(fix) = s.gnss
-            && fix.course_deg.is_finite()
-            && fix.speed_mps.is_finite()
-        {
-            estimator.on_course(CourseInput {
-                t_ns: s.t_ns,
-                course_rad: fix.course_deg.to_radians(),
-                speed_mps: fix.speed_mps,
-            });
+        track.push(&output, period_s);
+        for run in &mut runs {
+            run.feed(&output);
         }
-        let walking = matches!(output.truth.activity, Activity::Walking | Activity::Stairs);
-        truth_heading.push((s.t_ns, output.truth.heading_deg.to_radians(), walking));
-        let update = estimator.update(&ImuInput::valid(s.t_ns, s.acc_mps2, s.gyro_radps, s.mag_ut));
-        if let Some(step) = update.step {
-            detected.push(step);
+    }
+    Ok(runs
+        .iter()
+        .map(|run| score(&run.detected, &true_steps, &track))
+        .collect())
+}
+
+/// One estimator on the walk and the steps it detected.
+struct Run {
+    estimator: HeadingEstimator,
+    detected: Vec<StepOutput>,
+}
+
+impl Run {
+    /// An estimator set up as acquisition's session would: the run's
+    /// declination and the expected field at its reference point.
+    fn new(sim: &Simulator, settings: HeadingSettings) -> Result<Self, String> {
+        let mut settings = settings;
+        let metadata = sim.metadata();
+        if let Some(d) = metadata.declination_deg {
+            settings.declination_deg = d;
+        }
+        let expected = match (metadata.reference_lat_deg, metadata.reference_lon_deg) {
+            (Some(lat), Some(lon)) => CalendarDate::parse(WMM_DATE)
+                .and_then(|d| earth_field(lat, lon, metadata.reference_alt_m.unwrap_or(0.0), d)),
+            _ => None,
+        };
+        let mut estimator = HeadingEstimator::new(settings).map_err(|e| e.to_string())?;
+        if let Some(e) = expected {
+            estimator.set_expected_field(e.intensity_ut, e.inclination_deg);
+        }
+        Ok(Self {
+            estimator,
+            detected: Vec::new(),
+        })
+    }
+
+    fn feed(&mut self, output: &SimOutput) {
+        let s = &output.sample;
+        if let Some(fix) = &s.gnss {
+            hand_gnss_fix(&mut self.estimator, s.t_ns, fix);
+        }
+        let imu = ImuInput::valid(s.t_ns, s.acc_mps2, s.gyro_radps, s.mag_ut);
+        if let Some(step) = self.estimator.update(&imu).step {
+            self.detected.push(step);
+        }
+    }
+}
+
+/// The one place where the evaluation hands a GNSS fix to the estimator.
+/// Today only a fix's course reaches it; a positions-only fix (the
+/// commute's) passes by. Once the estimator takes positions (issue 15),
+/// its call goes in the marked line, and every evaluation uses it.
+fn hand_gnss_fix(estimator: &mut HeadingEstimator, t_ns: u64, fix: &GnssFix) {
+    if fix.course_deg.is_finite() && fix.speed_mps.is_finite() {
+        estimator.on_course(CourseInput {
+            t_ns,
+            course_rad: fix.course_deg.to_radians(),
+            speed_mps: fix.speed_mps,
+        });
+    }
+    // GNSS positions: estimator.on_position(...) goes here.
+}
+
+/// The truth at every IMU sample, and how far into the walk it is.
+struct TruthTrack {
+    t_ns: Vec<u64>,
+    heading_rad: Vec<f64>,
+    walking: Vec<bool>,
+    walked_s: Vec<f64>,
+    turned_deg: Vec<f64>,
+}
+
+impl TruthTrack {
+    fn with_capacity(n: usize) -> Self {
+        Self {
+            t_ns: Vec::with_capacity(n),
+            heading_rad: Vec::with_capacity(n),
+            walking: Vec::with_capacity(n),
+            walked_s: Vec::with_capacity(n),
+            turned_deg: Vec::with_capacity(n),
         }
     }
 
+    /// Adds a sample: walking time grows while walking (stairs included),
+    /// turning by |Δ heading| while walking or turning on the spot.
+    fn push(&mut self, output: &SimOutput, period_s: f64) {
+        let truth = &output.truth;
+        let heading = truth.heading_deg.to_radians();
+        let walking = matches!(truth.activity, Activity::Walking | Activity::Stairs);
+        let moving = walking || truth.activity == Activity::TurningOnSpot;
+        let last = |v: &Vec<f64>| v.last().copied().unwrap_or(0.0);
+        let turn = match self.heading_rad.last() {
+            Some(h) if moving => wrap_pi(heading - h).abs().to_degrees(),
+            _ => 0.0,
+        };
+        let walked = last(&self.walked_s) + if walking { period_s } else { 0.0 };
+        let turned = last(&self.turned_deg) + turn;
+        self.t_ns.push(truth.t_ns);
+        self.heading_rad.push(heading);
+        self.walking.push(walking);
+        self.walked_s.push(walked);
+        self.turned_deg.push(turned);
+    }
+
+    /// The index of the first sample at or after `t_ns`.
+    fn index(&self, t_ns: u64) -> usize {
+        self.t_ns.partition_point(|t| *t < t_ns)
+    }
+}
+
+/// The true heel strike nearest to a detected one, moving `cursor` along
+/// (the detector confirms each step once, in time order).
+fn nearest<'a>(
+    true_steps: &'a [TruthStep],
+    cursor: &mut usize,
+    t_ns: u64,
+) -> Option<&'a TruthStep> {
+    let gap = |i: usize| {
+        true_steps
+            .get(i)
+            .map_or(u64::MAX, |s| s.t_ns.abs_diff(t_ns))
+    };
+    while *cursor + 1 < true_steps.len() && gap(*cursor + 1) < gap(*cursor) {
+        *cursor += 1;
+    }
+    true_steps
+        .get(*cursor)
+        .filter(|s| s.t_ns.abs_diff(t_ns) <= MAX_STEP_GAP_NS)
+}
+
+/// A detected step further than this from every true one is not scored, ns.
+const MAX_STEP_GAP_NS: u64 = 400_000_000;
+
+/// Scores the detected steps of one run against the truth.
+fn score(
+    detected: &[StepOutput],
+    true_steps: &[TruthStep],
+    track: &TruthTrack,
+) -> (Score, StepErrors) {
     let mut errors = StepErrors::default();
     let (mut east, mut north, mut distance) = (0.0, 0.0, 0.0);
     let mut last_truth = None;
-    let mut next_true = 0usize;
-    for step in &detected {
+    let mut cursor = 0usize;
+    for step in detected {
         let t = step.step.t_ns;
-        // Nearest true heel strike (the detector confirms each once).
-        while next_true + 1 < true_steps.len()
-            && true_steps.get(next_true + 1).is_some_and(|n| {
-                n.t_ns.abs_diff(t)
-                    < true_steps
-                        .get(next_true)
-                        .map_or(u64::MAX, |c| c.t_ns.abs_diff(t))
-            })
-        {
-            next_true += 1;
-        }
-        let Some(truth) = true_steps.get(next_true) else {
+        let Some(truth) = nearest(true_steps, &mut cursor, t) else {
             continue;
         };
-        if truth.t_ns.abs_diff(t) > 400_000_000 {
-            continue;
-        }
         let length = if truth.in_place { 0.0 } else { truth.length_m };
         east += length * step.azimuth_rad.sin();
         north += length * step.azimuth_rad.cos();
         distance += length;
         last_truth = Some((truth.east_m, truth.north_m));
-        let index = truth_heading.partition_point(|(ts, _, _)| *ts < t);
-        if let Some((_, heading, walking)) = truth_heading.get(index)
-            && *walking
+        let i = track.index(t);
+        if let (Some(heading), Some(true)) = (track.heading_rad.get(i), track.walking.get(i))
             && !truth.in_place
         {
             errors.errors_rad.push(wrap_pi(step.azimuth_rad - heading));
             errors.sigmas_rad.push(step.sigma_azimuth_rad);
+            errors
+                .walked_s
+                .push(track.walked_s.get(i).copied().unwrap_or(0.0));
+            errors
+                .turned_deg
+                .push(track.turned_deg.get(i).copied().unwrap_or(0.0));
         }
     }
-    let n = errors.errors_rad.len().max(1) as f64;
-    let rms = (errors.errors_rad.iter().map(|e| e * e).sum::<f64>() / n).sqrt();
-    let max = errors.errors_rad.iter().fold(0.0f64, |m, e| m.max(e.abs()));
+    let (te, tn) = last_truth.unwrap_or((0.0, 0.0));
+    let score = Score {
+        heading_rms_deg: rms_deg(&errors, |_| true),
+        heading_max_deg: errors
+            .errors_rad
+            .iter()
+            .fold(0.0f64, |m, e| m.max(e.abs()))
+            .to_degrees(),
+        rms_after_walking_deg: rms_deg(&errors, |i| {
+            errors
+                .walked_s
+                .get(i)
+                .is_some_and(|w| *w >= SETTLED_WALKING_S)
+        }),
+        rms_after_turning_deg: rms_deg(&errors, |i| {
+            errors
+                .turned_deg
+                .get(i)
+                .is_some_and(|d| *d >= SETTLED_TURNING_DEG)
+        }),
+        inside_two_sigma: inside_two_sigma(&errors),
+        end_error_m: (east - te).hypot(north - tn),
+        distance_m: distance,
+        steps: errors.errors_rad.len(),
+    };
+    (score, errors)
+}
+
+/// RMS of the errors of the steps `keep` selects, degrees; NaN when it
+/// selects none (0 for a walk without a single scored step).
+fn rms_deg(errors: &StepErrors, keep: impl Fn(usize) -> bool) -> f64 {
+    let kept: Vec<f64> = (0..errors.errors_rad.len())
+        .filter(|&i| keep(i))
+        .filter_map(|i| errors.errors_rad.get(i).copied())
+        .collect();
+    if kept.is_empty() {
+        return if errors.errors_rad.is_empty() {
+            0.0
+        } else {
+            f64::NAN
+        };
+    }
+    (kept.iter().map(|e| e * e).sum::<f64>() / kept.len() as f64)
+        .sqrt()
+        .to_degrees()
+}
+
+/// Share of the steps whose error is inside twice their sigma.
+fn inside_two_sigma(errors: &StepErrors) -> f64 {
     let inside = errors
         .errors_rad
         .iter()
         .zip(&errors.sigmas_rad)
         .filter(|(e, s)| e.abs() <= 2.0 * **s)
-        .count() as f64
-        / n;
-    let (te, tn) = last_truth.unwrap_or((0.0, 0.0));
-    Ok((
-        Score {
-            heading_rms_deg: rms.to_degrees(),
-            heading_max_deg: max.to_degrees(),
-            inside_two_sigma: inside,
-            end_error_m: (east - te).hypot(north - tn),
-            distance_m: distance,
-            steps: errors.errors_rad.len(),
-        },
-        errors,
-    ))
+        .count();
+    inside as f64 / errors.errors_rad.len().max(1) as f64
 }
 
-/// The side-by-side table of every method on `scenario`.
-pub fn table(
-    scenario: Scenario,
-    seed: u64,
-    sim_settings: &SimSettings,
-    heading: &HeadingSettings,
-) -> Result<String, String> {
-    use std::fmt::Write as _;
-    let mut out = String::new();
-    let _ = writeln!(
-        out,
-        "{scenario} (seed {seed})\n{:<20} {:>10} {:>10} {:>8} {:>12} {:>8}",
-        "method", "rms °", "max °", "in 2σ", "end err m", "end %"
-    );
-    for method in Method::ALL {
-        let (s, _) = evaluate(scenario, seed, sim_settings, heading, method)?;
-        let _ = writeln!(
-            out,
-            "{:<20} {:>10.2} {:>10.1} {:>7.0}% {:>12.2} {:>7.2}%",
-            method.name(),
-            s.heading_rms_deg,
-            s.heading_max_deg,
-            100.0 * s.inside_two_sigma,
-            s.end_error_m,
-            100.0 * s.end_error_m / s.distance_m.max(1.0)
-        );
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn errors(errors_deg: &[f64], walked_s: &[f64], turned_deg: &[f64]) -> StepErrors {
+        StepErrors {
+            errors_rad: errors_deg.iter().map(|e| e.to_radians()).collect(),
+            sigmas_rad: vec![1.0_f64.to_radians(); errors_deg.len()],
+            walked_s: walked_s.to_vec(),
+            turned_deg: turned_deg.to_vec(),
+        }
     }
-    Ok(out)
+
+    #[test]
+    fn rms_after_settling_leaves_out_the_first_steps() {
+        let e = errors(
+            &[10.0, 10.0, 1.0, -1.0],
+            &[10.0, 179.0, 180.0, 400.0],
+            &[0.0, 400.0, 400.0, 720.0],
+        );
+        assert!((rms_deg(&e, |_| true) - (101.0_f64 / 2.0).sqrt()).abs() < 1e-9);
+        let after_walking = rms_deg(&e, |i| e.walked_s[i] >= SETTLED_WALKING_S);
+        assert!((after_walking - 1.0).abs() < 1e-9, "{after_walking}");
+        let after_turning = rms_deg(&e, |i| e.turned_deg[i] >= SETTLED_TURNING_DEG);
+        assert!((after_turning - (102.0_f64 / 3.0).sqrt()).abs() < 1e-9);
+        assert!(rms_deg(&e, |_| false).is_nan());
+        assert_eq!(rms_deg(&StepErrors::default(), |_| false), 0.0);
+    }
+
+    #[test]
+    fn inside_two_sigma_counts_the_errors_within_twice_their_sigma() {
+        let e = errors(&[0.5, -1.9, 2.1, -3.0], &[0.0; 4], &[0.0; 4]);
+        assert!((inside_two_sigma(&e) - 0.5).abs() < 1e-12);
+        assert_eq!(inside_two_sigma(&StepErrors::default()), 0.0);
+    }
 }

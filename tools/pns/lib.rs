@@ -11,6 +11,7 @@ pub mod calibrate_heading;
 pub mod cli;
 pub mod eval;
 pub mod heading_eval;
+pub mod heading_stats;
 pub mod import;
 pub mod inprocess;
 mod launch;
