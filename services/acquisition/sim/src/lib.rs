@@ -19,6 +19,10 @@
 //! - magnetometer m = S·Mᵀ·R_nbᵀ(B_earth + B_dipoles) + h + n (soft iron S,
 //!   axis misalignment M, hard iron h).
 //!
+//! Every seed is its own unit (iron, mounting, misalignment, gyro), walker
+//! and GNSS receiver, drawn by `[sim.variation]` (see `variation`); the
+//! settings' fixed values are the unit when it is disabled.
+//!
 //! Pure and deterministic: the same settings, scenario and seed give
 //! bitwise identical outputs; independent random streams per subsystem.
 
