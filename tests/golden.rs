@@ -1,10 +1,10 @@
-//! Golden tracks: what PNS writes for five fixed walks, byte for byte, so
+//! Golden tracks: what PNS writes for six fixed walks, byte for byte, so
 //! that a change that means to change nothing a user sees can show it.
 //!
 //! `tests/golden/NAME/` holds the walk's `track.csv` and `counts.txt` (the
 //! counts of its `summary.json`: steps, samples, drops, rejections and the
-//! aiding's). Three simulator walks (stadium, urban, indoor: a fixed seed
-//! and length) run through `pns run --in-process`; two recordings of
+//! aiding's). Four simulator walks (stadium, urban, indoor, commute: a
+//! fixed seed and length) run through `pns run --in-process`; two recordings of
 //! `../shared/data` through `pns replay` (skipped, saying so, where that
 //! folder is absent). A change that is meant to change the tracks rewrites
 //! them with `PNS_BLESS=1 cargo test --test golden` and says why in its
@@ -127,6 +127,7 @@ fn golden_tracks_are_unchanged() {
         sim("sim-stadium", "sim:stadium"),
         sim("sim-urban", "sim:urban"),
         sim("sim-indoor", "sim:indoor"),
+        sim("sim-commute", "sim:commute"),
     ];
     match data_dir() {
         Some(data) => {
