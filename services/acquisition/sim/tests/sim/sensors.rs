@@ -1,7 +1,7 @@
 //! GNSS, barometer, temperature and the magnetic environment.
 
 use super::run;
-use nalgebra::{Matrix3, Rotation3, Vector3};
+use nalgebra::{Rotation3, Vector3};
 use pns_sim::{Activity, Scenario, SimOutput, SimSettings};
 
 const LAT0: f64 = 46.5191;
@@ -131,6 +131,33 @@ fn gnss_speed_and_course_follow_the_walk() {
     assert!(moving.1 as f64 > 0.95 * moving.0 as f64, "{moving:?}");
 }
 
+#[test]
+fn positions_only_fixes_have_no_speed_or_course_and_the_same_positions() {
+    let with = SimSettings::default();
+    let mut without = with.clone();
+    without.gnss.velocity = false;
+    let (_, a) = run(Scenario::Stadium, &with, 6);
+    let (_, b) = run(Scenario::Stadium, &without, 6);
+    let mut fixes = 0;
+    for (x, y) in a.iter().zip(&b) {
+        assert_eq!(x.sample.acc_mps2, y.sample.acc_mps2);
+        match (x.sample.gnss, y.sample.gnss) {
+            (Some(f), Some(g)) => {
+                assert_eq!(
+                    (f.lat_deg, f.lon_deg, f.alt_m),
+                    (g.lat_deg, g.lon_deg, g.alt_m)
+                );
+                assert_eq!((f.hacc_m, f.vacc_m), (g.hacc_m, g.vacc_m));
+                assert!(g.speed_mps.is_nan() && g.course_deg.is_nan(), "{g:?}");
+                fixes += 1;
+            }
+            (None, None) => {}
+            other => panic!("fixes differ at {} ns: {other:?}", x.sample.t_ns),
+        }
+    }
+    assert!(fixes > 500, "{fixes} fixes");
+}
+
 /// Inverse of the standard atmosphere used by the simulator.
 fn baro_height(p: f64) -> f64 {
     (1.0 - (p / 101_325.0).powf(1.0 / 5.255_88)) / 2.255_77e-5
@@ -231,9 +258,6 @@ fn the_magnetometer_sees_exactly_earth_plus_disturbance_through_the_iron_model()
     };
     let (sim, rows) = run(Scenario::Indoor, &settings, 2);
     let truth = sim.sensor_truth();
-    let soft = Matrix3::from(truth.soft_iron).transpose();
-    let inv = soft.try_inverse().unwrap();
-    let hard = Vector3::from(truth.hard_iron_ut);
     let earth = Vector3::from(truth.earth_field_ned_ut);
     for o in rows.iter().step_by(13) {
         let r = Rotation3::from_euler_angles(
@@ -241,7 +265,7 @@ fn the_magnetometer_sees_exactly_earth_plus_disturbance_through_the_iron_model()
             o.truth.pitch_deg.to_radians(),
             o.truth.yaw_deg.to_radians(),
         );
-        let body = inv * (Vector3::from(o.sample.mag_ut) - hard);
+        let body = crate::calibrated(&truth, Vector3::from(o.sample.mag_ut));
         let disturbance_ned = r * body - earth;
         assert!((disturbance_ned.norm() - o.truth.disturbance_ut).abs() < 1e-6);
         let [e, n, u] = sim.disturbance_enu_ut(o.truth.east_m, o.truth.north_m, o.truth.up_m);
