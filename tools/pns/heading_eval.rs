@@ -13,7 +13,8 @@ use pns_acquisition_core::geomag::{CalendarDate, earth_field};
 use pns_acquisition_core::sample::GnssFix;
 use pns_heading_core::angles::wrap_pi;
 use pns_heading_core::{
-    AzimuthSource, BiasMethod, CourseInput, HeadingEstimator, HeadingSettings, ImuInput, StepOutput,
+    AzimuthSource, BiasMethod, CourseInput, HeadingEstimator, HeadingSettings, ImuInput,
+    PositionInput, StepOutput,
 };
 use pns_sim::{Activity, Scenario, SimOutput, SimSettings, Simulator, TruthStep};
 
@@ -199,10 +200,9 @@ impl Run {
     }
 }
 
-/// The one place where the evaluation hands a GNSS fix to the estimator.
-/// Today only a fix's course reaches it; a positions-only fix (the
-/// commute's) passes by. Once the estimator takes positions (issue 15),
-/// its call goes in the marked line, and every evaluation uses it.
+/// The one place where the evaluation hands a GNSS fix to the estimator,
+/// as the heading stage does: the receiver's course when it has one, its
+/// position otherwise (the course of straight chords).
 fn hand_gnss_fix(estimator: &mut HeadingEstimator, t_ns: u64, fix: &GnssFix) {
     if fix.course_deg.is_finite() && fix.speed_mps.is_finite() {
         estimator.on_course(CourseInput {
@@ -210,8 +210,14 @@ fn hand_gnss_fix(estimator: &mut HeadingEstimator, t_ns: u64, fix: &GnssFix) {
             course_rad: fix.course_deg.to_radians(),
             speed_mps: fix.speed_mps,
         });
+    } else {
+        estimator.on_position(PositionInput {
+            t_ns,
+            lat_deg: fix.lat_deg,
+            lon_deg: fix.lon_deg,
+            hacc_m: fix.hacc_m,
+        });
     }
-    // GNSS positions: estimator.on_position(...) goes here.
 }
 
 /// The truth at every IMU sample, and how far into the walk it is.

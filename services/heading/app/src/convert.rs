@@ -1,7 +1,9 @@
 //! Wire samples to core types and back: the one place heading fusion maps
 //! `pns-msgs` onto `pns-heading-core`.
 
-use pns_heading_core::{CourseInput, Flags, HeadingState, ImuInput, Mode, StepOutput};
+use pns_heading_core::{
+    CourseInput, Flags, HeadingState, ImuInput, Mode, PositionInput, StepOutput,
+};
 use pns_msgs::{
     Gnss, Header, Heading, Imu, Step, aiding_status, heading_flags, heading_mode, imu_status,
 };
@@ -32,6 +34,21 @@ pub fn course_input(g: &Gnss) -> Option<CourseInput> {
         t_ns: g.header.sensor_time_ns,
         course_rad: g.course_deg.to_radians(),
         speed_mps: g.speed_mps,
+    })
+}
+
+/// A fix's position, for the course of straight chords when the receiver
+/// reports no course.
+pub fn position_input(g: &Gnss) -> Option<PositionInput> {
+    let valid = g.status & aiding_status::INVALID == 0
+        && g.lat_deg.is_finite()
+        && g.lon_deg.is_finite()
+        && g.hacc_m > 0.0;
+    valid.then(|| PositionInput {
+        t_ns: g.header.sensor_time_ns,
+        lat_deg: g.lat_deg,
+        lon_deg: g.lon_deg,
+        hacc_m: g.hacc_m,
     })
 }
 

@@ -82,13 +82,13 @@ impl HeadingStage {
             .front()
             .is_some_and(|g| g.header.sensor_time_ns <= t)
         {
-            if let Some(course) = self
-                .gnss
-                .pop_front()
-                .as_ref()
-                .and_then(convert::course_input)
-            {
+            let Some(fix) = self.gnss.pop_front() else {
+                break;
+            };
+            if let Some(course) = convert::course_input(&fix) {
                 self.estimator.on_course(course);
+            } else if let Some(position) = convert::position_input(&fix) {
+                self.estimator.on_position(position);
             }
         }
         let update = self.estimator.update(&convert::imu_input(imu));
