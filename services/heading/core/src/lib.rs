@@ -352,6 +352,69 @@ pub struct Flags {
     pub input_invalid: bool,
 }
 
+/// How far the compass calibration has come.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum CalibrationPhase {
+    /// No calibration is known: the compass sigma covers what an unknown
+    /// hard iron of the unit's class can do.
+    #[default]
+    Uncalibrated,
+    /// Learning while walking: the sigma shrinks with the headings seen.
+    Calibrating,
+    /// Known (see the source).
+    Calibrated,
+}
+
+/// Where the calibration in use comes from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum CalibrationSource {
+    /// None: the raw field (or what the walk has taught so far).
+    #[default]
+    None,
+    /// Fitted from a turn on the spot of this run.
+    Turn,
+    /// The user profile's.
+    Profile,
+    /// Learnt while walking.
+    Online,
+    /// Carried over from the process this one replaced.
+    Resumed,
+}
+
+/// Why the calibration is not (or no longer) known.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum CalibrationReason {
+    /// Nothing to say: calibrated, or learning.
+    #[default]
+    None,
+    /// No clean window seen yet.
+    NoData,
+    /// A turn on the spot was refused (its fit's residual was too poor: a
+    /// disturbed field, or no full turn in it).
+    TurnRefused,
+    /// The field stopped fitting the learnt calibration: learning started over.
+    Diverged,
+    /// Learning while walking is disabled, and there is no static calibration.
+    Disabled,
+}
+
+/// The calibration state a heading carries.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct CalibrationStatus {
+    /// Phase.
+    pub phase: CalibrationPhase,
+    /// Source of the calibration in use.
+    pub source: CalibrationSource,
+    /// Why it is not known, when it is not.
+    pub reason: CalibrationReason,
+    /// RMS residual of the fit it rests on, µT.
+    pub residual_ut: f64,
+    /// Step windows (or, for a turn, samples) it rests on.
+    pub samples: u32,
+    /// Largest azimuth 1-sigma the calibration leaves at any heading, rad.
+    pub sigma_rad: f64,
+}
+
 /// The heading after one sample.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct HeadingState {
@@ -394,6 +457,8 @@ pub struct HeadingState {
     pub mode: Mode,
     /// Flags.
     pub flags: Flags,
+    /// The compass calibration.
+    pub calibration: CalibrationStatus,
 }
 
 /// A step with its azimuth of walk.

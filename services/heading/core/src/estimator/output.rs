@@ -121,6 +121,7 @@ impl HeadingEstimator {
             steps_complete_ns: self.steps.complete_before_ns().saturating_sub(1),
             mode: fused.mode,
             flags: self.flags(s.invalid || s.gap),
+            calibration: Default::default(),
         }
     }
 
