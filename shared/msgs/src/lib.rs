@@ -239,11 +239,88 @@ pub mod heading_flags {
     pub const PIVOT: u32 = 1 << 5;
 }
 
+/// `Heading::calibration_state` (and [`CalibrationReport::state`]) values:
+/// how far the compass calibration has come.
+pub mod calibration_state {
+    /// No calibration is known: the compass sigma covers what an unknown
+    /// hard iron can do.
+    pub const UNCALIBRATED: u32 = 0;
+    /// Being learnt while walking: the sigma shrinks with the headings seen.
+    pub const CALIBRATING: u32 = 1;
+    /// Known (`calibration_source` says from where).
+    pub const CALIBRATED: u32 = 2;
+
+    /// Lower-case name used in text outputs (`summary.json`).
+    pub fn name(state: u32) -> &'static str {
+        match state {
+            UNCALIBRATED => "uncalibrated",
+            CALIBRATING => "calibrating",
+            CALIBRATED => "calibrated",
+            _ => "unknown",
+        }
+    }
+}
+
+/// `Heading::calibration_source` (and [`CalibrationReport::source`]) values:
+/// where the calibration in use comes from.
+pub mod calibration_source {
+    /// None: the raw field (or what the walk has taught so far).
+    pub const NONE: u32 = 0;
+    /// Fitted from a turn on the spot of this run.
+    pub const TURN: u32 = 1;
+    /// The user profile's.
+    pub const PROFILE: u32 = 2;
+    /// Learnt while walking.
+    pub const ONLINE: u32 = 3;
+    /// Carried over from the heading process this one replaced (a restart).
+    pub const RESUMED: u32 = 4;
+
+    /// Lower-case name used in text outputs (`summary.json`).
+    pub fn name(source: u32) -> &'static str {
+        match source {
+            NONE => "none",
+            TURN => "turn",
+            PROFILE => "profile",
+            ONLINE => "online",
+            RESUMED => "resumed",
+            _ => "unknown",
+        }
+    }
+}
+
+/// `Heading::calibration_reason` (and [`CalibrationReport::reason`]) values:
+/// why the calibration is not (or no longer) known.
+pub mod calibration_reason {
+    /// Nothing to say: calibrated, or learning.
+    pub const NONE: u32 = 0;
+    /// No clean window seen yet.
+    pub const NO_DATA: u32 = 1;
+    /// A turn on the spot was refused (its fit's residual was too poor: a
+    /// disturbed field, or no full turn in it).
+    pub const TURN_REFUSED: u32 = 2;
+    /// The field stopped fitting the learnt calibration: learning started over.
+    pub const DIVERGED: u32 = 3;
+    /// Learning while walking is disabled, and there is no static calibration.
+    pub const DISABLED: u32 = 4;
+
+    /// Lower-case name used in text outputs (`summary.json`).
+    pub fn name(reason: u32) -> &'static str {
+        match reason {
+            NONE => "none",
+            NO_DATA => "no_data",
+            TURN_REFUSED => "turn_refused",
+            DIVERGED => "diverged",
+            DISABLED => "disabled",
+            _ => "unknown",
+        }
+    }
+}
+
 /// Fused heading, per IMU sample.
 #[repr(C)]
 #[derive(Debug, Clone, Copy, Default, PartialEq, Pod, Zeroable, ZeroCopySend)]
 #[cfg_attr(feature = "serde", derive(serde::Serialize))]
-#[type_name("pns::Heading/v1")]
+#[type_name("pns::Heading/v2")]
 pub struct Heading {
     /// Common header.
     pub header: Header,
@@ -282,6 +359,19 @@ pub struct Heading {
     pub mode: u32,
     /// `heading_flags` bits.
     pub flags: u32,
+    /// `calibration_state` value of the compass calibration.
+    pub calibration_state: u32,
+    /// `calibration_source` value.
+    pub calibration_source: u32,
+    /// `calibration_reason` value.
+    pub calibration_reason: u32,
+    /// Samples the calibration rests on (step windows learnt while walking;
+    /// magnetometer samples of a turn).
+    pub calibration_samples: u32,
+    /// RMS residual of the fit the calibration rests on, µT.
+    pub calibration_residual_ut: f64,
+    /// Largest azimuth 1-sigma the calibration leaves at any heading, rad.
+    pub calibration_sigma_rad: f64,
 }
 
 /// One detected step; `header.sensor_time_ns` is the time of the step.
@@ -638,7 +728,7 @@ const _: () = {
     assert!(size_of::<Imu>() == 128);
     assert!(size_of::<Baro>() == 64);
     assert!(size_of::<Gnss>() == 112);
-    assert!(size_of::<Heading>() == 168);
+    assert!(size_of::<Heading>() == 200);
     assert!(size_of::<Step>() == 144);
     assert!(size_of::<Nav>() == 272);
     assert!(size_of::<Heartbeat>() == 216);
@@ -675,6 +765,71 @@ mod tests {
         let base = core::ptr::addr_of!(imu) as usize;
         assert_eq!(core::ptr::addr_of!(imu.header) as usize, base);
         assert_eq!(imu.header().seq, 7);
+    }
+
+    #[test]
+    fn heading_v2_appends_the_calibration_after_the_v1_fields() {
+        use core::mem::offset_of;
+        assert_eq!(Heading::TYPE_NAME, "pns::Heading/v2");
+        // The v1 fields keep their offsets; the calibration follows without
+        // padding: four u32 (16 bytes) from the 8-aligned end of v1, then
+        // the two f64.
+        assert_eq!(offset_of!(Heading, flags), 164);
+        assert_eq!(offset_of!(Heading, calibration_state), 168);
+        assert_eq!(offset_of!(Heading, calibration_source), 172);
+        assert_eq!(offset_of!(Heading, calibration_reason), 176);
+        assert_eq!(offset_of!(Heading, calibration_samples), 180);
+        assert_eq!(offset_of!(Heading, calibration_residual_ut), 184);
+        assert_eq!(offset_of!(Heading, calibration_sigma_rad), 192);
+        assert_eq!(size_of::<Heading>(), 200);
+        assert_eq!(align_of::<Heading>(), 8);
+        assert_eq!(Topic::Heading.payload_size(), 200);
+    }
+
+    #[test]
+    fn calibration_values_have_distinct_names() {
+        use std::collections::BTreeSet;
+        let names = |name: fn(u32) -> &'static str, values: &[u32]| {
+            let set: BTreeSet<&str> = values.iter().map(|v| name(*v)).collect();
+            assert_eq!(set.len(), values.len(), "{set:?}");
+            assert!(!set.contains("unknown"), "{set:?}");
+            assert_eq!(name(99), "unknown");
+            set
+        };
+        use calibration_reason as r;
+        use calibration_source as src;
+        use calibration_state as st;
+        let states = names(
+            st::name,
+            &[st::UNCALIBRATED, st::CALIBRATING, st::CALIBRATED],
+        );
+        assert_eq!(
+            states.into_iter().collect::<Vec<_>>(),
+            ["calibrated", "calibrating", "uncalibrated"]
+        );
+        let sources = [
+            src::NONE,
+            src::TURN,
+            src::PROFILE,
+            src::ONLINE,
+            src::RESUMED,
+        ];
+        assert_eq!(names(src::name, &sources).len(), 5);
+        assert_eq!(src::name(src::TURN), "turn");
+        let reasons = [
+            r::NONE,
+            r::NO_DATA,
+            r::TURN_REFUSED,
+            r::DIVERGED,
+            r::DISABLED,
+        ];
+        assert_eq!(names(r::name, &reasons).len(), 5);
+        assert_eq!(r::name(r::TURN_REFUSED), "turn_refused");
+        // Zero is the state of a default (zeroed) sample.
+        assert_eq!(
+            st::name(Heading::default().calibration_state),
+            "uncalibrated"
+        );
     }
 
     #[test]

@@ -133,7 +133,7 @@ message!(Session, Topic::Session, "pns::Session/v1");
 message!(Imu, Topic::Imu, "pns::Imu/v1");
 message!(Baro, Topic::Baro, "pns::Baro/v1");
 message!(Gnss, Topic::Gnss, "pns::Gnss/v1");
-message!(Heading, Topic::Heading, "pns::Heading/v1");
+message!(Heading, Topic::Heading, "pns::Heading/v2");
 message!(Step, Topic::Steps, "pns::Step/v1");
 message!(Nav, Topic::Nav, "pns::Nav/v1");
 message!(Heartbeat, Topic::Heartbeat, "pns::Heartbeat/v2");

@@ -1,9 +1,13 @@
 //! Wire samples to core types and back: the one place heading fusion maps
 //! `pns-msgs` onto `pns-heading-core`.
 
-use pns_heading_core::{CourseInput, Flags, HeadingState, ImuInput, Mode, StepOutput};
+use pns_heading_core::{
+    CalibrationPhase, CalibrationReason, CalibrationSource, CalibrationStatus, CourseInput, Flags,
+    HeadingState, ImuInput, Mode, StepOutput,
+};
 use pns_msgs::{
-    Gnss, Header, Heading, Imu, Step, aiding_status, heading_flags, heading_mode, imu_status,
+    Gnss, Header, Heading, Imu, Step, aiding_status, calibration_reason, calibration_source,
+    calibration_state, heading_flags, heading_mode, imu_status,
 };
 
 /// The core's input from an `imu` sample. A saturated sample makes the
@@ -60,8 +64,40 @@ pub fn flags(f: &Flags) -> u32 {
     .fold(0, |bits, (_, bit)| bits | bit)
 }
 
+/// Wire code of a calibration phase.
+pub fn calibration_phase(p: CalibrationPhase) -> u32 {
+    match p {
+        CalibrationPhase::Uncalibrated => calibration_state::UNCALIBRATED,
+        CalibrationPhase::Calibrating => calibration_state::CALIBRATING,
+        CalibrationPhase::Calibrated => calibration_state::CALIBRATED,
+    }
+}
+
+/// Wire code of a calibration source.
+pub fn calibration_source(s: CalibrationSource) -> u32 {
+    match s {
+        CalibrationSource::None => calibration_source::NONE,
+        CalibrationSource::Turn => calibration_source::TURN,
+        CalibrationSource::Profile => calibration_source::PROFILE,
+        CalibrationSource::Online => calibration_source::ONLINE,
+        CalibrationSource::Resumed => calibration_source::RESUMED,
+    }
+}
+
+/// Wire code of a calibration reason.
+pub fn calibration_reason(r: CalibrationReason) -> u32 {
+    match r {
+        CalibrationReason::None => calibration_reason::NONE,
+        CalibrationReason::NoData => calibration_reason::NO_DATA,
+        CalibrationReason::TurnRefused => calibration_reason::TURN_REFUSED,
+        CalibrationReason::Diverged => calibration_reason::DIVERGED,
+        CalibrationReason::Disabled => calibration_reason::DISABLED,
+    }
+}
+
 /// A `heading` sample; `from` is the header of the imu sample it derives from.
 pub fn heading(s: &HeadingState, from: &Header) -> Heading {
+    let c: &CalibrationStatus = &s.calibration;
     Heading {
         header: derived_header(from),
         azimuth_rad: s.azimuth_rad,
@@ -81,6 +117,12 @@ pub fn heading(s: &HeadingState, from: &Header) -> Heading {
         steps_complete_ns: s.steps_complete_ns,
         mode: mode(s.mode),
         flags: flags(&s.flags),
+        calibration_state: calibration_phase(c.phase),
+        calibration_source: calibration_source(c.source),
+        calibration_reason: calibration_reason(c.reason),
+        calibration_samples: c.samples,
+        calibration_residual_ut: c.residual_ut,
+        calibration_sigma_rad: c.sigma_rad,
     }
 }
 
@@ -119,5 +161,68 @@ fn derived_header(from: &Header) -> Header {
         sensor_time_ns: from.sensor_time_ns,
         origin_ns: from.origin_ns,
         ..Header::default()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_calibration_state_goes_into_every_heading_sample() {
+        let state = HeadingState {
+            azimuth_rad: 1.0,
+            calibration: CalibrationStatus {
+                phase: CalibrationPhase::Calibrated,
+                source: CalibrationSource::Turn,
+                reason: CalibrationReason::None,
+                residual_ut: 0.25,
+                samples: 812,
+                sigma_rad: 0.01,
+            },
+            ..HeadingState::default()
+        };
+        let h = heading(&state, &Header::default());
+        assert_eq!(h.calibration_state, calibration_state::CALIBRATED);
+        assert_eq!(h.calibration_source, calibration_source::TURN);
+        assert_eq!(h.calibration_reason, calibration_reason::NONE);
+        assert_eq!(h.calibration_samples, 812);
+        assert_eq!(h.calibration_residual_ut, 0.25);
+        assert_eq!(h.calibration_sigma_rad, 0.01);
+        assert_eq!(h.azimuth_rad, 1.0);
+    }
+
+    #[test]
+    fn every_calibration_value_has_its_own_wire_code() {
+        use CalibrationPhase as P;
+        use CalibrationReason as R;
+        use CalibrationSource as S;
+        let phases = [P::Uncalibrated, P::Calibrating, P::Calibrated].map(calibration_phase);
+        assert_eq!(
+            phases.map(calibration_state::name),
+            ["uncalibrated", "calibrating", "calibrated"]
+        );
+        let sources =
+            [S::None, S::Turn, S::Profile, S::Online, S::Resumed].map(super::calibration_source);
+        assert_eq!(
+            sources.map(calibration_source::name),
+            ["none", "turn", "profile", "online", "resumed"]
+        );
+        let reasons = [R::None, R::NoData, R::TurnRefused, R::Diverged, R::Disabled]
+            .map(super::calibration_reason);
+        assert_eq!(
+            reasons.map(calibration_reason::name),
+            ["none", "no_data", "turn_refused", "diverged", "disabled"]
+        );
+        // The default (what a core without a calibration gives) is the zeroed wire value.
+        let h = heading(&HeadingState::default(), &Header::default());
+        assert_eq!(
+            (
+                h.calibration_state,
+                h.calibration_source,
+                h.calibration_reason
+            ),
+            (0, 0, 0)
+        );
     }
 }
