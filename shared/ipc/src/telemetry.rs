@@ -102,6 +102,8 @@ pub struct ProcessStats {
     pub last_input_seq: u64,
     /// What a restart would resume from (heading fusion fills it).
     pub resume: pns_msgs::ResumeState,
+    /// The compass calibration of the last output (heading fusion fills it).
+    pub calibration: pns_msgs::CalibrationReport,
     latency: LatencyHistogram,
     /// Percentiles as of the last refresh (computing them walks the
     /// histogram, too costly for every heartbeat).
@@ -129,6 +131,7 @@ impl ProcessStats {
             deadline_misses: 0,
             last_input_seq: 0,
             resume: pns_msgs::ResumeState::default(),
+            calibration: pns_msgs::CalibrationReport::default(),
             latency: LatencyHistogram::new(),
             percentiles: Percentiles::default(),
             percentiles_at_count: 0,
@@ -189,6 +192,7 @@ impl ProcessStats {
             latency_max_ns: p.max_ns,
             latency_window_max_ns: self.window_max_ns,
             resume: self.resume,
+            calibration: self.calibration,
         };
         self.window_max_ns = 0;
         hb
@@ -286,6 +290,23 @@ mod tests {
         assert!(second.latency_window_max_ns < 20_000);
         assert!(second.latency_max_ns >= 50_000 - 50);
         assert_eq!(second.pid, 42);
+    }
+
+    #[test]
+    fn heartbeats_carry_the_last_calibration_report() {
+        let mut stats = ProcessStats::new(pns_msgs::process::HEADING, 42);
+        assert_eq!(
+            stats.heartbeat(pns_msgs::run_state::STARTING).calibration,
+            pns_msgs::CalibrationReport::default()
+        );
+        stats.calibration = pns_msgs::CalibrationReport {
+            state: pns_msgs::calibration_state::CALIBRATED,
+            source: pns_msgs::calibration_source::TURN,
+            samples: 5,
+            ..pns_msgs::CalibrationReport::default()
+        };
+        let hb = stats.heartbeat(pns_msgs::run_state::FINISHED);
+        assert_eq!(hb.calibration, stats.calibration);
     }
 
     #[test]

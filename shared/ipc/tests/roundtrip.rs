@@ -105,6 +105,11 @@ fn every_topic<S: Service>(domain: &Domain) {
             mode: heading_mode::GYRO_BRIDGE,
             flags: heading_flags::DISTURBED,
             redundancy_pct: 25.0,
+            calibration_state: calibration_state::CALIBRATED,
+            calibration_source: calibration_source::TURN,
+            calibration_samples: 640,
+            calibration_residual_ut: 0.3,
+            calibration_sigma_rad: 0.02,
             ..Heading::default()
         },
     );
@@ -137,6 +142,13 @@ fn every_topic<S: Service>(domain: &Domain) {
             pid: 1234,
             state: run_state::RUNNING,
             samples_in: 99,
+            calibration: CalibrationReport {
+                state: calibration_state::CALIBRATING,
+                reason: calibration_reason::DIVERGED,
+                samples: 12,
+                residual_ut: 1.5,
+                ..CalibrationReport::default()
+            },
             ..Heartbeat::default()
         },
     );

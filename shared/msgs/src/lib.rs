@@ -374,6 +374,20 @@ pub struct Heading {
     pub calibration_sigma_rad: f64,
 }
 
+impl Heading {
+    /// The `calibration_*` fields together.
+    pub fn calibration(&self) -> CalibrationReport {
+        CalibrationReport {
+            state: self.calibration_state,
+            source: self.calibration_source,
+            reason: self.calibration_reason,
+            samples: self.calibration_samples,
+            residual_ut: self.calibration_residual_ut,
+            sigma_rad: self.calibration_sigma_rad,
+        }
+    }
+}
+
 /// One detected step; `header.sensor_time_ns` is the time of the step.
 #[repr(C)]
 #[derive(Debug, Clone, Copy, Default, PartialEq, Pod, Zeroable, ZeroCopySend)]
@@ -611,12 +625,35 @@ pub struct ResumeState {
     pub cal_y0_ut: f64,
 }
 
+/// The compass calibration as heading fusion last gave it out (the
+/// `calibration_*` fields of its last `heading` sample): what its
+/// heartbeats carry, so that the supervisor can tell the state at the end
+/// of a run (`summary.json`) without reading every heading sample. Zero
+/// for the other processes.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, Pod, Zeroable, ZeroCopySend)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize))]
+pub struct CalibrationReport {
+    /// `calibration_state` value.
+    pub state: u32,
+    /// `calibration_source` value.
+    pub source: u32,
+    /// `calibration_reason` value.
+    pub reason: u32,
+    /// Samples the calibration rests on.
+    pub samples: u32,
+    /// RMS residual of its fit, µT.
+    pub residual_ut: f64,
+    /// Largest azimuth 1-sigma it leaves at any heading, rad.
+    pub sigma_rad: f64,
+}
+
 /// Liveness and counters of one process, once per sensor period while it
 /// runs (published without a wake-up: the supervisor reads them on its tick).
 #[repr(C)]
 #[derive(Debug, Clone, Copy, Default, PartialEq, Pod, Zeroable, ZeroCopySend)]
 #[cfg_attr(feature = "serde", derive(serde::Serialize))]
-#[type_name("pns::Heartbeat/v2")]
+#[type_name("pns::Heartbeat/v3")]
 pub struct Heartbeat {
     /// Common header (`sensor_time_ns`: the last input sample's sensor time).
     pub header: Header,
@@ -655,6 +692,8 @@ pub struct Heartbeat {
     pub latency_window_max_ns: u64,
     /// What a restart of this process would resume from.
     pub resume: ResumeState,
+    /// Heading fusion: the compass calibration of its last sample.
+    pub calibration: CalibrationReport,
 }
 
 /// `Health::states` values: what the supervisor says of each process.
@@ -731,7 +770,8 @@ const _: () = {
     assert!(size_of::<Heading>() == 200);
     assert!(size_of::<Step>() == 144);
     assert!(size_of::<Nav>() == 272);
-    assert!(size_of::<Heartbeat>() == 216);
+    assert!(size_of::<CalibrationReport>() == 32);
+    assert!(size_of::<Heartbeat>() == 248);
     assert!(size_of::<Health>() == 80);
     assert!(align_of::<Imu>() == 8 && align_of::<Nav>() == 8 && align_of::<Health>() == 8);
 };

@@ -117,6 +117,7 @@ where
             + self.ports.steps.undelivered()
             + self.stage.gnss_overflow();
         stats.resume = self.stage.resume_wire();
+        stats.calibration = self.stage.calibration();
     }
 }
 

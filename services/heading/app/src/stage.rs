@@ -2,7 +2,7 @@
 
 use crate::convert;
 use pns_heading_core::{HeadingEstimator, HeadingSettings, SettingsError};
-use pns_msgs::{Gnss, Heading, Imu, Session, Step};
+use pns_msgs::{CalibrationReport, Gnss, Heading, Imu, Session, Step};
 use std::collections::VecDeque;
 
 /// GNSS fixes waiting for the imu stream to reach their time.
@@ -25,6 +25,7 @@ pub struct HeadingStage {
     estimator: HeadingEstimator,
     gnss: VecDeque<Gnss>,
     gnss_overflow: u64,
+    calibration: CalibrationReport,
 }
 
 impl HeadingStage {
@@ -34,6 +35,7 @@ impl HeadingStage {
             estimator: HeadingEstimator::new(settings)?,
             gnss: VecDeque::with_capacity(GNSS_PENDING),
             gnss_overflow: 0,
+            calibration: CalibrationReport::default(),
         })
     }
 
@@ -50,6 +52,12 @@ impl HeadingStage {
     /// The estimator's resume state in wire form (sent in heartbeats).
     pub fn resume_wire(&self) -> pns_msgs::ResumeState {
         pns_formats::heading_to_wire(&self.estimator.resume_state())
+    }
+
+    /// The compass calibration of the last heading sample (sent in
+    /// heartbeats: the run's last one goes into `summary.json`).
+    pub fn calibration(&self) -> CalibrationReport {
+        self.calibration
     }
 
     /// Fixes that arrived faster than the imu stream could consume them.
@@ -92,8 +100,10 @@ impl HeadingStage {
             }
         }
         let update = self.estimator.update(&convert::imu_input(imu));
+        let heading = convert::heading(&update.heading, &imu.header);
+        self.calibration = heading.calibration();
         HeadingOutputs {
-            heading: convert::heading(&update.heading, &imu.header),
+            heading,
             step: update.step.map(|s| convert::step(&s, &imu.header)),
         }
     }
