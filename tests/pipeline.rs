@@ -66,9 +66,12 @@ fn pns_run_spawns_four_processes_and_follows_the_stadium() {
         "samples_in",
         "samples_dropped",
         "rows_rejected",
+        "calibration",
     ] {
         assert!(s.get(key).is_some(), "summary lacks {key}");
     }
+    // The walk starts with a turn on the spot: the compass is calibrated from it.
+    assert_calibrated_from_the_turn(&s);
     assert_eq!(s["samples_in"], 12001);
     assert_eq!(s["samples_dropped"], 0);
     assert!(s["latency"]["navigation"]["p99_us"].as_f64().unwrap() > 0.0);
@@ -106,6 +109,50 @@ fn pns_run_spawns_four_processes_and_follows_the_stadium() {
     sb.assert_clean();
 }
 
+/// `summary.json`'s `calibration`: from the stadium's turn on the spot.
+fn assert_calibrated_from_the_turn(s: &serde_json::Value) {
+    let c = &s["calibration"];
+    assert_eq!(c["state"], "calibrated", "{c}");
+    assert_eq!(c["source"], "turn", "{c}");
+    assert_eq!(c["reason"], "none", "{c}");
+    assert!(c["samples"].as_u64().unwrap() > 0, "{c}");
+    let residual = c["residual_ut"].as_f64().unwrap();
+    assert!(residual.is_finite() && residual >= 0.0, "{c}");
+    let sigma = c["sigma_deg"].as_f64().unwrap();
+    assert!(sigma.is_finite() && sigma > 0.0 && sigma < 10.0, "{c}");
+}
+
+#[test]
+fn an_in_process_stadium_run_ends_calibrated_from_its_turn_on_the_spot() {
+    let sb = Sandbox::new("calturn");
+    let out = sb.path("run");
+    let args = [
+        &run_args("sim:stadium", "120", "max")[..],
+        &["--in-process"],
+    ]
+    .concat();
+    assert_success(&sb.run_out(&args, &out, Duration::from_secs(120)));
+    let s = summary(&out);
+    assert_eq!(s["pipeline"], "in-process");
+    assert_calibrated_from_the_turn(&s);
+    // Only added: the contract's fields are all still there.
+    for key in [
+        "distance_m",
+        "steps",
+        "duration_s",
+        "end_east_m",
+        "end_north_m",
+        "samples_in",
+        "samples_dropped",
+        "rows_rejected",
+        "processes",
+        "latency",
+        "aiding",
+    ] {
+        assert!(s.get(key).is_some(), "summary lacks {key}");
+    }
+}
+
 #[test]
 fn in_process_and_multi_process_tracks_are_identical() {
     let sb = Sandbox::new("same");
@@ -137,6 +184,9 @@ fn in_process_and_multi_process_tracks_are_identical() {
     assert_eq!(ms["steps"], ss["steps"]);
     // What the aiding did with the walk's GNSS fixes, the same both ways.
     assert_eq!(ms["aiding"], ss["aiding"]);
+    // And how the compass calibration ended.
+    assert_eq!(ms["calibration"], ss["calibration"]);
+    assert_ne!(ms["calibration"]["state"], "unknown");
     let gnss = ms["aiding"]["gnss_accepted"].as_u64().unwrap();
     assert!(gnss > 30, "{}", ms["aiding"]);
     sb.assert_clean();

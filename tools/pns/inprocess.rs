@@ -375,6 +375,8 @@ pub fn run_with_extras(
     if let Some(nav) = last {
         summary.take_last_nav(&nav);
     }
+    // As heading's last heartbeat would: the calibration of its last sample.
+    summary.take_calibration(&head_stats.calibration);
     for (p, stats) in [
         (process::ACQUISITION, &acq_stats),
         (process::HEADING, &head_stats),

@@ -20,5 +20,7 @@ pub use extras::{
     HEADING_FILE, HEADING_HEADER, HeadingWriter,
 };
 pub use resume::{HeadingResume, NavResume, Resume, heading_from_wire, heading_to_wire};
-pub use summary::{AidingSummary, LatencySummary, ProcessSummary, StateSpan, Summary};
+pub use summary::{
+    AidingSummary, CalibrationSummary, LatencySummary, ProcessSummary, StateSpan, Summary,
+};
 pub use track::{TRACK_HEADER, TrackWriter};

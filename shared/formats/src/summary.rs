@@ -97,6 +97,8 @@ pub struct Summary {
     pub processes: BTreeMap<String, ProcessSummary>,
     /// What the aiding did with its inputs (none of them is lost silently).
     pub aiding: AidingSummary,
+    /// The compass calibration at the end of the run.
+    pub calibration: CalibrationSummary,
     /// End-to-end latency per stage (origin acquisition stamp → the stage's publish).
     pub latency: BTreeMap<String, LatencySummary>,
     /// Wall-clock duration of the run, s.
@@ -114,6 +116,48 @@ pub struct AidingSummary {
     pub baro_rejected: u32,
     /// Steps with unusable inputs.
     pub steps_invalid: u32,
+}
+
+/// The compass calibration of heading fusion's last sample, by name.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct CalibrationSummary {
+    /// `uncalibrated`, `calibrating` or `calibrated`.
+    pub state: String,
+    /// Where the calibration comes from: `none`, `turn`, `profile`,
+    /// `online` or `resumed`.
+    pub source: String,
+    /// Why it is not (or no longer) known: `none`, `no_data`,
+    /// `turn_refused`, `diverged` or `disabled`.
+    pub reason: String,
+    /// RMS residual of the fit it rests on, µT (null when unknown).
+    pub residual_ut: f64,
+    /// Samples it rests on (step windows learnt while walking; the
+    /// magnetometer samples of a turn).
+    pub samples: u32,
+    /// Largest azimuth 1-sigma it leaves at any heading, degrees (null when unknown).
+    pub sigma_deg: f64,
+}
+
+impl CalibrationSummary {
+    /// The wire report, by name.
+    pub fn from_wire(r: &pns_msgs::CalibrationReport) -> Self {
+        use pns_msgs::{calibration_reason, calibration_source, calibration_state};
+        Self {
+            state: calibration_state::name(r.state).to_owned(),
+            source: calibration_source::name(r.source).to_owned(),
+            reason: calibration_reason::name(r.reason).to_owned(),
+            residual_ut: r.residual_ut,
+            samples: r.samples,
+            sigma_deg: r.sigma_rad.to_degrees(),
+        }
+    }
+}
+
+impl Default for CalibrationSummary {
+    /// What a run that never gave a heading out says: uncalibrated, zeros.
+    fn default() -> Self {
+        Self::from_wire(&pns_msgs::CalibrationReport::default())
+    }
 }
 
 impl Summary {
@@ -135,6 +179,11 @@ impl Summary {
         };
     }
 
+    /// Takes the compass calibration from heading fusion's last report.
+    pub fn take_calibration(&mut self, report: &pns_msgs::CalibrationReport) {
+        self.calibration = CalibrationSummary::from_wire(report);
+    }
+
     /// Writes `summary.json` into `dir`.
     pub fn write(&self, dir: &Path) -> std::io::Result<()> {
         let path = dir.join("summary.json");
@@ -142,5 +191,89 @@ impl Summary {
             .map_err(|e| std::io::Error::other(format!("{}: {e}", path.display())))?;
         std::fs::write(&path, text + "\n")
             .map_err(|e| std::io::Error::new(e.kind(), format!("{}: {e}", path.display())))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    #![allow(clippy::unwrap_used, clippy::indexing_slicing)]
+    use super::*;
+    use pns_msgs::{CalibrationReport, calibration_reason, calibration_source, calibration_state};
+
+    fn json(summary: &Summary) -> serde_json::Value {
+        serde_json::to_value(summary).unwrap()
+    }
+
+    #[test]
+    fn the_calibration_object_names_the_state_source_and_reason() {
+        let mut summary = Summary::default();
+        summary.take_calibration(&CalibrationReport {
+            state: calibration_state::CALIBRATED,
+            source: calibration_source::TURN,
+            reason: calibration_reason::NONE,
+            samples: 800,
+            residual_ut: 0.5,
+            sigma_rad: 1.5_f64.to_radians(),
+        });
+        let c = &json(&summary)["calibration"];
+        assert_eq!(c["state"], "calibrated");
+        assert_eq!(c["source"], "turn");
+        assert_eq!(c["reason"], "none");
+        assert_eq!(c["samples"], 800);
+        assert_eq!(c["residual_ut"], 0.5);
+        assert!(
+            (c["sigma_deg"].as_f64().unwrap() - 1.5).abs() < 1e-12,
+            "{c}"
+        );
+        assert_eq!(c.as_object().unwrap().len(), 6, "{c}");
+
+        summary.take_calibration(&CalibrationReport {
+            state: calibration_state::CALIBRATING,
+            source: calibration_source::NONE,
+            reason: calibration_reason::TURN_REFUSED,
+            residual_ut: f64::NAN,
+            ..CalibrationReport::default()
+        });
+        let c = &json(&summary)["calibration"];
+        assert_eq!(c["state"], "calibrating");
+        assert_eq!(c["reason"], "turn_refused");
+        assert!(c["residual_ut"].is_null(), "NaN is null: {c}");
+    }
+
+    #[test]
+    fn a_run_without_heading_output_is_uncalibrated() {
+        let c = &json(&Summary::default())["calibration"];
+        assert_eq!(c["state"], "uncalibrated");
+        assert_eq!(c["source"], "none");
+        assert_eq!(c["reason"], "none");
+    }
+
+    #[test]
+    fn the_calibration_is_added_beside_every_existing_field() {
+        let v = json(&Summary::default());
+        let keys: Vec<&str> = v.as_object().unwrap().keys().map(String::as_str).collect();
+        for key in [
+            "format",
+            "source",
+            "pipeline",
+            "delivery",
+            "distance_m",
+            "steps",
+            "duration_s",
+            "end_east_m",
+            "end_north_m",
+            "end_up_m",
+            "samples_in",
+            "samples_dropped",
+            "rows_rejected",
+            "rejected_rows",
+            "processes",
+            "aiding",
+            "latency",
+            "wall_time_s",
+            "calibration",
+        ] {
+            assert!(keys.contains(&key), "{key} missing from {keys:?}");
+        }
     }
 }

@@ -609,6 +609,10 @@ fn summarise(sup: &Supervisor<'_>, domain: &Domain, wall_s: f64) -> Result<Summa
         summary.samples_dropped += entry.samples_dropped;
         summary.processes.insert(process::name(p).to_owned(), entry);
     }
+    // Heading's last heartbeat carries the calibration of its last sample.
+    if let Some(hb) = sup.get(process::HEADING).and_then(|w| w.heartbeat) {
+        summary.take_calibration(&hb.calibration);
+    }
     if let Some(hb) = sup.get(process::ACQUISITION).and_then(|w| w.heartbeat) {
         summary.samples_in = hb.samples_in;
         summary.rows_rejected = hb.rows_rejected;
