@@ -104,6 +104,67 @@ fn echo_and_top_decode_a_running_system() {
     }
     assert!(lines[1]["header"]["seq"].as_u64() > lines[0]["header"]["seq"].as_u64());
 
+    // Every heading sample says how far the compass calibration has come.
+    let out = run_tool(
+        &sb,
+        &[
+            "echo",
+            "heading",
+            "--count",
+            "3",
+            "--json",
+            "--timeout",
+            "30",
+        ],
+        Duration::from_secs(60),
+    );
+    assert_success(&out);
+    let text = String::from_utf8(out.stdout).unwrap();
+    assert_eq!(text.lines().count(), 3, "{text}");
+    for l in text.lines() {
+        let h: serde_json::Value = serde_json::from_str(l).unwrap();
+        assert_eq!(h["topic"], "heading");
+        let code = |key: &str| u32::try_from(h[key].as_u64().unwrap()).unwrap();
+        use pns_msgs::{calibration_reason, calibration_source, calibration_state};
+        assert_ne!(
+            calibration_state::name(code("calibration_state")),
+            "unknown",
+            "{l}"
+        );
+        assert_ne!(
+            calibration_source::name(code("calibration_source")),
+            "unknown",
+            "{l}"
+        );
+        assert_ne!(
+            calibration_reason::name(code("calibration_reason")),
+            "unknown",
+            "{l}"
+        );
+        assert!(h["calibration_samples"].is_u64(), "{l}");
+        for key in ["calibration_residual_ut", "calibration_sigma_rad"] {
+            // A number, or null for NaN (unknown).
+            assert!(h[key].is_number() || h[key].is_null(), "{key}: {l}");
+        }
+    }
+    let out = run_tool(
+        &sb,
+        &["echo", "heading", "--count", "1", "--timeout", "30"],
+        Duration::from_secs(60),
+    );
+    assert_success(&out);
+    let text = String::from_utf8(out.stdout).unwrap();
+    for field in [
+        "calibration_state: ",
+        "calibration_source: ",
+        "calibration_reason: ",
+        "calibration_samples: ",
+        "calibration_residual_ut: ",
+        "calibration_sigma_rad: ",
+    ] {
+        assert!(text.contains(field), "{field} missing: {text}");
+    }
+
     // Text: the typed sample, one line each.
     let out = run_tool(
         &sb,
