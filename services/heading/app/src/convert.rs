@@ -46,7 +46,7 @@ pub fn position_input(g: &Gnss) -> Option<PositionInput> {
         && g.lat_deg.is_finite()
         && g.lon_deg.is_finite()
         && g.hacc_m > 0.0;
-    valid.then(|| PositionInput {
+    valid.then_some(PositionInput {
         t_ns: g.header.sensor_time_ns,
         lat_deg: g.lat_deg,
         lon_deg: g.lon_deg,

@@ -17,9 +17,12 @@ use pns_sim::{Activity, Scenario, SimSettings, Simulator};
 
 /// The turn-on-the-spot samples of a noise-free stadium walk, tilt
 /// compensated with the true attitude, and the true horizontal field for each.
+/// The unit is drawn per seed, but with its magnetometer aligned with the
+/// IMU: a misalignment is no iron, and the truth here models iron only.
 fn turn_samples(seed: u64) -> (Vec<Horizontal>, Vec<Horizontal>) {
     let mut settings = SimSettings::default();
     settings.mag.noise_ut = 0.0;
+    settings.variation.mag_misalignment_deg = 0.0;
     let sim = Simulator::new(Scenario::Stadium, &settings, seed).unwrap();
     let truth = sim.sensor_truth();
     let earth = Vector3::from(truth.earth_field_ned_ut);
