@@ -521,11 +521,7 @@ impl WalkingCalibration {
         if !(innovation * innovation / s <= self.settings.gate_chi2) {
             return self.refuse(Refusal::Innovation);
         }
-        let k = self.p * j.transpose() / s;
-        self.x += k * innovation;
-        let a = Covariance::identity() - k * j;
-        let p = a * self.p * a.transpose() + k * k.transpose() * r;
-        self.p = (p + p.transpose()) * 0.5;
+        self.correct_scalar(&j, innovation, s, r);
         Learnt::Used
     }
 
@@ -607,9 +603,7 @@ impl WalkingCalibration {
     ) {
         let k = self.p * j.transpose() * s_inv;
         self.x += k * innovation;
-        let a = Covariance::identity() - k * j;
-        let p = a * self.p * a.transpose() + k * k.transpose() * noise;
-        self.p = (p + p.transpose()) * 0.5;
+        self.joseph(&(k * j), &(k * k.transpose() * noise));
     }
 
     /// |v| is the World Magnetic Model's horizontal intensity, once.
@@ -625,10 +619,20 @@ impl WalkingCalibration {
         let j = along_v(v / norm);
         let r = (self.settings.field_sigma_pct / 100.0 * expected).powi(2);
         let s = (j * self.p * j.transpose()).x + r;
+        self.correct_scalar(&j, expected - norm, s, r);
+    }
+
+    /// A scalar update (innovation variance `s`, noise `r`), Joseph form.
+    fn correct_scalar(&mut self, j: &SMatrix<f64, 1, 7>, innovation: f64, s: f64, r: f64) {
         let k = self.p * j.transpose() / s;
-        self.x += k * (expected - norm);
-        let a = Covariance::identity() - k * j;
-        let p = a * self.p * a.transpose() + k * k.transpose() * r;
+        self.x += k * innovation;
+        self.joseph(&(k * j), &(k * k.transpose() * r));
+    }
+
+    /// P = (I − K·J)·P·(I − K·J)ᵀ + K·R·Kᵀ, kept symmetric.
+    fn joseph(&mut self, kj: &Covariance, krk: &Covariance) {
+        let a = Covariance::identity() - kj;
+        let p = a * self.p * a.transpose() + krk;
         self.p = (p + p.transpose()) * 0.5;
     }
 

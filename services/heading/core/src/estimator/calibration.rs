@@ -99,10 +99,10 @@ impl CalibrationState {
             .filter(|_| self.source == CalibrationSource::Turn);
         let walking = &self.walking;
         let (phase, reason) = match self.source {
-            CalibrationSource::Turn | CalibrationSource::Profile | CalibrationSource::Resumed => {
-                (CalibrationPhase::Calibrated, CalibrationReason::None)
-            }
-            CalibrationSource::Online => (CalibrationPhase::Calibrated, CalibrationReason::None),
+            CalibrationSource::Turn
+            | CalibrationSource::Profile
+            | CalibrationSource::Resumed
+            | CalibrationSource::Online => (CalibrationPhase::Calibrated, CalibrationReason::None),
             CalibrationSource::None if walking.windows() > 0 && !self.diverged => {
                 (CalibrationPhase::Calibrating, CalibrationReason::None)
             }
