@@ -210,7 +210,7 @@ impl HeadingEstimator {
         };
         match self.calibration.walking.learn(&field) {
             Learnt::Used => {
-                self.follow_new_calibration(field.raw);
+                self.follow_new_calibration();
                 let c = &mut self.calibration;
                 c.diverged = false;
                 self.stats.hard_iron_corrections += 1;
@@ -221,7 +221,7 @@ impl HeadingEstimator {
                 }
             }
             Learnt::Restarted => {
-                self.follow_new_calibration(field.raw);
+                self.follow_new_calibration();
                 let c = &mut self.calibration;
                 c.source = CalibrationSource::None;
                 c.diverged = true;
@@ -233,18 +233,20 @@ impl HeadingEstimator {
 
     /// The calibration learnt moved: the compass's frame with it. The
     /// bias filter follows the compass, so its azimuth moves by what the
-    /// compass moved at the window's field (the frame's change at the
-    /// current heading); nothing else it learnt changes.
-    fn follow_new_calibration(&mut self, raw: Horizontal) {
+    /// compass moved at the field its azimuth last came from (disturbed
+    /// now or not: the filter's error is that compass's); nothing else it
+    /// learnt changes.
+    fn follow_new_calibration(&mut self) {
         let new = self.calibration.walking.calibration();
-        let before = self.calibration.current.apply(raw).azimuth();
-        let after = new.apply(raw).azimuth();
-        self.calibration.current = new;
-        if self.fusion.filter.aligned() && !self.gate.disturbed {
-            self.fusion
-                .filter
-                .shift_azimuth(crate::angles::wrap_pi(after - before));
+        if let Some(raw) = self.fusion.anchor_raw
+            && self.fusion.filter.aligned()
+        {
+            let before = self.calibration.current.apply(raw).azimuth();
+            let delta = crate::angles::wrap_pi(new.apply(raw).azimuth() - before);
+            self.fusion.filter.shift_azimuth(delta);
+            self.windows.history.shift_azimuths(delta);
         }
+        self.calibration.current = new;
     }
 
     /// A GNSS course on a straight window, `gyro_rad` the window's

@@ -250,6 +250,7 @@ impl HeadingEstimator {
         {
             self.course.last_update_from_gnss = true;
             self.fusion.last_bias_update_ns = Some(t_ns);
+            self.fusion.anchor_raw = None;
             self.stats.gnss_updates += 1;
         }
     }

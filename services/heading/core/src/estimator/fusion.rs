@@ -8,6 +8,7 @@ use super::output::Stride;
 use super::window::{StepRecord, Window};
 use crate::angles::{wrap_pi, wrap_two_pi};
 use crate::bias::{AzimuthFix, BiasFilter, Considered, initial_bias};
+use crate::compass::Horizontal;
 use crate::{AzimuthSource, HeadingSettings};
 
 /// A bias measured at rest (eq. 3.5).
@@ -27,6 +28,11 @@ pub(super) struct BiasFusion {
     pub(super) restart_offset_rad: f64,
     pub(super) last_bias_update_ns: Option<u64>,
     pub(super) last_rest: Option<RestBias>,
+    /// The raw horizontal field of the compass the filter's azimuth last
+    /// came from (its alignment, an update, a realignment): a calibration
+    /// learnt later moves the filter by what it moves that compass. None
+    /// once a GNSS course set the azimuth, which no calibration moves.
+    pub(super) anchor_raw: Option<Horizontal>,
 }
 
 impl BiasFusion {
@@ -47,6 +53,7 @@ impl BiasFusion {
             restart_offset_rad: 0.0,
             last_bias_update_ns: None,
             last_rest: None,
+            anchor_raw: None,
         }
     }
 }
@@ -103,11 +110,14 @@ impl HeadingEstimator {
         match considered {
             Considered::Updated(_) => {
                 self.fusion.last_bias_update_ns = Some(t_ns);
+                self.fusion.anchor_raw = Some(reading.raw);
                 self.stats.compass_updates += 1;
                 self.gate.refused = Default::default();
             }
             Considered::Rejected { innovation_rad } => {
-                self.on_refused(t_ns, innovation_rad, fix.sigma_rad);
+                if self.on_refused(t_ns, innovation_rad, fix.sigma_rad) {
+                    self.fusion.anchor_raw = Some(reading.raw);
+                }
             }
             Considered::NotDue => {}
         }

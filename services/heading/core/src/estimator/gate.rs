@@ -272,6 +272,7 @@ impl HeadingEstimator {
                 ..fix
             });
             self.fusion.restart_offset_rad += shift;
+            self.fusion.anchor_raw = Some(c.raw);
         }
     }
 
@@ -310,7 +311,8 @@ impl HeadingEstimator {
     /// window, with one and the same innovation, means the gyro azimuth is
     /// off (aligned during a disturbance, or bridged too long), not the
     /// compass: it is set back on the compass; the bias stays.
-    pub(super) fn on_refused(&mut self, t_ns: u64, innovation_rad: f64, fix_sigma_rad: f64) {
+    /// True when the gyro azimuth was set back on the compass.
+    pub(super) fn on_refused(&mut self, t_ns: u64, innovation_rad: f64, fix_sigma_rad: f64) -> bool {
         self.stats.rejected_fixes += 1;
         let due = self.gate.refused.add(innovation_rad, fix_sigma_rad);
         let refused = self.gate.refused;
@@ -326,6 +328,8 @@ impl HeadingEstimator {
             self.gate.refused = Refused::default();
             self.fusion.last_bias_update_ns = Some(t_ns);
             self.stats.realignments += 1;
+            return true;
         }
+        false
     }
 }

@@ -185,6 +185,18 @@ impl History {
     pub(super) fn forget(&mut self) {
         self.records = [None; HISTORY];
     }
+
+    /// A new calibration moved the compass frame by `delta_rad`: the
+    /// recorded filters and compasses move with it, so that a bridge
+    /// restarted from one of them is in the frame of the filter now.
+    pub(super) fn shift_azimuths(&mut self, delta_rad: f64) {
+        for record in self.records.iter_mut().flatten() {
+            record.filter.shift_azimuth(delta_rad);
+            record.compass_rad = record
+                .compass_rad
+                .map(|c| crate::angles::wrap_two_pi(c + delta_rad));
+        }
+    }
 }
 
 /// The current window, the held ones and the closed ones.
