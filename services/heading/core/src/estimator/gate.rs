@@ -312,7 +312,12 @@ impl HeadingEstimator {
     /// off (aligned during a disturbance, or bridged too long), not the
     /// compass: it is set back on the compass; the bias stays.
     /// True when the gyro azimuth was set back on the compass.
-    pub(super) fn on_refused(&mut self, t_ns: u64, innovation_rad: f64, fix_sigma_rad: f64) -> bool {
+    pub(super) fn on_refused(
+        &mut self,
+        t_ns: u64,
+        innovation_rad: f64,
+        fix_sigma_rad: f64,
+    ) -> bool {
         self.stats.rejected_fixes += 1;
         let due = self.gate.refused.add(innovation_rad, fix_sigma_rad);
         let refused = self.gate.refused;
