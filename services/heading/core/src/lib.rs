@@ -136,6 +136,13 @@ pub struct HeadingSettings {
     /// Residual compass error (calibration, undetected disturbances),
     /// degrees, added to eq. (1.5); the paper's initial 3°.
     pub compass_residual_deg: f64,
+    /// 1-sigma of the compass error that stays the same for the whole walk,
+    /// degrees: the magnetometer's misalignment with the IMU about the
+    /// vertical (±2° for a unit of this class), the declination model's
+    /// error. Averaging fixes cannot remove it (it is part of the
+    /// residual, which they are taken to average down), so the fused
+    /// sigma keeps it.
+    pub compass_bias_deg: f64,
     /// Horizontal calibration, eq. (1.6) (profile).
     pub calibration: HorizontalCalibration,
     /// 3-D hard/soft-iron calibration, applied before the horizontal one (profile).
@@ -188,6 +195,7 @@ impl Default for HeadingSettings {
             attitude_sigma_deg: 1.0,
             mag_noise_ut: 0.3,
             compass_residual_deg: 2.0,
+            compass_bias_deg: 1.2,
             calibration: HorizontalCalibration::IDENTITY,
             iron: IronCalibration::default(),
             auto_calibration: true,
@@ -249,6 +257,9 @@ impl HeadingSettings {
             if !(value > 0.0 && value.is_finite()) {
                 return Err(OutOfRange(name, "> 0"));
             }
+        }
+        if !(self.compass_bias_deg >= 0.0 && self.compass_bias_deg < 90.0) {
+            return Err(OutOfRange("compass_bias_deg", "0..90"));
         }
         if !(self.turn_on_spot_peak_ratio > 0.0 && self.turn_on_spot_peak_ratio <= 1.0) {
             return Err(OutOfRange("turn_on_spot_peak_ratio", "0 < ratio <= 1"));

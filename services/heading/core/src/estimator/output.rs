@@ -81,13 +81,14 @@ impl HeadingEstimator {
     }
 
     /// The gyro azimuth's sigma: the bias filter's, which is relative to
-    /// the compass it follows, and what the calibration of that compass
-    /// does not know yet.
+    /// the compass it follows, what the calibration of that compass does
+    /// not know yet, and the compass's error no fix averages away.
     fn gyro_sigma(&self) -> f64 {
         self.fusion
             .filter
             .sigma_azimuth()
             .hypot(self.compass.calibration_sigma_rad)
+            .hypot(self.settings.compass_bias_deg.to_radians())
     }
 
     fn fused_mode(&self) -> Mode {
