@@ -30,8 +30,9 @@ pub(super) struct BiasFusion {
     pub(super) last_rest: Option<RestBias>,
     /// The raw horizontal field of the compass the filter's azimuth last
     /// came from (its alignment, an update, a realignment): a calibration
-    /// learnt later moves the filter by what it moves that compass. None
-    /// once a GNSS course set the azimuth, which no calibration moves.
+    /// learnt later moves the filter by what it moves that compass. The
+    /// filter stays in the compass's frame: a GNSS course comes into it
+    /// with what the calibration does not know of the frame in its sigma.
     pub(super) anchor_raw: Option<Horizontal>,
 }
 
