@@ -230,15 +230,6 @@ impl HeadingEstimator {
         }
     }
 
-    /// How well the compass frame the bias filter is in is known, rad: what
-    /// the calibration still leaves open at the field the filter's azimuth
-    /// came from.
-    fn frame_sigma(&self) -> f64 {
-        self.fusion
-            .anchor_raw
-            .map_or(0.0, |raw| self.calibration.sigma_rad(raw))
-    }
-
     /// The compass is disturbed: the GNSS course keeps the gyro honest. Only
     /// the Kalman filter weighs a fix: the other methods take it as truth,
     /// and a course at walking speed is too noisy for that.
@@ -249,7 +240,7 @@ impl HeadingEstimator {
         let Some(course) = self.recent_course(t_ns, 1.0) else {
             return;
         };
-        let sigma = self.course_sigma(&course).hypot(self.frame_sigma());
+        let sigma = self.course_sigma(&course).hypot(self.fusion.frame_sigma_rad);
         let fix = AzimuthFix {
             azimuth_rad: wrap_two_pi(course.course_rad + self.misalignment_rad()),
             sigma_rad: sigma,

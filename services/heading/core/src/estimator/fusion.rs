@@ -34,6 +34,9 @@ pub(super) struct BiasFusion {
     /// filter stays in the compass's frame: a GNSS course comes into it
     /// with what the calibration does not know of the frame in its sigma.
     pub(super) anchor_raw: Option<Horizontal>,
+    /// How well that compass frame is known, rad: what the calibration
+    /// still leaves open at the anchor's field (as of the last window).
+    pub(super) frame_sigma_rad: f64,
 }
 
 impl BiasFusion {
@@ -55,6 +58,7 @@ impl BiasFusion {
             last_bias_update_ns: None,
             last_rest: None,
             anchor_raw: None,
+            frame_sigma_rad: 0.0,
         }
     }
 }
@@ -69,6 +73,14 @@ fn white_sigma(sigma_rad: f64, residual_rad: f64) -> f64 {
 }
 
 impl HeadingEstimator {
+    /// The frame's sigma, after the anchor or the calibration changed.
+    pub(super) fn refresh_frame_sigma(&mut self) {
+        self.fusion.frame_sigma_rad = self
+            .fusion
+            .anchor_raw
+            .map_or(0.0, |raw| self.calibration.sigma_rad(raw));
+    }
+
     /// True when the bias filter fuses the compass (the fused source).
     pub(super) fn fusing(&self) -> bool {
         self.settings.azimuth_source == AzimuthSource::Fused

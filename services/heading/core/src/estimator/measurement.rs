@@ -32,8 +32,6 @@ pub(super) struct CompassState {
     pub(super) reading: Option<CompassReading>,
     /// Inclination of the field, rad (down positive).
     pub(super) inclination_rad: f64,
-    /// The calibration's part of the last reading's sigma, rad.
-    pub(super) calibration_sigma_rad: f64,
 }
 
 /// The compass of a window.
@@ -106,7 +104,6 @@ impl HeadingEstimator {
         let mut field_norm = self.last.field_norm_ut;
         if let Some(reading) = self.compass.reading {
             let raw = reading.raw;
-            self.compass.calibration_sigma_rad = reading.calibration_sigma_rad;
             let h = self.calibration.current.apply(raw).norm();
             self.compass.inclination_rad = vertical(&b, &self.motion.attitude).atan2(h);
             if self.turn.update(

@@ -267,6 +267,7 @@ impl HeadingEstimator {
                 t_ns: s.t_ns,
             });
             self.fusion.anchor_raw = Some(reading.raw);
+            self.refresh_frame_sigma();
             self.windows.history.forget();
             self.windows.current.gyro.reset();
         }
@@ -329,6 +330,7 @@ impl HeadingEstimator {
             });
         }
         self.refresh_calibration_status();
+        self.refresh_frame_sigma();
         let compass_rad = compass.map(|c| c.azimuth_rad);
         self.straight_line_initialisation(&w, compass_rad);
         self.windows.history.push(StepRecord {

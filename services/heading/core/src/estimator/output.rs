@@ -82,12 +82,13 @@ impl HeadingEstimator {
 
     /// The gyro azimuth's sigma: the bias filter's, which is relative to
     /// the compass it follows, what the calibration of that compass does
-    /// not know yet, and the compass's error no fix averages away.
+    /// not know yet (at the field the filter last followed), and the
+    /// compass's error no fix averages away.
     fn gyro_sigma(&self) -> f64 {
         self.fusion
             .filter
             .sigma_azimuth()
-            .hypot(self.compass.calibration_sigma_rad)
+            .hypot(self.fusion.frame_sigma_rad)
             .hypot(self.settings.compass_bias_deg.to_radians())
     }
 

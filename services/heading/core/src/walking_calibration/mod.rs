@@ -45,7 +45,8 @@
 //! and a window the filter's own innovation test refuses (χ², two degrees
 //! of freedom) are counted and left out. A run of refusals means the field
 //! no longer fits (the unit was moved on the belt, a long steel structure):
-//! the fit starts over from the prior, and says why.
+//! the fit starts over, from the calibration it had with the prior's
+//! sigma (doubtful now, not known to be wrong), and says why.
 
 mod hypothesis;
 mod settings;
@@ -420,6 +421,9 @@ impl WalkingCalibration {
         self.refusals_in_a_row += 1;
         if self.refusals_in_a_row >= self.settings.max_refusals {
             self.restarts += 1;
+            // Not back to the profile's: the field stopped fitting, which
+            // makes this calibration doubtful (the prior's sigma), not wrong.
+            self.prior = self.calibration();
             self.restart();
             return Learnt::Restarted;
         }
