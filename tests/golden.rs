@@ -54,6 +54,8 @@ fn recording(name: &'static str, data: &Path, walk: &str) -> Walk {
         "replay".to_owned(),
         input.to_string_lossy().into_owned(),
         "--in-process".to_owned(),
+        "--config".to_owned(),
+        calibrated_magnetometer_config(),
     ];
     Walk { name, args }
 }

@@ -14,7 +14,9 @@
 
 mod common;
 
-use common::{Sandbox, arg, assert_success, data_sandbox, summary, with_out};
+use common::{
+    Sandbox, arg, assert_success, calibrated_magnetometer_config, data_sandbox, summary, with_out,
+};
 use std::path::{Path, PathBuf};
 use std::time::Duration;
 
@@ -239,7 +241,16 @@ fn bad_rows_of_a_real_csv_are_rejected_by_replay_with_their_line_numbers() {
     let input = sb.path("input.csv");
     std::fs::write(&input, lines.join("\n") + "\n").unwrap();
     let out = sb.path("out");
-    let o = sb.replay(&input, &out, &["--in-process"], Duration::from_secs(300));
+    let o = sb.replay(
+        &input,
+        &out,
+        &[
+            "--in-process",
+            "--config",
+            &calibrated_magnetometer_config(),
+        ],
+        Duration::from_secs(300),
+    );
     assert_success(&o);
     let s = summary(&out);
     assert_eq!(s["rows_rejected"], 4, "{s}");
@@ -264,7 +275,16 @@ fn bad_rows_of_a_real_csv_are_rejected_by_replay_with_their_line_numbers() {
 fn replay_and_eval(sb: &Sandbox, dir: &Path, name: &str) -> serde_json::Value {
     let out = sb.path(name);
     let input = dir.join("input.csv");
-    let o = sb.replay(&input, &out, &["--in-process"], Duration::from_secs(600));
+    let o = sb.replay(
+        &input,
+        &out,
+        &[
+            "--in-process",
+            "--config",
+            &calibrated_magnetometer_config(),
+        ],
+        Duration::from_secs(600),
+    );
     assert_success(&o);
     let o = eval(sb, dir, &out.join("track.csv"), &["--json"]);
     serde_json::from_slice(&o.stdout).unwrap()

@@ -209,6 +209,15 @@ pub fn input_lines(sim_dir: &Path) -> Vec<String> {
     text.lines().map(String::from).collect()
 }
 
+/// The configuration every real recording is replayed with: their
+/// magnetometers are calibrated by the device (`config/calibrated-magnetometer.toml`).
+pub fn calibrated_magnetometer_config() -> String {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("config/calibrated-magnetometer.toml")
+        .to_string_lossy()
+        .into_owned()
+}
+
 /// [`data_dir`] and a sandbox for `test`, or `None`, saying that the test
 /// is skipped, when the data is not there.
 pub fn data_sandbox(test: &str) -> Option<(PathBuf, Sandbox)> {

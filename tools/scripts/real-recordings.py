@@ -66,7 +66,9 @@ def main():
         os.environ.get("CARGO_TARGET_DIR", os.path.join(ROOT, "target")), "release", "pns"))
     parser.add_argument("--out", default=os.path.join(ROOT, "out", "real"))
     parser.add_argument("--baseline", default=os.path.join(ROOT, "config", "baseline.toml"))
-    parser.add_argument("--config", help="configuration for the PNS runs (default: the built-in one)")
+    parser.add_argument("--config", default=os.path.join(ROOT, "config", "calibrated-magnetometer.toml"),
+                        help="configuration for the PNS runs (default: config/calibrated-magnetometer.toml, "
+                             "the recordings' magnetometers being calibrated by their devices)")
     parser.add_argument("--json", help="write every evaluation to this file")
     args = parser.parse_args()
 

@@ -240,7 +240,9 @@ impl HeadingEstimator {
         let Some(course) = self.recent_course(t_ns, 1.0) else {
             return;
         };
-        let sigma = self.course_sigma(&course).hypot(self.fusion.frame_sigma_rad);
+        let sigma = self
+            .course_sigma(&course)
+            .hypot(self.fusion.frame_sigma_rad);
         let fix = AzimuthFix {
             azimuth_rad: wrap_two_pi(course.course_rad + self.misalignment_rad()),
             sigma_rad: sigma,

@@ -25,7 +25,9 @@ pub struct WalkingCalibrationSettings {
     /// drift between windows grows with it.
     pub bias_correlation_s: f64,
     /// 1-sigma of the horizontal intensity about the World Magnetic
-    /// Model's, % (local anomalies).
+    /// Model's, %: local anomalies outdoors, and inside a building (steel,
+    /// reinforced concrete) the field is commonly 15-25 % weaker or
+    /// stronger than the model's (the IPIN museum: 28-43 µT for 49).
     pub field_sigma_pct: f64,
     /// The fit counts as calibrated once the azimuth sigma it gives is
     /// below this at every heading, degrees.
@@ -53,7 +55,7 @@ impl Default for WalkingCalibrationSettings {
             window_noise_ut: 0.7,
             gyro_scale_pct: 1.0,
             bias_correlation_s: 60.0,
-            field_sigma_pct: 5.0,
+            field_sigma_pct: 15.0,
             calibrated_sigma_deg: 1.5,
             gate_chi2: 13.8,
             vertical_threshold_ut: 3.0,
