@@ -187,9 +187,9 @@ impl Hypothesis {
         self.joseph(&(k * w.j), &(k * k.transpose() * noise));
     }
 
-    /// Squared distance of `h` from the field this hypothesis fits at `g`.
-    pub(super) fn residual_squared(&self, h: Vector2<f64>, g: f64) -> f64 {
-        (h - self.jacobian(g).1).norm_squared()
+    /// `h` less the field this hypothesis fits at `g`.
+    pub(super) fn residual(&self, h: Vector2<f64>, g: f64) -> Vector2<f64> {
+        h - self.jacobian(g).1
     }
 
     /// An absolute magnetic azimuth of the unit at gyro azimuth `gyro_rad`

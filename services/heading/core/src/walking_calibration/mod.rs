@@ -72,6 +72,10 @@ const HYPOTHESES: usize = 16;
 /// sector: neighbours overlap, so the mixture covers the whole circle.
 const SECTOR_SIGMA: f64 = 0.6;
 
+/// Largest lag-one correlation of the windows' residuals taken into
+/// account (a window then counts as 1/19 of an independent one).
+const MAX_CORRELATION: f64 = 0.9;
+
 /// A hypothesis less likely than the best by this much (ln; 1e-9) is
 /// dropped: its azimuths no longer count in the sigma.
 const DROP_LOG_WEIGHT: f64 = -20.7;
@@ -145,6 +149,11 @@ pub struct WalkingCalibration {
     /// Mean square residual of the used windows after their update
     /// (exponential, ~50 windows), µT².
     residual_ms: f64,
+    /// The last used window's residual, µT.
+    last_residual: Option<Vector2<f64>>,
+    /// Mean product of consecutive used windows' residuals (exponential,
+    /// ~50 windows), µT²: how much of a window's error the next one shares.
+    residual_lag_ms: f64,
 }
 
 impl WalkingCalibration {
@@ -166,6 +175,8 @@ impl WalkingCalibration {
             restarts: 0,
             roughness_ms: 0.0,
             residual_ms: 0.0,
+            last_residual: None,
+            residual_lag_ms: 0.0,
         };
         fit.restart();
         fit
@@ -185,6 +196,8 @@ impl WalkingCalibration {
         self.windows = 0;
         self.refusals_in_a_row = 0;
         self.residual_ms = 0.0;
+        self.last_residual = None;
+        self.residual_lag_ms = 0.0;
     }
 
     fn prior_hypothesis(&self) -> Hypothesis {
@@ -342,9 +355,11 @@ impl WalkingCalibration {
                 self.last = Some((w.t_ns, w.gyro_rad));
                 return self.refuse(why);
             }
-            if let Some(best) = self.best() {
-                let r2 = best.residual_squared(h, w.gyro_rad);
-                self.residual_ms += (r2 - self.residual_ms) / 50.0;
+            if let Some(r) = self.best().map(|best| best.residual(h, w.gyro_rad)) {
+                self.residual_ms += (r.norm_squared() - self.residual_ms) / 50.0;
+                if let Some(before) = self.last_residual.replace(r) {
+                    self.residual_lag_ms += (r.dot(&before) - self.residual_lag_ms) / 50.0;
+                }
             }
         } else {
             self.start(h, w.gyro_rad, noise);
@@ -402,7 +417,11 @@ impl WalkingCalibration {
     /// field shows when it is rougher (its change between windows without
     /// a turn, the used windows' residuals), the more so after each time
     /// the field stopped fitting: a field that is never quite clean
-    /// teaches less, and says so.
+    /// teaches less, and says so. Consecutive windows whose residuals
+    /// agree (the same street's field, the same building's) are not
+    /// independent: with a lag-one correlation ρ a window teaches
+    /// (1 − ρ)/(1 + ρ) of what it would alone, so its variance grows by the
+    /// inverse.
     fn noise_variance(&self) -> f64 {
         let seen = self
             .settings
@@ -410,7 +429,12 @@ impl WalkingCalibration {
             .powi(2)
             .max(0.5 * self.residual_ms)
             .max(self.roughness_ms);
-        seen * f64::from(1 + self.restarts.min(9)).powi(2)
+        let rho = if self.residual_ms > 0.0 {
+            (self.residual_lag_ms / self.residual_ms).clamp(0.0, MAX_CORRELATION)
+        } else {
+            0.0
+        };
+        seen * (1.0 + rho) / (1.0 - rho) * f64::from(1 + self.restarts.min(9)).powi(2)
     }
 
     fn refuse(&mut self, why: Refusal) -> Learnt {

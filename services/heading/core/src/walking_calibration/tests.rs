@@ -212,3 +212,37 @@ fn a_hard_iron_stronger_than_the_field_is_found_from_one_course_and_said_so_befo
     assert!(after < 3f64.to_radians(), "error {}°", after.to_degrees());
     assert!(after < 2.0 * sigma, "error {after} sigma {sigma}");
 }
+
+#[test]
+fn windows_that_share_their_error_teach_less_than_independent_ones() {
+    let (s, o) = (Matrix2::identity(), Vector2::new(9.0, 4.0));
+    let legs = [0.0, 90.0, 180.0, 270.0].map(|d: f64| d.to_radians());
+    // 0.6 µT across the field on every window: the same sign ten windows
+    // in a row (one street's field), or alternating (independent-looking).
+    let worst_sigma = |run: usize| {
+        let mut fit = WalkingCalibration::new(
+            WalkingCalibrationSettings::default(),
+            HorizontalCalibration::IDENTITY,
+        );
+        fit.set_expected_field(21.6, 42.3);
+        let mut k = 0;
+        for &alpha in &legs {
+            for _ in 0..30 {
+                k += 1;
+                let mut h = raw(alpha, s, o, 21.6);
+                h.hy_ut += if (k / run).is_multiple_of(2) { 0.6 } else { -0.6 };
+                fit.learn(&window(0.5 * k as f64, h, alpha + 1.0));
+            }
+        }
+        fit.worst_sigma()
+    };
+    // Taken as independent both would leave the same sigma (0.63° against
+    // 0.64°).
+    let (shared, alternating) = (worst_sigma(10), worst_sigma(1));
+    assert!(
+        shared > 1.25 * alternating,
+        "shared {}° alternating {}°",
+        shared.to_degrees(),
+        alternating.to_degrees()
+    );
+}
