@@ -241,16 +241,7 @@ fn bad_rows_of_a_real_csv_are_rejected_by_replay_with_their_line_numbers() {
     let input = sb.path("input.csv");
     std::fs::write(&input, lines.join("\n") + "\n").unwrap();
     let out = sb.path("out");
-    let o = sb.replay(
-        &input,
-        &out,
-        &[
-            "--in-process",
-            "--config",
-            &calibrated_magnetometer_config(),
-        ],
-        Duration::from_secs(300),
-    );
+    let o = replay_recording(&sb, &input, &out);
     assert_success(&o);
     let s = summary(&out);
     assert_eq!(s["rows_rejected"], 4, "{s}");
@@ -271,20 +262,19 @@ fn bad_rows_of_a_real_csv_are_rejected_by_replay_with_their_line_numbers() {
     }
 }
 
+/// `pns replay` of a real recording, in process, as the calibrated-magnetometer
+/// unit every recording's device is.
+fn replay_recording(sb: &Sandbox, input: &Path, out: &Path) -> std::process::Output {
+    let config = calibrated_magnetometer_config();
+    let args = ["--in-process", "--config", config.as_str()];
+    sb.replay(input, out, &args, Duration::from_secs(600))
+}
+
 /// `pns replay` then `pns eval --truth DIR --json` of one recording.
 fn replay_and_eval(sb: &Sandbox, dir: &Path, name: &str) -> serde_json::Value {
     let out = sb.path(name);
     let input = dir.join("input.csv");
-    let o = sb.replay(
-        &input,
-        &out,
-        &[
-            "--in-process",
-            "--config",
-            &calibrated_magnetometer_config(),
-        ],
-        Duration::from_secs(600),
-    );
+    let o = replay_recording(sb, &input, &out);
     assert_success(&o);
     let o = eval(sb, dir, &out.join("track.csv"), &["--json"]);
     serde_json::from_slice(&o.stdout).unwrap()
@@ -332,7 +322,7 @@ fn eval_tyrex(test: &str, walk: &str) -> Option<(Sandbox, serde_json::Value)> {
 }
 
 #[test]
-#[ignore = "issue 15 note: regression of the walking calibration on a texting phone (position p75 8.73 m against 8.0, heading 2σ share 55 %); open"]
+#[ignore = "issue 15/16 note: position p75 8.37 m against the test's 8.0 (127 m walked for 80: the step length, issue 16); its heading passes (4.4° RMS, 77 % inside 2σ)"]
 fn a_hand_held_walk_keeps_the_unit_heading_against_motion_capture() {
     // Two minutes of texting while walking loops in a capture room: turns
     // all the time, an undisturbed field.

@@ -230,7 +230,11 @@ fn windows_that_share_their_error_teach_less_than_independent_ones() {
             for _ in 0..30 {
                 k += 1;
                 let mut h = raw(alpha, s, o, 21.6);
-                h.hy_ut += if (k / run).is_multiple_of(2) { 0.6 } else { -0.6 };
+                h.hy_ut += if (k / run).is_multiple_of(2) {
+                    0.6
+                } else {
+                    -0.6
+                };
                 fit.learn(&window(0.5 * k as f64, h, alpha + 1.0));
             }
         }
