@@ -57,19 +57,7 @@ fn pns_run_spawns_four_processes_and_follows_the_stadium() {
             processes[p]
         );
     }
-    for key in [
-        "distance_m",
-        "steps",
-        "duration_s",
-        "end_east_m",
-        "end_north_m",
-        "samples_in",
-        "samples_dropped",
-        "rows_rejected",
-        "calibration",
-    ] {
-        assert!(s.get(key).is_some(), "summary lacks {key}");
-    }
+    assert_summary_has(&s, &["calibration"]);
     // The walk starts with a turn on the spot: the compass is calibrated from it.
     assert_calibrated_from_the_turn(&s);
     assert_eq!(s["samples_in"], 12001);
@@ -109,6 +97,23 @@ fn pns_run_spawns_four_processes_and_follows_the_stadium() {
     sb.assert_clean();
 }
 
+/// The fields of the `summary.json` contract, and `extra` besides.
+fn assert_summary_has(s: &serde_json::Value, extra: &[&str]) {
+    const CONTRACT: [&str; 8] = [
+        "distance_m",
+        "steps",
+        "duration_s",
+        "end_east_m",
+        "end_north_m",
+        "samples_in",
+        "samples_dropped",
+        "rows_rejected",
+    ];
+    for key in CONTRACT.iter().chain(extra) {
+        assert!(s.get(key).is_some(), "summary lacks {key}");
+    }
+}
+
 /// `summary.json`'s `calibration`: from the stadium's turn on the spot.
 fn assert_calibrated_from_the_turn(s: &serde_json::Value) {
     let c = &s["calibration"];
@@ -136,21 +141,7 @@ fn an_in_process_stadium_run_ends_calibrated_from_its_turn_on_the_spot() {
     assert_eq!(s["pipeline"], "in-process");
     assert_calibrated_from_the_turn(&s);
     // Only added: the contract's fields are all still there.
-    for key in [
-        "distance_m",
-        "steps",
-        "duration_s",
-        "end_east_m",
-        "end_north_m",
-        "samples_in",
-        "samples_dropped",
-        "rows_rejected",
-        "processes",
-        "latency",
-        "aiding",
-    ] {
-        assert!(s.get(key).is_some(), "summary lacks {key}");
-    }
+    assert_summary_has(&s, &["processes", "latency", "aiding"]);
 }
 
 #[test]
