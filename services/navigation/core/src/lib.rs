@@ -17,7 +17,7 @@
 
 pub mod baro;
 pub mod filter;
-pub mod geodesy;
+pub use pns_geodesy as geodesy;
 mod gnss;
 mod navigator;
 pub mod reliability;

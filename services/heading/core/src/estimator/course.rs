@@ -6,6 +6,7 @@ use super::HeadingEstimator;
 use crate::angles::{wrap_pi, wrap_two_pi};
 use crate::bias::{AzimuthFix, Considered};
 use crate::{CourseInput, PositionInput};
+use pns_geodesy::Reference;
 
 /// GNSS course minus the unit's compass azimuth, averaged on straight
 /// walking (Welford).
@@ -66,7 +67,7 @@ struct ChordFix {
 /// Chords do not overlap, so that no fix counts twice.
 #[derive(Debug, Clone, Copy)]
 pub(super) struct Chords {
-    origin: Option<(f64, f64)>,
+    origin: Option<Reference>,
     fixes: [ChordFix; CHORD_FIXES],
     len: usize,
 }
@@ -90,15 +91,19 @@ impl Chords {
         gyro_rad: f64,
         min_length_m: f64,
     ) -> Option<(CourseInput, f64)> {
-        const EARTH_RADIUS_M: f64 = 6_371_000.0;
         if !(fix.lat_deg.is_finite() && fix.lon_deg.is_finite() && fix.hacc_m > 0.0) {
             return None;
         }
-        let (lat0, lon0) = *self.origin.get_or_insert((fix.lat_deg, fix.lon_deg));
+        let origin = *self.origin.get_or_insert(Reference {
+            lat_deg: fix.lat_deg,
+            lon_deg: fix.lon_deg,
+            alt_m: 0.0,
+        });
+        let (east_m, north_m) = origin.to_east_north(fix.lat_deg, fix.lon_deg);
         let now = ChordFix {
             t_ns: fix.t_ns,
-            east_m: (fix.lon_deg - lon0).to_radians() * lat0.to_radians().cos() * EARTH_RADIUS_M,
-            north_m: (fix.lat_deg - lat0).to_radians() * EARTH_RADIUS_M,
+            east_m,
+            north_m,
             hacc_m: fix.hacc_m,
             gyro_rad,
         };
