@@ -213,7 +213,7 @@ impl HeadingEstimator {
                 self.follow_new_calibration();
                 let c = &mut self.calibration;
                 c.diverged = false;
-                self.stats.hard_iron_corrections += 1;
+                self.stats.walking_calibration_updates += 1;
                 if !was_calibrated && c.walking.calibrated() {
                     c.source = CalibrationSource::Online;
                     self.gate.disturbance.relearn_reference();

@@ -60,7 +60,7 @@ pub struct EstimatorStats {
     /// Calibrations fitted (turns on the spot).
     pub calibrations: u32,
     /// Calibration updates learnt while walking.
-    pub hard_iron_corrections: u64,
+    pub walking_calibration_updates: u64,
     /// GNSS courses the calibration learnt while walking used.
     pub calibration_course_updates: u64,
     /// Bias updates from the compass.
