@@ -70,10 +70,9 @@ pub struct GnssCourseSettings {
     pub speed_sigma_mps: f64,
     /// Least course sigma, degrees.
     pub min_course_sigma_deg: f64,
-    /// Estimate the misalignment of the unit against the walking direction.
+    /// Estimate the misalignment of the unit's compass against the walking
+    /// direction from GNSS courses (prior: `compass_bias_deg` about zero).
     pub estimate_misalignment: bool,
-    /// Course samples on straight walking before the misalignment estimate applies.
-    pub misalignment_min_samples: u32,
     /// A course this recent counts for the redundancy number, s.
     pub recent_s: f64,
     /// Shortest chord between two fixes a course is taken from, for a
@@ -90,7 +89,6 @@ impl Default for GnssCourseSettings {
             speed_sigma_mps: 0.15,
             min_course_sigma_deg: 2.0,
             estimate_misalignment: true,
-            misalignment_min_samples: 30,
             recent_s: 10.0,
             chord_min_length_m: 15.0,
         }

@@ -8,35 +8,54 @@ use crate::bias::{AzimuthFix, Considered};
 use crate::{CourseInput, PositionInput};
 use pns_geodesy::Reference;
 
-/// GNSS course minus the unit's compass azimuth, averaged on straight
-/// walking (Welford).
+/// GNSS course minus the unit's compass azimuth on straight walking: the
+/// compass error that stays the same for the whole walk (the unit's
+/// mounting against the walking direction, the magnetometer's
+/// misalignment with the IMU about the vertical, the declination model's
+/// error), a constant with a zero-mean prior, each course weighed by its
+/// sigma. Courses closer together than [`MISALIGNMENT_SPACING_S`] count
+/// once: a receiver's errors are correlated over tens of seconds.
 #[derive(Debug, Clone, Copy, Default)]
 pub(super) struct Misalignment {
-    samples: u32,
-    mean_rad: f64,
-    m2_rad2: f64,
+    /// Σ 1/σ² of the courses taken, rad⁻².
+    information: f64,
+    /// Σ x/σ², rad⁻¹.
+    weighted_sum: f64,
+    /// The last course taken, ns.
+    last_ns: Option<u64>,
 }
 
+/// Least time between two courses the misalignment takes, s.
+const MISALIGNMENT_SPACING_S: f64 = 10.0;
+
 impl Misalignment {
-    pub(super) fn add(&mut self, x_rad: f64) {
-        self.samples += 1;
-        let d = x_rad - self.mean_rad;
-        self.mean_rad += d / f64::from(self.samples);
-        self.m2_rad2 += d * (x_rad - self.mean_rad);
+    /// One more course against the compass: `x_rad` = compass − course,
+    /// with its 1-sigma. Left out: too soon after the last one, or further
+    /// from the estimate than three sigmas of both (a course on a turn, a
+    /// compass the detection missed).
+    pub(super) fn add(&mut self, t_ns: u64, x_rad: f64, sigma_rad: f64, prior_sigma_rad: f64) {
+        if self
+            .last_ns
+            .is_some_and(|last| t_ns.saturating_sub(last) as f64 * 1e-9 < MISALIGNMENT_SPACING_S)
+            || !(sigma_rad > 0.0 && x_rad.is_finite())
+        {
+            return;
+        }
+        let (mean, sigma) = self.estimate(prior_sigma_rad);
+        if wrap_pi(x_rad - mean).abs() > 3.0 * sigma_rad.hypot(sigma) {
+            return;
+        }
+        let w = sigma_rad.powi(-2);
+        self.information += w;
+        self.weighted_sum += w * wrap_pi(x_rad);
+        self.last_ns = Some(t_ns);
     }
 
-    /// The estimate once it is both well sampled and significant, rad.
-    pub(super) fn applied(&self, min_samples: u32) -> f64 {
-        if self.samples < min_samples.max(2) {
-            return 0.0;
-        }
-        let n = f64::from(self.samples);
-        let standard_error = (self.m2_rad2 / (n - 1.0)).max(0.0).sqrt() / n.sqrt();
-        if self.mean_rad.abs() > 2.0 * standard_error {
-            self.mean_rad
-        } else {
-            0.0
-        }
+    /// The estimate and its 1-sigma, rad, with a prior of `prior_sigma_rad`
+    /// about zero.
+    pub(super) fn estimate(&self, prior_sigma_rad: f64) -> (f64, f64) {
+        let information = self.information + prior_sigma_rad.powi(-2);
+        (self.weighted_sum / information, information.sqrt().recip())
     }
 }
 
@@ -194,16 +213,21 @@ impl HeadingEstimator {
         }
     }
 
-    /// The misalignment of the unit against the walking direction estimated
-    /// from GNSS course and applied, rad.
-    pub fn misalignment_rad(&self) -> f64 {
+    /// The misalignment of the unit's compass against the walking
+    /// direction, from GNSS courses, and its 1-sigma, rad (the prior,
+    /// `compass_bias_deg` about zero, until courses have been seen).
+    pub fn misalignment(&self) -> (f64, f64) {
+        let prior = self.settings.compass_bias_deg.to_radians();
         if self.settings.gnss.estimate_misalignment {
-            self.course
-                .misalignment
-                .applied(self.settings.gnss.misalignment_min_samples)
+            self.course.misalignment.estimate(prior)
         } else {
-            0.0
+            (0.0, prior)
         }
+    }
+
+    /// The misalignment applied to the walking direction, rad.
+    pub fn misalignment_rad(&self) -> f64 {
+        self.misalignment().0
     }
 
     pub(super) fn course_sigma(&self, course: &CourseInput) -> f64 {
@@ -221,17 +245,29 @@ impl HeadingEstimator {
     }
 
     /// A clean compass window on a straight line (`turned_rad` since the
-    /// last window) against a recent course: one more misalignment sample.
-    pub(super) fn learn_misalignment(&mut self, t_ns: u64, compass_rad: f64, turned_rad: f64) {
+    /// last window) against a recent course: one more misalignment sample,
+    /// as uncertain as the course and the window's compass together.
+    pub(super) fn learn_misalignment(
+        &mut self,
+        t_ns: u64,
+        compass_rad: f64,
+        compass_sigma_rad: f64,
+        turned_rad: f64,
+    ) {
         // While the calibration is learnt, compass − course is its error,
         // not the unit's misalignment.
         if let Some(course) = self.recent_course(t_ns, 1.0)
             && turned_rad.abs() < 2f64.to_radians()
             && self.calibration.status.phase == crate::CalibrationPhase::Calibrated
         {
-            self.course
-                .misalignment
-                .add(wrap_pi(compass_rad - course.course_rad));
+            let sigma = self.course_sigma(&course).hypot(compass_sigma_rad);
+            let prior = self.settings.compass_bias_deg.to_radians();
+            self.course.misalignment.add(
+                course.t_ns,
+                wrap_pi(compass_rad - course.course_rad),
+                sigma,
+                prior,
+            );
         }
     }
 
@@ -265,6 +301,7 @@ impl HeadingEstimator {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use approx::assert_relative_eq;
 
     fn fix(t_s: f64, north_m: f64, east_m: f64) -> PositionInput {
         PositionInput {
@@ -317,16 +354,25 @@ mod tests {
     }
 
     #[test]
-    fn misalignment_applies_only_when_significant() {
+    fn the_misalignment_is_the_courses_weighted_and_shrunk_to_the_prior() {
+        let prior = 2f64.to_radians();
         let mut m = Misalignment::default();
-        for k in 0..40 {
-            m.add(if k % 2 == 0 { 0.01 } else { -0.01 });
+        assert_eq!(m.estimate(prior), (0.0, prior));
+        // Forty courses 10 s apart, 3° off the compass with 10° sigmas:
+        // the mean of 3° known to 10°/√40 = 1.6°, then the prior's pull.
+        let sigma = 10f64.to_radians();
+        for k in 0..40u64 {
+            let x = 3f64.to_radians() + if k % 2 == 0 { 0.05 } else { -0.05 };
+            m.add(k * 10_000_000_000, x, sigma, prior);
         }
-        assert_eq!(m.applied(30), 0.0);
-        let mut m = Misalignment::default();
-        for k in 0..40 {
-            m.add(0.05 + if k % 2 == 0 { 0.01 } else { -0.01 });
-        }
-        assert!((m.applied(30) - 0.05).abs() < 1e-9);
+        let n = 40.0 / (sigma * sigma);
+        let information = n + 1.0 / (prior * prior);
+        let (mean, s) = m.estimate(prior);
+        assert_relative_eq!(mean, 3f64.to_radians() * n / information, epsilon = 1e-9);
+        assert_relative_eq!(s, information.sqrt().recip(), epsilon = 1e-12);
+        // A course 1 s after the last counts no more, one 90° off not at all.
+        m.add(391_000_000_000, 0.3, sigma, prior);
+        m.add(400_000_000_000, 90f64.to_radians(), sigma, prior);
+        assert_eq!(m.estimate(prior), (mean, s));
     }
 }

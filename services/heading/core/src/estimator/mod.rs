@@ -309,7 +309,12 @@ impl HeadingEstimator {
                 if self.fusing() {
                     self.fuse_compass(t_ns, reading, stride, gyro_mean, judged.verdict.rms_ut);
                 }
-                self.learn_misalignment(t_ns, reading.azimuth_rad, judged.gyro_turn_rad);
+                self.learn_misalignment(
+                    t_ns,
+                    reading.azimuth_rad,
+                    reading.sigma_rad,
+                    judged.gyro_turn_rad,
+                );
             }
             _ if self.fusing() => self.fuse_course(t_ns, stride.map_or(gyro_mean, |s| s.gyro_rad)),
             _ => {}
