@@ -217,7 +217,6 @@ impl HeadingEstimator {
                 if !was_calibrated && c.walking.calibrated() {
                     c.source = CalibrationSource::Online;
                     self.gate.disturbance.relearn_reference();
-                    self.gate.realign = true;
                 }
             }
             Learnt::Restarted => {

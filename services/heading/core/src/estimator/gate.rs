@@ -2,7 +2,8 @@
 //! compass may do after one. A compass must requalify after a disturbance
 //! (quarantine); a steady compass the gates keep refusing sets the gyro
 //! azimuth back on it (realignment after refusals); a new calibration
-//! realigns the gyro azimuth on the next clean window.
+//! from a turn on the spot realigns the gyro azimuth on the next clean
+//! window (the walk's own calibration moves the filter with it instead).
 
 use super::HeadingEstimator;
 use super::measurement::CompassReading;
@@ -107,7 +108,8 @@ pub(super) struct CompassGate {
     /// Horizontal intensity of the Earth's field here, µT, when known.
     pub(super) expected_horizontal_ut: Option<f64>,
     pub(super) quarantine: Option<Quarantine>,
-    /// A new calibration: the gyro azimuth goes onto the next clean compass.
+    /// A new calibration from a turn: the gyro azimuth goes onto the next
+    /// clean compass.
     pub(super) realign: bool,
     pub(super) refused: Refused,
 }
