@@ -193,14 +193,20 @@ impl HeadingEstimator {
     }
 
     /// A window's field for the calibration while walking (when no static
-    /// calibration is in use). Its disturbance verdict only counts once the
+    /// calibration is in use; with one, only its vertical field, for the
+    /// vertical hard iron). Its disturbance verdict only counts once the
     /// calibration is known: before, the field magnitude the detection
     /// judges by wanders with the heading by as much as the hard iron,
     /// and the fit's own tests (the vertical field, the innovation) judge.
     pub(super) fn learn_calibration(&mut self, field: WindowField) {
-        if !(self.calibration.learning() && self.settings.walking_calibration.enabled)
-            || self.standstill.still()
-        {
+        if self.standstill.still() {
+            return;
+        }
+        if !self.calibration.learning() {
+            self.calibration.walking.observe_vertical(&field);
+            return;
+        }
+        if !self.settings.walking_calibration.enabled {
             return;
         }
         let was_calibrated = self.calibration.walking.calibrated();

@@ -44,6 +44,10 @@ pub(super) struct WindowCompass {
     pub(super) vertical_ut: f64,
 }
 
+/// Clean windows (about a minute of walking) before the vertical hard iron
+/// applies to a calibration from a turn or a profile.
+const STATIC_VERTICAL_MIN_WINDOWS: u32 = 100;
+
 impl HeadingEstimator {
     /// Compass from a field (iron-corrected) and an attitude: azimuth (true
     /// north), sigma and the raw horizontal components.
@@ -78,15 +82,20 @@ impl HeadingEstimator {
         })
     }
 
-    /// The calibrated field's magnitude: while the calibration is learnt
-    /// on the walk, less the vertical hard iron it found.
+    /// The calibrated field's magnitude, less the vertical hard iron the
+    /// walk has shown (a horizontal calibration, from a turn or not, does
+    /// not know it). With a calibration from a turn or a profile, only
+    /// once the walk has spread it over many places: nothing else tests
+    /// the windows it is learnt from, and the first ones share the floor
+    /// of the place the turn was made in.
     fn field_norm(&self, b: &Vector3<f64>, raw: Horizontal) -> f64 {
         let h = self.calibration.current.apply(raw);
-        let offset = if self.calibration.learning() {
-            self.calibration.walking.vertical_offset_ut()
+        let min_windows = if self.calibration.learning() {
+            1
         } else {
-            0.0
+            STATIC_VERTICAL_MIN_WINDOWS
         };
+        let offset = self.calibration.walking.vertical_offset_ut(min_windows);
         (h.norm().powi(2) + (vertical(b, &self.motion.attitude) - offset).powi(2)).sqrt()
     }
 

@@ -123,6 +123,39 @@ pub enum Learnt {
     Restarted,
 }
 
+/// The vertical field of the clean windows: the recent reference a
+/// window's must stay near (about 20 windows), and the mean of them all,
+/// the Earth's vertical field plus the vertical hard iron (a constant, so
+/// the long mean; the recent one follows floors and cars).
+#[derive(Debug, Clone, Copy, Default)]
+struct VerticalField {
+    reference_ut: Option<f64>,
+    sum_ut: f64,
+    windows: u32,
+}
+
+impl VerticalField {
+    /// Within `threshold_ut` of the reference, or no reference yet.
+    fn agrees(&self, vertical_ut: f64, threshold_ut: f64) -> bool {
+        self.reference_ut
+            .is_none_or(|r| (vertical_ut - r).abs() <= threshold_ut)
+    }
+
+    fn learn(&mut self, vertical_ut: f64) {
+        self.reference_ut = Some(match self.reference_ut {
+            Some(r) => r + (vertical_ut - r) / 20.0,
+            None => vertical_ut,
+        });
+        self.sum_ut += vertical_ut;
+        self.windows = self.windows.saturating_add(1);
+    }
+
+    /// The mean over all clean windows, once there are `min_windows`, µT.
+    fn mean_ut(&self, min_windows: u32) -> Option<f64> {
+        (self.windows >= min_windows.max(1)).then(|| self.sum_ut / f64::from(self.windows))
+    }
+}
+
 /// The calibration while walking: a mixture of extended Kalman filters of
 /// the module's model.
 #[derive(Debug, Clone)]
@@ -135,7 +168,7 @@ pub struct WalkingCalibration {
     last: Option<(u64, f64)>,
     /// The previous window's raw field and gyro azimuth, used or not.
     previous: Option<(Vector2<f64>, f64)>,
-    vertical_reference_ut: Option<f64>,
+    vertical: VerticalField,
     expected_horizontal_ut: Option<f64>,
     expected_vertical_ut: Option<f64>,
     windows: u32,
@@ -166,7 +199,7 @@ impl WalkingCalibration {
             started: false,
             last: None,
             previous: None,
-            vertical_reference_ut: None,
+            vertical: VerticalField::default(),
             expected_horizontal_ut: None,
             expected_vertical_ut: None,
             windows: 0,
@@ -192,7 +225,7 @@ impl WalkingCalibration {
         self.started = false;
         self.last = None;
         self.previous = None;
-        self.vertical_reference_ut = None;
+        self.vertical = VerticalField::default();
         self.windows = 0;
         self.refusals_in_a_row = 0;
         self.residual_ms = 0.0;
@@ -224,11 +257,15 @@ impl WalkingCalibration {
     }
 
     /// The vertical part of the hard iron, µT: what the clean windows'
-    /// vertical field has beyond the World Magnetic Model's (0 until both
-    /// are known). The horizontal calibration cannot see it, and the
-    /// field magnitude the disturbance detection judges by needs it.
-    pub fn vertical_offset_ut(&self) -> f64 {
-        match (self.vertical_reference_ut, self.expected_vertical_ut) {
+    /// vertical field has beyond the World Magnetic Model's, once
+    /// `min_windows` have been seen (0 until then, and without the model).
+    /// The horizontal calibration cannot see it, and the field magnitude
+    /// the disturbance detection judges by needs it.
+    pub fn vertical_offset_ut(&self, min_windows: u32) -> f64 {
+        match (
+            self.vertical.mean_ut(min_windows),
+            self.expected_vertical_ut,
+        ) {
             (Some(seen), Some(expected)) => seen - expected,
             _ => 0.0,
         }
@@ -343,9 +380,7 @@ impl WalkingCalibration {
                 return self.refuse(Refusal::Changed);
             }
         }
-        if let Some(reference) = self.vertical_reference_ut
-            && (w.vertical_ut - reference).abs() > self.settings.vertical_threshold_ut
-        {
+        if !self.vertical_agrees(w.vertical_ut) {
             return self.refuse(Refusal::Vertical);
         }
         let noise = self.noise_variance();
@@ -364,14 +399,30 @@ impl WalkingCalibration {
         } else {
             self.start(h, w.gyro_rad, noise);
         }
-        self.vertical_reference_ut = Some(match self.vertical_reference_ut {
-            Some(r) => r + (w.vertical_ut - r) / 20.0,
-            None => w.vertical_ut,
-        });
+        self.learn_vertical(w.vertical_ut);
         self.last = Some((w.t_ns, w.gyro_rad));
         self.windows = self.windows.saturating_add(1);
         self.refusals_in_a_row = 0;
         Learnt::Used
+    }
+
+    /// A window's vertical field while a calibration from a turn or a
+    /// profile is in use: the horizontal fit waits, but the vertical hard
+    /// iron, which neither knows, is still learnt (the disturbance
+    /// detection judges the field's magnitude by it).
+    pub fn observe_vertical(&mut self, w: &WindowField) {
+        if !w.disturbed && w.vertical_ut.is_finite() && self.vertical_agrees(w.vertical_ut) {
+            self.learn_vertical(w.vertical_ut);
+        }
+    }
+
+    fn vertical_agrees(&self, vertical_ut: f64) -> bool {
+        self.vertical
+            .agrees(vertical_ut, self.settings.vertical_threshold_ut)
+    }
+
+    fn learn_vertical(&mut self, vertical_ut: f64) {
+        self.vertical.learn(vertical_ut);
     }
 
     /// An absolute magnetic azimuth of the unit (a GNSS course less the

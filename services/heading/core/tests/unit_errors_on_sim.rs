@@ -1,0 +1,118 @@
+//! What a calibration turn cannot see of a unit, on the simulator's walks:
+//! the vertical hard iron (a level turn leaves it out) and the
+//! magnetometer's misalignment with the IMU about the vertical (it turns
+//! every azimuth by the same angle). The first must not make a clean
+//! walk look disturbed; GNSS courses must take out the second.
+
+#![allow(
+    clippy::unwrap_used,
+    clippy::expect_used,
+    clippy::panic,
+    clippy::indexing_slicing
+)]
+
+use pns_heading_core::angles::wrap_pi;
+use pns_heading_core::{CourseInput, HeadingEstimator, HeadingSettings, ImuInput, PositionInput};
+use pns_sim::{Activity, Scenario, SimSettings, Simulator};
+
+/// Stadium walks with a calibration turn, the unit drawn per seed.
+fn stadium_with_turn() -> SimSettings {
+    let mut settings = SimSettings::default();
+    settings.route.calibration_turn = true;
+    settings
+}
+
+/// The first seed whose drawn unit satisfies `wanted`.
+fn seed_where(settings: &SimSettings, wanted: impl Fn(&pns_sim::DrawnUnit) -> bool) -> u64 {
+    (1..500)
+        .find(|seed| wanted(&settings.variation.draw(*seed).unit))
+        .expect("the draw's ranges hold such a unit")
+}
+
+/// Per walking step after `after_s`: the step azimuth's error against the
+/// walking direction, rad, and whether the heading was flagged disturbed.
+fn walk(
+    sim_settings: &SimSettings,
+    seed: u64,
+    heading: HeadingSettings,
+    after_s: f64,
+) -> Vec<(f64, bool)> {
+    let sim = Simulator::new(Scenario::Stadium, sim_settings, seed).unwrap();
+    let mut settings = heading;
+    if let Some(d) = sim.metadata().declination_deg {
+        settings.declination_deg = d;
+    }
+    // The Earth's field where the walk is, as the World Magnetic Model gives it.
+    let [n, e, d] = sim.sensor_truth().earth_field_ned_ut;
+    let horizontal = n.hypot(e);
+    let mut estimator = HeadingEstimator::new(settings).unwrap();
+    estimator.set_expected_field(horizontal.hypot(d), d.atan2(horizontal).to_degrees());
+    let mut steps = Vec::new();
+    for out in sim {
+        let s = out.sample;
+        if let Some(fix) = s.gnss {
+            if fix.course_deg.is_finite() && fix.speed_mps.is_finite() {
+                estimator.on_course(CourseInput {
+                    t_ns: s.t_ns,
+                    course_rad: fix.course_deg.to_radians(),
+                    speed_mps: fix.speed_mps,
+                });
+            } else {
+                estimator.on_position(PositionInput {
+                    t_ns: s.t_ns,
+                    lat_deg: fix.lat_deg,
+                    lon_deg: fix.lon_deg,
+                    hacc_m: fix.hacc_m,
+                });
+            }
+        }
+        let update = estimator.update(&ImuInput::valid(s.t_ns, s.acc_mps2, s.gyro_radps, s.mag_ut));
+        if let Some(step) = update.step
+            && out.truth.activity == Activity::Walking
+            && s.t_ns as f64 * 1e-9 > after_s
+        {
+            let error = wrap_pi(step.azimuth_rad - out.truth.heading_deg.to_radians());
+            steps.push((error, update.heading.flags.disturbed));
+        }
+    }
+    steps
+}
+
+#[test]
+fn a_strong_vertical_hard_iron_does_not_make_a_clean_walk_disturbed() {
+    // 12 µT of vertical iron put the field's magnitude 10 µT off the
+    // Earth's, beyond the magnitude test's 6 µT, for as long as it is not
+    // known.
+    let settings = stadium_with_turn();
+    let seed = seed_where(&settings, |u| u.hard_iron_ut[2].abs() > 12.0);
+    let steps = walk(&settings, seed, HeadingSettings::default(), 240.0);
+    assert!(steps.len() > 500, "{} steps", steps.len());
+    let disturbed = steps.iter().filter(|(_, d)| *d).count() as f64 / steps.len() as f64;
+    assert!(
+        disturbed < 0.15,
+        "seed {seed}: {:.0} % of the stadium's steps flagged disturbed",
+        100.0 * disturbed
+    );
+}
+
+#[test]
+fn gnss_courses_take_out_the_magnetometers_yaw_misalignment() {
+    let settings = stadium_with_turn();
+    let seed = seed_where(&settings, |u| u.mag_misalignment_deg[2].abs() > 1.6);
+    let mean_error = |estimate: bool| {
+        let mut heading = HeadingSettings::default();
+        heading.gnss.estimate_misalignment = estimate;
+        let steps = walk(&settings, seed, heading, 300.0);
+        assert!(steps.len() > 500, "{} steps", steps.len());
+        (steps.iter().map(|(e, _)| e).sum::<f64>() / steps.len() as f64).to_degrees()
+    };
+    let (without, with) = (mean_error(false), mean_error(true));
+    assert!(
+        without.abs() > 1.0,
+        "seed {seed}: {without:.2}° off without"
+    );
+    assert!(
+        with.abs() < 0.6 * without.abs(),
+        "seed {seed}: {with:.2}° off with the misalignment learnt, {without:.2}° without"
+    );
+}
