@@ -244,9 +244,10 @@ impl HeadingEstimator {
             .filter(|c| t_ns.abs_diff(c.t_ns) as f64 * 1e-9 <= within_s)
     }
 
-    /// A clean compass window on a straight line (`turned_rad` since the
-    /// last window) against a recent course: one more misalignment sample,
-    /// as uncertain as the course and the window's compass together.
+    /// A clean compass on a straight line (`turned_rad` over the last
+    /// stride) against a recent course: one more misalignment sample, as
+    /// uncertain as the course and the window's compass together. The
+    /// compass is the stride's, where the hip's sway cancels.
     pub(super) fn learn_misalignment(
         &mut self,
         t_ns: u64,

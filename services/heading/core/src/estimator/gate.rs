@@ -138,8 +138,6 @@ impl CompassGate {
 #[derive(Debug, Clone, Copy)]
 pub(super) struct Judged {
     pub(super) verdict: Verdict,
-    /// The gyro's rotation (ψ) since the previous window, rad.
-    pub(super) gyro_turn_rad: f64,
     /// The window before was judged disturbed.
     pub(super) was_disturbed: bool,
 }
@@ -182,7 +180,6 @@ impl HeadingEstimator {
         }
         Judged {
             verdict,
-            gyro_turn_rad: dg,
             was_disturbed,
         }
     }

@@ -303,6 +303,10 @@ impl HeadingEstimator {
         self.on_disturbed_window(t_ns, judged.was_disturbed);
         self.realign_on_new_calibration(t_ns, compass, gyro_mean);
         let gyro_mean = self.window_gyro_after_restart(gyro_mean);
+        // Over a stride, where the hip's sway cancels.
+        let stride_turn = self.windows.history.back(1).map_or(f64::INFINITY, |r| {
+            crate::angles::wrap_pi(pure_mean - r.pure_rad)
+        });
         match compass {
             Some(reading) if !self.gate.disturbed => {
                 self.course.last_update_from_gnss = false;
@@ -311,18 +315,14 @@ impl HeadingEstimator {
                 }
                 self.learn_misalignment(
                     t_ns,
-                    reading.azimuth_rad,
+                    stride.map_or(reading.azimuth_rad, |s| s.compass_rad),
                     reading.sigma_rad,
-                    judged.gyro_turn_rad,
+                    stride_turn,
                 );
             }
             _ if self.fusing() => self.fuse_course(t_ns, stride.map_or(gyro_mean, |s| s.gyro_rad)),
             _ => {}
         }
-        // Over a stride, where the hip's sway cancels.
-        let stride_turn = self.windows.history.back(1).map_or(f64::INFINITY, |r| {
-            crate::angles::wrap_pi(pure_mean - r.pure_rad)
-        });
         self.calibrate_on_course(t_ns, pure_mean, stride_turn);
         if let Some(reading) = compass {
             self.learn_calibration(WindowField {
