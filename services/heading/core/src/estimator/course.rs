@@ -3,6 +3,7 @@
 //! walking direction learnt from it on straight walking.
 
 use super::HeadingEstimator;
+use super::measurement::CompassReading;
 use crate::angles::{wrap_pi, wrap_two_pi};
 use crate::bias::{AzimuthFix, Considered};
 use crate::{CourseInput, PositionInput};
@@ -59,11 +60,19 @@ impl Misalignment {
     }
 }
 
-/// Fixes kept for a course from positions.
-const CHORD_FIXES: usize = 64;
+/// Fixes kept for a course from positions (two minutes at 1 Hz).
+const CHORD_FIXES: usize = 128;
 
-/// Longest chord a course from positions is taken over, s.
+/// Longest chord a course for the bias filter is taken over, s.
 const CHORD_MAX_S: f64 = 60.0;
+
+/// The chords the misalignment is learnt from: as long as the straight
+/// allows, up to two minutes, at least 50 m. A chord's error is its two
+/// ends' over its length, so the course of one long chord knows more than
+/// those of the short ones along it together (the bias filter needs its
+/// courses sooner).
+const MISALIGNMENT_CHORD_MAX_S: f64 = 120.0;
+const MISALIGNMENT_CHORD_MIN_M: f64 = 50.0;
 
 /// Largest turn of the gyro along a chord, rad (5°): a chord is the walking
 /// direction only on a straight line.
@@ -89,19 +98,27 @@ pub(super) struct Chords {
     origin: Option<Reference>,
     fixes: [ChordFix; CHORD_FIXES],
     len: usize,
+    /// Longest chord, s.
+    max_s: f64,
 }
 
 impl Default for Chords {
     fn default() -> Self {
-        Self {
-            origin: None,
-            fixes: [ChordFix::default(); CHORD_FIXES],
-            len: 0,
-        }
+        Self::new(CHORD_MAX_S)
     }
 }
 
 impl Chords {
+    /// Chords of at most `max_s`.
+    fn new(max_s: f64) -> Self {
+        Self {
+            origin: None,
+            fixes: [ChordFix::default(); CHORD_FIXES],
+            len: 0,
+            max_s,
+        }
+    }
+
     /// A fix; the course of the chord it ends, with its sigma, when there
     /// is one.
     fn on_fix(
@@ -132,7 +149,7 @@ impl Chords {
         let first = kept
             .iter()
             .rposition(|f| {
-                now.t_ns.saturating_sub(f.t_ns) as f64 * 1e-9 > CHORD_MAX_S
+                now.t_ns.saturating_sub(f.t_ns) as f64 * 1e-9 > self.max_s
                     || wrap_pi(now.gyro_rad - f.gyro_rad).abs() > CHORD_MAX_TURN_RAD
             })
             .map_or(0, |k| k + 1);
@@ -169,16 +186,34 @@ impl Chords {
 }
 
 /// The GNSS course in use.
-#[derive(Debug, Clone, Copy, Default)]
+#[derive(Debug, Clone, Copy)]
 pub(super) struct CourseAiding {
     /// The latest usable course.
     pub(super) latest: Option<CourseInput>,
     /// Its sigma when it came from positions, rad.
     pub(super) latest_sigma_rad: Option<f64>,
     pub(super) chords: Chords,
+    /// The long chords of the same fixes, and the latest one's course and
+    /// sigma: the misalignment's courses for a receiver without any.
+    misalignment_chords: Chords,
+    misalignment_chord: Option<(CourseInput, f64)>,
     pub(super) misalignment: Misalignment,
     /// The last bias update was the course's.
     pub(super) last_update_from_gnss: bool,
+}
+
+impl Default for CourseAiding {
+    fn default() -> Self {
+        Self {
+            latest: None,
+            latest_sigma_rad: None,
+            chords: Chords::default(),
+            misalignment_chords: Chords::new(MISALIGNMENT_CHORD_MAX_S),
+            misalignment_chord: None,
+            misalignment: Misalignment::default(),
+            last_update_from_gnss: false,
+        }
+    }
 }
 
 impl HeadingEstimator {
@@ -205,11 +240,20 @@ impl HeadingEstimator {
             .history
             .back(0)
             .map_or(self.motion.pure_gyro_rad, |r| r.pure_rad);
+        let least_sigma = g.min_course_sigma_deg.to_radians();
         if let Some((course, sigma)) = self.course.chords.on_fix(&fix, gyro, g.chord_min_length_m)
             && course.speed_mps >= g.min_speed_mps
         {
             self.course.latest = Some(course);
-            self.course.latest_sigma_rad = Some(sigma.max(g.min_course_sigma_deg.to_radians()));
+            self.course.latest_sigma_rad = Some(sigma.max(least_sigma));
+        }
+        if let Some((course, sigma)) =
+            self.course
+                .misalignment_chords
+                .on_fix(&fix, gyro, MISALIGNMENT_CHORD_MIN_M)
+            && course.speed_mps >= g.min_speed_mps
+        {
+            self.course.misalignment_chord = Some((course, sigma.max(least_sigma)));
         }
     }
 
@@ -252,16 +296,30 @@ impl HeadingEstimator {
         &mut self,
         t_ns: u64,
         compass_rad: f64,
-        compass_sigma_rad: f64,
+        reading: &CompassReading,
         turned_rad: f64,
     ) {
-        // While the calibration is learnt, compass − course is its error,
-        // not the unit's misalignment.
-        if let Some(course) = self.recent_course(t_ns, 1.0)
+        // While the calibration is learnt, compass − course is mostly its
+        // error (one that stays along a street, not noise the courses
+        // average down), not the unit's misalignment.
+        if self.calibration.status.phase != crate::CalibrationPhase::Calibrated {
+            return;
+        }
+        // A receiver's own course, or the long chords' from positions (the
+        // short ones share their fixes).
+        let course = match self.course.latest_sigma_rad {
+            None => self
+                .recent_course(t_ns, 1.0)
+                .map(|c| (c, self.course_sigma(&c))),
+            Some(_) => self
+                .course
+                .misalignment_chord
+                .filter(|(c, _)| t_ns.abs_diff(c.t_ns) as f64 * 1e-9 <= 1.0),
+        };
+        if let Some((course, course_sigma)) = course
             && turned_rad.abs() < 2f64.to_radians()
-            && self.calibration.status.phase == crate::CalibrationPhase::Calibrated
         {
-            let sigma = self.course_sigma(&course).hypot(compass_sigma_rad);
+            let sigma = course_sigma.hypot(reading.sigma_rad);
             let prior = self.settings.compass_bias_deg.to_radians();
             self.course.misalignment.add(
                 course.t_ns,
@@ -352,6 +410,31 @@ mod tests {
                     .is_none()
             );
         }
+    }
+
+    #[test]
+    fn the_misalignments_chords_run_as_long_as_the_straight() {
+        // Two minutes north at 1.2 m/s: the bias filter's chords end at
+        // 15 m, the misalignment's run on to 50 m and know 3× more each.
+        let (mut short, mut long) = (Chords::default(), Chords::new(MISALIGNMENT_CHORD_MAX_S));
+        let (mut shorts, mut longs) = (Vec::new(), Vec::new());
+        for k in 0..120 {
+            let f = fix(f64::from(k), 1.2 * f64::from(k), 0.0);
+            shorts.extend(short.on_fix(&f, 0.0, 15.0));
+            longs.extend(long.on_fix(&f, 0.0, MISALIGNMENT_CHORD_MIN_M));
+        }
+        assert_eq!(longs.len(), 2, "{longs:?}");
+        assert!(shorts.len() >= 6, "{shorts:?}");
+        let sigma = |chords: &[(CourseInput, f64)]| chords.first().unwrap().1;
+        assert!(
+            sigma(&longs) < sigma(&shorts) / 3.0,
+            "{longs:?} vs {shorts:?}"
+        );
+        assert!(
+            longs
+                .iter()
+                .all(|(c, _)| wrap_pi(c.course_rad).abs() < 0.01)
+        );
     }
 
     #[test]

@@ -316,7 +316,7 @@ impl HeadingEstimator {
                 self.learn_misalignment(
                     t_ns,
                     stride.map_or(reading.azimuth_rad, |s| s.compass_rad),
-                    reading.sigma_rad,
+                    &reading,
                     stride_turn,
                 );
             }
