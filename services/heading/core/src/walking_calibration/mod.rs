@@ -399,7 +399,7 @@ impl WalkingCalibration {
         } else {
             self.start(h, w.gyro_rad, noise);
         }
-        self.learn_vertical(w.vertical_ut);
+        self.vertical.learn(w.vertical_ut);
         self.last = Some((w.t_ns, w.gyro_rad));
         self.windows = self.windows.saturating_add(1);
         self.refusals_in_a_row = 0;
@@ -412,17 +412,13 @@ impl WalkingCalibration {
     /// detection judges the field's magnitude by it).
     pub fn observe_vertical(&mut self, w: &WindowField) {
         if !w.disturbed && w.vertical_ut.is_finite() && self.vertical_agrees(w.vertical_ut) {
-            self.learn_vertical(w.vertical_ut);
+            self.vertical.learn(w.vertical_ut);
         }
     }
 
     fn vertical_agrees(&self, vertical_ut: f64) -> bool {
         self.vertical
             .agrees(vertical_ut, self.settings.vertical_threshold_ut)
-    }
-
-    fn learn_vertical(&mut self, vertical_ut: f64) {
-        self.vertical.learn(vertical_ut);
     }
 
     /// An absolute magnetic azimuth of the unit (a GNSS course less the
