@@ -18,7 +18,7 @@ use pns_heading_core::calibration::{HorizontalModel, fit_horizontal_with};
 use pns_heading_core::compass::tilt_compensate;
 use pns_heading_core::dynamic::{StepSample, from_closed_loop, from_known_azimuths};
 use pns_heading_core::ellipsoid::fit_ellipsoid;
-use pns_heading_core::{AzimuthSource, HeadingEstimator, ImuInput};
+use pns_heading_core::{AzimuthSource, HeadingEstimator};
 use std::path::{Path, PathBuf};
 
 /// The model `pns calibrate mag` fits.
@@ -256,13 +256,9 @@ pub fn attitude(args: &AttitudeArgs) -> Result<i32, CliError> {
     let mut steps = Vec::new();
     let mut times = Vec::new();
     while let Some(row) = source.next_row().map_err(CliError::from)? {
-        let imu = row.imu;
-        let update = estimator.update(&ImuInput::valid(
-            imu.header.sensor_time_ns,
-            imu.acc_mps2,
-            imu.gyro_radps,
-            imu.mag_ut,
-        ));
+        // As the heading stage does: the row's status bits count (a
+        // saturated or invalid sample is not a valid one).
+        let update = estimator.update(&pns_heading::convert::imu_input(&row.imu));
         if let Some(step) = update.step
             && !step.flags.turning_on_spot
         {

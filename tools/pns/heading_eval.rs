@@ -9,13 +9,12 @@
 //! [`SETTLED_WALKING_S`] of walking and after [`SETTLED_TURNING_DEG`] of
 //! turning (both counted on the truth).
 
+use pns_acquisition::convert as acquisition_convert;
 use pns_acquisition_core::geomag::{CalendarDate, earth_field};
 use pns_acquisition_core::sample::GnssFix;
+use pns_heading::convert as heading_convert;
 use pns_heading_core::angles::wrap_pi;
-use pns_heading_core::{
-    AzimuthSource, BiasMethod, CourseInput, HeadingEstimator, HeadingSettings, ImuInput,
-    PositionInput, StepOutput,
-};
+use pns_heading_core::{AzimuthSource, BiasMethod, HeadingEstimator, HeadingSettings, StepOutput};
 use pns_sim::{Activity, Scenario, SimOutput, SimSettings, Simulator, TruthStep};
 
 /// Walking time (truth) after which a walk counts as settled, s: 3 minutes.
@@ -188,35 +187,31 @@ impl Run {
         })
     }
 
+    /// A simulator sample, through the pipeline's own conversions: the
+    /// acquisition stage's (its plausibility checks set the status bits)
+    /// and the heading stage's.
     fn feed(&mut self, output: &SimOutput) {
         let s = &output.sample;
         if let Some(fix) = &s.gnss {
             hand_gnss_fix(&mut self.estimator, s.t_ns, fix);
         }
-        let imu = ImuInput::valid(s.t_ns, s.acc_mps2, s.gyro_radps, s.mag_ut);
+        let imu = heading_convert::imu_input(&acquisition_convert::imu(s, false));
         if let Some(step) = self.estimator.update(&imu).step {
             self.detected.push(step);
         }
     }
 }
 
-/// The one place where the evaluation hands a GNSS fix to the estimator,
-/// as the heading stage does: the receiver's course when it has one, its
-/// position otherwise (the course of straight chords).
+/// A GNSS fix to the estimator as the heading stage hands it: the
+/// receiver's course when it has one, its position otherwise (for the
+/// course of straight chords); none when the acquisition's plausibility
+/// check marked it INVALID.
 fn hand_gnss_fix(estimator: &mut HeadingEstimator, t_ns: u64, fix: &GnssFix) {
-    if fix.course_deg.is_finite() && fix.speed_mps.is_finite() {
-        estimator.on_course(CourseInput {
-            t_ns,
-            course_rad: fix.course_deg.to_radians(),
-            speed_mps: fix.speed_mps,
-        });
-    } else {
-        estimator.on_position(PositionInput {
-            t_ns,
-            lat_deg: fix.lat_deg,
-            lon_deg: fix.lon_deg,
-            hacc_m: fix.hacc_m,
-        });
+    let message = acquisition_convert::gnss(t_ns, fix);
+    if let Some(course) = heading_convert::course_input(&message) {
+        estimator.on_course(course);
+    } else if let Some(position) = heading_convert::position_input(&message) {
+        estimator.on_position(position);
     }
 }
 

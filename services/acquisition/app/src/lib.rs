@@ -6,7 +6,7 @@
 //! samples); [`run`] wires it to iceoryx2, the in-process pipeline to
 //! crossbeam channels.
 
-mod convert;
+pub mod convert;
 mod drive;
 pub mod live;
 pub mod recording;

@@ -1,7 +1,7 @@
 //! The heading-fusion service: a thin shell around `pns-heading-core`.
 //! [`HeadingStage`] is transport-free; [`run`] wires it to iceoryx2.
 
-mod convert;
+pub mod convert;
 mod drive;
 mod run;
 mod stage;
