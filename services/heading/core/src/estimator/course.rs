@@ -185,6 +185,11 @@ impl Chords {
     }
 }
 
+/// `course` is at most `within_s` from `t_ns`.
+fn recent(course: &CourseInput, t_ns: u64, within_s: f64) -> bool {
+    t_ns.abs_diff(course.t_ns) as f64 * 1e-9 <= within_s
+}
+
 /// The GNSS course in use.
 #[derive(Debug, Clone, Copy)]
 pub(super) struct CourseAiding {
@@ -285,7 +290,7 @@ impl HeadingEstimator {
     pub(super) fn recent_course(&self, t_ns: u64, within_s: f64) -> Option<CourseInput> {
         self.course
             .latest
-            .filter(|c| t_ns.abs_diff(c.t_ns) as f64 * 1e-9 <= within_s)
+            .filter(|c| recent(c, t_ns, within_s))
     }
 
     /// A clean compass on a straight line (`turned_rad` over the last
@@ -314,7 +319,7 @@ impl HeadingEstimator {
             Some(_) => self
                 .course
                 .misalignment_chord
-                .filter(|(c, _)| t_ns.abs_diff(c.t_ns) as f64 * 1e-9 <= 1.0),
+                .filter(|(c, _)| recent(c, t_ns, 1.0)),
         };
         if let Some((course, course_sigma)) = course
             && turned_rad.abs() < 2f64.to_radians()
