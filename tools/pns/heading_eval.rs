@@ -11,7 +11,6 @@
 
 use pns_acquisition::convert as acquisition_convert;
 use pns_acquisition_core::geomag::{CalendarDate, earth_field};
-use pns_acquisition_core::sample::GnssFix;
 use pns_heading::convert as heading_convert;
 use pns_heading_core::angles::wrap_pi;
 use pns_heading_core::{AzimuthSource, BiasMethod, HeadingEstimator, HeadingSettings, StepOutput};
@@ -193,25 +192,15 @@ impl Run {
     fn feed(&mut self, output: &SimOutput) {
         let s = &output.sample;
         if let Some(fix) = &s.gnss {
-            hand_gnss_fix(&mut self.estimator, s.t_ns, fix);
+            heading_convert::feed_gnss(
+                &mut self.estimator,
+                &acquisition_convert::gnss(s.t_ns, fix),
+            );
         }
         let imu = heading_convert::imu_input(&acquisition_convert::imu(s, false));
         if let Some(step) = self.estimator.update(&imu).step {
             self.detected.push(step);
         }
-    }
-}
-
-/// A GNSS fix to the estimator as the heading stage hands it: the
-/// receiver's course when it has one, its position otherwise (for the
-/// course of straight chords); none when the acquisition's plausibility
-/// check marked it INVALID.
-fn hand_gnss_fix(estimator: &mut HeadingEstimator, t_ns: u64, fix: &GnssFix) {
-    let message = acquisition_convert::gnss(t_ns, fix);
-    if let Some(course) = heading_convert::course_input(&message) {
-        estimator.on_course(course);
-    } else if let Some(position) = heading_convert::position_input(&message) {
-        estimator.on_position(position);
     }
 }
 

@@ -3,7 +3,7 @@
 
 use pns_heading_core::{
     CalibrationPhase, CalibrationReason, CalibrationSource, CalibrationStatus, CourseInput, Flags,
-    HeadingState, ImuInput, Mode, PositionInput, StepOutput,
+    HeadingEstimator, HeadingState, ImuInput, Mode, PositionInput, StepOutput,
 };
 use pns_msgs::{
     Gnss, Header, Heading, Imu, Step, aiding_status, calibration_reason, calibration_source,
@@ -52,6 +52,18 @@ pub fn position_input(g: &Gnss) -> Option<PositionInput> {
         lon_deg: g.lon_deg,
         hacc_m: g.hacc_m,
     })
+}
+
+/// A fix to the estimator: the receiver's course when it has one, its
+/// position otherwise (for the course of straight chords), nothing when it
+/// is marked INVALID. The stage, the evaluation and the tests hand fixes
+/// over through this one.
+pub fn feed_gnss(estimator: &mut HeadingEstimator, g: &Gnss) {
+    if let Some(course) = course_input(g) {
+        estimator.on_course(course);
+    } else if let Some(position) = position_input(g) {
+        estimator.on_position(position);
+    }
 }
 
 /// Wire code of a mode.

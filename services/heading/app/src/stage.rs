@@ -93,11 +93,7 @@ impl HeadingStage {
             let Some(fix) = self.gnss.pop_front() else {
                 break;
             };
-            if let Some(course) = convert::course_input(&fix) {
-                self.estimator.on_course(course);
-            } else if let Some(position) = convert::position_input(&fix) {
-                self.estimator.on_position(position);
-            }
+            convert::feed_gnss(&mut self.estimator, &fix);
         }
         let update = self.estimator.update(&convert::imu_input(imu));
         let heading = convert::heading(&update.heading, &imu.header);

@@ -288,9 +288,7 @@ impl HeadingEstimator {
     }
 
     pub(super) fn recent_course(&self, t_ns: u64, within_s: f64) -> Option<CourseInput> {
-        self.course
-            .latest
-            .filter(|c| recent(c, t_ns, within_s))
+        self.course.latest.filter(|c| recent(c, t_ns, within_s))
     }
 
     /// A clean compass on a straight line (`turned_rad` over the last

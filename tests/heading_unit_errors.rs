@@ -11,8 +11,10 @@
     clippy::indexing_slicing
 )]
 
+use pns_acquisition::convert as acquisition_convert;
+use pns_heading::convert as heading_convert;
 use pns_heading_core::angles::wrap_pi;
-use pns_heading_core::{CourseInput, HeadingEstimator, HeadingSettings, ImuInput, PositionInput};
+use pns_heading_core::{HeadingEstimator, HeadingSettings};
 use pns_sim::{Activity, Scenario, SimSettings, Simulator};
 
 /// Stadium walks with a calibration turn, the unit drawn per seed.
@@ -48,25 +50,14 @@ fn walk(
     let mut estimator = HeadingEstimator::new(settings).unwrap();
     estimator.set_expected_field(horizontal.hypot(d), d.atan2(horizontal).to_degrees());
     let mut steps = Vec::new();
+    // Samples and fixes as the pipeline's stages hand them over.
     for out in sim {
         let s = out.sample;
-        if let Some(fix) = s.gnss {
-            if fix.course_deg.is_finite() && fix.speed_mps.is_finite() {
-                estimator.on_course(CourseInput {
-                    t_ns: s.t_ns,
-                    course_rad: fix.course_deg.to_radians(),
-                    speed_mps: fix.speed_mps,
-                });
-            } else {
-                estimator.on_position(PositionInput {
-                    t_ns: s.t_ns,
-                    lat_deg: fix.lat_deg,
-                    lon_deg: fix.lon_deg,
-                    hacc_m: fix.hacc_m,
-                });
-            }
+        if let Some(fix) = &s.gnss {
+            heading_convert::feed_gnss(&mut estimator, &acquisition_convert::gnss(s.t_ns, fix));
         }
-        let update = estimator.update(&ImuInput::valid(s.t_ns, s.acc_mps2, s.gyro_radps, s.mag_ut));
+        let imu = heading_convert::imu_input(&acquisition_convert::imu(&s, false));
+        let update = estimator.update(&imu);
         if let Some(step) = update.step
             && out.truth.activity == Activity::Walking
             && s.t_ns as f64 * 1e-9 > after_s
