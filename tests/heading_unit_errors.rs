@@ -2,7 +2,8 @@
 //! the vertical hard iron (a level turn leaves it out) and the
 //! magnetometer's misalignment with the IMU about the vertical (it turns
 //! every azimuth by the same angle). The first must not make a clean
-//! walk look disturbed; GNSS courses must take out the second.
+//! walk look disturbed; GNSS courses must take out the second, and a
+//! mounting yaw the configuration states only once.
 
 #![allow(
     clippy::unwrap_used,
@@ -106,4 +107,27 @@ fn gnss_courses_take_out_the_magnetometers_yaw_misalignment() {
         with.abs() < 0.6 * without.abs(),
         "seed {seed}: {with:.2}° off with the misalignment learnt, {without:.2}° without"
     );
+}
+
+#[test]
+fn a_known_mounting_yaw_is_taken_out_once_with_or_without_a_turn() {
+    // The unit worn 6° yawed on the belt, the configuration saying so:
+    // what the courses learn is only what lies beyond it.
+    for turn in [true, false] {
+        let mut settings = SimSettings::default();
+        settings.route.calibration_turn = turn;
+        settings.mounting.yaw_misalignment_deg = 6.0;
+        let seed = seed_where(&settings, |u| u.mag_misalignment_deg[2].abs() < 0.5);
+        let heading = HeadingSettings {
+            mounting_yaw_deg: 6.0,
+            ..HeadingSettings::default()
+        };
+        let steps = walk(&settings, seed, heading, 300.0);
+        assert!(steps.len() > 500, "{} steps", steps.len());
+        let mean = (steps.iter().map(|(e, _)| e).sum::<f64>() / steps.len() as f64).to_degrees();
+        assert!(
+            mean.abs() < 1.0,
+            "seed {seed}, turn {turn}: the walking direction {mean:.2}° off"
+        );
+    }
 }

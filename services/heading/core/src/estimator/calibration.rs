@@ -45,7 +45,12 @@ impl CalibrationState {
             },
             last_fit: None,
             turn_refused: false,
-            walking: WalkingCalibration::new(settings.walking_calibration, settings.calibration),
+            walking: WalkingCalibration::new(settings.walking_calibration, settings.calibration)
+                .with_misalignment_prior(if settings.gnss.estimate_misalignment {
+                    settings.compass_bias_deg.to_radians()
+                } else {
+                    0.0
+                }),
             diverged: false,
             status: CalibrationStatus::default(),
             course_used_ns: None,
@@ -65,6 +70,11 @@ impl CalibrationState {
             self.source,
             CalibrationSource::None | CalibrationSource::Online
         )
+    }
+
+    /// The walk's own fit is learning (and with it the misalignment).
+    pub(super) fn walking_in_use(&self, settings: &HeadingSettings) -> bool {
+        self.learning() && settings.walking_calibration.enabled
     }
 
     /// A calibration fitted on this run is in use.
@@ -256,11 +266,11 @@ impl HeadingEstimator {
 
     /// A GNSS course on a straight window, `gyro_rad` the window's
     /// relative gyro azimuth: an absolute azimuth for the walking fit
-    /// (each fix once). The course is the walking direction; the unit
-    /// points `mounting_yaw_deg` off it, and the compass is magnetic.
+    /// (each fix once), which learns the misalignment with it. The course
+    /// is the walking direction; the unit points `mounting_yaw_deg` off
+    /// it, and the compass is magnetic.
     pub(super) fn calibrate_on_course(&mut self, t_ns: u64, gyro_rad: f64, turned_rad: f64) {
-        if !(self.calibration.learning() && self.settings.walking_calibration.enabled)
-            || turned_rad.abs() > 2f64.to_radians()
+        if !self.calibration.walking_in_use(&self.settings) || turned_rad.abs() > 2f64.to_radians()
         {
             return;
         }

@@ -263,15 +263,28 @@ impl HeadingEstimator {
     }
 
     /// The misalignment of the unit's compass against the walking
-    /// direction, from GNSS courses, and its 1-sigma, rad (the prior,
-    /// `compass_bias_deg` about zero, until courses have been seen).
+    /// direction beyond the nominal mounting yaw, from GNSS courses, and
+    /// its 1-sigma, rad (the prior, `compass_bias_deg` about zero, until
+    /// courses have been seen). The walk's own fit learns it with the
+    /// calibration while it is in use; under a static calibration the
+    /// courses are weighed against the compass here.
     pub fn misalignment(&self) -> (f64, f64) {
         let prior = self.settings.compass_bias_deg.to_radians();
-        if self.settings.gnss.estimate_misalignment {
-            self.course.misalignment.estimate(prior)
-        } else {
-            (0.0, prior)
+        if !self.settings.gnss.estimate_misalignment {
+            return (0.0, prior);
         }
+        if self.calibration.walking_in_use(&self.settings)
+            && let Some(learnt) = self.calibration.walking.misalignment()
+        {
+            return learnt;
+        }
+        self.course.misalignment.estimate(prior)
+    }
+
+    /// The unit's azimuth a course says: the walking direction with the
+    /// nominal mounting and the misalignment, rad.
+    fn unit_azimuth(&self, course: &CourseInput) -> f64 {
+        course.course_rad + self.settings.mounting_yaw_deg.to_radians() + self.misalignment_rad()
     }
 
     /// The misalignment applied to the walking direction, rad.
@@ -292,9 +305,10 @@ impl HeadingEstimator {
     }
 
     /// A clean compass on a straight line (`turned_rad` over the last
-    /// stride) against a recent course: one more misalignment sample, as
-    /// uncertain as the course and the window's compass together. The
-    /// compass is the stride's, where the hip's sway cancels.
+    /// stride) against a recent course, under a static calibration: one
+    /// more misalignment sample, as uncertain as the course and the
+    /// window's compass together. The compass is the stride's, where the
+    /// hip's sway cancels.
     pub(super) fn learn_misalignment(
         &mut self,
         t_ns: u64,
@@ -302,10 +316,13 @@ impl HeadingEstimator {
         reading: &CompassReading,
         turned_rad: f64,
     ) {
-        // While the calibration is learnt, compass − course is mostly its
-        // error (one that stays along a street, not noise the courses
-        // average down), not the unit's misalignment.
-        if self.calibration.status.phase != crate::CalibrationPhase::Calibrated {
+        // While the walk's own fit is in use it learns the misalignment
+        // with the calibration; before any, compass − course is mostly the
+        // hard iron's error (one that stays along a street, not noise the
+        // courses average down).
+        if self.calibration.status.phase != crate::CalibrationPhase::Calibrated
+            || self.calibration.walking_in_use(&self.settings)
+        {
             return;
         }
         // A receiver's own course, or the long chords' from positions (the
@@ -326,7 +343,9 @@ impl HeadingEstimator {
             let prior = self.settings.compass_bias_deg.to_radians();
             self.course.misalignment.add(
                 course.t_ns,
-                wrap_pi(compass_rad - course.course_rad),
+                wrap_pi(
+                    compass_rad - course.course_rad - self.settings.mounting_yaw_deg.to_radians(),
+                ),
                 sigma,
                 prior,
             );
@@ -347,7 +366,7 @@ impl HeadingEstimator {
             .course_sigma(&course)
             .hypot(self.fusion.frame_sigma_rad);
         let fix = AzimuthFix {
-            azimuth_rad: wrap_two_pi(course.course_rad + self.misalignment_rad()),
+            azimuth_rad: wrap_two_pi(self.unit_azimuth(&course)),
             sigma_rad: sigma,
             t_ns,
         };

@@ -1,6 +1,7 @@
 //! One hypothesis of the walking calibration: an extended Kalman filter on
-//! the seven numbers (v, o, E) of the model h = (I + E)·R(g)·v + o, with
-//! the log of its weight in the mixture.
+//! the seven numbers (v, o, E) of the model h = (I + E)·R(g)·v + o and the
+//! unit's misalignment m against the walking direction, with the log of
+//! its weight in the mixture.
 //!
 //! One filter alone linearises the model about its own estimate. When the
 //! hard iron is as strong as the Earth's horizontal field (a belt unit's
@@ -14,15 +15,25 @@
 use crate::compass::{Horizontal, HorizontalCalibration};
 use nalgebra::{Matrix2, SMatrix, SVector, Vector2, Vector3};
 
-pub(super) type State = SVector<f64, 7>;
-type Covariance = SMatrix<f64, 7, 7>;
-type Jacobian = SMatrix<f64, 2, 7>;
-type Row = SMatrix<f64, 1, 7>;
+pub(super) type State = SVector<f64, 8>;
+type Covariance = SMatrix<f64, 8, 8>;
+type Jacobian = SMatrix<f64, 2, 8>;
+type Row = SMatrix<f64, 1, 8>;
 
-/// Indices of the state: v (2), o (2), E (ex, ey, exy).
+/// Indices of the state: v (2), o (2), E (ex, ey, exy), m.
+///
+/// m is what a GNSS course sees of the compass as a constant: the unit's
+/// magnetic azimuth less the course's (with the nominal mounting and the
+/// declination), that is the magnetometer's yaw against the IMU, the
+/// mounting's error and the declination model's. Only courses observe
+/// it; the windows' ellipse fixes v's direction on its own once the walk
+/// has turned, so the courses' constant part goes to m instead of
+/// bending the hard iron, and while the walk has not turned they fix
+/// v − m, which is all the walking direction needs.
 const V: usize = 0;
 const O: usize = 2;
 const E: usize = 4;
+const M: usize = 7;
 
 /// A window as one hypothesis predicts it.
 #[derive(Debug, Clone, Copy)]
@@ -76,9 +87,15 @@ pub(super) struct Hypothesis {
 }
 
 impl Hypothesis {
-    /// The prior: the profile's calibration, with a hard iron and a soft
-    /// iron of a unit of this class, v not known at all.
-    pub(super) fn prior(prior: &HorizontalCalibration, sigma_o_ut: f64, sigma_e: f64) -> Self {
+    /// The prior: the profile's calibration, with a hard iron, a soft iron
+    /// and a misalignment (1-sigma `sigma_m_rad`, about zero) of a unit of
+    /// this class, v not known at all.
+    pub(super) fn prior(
+        prior: &HorizontalCalibration,
+        sigma_o_ut: f64,
+        sigma_e: f64,
+        sigma_m_rad: f64,
+    ) -> Self {
         let (a, c) = (matrix(prior), offsets(prior));
         let deformation = a.try_inverse().unwrap_or_else(Matrix2::identity);
         let o = -(deformation * c);
@@ -92,6 +109,9 @@ impl Hypothesis {
             .fixed_rows_mut::<2>(O)
             .fill(sigma_o_ut * sigma_o_ut);
         diagonal.fixed_rows_mut::<3>(E).fill(sigma_e * sigma_e);
+        diagonal
+            .fixed_rows_mut::<1>(M)
+            .fill(sigma_m_rad * sigma_m_rad);
         Self {
             x,
             p: Covariance::from_diagonal(&diagonal),
@@ -193,7 +213,8 @@ impl Hypothesis {
     }
 
     /// An absolute magnetic azimuth of the unit at gyro azimuth `gyro_rad`
-    /// with its variance `r`: the direction of v. None when v is unknown.
+    /// as a course sees it, with its variance `r`: the direction of v less
+    /// m. None when v is unknown.
     pub(super) fn azimuth_innovation(
         &self,
         gyro_rad: f64,
@@ -206,9 +227,11 @@ impl Hypothesis {
             return None;
         }
         // psi0 = atan2(-v_y, v_x); d psi0 = (v_y dv_x - v_x dv_y) / |v|^2.
-        let predicted = (-v.y).atan2(v.x);
+        let predicted = (-v.y).atan2(v.x) - self.misalignment().0;
         let innovation = crate::angles::wrap_pi(azimuth_rad - gyro_rad - predicted);
-        Some(self.scalar(along_v(Vector2::new(v.y, -v.x) / n2), innovation, r))
+        let mut j = along_v(Vector2::new(v.y, -v.x) / n2);
+        j.fixed_columns_mut::<1>(M).fill(-1.0);
+        Some(self.scalar(j, innovation, r))
     }
 
     fn scalar(&self, j: Row, innovation: f64, r: f64) -> ScalarInnovation {
@@ -237,6 +260,14 @@ impl Hypothesis {
     /// v, the horizontal Earth field at gyro azimuth 0, µT.
     pub(super) fn field(&self) -> Vector2<f64> {
         self.x.fixed_rows::<2>(V).into_owned()
+    }
+
+    /// m and its 1-sigma, rad.
+    pub(super) fn misalignment(&self) -> (f64, f64) {
+        (
+            self.x.fixed_rows::<1>(M).x,
+            self.p.fixed_view::<1, 1>(M, M).x.max(0.0).sqrt(),
+        )
     }
 
     /// o, the hard iron, µT.
@@ -315,7 +346,7 @@ impl Hypothesis {
     }
 }
 
-/// A 1×7 Jacobian with `d` in its v columns.
+/// A 1×8 Jacobian with `d` in its v columns.
 fn along_v(d: Vector2<f64>) -> Row {
     let mut j = Row::zeros();
     j.fixed_view_mut::<1, 2>(0, V).copy_from(&d.transpose());

@@ -24,6 +24,14 @@
 //! process noise on `v`; the World Magnetic Model's horizontal intensity,
 //! when known, is a constraint on |v| at the start.
 //!
+//! A GNSS course is an absolute azimuth of v, offset by what the course
+//! sees of the compass as a constant (the magnetometer's yaw against the
+//! IMU, the mounting's and the declination's errors): an eighth state,
+//! the misalignment m, that only courses observe. Without it a course's
+//! constant would have to bend the hard iron once the walk's turns fix
+//! v's direction; with it, the courses teach the walking direction from
+//! the first straight, and the misalignment itself once the walk turns.
+//!
 //! The filter gives the calibration (its mean) and, through the covariance
 //! of (o, E), the 1-sigma of the azimuth a given raw field gets from it:
 //! that sigma is what an uncalibrated compass honestly knows, and it
@@ -162,6 +170,8 @@ impl VerticalField {
 pub struct WalkingCalibration {
     settings: WalkingCalibrationSettings,
     prior: HorizontalCalibration,
+    /// 1-sigma of the misalignment's prior about zero, rad.
+    misalignment_prior_rad: f64,
     /// The prior alone until the first window, the mixture after it.
     hypotheses: [Option<Hypothesis>; HYPOTHESES],
     started: bool,
@@ -195,6 +205,7 @@ impl WalkingCalibration {
         let mut fit = Self {
             settings,
             prior,
+            misalignment_prior_rad: 0.0,
             hypotheses: [None; HYPOTHESES],
             started: false,
             last: None,
@@ -213,6 +224,19 @@ impl WalkingCalibration {
         };
         fit.restart();
         fit
+    }
+
+    /// The same fit learning, from the courses, the unit's misalignment
+    /// against the walking direction too, with a prior of `sigma_rad`
+    /// about zero (0: none, the courses' constant part is the compass's).
+    pub fn with_misalignment_prior(mut self, sigma_rad: f64) -> Self {
+        self.misalignment_prior_rad = if sigma_rad.is_finite() {
+            sigma_rad.abs()
+        } else {
+            0.0
+        };
+        self.restart();
+        self
     }
 
     /// Starts over from the prior.
@@ -238,6 +262,7 @@ impl WalkingCalibration {
             &self.prior,
             self.settings.hard_iron_prior_ut,
             self.settings.soft_iron_prior_pct / 100.0,
+            self.misalignment_prior_rad,
         )
     }
 
@@ -334,6 +359,27 @@ impl WalkingCalibration {
         }
     }
 
+    /// The unit's misalignment against the walking direction the courses
+    /// have taught and its 1-sigma, rad: the unit's magnetic azimuth less
+    /// the course's (with the nominal mounting), as the compass sees it.
+    /// The most likely hypothesis's, its sigma the mixture's; None before
+    /// the first window.
+    pub fn misalignment(&self) -> Option<(f64, f64)> {
+        if !self.started {
+            return None;
+        }
+        let best = self.best()?;
+        let (centre, _) = best.misalignment();
+        let (mut total, mut variance) = (0.0, 0.0);
+        for h in self.alive() {
+            let w = (h.log_weight - best.log_weight).exp();
+            let (m, sigma) = h.misalignment();
+            variance += w * (sigma * sigma + wrap_pi(m - centre).powi(2));
+            total += w;
+        }
+        (total > 0.0).then(|| (centre, (variance / total).sqrt()))
+    }
+
     /// The largest azimuth sigma over every heading, rad: what "calibrated"
     /// is judged by.
     pub fn worst_sigma(&self) -> f64 {
@@ -421,12 +467,13 @@ impl WalkingCalibration {
             .agrees(vertical_ut, self.settings.vertical_threshold_ut)
     }
 
-    /// An absolute magnetic azimuth of the unit (a GNSS course less the
-    /// declination and the mounting yaw) at gyro azimuth `gyro_rad`, with
-    /// its 1-sigma: the direction of v. With the gyro and the field's
-    /// magnitude it makes the hard iron observable on a straight walk, and
-    /// it weighs the hypotheses at once. Refused like a window when no
-    /// hypothesis explains it.
+    /// An absolute magnetic azimuth of the unit as a course sees it (the
+    /// GNSS course with the nominal mounting yaw, less the declination) at
+    /// gyro azimuth `gyro_rad`, with its 1-sigma: the direction of v less
+    /// the misalignment. With the gyro and the field's magnitude it makes
+    /// the hard iron observable on a straight walk, and it weighs the
+    /// hypotheses at once. Refused like a window when no hypothesis
+    /// explains it.
     pub fn observe_azimuth(&mut self, gyro_rad: f64, azimuth_rad: f64, sigma_rad: f64) -> Learnt {
         if !(self.started && gyro_rad.is_finite() && azimuth_rad.is_finite() && sigma_rad > 0.0) {
             return Learnt::Refused(Refusal::Invalid);

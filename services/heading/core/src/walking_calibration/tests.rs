@@ -250,3 +250,64 @@ fn windows_that_share_their_error_teach_less_than_independent_ones() {
         alternating.to_degrees()
     );
 }
+
+/// Street corners with a GNSS course on every fifth window whose walking
+/// direction the unit's compass sees `m_rad` off (its magnetometer's yaw
+/// against the IMU): the fit with a misalignment prior of `prior_rad`.
+fn corners_with_offset_courses(m_rad: f64, prior_rad: f64) -> WalkingCalibration {
+    let mut fit = WalkingCalibration::new(
+        WalkingCalibrationSettings::default(),
+        HorizontalCalibration::IDENTITY,
+    )
+    .with_misalignment_prior(prior_rad);
+    fit.set_expected_field(21.6, 42.3);
+    let (s, o) = (
+        Matrix2::new(1.05, 0.02, 0.02, 0.96),
+        Vector2::new(14.0, -9.0),
+    );
+    let legs = [0.0, 90.0, 180.0, 90.0, 0.0, 270.0, 180.0].map(|d: f64| (d + 20.0).to_radians());
+    let mut t = 0.0;
+    for (k, alpha) in legs.iter().flat_map(|&a| [a; 30]).enumerate() {
+        t += 0.5;
+        fit.learn(&window(t, raw(alpha, s, o, 21.6), alpha + 1.0));
+        if k % 5 == 0 {
+            fit.observe_azimuth(alpha + 1.0, alpha - m_rad, 1f64.to_radians());
+        }
+    }
+    fit
+}
+
+#[test]
+fn courses_offset_by_the_misalignment_teach_it_and_leave_the_compass_right() {
+    let (s, o) = (
+        Matrix2::new(1.05, 0.02, 0.02, 0.96),
+        Vector2::new(14.0, -9.0),
+    );
+    let m = 2.5f64.to_radians();
+    let worst_error = |fit: &WalkingCalibration| {
+        (0..36)
+            .map(|k| error(fit, f64::from(k) * 10f64.to_radians(), s, o).abs())
+            .fold(0.0, f64::max)
+    };
+    let fit = corners_with_offset_courses(m, 1.2f64.to_radians());
+    let (learnt, sigma) = fit.misalignment().unwrap();
+    assert!(
+        (learnt - m).abs() < 0.5f64.to_radians() && (learnt - m).abs() < 2.0 * sigma,
+        "misalignment {}° ± {}°",
+        learnt.to_degrees(),
+        sigma.to_degrees()
+    );
+    assert!(
+        worst_error(&fit) < 0.5f64.to_radians(),
+        "worst error {}°",
+        worst_error(&fit).to_degrees()
+    );
+    // Without the state the courses' constant bends the hard iron.
+    let bent = corners_with_offset_courses(m, 0.0);
+    assert!(
+        worst_error(&bent) > 2.0 * worst_error(&fit),
+        "{}° against {}°",
+        worst_error(&bent).to_degrees(),
+        worst_error(&fit).to_degrees()
+    );
+}
