@@ -27,8 +27,11 @@ pub(super) struct CalibrationState {
     diverged: bool,
     /// The state as of the last change.
     pub(super) status: CalibrationStatus,
-    /// The last GNSS course the walking fit used, ns.
+    /// The last GNSS course and long chord the walking fit used, ns.
     course_used_ns: Option<u64>,
+    long_chord_used_ns: Option<u64>,
+    /// Σ 1/σ² of the short chords used since the last long chord, rad⁻².
+    short_chord_information: f64,
 }
 
 impl CalibrationState {
@@ -54,6 +57,8 @@ impl CalibrationState {
             diverged: false,
             status: CalibrationStatus::default(),
             course_used_ns: None,
+            long_chord_used_ns: None,
+            short_chord_information: 0.0,
         }
         .with_status(settings)
     }
@@ -269,28 +274,58 @@ impl HeadingEstimator {
     /// (each fix once), which learns the misalignment with it. The course
     /// is the walking direction; the unit points `mounting_yaw_deg` off
     /// it, and the compass is magnetic.
+    ///
+    /// A receiver without courses gives short chords, soon, and long ones
+    /// (with the mean gyro azimuth along them). The short chords along a
+    /// long one telescope into it: together they know what it knows,
+    /// though taken one by one they seem to know less. So a long chord
+    /// brings what the short ones it spans did not (its information less
+    /// theirs), and nothing when they knew as much.
     pub(super) fn calibrate_on_course(&mut self, t_ns: u64, gyro_rad: f64, turned_rad: f64) {
-        if !self.calibration.walking_in_use(&self.settings) || turned_rad.abs() > 2f64.to_radians()
-        {
+        if !self.calibration.walking_in_use(&self.settings) {
             return;
         }
-        let Some(course) = self.recent_course(t_ns, 1.0) else {
-            return;
-        };
-        if self.calibration.course_used_ns == Some(course.t_ns) {
-            return;
-        }
-        self.calibration.course_used_ns = Some(course.t_ns);
         let s = &self.settings;
-        let magnetic = course.course_rad + (s.mounting_yaw_deg - s.declination_deg).to_radians();
-        let sigma = self.course_sigma(&course);
-        if self
+        let to_magnetic = (s.mounting_yaw_deg - s.declination_deg).to_radians();
+        if let Some(course) = self.recent_course(t_ns, 1.0)
+            && turned_rad.abs() <= 2f64.to_radians()
+            && self.calibration.course_used_ns != Some(course.t_ns)
+        {
+            self.calibration.course_used_ns = Some(course.t_ns);
+            let sigma = self.course_sigma(&course);
+            if self.observe_course(gyro_rad, course.course_rad + to_magnetic, sigma)
+                && self.course.latest_sigma_rad.is_some()
+            {
+                self.calibration.short_chord_information += sigma.powi(-2);
+            }
+        }
+        if let Some(chord) = self.recent_long_chord(t_ns)
+            && self.calibration.long_chord_used_ns != Some(chord.course.t_ns)
+        {
+            self.calibration.long_chord_used_ns = Some(chord.course.t_ns);
+            let known = core::mem::take(&mut self.calibration.short_chord_information);
+            let extra = chord.sigma_rad.powi(-2) - known;
+            if extra > 0.0 {
+                self.observe_course(
+                    chord.gyro_rad,
+                    chord.course.course_rad + to_magnetic,
+                    extra.sqrt().recip(),
+                );
+            }
+        }
+    }
+
+    /// An absolute magnetic azimuth at `gyro_rad` for the walking fit;
+    /// true when it was used.
+    fn observe_course(&mut self, gyro_rad: f64, magnetic_rad: f64, sigma_rad: f64) -> bool {
+        let used = self
             .calibration
             .walking
-            .observe_azimuth(gyro_rad, magnetic, sigma)
-            == Learnt::Used
-        {
+            .observe_azimuth(gyro_rad, magnetic_rad, sigma_rad)
+            == Learnt::Used;
+        if used {
             self.stats.calibration_course_updates += 1;
         }
+        used
     }
 }

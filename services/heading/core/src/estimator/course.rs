@@ -66,13 +66,13 @@ const CHORD_FIXES: usize = 128;
 /// Longest chord a course for the bias filter is taken over, s.
 const CHORD_MAX_S: f64 = 60.0;
 
-/// The chords the misalignment is learnt from: as long as the straight
-/// allows, up to two minutes, at least 50 m. A chord's error is its two
-/// ends' over its length, so the course of one long chord knows more than
-/// those of the short ones along it together (the bias filter needs its
-/// courses sooner).
-const MISALIGNMENT_CHORD_MAX_S: f64 = 120.0;
-const MISALIGNMENT_CHORD_MIN_M: f64 = 50.0;
+/// The chords the calibration and the misalignment are learnt from: at
+/// least 50 m, within two minutes. A chord's error is its two ends' over
+/// its length, so the course of one long chord knows more than those of
+/// the short ones along it together (the bias filter needs its courses
+/// sooner).
+const LONG_CHORD_MAX_S: f64 = 120.0;
+const LONG_CHORD_MIN_M: f64 = 50.0;
 
 /// Largest turn of the gyro along a chord, rad (5°): a chord is the walking
 /// direction only on a straight line.
@@ -86,6 +86,16 @@ struct ChordFix {
     north_m: f64,
     hacc_m: f64,
     gyro_rad: f64,
+}
+
+/// A chord's course over ground, its 1-sigma, rad, and the mean gyro
+/// azimuth over its fixes (relative, like every gyro azimuth), rad: the
+/// unit's azimuth the course goes with.
+#[derive(Debug, Clone, Copy)]
+pub(super) struct Chord {
+    pub(super) course: CourseInput,
+    pub(super) sigma_rad: f64,
+    pub(super) gyro_rad: f64,
 }
 
 /// Successive fixes and the course of the chord between them: positions
@@ -121,12 +131,7 @@ impl Chords {
 
     /// A fix; the course of the chord it ends, with its sigma, when there
     /// is one.
-    fn on_fix(
-        &mut self,
-        fix: &PositionInput,
-        gyro_rad: f64,
-        min_length_m: f64,
-    ) -> Option<(CourseInput, f64)> {
+    fn on_fix(&mut self, fix: &PositionInput, gyro_rad: f64, min_length_m: f64) -> Option<Chord> {
         if !(fix.lat_deg.is_finite() && fix.lon_deg.is_finite() && fix.hacc_m > 0.0) {
             return None;
         }
@@ -153,21 +158,26 @@ impl Chords {
                     || wrap_pi(now.gyro_rad - f.gyro_rad).abs() > CHORD_MAX_TURN_RAD
             })
             .map_or(0, |k| k + 1);
-        let chord = kept.get(first).copied().and_then(|s| {
+        let along = kept.get(first..).unwrap_or_default();
+        let chord = along.first().copied().and_then(|s| {
             let (de, dn) = (now.east_m - s.east_m, now.north_m - s.north_m);
             let length = de.hypot(dn);
             let seconds = now.t_ns.saturating_sub(s.t_ns) as f64 * 1e-9;
-            let sigma = s.hacc_m.hypot(now.hacc_m) / length.max(1e-3);
+            let sigma_rad = s.hacc_m.hypot(now.hacc_m) / length.max(1e-3);
+            let turned: f64 = along
+                .iter()
+                .chain([&now])
+                .map(|f| wrap_pi(f.gyro_rad - s.gyro_rad))
+                .sum();
             (length >= min_length_m.max(3.0 * s.hacc_m.hypot(now.hacc_m)) && seconds > 0.0).then(
-                || {
-                    (
-                        CourseInput {
-                            t_ns: now.t_ns,
-                            course_rad: wrap_two_pi(de.atan2(dn)),
-                            speed_mps: length / seconds,
-                        },
-                        sigma,
-                    )
+                || Chord {
+                    course: CourseInput {
+                        t_ns: now.t_ns,
+                        course_rad: wrap_two_pi(de.atan2(dn)),
+                        speed_mps: length / seconds,
+                    },
+                    sigma_rad,
+                    gyro_rad: s.gyro_rad + turned / (along.len() + 1) as f64,
                 },
             )
         });
@@ -198,10 +208,11 @@ pub(super) struct CourseAiding {
     /// Its sigma when it came from positions, rad.
     pub(super) latest_sigma_rad: Option<f64>,
     pub(super) chords: Chords,
-    /// The long chords of the same fixes, and the latest one's course and
-    /// sigma: the misalignment's courses for a receiver without any.
-    misalignment_chords: Chords,
-    misalignment_chord: Option<(CourseInput, f64)>,
+    /// The long chords of the same fixes, and the latest one: the
+    /// calibration's and the misalignment's courses for a receiver
+    /// without any.
+    long_chords: Chords,
+    pub(super) long_chord: Option<Chord>,
     pub(super) misalignment: Misalignment,
     /// The last bias update was the course's.
     pub(super) last_update_from_gnss: bool,
@@ -213,8 +224,8 @@ impl Default for CourseAiding {
             latest: None,
             latest_sigma_rad: None,
             chords: Chords::default(),
-            misalignment_chords: Chords::new(MISALIGNMENT_CHORD_MAX_S),
-            misalignment_chord: None,
+            long_chords: Chords::new(LONG_CHORD_MAX_S),
+            long_chord: None,
             misalignment: Misalignment::default(),
             last_update_from_gnss: false,
         }
@@ -246,19 +257,19 @@ impl HeadingEstimator {
             .back(0)
             .map_or(self.motion.pure_gyro_rad, |r| r.pure_rad);
         let least_sigma = g.min_course_sigma_deg.to_radians();
-        if let Some((course, sigma)) = self.course.chords.on_fix(&fix, gyro, g.chord_min_length_m)
-            && course.speed_mps >= g.min_speed_mps
+        if let Some(chord) = self.course.chords.on_fix(&fix, gyro, g.chord_min_length_m)
+            && chord.course.speed_mps >= g.min_speed_mps
         {
-            self.course.latest = Some(course);
-            self.course.latest_sigma_rad = Some(sigma.max(least_sigma));
+            self.course.latest = Some(chord.course);
+            self.course.latest_sigma_rad = Some(chord.sigma_rad.max(least_sigma));
         }
-        if let Some((course, sigma)) =
-            self.course
-                .misalignment_chords
-                .on_fix(&fix, gyro, MISALIGNMENT_CHORD_MIN_M)
-            && course.speed_mps >= g.min_speed_mps
+        if let Some(chord) = self.course.long_chords.on_fix(&fix, gyro, LONG_CHORD_MIN_M)
+            && chord.course.speed_mps >= g.min_speed_mps
         {
-            self.course.misalignment_chord = Some((course, sigma.max(least_sigma)));
+            self.course.long_chord = Some(Chord {
+                sigma_rad: chord.sigma_rad.max(least_sigma),
+                ..chord
+            });
         }
     }
 
@@ -304,6 +315,13 @@ impl HeadingEstimator {
         self.course.latest.filter(|c| recent(c, t_ns, within_s))
     }
 
+    /// The long chord that ended within the last second.
+    pub(super) fn recent_long_chord(&self, t_ns: u64) -> Option<Chord> {
+        self.course
+            .long_chord
+            .filter(|c| recent(&c.course, t_ns, 1.0))
+    }
+
     /// A clean compass on a straight line (`turned_rad` over the last
     /// stride) against a recent course, under a static calibration: one
     /// more misalignment sample, as uncertain as the course and the
@@ -332,9 +350,8 @@ impl HeadingEstimator {
                 .recent_course(t_ns, 1.0)
                 .map(|c| (c, self.course_sigma(&c))),
             Some(_) => self
-                .course
-                .misalignment_chord
-                .filter(|(c, _)| recent(c, t_ns, 1.0)),
+                .recent_long_chord(t_ns)
+                .map(|c| (c.course, c.sigma_rad)),
         };
         if let Some((course, course_sigma)) = course
             && turned_rad.abs() < 2f64.to_radians()
@@ -413,7 +430,12 @@ mod tests {
                 break;
             }
         }
-        let (c, sigma) = course.expect("a 15 m straight chord");
+        let Chord {
+            course: c,
+            sigma_rad: sigma,
+            gyro_rad,
+        } = course.expect("a 15 m straight chord");
+        assert!((gyro_rad - 0.2).abs() < 1e-9, "{gyro_rad}");
         assert!((c.course_rad - 45f64.to_radians()).abs() < 0.01, "{c:?}");
         assert!((c.speed_mps - 1.3).abs() < 0.05, "{c:?}");
         // Its sigma: the two fixes' accuracy over the chord's length.
@@ -435,19 +457,19 @@ mod tests {
     }
 
     #[test]
-    fn the_misalignments_chords_run_as_long_as_the_straight() {
+    fn the_long_chords_know_more_each() {
         // Two minutes north at 1.2 m/s: the bias filter's chords end at
-        // 15 m, the misalignment's run on to 50 m and know 3× more each.
-        let (mut short, mut long) = (Chords::default(), Chords::new(MISALIGNMENT_CHORD_MAX_S));
+        // 15 m, the long ones run on to 50 m and know 3× more each.
+        let (mut short, mut long) = (Chords::default(), Chords::new(LONG_CHORD_MAX_S));
         let (mut shorts, mut longs) = (Vec::new(), Vec::new());
         for k in 0..120 {
             let f = fix(f64::from(k), 1.2 * f64::from(k), 0.0);
             shorts.extend(short.on_fix(&f, 0.0, 15.0));
-            longs.extend(long.on_fix(&f, 0.0, MISALIGNMENT_CHORD_MIN_M));
+            longs.extend(long.on_fix(&f, 0.0, LONG_CHORD_MIN_M));
         }
         assert_eq!(longs.len(), 2, "{longs:?}");
         assert!(shorts.len() >= 6, "{shorts:?}");
-        let sigma = |chords: &[(CourseInput, f64)]| chords.first().unwrap().1;
+        let sigma = |chords: &[Chord]| chords.first().unwrap().sigma_rad;
         assert!(
             sigma(&longs) < sigma(&shorts) / 3.0,
             "{longs:?} vs {shorts:?}"
@@ -455,7 +477,7 @@ mod tests {
         assert!(
             longs
                 .iter()
-                .all(|(c, _)| wrap_pi(c.course_rad).abs() < 0.01)
+                .all(|c| wrap_pi(c.course.course_rad).abs() < 0.01)
         );
     }
 

@@ -1,0 +1,76 @@
+//! A receiver that reports positions only (the commute): its chords are
+//! the courses the walk's own calibration learns from, before the walk
+//! has turned enough for the field's ellipse to say anything.
+
+#![allow(
+    clippy::unwrap_used,
+    clippy::expect_used,
+    clippy::panic,
+    clippy::indexing_slicing
+)]
+
+use pns_acquisition::convert as acquisition_convert;
+use pns_heading::convert as heading_convert;
+use pns_heading_core::angles::wrap_pi;
+use pns_heading_core::{HeadingEstimator, HeadingSettings};
+use pns_sim::{Activity, Scenario, SimSettings, Simulator};
+
+/// The compass's error against the unit's true azimuth and its reported
+/// 1-sigma, rad, per walking step from `from_s` to `to_s` of the commute.
+fn compass_on_the_first_leg(seed: u64, from_s: f64, to_s: f64) -> Vec<(f64, f64)> {
+    let sim = Simulator::new(Scenario::Commute, &SimSettings::default(), seed).unwrap();
+    let mut settings = HeadingSettings::default();
+    if let Some(d) = sim.metadata().declination_deg {
+        settings.declination_deg = d;
+    }
+    let [n, e, d] = sim.sensor_truth().earth_field_ned_ut;
+    let horizontal = n.hypot(e);
+    let mut estimator = HeadingEstimator::new(settings).unwrap();
+    estimator.set_expected_field(horizontal.hypot(d), d.atan2(horizontal).to_degrees());
+    let mut steps = Vec::new();
+    for out in sim {
+        let s = out.sample;
+        if let Some(fix) = &s.gnss {
+            assert!(
+                fix.course_deg.is_nan(),
+                "the commute's receiver gives positions only"
+            );
+            heading_convert::feed_gnss(&mut estimator, &acquisition_convert::gnss(s.t_ns, fix));
+        }
+        let imu = heading_convert::imu_input(&acquisition_convert::imu(&s, false));
+        let update = estimator.update(&imu);
+        let t_s = s.t_ns as f64 * 1e-9;
+        if update.step.is_some() && out.truth.activity == Activity::Walking && t_s > from_s {
+            if t_s > to_s {
+                break;
+            }
+            let h = update.heading;
+            let error = wrap_pi(h.compass_azimuth_rad - out.truth.yaw_deg.to_radians());
+            steps.push((error, h.compass_sigma_rad));
+        }
+    }
+    steps
+}
+
+#[test]
+fn chords_calibrate_the_compass_on_the_first_straight_and_it_says_how_well() {
+    // The last half minute of the first 35° street (2 min walked): only
+    // the chords know the compass's offset there.
+    let (mut inside, mut total, mut sigmas) = (0, 0, Vec::new());
+    for seed in 1..=6 {
+        let steps = compass_on_the_first_leg(seed, 130.0, 160.0);
+        assert!(steps.len() > 20, "seed {seed}: {} steps", steps.len());
+        inside += steps.iter().filter(|(e, s)| e.abs() <= 2.0 * s).count();
+        total += steps.len();
+        sigmas.extend(steps.iter().map(|(_, s)| s.to_degrees()));
+    }
+    sigmas.sort_by(f64::total_cmp);
+    let median_sigma = sigmas[sigmas.len() / 2];
+    let share = inside as f64 / total as f64;
+    assert!(share >= 0.9, "{:.0} % inside 2σ", 100.0 * share);
+    // Learnt from the short chords alone, it is 6°.
+    assert!(
+        median_sigma < 5.5,
+        "median compass sigma {median_sigma:.1}°"
+    );
+}
