@@ -99,6 +99,9 @@ pub struct BiasSettings {
     pub initial_azimuth_sigma_deg: f64,
     /// Noise of one gyro rate sample, °/s (σ_ω).
     pub gyro_noise_dps: f64,
+    /// 1-sigma of the gyroscope's scale factor, %: a turn of θ leaves the
+    /// gyro azimuth that much of θ off (a U-turn at 1 %: 1.8°).
+    pub gyro_scale_pct: f64,
 }
 
 impl Default for BiasSettings {
@@ -119,6 +122,7 @@ impl Default for BiasSettings {
             initial_bias_sigma_dps: 3.0,
             initial_azimuth_sigma_deg: 3.0,
             gyro_noise_dps: 0.1,
+            gyro_scale_pct: 1.0,
         }
     }
 }
@@ -168,6 +172,9 @@ impl BiasSettings {
         }
         if !(0.0..=1.0).contains(&self.kalman_a) {
             return Err(OutOfRange("bias.kalman_a", "0..1"));
+        }
+        if !(0.0..=20.0).contains(&self.gyro_scale_pct) {
+            return Err(OutOfRange("bias.gyro_scale_pct", "0..20"));
         }
         Ok(())
     }
@@ -852,6 +859,30 @@ mod tests {
             panic!("not the Kalman filter");
         };
         assert!(k.p.m11 >= floor, "P_φφ {} under the floor {floor}", k.p.m11);
+    }
+
+    #[test]
+    fn a_u_turn_leaves_the_azimuth_as_uncertain_as_the_gyros_scale_factor() {
+        let sigma_after = |turn_rad: f64| {
+            let mut f = BiasFilter::new(BiasSettings::default());
+            f.align(AzimuthFix {
+                azimuth_rad: 0.0,
+                sigma_rad: 0.01,
+                t_ns: 0,
+            });
+            // Four steps of 0.5 s, turning `turn_rad` in all.
+            for _ in 0..4 {
+                for _ in 0..50 {
+                    f.propagate(turn_rad / 2.0, 0.01);
+                }
+                f.predict_step(0.5);
+            }
+            f.sigma_azimuth()
+        };
+        let (straight, u_turn) = (sigma_after(0.0), sigma_after(core::f64::consts::PI));
+        // 1 % of 180°, whatever the steps it took.
+        let added = (u_turn.powi(2) - straight.powi(2)).sqrt().to_degrees();
+        assert!((added - 1.8).abs() < 0.05, "{added}°");
     }
 
     #[test]

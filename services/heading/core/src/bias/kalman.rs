@@ -26,6 +26,10 @@ pub(super) struct KalmanBias {
     pub(super) p: Matrix4<f64>,
     /// Yaw turned (raw rate less bias) since the last prediction, rad.
     turned_rad: f64,
+    /// Yaw turned since the last fix, rad: the gyro's scale-factor error
+    /// is its share of all of it (one error over a turn bridged without a
+    /// fix, not an independent one per step).
+    turned_since_fix_rad: f64,
     rejected: Rejections,
     /// Sigma of the compass deviation, rad: the part of a fix's error that
     /// the next fix shares (the stationary sigma of the deviation state).
@@ -44,6 +48,7 @@ impl KalmanBias {
                 0.0,
             )),
             turned_rad: 0.0,
+            turned_since_fix_rad: 0.0,
             rejected: Rejections::default(),
             systematic_rad: 0.0,
         }
@@ -91,6 +96,7 @@ impl KalmanBias {
     pub(super) fn align(&mut self, fix: &AzimuthFix) {
         let d = self.systematic_rad * self.systematic_rad;
         self.deviation_rad = 0.0;
+        self.turned_since_fix_rad = 0.0;
         for k in [0, 3] {
             self.p.fill_row(k, 0.0);
             self.p.fill_column(k, 0.0);
@@ -127,7 +133,8 @@ impl KalmanBias {
     /// and the deviation by ρ = e^{−T/τ_d − |Δψ|/ψ_d} (the time and the net
     /// turn of the step). Q: q·T·[[1, a], [a, ·]] on (φ, w) as in (3.20), at
     /// least the noise floor on the azimuth, the wander's σ_w²(1 − e^{−2βT})
-    /// and the deviation's σ_d²(1 − ρ²).
+    /// and the deviation's σ_d²(1 − ρ²); on the azimuth, what the step adds
+    /// to the scale factor's error over the turn since the last fix.
     pub(super) fn predict_step(&mut self, settings: &BiasSettings, track: &mut Track, step_s: f64) {
         let turned = core::mem::take(&mut self.turned_rad);
         if !(step_s > 0.0) {
@@ -157,9 +164,15 @@ impl KalmanBias {
         let floor = settings.kalman_noise_floor_deg2.to_radians().to_radians();
         let w = wander_variance(settings) * (1.0 - decay * decay);
         let d = self.systematic_rad.powi(2) * (1.0 - rho * rho);
+        let before = self.turned_since_fix_rad;
+        self.turned_since_fix_rad += turned;
+        // A turn back takes some of the error back; not modelled (no state
+        // holds the scale factor), so it adds nothing.
+        let scale = (settings.gyro_scale_pct / 100.0).powi(2)
+            * (self.turned_since_fix_rad.powi(2) - before.powi(2)).max(0.0);
         #[rustfmt::skip]
         let noise = Matrix4::new(
-            q.max(floor), 0.0, a * q, 0.0,
+            q.max(floor) + scale, 0.0, a * q, 0.0,
             0.0,          0.0, 0.0,   0.0,
             a * q,        0.0, w,     0.0,
             0.0,          0.0, 0.0,   d,
@@ -240,6 +253,7 @@ impl KalmanBias {
         k.y = 0.0;
         k.z = 0.0;
         self.correct(track, &h, &k, innovation, r);
+        self.turned_since_fix_rad = 0.0;
     }
 
     /// The full update with a fix from `source`.
@@ -254,6 +268,7 @@ impl KalmanBias {
         let h = source.h();
         let k = self.gain(&h, r);
         self.correct(track, &h, &k, innovation, r);
+        self.turned_since_fix_rad = 0.0;
         track.updates = track.updates.saturating_add(1);
     }
 

@@ -331,6 +331,7 @@ impl HeadingEstimator {
                 gyro_rad: pure_mean,
                 vertical_ut: measured.vertical_ut,
                 bias_sigma_radps: self.fusion.filter.sigma_bias(),
+                gyro_scale_sigma: self.settings.bias.gyro_scale_pct / 100.0,
                 disturbed: self.gate.disturbed,
             });
         }

@@ -101,6 +101,9 @@ pub struct WindowField {
     pub vertical_ut: f64,
     /// 1-sigma of the gyro bias the relative azimuth was integrated with, rad/s.
     pub bias_sigma_radps: f64,
+    /// 1-sigma of the gyro's scale factor (a fraction): a turn of θ moves
+    /// the relative azimuth that much of θ off.
+    pub gyro_scale_sigma: f64,
     /// The caller's own disturbance detection judged the window disturbed.
     pub disturbed: bool,
 }
@@ -589,7 +592,7 @@ impl WalkingCalibration {
         let dt = w.t_ns.saturating_sub(t_last) as f64 * 1e-9;
         let turned = wrap_pi(w.gyro_rad - g_last);
         let drift = w.bias_sigma_radps.powi(2) * self.settings.bias_correlation_s * dt
-            + (self.settings.gyro_scale_pct / 100.0 * turned).powi(2);
+            + (w.gyro_scale_sigma * turned).powi(2);
         for h in self.hypotheses.iter_mut().flatten() {
             h.predict(drift);
         }

@@ -19,8 +19,6 @@ pub struct WalkingCalibrationSettings {
     /// Noise of one step window's mean horizontal field about the model
     /// (tilt errors of walking, sensor noise), µT.
     pub window_noise_ut: f64,
-    /// Scale-factor uncertainty of the gyroscope over a turn, %.
-    pub gyro_scale_pct: f64,
     /// How long a gyro bias error stays the same, s: the relative azimuth's
     /// drift between windows grows with it.
     pub bias_correlation_s: f64,
@@ -53,7 +51,6 @@ impl Default for WalkingCalibrationSettings {
             hard_iron_prior_ut: 12.0,
             soft_iron_prior_pct: 5.0,
             window_noise_ut: 0.7,
-            gyro_scale_pct: 1.0,
             bias_correlation_s: 60.0,
             field_sigma_pct: 15.0,
             calibrated_sigma_deg: 1.5,
@@ -94,13 +91,6 @@ impl WalkingCalibrationSettings {
             0.01,
             20.0,
             "0.01..20",
-        )?;
-        check(
-            "walking_calibration.gyro_scale_pct",
-            self.gyro_scale_pct,
-            0.0,
-            20.0,
-            "0..20",
         )?;
         check(
             "walking_calibration.bias_correlation_s",

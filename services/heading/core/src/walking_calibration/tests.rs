@@ -20,6 +20,7 @@ fn window(t_s: f64, raw: Horizontal, gyro_rad: f64) -> WindowField {
         gyro_rad,
         vertical_ut: 42.0,
         bias_sigma_radps: 0.01f64.to_radians(),
+        gyro_scale_sigma: 0.01,
         disturbed: false,
     }
 }
