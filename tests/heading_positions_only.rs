@@ -9,24 +9,17 @@
     clippy::indexing_slicing
 )]
 
-use pns_acquisition::convert as acquisition_convert;
-use pns_heading::convert as heading_convert;
+mod common;
+
+use pns_heading_core::HeadingSettings;
 use pns_heading_core::angles::wrap_pi;
-use pns_heading_core::{HeadingEstimator, HeadingSettings};
 use pns_sim::{Activity, Scenario, SimSettings, Simulator};
 
 /// The compass's error against the unit's true azimuth and its reported
 /// 1-sigma, rad, per walking step from `from_s` to `to_s` of the commute.
 fn compass_on_the_first_leg(seed: u64, from_s: f64, to_s: f64) -> Vec<(f64, f64)> {
     let sim = Simulator::new(Scenario::Commute, &SimSettings::default(), seed).unwrap();
-    let mut settings = HeadingSettings::default();
-    if let Some(d) = sim.metadata().declination_deg {
-        settings.declination_deg = d;
-    }
-    let [n, e, d] = sim.sensor_truth().earth_field_ned_ut;
-    let horizontal = n.hypot(e);
-    let mut estimator = HeadingEstimator::new(settings).unwrap();
-    estimator.set_expected_field(horizontal.hypot(d), d.atan2(horizontal).to_degrees());
+    let mut estimator = common::on_sim::estimator_for(&sim, HeadingSettings::default());
     let mut steps = Vec::new();
     for out in sim {
         let s = out.sample;
@@ -35,10 +28,8 @@ fn compass_on_the_first_leg(seed: u64, from_s: f64, to_s: f64) -> Vec<(f64, f64)
                 fix.course_deg.is_nan(),
                 "the commute's receiver gives positions only"
             );
-            heading_convert::feed_gnss(&mut estimator, &acquisition_convert::gnss(s.t_ns, fix));
         }
-        let imu = heading_convert::imu_input(&acquisition_convert::imu(&s, false));
-        let update = estimator.update(&imu);
+        let update = common::on_sim::feed(&mut estimator, &s);
         let t_s = s.t_ns as f64 * 1e-9;
         if update.step.is_some() && out.truth.activity == Activity::Walking && t_s > from_s {
             if t_s > to_s {

@@ -12,10 +12,10 @@
     clippy::indexing_slicing
 )]
 
-use pns_acquisition::convert as acquisition_convert;
-use pns_heading::convert as heading_convert;
+mod common;
+
+use pns_heading_core::HeadingSettings;
 use pns_heading_core::angles::wrap_pi;
-use pns_heading_core::{HeadingEstimator, HeadingSettings};
 use pns_sim::{Activity, Scenario, SimSettings, Simulator};
 
 /// Stadium walks with a calibration turn, the unit drawn per seed.
@@ -41,24 +41,11 @@ fn walk(
     after_s: f64,
 ) -> Vec<(f64, bool)> {
     let sim = Simulator::new(Scenario::Stadium, sim_settings, seed).unwrap();
-    let mut settings = heading;
-    if let Some(d) = sim.metadata().declination_deg {
-        settings.declination_deg = d;
-    }
-    // The Earth's field where the walk is, as the World Magnetic Model gives it.
-    let [n, e, d] = sim.sensor_truth().earth_field_ned_ut;
-    let horizontal = n.hypot(e);
-    let mut estimator = HeadingEstimator::new(settings).unwrap();
-    estimator.set_expected_field(horizontal.hypot(d), d.atan2(horizontal).to_degrees());
+    let mut estimator = common::on_sim::estimator_for(&sim, heading);
     let mut steps = Vec::new();
-    // Samples and fixes as the pipeline's stages hand them over.
     for out in sim {
         let s = out.sample;
-        if let Some(fix) = &s.gnss {
-            heading_convert::feed_gnss(&mut estimator, &acquisition_convert::gnss(s.t_ns, fix));
-        }
-        let imu = heading_convert::imu_input(&acquisition_convert::imu(&s, false));
-        let update = estimator.update(&imu);
+        let update = common::on_sim::feed(&mut estimator, &s);
         if let Some(step) = update.step
             && out.truth.activity == Activity::Walking
             && s.t_ns as f64 * 1e-9 > after_s

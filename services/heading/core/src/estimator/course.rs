@@ -212,7 +212,7 @@ pub(super) struct CourseAiding {
     /// calibration's and the misalignment's courses for a receiver
     /// without any.
     long_chords: Chords,
-    pub(super) long_chord: Option<Chord>,
+    long_chord: Option<Chord>,
     pub(super) misalignment: Misalignment,
     /// The last bias update was the course's.
     pub(super) last_update_from_gnss: bool,
