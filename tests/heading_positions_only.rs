@@ -51,7 +51,11 @@ fn chords_calibrate_the_compass_on_the_first_straight_and_it_says_how_well() {
     for seed in 1..=6 {
         let steps = compass_on_the_first_leg(seed, 130.0, 160.0);
         assert!(steps.len() > 20, "seed {seed}: {} steps", steps.len());
-        inside += steps.iter().filter(|(e, s)| e.abs() <= 2.0 * s).count();
+        let honest = steps.iter().filter(|(e, s)| e.abs() <= 2.0 * s).count();
+        // Half a minute each: no seed far from the 90 % of them all.
+        let own = honest as f64 / steps.len() as f64;
+        assert!(own >= 0.8, "seed {seed}: {:.0} % inside 2σ", 100.0 * own);
+        inside += honest;
         total += steps.len();
         sigmas.extend(steps.iter().map(|(_, s)| s.to_degrees()));
     }
@@ -59,7 +63,7 @@ fn chords_calibrate_the_compass_on_the_first_straight_and_it_says_how_well() {
     let median_sigma = sigmas[sigmas.len() / 2];
     let share = inside as f64 / total as f64;
     assert!(share >= 0.9, "{:.0} % inside 2σ", 100.0 * share);
-    // Learnt from the short chords alone, it is 6°.
+    // Measured with the short chords alone: 6.0°.
     assert!(
         median_sigma < 5.5,
         "median compass sigma {median_sigma:.1}°"

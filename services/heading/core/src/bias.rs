@@ -863,26 +863,37 @@ mod tests {
 
     #[test]
     fn a_u_turn_leaves_the_azimuth_as_uncertain_as_the_gyros_scale_factor() {
-        let sigma_after = |turn_rad: f64| {
+        // Turns of four steps of 0.5 s each, without a fix.
+        let sigma_after = |turns: &[f64]| {
             let mut f = BiasFilter::new(BiasSettings::default());
             f.align(AzimuthFix {
                 azimuth_rad: 0.0,
                 sigma_rad: 0.01,
                 t_ns: 0,
             });
-            // Four steps of 0.5 s, turning `turn_rad` in all.
-            for _ in 0..4 {
-                for _ in 0..50 {
-                    f.propagate(turn_rad / 2.0, 0.01);
+            for turn_rad in turns {
+                for _ in 0..4 {
+                    for _ in 0..50 {
+                        f.propagate(turn_rad / 2.0, 0.01);
+                    }
+                    f.predict_step(0.5);
                 }
-                f.predict_step(0.5);
             }
             f.sigma_azimuth()
         };
-        let (straight, u_turn) = (sigma_after(0.0), sigma_after(core::f64::consts::PI));
+        let added = |turns: &[f64]| {
+            let straight = sigma_after(&vec![0.0; turns.len()]);
+            (sigma_after(turns).powi(2) - straight.powi(2))
+                .sqrt()
+                .to_degrees()
+        };
+        let pi = core::f64::consts::PI;
         // 1 % of 180°, whatever the steps it took.
-        let added = (u_turn.powi(2) - straight.powi(2)).sqrt().to_degrees();
-        assert!((added - 1.8).abs() < 0.05, "{added}°");
+        let u_turn = added(&[pi]);
+        assert!((u_turn - 1.8).abs() < 0.05, "{u_turn}°");
+        // Out and back, out again: never more than 1 % of the widest.
+        let to_and_fro = added(&[pi, -pi, pi]);
+        assert!((to_and_fro - 1.8).abs() < 0.05, "{to_and_fro}°");
     }
 
     #[test]

@@ -26,10 +26,12 @@ pub(super) struct KalmanBias {
     pub(super) p: Matrix4<f64>,
     /// Yaw turned (raw rate less bias) since the last prediction, rad.
     turned_rad: f64,
-    /// Yaw turned since the last fix, rad: the gyro's scale-factor error
-    /// is its share of all of it (one error over a turn bridged without a
-    /// fix, not an independent one per step).
+    /// Yaw turned since the last fix, rad, and the most it was away from
+    /// where it was then: the gyro's scale-factor error is its share of
+    /// the net turn (one error over a turn bridged without a fix, not an
+    /// independent one per step), at most of the widest.
     turned_since_fix_rad: f64,
+    widest_since_fix_rad: f64,
     rejected: Rejections,
     /// Sigma of the compass deviation, rad: the part of a fix's error that
     /// the next fix shares (the stationary sigma of the deviation state).
@@ -49,9 +51,16 @@ impl KalmanBias {
             )),
             turned_rad: 0.0,
             turned_since_fix_rad: 0.0,
+            widest_since_fix_rad: 0.0,
             rejected: Rejections::default(),
             systematic_rad: 0.0,
         }
+    }
+
+    /// A fix: the turn before it no longer counts.
+    fn forget_turn(&mut self) {
+        self.turned_since_fix_rad = 0.0;
+        self.widest_since_fix_rad = 0.0;
     }
 
     pub(super) fn set_systematic_sigma(&mut self, sigma_rad: f64) {
@@ -96,7 +105,7 @@ impl KalmanBias {
     pub(super) fn align(&mut self, fix: &AzimuthFix) {
         let d = self.systematic_rad * self.systematic_rad;
         self.deviation_rad = 0.0;
-        self.turned_since_fix_rad = 0.0;
+        self.forget_turn();
         for k in [0, 3] {
             self.p.fill_row(k, 0.0);
             self.p.fill_column(k, 0.0);
@@ -137,6 +146,7 @@ impl KalmanBias {
     /// to the scale factor's error over the turn since the last fix.
     pub(super) fn predict_step(&mut self, settings: &BiasSettings, track: &mut Track, step_s: f64) {
         let turned = core::mem::take(&mut self.turned_rad);
+        self.turned_since_fix_rad += turned;
         if !(step_s > 0.0) {
             return;
         }
@@ -164,12 +174,14 @@ impl KalmanBias {
         let floor = settings.kalman_noise_floor_deg2.to_radians().to_radians();
         let w = wander_variance(settings) * (1.0 - decay * decay);
         let d = self.systematic_rad.powi(2) * (1.0 - rho * rho);
-        let before = self.turned_since_fix_rad;
-        self.turned_since_fix_rad += turned;
         // A turn back takes some of the error back; not modelled (no state
         // holds the scale factor), so it adds nothing.
+        let widest = self
+            .widest_since_fix_rad
+            .max(self.turned_since_fix_rad.abs());
         let scale = (settings.gyro_scale_pct / 100.0).powi(2)
-            * (self.turned_since_fix_rad.powi(2) - before.powi(2)).max(0.0);
+            * (widest.powi(2) - self.widest_since_fix_rad.powi(2));
+        self.widest_since_fix_rad = widest;
         #[rustfmt::skip]
         let noise = Matrix4::new(
             q.max(floor) + scale, 0.0, a * q, 0.0,
@@ -253,7 +265,7 @@ impl KalmanBias {
         k.y = 0.0;
         k.z = 0.0;
         self.correct(track, &h, &k, innovation, r);
-        self.turned_since_fix_rad = 0.0;
+        self.forget_turn();
     }
 
     /// The full update with a fix from `source`.
@@ -268,7 +280,7 @@ impl KalmanBias {
         let h = source.h();
         let k = self.gain(&h, r);
         self.correct(track, &h, &k, innovation, r);
-        self.turned_since_fix_rad = 0.0;
+        self.forget_turn();
         track.updates = track.updates.saturating_add(1);
     }
 

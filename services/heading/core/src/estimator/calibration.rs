@@ -14,6 +14,46 @@ use crate::{
 /// Earth field here is not known, µT (mid latitudes).
 const DEFAULT_HORIZONTAL_UT: f64 = 20.0;
 
+/// Short chords a long chord may span (two minutes of 15 m chords).
+const SHORT_CHORDS: usize = 16;
+
+/// The short chords the walking fit used, by their first fix's time, with
+/// what each knew (1/σ², rad⁻²): what a long chord over the same fixes has
+/// already told it.
+#[derive(Debug, Clone, Copy, Default)]
+struct ShortChords {
+    used: [(u64, f64); SHORT_CHORDS],
+    len: usize,
+}
+
+impl ShortChords {
+    fn push(&mut self, start_ns: u64, information: f64) {
+        if self.len == SHORT_CHORDS {
+            self.used.copy_within(1.., 0);
+            self.len -= 1;
+        }
+        if let Some(slot) = self.used.get_mut(self.len) {
+            *slot = (start_ns, information);
+            self.len += 1;
+        }
+    }
+
+    /// What the short chords from `start_ns` on knew; all are forgotten
+    /// (the next long chord starts where this one ends).
+    fn take_since(&mut self, start_ns: u64) -> f64 {
+        let known = self
+            .used
+            .get(..self.len)
+            .unwrap_or_default()
+            .iter()
+            .filter(|(t, _)| *t >= start_ns)
+            .map(|(_, information)| information)
+            .sum();
+        self.len = 0;
+        known
+    }
+}
+
 /// The calibration in use and where it came from.
 #[derive(Debug, Clone)]
 pub(super) struct CalibrationState {
@@ -30,8 +70,7 @@ pub(super) struct CalibrationState {
     /// The last GNSS course and long chord the walking fit used, ns.
     course_used_ns: Option<u64>,
     long_chord_used_ns: Option<u64>,
-    /// Σ 1/σ² of the short chords used since the last long chord, rad⁻².
-    short_chord_information: f64,
+    short_chords: ShortChords,
 }
 
 impl CalibrationState {
@@ -58,7 +97,7 @@ impl CalibrationState {
             status: CalibrationStatus::default(),
             course_used_ns: None,
             long_chord_used_ns: None,
-            short_chord_information: 0.0,
+            short_chords: ShortChords::default(),
         }
         .with_status(settings)
     }
@@ -194,6 +233,16 @@ impl HeadingEstimator {
     }
 
     fn use_static_fit(&mut self, fit: CalibrationFit) {
+        // The misalignment is the unit's, whatever its calibration: what
+        // the walk's own fit learnt of it carries over.
+        if self.calibration.walking_in_use(&self.settings) {
+            let (mean, sigma) = self.calibration.walking.misalignment();
+            self.course.misalignment = super::course::Misalignment::seeded(
+                mean,
+                sigma,
+                self.settings.compass_bias_deg.to_radians(),
+            );
+        }
         let c = &mut self.calibration;
         c.current = fit.calibration;
         c.source = CalibrationSource::Turn;
@@ -243,6 +292,7 @@ impl HeadingEstimator {
             Learnt::Restarted => {
                 self.follow_new_calibration();
                 let c = &mut self.calibration;
+                c.short_chords = ShortChords::default();
                 c.source = CalibrationSource::None;
                 c.diverged = true;
                 self.gate.disturbance.relearn_reference();
@@ -287,23 +337,30 @@ impl HeadingEstimator {
         }
         let s = &self.settings;
         let to_magnetic = (s.mounting_yaw_deg - s.declination_deg).to_radians();
+        let short = self.course.latest_chord;
+        // A receiver's course at the window's gyro azimuth (on a straight
+        // stride), a chord at the mean one along it (straight by its making).
         if let Some(course) = self.recent_course(t_ns, 1.0)
-            && turned_rad.abs() <= 2f64.to_radians()
+            && (short.is_some() || turned_rad.abs() <= 2f64.to_radians())
             && self.calibration.course_used_ns != Some(course.t_ns)
         {
             self.calibration.course_used_ns = Some(course.t_ns);
             let sigma = self.course_sigma(&course);
-            if self.observe_course(gyro_rad, course.course_rad + to_magnetic, sigma)
-                && self.course.latest_sigma_rad.is_some()
+            let gyro = short.map_or(gyro_rad, |c| c.gyro_rad);
+            if self.observe_course(gyro, course.course_rad + to_magnetic, sigma)
+                && let Some(chord) = short
             {
-                self.calibration.short_chord_information += sigma.powi(-2);
+                self.calibration
+                    .short_chords
+                    .push(chord.start_ns, sigma.powi(-2));
             }
         }
-        if let Some(chord) = self.recent_long_chord(t_ns)
+        if short.is_some()
+            && let Some(chord) = self.recent_long_chord(t_ns)
             && self.calibration.long_chord_used_ns != Some(chord.course.t_ns)
         {
             self.calibration.long_chord_used_ns = Some(chord.course.t_ns);
-            let known = core::mem::take(&mut self.calibration.short_chord_information);
+            let known = self.calibration.short_chords.take_since(chord.start_ns);
             let extra = chord.sigma_rad.powi(-2) - known;
             if extra > 0.0 {
                 self.observe_course(
@@ -327,5 +384,21 @@ impl HeadingEstimator {
             self.stats.calibration_course_updates += 1;
         }
         used
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_long_chord_is_told_only_of_the_short_ones_from_its_start() {
+        let mut short = ShortChords::default();
+        // The street before (from 0 s), then the long chord's (from 40 s).
+        for (start_s, information) in [(0u64, 1.0), (40, 2.0), (52, 3.0)] {
+            short.push(start_s * 1_000_000_000, information);
+        }
+        assert_eq!(short.take_since(40_000_000_000), 5.0);
+        assert_eq!(short.take_since(0), 0.0, "all forgotten once told");
     }
 }

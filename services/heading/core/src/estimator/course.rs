@@ -9,12 +9,12 @@ use crate::bias::{AzimuthFix, Considered};
 use crate::{CourseInput, PositionInput};
 use pns_geodesy::Reference;
 
-/// GNSS course minus the unit's compass azimuth on straight walking: the
-/// compass error that stays the same for the whole walk (the unit's
-/// mounting against the walking direction, the magnetometer's
-/// misalignment with the IMU about the vertical, the declination model's
-/// error), a constant with a zero-mean prior, each course weighed by its
-/// sigma. Courses closer together than [`MISALIGNMENT_SPACING_S`] count
+/// The unit's compass azimuth less the GNSS course and the configured
+/// mounting yaw on straight walking: the compass error that stays the same
+/// for the whole walk (the mounting's error beyond `mounting_yaw_deg`, the
+/// magnetometer's misalignment with the IMU about the vertical, the
+/// declination model's error), a constant with a zero-mean prior, each
+/// course weighed by its sigma. Courses closer together than [`MISALIGNMENT_SPACING_S`] count
 /// once: a receiver's errors are correlated over tens of seconds.
 #[derive(Debug, Clone, Copy, Default)]
 pub(super) struct Misalignment {
@@ -50,6 +50,21 @@ impl Misalignment {
         self.information += w;
         self.weighted_sum += w * wrap_pi(x_rad);
         self.last_ns = Some(t_ns);
+    }
+
+    /// What another estimator learnt of the same constant (`mean_rad`,
+    /// `sigma_rad`) as the start, for a prior of `prior_sigma_rad`: nothing
+    /// when it knew no more than the prior.
+    pub(super) fn seeded(mean_rad: f64, sigma_rad: f64, prior_sigma_rad: f64) -> Self {
+        let information = (sigma_rad.powi(-2) - prior_sigma_rad.powi(-2)).max(0.0);
+        if !(information.is_finite() && mean_rad.is_finite()) {
+            return Self::default();
+        }
+        Self {
+            information,
+            weighted_sum: mean_rad * (information + prior_sigma_rad.powi(-2)),
+            last_ns: None,
+        }
     }
 
     /// The estimate and its 1-sigma, rad, with a prior of `prior_sigma_rad`
@@ -88,14 +103,15 @@ struct ChordFix {
     gyro_rad: f64,
 }
 
-/// A chord's course over ground, its 1-sigma, rad, and the mean gyro
-/// azimuth over its fixes (relative, like every gyro azimuth), rad: the
-/// unit's azimuth the course goes with.
+/// A chord's course over ground (timed at its end), its 1-sigma, rad, the
+/// mean gyro azimuth over its fixes (relative, like every gyro azimuth),
+/// rad: the unit's azimuth the course goes with, and its first fix's time.
 #[derive(Debug, Clone, Copy)]
 pub(super) struct Chord {
     pub(super) course: CourseInput,
     pub(super) sigma_rad: f64,
     pub(super) gyro_rad: f64,
+    pub(super) start_ns: u64,
 }
 
 /// Successive fixes and the course of the chord between them: positions
@@ -178,6 +194,7 @@ impl Chords {
                     },
                     sigma_rad,
                     gyro_rad: s.gyro_rad + turned / (along.len() + 1) as f64,
+                    start_ns: s.t_ns,
                 },
             )
         });
@@ -205,8 +222,9 @@ fn recent(course: &CourseInput, t_ns: u64, within_s: f64) -> bool {
 pub(super) struct CourseAiding {
     /// The latest usable course.
     pub(super) latest: Option<CourseInput>,
-    /// Its sigma when it came from positions, rad.
-    pub(super) latest_sigma_rad: Option<f64>,
+    /// The chord it came from, for a receiver without courses (its sigma
+    /// at least the least course sigma).
+    pub(super) latest_chord: Option<Chord>,
     pub(super) chords: Chords,
     /// The long chords of the same fixes, and the latest one: the
     /// calibration's and the misalignment's courses for a receiver
@@ -222,7 +240,7 @@ impl Default for CourseAiding {
     fn default() -> Self {
         Self {
             latest: None,
-            latest_sigma_rad: None,
+            latest_chord: None,
             chords: Chords::default(),
             long_chords: Chords::new(LONG_CHORD_MAX_S),
             long_chord: None,
@@ -238,7 +256,7 @@ impl HeadingEstimator {
         let g = &self.settings.gnss;
         if g.enabled && course.course_rad.is_finite() && course.speed_mps >= g.min_speed_mps {
             self.course.latest = Some(course);
-            self.course.latest_sigma_rad = None;
+            self.course.latest_chord = None;
         }
     }
 
@@ -261,7 +279,10 @@ impl HeadingEstimator {
             && chord.course.speed_mps >= g.min_speed_mps
         {
             self.course.latest = Some(chord.course);
-            self.course.latest_sigma_rad = Some(chord.sigma_rad.max(least_sigma));
+            self.course.latest_chord = Some(Chord {
+                sigma_rad: chord.sigma_rad.max(least_sigma),
+                ..chord
+            });
         }
         if let Some(chord) = self.course.long_chords.on_fix(&fix, gyro, LONG_CHORD_MIN_M)
             && chord.course.speed_mps >= g.min_speed_mps
@@ -284,10 +305,8 @@ impl HeadingEstimator {
         if !self.settings.gnss.estimate_misalignment {
             return (0.0, prior);
         }
-        if self.calibration.walking_in_use(&self.settings)
-            && let Some(learnt) = self.calibration.walking.misalignment()
-        {
-            return learnt;
+        if self.calibration.walking_in_use(&self.settings) {
+            return self.calibration.walking.misalignment();
         }
         self.course.misalignment.estimate(prior)
     }
@@ -304,8 +323,8 @@ impl HeadingEstimator {
     }
 
     pub(super) fn course_sigma(&self, course: &CourseInput) -> f64 {
-        if let Some(sigma) = self.course.latest_sigma_rad {
-            return sigma;
+        if let Some(chord) = self.course.latest_chord {
+            return chord.sigma_rad;
         }
         let g = &self.settings.gnss;
         (g.speed_sigma_mps / course.speed_mps.max(0.1)).max(g.min_course_sigma_deg.to_radians())
@@ -345,7 +364,7 @@ impl HeadingEstimator {
         }
         // A receiver's own course, or the long chords' from positions (the
         // short ones share their fixes).
-        let course = match self.course.latest_sigma_rad {
+        let course = match self.course.latest_chord {
             None => self
                 .recent_course(t_ns, 1.0)
                 .map(|c| (c, self.course_sigma(&c))),
@@ -434,8 +453,10 @@ mod tests {
             course: c,
             sigma_rad: sigma,
             gyro_rad,
+            start_ns,
         } = course.expect("a 15 m straight chord");
         assert!((gyro_rad - 0.2).abs() < 1e-9, "{gyro_rad}");
+        assert_eq!(start_ns, 0, "it starts at the first fix");
         assert!((c.course_rad - 45f64.to_radians()).abs() < 0.01, "{c:?}");
         assert!((c.speed_mps - 1.3).abs() < 0.05, "{c:?}");
         // Its sigma: the two fixes' accuracy over the chord's length.

@@ -87,14 +87,14 @@ pub(super) struct Hypothesis {
 }
 
 impl Hypothesis {
-    /// The prior: the profile's calibration, with a hard iron, a soft iron
-    /// and a misalignment (1-sigma `sigma_m_rad`, about zero) of a unit of
-    /// this class, v not known at all.
+    /// The prior: the profile's calibration and the misalignment `m`
+    /// (mean, 1-sigma, rad), with a hard iron, a soft iron and a
+    /// misalignment of a unit of this class about them, v not known at all.
     pub(super) fn prior(
         prior: &HorizontalCalibration,
+        m: (f64, f64),
         sigma_o_ut: f64,
         sigma_e: f64,
-        sigma_m_rad: f64,
     ) -> Self {
         let (a, c) = (matrix(prior), offsets(prior));
         let deformation = a.try_inverse().unwrap_or_else(Matrix2::identity);
@@ -104,14 +104,13 @@ impl Hypothesis {
         x.fixed_rows_mut::<2>(O).copy_from(&o);
         x.fixed_rows_mut::<3>(E)
             .copy_from(&Vector3::new(e.m11, e.m22, 0.5 * (e.m12 + e.m21)));
+        x.fixed_rows_mut::<1>(M).fill(m.0);
         let mut diagonal = State::zeros();
         diagonal
             .fixed_rows_mut::<2>(O)
             .fill(sigma_o_ut * sigma_o_ut);
         diagonal.fixed_rows_mut::<3>(E).fill(sigma_e * sigma_e);
-        diagonal
-            .fixed_rows_mut::<1>(M)
-            .fill(sigma_m_rad * sigma_m_rad);
+        diagonal.fixed_rows_mut::<1>(M).fill(m.1 * m.1);
         Self {
             x,
             p: Covariance::from_diagonal(&diagonal),

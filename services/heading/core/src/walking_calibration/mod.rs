@@ -173,8 +173,9 @@ impl VerticalField {
 pub struct WalkingCalibration {
     settings: WalkingCalibrationSettings,
     prior: HorizontalCalibration,
-    /// 1-sigma of the misalignment's prior about zero, rad.
-    misalignment_prior_rad: f64,
+    /// The misalignment's prior, rad: its mean (0, or what the fit had
+    /// learnt before it started over) and its 1-sigma.
+    misalignment_prior: (f64, f64),
     /// The prior alone until the first window, the mixture after it.
     hypotheses: [Option<Hypothesis>; HYPOTHESES],
     started: bool,
@@ -208,7 +209,7 @@ impl WalkingCalibration {
         let mut fit = Self {
             settings,
             prior,
-            misalignment_prior_rad: 0.0,
+            misalignment_prior: (0.0, 0.0),
             hypotheses: [None; HYPOTHESES],
             started: false,
             last: None,
@@ -233,7 +234,7 @@ impl WalkingCalibration {
     /// against the walking direction too, with a prior of `sigma_rad`
     /// about zero (0: none, the courses' constant part is the compass's).
     pub fn with_misalignment_prior(mut self, sigma_rad: f64) -> Self {
-        self.misalignment_prior_rad = if sigma_rad.is_finite() {
+        self.misalignment_prior.1 = if sigma_rad.is_finite() {
             sigma_rad.abs()
         } else {
             0.0
@@ -263,9 +264,9 @@ impl WalkingCalibration {
     fn prior_hypothesis(&self) -> Hypothesis {
         Hypothesis::prior(
             &self.prior,
+            self.misalignment_prior,
             self.settings.hard_iron_prior_ut,
             self.settings.soft_iron_prior_pct / 100.0,
-            self.misalignment_prior_rad,
         )
     }
 
@@ -365,13 +366,12 @@ impl WalkingCalibration {
     /// The unit's misalignment against the walking direction the courses
     /// have taught and its 1-sigma, rad: the unit's magnetic azimuth less
     /// the course's (with the nominal mounting), as the compass sees it.
-    /// The most likely hypothesis's, its sigma the mixture's; None before
-    /// the first window.
-    pub fn misalignment(&self) -> Option<(f64, f64)> {
-        if !self.started {
-            return None;
-        }
-        let best = self.best()?;
+    /// The most likely hypothesis's, its sigma the mixture's; the prior
+    /// before the first window.
+    pub fn misalignment(&self) -> (f64, f64) {
+        let Some(best) = self.best().filter(|_| self.started) else {
+            return self.misalignment_prior;
+        };
         let (centre, _) = best.misalignment();
         let (mut total, mut variance) = (0.0, 0.0);
         for h in self.alive() {
@@ -380,7 +380,11 @@ impl WalkingCalibration {
             variance += w * (sigma * sigma + wrap_pi(m - centre).powi(2));
             total += w;
         }
-        (total > 0.0).then(|| (centre, (variance / total).sqrt()))
+        if total > 0.0 {
+            (centre, (variance / total).sqrt())
+        } else {
+            self.misalignment_prior
+        }
     }
 
     /// The largest azimuth sigma over every heading, rad: what "calibrated"
@@ -543,8 +547,10 @@ impl WalkingCalibration {
         if self.refusals_in_a_row >= self.settings.max_refusals {
             self.restarts += 1;
             // Not back to the profile's: the field stopped fitting, which
-            // makes this calibration doubtful (the prior's sigma), not wrong.
+            // makes this calibration and misalignment doubtful (the prior's
+            // sigma), not wrong.
             self.prior = self.calibration();
+            self.misalignment_prior.0 = self.misalignment().0;
             self.restart();
             return Learnt::Restarted;
         }
@@ -584,7 +590,9 @@ impl WalkingCalibration {
         self.started = true;
     }
 
-    /// The gyro's drift since the last window, as noise on v's direction.
+    /// The gyro's drift since the last window, as noise on v's direction:
+    /// its bias's, and its scale factor's over the turn since then (each
+    /// window is a fix of v, like a compass fix for the bias filter).
     fn predict(&mut self, w: &WindowField) {
         let Some((t_last, g_last)) = self.last else {
             return;

@@ -291,7 +291,7 @@ fn courses_offset_by_the_misalignment_teach_it_and_leave_the_compass_right() {
             .fold(0.0, f64::max)
     };
     let fit = corners_with_offset_courses(m, 1.2f64.to_radians());
-    let (learnt, sigma) = fit.misalignment().unwrap();
+    let (learnt, sigma) = fit.misalignment();
     assert!(
         (learnt - m).abs() < 0.5f64.to_radians() && (learnt - m).abs() < 2.0 * sigma,
         "misalignment {}° ± {}°",
