@@ -9,8 +9,7 @@
     clippy::indexing_slicing
 )]
 
-mod common;
-
+use pns::heading_eval;
 use pns_heading_core::HeadingSettings;
 use pns_heading_core::angles::wrap_pi;
 use pns_sim::{Activity, Scenario, SimSettings, Simulator};
@@ -19,7 +18,7 @@ use pns_sim::{Activity, Scenario, SimSettings, Simulator};
 /// 1-sigma, rad, per walking step from `from_s` to `to_s` of the commute.
 fn compass_on_the_first_leg(seed: u64, from_s: f64, to_s: f64) -> Vec<(f64, f64)> {
     let sim = Simulator::new(Scenario::Commute, &SimSettings::default(), seed).unwrap();
-    let mut estimator = common::on_sim::estimator_for(&sim, HeadingSettings::default());
+    let mut estimator = heading_eval::estimator_for(&sim, HeadingSettings::default()).unwrap();
     let mut steps = Vec::new();
     for out in sim {
         let s = out.sample;
@@ -29,7 +28,7 @@ fn compass_on_the_first_leg(seed: u64, from_s: f64, to_s: f64) -> Vec<(f64, f64)
                 "the commute's receiver gives positions only"
             );
         }
-        let update = common::on_sim::feed(&mut estimator, &s);
+        let update = heading_eval::feed(&mut estimator, &s);
         let t_s = s.t_ns as f64 * 1e-9;
         if update.step.is_some() && out.truth.activity == Activity::Walking && t_s > from_s {
             if t_s > to_s {

@@ -12,8 +12,7 @@
     clippy::indexing_slicing
 )]
 
-mod common;
-
+use pns::heading_eval;
 use pns_heading_core::HeadingSettings;
 use pns_heading_core::angles::wrap_pi;
 use pns_sim::{Activity, Scenario, SimSettings, Simulator};
@@ -41,11 +40,11 @@ fn walk(
     after_s: f64,
 ) -> Vec<(f64, bool)> {
     let sim = Simulator::new(Scenario::Stadium, sim_settings, seed).unwrap();
-    let mut estimator = common::on_sim::estimator_for(&sim, heading);
+    let mut estimator = heading_eval::estimator_for(&sim, heading).unwrap();
     let mut steps = Vec::new();
     for out in sim {
         let s = out.sample;
-        let update = common::on_sim::feed(&mut estimator, &s);
+        let update = heading_eval::feed(&mut estimator, &s);
         if let Some(step) = update.step
             && out.truth.activity == Activity::Walking
             && s.t_ns as f64 * 1e-9 > after_s

@@ -12,7 +12,6 @@
 )]
 
 pub mod fake_iio;
-pub mod on_sim;
 pub mod watch;
 
 use iceoryx2::node::NodeView;

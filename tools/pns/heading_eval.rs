@@ -11,9 +11,12 @@
 
 use pns_acquisition::convert as acquisition_convert;
 use pns_acquisition_core::geomag::{CalendarDate, earth_field};
+use pns_acquisition_core::sample::RawSample;
 use pns_heading::convert as heading_convert;
 use pns_heading_core::angles::wrap_pi;
-use pns_heading_core::{AzimuthSource, BiasMethod, HeadingEstimator, HeadingSettings, StepOutput};
+use pns_heading_core::{
+    AzimuthSource, BiasMethod, HeadingEstimator, HeadingSettings, HeadingUpdate, StepOutput,
+};
 use pns_sim::{Activity, Scenario, SimOutput, SimSettings, Simulator, TruthStep};
 
 /// Walking time (truth) after which a walk counts as settled, s: 3 minutes.
@@ -163,45 +166,54 @@ struct Run {
 }
 
 impl Run {
-    /// An estimator set up as acquisition's session would: the run's
-    /// declination and the expected field at its reference point.
     fn new(sim: &Simulator, settings: HeadingSettings) -> Result<Self, String> {
-        let mut settings = settings;
-        let metadata = sim.metadata();
-        if let Some(d) = metadata.declination_deg {
-            settings.declination_deg = d;
-        }
-        let expected = match (metadata.reference_lat_deg, metadata.reference_lon_deg) {
-            (Some(lat), Some(lon)) => CalendarDate::parse(WMM_DATE)
-                .and_then(|d| earth_field(lat, lon, metadata.reference_alt_m.unwrap_or(0.0), d)),
-            _ => None,
-        };
-        let mut estimator = HeadingEstimator::new(settings).map_err(|e| e.to_string())?;
-        if let Some(e) = expected {
-            estimator.set_expected_field(e.intensity_ut, e.inclination_deg);
-        }
         Ok(Self {
-            estimator,
+            estimator: estimator_for(sim, settings)?,
             detected: Vec::new(),
         })
     }
 
-    /// A simulator sample, through the pipeline's own conversions: the
-    /// acquisition stage's (its plausibility checks set the status bits)
-    /// and the heading stage's.
     fn feed(&mut self, output: &SimOutput) {
-        let s = &output.sample;
-        if let Some(fix) = &s.gnss {
-            heading_convert::feed_gnss(
-                &mut self.estimator,
-                &acquisition_convert::gnss(s.t_ns, fix),
-            );
-        }
-        let imu = heading_convert::imu_input(&acquisition_convert::imu(s, false));
-        if let Some(step) = self.estimator.update(&imu).step {
+        if let Some(step) = feed(&mut self.estimator, &output.sample).step {
             self.detected.push(step);
         }
     }
+}
+
+/// An estimator on `sim`'s walk set up as acquisition's session would: the
+/// run's declination and the expected field (World Magnetic Model) at its
+/// reference point.
+pub fn estimator_for(
+    sim: &Simulator,
+    settings: HeadingSettings,
+) -> Result<HeadingEstimator, String> {
+    let mut settings = settings;
+    let metadata = sim.metadata();
+    if let Some(d) = metadata.declination_deg {
+        settings.declination_deg = d;
+    }
+    let expected = match (metadata.reference_lat_deg, metadata.reference_lon_deg) {
+        (Some(lat), Some(lon)) => CalendarDate::parse(WMM_DATE)
+            .and_then(|d| earth_field(lat, lon, metadata.reference_alt_m.unwrap_or(0.0), d)),
+        _ => None,
+    };
+    let mut estimator = HeadingEstimator::new(settings).map_err(|e| e.to_string())?;
+    if let Some(e) = expected {
+        estimator.set_expected_field(e.intensity_ut, e.inclination_deg);
+    }
+    Ok(estimator)
+}
+
+/// A simulator sample (and its GNSS fix) to `estimator`, through the
+/// pipeline's own conversions: the acquisition stage's (its plausibility
+/// checks set the status bits) and the heading stage's.
+pub fn feed(estimator: &mut HeadingEstimator, s: &RawSample) -> HeadingUpdate {
+    if let Some(fix) = &s.gnss {
+        heading_convert::feed_gnss(estimator, &acquisition_convert::gnss(s.t_ns, fix));
+    }
+    estimator.update(&heading_convert::imu_input(&acquisition_convert::imu(
+        s, false,
+    )))
 }
 
 /// The truth at every IMU sample, and how far into the walk it is.
