@@ -337,7 +337,7 @@ impl HeadingEstimator {
         }
         let s = &self.settings;
         let to_magnetic = (s.mounting_yaw_deg - s.declination_deg).to_radians();
-        let short = self.course.latest_chord;
+        let short = self.course.latest.and_then(super::course::Latest::chord);
         // A receiver's course at the window's gyro azimuth (on a straight
         // stride), a chord at the mean one along it (straight by its making).
         if let Some(course) = self.recent_course(t_ns, 1.0)

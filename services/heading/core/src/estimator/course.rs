@@ -14,8 +14,9 @@ use pns_geodesy::Reference;
 /// for the whole walk (the mounting's error beyond `mounting_yaw_deg`, the
 /// magnetometer's misalignment with the IMU about the vertical, the
 /// declination model's error), a constant with a zero-mean prior, each
-/// course weighed by its sigma. Courses closer together than [`MISALIGNMENT_SPACING_S`] count
-/// once: a receiver's errors are correlated over tens of seconds.
+/// course weighed by its sigma. Courses closer together than
+/// [`MISALIGNMENT_SPACING_S`] count once: a receiver's errors are
+/// correlated over tens of seconds.
 #[derive(Debug, Clone, Copy, Default)]
 pub(super) struct Misalignment {
     /// Σ 1/σ² of the courses taken, rad⁻².
@@ -217,14 +218,38 @@ fn recent(course: &CourseInput, t_ns: u64, within_s: f64) -> bool {
     t_ns.abs_diff(course.t_ns) as f64 * 1e-9 <= within_s
 }
 
+/// A usable course and where it came from.
+#[derive(Debug, Clone, Copy)]
+pub(super) enum Latest {
+    /// The receiver's own.
+    Receiver(CourseInput),
+    /// A chord of positions, for a receiver without courses (its sigma at
+    /// least the least course sigma).
+    Chord(Chord),
+}
+
+impl Latest {
+    fn course(self) -> CourseInput {
+        match self {
+            Latest::Receiver(course) => course,
+            Latest::Chord(chord) => chord.course,
+        }
+    }
+
+    /// The chord, when the course came from one.
+    pub(super) fn chord(self) -> Option<Chord> {
+        match self {
+            Latest::Receiver(_) => None,
+            Latest::Chord(chord) => Some(chord),
+        }
+    }
+}
+
 /// The GNSS course in use.
 #[derive(Debug, Clone, Copy)]
 pub(super) struct CourseAiding {
     /// The latest usable course.
-    pub(super) latest: Option<CourseInput>,
-    /// The chord it came from, for a receiver without courses (its sigma
-    /// at least the least course sigma).
-    pub(super) latest_chord: Option<Chord>,
+    pub(super) latest: Option<Latest>,
     pub(super) chords: Chords,
     /// The long chords of the same fixes, and the latest one: the
     /// calibration's and the misalignment's courses for a receiver
@@ -240,7 +265,6 @@ impl Default for CourseAiding {
     fn default() -> Self {
         Self {
             latest: None,
-            latest_chord: None,
             chords: Chords::default(),
             long_chords: Chords::new(LONG_CHORD_MAX_S),
             long_chord: None,
@@ -255,8 +279,7 @@ impl HeadingEstimator {
     pub fn on_course(&mut self, course: CourseInput) {
         let g = &self.settings.gnss;
         if g.enabled && course.course_rad.is_finite() && course.speed_mps >= g.min_speed_mps {
-            self.course.latest = Some(course);
-            self.course.latest_chord = None;
+            self.course.latest = Some(Latest::Receiver(course));
         }
     }
 
@@ -278,11 +301,10 @@ impl HeadingEstimator {
         if let Some(chord) = self.course.chords.on_fix(&fix, gyro, g.chord_min_length_m)
             && chord.course.speed_mps >= g.min_speed_mps
         {
-            self.course.latest = Some(chord.course);
-            self.course.latest_chord = Some(Chord {
+            self.course.latest = Some(Latest::Chord(Chord {
                 sigma_rad: chord.sigma_rad.max(least_sigma),
                 ..chord
-            });
+            }));
         }
         if let Some(chord) = self.course.long_chords.on_fix(&fix, gyro, LONG_CHORD_MIN_M)
             && chord.course.speed_mps >= g.min_speed_mps
@@ -323,7 +345,7 @@ impl HeadingEstimator {
     }
 
     pub(super) fn course_sigma(&self, course: &CourseInput) -> f64 {
-        if let Some(chord) = self.course.latest_chord {
+        if let Some(Latest::Chord(chord)) = self.course.latest {
             return chord.sigma_rad;
         }
         let g = &self.settings.gnss;
@@ -331,7 +353,10 @@ impl HeadingEstimator {
     }
 
     pub(super) fn recent_course(&self, t_ns: u64, within_s: f64) -> Option<CourseInput> {
-        self.course.latest.filter(|c| recent(c, t_ns, within_s))
+        self.course
+            .latest
+            .map(Latest::course)
+            .filter(|c| recent(c, t_ns, within_s))
     }
 
     /// The long chord that ended within the last second.
@@ -364,13 +389,13 @@ impl HeadingEstimator {
         }
         // A receiver's own course, or the long chords' from positions (the
         // short ones share their fixes).
-        let course = match self.course.latest_chord {
-            None => self
-                .recent_course(t_ns, 1.0)
-                .map(|c| (c, self.course_sigma(&c))),
-            Some(_) => self
+        let course = match self.course.latest {
+            Some(Latest::Chord(_)) => self
                 .recent_long_chord(t_ns)
                 .map(|c| (c.course, c.sigma_rad)),
+            _ => self
+                .recent_course(t_ns, 1.0)
+                .map(|c| (c, self.course_sigma(&c))),
         };
         if let Some((course, course_sigma)) = course
             && turned_rad.abs() < 2f64.to_radians()

@@ -252,6 +252,14 @@ fn windows_that_share_their_error_teach_less_than_independent_ones() {
     );
 }
 
+/// The soft and hard iron of the unit the course tests walk with.
+fn course_unit() -> (Matrix2<f64>, Vector2<f64>) {
+    (
+        Matrix2::new(1.05, 0.02, 0.02, 0.96),
+        Vector2::new(14.0, -9.0),
+    )
+}
+
 /// Street corners with a GNSS course on every fifth window whose walking
 /// direction the unit's compass sees `m_rad` off (its magnetometer's yaw
 /// against the IMU): the fit with a misalignment prior of `prior_rad`.
@@ -262,10 +270,7 @@ fn corners_with_offset_courses(m_rad: f64, prior_rad: f64) -> WalkingCalibration
     )
     .with_misalignment_prior(prior_rad);
     fit.set_expected_field(21.6, 42.3);
-    let (s, o) = (
-        Matrix2::new(1.05, 0.02, 0.02, 0.96),
-        Vector2::new(14.0, -9.0),
-    );
+    let (s, o) = course_unit();
     let legs = [0.0, 90.0, 180.0, 90.0, 0.0, 270.0, 180.0].map(|d: f64| (d + 20.0).to_radians());
     let mut t = 0.0;
     for (k, alpha) in legs.iter().flat_map(|&a| [a; 30]).enumerate() {
@@ -280,10 +285,7 @@ fn corners_with_offset_courses(m_rad: f64, prior_rad: f64) -> WalkingCalibration
 
 #[test]
 fn courses_offset_by_the_misalignment_teach_it_and_leave_the_compass_right() {
-    let (s, o) = (
-        Matrix2::new(1.05, 0.02, 0.02, 0.96),
-        Vector2::new(14.0, -9.0),
-    );
+    let (s, o) = course_unit();
     let m = 2.5f64.to_radians();
     let worst_error = |fit: &WalkingCalibration| {
         (0..36)
