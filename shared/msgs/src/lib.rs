@@ -468,6 +468,10 @@ pub mod nav_flags {
     /// The step's length came from the inverted pendulum on its vertical
     /// excursion (unset: from the fallback model, a stair tread, or none).
     pub const STEP_PENDULUM: u32 = 1 << 13;
+    /// The fixes show the heading off by more than its sigma (the path
+    /// walked along its azimuths is turned from theirs): the position
+    /// takes its error to be as large as they show.
+    pub const HEADING_DOUBTED: u32 = 1 << 14;
 }
 
 /// `Nav::health_flags` bits, folded from the supervisor's `health` topic

@@ -93,6 +93,7 @@ pub fn flags(f: &NavFlags) -> u32 {
         (f.gnss_reset, nav_flags::GNSS_RESET),
         (f.scale_reset, nav_flags::SCALE_RESET),
         (f.step_pendulum, nav_flags::STEP_PENDULUM),
+        (f.heading_doubted, nav_flags::HEADING_DOUBTED),
     ]
     .iter()
     .filter(|(set, _)| *set)

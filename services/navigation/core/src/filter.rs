@@ -61,8 +61,13 @@ pub struct AxisShare {
 pub struct PositionFilter {
     x: V6,
     p: M6,
-    /// Stationary variance of the azimuth error (the heading's σ²).
+    /// Stationary variance of the azimuth error: the heading's σ², or the
+    /// doubt the fixes cast on it when larger.
     azimuth_level: f64,
+    /// The heading's σ² on the last step.
+    heading_var: f64,
+    /// The variance the fixes doubt the heading with (0: none).
+    heading_doubt: f64,
     /// Stationary variance of the GNSS error per axis.
     gnss_level: f64,
     /// Azimuth at which the azimuth error last decorrelated by turning.
@@ -83,6 +88,8 @@ impl PositionFilter {
             x,
             p,
             azimuth_level: 0.0,
+            heading_var: 0.0,
+            heading_doubt: 0.0,
             gnss_level: 0.0,
             turn_reference_rad: None,
             kept_by_last_fix: AxisShare {
@@ -181,9 +188,10 @@ impl PositionFilter {
     /// of its length has 1-sigma `random_sigma` (fraction). Returns the
     /// step's length after scale and the azimuth used.
     ///
-    /// The azimuth error's variance follows the heading's σ: the heading
-    /// reports honest sigmas (its estimators are tested for it), and
-    /// learning the level from GNSS instead feeds back on itself (a larger
+    /// The azimuth error's variance follows the heading's σ, or the doubt
+    /// the fixes cast on it ([`Self::doubt_heading`]). The doubt comes from
+    /// the heading's own path against the fixes, not from this state:
+    /// learning the level from the state feeds back on itself (a larger
     /// level lets fix noise into the state, whose square raises the level).
     pub fn step(
         &mut self,
@@ -202,11 +210,8 @@ impl PositionFilter {
             self.decay(AZ, turned.cos().max(0.0), self.azimuth_level);
             self.turn_reference_rad = Some(azimuth_rad);
         }
-        let level = sigma_azimuth_rad * sigma_azimuth_rad;
-        if (level - self.azimuth_level).abs() > 1e-15 {
-            self.azimuth_level = level;
-            self.relevel(AZ, level);
-        }
+        self.heading_var = sigma_azimuth_rad * sigma_azimuth_rad;
+        self.follow_azimuth_level();
         let alpha = azimuth_rad + self.x[AZ];
         let (s, c) = alpha.sin_cos();
         let length = self.x[SCALE] * length_m;
@@ -225,6 +230,29 @@ impl PositionFilter {
         self.p[(N, E)] += q * s * c;
         self.symmetrise();
         (length, alpha)
+    }
+
+    /// The fixes doubt the heading: its error has the variance
+    /// `variance_rad2` where the heading's σ says less (0: believed). The
+    /// azimuth error's level follows at once, so the fix that raised the
+    /// doubt can already correct it.
+    pub fn doubt_heading(&mut self, variance_rad2: f64) {
+        self.heading_doubt = if variance_rad2.is_finite() {
+            variance_rad2.max(0.0)
+        } else {
+            0.0
+        };
+        self.follow_azimuth_level();
+    }
+
+    /// The azimuth error's stationary variance follows the heading's σ²
+    /// and the doubt on it, whichever is larger.
+    fn follow_azimuth_level(&mut self) {
+        let level = self.heading_var.max(self.heading_doubt);
+        if (level - self.azimuth_level).abs() > 1e-15 {
+            self.azimuth_level = level;
+            self.relevel(AZ, level);
+        }
     }
 
     /// A GNSS position `z` (east, north, m) whose error has 1-sigma

@@ -8,6 +8,7 @@
 use crate::baro::Altimeter;
 use crate::filter::{PositionFilter, Update};
 use crate::geodesy::Reference;
+use crate::heading_check::{HeadingCheck, HeadingPath};
 use crate::{GnssInput, GnssSettings};
 
 /// The last valid fix received, for the impossible-jump test.
@@ -59,6 +60,7 @@ pub(crate) struct GnssAiding {
     last_height_fused_ns: Option<u64>,
     last_course_ns: Option<u64>,
     rejected_in_row: u32,
+    heading_check: HeadingCheck,
 }
 
 /// The fix is a horizontal position at all, and accurate enough.
@@ -91,14 +93,15 @@ impl GnssAiding {
     }
 
     /// Gates and fuses `fix`; `offset` is how far the walker went since
-    /// the last step (east, north, m).
+    /// the last step (east, north, m); `path` is the heading's own path,
+    /// whose rotation against the fixes checks the heading's sigma first.
     pub fn fuse(
         &mut self,
         g: &GnssSettings,
         fix: &GnssInput,
         reference: &Reference,
         filter: &mut PositionFilter,
-        offset: (f64, f64),
+        (offset, path): ((f64, f64), &HeadingPath),
     ) -> FixOutcome {
         let (e, n) = reference.to_east_north(fix.lat_deg, fix.lon_deg);
         if !(e.is_finite() && n.is_finite()) {
@@ -115,6 +118,8 @@ impl GnssAiding {
         let correlated =
             ((fix.hacc_m * fix.hacc_m - g.white_sigma_m * g.white_sigma_m).max(0.01) / 2.0).sqrt();
         let z = (e - offset_e, n - offset_n);
+        let doubt = self.heading_check.fix(g, fix.t_ns, z, fix.hacc_m, path);
+        filter.doubt_heading(doubt);
         let backup = filter.clone();
         let mut outcome = filter.gnss(z, correlated, white, g.gate_chi2);
         let mut reset = false;
@@ -208,6 +213,12 @@ impl GnssAiding {
             height: recent(t_ns, self.last_height_fused_ns, window_s),
             course: recent(t_ns, self.last_course_ns, window_s),
         }
+    }
+
+    /// The fixes doubt the heading: their path is turned from the
+    /// heading's by more than its sigma allows.
+    pub fn heading_doubted(&self) -> bool {
+        self.heading_check.doubted()
     }
 
     /// Seconds since the last fused fix at `t_ns` (NaN: none yet).

@@ -9,7 +9,8 @@
 //! - [`filter`]: the per-step Kalman filter (position, step scale, azimuth
 //!   error, GNSS error) and its GNSS update;
 //! - [`Navigator`] composes the named steps, each with its own state:
-//!   `step` (dead reckoning from a step), `gnss` (fix gating and fusion),
+//!   `step` (dead reckoning from a step), `gnss` (fix gating and fusion,
+//!   after `heading_check` tested the heading's sigma against the fixes),
 //!   [`baro`] (barometric altitude, calibration, floors, stairs) and
 //!   [`reliability`] (Tables 1 and 2, from `pns-paper`, and the external
 //!   reliability of Figure 8);
@@ -19,6 +20,7 @@ pub mod baro;
 pub mod filter;
 pub use pns_geodesy as geodesy;
 mod gnss;
+mod heading_check;
 mod navigator;
 pub mod reliability;
 mod step;
@@ -117,6 +119,14 @@ pub struct GnssSettings {
     pub course_min_speed_mps: f64,
     /// Use GNSS heights to calibrate the barometer (default true).
     pub use_height: bool,
+    /// The heading's sigma is checked against the rotation between the
+    /// path walked along its azimuths and the fixes over this window, s
+    /// (default 120: a couple of street corners).
+    pub heading_check_window_s: f64,
+    /// Gate on that rotation's square over the variance the heading and
+    /// the fit allow (1 dof; default 9: 3σ); beyond it the heading is
+    /// doubted by what the fixes show.
+    pub heading_check_gate_chi2: f64,
 }
 
 impl Default for GnssSettings {
@@ -134,6 +144,8 @@ impl Default for GnssSettings {
             recent_s: 5.0,
             course_min_speed_mps: 0.8,
             use_height: true,
+            heading_check_window_s: 60.0,
+            heading_check_gate_chi2: 4.0,
         }
     }
 }
@@ -144,7 +156,8 @@ impl GnssSettings {
         use SettingsError::OutOfRange;
         check_each(
             &named!(self, "gnss.": white_sigma_m, correlation_s, correlation_m, gate_chi2,
-                scale_gate_chi2, max_hacc_m, max_speed_mps, recent_s, course_min_speed_mps),
+                scale_gate_chi2, max_hacc_m, max_speed_mps, recent_s, course_min_speed_mps,
+                heading_check_window_s, heading_check_gate_chi2),
             positive,
             "> 0",
         )?;
@@ -334,6 +347,9 @@ pub struct NavFlags {
     pub scale_reset: bool,
     /// The step's length came from the inverted pendulum.
     pub step_pendulum: bool,
+    /// The fixes doubt the heading: its error is taken to be as large as
+    /// the rotation between its path and theirs shows.
+    pub heading_doubted: bool,
 }
 
 /// Counters of rejected inputs, since the start.

@@ -197,10 +197,13 @@ impl Navigator {
             self.start_on(fix);
             return;
         };
-        let offset = self.dead_reckoning.offset_at(fix.t_ns);
+        let walked = (
+            self.dead_reckoning.offset_at(fix.t_ns),
+            self.dead_reckoning.heading_path(),
+        );
         match self
             .gnss
-            .fuse(&g, fix, &reference, &mut self.filter, offset)
+            .fuse(&g, fix, &reference, &mut self.filter, walked)
         {
             FixOutcome::Unplaceable | FixOutcome::Jump => {
                 self.reject_fix();
@@ -300,6 +303,7 @@ impl Navigator {
         }
         flags.step_invalid = !walked.inputs_ok;
         flags.step_pendulum = walked.model == Some(StepModelKind::Pendulum);
+        flags.heading_doubted = self.gnss.heading_doubted();
         let counters = &mut self.state.counters;
         match walked.model {
             Some(StepModelKind::Pendulum) => {

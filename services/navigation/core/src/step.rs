@@ -6,6 +6,7 @@
 //! that a turn on the spot may still undo.
 
 use crate::filter::{AxisShare, PositionFilter};
+use crate::heading_check::HeadingPath;
 use crate::step_model::{FeatureSmoother, StepFeatures, StepModelKind, modelled};
 use crate::{NavSettings, StepInput};
 
@@ -80,6 +81,10 @@ struct PivotStep {
     north_m: f64,
     /// Its modelled length, m.
     model_m: f64,
+    /// Its displacement along the heading's own azimuth, east, m.
+    path_east_m: f64,
+    /// North, m.
+    path_north_m: f64,
 }
 
 /// The pivot steps walked in a row just before.
@@ -136,6 +141,8 @@ pub(crate) struct DeadReckoning {
     last_azimuth: Option<Azimuth>,
     last_step: Option<LastStep>,
     model_distance_m: f64,
+    /// The path along the heading's own azimuths, for the heading check.
+    heading_path: HeadingPath,
     /// The pivot steps walked just before, undone if the turn is found to
     /// be on the spot.
     pivots: Pivots,
@@ -164,8 +171,12 @@ impl DeadReckoning {
         let azimuth = self.azimuth(step);
         let sigma_ok = step.sigma_azimuth_rad.is_finite() && step.sigma_azimuth_rad >= 0.0;
         let (length, used_azimuth) = advance(settings, filter, model, azimuth);
+        if length > 0.0 {
+            self.heading_path
+                .step(model, azimuth.rad, azimuth.sigma_rad);
+        }
         self.remember(step, &features, length, used_azimuth, model);
-        self.follow_pivots(filter, step, length, used_azimuth, model);
+        self.follow_pivots(filter, step, length, (used_azimuth, azimuth.rad), model);
         Walked {
             length_m: length,
             azimuth_rad: used_azimuth,
@@ -239,7 +250,7 @@ impl DeadReckoning {
         filter: &mut PositionFilter,
         step: &StepInput,
         length_m: f64,
-        azimuth_rad: f64,
+        (azimuth_rad, heading_rad): (f64, f64),
         model_m: f64,
     ) {
         self.pivots.expire(step.t_ns);
@@ -247,13 +258,18 @@ impl DeadReckoning {
             for pivot in self.pivots.take() {
                 filter.shift(-pivot.east_m, -pivot.north_m, 0.0);
                 self.model_distance_m -= pivot.model_m;
+                self.heading_path
+                    .undo(pivot.path_east_m, pivot.path_north_m);
             }
         } else if step.pivot && length_m > 0.0 {
             let (s, c) = azimuth_rad.sin_cos();
+            let (hs, hc) = heading_rad.sin_cos();
             let pivot = PivotStep {
                 east_m: length_m * s,
                 north_m: length_m * c,
                 model_m,
+                path_east_m: model_m * hs,
+                path_north_m: model_m * hc,
             };
             self.pivots.push(step.t_ns, pivot);
         } else {
@@ -275,6 +291,11 @@ impl DeadReckoning {
     /// The first fix placed the start: no pivot before it can be undone.
     pub fn forget_pivots(&mut self) {
         self.pivots = Pivots::default();
+    }
+
+    /// The path walked along the heading's own azimuths.
+    pub fn heading_path(&self) -> &HeadingPath {
+        &self.heading_path
     }
 
     /// The modelled distance walked (before any scale), m.
