@@ -47,20 +47,69 @@ impl LocalFrame {
     }
 }
 
-/// The receiver: correlated + white position errors, honest accuracies,
-/// outages with re-acquisition.
+/// One multipath burst: the error it adds rises and falls as a half sine.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Burst {
+    elapsed_s: f64,
+    duration_s: f64,
+    /// Its error at the peak, east and north, m.
+    peak_m: (f64, f64),
+}
+
+/// Multipath bursts in streets: a reflection off a facade pulls the fixes
+/// aside for a while, more than the reported accuracy admits. From a
+/// stream of its own, drawn at every epoch, so that without bursts the
+/// other errors are what they were.
+#[derive(Debug, Clone)]
+struct Multipath {
+    rng: Rng,
+    burst: Option<Burst>,
+}
+
+impl Multipath {
+    /// Advances by one epoch of `dt_s` under `sky`; the error the bursts
+    /// add now (east, north, m).
+    fn epoch(&mut self, s: &GnssSettings, sky: Sky, dt_s: f64) -> (f64, f64) {
+        let starts = self.rng.uniform(0.0, 1.0) < s.multipath_per_min * dt_s / 60.0;
+        let peak = s.multipath_error_m * self.rng.uniform(0.5, 1.0);
+        let direction = self.rng.uniform(0.0, std::f64::consts::TAU);
+        let duration_s = s.multipath_duration_s * self.rng.uniform(0.5, 1.5);
+        if let Some(b) = &mut self.burst {
+            b.elapsed_s += dt_s;
+            if b.elapsed_s >= b.duration_s {
+                self.burst = None;
+            }
+        }
+        if self.burst.is_none() && starts && sky == Sky::Urban {
+            self.burst = Some(Burst {
+                elapsed_s: 0.0,
+                duration_s,
+                peak_m: (peak * direction.sin(), peak * direction.cos()),
+            });
+        }
+        self.burst.map_or((0.0, 0.0), |b| {
+            let f = (std::f64::consts::PI * b.elapsed_s / b.duration_s).sin();
+            (f * b.peak_m.0, f * b.peak_m.1)
+        })
+    }
+}
+
+/// The receiver: correlated + white position errors, honest accuracies
+/// but for multipath bursts, outages with re-acquisition.
 #[derive(Debug, Clone)]
 pub(crate) struct Receiver {
     settings: GnssSettings,
     frame: LocalFrame,
     walk: [GaussMarkov; 3],
     rng: Rng,
+    multipath: Multipath,
     last_outage_s: Option<f64>,
 }
 
 impl Receiver {
-    pub(crate) fn new(settings: &GnssSettings, frame: LocalFrame, rng: Rng) -> Self {
-        let mut rng = rng;
+    /// `rng`: the errors' stream and the multipath bursts'.
+    pub(crate) fn new(settings: &GnssSettings, frame: LocalFrame, rng: [Rng; 2]) -> Self {
+        let [mut rng, multipath] = rng;
         let dt = 1.0 / settings.rate_hz;
         let tau = settings.correlation_time_s;
         let walk = [
@@ -73,6 +122,10 @@ impl Receiver {
             frame,
             walk,
             rng,
+            multipath: Multipath {
+                rng: multipath,
+                burst: None,
+            },
             last_outage_s: None,
         }
     }
@@ -109,12 +162,16 @@ impl Receiver {
         let axis = std::f64::consts::FRAC_1_SQRT_2;
         let [we, wn, wu] = self.walk.each_ref().map(GaussMarkov::value);
         let (ge, gn, gu) = (self.rng.gauss(), self.rng.gauss(), self.rng.gauss());
-        let err_e = axis * (sigma_h * we + white_h * ge);
-        let err_n = axis * (sigma_h * wn + white_h * gn);
+        let (burst_e, burst_n) =
+            self.multipath
+                .epoch(&self.settings, sky, 1.0 / self.settings.rate_hz);
+        let err_e = axis * (sigma_h * we + white_h * ge) + burst_e;
+        let err_n = axis * (sigma_h * wn + white_h * gn) + burst_n;
         let err_u = vf * (sigma_h * wu + white_h * gu);
         let jitter =
             (1.0 + self.settings.hacc_jitter_pct / 100.0 * self.rng.gauss()).clamp(0.6, 1.4);
-        let hacc = sigma_h.hypot(white_h) * jitter;
+        let admitted = self.settings.multipath_hacc_share * burst_e.hypot(burst_n);
+        let hacc = sigma_h.hypot(white_h).hypot(admitted) * jitter;
         let ve = vel[0] + self.settings.speed_noise_mps * self.rng.gauss();
         let vn = vel[1] + self.settings.speed_noise_mps * self.rng.gauss();
         if !available {
@@ -157,5 +214,49 @@ mod tests {
         assert!((lon - 6.5).abs() < 1e-12);
         let (_, lon, _) = f.lla(76_700.0, 0.0, 0.0);
         assert!((lon - 7.5).abs() < 0.01, "{lon}");
+    }
+
+    fn east_north(fix: &GnssFix) -> (f64, f64) {
+        let frame = 6_378_137.0f64;
+        (
+            (fix.lon_deg - 6.5).to_radians() * frame * 46.5f64.to_radians().cos(),
+            (fix.lat_deg - 46.5).to_radians() * frame,
+        )
+    }
+
+    #[test]
+    fn multipath_bursts_pull_street_fixes_aside_more_than_their_hacc_admits() {
+        use crate::rng::{Stream, stream};
+        // The same receiver in streets and under open sky, both skies
+        // with the same error: what differs is the bursts.
+        let settings = GnssSettings {
+            urban_sigma_m: 3.0,
+            open_sky_sigma_m: 3.0,
+            multipath_per_min: 1.0,
+            multipath_error_m: 15.0,
+            ..GnssSettings::default()
+        };
+        let frame = LocalFrame::new(46.5, 6.5, 0.0);
+        let receiver = || {
+            let rng = [stream(7, Stream::Gnss), stream(7, Stream::Multipath)];
+            Receiver::new(&settings, frame, rng)
+        };
+        let (mut street, mut open) = (receiver(), receiver());
+        let (mut in_burst, mut largest) = (0usize, 0.0f64);
+        for _ in 0..3600 {
+            let s = street.epoch(true, Sky::Urban, [0.0; 3], [0.0; 2]).unwrap();
+            let o = open.epoch(true, Sky::Open, [0.0; 3], [0.0; 2]).unwrap();
+            let ((se, sn), (oe, on)) = (east_north(&s), east_north(&o));
+            let burst = (se - oe).hypot(sn - on);
+            largest = largest.max(burst);
+            in_burst += usize::from(burst > 0.1);
+            // The hacc admits half of it (times the jitter).
+            let admitted = (s.hacc_m.powi(2) - o.hacc_m.powi(2)).max(0.0).sqrt();
+            assert!(admitted <= 0.7 * burst + 1e-9, "{admitted} of {burst}");
+        }
+        assert!((7.5..=15.0).contains(&largest), "{largest}");
+        // A burst a minute of 10-30 s (mean 20 s): a third of the time.
+        let share = in_burst as f64 / 3600.0;
+        assert!((0.2..0.45).contains(&share), "{share}");
     }
 }

@@ -406,7 +406,11 @@ impl Sensors {
             mag: Magnetometer::new(&settings.mag, stream(seed, Stream::MagNoise)),
             baro: Barometer::new(&settings.baro, stream(seed, Stream::Baro)),
             thermometer: Thermometer::new(&settings.temperature, stream(seed, Stream::Temperature)),
-            gnss: Receiver::new(&settings.gnss, frame, stream(seed, Stream::Gnss)),
+            gnss: Receiver::new(
+                &settings.gnss,
+                frame,
+                [stream(seed, Stream::Gnss), stream(seed, Stream::Multipath)],
+            ),
         }
     }
 }

@@ -39,6 +39,8 @@ pub(crate) enum Stream {
     Walker,
     /// The GNSS receiver drawn per seed.
     Receiver,
+    /// GNSS multipath bursts.
+    Multipath,
 }
 
 /// One SplitMix64 step.

@@ -423,8 +423,10 @@ impl Default for BaroSettings {
 }
 
 /// GNSS receiver. Horizontal error = σ_h·(Gauss–Markov, unit variance) +
-/// white; the reported `hacc_m` is the honest horizontal RMS error
-/// √(σ_h² + σ_white²) (with a little jitter), `vacc_m` = `vertical_factor`·hacc.
+/// white + multipath bursts in streets; the reported `hacc_m` is the honest
+/// horizontal RMS error √(σ_h² + σ_white²) (with a little jitter) and
+/// admits only a share of a burst's error, as receivers do; `vacc_m` =
+/// `vertical_factor`·hacc.
 #[derive(Debug, Clone, PartialEq)]
 #[cfg_attr(
     feature = "serde",
@@ -456,6 +458,18 @@ pub struct GnssSettings {
     pub hacc_jitter_pct: f64,
     /// Time without fixes after leaving an outage, s. Default 5.
     pub reacquisition_s: f64,
+    /// Multipath bursts per minute in streets (a reflection off a facade
+    /// pulls the fixes aside for a while); 0: none. Default 0.5.
+    pub multipath_per_min: f64,
+    /// Largest error a burst adds at its peak, m; each burst's peak is
+    /// uniform in half of this to all of it, in a random direction. Default 12.
+    pub multipath_error_m: f64,
+    /// Mean duration of a burst, s (each uniform in half to 1.5 times
+    /// it); the error rises and falls as a half sine. Default 20.
+    pub multipath_duration_s: f64,
+    /// Share of a burst's error the reported hacc admits (receivers see
+    /// a reflection only in part). Default 0.5.
+    pub multipath_hacc_share: f64,
 }
 
 impl Default for GnssSettings {
@@ -472,6 +486,10 @@ impl Default for GnssSettings {
             speed_noise_mps: 0.1,
             hacc_jitter_pct: 10.0,
             reacquisition_s: 5.0,
+            multipath_per_min: 0.5,
+            multipath_error_m: 12.0,
+            multipath_duration_s: 20.0,
+            multipath_hacc_share: 0.5,
         }
     }
 }
@@ -792,6 +810,20 @@ impl GnssSettings {
         in_range("gnss.vertical_factor", self.vertical_factor, 0.5, 10.0)?;
         in_range("gnss.speed_noise_mps", self.speed_noise_mps, 0.0, 5.0)?;
         in_range("gnss.hacc_jitter_pct", self.hacc_jitter_pct, 0.0, 30.0)?;
+        in_range("gnss.multipath_per_min", self.multipath_per_min, 0.0, 10.0)?;
+        in_range("gnss.multipath_error_m", self.multipath_error_m, 0.0, 200.0)?;
+        above(
+            "gnss.multipath_duration_s",
+            self.multipath_duration_s,
+            0.0,
+            600.0,
+        )?;
+        in_range(
+            "gnss.multipath_hacc_share",
+            self.multipath_hacc_share,
+            0.0,
+            1.0,
+        )?;
         in_range("gnss.reacquisition_s", self.reacquisition_s, 0.0, 600.0)
     }
 }

@@ -32,7 +32,8 @@ pub struct UnitVariation {
     /// gyro's turn-on bias and scale factors (`gyro.turn_on_bias_std_dps`,
     /// `gyro.scale_factor_std_pct`), `gait.cadence_hz` and the centre of the
     /// leg speeds, and `gnss.open_sky_sigma_m`, `urban_sigma_m` and
-    /// `correlation_time_s`; false uses those settings as they are. Default true.
+    /// `correlation_time_s`, `multipath_per_min` and `multipath_error_m`;
+    /// false uses those settings as they are. Default true.
     pub enabled: bool,
     /// Hard iron, each axis uniform in ±this, µT. Default 20.
     pub hard_iron_ut: f64,
@@ -72,6 +73,10 @@ pub struct UnitVariation {
     pub gnss_urban_sigma_m: [f64; 2],
     /// GNSS correlation time of the position error, [min, max], s. Default [15, 60].
     pub gnss_correlation_time_s: [f64; 2],
+    /// GNSS multipath bursts per minute in streets, [min, max]. Default [0, 1].
+    pub gnss_multipath_per_min: [f64; 2],
+    /// GNSS multipath bursts' largest peak error, [min, max], m. Default [6, 20].
+    pub gnss_multipath_error_m: [f64; 2],
 }
 
 impl Default for UnitVariation {
@@ -92,6 +97,8 @@ impl Default for UnitVariation {
             gnss_open_sky_sigma_m: [1.5, 3.0],
             gnss_urban_sigma_m: [3.0, 6.0],
             gnss_correlation_time_s: [15.0, 60.0],
+            gnss_multipath_per_min: [0.0, 1.0],
+            gnss_multipath_error_m: [6.0, 20.0],
         }
     }
 }
@@ -139,6 +146,10 @@ pub struct DrawnReceiver {
     pub urban_sigma_m: f64,
     /// Correlation time of the position error, s.
     pub correlation_time_s: f64,
+    /// Multipath bursts per minute in streets.
+    pub multipath_per_min: f64,
+    /// Multipath bursts' largest peak error, m.
+    pub multipath_error_m: f64,
 }
 
 /// Everything drawn for one seed.
@@ -213,6 +224,8 @@ impl UnitVariation {
             open_sky_sigma_m: between(rng, self.gnss_open_sky_sigma_m),
             urban_sigma_m: between(rng, self.gnss_urban_sigma_m),
             correlation_time_s: between(rng, self.gnss_correlation_time_s),
+            multipath_per_min: between(rng, self.gnss_multipath_per_min),
+            multipath_error_m: between(rng, self.gnss_multipath_error_m),
         }
     }
 
@@ -287,6 +300,18 @@ impl UnitVariation {
             self.gnss_correlation_time_s,
             1.0,
             1e6,
+        )?;
+        ordered(
+            "variation.gnss_multipath_per_min",
+            self.gnss_multipath_per_min,
+            0.0,
+            10.0,
+        )?;
+        ordered(
+            "variation.gnss_multipath_error_m",
+            self.gnss_multipath_error_m,
+            0.0,
+            200.0,
         )
     }
 }
@@ -326,6 +351,8 @@ impl Drawn {
         s.gnss.open_sky_sigma_m = self.receiver.open_sky_sigma_m;
         s.gnss.urban_sigma_m = self.receiver.urban_sigma_m;
         s.gnss.correlation_time_s = self.receiver.correlation_time_s;
+        s.gnss.multipath_per_min = self.receiver.multipath_per_min;
+        s.gnss.multipath_error_m = self.receiver.multipath_error_m;
         s
     }
 
@@ -358,6 +385,8 @@ impl Drawn {
             ("gnss_open_sky_sigma_m", list(&[r.open_sky_sigma_m])),
             ("gnss_urban_sigma_m", list(&[r.urban_sigma_m])),
             ("gnss_correlation_time_s", list(&[r.correlation_time_s])),
+            ("gnss_multipath_per_min", list(&[r.multipath_per_min])),
+            ("gnss_multipath_error_m", list(&[r.multipath_error_m])),
         ]
         .into_iter()
         .map(|(k, v)| (k.to_owned(), v))
