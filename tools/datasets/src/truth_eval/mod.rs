@@ -211,6 +211,12 @@ pub struct Evaluation {
     pub end_error_m: Option<f64>,
     /// Share of checkpoints whose error is inside 2DRMS (2·√(σE²+σN²)) of the track.
     pub position_inside_two_sigma: Option<f64>,
+    /// Simulator: the mean hacc of the fixes the run was given (its
+    /// `input.csv`), m.
+    pub gnss_mean_hacc_m: Option<f64>,
+    /// Simulator: the horizontal p95 over that mean hacc (how well the
+    /// track holds to what the fixes can give).
+    pub horizontal_p95_over_hacc: Option<f64>,
     /// Azimuth-of-walk comparisons made.
     pub heading_checks: usize,
     /// RMS of the heading error, degrees (what the truth's heading is: see `heading_truth`).
@@ -363,6 +369,7 @@ fn read_table(path: &Path, columns: &[&str]) -> Result<Vec<Vec<Option<f64>>>, St
     let name = path.display().to_string();
     let mut reader = csv::ReaderBuilder::new()
         .trim(csv::Trim::All)
+        .comment(Some(b'#'))
         .from_path(path)
         .map_err(|e| format!("{name}: {e}"))?;
     let headers = reader
@@ -462,6 +469,9 @@ impl Evaluation {
             fmt(self.end_error_m, 2, " m"),
             pct(self.position_inside_two_sigma),
         );
+        if let (Some(hacc), Some(ratio)) = (self.gnss_mean_hacc_m, self.horizontal_p95_over_hacc) {
+            out += &format!("the fixes' mean hacc {hacc:.2} m: p95 {ratio:.2} times it\n");
+        }
         if self.heading_checks > 0 {
             out += &format!(
                 "heading error at {} steps: rms {}  mean {}  p95 {}; inside 2σ {}\n  (truth: {})\n",

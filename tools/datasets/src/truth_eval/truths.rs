@@ -372,6 +372,24 @@ fn sim_truth_at(truth: &[(f64, f64, f64, f64)], t: f64) -> Option<(f64, f64, f64
     }
 }
 
+/// The mean hacc of the fixes in the run's `input.csv` (when there is
+/// one, and it has fixes), and the p95 over it.
+fn fixes_hacc(input: &Path, ev: &mut Evaluation) -> Result<(), String> {
+    if !input.is_file() {
+        return Ok(());
+    }
+    let hacc: Vec<f64> = read_table(input, &["gnss_hacc"])?
+        .into_iter()
+        .filter_map(|r| r.first().copied().flatten())
+        .collect();
+    if !hacc.is_empty() {
+        let mean = hacc.iter().sum::<f64>() / hacc.len() as f64;
+        ev.gnss_mean_hacc_m = Some(mean);
+        ev.horizontal_p95_over_hacc = ev.horizontal_p95_m.map(|p| p / mean);
+    }
+    Ok(())
+}
+
 /// `pns sim`: truth.csv at the truth rate, truth-steps.csv per step.
 pub(super) fn sim(dir: &Path, track: &Track, ev: &mut Evaluation) -> Result<(), String> {
     let rows = read_table(
@@ -423,6 +441,7 @@ pub(super) fn sim(dir: &Path, track: &Track, ev: &mut Evaluation) -> Result<(), 
     if let (Some(last), Some(end)) = (track.rows.last(), truth.last()) {
         ev.end_error_m = Some((last.east_m - end.1).hypot(last.north_m - end.2));
     }
+    fixes_hacc(&dir.join("input.csv"), ev)?;
     let truth_length: f64 = true_steps
         .iter()
         .filter_map(|s| match s.as_slice() {
