@@ -501,3 +501,39 @@ fn a_walker_a_quarter_longer_than_the_pendulum_is_learnt_within_200_m() {
     );
     assert_eq!(nav.state().counters.steps_pendulum, 200);
 }
+
+#[test]
+fn a_stumble_changes_its_own_step_not_the_walk() {
+    // 200 pendulum steps of 0.80 m east; in one of them the unit is jolted:
+    // a 0.2 s step, a 30 cm excursion, an acceleration variance of 400.
+    let settings = NavSettings::default();
+    let s = &settings.step_model;
+    let (l, half) = (s.leg_length_m(), 0.5 * 0.80 / s.pendulum_k);
+    let h = l - (l * l - half * half).sqrt();
+    let walk = |stumble: bool| {
+        let mut nav = Navigator::new(settings, None).unwrap();
+        let mut t = 0.0;
+        for k in 1..=200u32 {
+            let mut st = step(t, 90.0);
+            st.vertical_excursion_m = Some(h);
+            if stumble && k == 100 {
+                st.duration_s = 0.2;
+                st.vertical_excursion_m = Some(0.3);
+                st.acc_variance_m2ps4 = 400.0;
+                st.acc_peak_to_peak_mps2 = 80.0;
+            }
+            t += st.duration_s;
+            st.t_ns = (t * 1e9) as u64;
+            nav.on_step(&st, Trust::default());
+        }
+        *nav.state()
+    };
+    let (calm, jolted) = (walk(false), walk(true));
+    assert_abs_diff_eq!(calm.distance_m, 160.0, epsilon = 0.5);
+    // At most the stumble's step and the stride it is averaged into.
+    let changed = (jolted.distance_m - calm.distance_m).abs();
+    assert!(changed < 1.6, "the walk changed by {changed:.2} m");
+    assert!((jolted.east_m - calm.east_m).abs() < 1.6);
+    assert_abs_diff_eq!(jolted.step_length_m, calm.step_length_m, epsilon = 1e-9);
+    assert_eq!(jolted.step_scale, calm.step_scale);
+}
