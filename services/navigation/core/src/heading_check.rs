@@ -204,10 +204,14 @@ impl HeadingCheck {
             (fix.0 / count, fix.1 / count),
             (path.0 / count, path.1 / count),
         );
+        let centred = |p: &Pair| {
+            (
+                (p.path.0 - path.0, p.path.1 - path.1),
+                (p.fix.0 - fix.0, p.fix.1 - fix.1),
+            )
+        };
         let (mut spread, mut dot, mut cross) = (0.0, 0.0, 0.0);
-        for p in pairs {
-            let (pe, pn) = (p.path.0 - path.0, p.path.1 - path.1);
-            let (fe, f_n) = (p.fix.0 - fix.0, p.fix.1 - fix.1);
+        for ((pe, pn), (fe, f_n)) in pairs.clone().map(centred) {
             spread += pe * pe + pn * pn;
             dot += pe * fe + pn * f_n;
             cross += pe * f_n - pn * fe;
@@ -215,6 +219,20 @@ impl HeadingCheck {
         if spread < count * MIN_EXTENT_M * MIN_EXTENT_M {
             return None;
         }
+        let turn = cross.atan2(dot);
+        let (sin, cos) = turn.sin_cos();
+        // What the rotation leaves: the fixes' own scatter about the turned
+        // path. A heading error turns the whole path and leaves the
+        // receiver's noise; a multipath burst pulls a stretch of fixes
+        // aside, turns the fit a little, and leaves itself.
+        let residual: f64 = pairs
+            .clone()
+            .map(centred)
+            .map(|((pe, pn), (fe, f_n))| {
+                let (re, rn) = (cos * pe - sin * pn, sin * pe + cos * pn);
+                (fe - re).powi(2) + (f_n - rn).powi(2)
+            })
+            .sum();
         // A receiver's error changes little within its correlation time
         // or distance: the window holds that many independent errors.
         let span_s = last.t_ns.saturating_sub(first.t_ns) as f64 * 1e-9;
@@ -222,11 +240,12 @@ impl HeadingCheck {
         let independent = (span_s / g.correlation_s)
             .max(span_m / g.correlation_m)
             .clamp(1.0, count);
-        // Per axis, half of each fix's horizontal variance.
-        let axis_var = hacc_m2 / count / 2.0;
+        // Per axis: half of each fix's horizontal variance, or what the
+        // fit left when that is more (2 axes, 3 parameters fitted).
+        let axis_var = (hacc_m2 / count / 2.0).max(residual / (2.0 * count - 3.0));
         // Turning the path counter-clockwise lowers its azimuths.
         Some(Rotation {
-            correction_rad: -cross.atan2(dot),
+            correction_rad: -turn,
             sigma_rad: (axis_var * count / (independent * spread)).sqrt(),
             heading_var: heading_var / count,
         })

@@ -121,7 +121,8 @@ pub struct GnssSettings {
     pub use_height: bool,
     /// The heading's sigma is checked against the rotation between the
     /// path walked along its azimuths and the fixes over this window, s
-    /// (default 120: a couple of street corners).
+    /// (default 60: about one street; a compass's error changes with the
+    /// direction walked).
     pub heading_check_window_s: f64,
     /// Gate on that rotation's square over the variance the heading and
     /// the fit allow (1 dof; default 9: 3σ); beyond it the heading is
@@ -145,7 +146,7 @@ impl Default for GnssSettings {
             course_min_speed_mps: 0.8,
             use_height: true,
             heading_check_window_s: 60.0,
-            heading_check_gate_chi2: 4.0,
+            heading_check_gate_chi2: 9.0,
         }
     }
 }
@@ -174,8 +175,10 @@ impl GnssSettings {
 #[cfg_attr(feature = "serde", serde(deny_unknown_fields, default))]
 #[derive(documented::DocumentedFields)]
 pub struct NavSettings {
-    /// Correlation time of the azimuth error of walk, s (default 60): a
-    /// compass deviation or an undetected disturbance lasts many steps.
+    /// Correlation time of the azimuth error of walk, s (default 300): a
+    /// compass's residual deviation depends on the direction walked, not on
+    /// time, and lasts as long as a street (turns decorrelate it, by the
+    /// cosine of the turn).
     pub azimuth_correlation_s: f64,
     /// A gyro bias update younger than this is recent (Table 1), s (default
     /// 120, the paper's gyro bridging limit).
@@ -193,7 +196,7 @@ pub struct NavSettings {
 impl Default for NavSettings {
     fn default() -> Self {
         Self {
-            azimuth_correlation_s: 60.0,
+            azimuth_correlation_s: 300.0,
             recent_bias_update_s: 120.0,
             input_gap_hold_s: 5.0,
             step_model: StepModelSettings::default(),
