@@ -5,6 +5,8 @@ use crate::geodesy::Reference;
 use crate::step::MAX_PIVOTS;
 use approx::assert_abs_diff_eq;
 
+mod overconfident_heading;
+
 fn step(t_s: f64, azimuth_deg: f64) -> StepInput {
     StepInput {
         t_ns: (t_s * 1e9) as u64,

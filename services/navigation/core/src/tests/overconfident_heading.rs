@@ -5,19 +5,11 @@
 //! better than it is. The receiver, the walk and the heading's error are
 //! drawn per seed.
 
-#![allow(clippy::unwrap_used, clippy::indexing_slicing, reason = "test code")]
-
-use pns_navigation_core::geodesy::Reference;
-use pns_navigation_core::{AzimuthMode, GnssInput, NavSettings, Navigator, StepInput, Trust};
+use super::{REF, fix, step};
+use crate::{GnssInput, NavSettings, Navigator, Trust};
 use rand::{RngExt, SeedableRng};
 use rand_distr::StandardNormal;
 use rand_pcg::Pcg64;
-
-const REF: Reference = Reference {
-    lat_deg: 46.5,
-    lon_deg: 6.5,
-    alt_m: 400.0,
-};
 
 /// The step the frequency model gives at 2 Hz, m: the walker steps it.
 const STEP_M: f64 = 0.82;
@@ -79,7 +71,9 @@ fn walk(seed: u64, error: HeadingError, sigma_deg: f64) -> Outcome {
             t += 0.5;
             east += STEP_M * azimuth.to_radians().sin();
             north += STEP_M * azimuth.to_radians().cos();
-            let s = nav.on_step(&step(t, heading, sigma_deg), Trust::default());
+            let mut walked = step(t, heading);
+            walked.sigma_azimuth_rad = sigma_deg.to_radians();
+            let s = nav.on_step(&walked, Trust::default());
             let error = (s.east_m - east).hypot(s.north_m - north);
             errors.push(error);
             inside += usize::from(error <= 2.0 * s.sigma_east_m.hypot(s.sigma_north_m));
@@ -89,11 +83,17 @@ fn walk(seed: u64, error: HeadingError, sigma_deg: f64) -> Outcome {
                 let fresh = (1.0 - phi * phi).sqrt() * slow;
                 receiver_e = phi * receiver_e + fresh * gauss();
                 receiver_n = phi * receiver_n + fresh * gauss();
-                let (lat, lon) = REF.to_lat_lon(
+                let (e, n) = (
                     east + receiver_e + white * gauss(),
                     north + receiver_n + white * gauss(),
                 );
-                nav.on_gnss(&position_only(t, lat, lon, hacc));
+                // Positions only, as many receivers give.
+                nav.on_gnss(&GnssInput {
+                    speed_mps: f64::NAN,
+                    course_deg: f64::NAN,
+                    has_height: false,
+                    ..fix(t, &REF, e, n, hacc)
+                });
             }
         }
     }
@@ -104,41 +104,6 @@ fn walk(seed: u64, error: HeadingError, sigma_deg: f64) -> Outcome {
         p95_m: errors[(0.95 * steps) as usize],
         inside_two_sigma: inside as f64 / steps,
         doubted: doubted as f64 / steps,
-    }
-}
-
-fn step(t_s: f64, azimuth_deg: f64, sigma_deg: f64) -> StepInput {
-    StepInput {
-        t_ns: (t_s * 1e9) as u64,
-        duration_s: 0.5,
-        acc_variance_m2ps4: 2.0,
-        acc_peak_to_peak_mps2: 6.0,
-        vertical_excursion_m: None,
-        azimuth_rad: azimuth_deg.to_radians(),
-        sigma_azimuth_rad: sigma_deg.to_radians(),
-        since_bias_update_s: 10.0,
-        undetectable_azimuth_rad: 0.0,
-        tilt_rate_radps: 0.3,
-        mode: AzimuthMode::Compass,
-        disturbed: false,
-        on_spot: false,
-        pivot: false,
-    }
-}
-
-fn position_only(t_s: f64, lat_deg: f64, lon_deg: f64, hacc_m: f64) -> GnssInput {
-    GnssInput {
-        t_ns: (t_s * 1e9) as u64,
-        lat_deg,
-        lon_deg,
-        alt_m: REF.alt_m,
-        hacc_m,
-        vacc_m: 1.5 * hacc_m,
-        speed_mps: f64::NAN,
-        course_deg: f64::NAN,
-        has_fix: true,
-        has_height: false,
-        flagged_invalid: false,
     }
 }
 
