@@ -419,24 +419,38 @@ fn urban(settings: &SimSettings) -> Plan {
         |turn: f64| Leg::bump(LegKind::Corner, if turn > 0.0 { outer } else { c }, turn);
     let corner_back =
         |turn: f64| Leg::bump(LegKind::Corner, if turn > 0.0 { c } else { outer }, -turn);
-    // Out along four streets, U-turn, back along the same streets.
-    let mut legs = Vec::new();
-    for (street, turn) in [l1, l2, l3].into_iter().zip([t1, t2, t3]) {
-        legs.extend([Leg::straight(street), corner_out(turn)]);
+    // Out along four streets, U-turn, back along the same streets; the
+    // walker may wait at the end of each street before a corner.
+    let mut bouts = vec![vec![Leg::straight(l1)]];
+    for (street, turn) in [l2, l3].into_iter().zip([t1, t2]) {
+        bouts.push(vec![corner_out(turn), Leg::straight(street)]);
     }
-    legs.extend([
+    bouts.push(vec![
+        corner_out(t3),
         Leg::straight(l4),
         Leg::bump(LegKind::UTurn, route.uturn_length_m, 180.0),
         Leg::straight(l4 + f),
     ]);
     for (turn, street) in [t3, t2, t1].into_iter().zip([l3, l2, l1]) {
-        legs.extend([corner_back(turn), Leg::straight(street)]);
+        bouts.push(vec![corner_back(turn), Leg::straight(street)]);
     }
-    legs.retain(|l| l.length_m > 0.0);
-    let lengths: Vec<f64> = legs.iter().map(|l| l.length_m).collect();
+    for bout in &mut bouts {
+        bout.retain(|l| l.length_m > 0.0);
+    }
+    let lengths: Vec<f64> = bouts.iter().flatten().map(|l| l.length_m).collect();
     let mut b = Builder::new(settings, 35.0, Sky::Urban);
     let s0 = b.s_m;
-    let starts = b.walk(legs);
+    let mut starts = Vec::new();
+    let mut waits = route.urban_crossing_waits_s.into_iter();
+    for bout in bouts {
+        if !starts.is_empty() {
+            match waits.next() {
+                Some(wait) if wait > 0.0 => b.act(Action::Stand(wait)),
+                _ => {}
+            }
+        }
+        starts.extend(b.walk(bout));
+    }
     let start = |i: usize| starts.get(i).copied().unwrap_or(s0);
     let len = |i: usize| lengths.get(i).copied().unwrap_or(0.0);
     // Urban canyon on the second street (~60 s), arcade on the way back

@@ -112,7 +112,15 @@ pub struct RouteSettings {
     pub stair_going_m: f64,
     /// Steps of the indoor staircase (one floor). Default 18.
     pub indoor_stair_steps: u32,
+    /// Waits at the urban walk's six street crossings (three out, three
+    /// back), s; 0 walks through. Default all 0; `[sim.variation]` draws
+    /// them per walker.
+    pub urban_crossing_waits_s: [f64; URBAN_CROSSINGS],
 }
+
+/// Street crossings of the urban walk where its walker may wait: the ends
+/// of the three streets before a corner, out and back.
+pub const URBAN_CROSSINGS: usize = 6;
 
 impl Default for RouteSettings {
     fn default() -> Self {
@@ -132,6 +140,7 @@ impl Default for RouteSettings {
             stair_rise_m: 0.17,
             stair_going_m: 0.28,
             indoor_stair_steps: 18,
+            urban_crossing_waits_s: [0.0; URBAN_CROSSINGS],
         }
     }
 }
@@ -572,6 +581,9 @@ impl SimSettings {
 
 impl RouteSettings {
     fn validate(&self) -> Result<(), SimError> {
+        for wait in self.urban_crossing_waits_s {
+            in_range("route.urban_crossing_waits_s", wait, 0.0, 600.0)?;
+        }
         in_range(
             "route.start_standstill_s",
             self.start_standstill_s,

@@ -9,7 +9,7 @@
 
 use crate::SimError;
 use crate::rng::{Rng, Stream, stream};
-use crate::settings::{SimSettings, in_range};
+use crate::settings::{SimSettings, URBAN_CROSSINGS, in_range};
 
 /// Step length at the usual walking speed per metre of body height (the
 /// common anthropometric rule, ≈ 0.41-0.42 for adults).
@@ -30,9 +30,11 @@ pub struct UnitVariation {
     /// values replace `mag.hard_iron_ut`, `mag.soft_iron`,
     /// `mag.misalignment_deg`, `mounting.pitch_deg` and `roll_deg`, the
     /// gyro's turn-on bias and scale factors (`gyro.turn_on_bias_std_dps`,
-    /// `gyro.scale_factor_std_pct`), `gait.cadence_hz` and the centre of the
-    /// leg speeds, and `gnss.open_sky_sigma_m`, `urban_sigma_m` and
-    /// `correlation_time_s`, `multipath_per_min` and `multipath_error_m`;
+    /// `gyro.scale_factor_std_pct`), `gait.cadence_hz`, the centre of the
+    /// leg speeds, `gait.leg_length_m`, `gait.pendulum_k`,
+    /// `route.urban_crossing_waits_s`, and `gnss.open_sky_sigma_m`,
+    /// `urban_sigma_m`, `correlation_time_s`, `multipath_per_min` and
+    /// `multipath_error_m`;
     /// false uses those settings as they are. Default true.
     pub enabled: bool,
     /// Hard iron, each axis uniform in ±this, µT. Default 20.
@@ -67,6 +69,11 @@ pub struct UnitVariation {
     /// (`gait.pendulum_k`: how a person's double support lengthens the
     /// step). Default [1.1, 1.4].
     pub walker_pendulum_k: [f64; 2],
+    /// Share of the urban walk's street crossings where the walker waits
+    /// (`route.urban_crossing_waits_s`), each crossing drawn on its own. Default 0.5.
+    pub walker_crossing_stop_share: f64,
+    /// How long a wait at a crossing lasts, [min, max], s. Default [5, 30].
+    pub walker_crossing_wait_s: [f64; 2],
     /// GNSS horizontal RMS of the correlated error under open sky, [min, max], m. Default [1.5, 3].
     pub gnss_open_sky_sigma_m: [f64; 2],
     /// GNSS horizontal RMS of the correlated error in streets, [min, max], m. Default [3, 6].
@@ -94,6 +101,8 @@ impl Default for UnitVariation {
             walker_cadence_hz: [1.65, 2.0],
             walker_leg_length_per_height: [0.50, 0.56],
             walker_pendulum_k: [1.1, 1.4],
+            walker_crossing_stop_share: 0.5,
+            walker_crossing_wait_s: [5.0, 30.0],
             gnss_open_sky_sigma_m: [1.5, 3.0],
             gnss_urban_sigma_m: [3.0, 6.0],
             gnss_correlation_time_s: [15.0, 60.0],
@@ -135,6 +144,8 @@ pub struct DrawnWalker {
     pub leg_length_m: f64,
     /// Step length over the pendulum's chord.
     pub pendulum_k: f64,
+    /// Waits at the urban walk's street crossings, s (0: walked through).
+    pub crossing_waits_s: [f64; URBAN_CROSSINGS],
 }
 
 /// The GNSS receiver drawn for one seed.
@@ -210,12 +221,18 @@ impl UnitVariation {
         let cadence_hz = between(rng, self.walker_cadence_hz);
         let leg_per_height = between(rng, self.walker_leg_length_per_height);
         let pendulum_k = between(rng, self.walker_pendulum_k);
+        let crossing_waits_s = [(); URBAN_CROSSINGS].map(|()| {
+            let stops = rng.uniform(0.0, 1.0) < self.walker_crossing_stop_share;
+            let wait = between(rng, self.walker_crossing_wait_s);
+            if stops { wait } else { 0.0 }
+        });
         DrawnWalker {
             height_m,
             cadence_hz,
             speed_mps: STEP_LENGTH_PER_HEIGHT * height_m * cadence_hz,
             leg_length_m: leg_per_height * height_m,
             pendulum_k,
+            crossing_waits_s,
         }
     }
 
@@ -283,6 +300,18 @@ impl UnitVariation {
             0.8,
             2.0,
         )?;
+        in_range(
+            "variation.walker_crossing_stop_share",
+            self.walker_crossing_stop_share,
+            0.0,
+            1.0,
+        )?;
+        ordered(
+            "variation.walker_crossing_wait_s",
+            self.walker_crossing_wait_s,
+            0.0,
+            600.0,
+        )?;
         ordered(
             "variation.gnss_open_sky_sigma_m",
             self.gnss_open_sky_sigma_m,
@@ -348,6 +377,7 @@ impl Drawn {
         s.gait.speed_max_mps = self.walker.speed_mps + half_spread;
         s.gait.leg_length_m = self.walker.leg_length_m;
         s.gait.pendulum_k = self.walker.pendulum_k;
+        s.route.urban_crossing_waits_s = self.walker.crossing_waits_s;
         s.gnss.open_sky_sigma_m = self.receiver.open_sky_sigma_m;
         s.gnss.urban_sigma_m = self.receiver.urban_sigma_m;
         s.gnss.correlation_time_s = self.receiver.correlation_time_s;
@@ -382,6 +412,7 @@ impl Drawn {
             ("walker_speed_mps", list(&[w.speed_mps])),
             ("walker_leg_length_m", list(&[w.leg_length_m])),
             ("walker_pendulum_k", list(&[w.pendulum_k])),
+            ("walker_crossing_waits_s", list(&w.crossing_waits_s)),
             ("gnss_open_sky_sigma_m", list(&[r.open_sky_sigma_m])),
             ("gnss_urban_sigma_m", list(&[r.urban_sigma_m])),
             ("gnss_correlation_time_s", list(&[r.correlation_time_s])),

@@ -76,10 +76,12 @@ fn every_walking_step_has_its_heel_strike_peak_near_the_true_step() {
                 in_place_peaks.push(peak);
                 continue;
             }
-            // Steady level walking: both neighbours are walking steps too.
+            // Steady level walking: both neighbours are walking steps too,
+            // all three near the usual length (a U-turn's slow steps, 0.8
+            // of it, land softly).
             let steady = !prev.in_place
                 && !next.in_place
-                && [prev, step, next].iter().all(|s| s.length_m > 0.75 * usual)
+                && [prev, step, next].iter().all(|s| s.length_m > 0.85 * usual)
                 && next.t_ns - step.t_ns < 800_000_000
                 && step.t_ns - prev.t_ns < 800_000_000
                 && activity == Activity::Walking

@@ -360,3 +360,59 @@ fn laps_and_scales_resize_the_routes() {
     let urban = Simulator::new(Scenario::Urban, &settings, 1).unwrap();
     assert!(urban.route_length_m() < 700.0);
 }
+
+/// The standing spells of a run longer than a second, (start, length), s.
+fn standing_spells(rows: &[SimOutput]) -> Vec<(f64, f64)> {
+    let mut spells = Vec::new();
+    let mut since: Option<f64> = None;
+    for o in rows {
+        let t = o.sample.t_ns as f64 * 1e-9;
+        match (o.truth.activity == Activity::Standing, since) {
+            (true, None) => since = Some(t),
+            (false, Some(s)) => {
+                if t - s > 1.0 {
+                    spells.push((s, t - s));
+                }
+                since = None;
+            }
+            _ => {}
+        }
+    }
+    spells.extend(since.map(|s| {
+        (
+            s,
+            rows.last().map_or(s, |o| o.sample.t_ns as f64 * 1e-9) - s,
+        )
+    }));
+    spells
+}
+
+#[test]
+fn the_urban_walker_waits_at_the_crossings_it_drew_and_walks_through_the_others() {
+    let mut settings = SimSettings::default();
+    settings.variation.enabled = false;
+    settings.route.calibration_turn = false;
+    settings.route.urban_crossing_waits_s = [12.0, 0.0, 20.0, 0.0, 0.0, 7.0];
+    let (_, rows) = run(Scenario::Urban, &settings, 3);
+    let spells = standing_spells(&rows);
+    // The start's standstill, the three waits in their order, the end's.
+    let lengths: Vec<f64> = spells.iter().map(|s| s.1).collect();
+    assert_eq!(lengths.len(), 5, "{spells:?}");
+    for (got, want) in lengths[1..4].iter().zip([12.0, 20.0, 7.0]) {
+        assert!((got - want).abs() < 0.5, "{spells:?}");
+    }
+    // Drawn per walker: about half of the crossings, 5-30 s each.
+    let drawn: Vec<f64> = (0..200)
+        .flat_map(|seed| {
+            SimSettings::default()
+                .variation
+                .draw(seed)
+                .walker
+                .crossing_waits_s
+        })
+        .collect();
+    let waits: Vec<f64> = drawn.iter().copied().filter(|w| *w > 0.0).collect();
+    let share = waits.len() as f64 / drawn.len() as f64;
+    assert!((0.45..0.55).contains(&share), "{share}");
+    assert!(waits.iter().all(|w| (5.0..=30.0).contains(w)));
+}
