@@ -260,8 +260,41 @@ fn a_stopped_navigation_is_stalled_within_five_periods_and_a_lossless_replay_los
     // Its producers were not the ones stuck.
     for p in [process::ACQUISITION, process::HEADING] {
         let states = seen.states_of(p);
-        assert!(!states.contains(&health_state::STALLED), "{p}: {states:?}");
-        assert!(!states.contains(&health_state::DEAD), "{p}: {states:?}");
+        let when = |state| {
+            seen.first_state(p, state, 0).map(|t| {
+                format!(
+                    "{state} at {:+} ms from SIGSTOP, {:+} ms from SIGCONT",
+                    (t as i64 - stopped_at as i64) / MS as i64,
+                    (t as i64 - continued_at as i64) / MS as i64
+                )
+            })
+        };
+        // The longest silence between its heartbeats, and its end.
+        let beats: Vec<(u64, u32)> = seen
+            .heartbeats
+            .iter()
+            .filter(|(_, h)| h.process == p)
+            .map(|(t, h)| (*t, h.state))
+            .collect();
+        let silence =
+            beats
+                .windows(2)
+                .map(|w| (w[1].0 - w[0].0, w[1]))
+                .max()
+                .map(|(gap, (t, state))| {
+                    format!(
+                        "{} ms of silence until {:+} ms from SIGCONT (beat state {state})",
+                        gap / MS,
+                        (t as i64 - continued_at as i64) / MS as i64
+                    )
+                });
+        for state in [health_state::STALLED, health_state::DEAD] {
+            assert!(
+                !states.contains(&state),
+                "{p}: {states:?}; {:?}; {silence:?}",
+                when(state)
+            );
+        }
     }
 
     // Lossless: the same track as an undisturbed replay, nothing dropped.

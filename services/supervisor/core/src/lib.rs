@@ -376,7 +376,15 @@ impl ProcessHealth {
             _ => {}
         }
         let next = if self.is_silent(now_ns, limits.stall_ns) {
-            if held_up { State::Late } else { State::Stalled }
+            if self.reported_finished {
+                // Its stream ended and it said so: it is exiting, and its
+                // exit (seen a few ticks later) says how.
+                self.state
+            } else if held_up {
+                State::Late
+            } else {
+                State::Stalled
+            }
         } else if self.last_window_latency_ns > limits.late_ns {
             State::Late
         } else {
@@ -456,6 +464,29 @@ mod tests {
         let mut h = ProcessHealth::new(0);
         h.on_beat(beat(true), 0);
         assert_eq!(h.tick(400 * MS, LIMITS, true), State::Late);
+    }
+
+    #[test]
+    fn a_process_silent_after_finishing_its_stream_is_exiting_not_stalled() {
+        let mut h = ProcessHealth::new(0);
+        h.on_beat(beat(true), 0);
+        h.on_beat(
+            Beat {
+                running: true,
+                finished: true,
+                window_latency_ns: MS,
+            },
+            10 * MS,
+        );
+        assert_eq!(h.tick(20 * MS, LIMITS, false), State::Ok);
+        // Gone, and not yet reaped: silent past the stall limit.
+        assert_eq!(h.tick(500 * MS, LIMITS, false), State::Ok);
+        h.on_exit(true, 520 * MS);
+        assert_eq!(h.state(), State::Finished);
+        // Without the end of its stream the same silence is a stall.
+        let mut g = ProcessHealth::new(0);
+        g.on_beat(beat(true), 10 * MS);
+        assert_eq!(g.tick(500 * MS, LIMITS, false), State::Stalled);
     }
 
     #[test]
