@@ -408,8 +408,11 @@ fn draft_level_steps(
         v += 0.4 * (target - v);
         let f = gait.cadence_hz * (v / v_mid).powf(gait.cadence_speed_exponent);
         let r = ramp.get(i).copied().unwrap_or(1.0);
-        let len = (r * v / f * (1.0 + sd_l * rng.gauss())).max(0.05);
-        let dur = (1.0 + sd_t * rng.gauss()).clamp(0.7, 1.3) / f;
+        // One foot's steps are longer and slower than the other's.
+        let side = if i.is_multiple_of(2) { 0.5 } else { -0.5 };
+        let lr = 1.0 + side * gait.step_asymmetry_pct / 100.0;
+        let len = (lr * r * v / f * (1.0 + sd_l * rng.gauss())).max(0.05);
+        let dur = lr * (1.0 + sd_t * rng.gauss()).clamp(0.7, 1.3) / f;
         drafts.push((dur, len, StepClass::Walk));
         x += len;
         i += 1;

@@ -167,6 +167,10 @@ pub struct GaitSettings {
     pub step_duration_std_pct: f64,
     /// Step-to-step length variability (1σ), % of the step length. Default 3.
     pub step_length_std_pct: f64,
+    /// Left/right difference of the step length and duration (one foot's
+    /// steps this much longer and slower than the other's, at the same
+    /// speed), %. Default 0; `[sim.variation]` draws it per walker.
+    pub step_asymmetry_pct: f64,
     /// Step-to-step variability of the acceleration amplitude (1σ), %. Default 10.
     pub amplitude_std_pct: f64,
     /// Left/right difference of the vertical and forward impacts, %. Default 5.
@@ -220,6 +224,7 @@ impl Default for GaitSettings {
             cadence_speed_exponent: 0.5,
             step_duration_std_pct: 3.0,
             step_length_std_pct: 3.0,
+            step_asymmetry_pct: 0.0,
             amplitude_std_pct: 10.0,
             left_right_asymmetry_pct: 5.0,
             vertical_scale: 1.0,
@@ -659,6 +664,12 @@ impl GaitSettings {
             self.step_length_std_pct,
             0.0,
             15.0,
+        )?;
+        in_range(
+            "gait.step_asymmetry_pct",
+            self.step_asymmetry_pct,
+            0.0,
+            20.0,
         )?;
         in_range("gait.amplitude_std_pct", self.amplitude_std_pct, 0.0, 30.0)?;
         in_range(

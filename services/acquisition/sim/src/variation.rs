@@ -32,6 +32,7 @@ pub struct UnitVariation {
     /// gyro's turn-on bias and scale factors (`gyro.turn_on_bias_std_dps`,
     /// `gyro.scale_factor_std_pct`), `gait.cadence_hz`, the centre of the
     /// leg speeds, `gait.leg_length_m`, `gait.pendulum_k`,
+    /// `gait.step_asymmetry_pct`,
     /// `route.urban_crossing_waits_s`, and `gnss.open_sky_sigma_m`,
     /// `urban_sigma_m`, `correlation_time_s`, `multipath_per_min` and
     /// `multipath_error_m`;
@@ -74,6 +75,9 @@ pub struct UnitVariation {
     pub walker_crossing_stop_share: f64,
     /// How long a wait at a crossing lasts, [min, max], s. Default [5, 30].
     pub walker_crossing_wait_s: [f64; 2],
+    /// Left/right difference of the walker's steps, [min, max], %
+    /// (`gait.step_asymmetry_pct`; healthy adults: a few %). Default [0, 6].
+    pub walker_step_asymmetry_pct: [f64; 2],
     /// GNSS horizontal RMS of the correlated error under open sky, [min, max], m. Default [1.5, 3].
     pub gnss_open_sky_sigma_m: [f64; 2],
     /// GNSS horizontal RMS of the correlated error in streets, [min, max], m. Default [3, 6].
@@ -103,6 +107,7 @@ impl Default for UnitVariation {
             walker_pendulum_k: [1.1, 1.4],
             walker_crossing_stop_share: 0.5,
             walker_crossing_wait_s: [5.0, 30.0],
+            walker_step_asymmetry_pct: [0.0, 6.0],
             gnss_open_sky_sigma_m: [1.5, 3.0],
             gnss_urban_sigma_m: [3.0, 6.0],
             gnss_correlation_time_s: [15.0, 60.0],
@@ -146,6 +151,8 @@ pub struct DrawnWalker {
     pub pendulum_k: f64,
     /// Waits at the urban walk's street crossings, s (0: walked through).
     pub crossing_waits_s: [f64; URBAN_CROSSINGS],
+    /// Left/right difference of the steps, %.
+    pub step_asymmetry_pct: f64,
 }
 
 /// The GNSS receiver drawn for one seed.
@@ -226,6 +233,7 @@ impl UnitVariation {
             let wait = between(rng, self.walker_crossing_wait_s);
             if stops { wait } else { 0.0 }
         });
+        let step_asymmetry_pct = between(rng, self.walker_step_asymmetry_pct);
         DrawnWalker {
             height_m,
             cadence_hz,
@@ -233,6 +241,7 @@ impl UnitVariation {
             leg_length_m: leg_per_height * height_m,
             pendulum_k,
             crossing_waits_s,
+            step_asymmetry_pct,
         }
     }
 
@@ -313,6 +322,12 @@ impl UnitVariation {
             600.0,
         )?;
         ordered(
+            "variation.walker_step_asymmetry_pct",
+            self.walker_step_asymmetry_pct,
+            0.0,
+            20.0,
+        )?;
+        ordered(
             "variation.gnss_open_sky_sigma_m",
             self.gnss_open_sky_sigma_m,
             0.0,
@@ -378,6 +393,7 @@ impl Drawn {
         s.gait.leg_length_m = self.walker.leg_length_m;
         s.gait.pendulum_k = self.walker.pendulum_k;
         s.route.urban_crossing_waits_s = self.walker.crossing_waits_s;
+        s.gait.step_asymmetry_pct = self.walker.step_asymmetry_pct;
         s.gnss.open_sky_sigma_m = self.receiver.open_sky_sigma_m;
         s.gnss.urban_sigma_m = self.receiver.urban_sigma_m;
         s.gnss.correlation_time_s = self.receiver.correlation_time_s;
@@ -413,6 +429,7 @@ impl Drawn {
             ("walker_leg_length_m", list(&[w.leg_length_m])),
             ("walker_pendulum_k", list(&[w.pendulum_k])),
             ("walker_crossing_waits_s", list(&w.crossing_waits_s)),
+            ("walker_step_asymmetry_pct", list(&[w.step_asymmetry_pct])),
             ("gnss_open_sky_sigma_m", list(&[r.open_sky_sigma_m])),
             ("gnss_urban_sigma_m", list(&[r.urban_sigma_m])),
             ("gnss_correlation_time_s", list(&[r.correlation_time_s])),

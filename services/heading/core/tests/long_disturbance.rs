@@ -130,15 +130,20 @@ fn a_two_minute_disturbance_adds_at_most_two_degrees_with_a_steady_gyro() {
     let mut squares = 0.0;
     for seed in SEEDS {
         let (added, growth, compass) = bridge(seed, &settings).unwrap();
-        eprintln!("seed {seed}: added {added:.2}°, sigma grew by {growth:.2}°");
+        eprintln!(
+            "seed {seed}: added {added:.2}°, sigma grew by {growth:.2}°, compass {compass:.1}° off"
+        );
         squares += added * added;
         // What is left is the bias the filter had learnt, within its sigma.
         assert!(
             added.abs() <= 2.0 * growth,
             "seed {seed}: the bridge added {added:.2}°, its sigma grew by {growth:.2}°"
         );
+        // The disturbance must matter: five times what the fused heading
+        // may add (the compass's error depends on the azimuth the walker
+        // holds there, 15-33° on these seeds).
         assert!(
-            compass.abs() > 15.0,
+            compass.abs() > 10.0,
             "seed {seed}: the disturbance must matter: compass {compass:.1}°"
         );
     }

@@ -416,3 +416,33 @@ fn the_urban_walker_waits_at_the_crossings_it_drew_and_walks_through_the_others(
     assert!((0.45..0.55).contains(&share), "{share}");
     assert!(waits.iter().all(|w| (5.0..=30.0).contains(w)));
 }
+
+#[test]
+fn an_asymmetric_walker_steps_longer_and_slower_on_one_foot() {
+    let mut settings = SimSettings::default();
+    settings.variation.enabled = false;
+    settings.gait.step_asymmetry_pct = 6.0;
+    let sim = Simulator::new(Scenario::Stadium, &settings, 4).unwrap();
+    let steps: Vec<&TruthStep> = sim.true_steps().iter().filter(|s| !s.in_place).collect();
+    // Pairs of steady steps: each step against the next one.
+    let ratios: Vec<f64> = steps
+        .windows(2)
+        .map(|w| w[0].length_m / w[1].length_m)
+        .filter(|r| (0.8..1.25).contains(r))
+        .collect();
+    let (mut even, mut odd) = (Vec::new(), Vec::new());
+    for (k, r) in ratios.iter().enumerate() {
+        if k % 2 == 0 {
+            even.push(*r)
+        } else {
+            odd.push(*r)
+        }
+    }
+    let mean = |v: &[f64]| v.iter().sum::<f64>() / v.len() as f64;
+    // One foot's step over the other's is 1.06 one way and 1/1.06 the
+    // other (3 % step-to-step noise on each).
+    let (a, b) = (mean(&even), mean(&odd));
+    let (long, short) = (a.max(b), a.min(b));
+    assert!((long - 1.06).abs() < 0.015, "{long} {short}");
+    assert!((short - 1.0 / 1.06).abs() < 0.015, "{long} {short}");
+}
