@@ -1,9 +1,11 @@
 //! GNSS aiding: a fix is checked, gated against the last one (an
-//! impossible jump) and against the filter (the Mahalanobis gate), and
-//! fused; fixes that keep disagreeing with the filter re-initialise it.
-//! Heights calibrate the barometer. The state here is what the fixes
-//! leave: the last one seen, when one was last fused (Table 2's
-//! satellites), its height and course, and the rejections in a row.
+//! impossible jump), tested against the heading's path (whose rotation
+//! checks the heading's sigma, [`crate::heading_check`]) and against the
+//! filter (the Mahalanobis gate), and fused; fixes that keep disagreeing
+//! with the filter re-initialise it. Heights calibrate the barometer. The
+//! state here is what the fixes leave: the last one seen, when one was
+//! last fused (Table 2's satellites), its height and course, the
+//! rejections in a row, and the heading check's.
 
 use crate::baro::Altimeter;
 use crate::filter::{PositionFilter, Update};

@@ -5,18 +5,21 @@
 //! reckoning, and the filter, told that the error is small, lets the
 //! track run off across the fixes: it takes their disagreement for the
 //! receiver's slowly varying error, or rejects them. The fixes can see it:
-//! over a couple of minutes, the path walked along the heading's own
-//! azimuths is the fixes' path turned by the heading's error. The rotation
-//! that best maps one onto the other (a 2-D Procrustes fit on centred
-//! paths, so the receiver's common offset and the step scale drop out)
-//! measures that error, with a sigma from the fixes' accuracy, the path's
-//! extent and how many independent receiver errors the window holds.
+//! over a minute (`heading_check_window_s`), the path walked along the
+//! heading's own azimuths is the fixes' path turned by the heading's
+//! error. The rotation that best maps one onto the other (a 2-D Procrustes
+//! fit of a rotation and a scale on centred paths, so the receiver's
+//! common offset and the step scale drop out) measures that error, with a
+//! sigma from the fixes' scatter about the fitted path (their accuracy at
+//! least), the path's extent and how many independent receiver errors the
+//! window holds.
 //!
 //! Beyond what the heading's sigma and its own allow, the heading is
 //! doubted: the filter's azimuth error gets the variance the rotation
 //! shows as its floor, so the fixes correct it through the cross-track
-//! drift it makes. The doubt fades over a window once the heading agrees
-//! again.
+//! drift it makes. Once the heading agrees again the doubt decays with a
+//! time constant of one window, and is dropped when it is within the
+//! heading's own sigma.
 
 use crate::GnssSettings;
 
@@ -148,8 +151,13 @@ impl HeadingCheck {
             heading_var: path.heading_var,
         });
         // Once what is left of the doubt is within the heading's own
-        // sigma, the heading is believed again.
-        let faded = self.doubt_rad2 * (-since_s.min(window_s) / window_s).exp();
+        // sigma, the heading is believed again (after a first fix, or a
+        // long outage, nothing is left).
+        let faded = if since_s.is_finite() {
+            self.doubt_rad2 * (-since_s / window_s).exp()
+        } else {
+            0.0
+        };
         let faded = if faded > path.heading_var { faded } else { 0.0 };
         self.doubt_rad2 = match self.rotation(g, t_ns) {
             Some(r) if r.beyond(g.heading_check_gate_chi2) => r.correction_rad * r.correction_rad,
@@ -210,43 +218,42 @@ impl HeadingCheck {
                 (p.fix.0 - fix.0, p.fix.1 - fix.1),
             )
         };
-        let (mut spread, mut dot, mut cross) = (0.0, 0.0, 0.0);
-        for ((pe, pn), (fe, f_n)) in pairs.clone().map(centred) {
+        let (mut spread, mut dot, mut cross, mut fixes) = (0.0, 0.0, 0.0, 0.0);
+        for ((pe, pn), (fe, f_n)) in pairs.map(centred) {
             spread += pe * pe + pn * pn;
             dot += pe * fe + pn * f_n;
             cross += pe * f_n - pn * fe;
+            fixes += fe * fe + f_n * f_n;
         }
         if spread < count * MIN_EXTENT_M * MIN_EXTENT_M {
             return None;
         }
-        let turn = cross.atan2(dot);
-        let (sin, cos) = turn.sin_cos();
-        // What the rotation leaves: the fixes' own scatter about the turned
-        // path. A heading error turns the whole path and leaves the
-        // receiver's noise; a multipath burst pulls a stretch of fixes
-        // aside, turns the fit a little, and leaves itself.
-        let residual: f64 = pairs
-            .clone()
-            .map(centred)
-            .map(|((pe, pn), (fe, f_n))| {
-                let (re, rn) = (cos * pe - sin * pn, sin * pe + cos * pn);
-                (fe - re).powi(2) + (f_n - rn).powi(2)
-            })
-            .sum();
+        // What the fit of a rotation and a scale leaves: the fixes' own
+        // scatter about the fitted path. A heading error turns the whole
+        // path and leaves the receiver's noise (a step scale error is
+        // fitted away); a multipath burst pulls a stretch of fixes aside,
+        // turns the fit a little, and leaves itself.
+        // The fitted path's spread: the path's, times the scale squared.
+        let fitted = (dot * dot + cross * cross) / spread;
+        if !(fitted > 0.0) {
+            return None;
+        }
+        let residual = (fixes - fitted).max(0.0);
         // A receiver's error changes little within its correlation time
         // or distance: the window holds that many independent errors.
         let span_s = last.t_ns.saturating_sub(first.t_ns) as f64 * 1e-9;
-        let span_m = last.walked_m - first.walked_m;
+        // (The distance as the fixes measure it: the path's, scaled.)
+        let span_m = (last.walked_m - first.walked_m) * (fitted / spread).sqrt();
         let independent = (span_s / g.correlation_s)
             .max(span_m / g.correlation_m)
             .clamp(1.0, count);
         // Per axis: half of each fix's horizontal variance, or what the
-        // fit left when that is more (2 axes, 3 parameters fitted).
-        let axis_var = (hacc_m2 / count / 2.0).max(residual / (2.0 * count - 3.0));
+        // fit left when that is more (2 axes; offset, turn and scale fitted).
+        let axis_var = (hacc_m2 / count / 2.0).max(residual / (2.0 * count - 4.0));
         // Turning the path counter-clockwise lowers its azimuths.
         Some(Rotation {
-            correction_rad: -turn,
-            sigma_rad: (axis_var * count / (independent * spread)).sqrt(),
+            correction_rad: -cross.atan2(dot),
+            sigma_rad: (axis_var * count / (independent * fitted)).sqrt(),
             heading_var: heading_var / count,
         })
     }
@@ -264,6 +271,11 @@ mod tests {
     /// Walks an L (60 m north, 60 m east) at 1.4 m/s with a fix a second;
     /// the heading's azimuths are off by `error_deg` and claim `sigma_deg`.
     fn walk_an_l(error_deg: f64, sigma_deg: f64) -> (HeadingCheck, f64) {
+        walk_an_l_with_steps(error_deg, sigma_deg, 1.4)
+    }
+
+    /// The same, the step model saying `model_m` for each 1.4 m walked.
+    fn walk_an_l_with_steps(error_deg: f64, sigma_deg: f64, model_m: f64) -> (HeadingCheck, f64) {
         let g = settings();
         let mut check = HeadingCheck::default();
         let mut path = HeadingPath::default();
@@ -273,7 +285,7 @@ mod tests {
             e += 1.4 * azimuth.to_radians().sin();
             n += 1.4 * azimuth.to_radians().cos();
             path.step(
-                1.4,
+                model_m,
                 (azimuth + error_deg).to_radians(),
                 sigma_deg.to_radians(),
             );
@@ -305,6 +317,18 @@ mod tests {
         assert!(!check.doubted());
         let (_, doubt) = walk_an_l(1.0, 2.0);
         assert_eq!(doubt, 0.0);
+    }
+
+    #[test]
+    fn a_step_model_a_sixth_long_does_not_hide_the_rotation() {
+        let (check, doubt) = walk_an_l_with_steps(20.0, 2.0, 1.4 * 7.0 / 6.0);
+        let r = check.rotation(&settings(), 86_000_000_000).unwrap();
+        assert_abs_diff_eq!(r.correction_rad.to_degrees(), -20.0, epsilon = 1e-9);
+        // The scale is fitted, not left in the scatter.
+        let (same, _) = walk_an_l(20.0, 2.0);
+        let exact = same.rotation(&settings(), 86_000_000_000).unwrap();
+        assert_abs_diff_eq!(r.sigma_rad, exact.sigma_rad, epsilon = 1e-9);
+        assert_abs_diff_eq!(doubt.sqrt().to_degrees(), 20.0, epsilon = 1e-6);
     }
 
     #[test]

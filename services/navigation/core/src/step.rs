@@ -2,8 +2,9 @@
 //! modelled length along its azimuth of walk advances the position filter.
 //! The state here is what one step leaves for the next: the smoothed step
 //! features, the last usable azimuth, the last step (to place a fix that
-//! falls between steps), the modelled distance walked and the pivot steps
-//! that a turn on the spot may still undo.
+//! falls between steps), the modelled distance walked, the path walked
+//! along the heading's own azimuths (for the heading check) and the pivot
+//! steps that a turn on the spot may still undo.
 
 use crate::filter::{AxisShare, PositionFilter};
 use crate::heading_check::HeadingPath;

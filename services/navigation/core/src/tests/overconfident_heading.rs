@@ -109,8 +109,8 @@ fn walk(seed: u64, error: HeadingError, sigma_deg: f64) -> Outcome {
 
 #[test]
 fn a_heading_tens_of_degrees_off_that_claims_one_and_a_half_stays_on_the_fixes() {
-    // Without the heading check: p95 5-8 times the hacc (up to 30 m with
-    // 4 m fixes), 0-2 % of the steps inside 2σ.
+    // Without the heading check: p95 5-8 times the hacc (28 m with 4.5 m
+    // fixes), 0-2 % of the steps inside 2σ.
     for error in [HeadingError::Constant(35.0), HeadingError::HardIron(35.0)] {
         for seed in 1..=10 {
             let w = walk(seed, error, 1.5);
