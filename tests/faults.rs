@@ -276,18 +276,17 @@ fn a_stopped_navigation_is_stalled_within_five_periods_and_a_lossless_replay_los
             .filter(|(_, h)| h.process == p)
             .map(|(t, h)| (*t, h.state))
             .collect();
-        let silence =
-            beats
-                .windows(2)
-                .map(|w| (w[1].0 - w[0].0, w[1]))
-                .max()
-                .map(|(gap, (t, state))| {
-                    format!(
-                        "{} ms of silence until {:+} ms from SIGCONT (beat state {state})",
-                        gap / MS,
-                        (t as i64 - continued_at as i64) / MS as i64
-                    )
-                });
+        let silence = beats
+            .windows(2)
+            .map(|w| (w[1].0.saturating_sub(w[0].0), w[1]))
+            .max()
+            .map(|(gap, (t, state))| {
+                format!(
+                    "{} ms of silence until {:+} ms from SIGCONT (beat state {state})",
+                    gap / MS,
+                    (t as i64 - continued_at as i64) / MS as i64
+                )
+            });
         for state in [health_state::STALLED, health_state::DEAD] {
             assert!(
                 !states.contains(&state),

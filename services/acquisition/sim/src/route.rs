@@ -408,7 +408,8 @@ fn draft_level_steps(
         v += 0.4 * (target - v);
         let f = gait.cadence_hz * (v / v_mid).powf(gait.cadence_speed_exponent);
         let r = ramp.get(i).copied().unwrap_or(1.0);
-        // One foot's steps are longer and slower than the other's.
+        // One foot's steps are longer and slower than the other's (which
+        // foot leads each run from rest is not tracked: either may).
         let side = if i.is_multiple_of(2) { 0.5 } else { -0.5 };
         let lr = 1.0 + side * gait.step_asymmetry_pct / 100.0;
         let len = (lr * r * v / f * (1.0 + sd_l * rng.gauss())).max(0.05);

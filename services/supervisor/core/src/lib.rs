@@ -90,6 +90,7 @@ impl SupervisorSettings {
                 u64::MAX
             },
             restarted_hold_ns: self.restart.hold_ms * 1_000_000,
+            exit_ns: (self.shutdown_timeout_s * 1e9) as u64,
         }
     }
 
@@ -130,6 +131,9 @@ pub struct Thresholds {
     pub late_ns: u64,
     /// A restarted process counts as restarted this long after it runs again, ns.
     pub restarted_hold_ns: u64,
+    /// A process that reported the end of its stream may be silent this
+    /// long while it exits, ns; longer, and it is stalled.
+    pub exit_ns: u64,
 }
 
 /// Health of a process as the supervisor judges it.
@@ -376,9 +380,10 @@ impl ProcessHealth {
             _ => {}
         }
         let next = if self.is_silent(now_ns, limits.stall_ns) {
-            if self.reported_finished {
+            if self.reported_finished && !self.is_silent(now_ns, limits.exit_ns) {
                 // Its stream ended and it said so: it is exiting, and its
-                // exit (seen a few ticks later) says how.
+                // exit (seen a few ticks later) says how. One that does not
+                // exit within the shutdown timeout is stalled.
                 self.state
             } else if held_up {
                 State::Late
@@ -413,6 +418,7 @@ mod tests {
         stall_ns: 300 * MS,
         late_ns: 50 * MS,
         restarted_hold_ns: 1000 * MS,
+        exit_ns: 3000 * MS,
     };
 
     fn beat(running: bool) -> Beat {
@@ -483,6 +489,18 @@ mod tests {
         assert_eq!(h.tick(500 * MS, LIMITS, false), State::Ok);
         h.on_exit(true, 520 * MS);
         assert_eq!(h.state(), State::Finished);
+        // One that never exits is stalled after the shutdown timeout.
+        let mut hung = ProcessHealth::new(0);
+        hung.on_beat(
+            Beat {
+                running: true,
+                finished: true,
+                window_latency_ns: MS,
+            },
+            10 * MS,
+        );
+        assert_eq!(hung.tick(3000 * MS, LIMITS, false), State::Ok);
+        assert_eq!(hung.tick(3020 * MS, LIMITS, false), State::Stalled);
         // Without the end of its stream the same silence is a stall.
         let mut g = ProcessHealth::new(0);
         g.on_beat(beat(true), 10 * MS);
