@@ -22,6 +22,7 @@
 //! heading's own sigma.
 
 use crate::GnssSettings;
+use heapless::HistoryBuf;
 
 /// Pairs kept; a pair is taken at most every `window / CAPACITY`.
 const CAPACITY: usize = 128;
@@ -34,7 +35,7 @@ const MIN_EXTENT_M: f64 = 10.0;
 const MIN_PAIRS: usize = 8;
 
 /// Where the walker was at a fix, by the fix and by the heading's path.
-#[derive(Debug, Clone, Copy, Default, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq)]
 struct Pair {
     t_ns: u64,
     fix: (f64, f64),
@@ -99,27 +100,13 @@ impl Rotation {
 }
 
 /// The check's state between fixes.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, Default)]
 pub(crate) struct HeadingCheck {
-    pairs: [Pair; CAPACITY],
-    /// Where the next pair goes.
-    next: usize,
-    len: usize,
+    /// The latest pairs, oldest first (a fixed ring: no allocation).
+    pairs: HistoryBuf<Pair, CAPACITY>,
     /// The variance the heading is doubted with, rad² (0: none).
     doubt_rad2: f64,
     last_ns: Option<u64>,
-}
-
-impl Default for HeadingCheck {
-    fn default() -> Self {
-        Self {
-            pairs: [Pair::default(); CAPACITY],
-            next: 0,
-            len: 0,
-            doubt_rad2: 0.0,
-            last_ns: None,
-        }
-    }
 }
 
 impl HeadingCheck {
@@ -142,7 +129,7 @@ impl HeadingCheck {
             return self.doubt_rad2;
         }
         self.last_ns = Some(t_ns);
-        self.push(Pair {
+        self.pairs.write(Pair {
             t_ns,
             fix,
             path: (path.east_m, path.north_m),
@@ -171,19 +158,10 @@ impl HeadingCheck {
         self.doubt_rad2 > 0.0
     }
 
-    fn push(&mut self, pair: Pair) {
-        if let Some(slot) = self.pairs.get_mut(self.next) {
-            *slot = pair;
-        }
-        self.next = (self.next + 1) % CAPACITY;
-        self.len = (self.len + 1).min(CAPACITY);
-    }
-
-    /// The pairs within the window before `t_ns`.
+    /// The pairs within the window before `t_ns`, oldest first.
     fn recent(&self, t_ns: u64, window_s: f64) -> impl Iterator<Item = &Pair> + Clone {
-        let oldest = (self.next + CAPACITY - self.len) % CAPACITY;
-        (0..self.len)
-            .filter_map(move |k| self.pairs.get((oldest + k) % CAPACITY))
+        self.pairs
+            .oldest_ordered()
             .filter(move |p| t_ns.saturating_sub(p.t_ns) as f64 * 1e-9 <= window_s)
     }
 
