@@ -429,6 +429,14 @@ mod tests {
         }
     }
 
+    /// The beat after the end of the stream.
+    fn finished_beat() -> Beat {
+        Beat {
+            finished: true,
+            ..beat(true)
+        }
+    }
+
     #[test]
     fn a_process_becomes_ok_when_it_reports_running() {
         let mut h = ProcessHealth::new(0);
@@ -476,14 +484,7 @@ mod tests {
     fn a_process_silent_after_finishing_its_stream_is_exiting_not_stalled() {
         let mut h = ProcessHealth::new(0);
         h.on_beat(beat(true), 0);
-        h.on_beat(
-            Beat {
-                running: true,
-                finished: true,
-                window_latency_ns: MS,
-            },
-            10 * MS,
-        );
+        h.on_beat(finished_beat(), 10 * MS);
         assert_eq!(h.tick(20 * MS, LIMITS, false), State::Ok);
         // Gone, and not yet reaped: silent past the stall limit.
         assert_eq!(h.tick(500 * MS, LIMITS, false), State::Ok);
@@ -491,14 +492,7 @@ mod tests {
         assert_eq!(h.state(), State::Finished);
         // One that never exits is stalled after the shutdown timeout.
         let mut hung = ProcessHealth::new(0);
-        hung.on_beat(
-            Beat {
-                running: true,
-                finished: true,
-                window_latency_ns: MS,
-            },
-            10 * MS,
-        );
+        hung.on_beat(finished_beat(), 10 * MS);
         assert_eq!(hung.tick(3000 * MS, LIMITS, false), State::Ok);
         assert_eq!(hung.tick(3020 * MS, LIMITS, false), State::Stalled);
         // Without the end of its stream the same silence is a stall.

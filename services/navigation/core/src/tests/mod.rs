@@ -468,15 +468,21 @@ fn an_indoor_receiver_that_moves_less_than_the_walker_does_not_shrink_the_person
     assert!(smallest > 0.75, "smallest scale {smallest:.2}");
 }
 
+/// The vertical excursion for which the settings' pendulum gives a step of
+/// `step_m`: the inverse of L = K·2·√(2lh − h²).
+fn pendulum_excursion(settings: &NavSettings, step_m: f64) -> f64 {
+    let s = &settings.step_model;
+    let (l, half) = (s.leg_length_m(), 0.5 * step_m / s.pendulum_k);
+    l - (l * l - half * half).sqrt()
+}
+
 #[test]
 fn a_walker_a_quarter_longer_than_the_pendulum_is_learnt_within_200_m() {
     // The pendulum (default) says 0.80 m a step from each step's 5.9 cm
     // excursion; the walker steps 1.00 m (a K of 1.56 where the
     // population's is 1.25). 1 Hz fixes of 3 m along a straight.
     let settings = NavSettings::default();
-    let s = &settings.step_model;
-    let (l, half) = (s.leg_length_m(), 0.5 * 0.80 / s.pendulum_k);
-    let h = l - (l * l - half * half).sqrt();
+    let h = pendulum_excursion(&settings, 0.80);
     let mut nav = Navigator::new(settings, Some(REF)).unwrap();
     let (mut t, mut east, mut reset) = (0.0, 0.0, false);
     for k in 1..=200u32 {
@@ -509,9 +515,7 @@ fn a_stumble_changes_its_own_step_not_the_walk() {
     // 200 pendulum steps of 0.80 m east; in one of them the unit is jolted:
     // a 0.2 s step, a 30 cm excursion, an acceleration variance of 400.
     let settings = NavSettings::default();
-    let s = &settings.step_model;
-    let (l, half) = (s.leg_length_m(), 0.5 * 0.80 / s.pendulum_k);
-    let h = l - (l * l - half * half).sqrt();
+    let h = pendulum_excursion(&settings, 0.80);
     let walk = |stumble: bool| {
         let mut nav = Navigator::new(settings, None).unwrap();
         let mut t = 0.0;
