@@ -106,7 +106,6 @@ pub(crate) struct HeadingCheck {
     pairs: HistoryBuf<Pair, CAPACITY>,
     /// The variance the heading is doubted with, rad² (0: none).
     doubt_rad2: f64,
-    last_ns: Option<u64>,
 }
 
 impl HeadingCheck {
@@ -123,12 +122,12 @@ impl HeadingCheck {
     ) -> f64 {
         let window_s = g.heading_check_window_s;
         let since_s = self
-            .last_ns
-            .map_or(f64::INFINITY, |t| t_ns.saturating_sub(t) as f64 * 1e-9);
+            .pairs
+            .recent()
+            .map_or(f64::INFINITY, |p| t_ns.saturating_sub(p.t_ns) as f64 * 1e-9);
         if since_s < window_s / CAPACITY as f64 {
             return self.doubt_rad2;
         }
-        self.last_ns = Some(t_ns);
         self.pairs.write(Pair {
             t_ns,
             fix,
