@@ -18,7 +18,15 @@ use std::time::Duration;
 fn pns_bench_measures_all_three_transports_on_the_same_walk() {
     let sb = Sandbox::new("bench");
     let json = sb.path("bench.json");
-    let bench = ["bench", "--duration", "1", "--rates", "1000", "--no-load"];
+    let bench = [
+        "bench",
+        "--duration",
+        "1",
+        "--rates",
+        "1000",
+        "--no-load",
+        "--breakdown",
+    ];
     let system = ["--prefix", &sb.prefix, "--domain", TEST_DOMAIN];
     let out = sb.run(
         &[&bench[..], &system, &["--json", arg(&json)]].concat(),
@@ -27,6 +35,11 @@ fn pns_bench_measures_all_three_transports_on_the_same_walk() {
     assert_success(&out);
     let table = String::from_utf8_lossy(&out.stdout);
     assert!(table.contains("iceoryx2 : UDS : in-process"), "{table}");
+    assert!(table.contains("Where the time goes"), "{table}");
+    let strace = std::process::Command::new("strace")
+        .arg("-V")
+        .output()
+        .is_ok_and(|o| o.status.success());
 
     let report: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
@@ -44,7 +57,16 @@ fn pns_bench_measures_all_three_transports_on_the_same_walk() {
         assert_eq!(r["rate"], "1 kHz", "{t}");
         assert_eq!(r["samples"], 1001, "{t}: {r}");
         assert_eq!(r["dropped"], 0, "{t}: {r}");
-        assert!(r["notes"].as_array().unwrap().is_empty(), "{t}: {r}");
+        let notes = r["notes"].as_array().unwrap();
+        if strace || t == "in-process" {
+            assert!(notes.is_empty(), "{t}: {r}");
+        } else {
+            // Without strace the traced run says so; nothing else may go wrong.
+            assert!(
+                notes.iter().all(|n| n.as_str().unwrap().contains("strace")),
+                "{t}: {r}"
+            );
+        }
         let steps = r["steps"].as_u64().unwrap();
         assert!(steps >= 5, "{t}: {steps} steps");
         assert_eq!(r["steps"], runs[0]["steps"], "{t}: same walk, same steps");
@@ -70,6 +92,7 @@ fn pns_bench_measures_all_three_transports_on_the_same_walk() {
             assert!(cpu.contains(&p), "{t}: no CPU for {p}: {cpu:?}");
         }
         assert!(r["cpu_total_pct"].as_f64().unwrap() > 0.0, "{t}");
+        check_breakdown(r, strace);
     }
     let ratios = report["ratios"].as_array().unwrap();
     assert!(
@@ -79,4 +102,46 @@ fn pns_bench_measures_all_three_transports_on_the_same_walk() {
         "{ratios:?}"
     );
     sb.assert_clean();
+}
+
+/// Every stage of a run says where its time went; the process transports
+/// count system calls when strace is there.
+fn check_breakdown(run: &serde_json::Value, strace: bool) {
+    let t = run["transport"].as_str().unwrap();
+    let stages = run["breakdown"].as_array().unwrap();
+    let names: Vec<&str> = stages
+        .iter()
+        .map(|b| b["process"].as_str().unwrap())
+        .collect();
+    assert_eq!(names, ["acquisition", "heading", "navigation"], "{t}");
+    for b in stages {
+        let p = b["process"].as_str().unwrap();
+        let us = |part: &str, q: &str| b[part][q].as_f64().unwrap();
+        for part in ["wait", "receive", "compute", "notify"] {
+            assert!(
+                us(part, "p50_us") <= us(part, "p99_us"),
+                "{t} {p} {part}: {b}"
+            );
+        }
+        if p != "acquisition" {
+            // A stage fed by another waits for it and computes something.
+            assert!(us("wait", "p50_us") > 0.0, "{t} {p}: {b}");
+            assert!(us("compute", "p50_us") > 0.0, "{t} {p}: {b}");
+        }
+        // Each stage sleeps between its inputs, and no more than a few
+        // times per sample.
+        let wakeups = b["wakeups_per_sample"].as_f64().unwrap();
+        assert!(
+            (0.05..3.0).contains(&wakeups),
+            "{t} {p}: {wakeups} wake-ups per sample"
+        );
+        let syscalls = b["syscalls_per_sample"].as_f64();
+        match (t, strace) {
+            ("in-process", _) | (_, false) => assert!(syscalls.is_none(), "{t} {p}: {b}"),
+            _ => {
+                let calls = syscalls.unwrap_or_else(|| panic!("{t} {p}: no system calls: {b}"));
+                assert!((0.05..50.0).contains(&calls), "{t} {p}: {calls} per sample");
+            }
+        }
+    }
 }

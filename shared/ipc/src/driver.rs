@@ -100,12 +100,18 @@ impl SendCount {
     }
 }
 
-/// Sends `sample` and counts it: published (with its latency) or dropped.
+/// Sends `sample` and counts it: published (with its latency) or dropped;
+/// then wakes the readers, timed.
 pub fn send_counted<M: Message>(out: &mut impl Outbox<M>, stats: &mut ProcessStats, sample: M) {
-    match out.send(sample) {
-        Ok(sent) => stats.published(sent.header()),
-        Err(_) => stats.samples_dropped += 1,
-    }
+    send_quiet_counted(out, stats, sample);
+    wake_timed(out, stats);
+}
+
+/// Wakes the readers of `out`, and times the wake-up calls.
+pub fn wake_timed<M: Message>(out: &mut impl Outbox<M>, stats: &mut ProcessStats) {
+    let started = crate::clock::monotonic_ns();
+    out.wake();
+    stats.notified(started);
 }
 
 /// [`send_counted`] without waking the readers.
@@ -258,6 +264,7 @@ pub fn drive<L: Link, St: Stage<L>>(
     }
     loop {
         let wake = link.wait();
+        stats.woke();
         stats.loop_count += 1;
         let before = stats.samples_in;
         let flow = if wake.stop {

@@ -7,6 +7,8 @@ use pns_msgs::{Header, Heartbeat};
 
 /// Latencies above this are clamped into the top bucket.
 const MAX_TRACKED_NS: u64 = 60_000_000_000;
+/// The same for the parts of a hop.
+const MAX_SHORT_NS: u64 = 1_000_000_000;
 
 /// Latency percentiles, ns.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
@@ -23,10 +25,12 @@ pub struct Percentiles {
     pub max_ns: u64,
 }
 
-/// A latency histogram (1 µs .. 60 s, 3 significant digits).
+/// A latency histogram (1 ns .. 60 s, 3 significant digits; a short one:
+/// 1 ns .. 1 s, 2 digits).
 #[derive(Debug, Clone)]
 pub struct LatencyHistogram {
     histogram: Option<Histogram<u64>>,
+    max_ns: u64,
 }
 
 impl Default for LatencyHistogram {
@@ -40,13 +44,23 @@ impl LatencyHistogram {
     pub fn new() -> Self {
         Self {
             histogram: Histogram::new_with_bounds(1, MAX_TRACKED_NS, 3).ok(),
+            max_ns: MAX_TRACKED_NS,
+        }
+    }
+
+    /// A histogram for the parts of a hop (up to 1 s, 1 %), a tenth of the
+    /// memory of [`LatencyHistogram::new`]'s.
+    pub fn short() -> Self {
+        Self {
+            histogram: Histogram::new_with_bounds(1, MAX_SHORT_NS, 2).ok(),
+            max_ns: MAX_SHORT_NS,
         }
     }
 
     /// Records one latency.
     pub fn record(&mut self, latency_ns: u64) {
         if let Some(h) = self.histogram.as_mut() {
-            h.saturating_record(latency_ns.clamp(1, MAX_TRACKED_NS));
+            h.saturating_record(latency_ns.clamp(1, self.max_ns));
         }
     }
 
@@ -75,6 +89,86 @@ impl LatencyHistogram {
     pub fn reset(&mut self) {
         if let Some(h) = self.histogram.as_mut() {
             h.reset();
+        }
+    }
+}
+
+/// Where a stage's time goes on the hop into it (see
+/// [`pns_msgs::HopBreakdown`]). Only a sample that woke the stage is
+/// timed: one published after the stage took its previous one.
+#[derive(Debug, Clone)]
+struct HopTimer {
+    wait: LatencyHistogram,
+    receive: LatencyHistogram,
+    compute: LatencyHistogram,
+    notify: LatencyHistogram,
+    /// When the stage's last wait returned.
+    woke_ns: u64,
+    /// When it took its last input sample.
+    last_arrival_ns: u64,
+    /// The timed sample in hand, until its output is published.
+    in_hand_ns: Option<u64>,
+}
+
+impl Default for HopTimer {
+    fn default() -> Self {
+        Self {
+            wait: LatencyHistogram::short(),
+            receive: LatencyHistogram::short(),
+            compute: LatencyHistogram::short(),
+            notify: LatencyHistogram::short(),
+            woke_ns: 0,
+            last_arrival_ns: 0,
+            in_hand_ns: None,
+        }
+    }
+}
+
+impl HopTimer {
+    fn arrived(&mut self, header: &Header) {
+        let now = crate::clock::monotonic_ns();
+        let published = header.publish_ns;
+        let woke_for_it = published != 0 && published > self.last_arrival_ns;
+        self.last_arrival_ns = now;
+        if !woke_for_it {
+            return;
+        }
+        // A stage that blocks in its receive (sockets, channels) woke when
+        // the receive returned: its wait stamp is older than the sample.
+        let awake = if self.woke_ns >= published {
+            self.woke_ns
+        } else {
+            now
+        };
+        self.wait.record(awake.saturating_sub(published));
+        self.receive.record(now.saturating_sub(awake));
+        self.in_hand_ns = Some(now);
+    }
+
+    fn published(&mut self, header: &Header) {
+        if let Some(in_hand) = self.in_hand_ns.take() {
+            self.compute
+                .record(header.publish_ns.saturating_sub(in_hand));
+        }
+    }
+
+    fn breakdown(&self) -> pns_msgs::HopBreakdown {
+        let (wait, receive, compute, notify) = (
+            self.wait.percentiles(),
+            self.receive.percentiles(),
+            self.compute.percentiles(),
+            self.notify.percentiles(),
+        );
+        let ns = |v: u64| u32::try_from(v).unwrap_or(u32::MAX);
+        pns_msgs::HopBreakdown {
+            wait_p50_ns: ns(wait.p50_ns),
+            wait_p99_ns: ns(wait.p99_ns),
+            receive_p50_ns: ns(receive.p50_ns),
+            receive_p99_ns: ns(receive.p99_ns),
+            compute_p50_ns: ns(compute.p50_ns),
+            compute_p99_ns: ns(compute.p99_ns),
+            notify_p50_ns: ns(notify.p50_ns),
+            notify_p99_ns: ns(notify.p99_ns),
         }
     }
 }
@@ -110,6 +204,8 @@ pub struct ProcessStats {
     percentiles: Percentiles,
     percentiles_at_count: u64,
     window_max_ns: u64,
+    hop: HopTimer,
+    breakdown: pns_msgs::HopBreakdown,
 }
 
 /// Percentiles in heartbeats are refreshed after this many new samples
@@ -136,12 +232,39 @@ impl ProcessStats {
             percentiles: Percentiles::default(),
             percentiles_at_count: 0,
             window_max_ns: 0,
+            hop: HopTimer::default(),
+            breakdown: pns_msgs::HopBreakdown::default(),
         }
+    }
+
+    /// The stage's wait returned (the drive loop calls it).
+    pub fn woke(&mut self) {
+        self.hop.woke_ns = crate::clock::monotonic_ns();
+    }
+
+    /// The stage took a sample of its main input (the one its latency runs
+    /// through): if the sample woke it, its wait and receive are timed, and
+    /// the compute up to the next publish.
+    pub fn arrived(&mut self, header: &Header) {
+        self.hop.arrived(header);
+    }
+
+    /// The stage's wake-up calls after a publish began at `started_ns`.
+    pub fn notified(&mut self, started_ns: u64) {
+        self.hop
+            .notify
+            .record(crate::clock::monotonic_ns().saturating_sub(started_ns));
+    }
+
+    /// Where the stage's time went on the hop into it, so far.
+    pub fn breakdown(&self) -> pns_msgs::HopBreakdown {
+        self.hop.breakdown()
     }
 
     /// Records a published sample: its end-to-end latency and the output count.
     pub fn published(&mut self, header: &Header) {
         self.samples_out += 1;
+        self.hop.published(header);
         if header.origin_ns != 0 && header.publish_ns >= header.origin_ns {
             let latency = header.publish_ns - header.origin_ns;
             self.latency.record(latency);
@@ -164,6 +287,7 @@ impl ProcessStats {
         if state != pns_msgs::run_state::RUNNING || stale {
             self.percentiles = self.latency.percentiles();
             self.percentiles_at_count = self.samples_out;
+            self.breakdown = self.hop.breakdown();
         }
         let p = Percentiles {
             // The largest is kept as it goes: always current.
@@ -193,6 +317,7 @@ impl ProcessStats {
             latency_window_max_ns: self.window_max_ns,
             resume: self.resume,
             calibration: self.calibration,
+            breakdown: self.breakdown,
         };
         self.window_max_ns = 0;
         hb
@@ -307,6 +432,41 @@ mod tests {
         };
         let hb = stats.heartbeat(pns_msgs::run_state::FINISHED);
         assert_eq!(hb.calibration, stats.calibration);
+    }
+
+    #[test]
+    fn the_hop_is_timed_for_the_sample_that_woke_the_stage_only() {
+        let mut stats = ProcessStats::new(pns_msgs::process::HEADING, 1);
+        let published = |ns: u64| Header {
+            origin_ns: ns,
+            publish_ns: ns,
+            ..Header::default()
+        };
+        let now = crate::clock::monotonic_ns;
+        // Published, then the stage woke: its wait ends at the wake-up.
+        let first = published(now());
+        std::thread::sleep(std::time::Duration::from_millis(2));
+        stats.woke();
+        std::thread::sleep(std::time::Duration::from_millis(1));
+        stats.arrived(&first);
+        // Queued behind it: not timed.
+        stats.arrived(&published(first.publish_ns + 1));
+        stats.published(&published(now()));
+        let b = stats.breakdown();
+        assert!((2_000_000..20_000_000).contains(&b.wait_p50_ns), "{b:?}");
+        assert!((1_000_000..10_000_000).contains(&b.receive_p50_ns), "{b:?}");
+        assert!(b.compute_p50_ns < 1_000_000, "{b:?}");
+        assert_eq!(stats.hop.wait.percentiles().count, 1);
+        // A stage blocking in its receive woke before the sample existed:
+        // its wait ends when the receive returns.
+        stats.woke();
+        std::thread::sleep(std::time::Duration::from_millis(1));
+        let blocked = published(now());
+        std::thread::sleep(std::time::Duration::from_millis(3));
+        stats.arrived(&blocked);
+        assert_eq!(stats.hop.wait.percentiles().count, 2);
+        assert!(stats.hop.wait.percentiles().max_ns >= 3_000_000);
+        assert!(stats.hop.receive.percentiles().p50_ns < 1_000_000);
     }
 
     #[test]

@@ -668,12 +668,40 @@ pub struct CalibrationReport {
     pub sigma_rad: f64,
 }
 
+/// Where a stage's time goes on the hop into it, per sample that woke it
+/// (a sample already queued behind another is not timed: its wait is
+/// queueing, which the end-to-end latency shows): median and 99th
+/// percentile, ns. Zero where nothing was timed.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, Pod, Zeroable, ZeroCopySend)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize))]
+pub struct HopBreakdown {
+    /// Upstream publish stamp → this stage awake (its wait returned, or its
+    /// blocking receive did): the producer's send and wake-up calls, the
+    /// kernel's wake-up and the scheduler.
+    pub wait_p50_ns: u32,
+    /// 99th percentile of the wait.
+    pub wait_p99_ns: u32,
+    /// Awake → the sample in hand (draining wake-ups, reading the queues).
+    pub receive_p50_ns: u32,
+    /// 99th percentile of the receive.
+    pub receive_p99_ns: u32,
+    /// Sample in hand → this stage's publish stamp of what it produced.
+    pub compute_p50_ns: u32,
+    /// 99th percentile of the compute.
+    pub compute_p99_ns: u32,
+    /// The wake-up calls after a publish (waking the readers).
+    pub notify_p50_ns: u32,
+    /// 99th percentile of the wake-up calls.
+    pub notify_p99_ns: u32,
+}
+
 /// Liveness and counters of one process, once per sensor period while it
 /// runs (published without a wake-up: the supervisor reads them on its tick).
 #[repr(C)]
 #[derive(Debug, Clone, Copy, Default, PartialEq, Pod, Zeroable, ZeroCopySend)]
 #[cfg_attr(feature = "serde", derive(serde::Serialize))]
-#[type_name("pns::Heartbeat/v3")]
+#[type_name("pns::Heartbeat/v4")]
 pub struct Heartbeat {
     /// Common header (`sensor_time_ns`: the last input sample's sensor time).
     pub header: Header,
@@ -714,6 +742,9 @@ pub struct Heartbeat {
     pub resume: ResumeState,
     /// Heading fusion: the compass calibration of its last sample.
     pub calibration: CalibrationReport,
+    /// Where its time goes on the hop into it (refreshed with the latency
+    /// percentiles).
+    pub breakdown: HopBreakdown,
 }
 
 /// `Health::states` values: what the supervisor says of each process.
@@ -791,7 +822,8 @@ const _: () = {
     assert!(size_of::<Step>() == 160);
     assert!(size_of::<Nav>() == 280);
     assert!(size_of::<CalibrationReport>() == 32);
-    assert!(size_of::<Heartbeat>() == 248);
+    assert!(size_of::<HopBreakdown>() == 32);
+    assert!(size_of::<Heartbeat>() == 280);
     assert!(size_of::<Health>() == 80);
     assert!(align_of::<Imu>() == 8 && align_of::<Nav>() == 8 && align_of::<Health>() == 8);
 };

@@ -9,8 +9,9 @@
 //! for the start of the stream.
 
 use super::Placement;
-use super::report::{Latency, RunResult, StageCpu};
+use super::report::{Latency, RunResult, StageBreakdown, StageCpu};
 use super::rt;
+use super::trace;
 use pns_config::PnsConfig;
 use pns_ipc::clock::monotonic_ns;
 use pns_ipc::telemetry::LatencyHistogram;
@@ -36,6 +37,9 @@ pub struct IoxRun<'a> {
     pub placement: Placement,
     /// Give up after this long.
     pub timeout: Duration,
+    /// Count the stages' system calls (a traced run): summaries in the
+    /// directory, over this part of the stream.
+    pub trace: Option<trace::Plan<'a>>,
 }
 
 fn children(run: &IoxRun<'_>) -> Result<Vec<ChildSpec>, String> {
@@ -90,16 +94,19 @@ fn paced(run: &IoxRun<'_>) -> bool {
     !run.speed.eq_ignore_ascii_case("max")
 }
 
-/// CPU time of the pipeline processes when the stream started.
+/// CPU time and wake-ups of the processes at one end of the stream.
 struct Window {
     wall_ns: u64,
     cpu_ns: [Option<u64>; process::COUNT],
+    wakeups: [Option<u64>; process::COUNT],
 }
 
 fn sample(pids: &[Option<u32>; process::COUNT], supervisor_tid: Option<u32>) -> Window {
     let mut cpu_ns = [None; process::COUNT];
-    for (slot, pid) in cpu_ns.iter_mut().zip(pids) {
-        *slot = pid.and_then(rt::process_cpu_ns);
+    let mut wakeups = [None; process::COUNT];
+    for ((cpu, w), pid) in cpu_ns.iter_mut().zip(&mut wakeups).zip(pids) {
+        *cpu = pid.and_then(rt::process_cpu_ns);
+        *w = pid.and_then(rt::process_wakeups);
     }
     if let (Some(slot), Some(tid)) = (cpu_ns.get_mut(process::SUPERVISOR as usize), supervisor_tid)
     {
@@ -108,6 +115,7 @@ fn sample(pids: &[Option<u32>; process::COUNT], supervisor_tid: Option<u32>) -> 
     Window {
         wall_ns: monotonic_ns(),
         cpu_ns,
+        wakeups,
     }
 }
 
@@ -174,6 +182,7 @@ pub fn run(run: &IoxRun<'_>) -> Result<RunResult, String> {
     let mut steps = 0u64;
     let mut notes = Vec::new();
     let began = Instant::now();
+    let mut tracing = Tracing::new(run.trace);
     while end.is_none() {
         if !idle(&waitset, Duration::from_millis(50)) {
             notes.push("interrupted".to_owned());
@@ -191,6 +200,9 @@ pub fn run(run: &IoxRun<'_>) -> Result<RunResult, String> {
         }
         if start.is_none() && session_sub.latest().is_some() {
             start = Some(sample(&pids, supervisor_tid));
+        }
+        if let Some(s) = &start {
+            tracing.step(s.wall_ns, &pids, &mut notes);
         }
         steps_sub.drain_events();
         while let Some(step) = steps_sub.receive() {
@@ -243,6 +255,7 @@ pub fn run(run: &IoxRun<'_>) -> Result<RunResult, String> {
     }
     drop(guards);
 
+    let syscalls = tracing.finish(&mut notes);
     let mut result = RunResult {
         transport: "iceoryx2".to_owned(),
         e2e: (&e2e).into(),
@@ -281,6 +294,20 @@ pub fn run(run: &IoxRun<'_>) -> Result<RunResult, String> {
             }
         }
     }
+    for p in [process::ACQUISITION, process::HEADING, process::NAVIGATION] {
+        let Some(hb) = beat(p) else { continue };
+        let i = p as usize;
+        let wakeups = start
+            .as_ref()
+            .zip(end.as_ref())
+            .and_then(|(a, b)| Some((*a.wakeups.get(i)?)?).zip(*b.wakeups.get(i)?))
+            .map(|(w0, w1)| w1.saturating_sub(w0));
+        result.breakdown.push(StageBreakdown {
+            wakeups_per_sample: super::per_sample(wakeups, result.samples),
+            syscalls_per_sample: syscalls.get(i).copied().flatten(),
+            ..StageBreakdown::new(process::name(p), &hb.breakdown)
+        });
+    }
     Ok(result)
 }
 
@@ -290,5 +317,75 @@ pub fn delivery_for(speed: &str) -> Delivery {
         Delivery::Lossless
     } else {
         Delivery::Live
+    }
+}
+
+/// The traced run's strace, attached to the stages over the middle of the
+/// stream.
+struct Tracing<'a> {
+    plan: Option<trace::Plan<'a>>,
+    tracer: Option<trace::Tracer>,
+    /// System calls per IMU sample of each process, once detached.
+    counts: [Option<f64>; process::COUNT],
+    done: bool,
+}
+
+impl<'a> Tracing<'a> {
+    fn new(plan: Option<trace::Plan<'a>>) -> Self {
+        Self {
+            plan,
+            tracer: None,
+            counts: [None; process::COUNT],
+            done: plan.is_none(),
+        }
+    }
+
+    /// Attaches or detaches as the stream that began at `start_ns` goes.
+    fn step(
+        &mut self,
+        start_ns: u64,
+        pids: &[Option<u32>; process::COUNT],
+        notes: &mut Vec<String>,
+    ) {
+        let Some(plan) = self.plan.filter(|_| !self.done) else {
+            return;
+        };
+        let since = Duration::from_nanos(monotonic_ns().saturating_sub(start_ns));
+        if self.tracer.is_none() && since >= plan.span.from {
+            let targets: Vec<(usize, u32)> =
+                [process::ACQUISITION, process::HEADING, process::NAVIGATION]
+                    .iter()
+                    .filter_map(|p| Some((*p as usize, (*pids.get(*p as usize)?)?)))
+                    .collect();
+            match trace::Tracer::attach(&targets, plan.dir) {
+                Ok(t) => self.tracer = Some(t),
+                Err(e) => {
+                    notes.push(e);
+                    self.done = true;
+                }
+            }
+        } else if self.tracer.is_some() && since >= plan.span.to {
+            self.detach();
+        }
+    }
+
+    fn detach(&mut self) {
+        if let (Some(tracer), Some(plan)) = (self.tracer.take(), self.plan) {
+            for (i, per_sample) in tracer.detach(plan.rate_hz) {
+                if let Some(slot) = self.counts.get_mut(i) {
+                    *slot = per_sample;
+                }
+            }
+        }
+        self.done = true;
+    }
+
+    /// System calls per IMU sample of each process (None where not traced).
+    fn finish(mut self, notes: &mut Vec<String>) -> [Option<f64>; process::COUNT] {
+        if self.plan.is_some() && !self.done && self.tracer.is_none() {
+            notes.push("the stream ended before the trace span".to_owned());
+        }
+        self.detach();
+        self.counts
     }
 }

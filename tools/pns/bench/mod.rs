@@ -19,6 +19,7 @@ mod load;
 pub mod report;
 mod rt;
 mod stages;
+mod trace;
 mod uds;
 
 use crate::CliError;
@@ -26,7 +27,7 @@ use crate::args::{ServiceName, SystemArgs};
 use clap::{Args, Subcommand, ValueEnum};
 use pns_acquisition::{SourceSpec, Speed};
 use pns_ipc::{Delivery, Domain};
-use report::{BenchReport, Machine, RunResult, Setup, StageReport};
+use report::{BenchReport, Machine, RunResult, Setup, StageBreakdown, StageReport};
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command};
 use std::time::{Duration, Instant};
@@ -138,6 +139,12 @@ pub struct BenchArgs {
     /// Write the results as JSON here.
     #[arg(long, value_name = "FILE")]
     pub json: Option<PathBuf>,
+    /// Also print where the microseconds go per hop and stage (wait,
+    /// receive, compute, notify; wake-ups per sample), and count the
+    /// system calls per sample in an extra run of each process transport
+    /// under strace at the first paced rate.
+    #[arg(long)]
+    pub breakdown: bool,
 }
 
 /// `pns bench-worker` (started by `pns bench`).
@@ -235,12 +242,25 @@ impl Bench {
         Duration::from_secs_f64(base * 3.0 + 60.0)
     }
 
-    fn run(&mut self, transport: Transport, rate: Rate, load: bool) -> RunResult {
+    /// What a traced run at `rate` does (None: not traced, or not paced).
+    fn trace_plan(&self, rate: Rate, traced: bool) -> Option<trace::Plan<'_>> {
+        match rate {
+            Rate::Hz(rate_hz) if traced => Some(trace::Plan {
+                dir: &self.dir,
+                span: trace::Span::middle_half(Duration::from_secs_f64(self.duration_s)),
+                rate_hz,
+            }),
+            _ => None,
+        }
+    }
+
+    fn run(&mut self, transport: Transport, rate: Rate, load: bool, traced: bool) -> RunResult {
         self.runs += 1;
         let (sensor_s, speed, speed_arg) = self.pacing(rate);
+        let plan = self.trace_plan(rate, traced);
         let outcome = match transport {
-            Transport::Iceoryx2 => self.run_iox(rate, sensor_s, speed_arg),
-            Transport::Uds => self.run_uds(rate, sensor_s, &speed_arg),
+            Transport::Iceoryx2 => self.run_iox(rate, sensor_s, speed_arg, plan),
+            Transport::Uds => self.run_uds(rate, sensor_s, &speed_arg, plan),
             Transport::InProcess => {
                 inproc::run(&self.config, &sim_source(), speed, sensor_s, self.placement)
                     .map(|reports| from_stages(&reports))
@@ -271,7 +291,13 @@ impl Bench {
         result
     }
 
-    fn run_iox(&self, rate: Rate, sensor_s: f64, speed: String) -> Result<RunResult, String> {
+    fn run_iox(
+        &self,
+        rate: Rate,
+        sensor_s: f64,
+        speed: String,
+        trace: Option<trace::Plan<'_>>,
+    ) -> Result<RunResult, String> {
         let delivery = iox::delivery_for(&speed);
         let prefix = format!("{}{}/", self.prefix, self.runs);
         let domain = Domain::new(
@@ -289,10 +315,17 @@ impl Bench {
             duration_s: sensor_s,
             placement: self.placement,
             timeout: self.timeout(rate),
+            trace,
         })
     }
 
-    fn run_uds(&self, rate: Rate, sensor_s: f64, speed: &str) -> Result<RunResult, String> {
+    fn run_uds(
+        &self,
+        rate: Rate,
+        sensor_s: f64,
+        speed: &str,
+        trace: Option<trace::Plan<'_>>,
+    ) -> Result<RunResult, String> {
         let dir = self.dir.join(format!("uds{}", self.runs));
         std::fs::create_dir_all(&dir).map_err(|e| format!("{}: {e}", dir.display()))?;
         let program = std::env::current_exe().map_err(|e| e.to_string())?;
@@ -337,28 +370,59 @@ impl Bench {
                 }
             }
         }
-        let deadline = Instant::now() + self.timeout(rate);
+        let started = Instant::now();
+        let deadline = started + self.timeout(rate);
         let mut failures = Vec::new();
-        for (stage, child, _) in &mut children {
-            loop {
+        let mut tracer = None;
+        let mut attached = false;
+        let mut syscalls = Vec::new();
+        let mut running: Vec<bool> = vec![true; children.len()];
+        while running.iter().any(|r| *r) {
+            for ((stage, child, _), alive) in children.iter_mut().zip(&mut running) {
+                if !*alive {
+                    continue;
+                }
                 match child.try_wait() {
                     Ok(Some(status)) => {
                         if !status.success() {
                             failures.push(format!("{} exited with {status}", stage.as_str()));
                         }
-                        break;
+                        *alive = false;
                     }
-                    Ok(None) if Instant::now() < deadline => {
-                        std::thread::sleep(Duration::from_millis(10));
-                    }
+                    Ok(None) if Instant::now() < deadline => {}
                     _ => {
                         let _ = child.kill();
                         let _ = child.wait();
                         failures.push(format!("{} timed out", stage.as_str()));
-                        break;
+                        *alive = false;
                     }
                 }
             }
+            if let Some(plan) = trace {
+                // The workers stream from their start: the span counts from it.
+                let since = started.elapsed();
+                if !attached && since >= plan.span.from {
+                    attached = true;
+                    let targets: Vec<(usize, u32)> = children
+                        .iter()
+                        .enumerate()
+                        .map(|(i, (_, c, _))| (i, c.id()))
+                        .collect();
+                    match trace::Tracer::attach(&targets, plan.dir) {
+                        Ok(t) => tracer = Some(t),
+                        Err(e) => failures.push(e),
+                    }
+                } else if since >= plan.span.to
+                    && let Some(t) = tracer.take()
+                {
+                    syscalls = t.detach(plan.rate_hz);
+                }
+            }
+            std::thread::sleep(Duration::from_millis(10));
+        }
+        if let (Some(t), Some(plan)) = (tracer.take(), trace) {
+            failures.push("the stream ended before the trace span".to_owned());
+            syscalls = t.detach(plan.rate_hz);
         }
         let mut reports = Vec::new();
         for (stage, _, path) in &children {
@@ -374,6 +438,16 @@ impl Bench {
         // Pipeline order, as the other transports report.
         reports.reverse();
         let mut result = from_stages(&reports);
+        for (i, per_sample) in syscalls {
+            let name = children.get(i).map(|(stage, _, _)| stage.as_str());
+            if let Some(b) = result
+                .breakdown
+                .iter_mut()
+                .find(|b| Some(b.process.as_str()) == name)
+            {
+                b.syscalls_per_sample = per_sample;
+            }
+        }
         result.notes.extend(failures);
         Ok(result)
     }
@@ -404,6 +478,10 @@ fn from_stages(reports: &[StageReport]) -> RunResult {
     }
     for r in reports {
         result.cpu.push(r.cpu.clone());
+        result.breakdown.push(StageBreakdown {
+            wakeups_per_sample: per_sample(r.wakeups, result.samples),
+            ..r.breakdown.clone()
+        });
         for refused in &r.refused {
             let note = format!("{}: {refused}", r.process);
             if !result.notes.contains(&note) {
@@ -526,7 +604,7 @@ pub fn run(args: &BenchArgs) -> Result<i32, CliError> {
                 None
             };
             for &transport in &args.transports {
-                let r = bench.run(transport, rate, loaded);
+                let r = bench.run(transport, rate, loaded, false);
                 eprintln!(
                     "pns bench: {:>7} {} {:<10}: {} samples, {} steps, e2e p99 {:.1} µs, CPU {:.2} %{}",
                     r.rate,
@@ -546,9 +624,20 @@ pub fn run(args: &BenchArgs) -> Result<i32, CliError> {
             }
         }
     }
+    if args.breakdown {
+        trace_runs(&mut bench, args, &mut report);
+    }
     report.compute_ratios();
     let _ = std::fs::remove_dir_all(&dir);
     println!("{}", report.table());
+    if args.breakdown {
+        println!(
+            "Where the time goes, per stage: wait = upstream publish → awake, recv = awake → \
+             sample in hand, comp = → own publish, wake = waking its readers; wake-ups and \
+             system calls per IMU sample (system calls from a separate run under strace)\n\n{}",
+            report.breakdown_table()
+        );
+    }
     println!(
         "{} runs in {:.0} s on {} ({} CPUs, kernel {}); pipeline on CPU {}, load on CPU {}, {}",
         report.runs.len(),
@@ -568,6 +657,59 @@ pub fn run(args: &BenchArgs) -> Result<i32, CliError> {
     }
     let failed = report.runs.iter().any(|r| r.samples == 0);
     Ok(if failed { 1 } else { 0 })
+}
+
+/// `--breakdown`: one more idle run of each process transport at the first
+/// paced rate, under strace; its system calls per sample go into the
+/// untraced run's breakdown.
+fn trace_runs(bench: &mut Bench, args: &BenchArgs, report: &mut BenchReport) {
+    let Some(&rate) = args.rates.iter().find(|r| matches!(r, Rate::Hz(_))) else {
+        report
+            .setup
+            .notes
+            .push("--breakdown: no paced rate, no system-call counts".to_owned());
+        return;
+    };
+    for &transport in &args.transports {
+        if transport == Transport::InProcess {
+            continue;
+        }
+        let traced = bench.run(transport, rate, false, true);
+        eprintln!(
+            "pns bench: {:>7} idle {:<10}: traced run for system calls{}",
+            traced.rate,
+            traced.transport,
+            if traced.notes.is_empty() {
+                String::new()
+            } else {
+                format!(" ({})", traced.notes.join("; "))
+            }
+        );
+        let Some(untraced) = report
+            .runs
+            .iter_mut()
+            .find(|r| r.transport == traced.transport && r.rate == traced.rate && !r.load)
+        else {
+            continue;
+        };
+        for b in &mut untraced.breakdown {
+            b.syscalls_per_sample = traced
+                .breakdown
+                .iter()
+                .find(|t| t.process == b.process)
+                .and_then(|t| t.syscalls_per_sample);
+        }
+        untraced
+            .notes
+            .extend(traced.notes.iter().map(|n| format!("traced run: {n}")));
+    }
+}
+
+/// `count` per IMU sample of a run that streamed `samples`.
+pub(crate) fn per_sample(count: Option<u64>, samples: u64) -> Option<f64> {
+    count
+        .filter(|_| samples > 0)
+        .map(|c| c as f64 / samples as f64)
 }
 
 fn show(cpu: Option<usize>) -> String {

@@ -69,6 +69,56 @@ impl StageCpu {
     }
 }
 
+/// One part of a hop, µs.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
+pub struct Part {
+    /// Median, µs.
+    pub p50_us: f64,
+    /// 99th percentile, µs.
+    pub p99_us: f64,
+}
+
+/// Where a stage's time goes on the hop into it (see
+/// [`pns_msgs::HopBreakdown`]), and what it costs the system per sample.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct StageBreakdown {
+    /// `acquisition`, `heading`, `navigation`.
+    pub process: String,
+    /// Upstream publish → awake.
+    pub wait: Part,
+    /// Awake → sample in hand.
+    pub receive: Part,
+    /// Sample in hand → own publish.
+    pub compute: Part,
+    /// Waking its readers after a publish.
+    pub notify: Part,
+    /// Voluntary context switches (sleeps, each ended by a wake-up) per
+    /// IMU sample streamed.
+    pub wakeups_per_sample: Option<f64>,
+    /// System calls per IMU sample, from a separate run under strace
+    /// (`--breakdown`).
+    pub syscalls_per_sample: Option<f64>,
+}
+
+impl StageBreakdown {
+    /// `process`'s breakdown from its counters.
+    pub fn new(process: &str, b: &pns_msgs::HopBreakdown) -> Self {
+        let part = |p50: u32, p99: u32| Part {
+            p50_us: f64::from(p50) / 1000.0,
+            p99_us: f64::from(p99) / 1000.0,
+        };
+        Self {
+            process: process.to_owned(),
+            wait: part(b.wait_p50_ns, b.wait_p99_ns),
+            receive: part(b.receive_p50_ns, b.receive_p99_ns),
+            compute: part(b.compute_p50_ns, b.compute_p99_ns),
+            notify: part(b.notify_p50_ns, b.notify_p99_ns),
+            wakeups_per_sample: None,
+            syscalls_per_sample: None,
+        }
+    }
+}
+
 /// What one stage of the socket or in-process pipeline reports at its end.
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
 pub struct StageReport {
@@ -84,6 +134,10 @@ pub struct StageReport {
     pub hop: Latency,
     /// CPU use from its first input to its end of stream.
     pub cpu: StageCpu,
+    /// Where its time goes on the hop into it.
+    pub breakdown: StageBreakdown,
+    /// Voluntary context switches over the same window as `cpu`.
+    pub wakeups: Option<u64>,
     /// Real-time settings that were asked for and refused.
     pub refused: Vec<String>,
 }
@@ -115,6 +169,8 @@ pub struct RunResult {
     pub heading_to_nav: Latency,
     /// CPU per pipeline process.
     pub cpu: Vec<StageCpu>,
+    /// Where the time goes, per pipeline process.
+    pub breakdown: Vec<StageBreakdown>,
     /// Sum over the three pipeline processes, % of one core.
     pub cpu_total_pct: f64,
     /// Samples lost or undeliverable.
@@ -307,6 +363,59 @@ impl BenchReport {
             );
         }
         self.ratio_lines(&mut out, last.as_ref());
+        out
+    }
+
+    /// Where the time goes, per run and stage (`--breakdown`).
+    pub fn breakdown_table(&self) -> String {
+        use std::fmt::Write as _;
+        let mut out = String::new();
+        let _ = writeln!(
+            out,
+            "{:<10} {:<6} {:<11} {:<12} | {:>8} {:>8} | {:>8} {:>8} | {:>8} {:>8} | {:>8} {:>8} | {:>9} {:>9}",
+            "rate",
+            "load",
+            "transport",
+            "stage",
+            "wait p50",
+            "p99",
+            "recv p50",
+            "p99",
+            "comp p50",
+            "p99",
+            "wake p50",
+            "p99",
+            "wake-ups",
+            "syscalls"
+        );
+        let _ = writeln!(
+            out,
+            "{:<10} {:<6} {:<11} {:<12} | {:>17} | {:>17} | {:>17} | {:>17} | {:>19}",
+            "", "", "", "", "µs", "µs", "µs", "µs", "per IMU sample"
+        );
+        let per_sample = |v: Option<f64>| v.map_or_else(|| "-".to_owned(), |v| format!("{v:.2}"));
+        for r in &self.runs {
+            for b in &r.breakdown {
+                let _ = writeln!(
+                    out,
+                    "{:<10} {:<6} {:<11} {:<12} | {:>8.1} {:>8.1} | {:>8.1} {:>8.1} | {:>8.1} {:>8.1} | {:>8.1} {:>8.1} | {:>9} {:>9}",
+                    r.rate,
+                    if r.load { "busy" } else { "idle" },
+                    r.transport,
+                    b.process,
+                    b.wait.p50_us,
+                    b.wait.p99_us,
+                    b.receive.p50_us,
+                    b.receive.p99_us,
+                    b.compute.p50_us,
+                    b.compute.p99_us,
+                    b.notify.p50_us,
+                    b.notify.p99_us,
+                    per_sample(b.wakeups_per_sample),
+                    per_sample(b.syscalls_per_sample)
+                );
+            }
+        }
         out
     }
 

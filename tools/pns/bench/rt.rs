@@ -59,25 +59,49 @@ pub fn task_cpu_ns(pid: u32, tid: u32) -> Option<u64> {
     stat_cpu_ns(&format!("{base}/stat"))
 }
 
-/// CPU time of every thread of process `pid`, ns.
-pub fn process_cpu_ns(pid: u32) -> Option<u64> {
+/// Voluntary context switches of a thread (each a sleep that a wake-up
+/// ended), from `/proc/<pid>/task/<tid>/status`. None when the task is gone.
+pub fn task_wakeups(pid: u32, tid: u32) -> Option<u64> {
+    let text = std::fs::read_to_string(format!("/proc/{pid}/task/{tid}/status")).ok()?;
+    text.lines()
+        .find_map(|l| l.strip_prefix("voluntary_ctxt_switches:"))
+        .and_then(|v| v.trim().parse().ok())
+}
+
+/// `per_task` summed over every thread of process `pid`.
+fn sum_over_tasks(pid: u32, per_task: fn(u32, u32) -> Option<u64>) -> Option<u64> {
     let tasks = std::fs::read_dir(format!("/proc/{pid}/task")).ok()?;
     let mut total = 0;
     let mut any = false;
     for task in tasks.flatten() {
         if let Some(tid) = task.file_name().to_str().and_then(|t| t.parse().ok())
-            && let Some(ns) = task_cpu_ns(pid, tid)
+            && let Some(v) = per_task(pid, tid)
         {
-            total += ns;
+            total += v;
             any = true;
         }
     }
     any.then_some(total)
 }
 
+/// CPU time of every thread of process `pid`, ns.
+pub fn process_cpu_ns(pid: u32) -> Option<u64> {
+    sum_over_tasks(pid, task_cpu_ns)
+}
+
+/// Voluntary context switches of every thread of process `pid`.
+pub fn process_wakeups(pid: u32) -> Option<u64> {
+    sum_over_tasks(pid, task_wakeups)
+}
+
 /// CPU time of the calling thread, ns.
 pub fn current_thread_cpu_ns() -> Option<u64> {
     task_cpu_ns(std::process::id(), current_tid())
+}
+
+/// Voluntary context switches of the calling thread.
+pub fn current_thread_wakeups() -> Option<u64> {
+    task_wakeups(std::process::id(), current_tid())
 }
 
 /// The calling thread's kernel id.
@@ -111,5 +135,16 @@ mod tests {
         let after = current_thread_cpu_ns().unwrap();
         assert!(after > before, "{before} -> {after}");
         assert!(process_cpu_ns(std::process::id()).unwrap() >= after - before);
+    }
+
+    #[test]
+    fn every_sleep_is_a_wake_up() {
+        let before = current_thread_wakeups().unwrap();
+        for _ in 0..5 {
+            std::thread::sleep(std::time::Duration::from_millis(1));
+        }
+        let after = current_thread_wakeups().unwrap();
+        assert!(after >= before + 5, "{before} -> {after}");
+        assert!(process_wakeups(std::process::id()).unwrap() >= after);
     }
 }

@@ -7,7 +7,7 @@
 //! Nothing here allocates per sample: messages are `Copy`, queues and
 //! histograms are allocated up front.
 
-use super::report::{Latency, StageCpu, StageReport};
+use super::report::{Latency, StageBreakdown, StageCpu, StageReport};
 use super::rt;
 use pns_acquisition::{AcquisitionDriver, AcquisitionPorts, AcquisitionStage, Speed};
 use pns_heading::{HeadingDriver, HeadingPorts, HeadingStage};
@@ -100,27 +100,35 @@ pub trait WireIn {
 /// Messages read from the stream ahead of the topic asked for.
 const QUEUED: usize = 4096;
 
-/// CPU and wall time from a stage's first input to its end.
+/// CPU time, wake-ups and wall time from a stage's first input to its end.
 #[derive(Default)]
 struct CpuWindow {
-    start: Option<(u64, u64)>,
+    start: Option<(u64, u64, Option<u64>)>,
 }
 
 impl CpuWindow {
     fn begin(&mut self) {
         if self.start.is_none() {
-            self.start = Some((rt::current_thread_cpu_ns().unwrap_or(0), monotonic_ns()));
+            self.start = Some((
+                rt::current_thread_cpu_ns().unwrap_or(0),
+                monotonic_ns(),
+                rt::current_thread_wakeups(),
+            ));
         }
     }
 
-    fn end(&self, process: &str) -> StageCpu {
-        let (cpu0, wall0) = self.start.unwrap_or((0, monotonic_ns()));
+    fn end(&self, process: &str) -> (StageCpu, Option<u64>) {
+        let (cpu0, wall0, wakeups0) = self.start.unwrap_or((0, monotonic_ns(), None));
         let cpu = rt::current_thread_cpu_ns().unwrap_or(cpu0);
-        StageCpu::new(
+        let wakeups = wakeups0
+            .zip(rt::current_thread_wakeups())
+            .map(|(w0, w1)| w1.saturating_sub(w0));
+        let cpu = StageCpu::new(
             process,
             cpu.saturating_sub(cpu0),
             monotonic_ns().saturating_sub(wall0),
-        )
+        );
+        (cpu, wakeups)
     }
 }
 
@@ -298,14 +306,20 @@ impl Senders {
     }
 }
 
-fn report(stats: &ProcessStats, cpu: StageCpu, hop: Latency) -> StageReport {
+fn report(
+    stats: &ProcessStats,
+    (cpu, wakeups): (StageCpu, Option<u64>),
+    hop: Latency,
+) -> StageReport {
     StageReport {
         process: cpu.process.clone(),
         samples_in: stats.samples_in,
         samples_out: stats.samples_out,
         latency: stats.latency().into(),
         hop,
+        breakdown: StageBreakdown::new(&cpu.process, &stats.breakdown()),
         cpu,
+        wakeups,
         refused: Vec::new(),
     }
 }

@@ -87,8 +87,11 @@ where
             // Readers of `heading` alone (tools) are woken at the same
             // cadence: a wake-up per sample is a system call here and a
             // context switch there, for samples they read in batches.
-            self.ports.heading.wake();
+            // Navigation sleeps on `steps`: it is woken first.
+            let started = pns_ipc::clock::monotonic_ns();
             self.ports.steps.wake();
+            self.ports.heading.wake();
+            stats.notified(started);
             self.quiet = 0;
         }
     }
@@ -138,6 +141,7 @@ where
         while let Some(imu) = self.ports.imu.receive() {
             self.take_aiding(link)?;
             stats.last_input_seq = imu.header.seq;
+            stats.arrived(&imu.header);
             if imu.header.is_end_of_stream() {
                 self.end = imu.header;
                 flow = Flow::EndOfStream;

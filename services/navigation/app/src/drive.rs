@@ -176,6 +176,8 @@ impl<'a, O: Outbox<Nav>> NavigationDriver<'a, O> {
     fn take_events(&mut self, stats: &mut ProcessStats) {
         let output = &mut self.output;
         while let Some(step) = self.inputs.steps.receive() {
+            // The step, not the heading stream, is what a solution answers.
+            stats.arrived(&step.header);
             if !step.header.is_end_of_stream() {
                 self.stage
                     .on_step(&step, &mut |nav: Nav| output.emit(nav, stats));
