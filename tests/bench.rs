@@ -128,11 +128,11 @@ fn check_breakdown(run: &serde_json::Value, strace: bool) {
             assert!(us("wait", "p50_us") > 0.0, "{t} {p}: {b}");
             assert!(us("compute", "p50_us") > 0.0, "{t} {p}: {b}");
         }
-        // Each stage sleeps between its inputs, and no more than a few
-        // times per sample.
+        // No stage sleeps more than a few times per sample (on a busy
+        // machine its input queues up and it need not sleep at all).
         let wakeups = b["wakeups_per_sample"].as_f64().unwrap();
         assert!(
-            (0.05..3.0).contains(&wakeups),
+            (0.0..3.0).contains(&wakeups),
             "{t} {p}: {wakeups} wake-ups per sample"
         );
         let syscalls = b["syscalls_per_sample"].as_f64();
@@ -140,7 +140,13 @@ fn check_breakdown(run: &serde_json::Value, strace: bool) {
             ("in-process", _) | (_, false) => assert!(syscalls.is_none(), "{t} {p}: {b}"),
             _ => {
                 let calls = syscalls.unwrap_or_else(|| panic!("{t} {p}: no system calls: {b}"));
-                assert!((0.05..50.0).contains(&calls), "{t} {p}: {calls} per sample");
+                // A paced source sleeps (a system call) before each
+                // sample; a stage whose input is queued may need none.
+                let least = if p == "acquisition" { 0.5 } else { 0.0 };
+                assert!(
+                    (least..50.0).contains(&calls),
+                    "{t} {p}: {calls} per sample"
+                );
             }
         }
     }

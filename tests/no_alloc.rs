@@ -319,6 +319,31 @@ fn the_per_sample_path_of_every_service_allocates_nothing() {
     );
     assert_eq!(timeouts, 0);
 
+    // The futex wake-up (the stages' default): a post and the wait it
+    // ends, and a wait that times out, allocate nothing.
+    let name =
+        pns_ipc::wakeup::semaphore_name(common::TEST_DOMAIN, &format!("{}noalloc", sb.prefix));
+    let reader = pns_ipc::wakeup::Wakeup::reader(&name).unwrap();
+    let writer = pns_ipc::wakeup::Wakeup::writer(&name).unwrap();
+    let before = allocations();
+    for _ in 0..100 {
+        writer.post();
+        assert_eq!(
+            reader.wait(Duration::from_millis(100)),
+            pns_ipc::wakeup::Woken::Posted
+        );
+    }
+    assert_eq!(
+        reader.wait(Duration::from_millis(1)),
+        pns_ipc::wakeup::Woken::TimedOut
+    );
+    assert_eq!(
+        allocations() - before,
+        0,
+        "a futex wake-up allocates nothing"
+    );
+    drop((writer, reader));
+
     drop(_guard);
     drop(waitset);
     drop(imu_pub);

@@ -144,9 +144,13 @@ fn an_in_process_stadium_run_ends_calibrated_from_its_turn_on_the_spot() {
     assert_summary_has(&s, &["processes", "latency", "aiding"]);
 }
 
+/// Both ways a stage can sleep on its input (`[ipc] wakeup`) give the
+/// in-process track, byte for byte.
 #[test]
 fn in_process_and_multi_process_tracks_are_identical() {
     let sb = Sandbox::new("same");
+    let event = sb.path("event.toml");
+    std::fs::write(&event, "[ipc]\nwakeup = \"event\"\n").unwrap();
     let run = |dir: &str, extra: &[&str]| {
         let out = sb.path(dir);
         let args = [
@@ -159,15 +163,18 @@ fn in_process_and_multi_process_tracks_are_identical() {
         out
     };
     let multi = run("multi", &[]);
+    let on_events = run("events", &["--config", event.to_str().unwrap()]);
     let single = run("single", &["--in-process"]);
     for file in ["track.csv", "track.geojson"] {
-        let a = std::fs::read(multi.join(file)).unwrap();
         let b = std::fs::read(single.join(file)).unwrap();
-        assert!(!a.is_empty());
-        assert!(
-            a == b,
-            "{file} differs between multi-process and in-process"
-        );
+        assert!(!b.is_empty());
+        for (dir, how) in [(&multi, "futex"), (&on_events, "event")] {
+            let a = std::fs::read(dir.join(file)).unwrap();
+            assert!(
+                a == b,
+                "{file} differs between multi-process ({how} wake-ups) and in-process"
+            );
+        }
     }
     let (ms, ss) = (summary(&multi), summary(&single));
     assert_eq!(ms["pipeline"], "multi-process");

@@ -165,6 +165,18 @@ impl Sandbox {
         })
         .unwrap();
         assert!(nodes.is_empty(), "nodes left behind: {nodes:?}");
+        // The stages' wake-up semaphores (`/dev/shm/sem.pns.<domain>.<prefix>…`).
+        let semaphores = pns_ipc::wakeup::semaphore_name(TEST_DOMAIN, &self.prefix);
+        let stem = semaphores.trim_end_matches(".wake");
+        let left: Vec<String> = std::fs::read_dir("/dev/shm")
+            .map(|dir| {
+                dir.flatten()
+                    .filter_map(|e| e.file_name().into_string().ok())
+                    .filter(|n| n.strip_prefix("sem.").is_some_and(|n| n.starts_with(stem)))
+                    .collect()
+            })
+            .unwrap_or_default();
+        assert!(left.is_empty(), "wake-up semaphores left behind: {left:?}");
     }
 }
 

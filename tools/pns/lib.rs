@@ -103,8 +103,17 @@ pub fn system(args: &SystemArgs, delivery: Delivery) -> Result<System, CliError>
         delivery,
         Duration::from_millis(ipc_settings.lossless_budget_ms),
     )
-    .map_err(CliError::from)?;
+    .map_err(CliError::from)?
+    .with_wakeup(wakeup_mode(ipc_settings.wakeup));
     Ok(System { loaded, domain })
+}
+
+/// `[ipc] wakeup` as the IPC crate names it.
+pub fn wakeup_mode(wakeup: pns_config::Wakeup) -> pns_ipc::wakeup::WakeupMode {
+    match wakeup {
+        pns_config::Wakeup::Futex => pns_ipc::wakeup::WakeupMode::Futex,
+        pns_config::Wakeup::Event => pns_ipc::wakeup::WakeupMode::Event,
+    }
 }
 
 fn delivery_for(arg: DeliveryArg, source: &SourceSpec, speed: Speed) -> Delivery {

@@ -34,6 +34,18 @@ pub struct IpcSettings {
     pub lossless_budget_ms: u64,
     /// Period of every process's heartbeat, ms (one sensor period at 100 Hz: the supervisor judges stalls in sensor periods).
     pub heartbeat_period_ms: u64,
+    /// How heading and navigation sleep on their input: `futex` (a named semaphore the writer posts; the fast one) or `event` (iceoryx2's event through a WaitSet).
+    pub wakeup: Wakeup,
+}
+
+/// How a pipeline stage sleeps on its input (`[ipc] wakeup`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Wakeup {
+    /// A named semaphore (a futex in shared memory) the writer posts.
+    Futex,
+    /// iceoryx2's event (a Unix datagram) through the stage's WaitSet.
+    Event,
 }
 
 impl Default for IpcSettings {
@@ -44,6 +56,7 @@ impl Default for IpcSettings {
             domain: String::new(),
             lossless_budget_ms: 10_000,
             heartbeat_period_ms: 10,
+            wakeup: Wakeup::Futex,
         }
     }
 }

@@ -3,7 +3,8 @@
 
 use crate::IpcError;
 use crate::ports::TopicService;
-use crate::topics::{Delivery, EVENT_PUBLISHER_DIED, service_settings};
+use crate::topics::{Delivery, EVENT_PUBLISHER_DIED, service_settings, wakes_a_stage};
+use crate::wakeup::{WakeupMode, semaphore_name};
 use iceoryx2::config::Config;
 use iceoryx2::node::{Node, NodeBuilder};
 use iceoryx2::prelude::{EventId, FileName, NodeName, SemanticString, ServiceName};
@@ -52,6 +53,7 @@ pub struct Domain {
     prefix: String,
     delivery: Delivery,
     lossless_budget: Duration,
+    wakeup: WakeupMode,
 }
 
 impl Domain {
@@ -74,7 +76,24 @@ impl Domain {
             prefix: prefix.to_owned(),
             delivery,
             lossless_budget,
+            wakeup: WakeupMode::default(),
         })
+    }
+
+    /// How the stages of this domain sleep on their inputs.
+    pub fn with_wakeup(mut self, wakeup: WakeupMode) -> Self {
+        self.wakeup = wakeup;
+        self
+    }
+
+    /// How the stages sleep on their inputs.
+    pub fn wakeup(&self) -> WakeupMode {
+        self.wakeup
+    }
+
+    /// The wake-up semaphore of a topic a stage sleeps on (None for the others).
+    pub fn wakeup_name(&self, topic: pns_msgs::Topic) -> Option<String> {
+        wakes_a_stage(topic).then(|| semaphore_name(&self.file_prefix(), &self.service_name(topic)))
     }
 
     /// The iceoryx2 configuration.
@@ -166,13 +185,10 @@ impl Domain {
             .notifier_dead_event(EventId::new(EVENT_PUBLISHER_DIED))
             .open_or_create()
             .map_err(|e| err("open event", format!("{e:?}")))?;
-        Ok(TopicService::new(
-            name,
-            pubsub,
-            event,
-            settings,
-            self.lossless_budget,
-        ))
+        Ok(
+            TopicService::new(name, pubsub, event, settings, self.lossless_budget)
+                .with_wakeup(self.wakeup_name(M::TOPIC)),
+        )
     }
 
     /// Opens an existing topic without imposing settings: what tools do to
@@ -206,12 +222,9 @@ impl Domain {
             settings.safe_overflow = existing.has_safe_overflow();
             settings.history = existing.history_size();
         }
-        Ok(TopicService::new(
-            name,
-            pubsub,
-            event,
-            settings,
-            self.lossless_budget,
-        ))
+        Ok(
+            TopicService::new(name, pubsub, event, settings, self.lossless_budget)
+                .with_wakeup(self.wakeup_name(M::TOPIC)),
+        )
     }
 }

@@ -13,11 +13,12 @@ mod link;
 mod ports;
 pub mod telemetry;
 pub mod topics;
+pub mod wakeup;
 
 pub use domain::{Domain, EMBEDDED_ICEORYX2_CONFIG, load_iceoryx2_config};
 pub use link::{Connects, DeadlinePlan, Handshake, IoxLink, Linger, StageBase, start_timeout};
-pub use ports::{PublishError, Publisher, Subscriber, TOOL_PORT_NAME, TopicService};
-pub use topics::{Delivery, ServiceSettings, service_settings, steps_wake_every};
+pub use ports::{Input, PublishError, Publisher, Subscriber, TOOL_PORT_NAME, TopicService};
+pub use topics::{Delivery, ServiceSettings, service_settings, steps_wake_every, wakes_a_stage};
 
 /// Waits at most `timeout` until every service in `services` has a
 /// publisher: a stage connects to its inputs only once they exist, since a
@@ -125,13 +126,25 @@ pub struct Wake {
 }
 
 /// Waits on `waitset` up to `timeout`; `input` is the guard of the input
-/// the stage sleeps on, attached with [`WaitSet::attach_notification`] or
+/// the caller sleeps on, attached with [`WaitSet::attach_notification`] or
 /// [`WaitSet::attach_deadline`] (whose misses are reported).
-pub(crate) fn wait<S: Service>(
+pub fn wait<S: Service>(
     waitset: &WaitSet<S>,
     timeout: std::time::Duration,
     input: Option<&WaitSetGuard<'_, '_, S>>,
 ) -> Wake {
+    if waitset.is_empty() {
+        // iceoryx2 refuses to wait on an empty WaitSet (a stage asleep on
+        // its semaphore has nothing attached between start-up and linger):
+        // a plain sleep that sees termination requests.
+        if !timeout.is_zero() {
+            std::thread::sleep(timeout);
+        }
+        return Wake {
+            stop: iceoryx2_bb_posix::signal::SignalHandler::termination_requested(),
+            ..Wake::default()
+        };
+    }
     let mut missed_deadline = false;
     let mut input_notified = false;
     let result = waitset.wait_and_process_once_with_timeout(

@@ -3,7 +3,9 @@
 //! health.
 
 use crate::driver::{HealthNews, Inbox, Link, Outbox, Start};
+use crate::ports::Input;
 use crate::telemetry::{Heartbeats, ProcessStats};
+use crate::wakeup::{Wakeup, WakeupMode, Woken};
 use crate::{
     DeadlineMisses, HasPublishers, IpcError, Listener, Node, PublishError, Publisher, Service,
     Subscriber, WaitSet, WaitSetGuard, Wake, idle, wait, wait_for_publishers,
@@ -114,6 +116,9 @@ where
     notification: Option<WaitSetGuard<'a, 'a, S>>,
     deadline: Option<WaitSetGuard<'a, 'a, S>>,
     deadline_plan: Option<DeadlinePlan>,
+    /// Sleeping on the input's semaphore instead of the WaitSet: the
+    /// semaphore, its deadline, and when it was last posted.
+    wakeup: Option<SemaphoreSleep>,
     misses: DeadlineMisses,
     handshake: Handshake<'a>,
     /// Supervised: whom to wait for after the end of stream.
@@ -127,33 +132,46 @@ impl<'a, S: Service> IoxLink<'a, S>
 where
     Listener<S>: crate::SynchronousMultiplexing,
 {
-    /// A link sleeping on `input` (None: polling, a source), heartbeats on
-    /// `heartbeats`.
+    /// A link sleeping on `input` (None: polling, a source) as `mode`
+    /// says, heartbeats on `heartbeats`.
     pub(crate) fn new(
         node: &'a Node<S>,
         waitset: &'a WaitSet<S>,
         heartbeats: Heartbeats<S>,
         health: &'a Subscriber<S, Health>,
-        input: Option<&'a Listener<S>>,
+        input: Option<Input<'a, S>>,
+        mode: WakeupMode,
         handshake: Handshake<'a>,
     ) -> Result<Self, IpcError> {
-        let notification = match input {
-            Some(listener) => Some(
+        let wakeup = match input.as_ref().and_then(|i| i.wake_name.as_deref()) {
+            Some(name) if mode == WakeupMode::Futex => Some(SemaphoreSleep {
+                semaphore: Wakeup::reader(name)?,
+                deadline: None,
+                deadline_from: Instant::now(),
+            }),
+            _ => None,
+        };
+        let listener = input.map(|i| i.listener);
+        let notification = match listener {
+            // On the semaphore, the listener is never drained: attached,
+            // it would keep the WaitSet awake.
+            Some(listener) if wakeup.is_none() => Some(
                 waitset
                     .attach_notification(listener)
                     .map_err(|e| IpcError::WaitSet(format!("{e:?}")))?,
             ),
-            None => None,
+            _ => None,
         };
         Ok(Self {
             node,
             waitset,
             heartbeats,
             health,
-            input,
+            input: listener,
             notification,
             deadline: None,
             deadline_plan: None,
+            wakeup,
             misses: DeadlineMisses::default(),
             handshake,
             linger: None,
@@ -247,11 +265,14 @@ where
     }
 
     fn wait(&mut self) -> Wake {
-        // No fixed tick: asleep at most until the next heartbeat is due,
-        // so a stage fed every period wakes once per sample. A source
-        // only looks for a termination request.
+        // No fixed tick: asleep at most until the next heartbeat is
+        // overdue, so a stage fed every period wakes once per sample and
+        // beats then. A source only looks for a termination request.
+        if let Some(sleep) = self.wakeup.as_mut() {
+            return sleep.wait(self.heartbeats.until_overdue());
+        }
         let timeout = match self.input {
-            Some(_) => self.heartbeats.until_due(),
+            Some(_) => self.heartbeats.until_overdue(),
             None => Duration::ZERO,
         };
         wait(
@@ -313,6 +334,10 @@ where
             return Ok(());
         }
         let deadline = Duration::from_secs_f64((plan.periods + plan.extra) / rate_hz);
+        if let Some(sleep) = self.wakeup.as_mut() {
+            sleep.watch(deadline);
+            return Ok(());
+        }
         self.notification = None;
         self.deadline = Some(
             self.waitset
@@ -358,6 +383,55 @@ where
     }
 }
 
+/// A stage asleep on its input's semaphore.
+struct SemaphoreSleep {
+    semaphore: Wakeup,
+    /// The input's deadline (paced runs, once the rate is known).
+    deadline: Option<Duration>,
+    /// Where the deadline counts from: the last post, or the last miss
+    /// (it re-arms, as a WaitSet deadline does).
+    deadline_from: Instant,
+}
+
+impl SemaphoreSleep {
+    fn watch(&mut self, deadline: Duration) {
+        self.deadline = Some(deadline);
+        self.deadline_from = Instant::now();
+    }
+
+    /// Sleeps until a post, at most `timeout` (and no later than the
+    /// deadline, to report its miss). The link consumed the wake-up itself:
+    /// `input_notified` stays false, nothing wants draining.
+    fn wait(&mut self, timeout: Duration) -> Wake {
+        let timeout = match self.deadline {
+            Some(deadline) => timeout.min(deadline.saturating_sub(self.deadline_from.elapsed())),
+            None => timeout,
+        };
+        match self.semaphore.wait(timeout) {
+            Woken::Posted => {
+                self.deadline_from = Instant::now();
+                Wake::default()
+            }
+            Woken::TimedOut => {
+                let missed = self
+                    .deadline
+                    .is_some_and(|d| self.deadline_from.elapsed() >= d);
+                if missed {
+                    self.deadline_from = Instant::now();
+                }
+                Wake {
+                    missed_deadline: missed,
+                    ..Wake::default()
+                }
+            }
+            Woken::Terminated => Wake {
+                stop: true,
+                ..Wake::default()
+            },
+        }
+    }
+}
+
 /// What every stage process opens besides its topics: its node, the
 /// heartbeat and health services, a health subscriber and a WaitSet.
 pub struct StageBase<S: Service> {
@@ -371,6 +445,8 @@ pub struct StageBase<S: Service> {
     pub waitset: WaitSet<S>,
     /// The heartbeat period.
     pub period: Duration,
+    /// How it sleeps on its input.
+    pub wakeup: WakeupMode,
     _health_service: crate::TopicService<S, Health>,
 }
 
@@ -390,6 +466,7 @@ impl<S: Service> StageBase<S> {
             health,
             waitset,
             period,
+            wakeup: domain.wakeup(),
             _health_service: health_service,
         })
     }
@@ -402,7 +479,7 @@ impl<S: Service> StageBase<S> {
     /// The stage's link, sleeping on `input` (None: a source, polling).
     pub fn link<'a>(
         &'a self,
-        input: Option<&'a Listener<S>>,
+        input: Option<Input<'a, S>>,
         handshake: Handshake<'a>,
     ) -> Result<IoxLink<'a, S>, IpcError>
     where
@@ -414,6 +491,7 @@ impl<S: Service> StageBase<S> {
             self.heartbeats()?,
             &self.health,
             input,
+            self.wakeup,
             handshake,
         )
     }

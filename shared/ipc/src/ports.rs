@@ -23,6 +23,7 @@
 use crate::IpcError;
 use crate::clock::monotonic_ns;
 use crate::topics::{EVENT_SAMPLE, ServiceSettings};
+use crate::wakeup::Wakeup;
 use iceoryx2::port::BackpressureAction;
 use iceoryx2::port::listener::Listener;
 use iceoryx2::port::notifier::Notifier;
@@ -31,10 +32,22 @@ use iceoryx2::prelude::EventId;
 use iceoryx2::service::Service;
 use iceoryx2::service::port_factory::{event, publish_subscribe};
 use pns_msgs::Message;
-use std::cell::Cell;
+use std::cell::{Cell, RefCell};
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::{Arc, Mutex};
 use std::time::Duration;
+
+/// How often a writer without its reader's semaphore looks for it again.
+const WAKEUP_LOOK_EVERY: u32 = 64;
+
+/// The input a stage sleeps on: its listener (woken through the WaitSet)
+/// and the name of its wake-up semaphore, if it has one.
+pub struct Input<'a, S: Service> {
+    /// The topic's listener.
+    pub listener: &'a Listener<S>,
+    /// The topic's wake-up semaphore.
+    pub wake_name: Option<String>,
+}
 
 /// Port name of every tool subscriber: lossless publishers never wait for it.
 pub const TOOL_PORT_NAME: &str = "pns-tool";
@@ -90,6 +103,8 @@ pub struct TopicService<S: Service, M: Message> {
     event: event::PortFactory<S>,
     settings: ServiceSettings,
     lossless_budget: Duration,
+    /// The wake-up semaphore of a topic a stage sleeps on.
+    wake_name: Option<String>,
 }
 
 impl<S: Service, M: Message> core::fmt::Debug for TopicService<S, M> {
@@ -115,7 +130,15 @@ impl<S: Service, M: Message> TopicService<S, M> {
             event,
             settings,
             lossless_budget,
+            wake_name: None,
         }
+    }
+
+    /// A topic a stage sleeps on: its writers post the semaphore `name`
+    /// (when its reader made it), its reader may sleep on it.
+    pub(crate) fn with_wakeup(mut self, name: Option<String>) -> Self {
+        self.wake_name = name;
+        self
     }
 
     /// Full service name.
@@ -195,6 +218,9 @@ impl<S: Service, M: Message> TopicService<S, M> {
             name: self.name.clone(),
             publisher,
             notifier,
+            wakeup: RefCell::new(self.wake_name.as_deref().and_then(Wakeup::writer)),
+            wake_name: self.wake_name.clone(),
+            notifies_since_look: Cell::new(0),
             seq: 0,
             undelivered,
             tool_skips,
@@ -256,6 +282,7 @@ impl<S: Service, M: Message> TopicService<S, M> {
             name: self.name.clone(),
             subscriber,
             listener,
+            wake_name: self.wake_name.clone(),
             first_expected: Cell::new(None),
             publishers: Cell::new([None; TRACKED_PUBLISHERS]),
             next_slot: Cell::new(0),
@@ -299,6 +326,10 @@ pub struct Publisher<S: Service, M: Message> {
     name: String,
     publisher: iceoryx2::port::publisher::Publisher<S, M, ()>,
     notifier: Notifier<S>,
+    /// The reader's wake-up semaphore, once it exists.
+    wakeup: RefCell<Option<Wakeup>>,
+    wake_name: Option<String>,
+    notifies_since_look: Cell<u32>,
     seq: u64,
     undelivered: Arc<AtomicU64>,
     tool_skips: Arc<AtomicU64>,
@@ -325,12 +356,37 @@ impl<S: Service, M: Message> Publisher<S, M> {
         Ok(sent)
     }
 
-    /// Wakes the readers (their listeners).
+    /// Wakes the readers: the stage that sleeps on the topic through its
+    /// semaphore, the others (tools) through their listeners.
     pub fn notify(&self) {
         // A failed wake-up is not a lost sample: readers also drain on their
         // next wake-up. Deadline services report MissedDeadline here after
         // delivering, which must not stop the producer.
         let _ = self.notifier.notify();
+        self.post_wakeup();
+    }
+
+    /// Posts the reader's semaphore; without one yet, looks for it every
+    /// [`WAKEUP_LOOK_EVERY`] wake-ups (a reader that started after us).
+    fn post_wakeup(&self) {
+        let Some(name) = &self.wake_name else {
+            return;
+        };
+        if let Some(wakeup) = self.wakeup.borrow().as_ref() {
+            wakeup.post();
+            return;
+        }
+        let n = self.notifies_since_look.get();
+        if n > 0 && n < WAKEUP_LOOK_EVERY {
+            self.notifies_since_look.set(n + 1);
+            return;
+        }
+        self.notifies_since_look.set(1);
+        let found = Wakeup::writer(name);
+        if let Some(wakeup) = &found {
+            wakeup.post();
+        }
+        *self.wakeup.borrow_mut() = found;
     }
 
     /// As [`Publisher::publish`] without waking the readers: a wake-up is a
@@ -416,6 +472,7 @@ pub struct Subscriber<S: Service, M: Message> {
     name: String,
     subscriber: iceoryx2::port::subscriber::Subscriber<S, M, ()>,
     listener: Listener<S>,
+    wake_name: Option<String>,
     /// What the first publisher's first sample should be (None: whatever it is).
     first_expected: Cell<Option<u64>>,
     /// (publisher id, next sequence number expected) per publisher seen.
@@ -442,6 +499,14 @@ impl<S: Service, M: Message> Subscriber<S, M> {
     /// whose predecessor took everything before `seq`.
     pub fn expect_seq(&self, seq: u64) {
         self.first_expected.set(Some(seq));
+    }
+
+    /// What a stage sleeping on this topic waits on.
+    pub fn input(&self) -> Input<'_, S> {
+        Input {
+            listener: &self.listener,
+            wake_name: self.wake_name.clone(),
+        }
     }
 
     /// The listener, to attach to a WaitSet.
@@ -513,16 +578,17 @@ impl<S: Service, M: Message> Subscriber<S, M> {
         self.subscriber.has_samples().unwrap_or(false)
     }
 
-    /// The newest pending sample, draining the others and the wake-ups;
-    /// costs no system call when nothing is pending. For a subscriber whose
-    /// listener is not attached to a WaitSet (a WaitSet needs its wake-ups
-    /// drained even without samples: use [`Subscriber::latest`]).
+    /// The newest pending sample, dropping the older ones; never a system
+    /// call. For a subscriber whose listener is not attached to a WaitSet:
+    /// its wake-ups are left alone (at most one waits in its socket, and
+    /// while it does a notifier skips the system call too). A WaitSet needs
+    /// them drained: use [`Subscriber::latest`].
     pub fn newest(&self) -> Option<M> {
-        if self.has_samples() {
-            self.latest()
-        } else {
-            None
+        let mut newest = None;
+        while let Some(sample) = self.receive() {
+            newest = Some(sample);
         }
+        newest
     }
 
     /// Drains every pending sample and wake-up; returns the newest sample.

@@ -361,12 +361,15 @@ impl<S: iceoryx2::service::Service> Heartbeats<S> {
         self.next_ns = now.saturating_add(self.period_ns);
     }
 
-    /// How long until the next beat is due (zero when it is): the longest
-    /// a stage may sleep without input. Sleeping this long instead of on a
-    /// fixed tick, a stage with input every period wakes once per sample,
-    /// not once per sample and once per tick.
-    pub fn until_due(&self) -> std::time::Duration {
-        std::time::Duration::from_nanos(self.next_ns.saturating_sub(crate::clock::monotonic_ns()))
+    /// The longest a stage fed every period may sleep without input: until
+    /// a quarter period after the next beat is due. A sample due at the
+    /// same moment arrives a little early or late; sleeping to exactly the
+    /// due time, the stage woke twice a period on every late one (for the
+    /// beat, then for the sample). The beat is at most a quarter period
+    /// late when the input stops; stalls are judged on several periods.
+    pub fn until_overdue(&self) -> std::time::Duration {
+        let overdue = self.next_ns.saturating_add(self.period_ns / 4);
+        std::time::Duration::from_nanos(overdue.saturating_sub(crate::clock::monotonic_ns()))
     }
 
     /// Beats if (nearly) a period has passed since the last beat: a process

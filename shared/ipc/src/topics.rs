@@ -90,6 +90,13 @@ pub fn service_settings(topic: Topic, delivery: Delivery) -> ServiceSettings {
     }
 }
 
+/// The topics a pipeline stage sleeps on (heading on `imu`, navigation on
+/// `steps`): their writers post the readers' wake-up semaphores
+/// ([`crate::wakeup`]).
+pub fn wakes_a_stage(topic: Topic) -> bool {
+    matches!(topic, Topic::Imu | Topic::Steps)
+}
+
 /// Heading wakes navigation through the `steps` event: after the heading
 /// sample that completes a step (both are then readable), and otherwise
 /// every this many heading samples, so that navigation drains its `heading`

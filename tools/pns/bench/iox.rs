@@ -89,6 +89,10 @@ fn children(run: &IoxRun<'_>) -> Result<Vec<ChildSpec>, String> {
     ])
 }
 
+/// How often the observer reads the pipeline's topics: well within their
+/// buffers (64 heartbeats are 210 ms of three processes beating at 100 Hz).
+const OBSERVER_POLL: Duration = Duration::from_millis(20);
+
 /// The run follows a clock (any speed but `max`).
 fn paced(run: &IoxRun<'_>) -> bool {
     !run.speed.eq_ignore_ascii_case("max")
@@ -134,16 +138,23 @@ pub fn run(run: &IoxRun<'_>) -> Result<RunResult, String> {
     let steps_sub = steps_service.subscriber().map_err(err)?;
     let nav_sub = nav_service.subscriber().map_err(err)?;
     let heartbeat_sub = heartbeat_service.subscriber().map_err(err)?;
+    // A paced run's observer polls: woken by the pipeline's events, it
+    // would cost the stages a system call per wake-up that the other
+    // transports' stages do not pay. Its buffers hold more than a poll's
+    // worth. As fast as possible, a lossless pipeline would wait for it:
+    // there it is woken, and drains at once.
     let waitset = WaitSetBuilder::new()
         .create::<ipc::Service>()
         .map_err(|e| format!("waitset: {e:?}"))?;
+    let woken = !paced(run);
     let mut guards = Vec::new();
-    for listener in [
+    let listeners = [
         session_sub.listener(),
         steps_sub.listener(),
         nav_sub.listener(),
         heartbeat_sub.listener(),
-    ] {
+    ];
+    for listener in listeners.into_iter().filter(|_| woken) {
         guards.push(
             waitset
                 .attach_notification(listener)
@@ -184,11 +195,21 @@ pub fn run(run: &IoxRun<'_>) -> Result<RunResult, String> {
     let began = Instant::now();
     let mut tracing = Tracing::new(run.trace);
     while end.is_none() {
-        if !idle(&waitset, Duration::from_millis(50)) {
+        let awake = if woken {
+            idle(&waitset, OBSERVER_POLL)
+        } else {
+            node.wait(OBSERVER_POLL).is_ok()
+        };
+        if !awake {
             notes.push("interrupted".to_owned());
             break;
         }
-        heartbeat_sub.drain_events();
+        if woken {
+            session_sub.drain_events();
+            steps_sub.drain_events();
+            nav_sub.drain_events();
+            heartbeat_sub.drain_events();
+        }
         while let Some(hb) = heartbeat_sub.receive() {
             let p = hb.process as usize;
             if let Some(slot) = pids.get_mut(p) {
@@ -198,20 +219,18 @@ pub fn run(run: &IoxRun<'_>) -> Result<RunResult, String> {
                 *slot = Some(hb);
             }
         }
-        if start.is_none() && session_sub.latest().is_some() {
+        if start.is_none() && session_sub.newest().is_some() {
             start = Some(sample(&pids, supervisor_tid));
         }
         if let Some(s) = &start {
             tracing.step(s.wall_ns, &pids, &mut notes);
         }
-        steps_sub.drain_events();
         while let Some(step) = steps_sub.receive() {
             if let Some(slot) = step_times.get_mut(next_step % 64) {
                 *slot = (step.header.origin_ns, step.header.publish_ns);
             }
             next_step = next_step.wrapping_add(1);
         }
-        nav_sub.drain_events();
         while let Some(nav) = nav_sub.receive() {
             if nav.header.is_end_of_stream() {
                 end = Some(sample(&pids, supervisor_tid));
@@ -242,7 +261,6 @@ pub fn run(run: &IoxRun<'_>) -> Result<RunResult, String> {
     let outcome = supervisor
         .join()
         .map_err(|_| "the supervisor thread panicked".to_owned())??;
-    heartbeat_sub.drain_events();
     while let Some(hb) = heartbeat_sub.receive() {
         if let Some(slot) = last_beat.get_mut(hb.process as usize)
             && (hb.state == run_state::FINISHED || slot.is_none())

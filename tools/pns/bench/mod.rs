@@ -306,7 +306,8 @@ impl Bench {
             delivery,
             self.lossless_budget,
         )
-        .map_err(|e| e.to_string())?;
+        .map_err(|e| e.to_string())?
+        .with_wakeup(crate::wakeup_mode(self.config.ipc.wakeup));
         iox::run(&iox::IoxRun {
             domain: &domain,
             config: &self.config,

@@ -135,8 +135,17 @@ where
 {
     type Error = RunError;
 
-    fn poll(&mut self, _: Wake, link: &mut L, stats: &mut ProcessStats) -> Result<Flow, RunError> {
-        self.ports.imu.drain_wakeups();
+    fn poll(
+        &mut self,
+        wake: Wake,
+        link: &mut L,
+        stats: &mut ProcessStats,
+    ) -> Result<Flow, RunError> {
+        // A heartbeat's wake-up leaves nothing to drain (each drain is a
+        // system call).
+        if wake.input_notified {
+            self.ports.imu.drain_wakeups();
+        }
         let mut flow = Flow::Continue;
         while let Some(imu) = self.ports.imu.receive() {
             self.take_aiding(link)?;

@@ -56,7 +56,7 @@ where
         timeout: start_timeout(options.supervised, config.supervisor.start_timeout_s),
     };
     let mut link = base
-        .link(Some(ports.imu.listener()), handshake)?
+        .link(Some(ports.imu.input()), handshake)?
         .with_deadline(options.paced.then_some(DeadlinePlan {
             periods: config.supervisor.deadline_periods,
             extra: 0.0,

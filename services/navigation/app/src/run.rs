@@ -78,7 +78,7 @@ where
     };
     let mut link = link(
         &base,
-        steps.listener(),
+        steps.input(),
         handshake,
         config,
         options,
@@ -116,7 +116,7 @@ fn stage(
 /// between two wake-ups.
 fn link<'a, S: Service>(
     base: &'a StageBase<S>,
-    input: &'a pns_ipc::Listener<S>,
+    input: pns_ipc::Input<'a, S>,
     handshake: Handshake<'a>,
     config: &PnsConfig,
     options: &RunOptions,

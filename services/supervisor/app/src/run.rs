@@ -9,7 +9,7 @@ use pns_formats::{NavResume, Resume, Summary, heading_from_wire};
 use pns_ipc::clock::monotonic_ns;
 use pns_ipc::{
     CallbackProgression, Domain, IpcError, Node, NodeState, NodeView, Service, TopicService,
-    WaitSetBuilder, idle,
+    WaitSetBuilder,
 };
 use pns_msgs::{
     Baro, Gnss, Header, Heading, Health, Heartbeat, Imu, Nav, Session, Step, health_state, process,
@@ -515,6 +515,10 @@ where
     }
     let node = domain.node::<S>(&node_name)?;
     let services = Services::open(domain, &node)?;
+    // The stages' wake-up semaphores live as long as the run: a stage that
+    // dies and restarts finds its writers still posting the same one, and
+    // none is left behind (dropped at the end, they are removed).
+    let _wakeups = stage_wakeups(domain)?;
     let inputs = Inputs::new(&services)?;
     let mut health = HealthOut {
         health: services.health.publisher()?,
@@ -524,11 +528,18 @@ where
     let waitset = WaitSetBuilder::new()
         .create::<S>()
         .map_err(|e| IpcError::WaitSet(format!("{e:?}")))?;
-    // Heartbeats wake nobody; the tick reads them. Navigation's output is
-    // drained as it comes, so that a lossless run never waits on us.
-    let _nav_guard = waitset
-        .attach_notification(inputs.nav.listener())
-        .map_err(|e| IpcError::WaitSet(format!("{e:?}")))?;
+    // Heartbeats wake nobody; the tick reads them. In a lossless run
+    // navigation's output is drained as it comes, so that it never waits
+    // on us; a live one overwrites, and the tick reads it too (a listener
+    // nobody drains costs navigation no system call).
+    let nav_guard = match domain.delivery() {
+        pns_ipc::Delivery::Lossless => Some(
+            waitset
+                .attach_notification(inputs.nav.listener())
+                .map_err(|e| IpcError::WaitSet(format!("{e:?}")))?,
+        ),
+        pns_ipc::Delivery::Live => None,
+    };
     let _tick = waitset
         .attach_interval(tick)
         .map_err(|e| IpcError::WaitSet(format!("{e:?}")))?;
@@ -537,15 +548,20 @@ where
     sup.start_children()?;
     let mut terminated = false;
     loop {
+        let mut nav_notified = false;
         if terminated {
             std::thread::sleep(tick);
-        } else if !idle(&waitset, tick) {
-            terminated = true;
-            sup.failure
-                .get_or_insert_with(|| "stopped by a termination request".to_owned());
+        } else {
+            let wake = pns_ipc::wait(&waitset, tick, nav_guard.as_ref());
+            nav_notified = wake.input_notified;
+            if wake.stop {
+                terminated = true;
+                sup.failure
+                    .get_or_insert_with(|| "stopped by a termination request".to_owned());
+            }
         }
         let now = monotonic_ns();
-        inputs.read(&mut sup, now);
+        inputs.read(&mut sup, now, nav_notified || terminated);
         sup.watch::<S>(domain, &node, now)?;
         sup.decide_shutdown(wall, terminated);
         health.publish(&sup, now);
@@ -563,6 +579,19 @@ where
         success: failure.is_none(),
         failure,
     })
+}
+
+/// The wake-up semaphores of the topics the stages sleep on (none when
+/// they sleep on iceoryx2's events).
+fn stage_wakeups(domain: &Domain) -> Result<Vec<pns_ipc::wakeup::Wakeup>, IpcError> {
+    if domain.wakeup() != pns_ipc::wakeup::WakeupMode::Futex {
+        return Ok(Vec::new());
+    }
+    pns_msgs::Topic::ALL
+        .iter()
+        .filter_map(|t| domain.wakeup_name(*t))
+        .map(|name| pns_ipc::wakeup::Wakeup::owned(&name))
+        .collect()
 }
 
 impl Supervisor<'_> {

@@ -43,13 +43,17 @@ impl<S: Service> Inputs<S> {
         })
     }
 
-    /// Heartbeats, navigation's solutions and the session since the last tick.
-    pub(super) fn read(&self, sup: &mut Supervisor<'_>, now: u64) {
-        self.heartbeat.drain_events();
+    /// Heartbeats, navigation's solutions and the session since the last
+    /// tick. Only navigation's listener is attached to the WaitSet: its
+    /// wake-ups are drained when it was notified (`nav_notified`), the
+    /// others' never (heartbeats wake nobody; each drain is a system call).
+    pub(super) fn read(&self, sup: &mut Supervisor<'_>, now: u64, nav_notified: bool) {
         while let Some(hb) = self.heartbeat.receive() {
             sup.on_heartbeat(hb, now);
         }
-        self.nav.drain_events();
+        if nav_notified {
+            self.nav.drain_events();
+        }
         while let Some(nav) = self.nav.receive() {
             if nav.header.is_end_of_stream() {
                 sup.nav_finished = true;
@@ -57,7 +61,7 @@ impl<S: Service> Inputs<S> {
                 sup.last_nav = Some(nav);
             }
         }
-        if let Some(session) = self.session.latest() {
+        if let Some(session) = self.session.newest() {
             sup.first_sensor_ns
                 .get_or_insert(session.header.sensor_time_ns);
             if session.imu_rate_hz.is_finite() && session.imu_rate_hz > 0.0 {
