@@ -1,6 +1,7 @@
 //! The one place in PNS that knows iceoryx2 patterns: the domain (config,
 //! service prefix, delivery mode), every topic's service settings, typed
-//! ports paired with events, heartbeat telemetry and the shared clock.
+//! ports paired with events, the stages' wake-up semaphores, heartbeat
+//! telemetry and the shared clock.
 //!
 //! Everything is generic over the iceoryx2 service variant: processes use
 //! [`ipc::Service`], tests can run the same wiring in one process with
@@ -121,7 +122,8 @@ pub struct Wake {
     /// The input attached with a deadline stayed silent beyond it.
     pub missed_deadline: bool,
     /// The input's listener was notified (its wake-ups want draining); false
-    /// when only a tick or another attachment woke the wait.
+    /// when only a tick or another attachment woke the wait, and when the
+    /// stage sleeps on its semaphore (the link consumed that wake-up).
     pub input_notified: bool,
 }
 

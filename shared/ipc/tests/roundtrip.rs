@@ -326,3 +326,75 @@ fn gaps_are_counted_per_publisher_so_interleaved_publishers_lose_nothing() {
     while subscriber.receive().is_some() {}
     assert_eq!(subscriber.lost(), 5);
 }
+
+/// A stage's link over each wake-up: the start-up handshake, a wake-up
+/// per published sample, a time-out at the heartbeat when nothing comes,
+/// and a deadline miss once the input is silent beyond its deadline.
+fn a_stage_link_wakes_per_sample_and_times_out_on_silence(wakeup: pns_ipc::wakeup::WakeupMode) {
+    use pns_ipc::driver::{Inbox, Link, Start};
+    use pns_ipc::telemetry::ProcessStats;
+    use pns_ipc::{DeadlinePlan, Handshake, StageBase};
+    let domain = domain(&format!("link-{}", wakeup.name()), Delivery::Live).with_wakeup(wakeup);
+    let period = Duration::from_millis(10);
+    let base = StageBase::<ipc::Service>::open(&domain, "stage", period).unwrap();
+    let imu = base.open_topic::<Imu>(&domain).unwrap();
+    let mut publisher = imu.publisher().unwrap();
+    let subscriber = imu.subscriber().unwrap();
+    let handshake = Handshake::Inputs {
+        services: vec![&imu],
+        subscribers: vec![&subscriber],
+        timeout: Duration::from_secs(5),
+    };
+    let mut link = base
+        .link(Some(subscriber.input()), handshake)
+        .unwrap()
+        .with_deadline(Some(DeadlinePlan {
+            periods: 3.0,
+            extra: 0.0,
+        }));
+    let mut stats = ProcessStats::new(process::HEADING, std::process::id());
+    assert_eq!(link.start(&mut stats).unwrap(), Start::Ready);
+    // A stage on the futex has nothing attached to its WaitSet: looking
+    // for a termination request must not take that for one.
+    assert!(!link.stop_requested());
+    link.watch_rate(100.0).unwrap();
+    let mut inbox = &subscriber;
+    for i in 0..5 {
+        publisher.publish(Imu::default()).unwrap();
+        let wake = link.wait();
+        assert!(!wake.stop && !wake.missed_deadline, "{i}: {wake:?}");
+        if wake.input_notified {
+            inbox.drain_wakeups();
+        }
+        assert!(inbox.receive().is_some(), "{i}: the sample is there");
+        link.beat(&mut stats, run_state::RUNNING);
+    }
+    // Nothing comes: each wait ends by the heartbeat (10 ms + a quarter),
+    // and the 30 ms deadline is missed once the input stays silent.
+    let start = std::time::Instant::now();
+    let mut missed = false;
+    while start.elapsed() < Duration::from_millis(200) && !missed {
+        let before = std::time::Instant::now();
+        let wake = link.wait();
+        assert!(!wake.stop);
+        assert!(
+            before.elapsed() <= Duration::from_millis(60),
+            "a wait with no input lasted {:?}",
+            before.elapsed()
+        );
+        missed |= wake.missed_deadline;
+        link.beat_if_due(&mut stats, run_state::RUNNING);
+    }
+    assert!(missed, "no deadline miss in 200 ms of silence");
+    assert!(start.elapsed() >= Duration::from_millis(25));
+}
+
+#[test]
+fn a_stage_link_on_the_futex_wakes_per_sample_and_times_out_on_silence() {
+    a_stage_link_wakes_per_sample_and_times_out_on_silence(pns_ipc::wakeup::WakeupMode::Futex);
+}
+
+#[test]
+fn a_stage_link_on_the_event_wakes_per_sample_and_times_out_on_silence() {
+    a_stage_link_wakes_per_sample_and_times_out_on_silence(pns_ipc::wakeup::WakeupMode::Event);
+}
