@@ -117,7 +117,7 @@ where
     deadline: Option<WaitSetGuard<'a, 'a, S>>,
     deadline_plan: Option<DeadlinePlan>,
     /// Sleeping on the input's semaphore instead of the WaitSet: the
-    /// semaphore, its deadline, and when it was last posted.
+    /// semaphore and its deadline.
     wakeup: Option<SemaphoreSleep>,
     misses: DeadlineMisses,
     handshake: Handshake<'a>,
