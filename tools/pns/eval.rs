@@ -10,6 +10,8 @@
 //!   scenario, turn and method the median and the worst seed of the
 //!   heading RMS, the RMS once settled, the share inside 2σ and the
 //!   end-point error.
+//! - `pns eval nav` runs the whole pipeline on the simulator over many
+//!   seeds and scores its track against the truth (`crate::nav_eval`).
 
 use crate::CliError;
 use crate::heading_eval::{Method, SETTLED_TURNING_DEG, SETTLED_WALKING_S, evaluate_methods};
@@ -43,12 +45,14 @@ pub struct EvalArgs {
 #[derive(Debug, Clone, Subcommand)]
 pub enum EvalCommand {
     /// Heading methods side by side on the simulator.
-    Heading(HeadingArgs),
+    Heading(GridArgs),
+    /// The whole pipeline on the simulator, scored against the truth, over many seeds.
+    Nav(GridArgs),
 }
 
-/// `pns eval heading`.
+/// `pns eval heading` and `pns eval nav`: which walks of the simulator.
 #[derive(Debug, Clone, Args)]
-pub struct HeadingArgs {
+pub struct GridArgs {
     /// stadium, urban, indoor, commute or all.
     #[arg(long, default_value = "all")]
     pub scenario: String,
@@ -63,11 +67,11 @@ pub struct HeadingArgs {
     /// `[sim.route] calibration_turn`; commute is always without).
     #[arg(long, value_enum, default_value_t = TurnArg::Both)]
     pub turn: TurnArg,
-    /// Worker threads (default: the available parallelism; the results do
-    /// not depend on it).
+    /// Walks evaluated at once (default: the available parallelism; the
+    /// results do not depend on it).
     #[arg(long, value_name = "N")]
     pub jobs: Option<usize>,
-    /// Configuration file (heading and simulator settings).
+    /// Configuration file.
     #[arg(long, value_name = "FILE")]
     pub config: Option<PathBuf>,
     /// User profile.
@@ -93,9 +97,10 @@ pub enum TurnArg {
 pub fn run(args: &EvalArgs) -> Result<i32, CliError> {
     match (&args.command, &args.truth, &args.track) {
         (Some(EvalCommand::Heading(a)), _, _) => heading(a),
+        (Some(EvalCommand::Nav(a)), _, _) => crate::nav_eval::run(a),
         (None, Some(truth), Some(track)) => against_truth(truth, track, args.json),
         _ => Err(CliError(
-            "pns eval: give --truth DIR --track FILE, or a subcommand (pns eval heading)"
+            "pns eval: give --truth DIR --track FILE, or a subcommand (pns eval heading, pns eval nav)"
                 .to_owned(),
         )),
     }
@@ -112,20 +117,48 @@ fn against_truth(truth: &Path, track: &Path, json: bool) -> Result<i32, CliError
     Ok(0)
 }
 
-fn heading(args: &HeadingArgs) -> Result<i32, CliError> {
-    let loaded = LoadedConfig::load_with_profile(args.config.as_deref(), args.profile.as_deref())
-        .map_err(CliError::from)?;
-    let scenarios: Vec<Scenario> = if args.scenario == "all" {
-        Scenario::ALL.to_vec()
-    } else {
-        vec![args.scenario.parse().map_err(CliError::from)?]
-    };
-    let cells = cells(&scenarios, args.turn);
-    let seeds = args.seed..args.seed.saturating_add(args.seeds.max(1));
-    let workers = args.jobs.unwrap_or_else(|| {
-        std::thread::available_parallelism().map_or(1, std::num::NonZeroUsize::get)
-    });
-    let config = &loaded.config;
+/// What [`GridArgs`] ask for, resolved.
+pub struct Grid {
+    /// The configuration (and profile).
+    pub config: pns_config::PnsConfig,
+    /// The scenario and turn blocks.
+    pub cells: Vec<Cell>,
+    /// The seeds of each block.
+    pub seeds: std::ops::Range<u64>,
+    /// Walks at once.
+    pub workers: usize,
+}
+
+impl GridArgs {
+    /// Loads the configuration and lays out the blocks and seeds.
+    pub fn grid(&self) -> Result<Grid, CliError> {
+        let loaded =
+            LoadedConfig::load_with_profile(self.config.as_deref(), self.profile.as_deref())
+                .map_err(CliError::from)?;
+        let scenarios: Vec<Scenario> = if self.scenario == "all" {
+            Scenario::ALL.to_vec()
+        } else {
+            vec![self.scenario.parse().map_err(CliError::from)?]
+        };
+        Ok(Grid {
+            config: loaded.config,
+            cells: cells(&scenarios, self.turn),
+            seeds: self.seed..self.seed.saturating_add(self.seeds.max(1)),
+            workers: self.jobs.unwrap_or_else(|| {
+                std::thread::available_parallelism().map_or(1, std::num::NonZeroUsize::get)
+            }),
+        })
+    }
+}
+
+fn heading(args: &GridArgs) -> Result<i32, CliError> {
+    let Grid {
+        config,
+        cells,
+        seeds,
+        workers,
+    } = args.grid()?;
+    let config = &config;
     let results =
         run_grid(&cells, seeds.clone(), &config.sim, &config.heading, workers).map_err(CliError)?;
     for (cell, per_method) in cells.iter().zip(&results) {
@@ -275,7 +308,7 @@ fn table_header() -> String {
 }
 
 /// `value (seed)`, or a dash.
-fn of_seed(x: Option<OfSeed>, scale: f64, decimals: usize) -> String {
+pub(crate) fn of_seed(x: Option<OfSeed>, scale: f64, decimals: usize) -> String {
     x.map_or_else(
         || "-".to_owned(),
         |x| format!("{:.*} ({})", decimals, x.value * scale, x.seed),

@@ -1,5 +1,6 @@
-//! Statistics of heading scores across seeds: medians, and the worst seed
-//! named, because one bad unit is what a mean hides.
+//! Statistics of scores across seeds (heading here, navigation in
+//! `nav_eval`): medians, and the worst seed named, because one bad unit
+//! is what a mean hides.
 
 use crate::heading_eval::Score;
 
@@ -59,18 +60,14 @@ pub fn median(values: impl IntoIterator<Item = f64>) -> f64 {
     }
 }
 
-/// The seed with the largest finite `value` (with `largest` false: the
-/// smallest); on a tie the first in `scores`.
-fn extreme(scores: &[SeedScore], value: impl Fn(&Score) -> f64, largest: bool) -> Option<OfSeed> {
+/// The seed with the largest finite value (with `largest` false: the
+/// smallest) of `(seed, value)` pairs; on a tie the first.
+pub fn extreme(values: impl IntoIterator<Item = (u64, f64)>, largest: bool) -> Option<OfSeed> {
     let mut best: Option<OfSeed> = None;
-    for s in scores {
-        let v = value(&s.score);
+    for (seed, v) in values {
         let better = best.is_none_or(|b| if largest { v > b.value } else { v < b.value });
         if v.is_finite() && better {
-            best = Some(OfSeed {
-                value: v,
-                seed: s.seed,
-            });
+            best = Some(OfSeed { value: v, seed });
         }
     }
     best
@@ -79,16 +76,19 @@ fn extreme(scores: &[SeedScore], value: impl Fn(&Score) -> f64, largest: bool) -
 /// The statistics of one method's scores across seeds.
 pub fn summarize(scores: &[SeedScore]) -> Summary {
     let med = |f: fn(&Score) -> f64| median(scores.iter().map(|s| f(&s.score)));
+    let worst = |f: fn(&Score) -> f64, largest: bool| {
+        extreme(scores.iter().map(|s| (s.seed, f(&s.score))), largest)
+    };
     Summary {
         seeds: scores.len(),
         rms_median_deg: med(|s| s.heading_rms_deg),
-        rms_worst: extreme(scores, |s| s.heading_rms_deg, true),
+        rms_worst: worst(|s| s.heading_rms_deg, true),
         rms_after_walking_median_deg: med(|s| s.rms_after_walking_deg),
         rms_after_turning_median_deg: med(|s| s.rms_after_turning_deg),
         inside_median: med(|s| s.inside_two_sigma),
-        inside_min: extreme(scores, |s| s.inside_two_sigma, false),
+        inside_min: worst(|s| s.inside_two_sigma, false),
         end_error_median_m: med(|s| s.end_error_m),
-        end_error_worst: extreme(scores, |s| s.end_error_m, true),
+        end_error_worst: worst(|s| s.end_error_m, true),
     }
 }
 

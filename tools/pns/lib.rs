@@ -15,6 +15,7 @@ pub mod heading_stats;
 pub mod import;
 pub mod inprocess;
 mod launch;
+pub mod nav_eval;
 pub mod tools;
 
 use cli::{
@@ -38,10 +39,12 @@ impl CliError {
     }
 }
 
-/// Initialises logging to stderr (`RUST_LOG` overrides the default).
-pub fn init_logging() {
+/// Initialises logging to stderr (`RUST_LOG` overrides the default:
+/// information, or with `quiet` warnings only).
+pub fn init_logging(quiet: bool) {
+    let default = if quiet { "warn" } else { "info,iceoryx2=warn" };
     let filter = tracing_subscriber::EnvFilter::try_from_default_env()
-        .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info,iceoryx2=warn"));
+        .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new(default));
     use std::io::IsTerminal as _;
     let _ = tracing_subscriber::fmt()
         .with_env_filter(filter)
@@ -219,23 +222,47 @@ fn replay(args: &ReplayArgs) -> Result<i32, CliError> {
 }
 
 fn sim(args: &SimArgs) -> Result<i32, CliError> {
-    use pns_sim::{Scenario, Simulator};
     let loaded = LoadedConfig::load(args.config.as_deref()).map_err(CliError::from)?;
-    let scenario: Scenario = args.scenario.parse().map_err(CliError::from)?;
-    let sim = Simulator::new(scenario, &loaded.config.sim, args.seed).map_err(CliError::from)?;
-    prepare_out(&args.out)?;
+    let scenario: pns_sim::Scenario = args.scenario.parse().map_err(CliError::from)?;
+    let rows = write_sim(
+        scenario,
+        &loaded.config.sim,
+        args.seed,
+        args.duration,
+        &args.out,
+    )?;
+    eprintln!(
+        "pns sim: {rows} samples of {scenario} (seed {}) in {}",
+        args.seed,
+        args.out.display()
+    );
+    Ok(0)
+}
+
+/// Simulates `scenario` (seed `seed`, at most `duration` s) into `out`:
+/// `input.csv` (CSV v1) and its truth (`truth.csv`, `truth-steps.csv`);
+/// returns the rows written.
+pub fn write_sim(
+    scenario: pns_sim::Scenario,
+    settings: &pns_sim::SimSettings,
+    seed: u64,
+    duration: Option<f64>,
+    out: &Path,
+) -> Result<u64, CliError> {
+    let sim = pns_sim::Simulator::new(scenario, settings, seed).map_err(CliError::from)?;
+    prepare_out(out)?;
     let create = |name: &str| {
-        let path = args.out.join(name);
+        let path = out.join(name);
         std::fs::File::create(&path)
             .map(std::io::BufWriter::new)
             .map_err(|e| CliError(format!("{}: {e}", path.display())))
     };
-    let io = |e: std::io::Error| CliError(format!("{}: {e}", args.out.display()));
+    let io = |e: std::io::Error| CliError(format!("{}: {e}", out.display()));
     let mut input =
         pns_acquisition_core::csv_v1::Writer::new(create("input.csv")?, &sim.metadata())
             .map_err(io)?;
     let mut truth = sim.truth_writer(create("truth.csv")?, create("truth-steps.csv")?);
-    let limit_ns = args.duration.map(|d| (d.max(0.0) * 1e9) as u64);
+    let limit_ns = duration.map(|d| (d.max(0.0) * 1e9) as u64);
     let mut rows = 0u64;
     for output in sim {
         if limit_ns.is_some_and(|l| output.sample.t_ns > l) {
@@ -247,12 +274,7 @@ fn sim(args: &SimArgs) -> Result<i32, CliError> {
     }
     input.finish().map_err(io)?;
     truth.finish().map_err(io)?;
-    eprintln!(
-        "pns sim: {rows} samples of {scenario} (seed {}) in {}",
-        args.seed,
-        args.out.display()
-    );
-    Ok(0)
+    Ok(rows)
 }
 
 fn config(args: &ConfigArgs) -> Result<i32, CliError> {

@@ -3,10 +3,11 @@
 use clap::Parser;
 
 fn main() {
-    pns::init_logging();
+    let cli = pns::cli::Cli::parse();
+    // An evaluation runs hundreds of walks: their stages' progress is noise.
+    pns::init_logging(matches!(cli.command, pns::cli::Command::Eval(_)));
     // Reads FAILPOINTS (fault injection for tests); nothing set, nothing happens.
     let _faults = fail::FailScenario::setup();
-    let cli = pns::cli::Cli::parse();
     let who = match &cli.command {
         pns::cli::Command::Service(s) => format!("pns service {}", s.name.as_str()),
         _ => "pns".to_owned(),
