@@ -49,16 +49,26 @@ impl Tracer {
         let mut traces = Vec::new();
         for (key, pid) in targets {
             let out = dir.join(format!("strace-{key}-{pid}.txt"));
-            let child = Command::new("strace")
+            let spawned = Command::new("strace")
                 .args(["-c", "-f", "-q", "-o"])
                 .arg(&out)
                 .args(["-p", &pid.to_string()])
                 .stdin(Stdio::null())
                 .stdout(Stdio::null())
                 .stderr(Stdio::null())
-                .spawn()
-                .map_err(|e| format!("cannot run strace ({e}): no system-call counts"))?;
-            traces.push((*key, child, out));
+                .spawn();
+            match spawned {
+                Ok(child) => traces.push((*key, child, out)),
+                Err(e) => {
+                    // Those already attached go too.
+                    for (_, mut child, out) in traces {
+                        let _ = child.kill();
+                        let _ = child.wait();
+                        let _ = std::fs::remove_file(out);
+                    }
+                    return Err(format!("cannot run strace ({e}): no system-call counts"));
+                }
+            }
         }
         Ok(Self {
             traces,
