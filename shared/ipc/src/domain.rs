@@ -91,9 +91,13 @@ impl Domain {
         self.wakeup
     }
 
-    /// The wake-up semaphore of a topic a stage sleeps on (None for the others).
+    /// The wake-up semaphore of a topic a stage sleeps on, when the stages
+    /// sleep on semaphores (None for the other topics, and for every topic
+    /// when they sleep on iceoryx2's events): its reader sleeps on it, its
+    /// writers post it.
     pub fn wakeup_name(&self, topic: pns_msgs::Topic) -> Option<String> {
-        wakes_a_stage(topic).then(|| semaphore_name(&self.file_prefix(), &self.service_name(topic)))
+        (self.wakeup == WakeupMode::Futex && wakes_a_stage(topic))
+            .then(|| semaphore_name(&self.file_prefix(), &self.service_name(topic)))
     }
 
     /// The iceoryx2 configuration.

@@ -5,7 +5,7 @@
 use crate::driver::{HealthNews, Inbox, Link, Outbox, Start};
 use crate::ports::Input;
 use crate::telemetry::{Heartbeats, ProcessStats};
-use crate::wakeup::{Wakeup, WakeupMode, Woken};
+use crate::wakeup::{Wakeup, Woken};
 use crate::{
     DeadlineMisses, HasPublishers, IpcError, Listener, Node, PublishError, Publisher, Service,
     Subscriber, WaitSet, WaitSetGuard, Wake, idle, wait, wait_for_publishers,
@@ -132,24 +132,24 @@ impl<'a, S: Service> IoxLink<'a, S>
 where
     Listener<S>: crate::SynchronousMultiplexing,
 {
-    /// A link sleeping on `input` (None: polling, a source) as `mode`
-    /// says, heartbeats on `heartbeats`.
+    /// A link sleeping on `input` (None: polling, a source): on its
+    /// semaphore when it has one, otherwise on the WaitSet; heartbeats on
+    /// `heartbeats`.
     pub(crate) fn new(
         node: &'a Node<S>,
         waitset: &'a WaitSet<S>,
         heartbeats: Heartbeats<S>,
         health: &'a Subscriber<S, Health>,
         input: Option<Input<'a, S>>,
-        mode: WakeupMode,
         handshake: Handshake<'a>,
     ) -> Result<Self, IpcError> {
         let wakeup = match input.as_ref().and_then(|i| i.wake_name.as_deref()) {
-            Some(name) if mode == WakeupMode::Futex => Some(SemaphoreSleep {
+            Some(name) => Some(SemaphoreSleep {
                 semaphore: Wakeup::reader(name)?,
                 deadline: None,
                 deadline_from: Instant::now(),
             }),
-            _ => None,
+            None => None,
         };
         let listener = input.map(|i| i.listener);
         let notification = match listener {
@@ -445,8 +445,6 @@ pub struct StageBase<S: Service> {
     pub waitset: WaitSet<S>,
     /// The heartbeat period.
     pub period: Duration,
-    /// How it sleeps on its input.
-    pub wakeup: WakeupMode,
     _health_service: crate::TopicService<S, Health>,
 }
 
@@ -466,7 +464,6 @@ impl<S: Service> StageBase<S> {
             health,
             waitset,
             period,
-            wakeup: domain.wakeup(),
             _health_service: health_service,
         })
     }
@@ -491,7 +488,6 @@ impl<S: Service> StageBase<S> {
             self.heartbeats()?,
             &self.health,
             input,
-            self.wakeup,
             handshake,
         )
     }

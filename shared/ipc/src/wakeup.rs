@@ -11,12 +11,13 @@
 //! realtime clock waits in the kernel (`sem_timedwait`: one futex call)
 //! and a post is one more when somebody sleeps, none otherwise.
 //!
-//! The reader chooses (`[ipc] wakeup`): with `futex` it creates the
-//! semaphore and sleeps on it; with `event` it creates none and sleeps on
-//! its WaitSet. A writer posts a semaphore when there is one and always
-//! notifies the iceoryx2 event as well, for tools; a listener nobody
-//! drains costs the notifier no system call after its first wake-up, so
-//! a reader sleeping on the semaphore makes the event free.
+//! The domain says which (`[ipc] wakeup`, the same for every process of a
+//! system): with `futex` the reader opens (or creates) the semaphore and
+//! sleeps on it, and the writers post it; with `event` there is none and
+//! the reader sleeps on its WaitSet. Writers always notify the iceoryx2
+//! event as well, for tools; a listener nobody drains costs the notifier
+//! no system call after its first wake-up, so a reader sleeping on the
+//! semaphore makes the event free.
 //!
 //! The realtime clock: `sem_timedwait` measures its timeout against the
 //! wall clock, so a wall-clock step back while a stage waits with no input

@@ -561,7 +561,7 @@ where
             }
         }
         let now = monotonic_ns();
-        inputs.read(&mut sup, now, nav_notified || terminated);
+        inputs.read(&mut sup, now, nav_notified);
         sup.watch::<S>(domain, &node, now)?;
         sup.decide_shutdown(wall, terminated);
         health.publish(&sup, now);
@@ -584,9 +584,6 @@ where
 /// The wake-up semaphores of the topics the stages sleep on (none when
 /// they sleep on iceoryx2's events).
 fn stage_wakeups(domain: &Domain) -> Result<Vec<pns_ipc::wakeup::Wakeup>, IpcError> {
-    if domain.wakeup() != pns_ipc::wakeup::WakeupMode::Futex {
-        return Ok(Vec::new());
-    }
     pns_msgs::Topic::ALL
         .iter()
         .filter_map(|t| domain.wakeup_name(*t))
