@@ -193,7 +193,7 @@ pub fn run(run: &IoxRun<'_>) -> Result<RunResult, String> {
     let mut steps = 0u64;
     let mut notes = Vec::new();
     let began = Instant::now();
-    let mut tracing = Tracing::new(run.trace);
+    let mut tracing = trace::Tracing::new(run.trace);
     while end.is_none() {
         let awake = if woken {
             idle(&waitset, OBSERVER_POLL)
@@ -223,7 +223,14 @@ pub fn run(run: &IoxRun<'_>) -> Result<RunResult, String> {
             start = Some(sample(&pids, supervisor_tid));
         }
         if let Some(s) = &start {
-            tracing.step(s.wall_ns, &pids, &mut notes);
+            let since = Duration::from_nanos(monotonic_ns().saturating_sub(s.wall_ns));
+            let stages = || {
+                [process::ACQUISITION, process::HEADING, process::NAVIGATION]
+                    .iter()
+                    .filter_map(|p| Some((*p as usize, (*pids.get(*p as usize)?)?)))
+                    .collect()
+            };
+            tracing.step(since, stages, &mut notes);
         }
         while let Some(step) = steps_sub.receive() {
             if let Some(slot) = step_times.get_mut(next_step % 64) {
@@ -322,7 +329,7 @@ pub fn run(run: &IoxRun<'_>) -> Result<RunResult, String> {
             .map(|(w0, w1)| w1.saturating_sub(w0));
         result.breakdown.push(StageBreakdown {
             wakeups_per_sample: super::per_sample(wakeups, result.samples),
-            syscalls_per_sample: syscalls.get(i).copied().flatten(),
+            syscalls_per_sample: syscalls.iter().find(|(k, _)| *k == i).and_then(|(_, c)| *c),
             ..StageBreakdown::new(process::name(p), &hb.breakdown)
         });
     }
@@ -335,75 +342,5 @@ pub fn delivery_for(speed: &str) -> Delivery {
         Delivery::Lossless
     } else {
         Delivery::Live
-    }
-}
-
-/// The traced run's strace, attached to the stages over the middle of the
-/// stream.
-struct Tracing<'a> {
-    plan: Option<trace::Plan<'a>>,
-    tracer: Option<trace::Tracer>,
-    /// System calls per IMU sample of each process, once detached.
-    counts: [Option<f64>; process::COUNT],
-    done: bool,
-}
-
-impl<'a> Tracing<'a> {
-    fn new(plan: Option<trace::Plan<'a>>) -> Self {
-        Self {
-            plan,
-            tracer: None,
-            counts: [None; process::COUNT],
-            done: plan.is_none(),
-        }
-    }
-
-    /// Attaches or detaches as the stream that began at `start_ns` goes.
-    fn step(
-        &mut self,
-        start_ns: u64,
-        pids: &[Option<u32>; process::COUNT],
-        notes: &mut Vec<String>,
-    ) {
-        let Some(plan) = self.plan.filter(|_| !self.done) else {
-            return;
-        };
-        let since = Duration::from_nanos(monotonic_ns().saturating_sub(start_ns));
-        if self.tracer.is_none() && since >= plan.span.from {
-            let targets: Vec<(usize, u32)> =
-                [process::ACQUISITION, process::HEADING, process::NAVIGATION]
-                    .iter()
-                    .filter_map(|p| Some((*p as usize, (*pids.get(*p as usize)?)?)))
-                    .collect();
-            match trace::Tracer::attach(&targets, plan.dir) {
-                Ok(t) => self.tracer = Some(t),
-                Err(e) => {
-                    notes.push(e);
-                    self.done = true;
-                }
-            }
-        } else if self.tracer.is_some() && since >= plan.span.to {
-            self.detach();
-        }
-    }
-
-    fn detach(&mut self) {
-        if let (Some(tracer), Some(plan)) = (self.tracer.take(), self.plan) {
-            for (i, per_sample) in tracer.detach(plan.rate_hz) {
-                if let Some(slot) = self.counts.get_mut(i) {
-                    *slot = per_sample;
-                }
-            }
-        }
-        self.done = true;
-    }
-
-    /// System calls per IMU sample of each process (None where not traced).
-    fn finish(mut self, notes: &mut Vec<String>) -> [Option<f64>; process::COUNT] {
-        if self.plan.is_some() && !self.done && self.tracer.is_none() {
-            notes.push("the stream ended before the trace span".to_owned());
-        }
-        self.detach();
-        self.counts
     }
 }

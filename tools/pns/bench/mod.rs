@@ -374,9 +374,7 @@ impl Bench {
         let started = Instant::now();
         let deadline = started + self.timeout(rate);
         let mut failures = Vec::new();
-        let mut tracer = None;
-        let mut attached = false;
-        let mut syscalls = Vec::new();
+        let mut tracing = trace::Tracing::new(trace);
         let mut running: Vec<bool> = vec![true; children.len()];
         while running.iter().any(|r| *r) {
             for ((stage, child, _), alive) in children.iter_mut().zip(&mut running) {
@@ -399,32 +397,18 @@ impl Bench {
                     }
                 }
             }
-            if let Some(plan) = trace {
-                // The workers stream from their start: the span counts from it.
-                let since = started.elapsed();
-                if !attached && since >= plan.span.from {
-                    attached = true;
-                    let targets: Vec<(usize, u32)> = children
-                        .iter()
-                        .enumerate()
-                        .map(|(i, (_, c, _))| (i, c.id()))
-                        .collect();
-                    match trace::Tracer::attach(&targets, plan.dir) {
-                        Ok(t) => tracer = Some(t),
-                        Err(e) => failures.push(e),
-                    }
-                } else if since >= plan.span.to
-                    && let Some(t) = tracer.take()
-                {
-                    syscalls = t.detach(plan.rate_hz);
-                }
-            }
+            // The workers stream from their start: the span counts from it.
+            let workers = || {
+                children
+                    .iter()
+                    .enumerate()
+                    .map(|(i, (_, c, _))| (i, c.id()))
+                    .collect()
+            };
+            tracing.step(started.elapsed(), workers, &mut failures);
             std::thread::sleep(Duration::from_millis(10));
         }
-        if let (Some(t), Some(plan)) = (tracer.take(), trace) {
-            failures.push("the stream ended before the trace span".to_owned());
-            syscalls = t.detach(plan.rate_hz);
-        }
+        let syscalls = tracing.finish(&mut failures);
         let mut reports = Vec::new();
         for (stage, _, path) in &children {
             match std::fs::read_to_string(path)

@@ -102,6 +102,68 @@ impl Tracer {
     }
 }
 
+/// A traced run's strace over the middle of its stream: attached once the
+/// stream is `span.from` old, detached at `span.to` (or when it ends).
+pub struct Tracing<'a> {
+    plan: Option<Plan<'a>>,
+    tracer: Option<Tracer>,
+    /// System calls per IMU sample, by the caller's key, once detached.
+    counts: Vec<(usize, Option<f64>)>,
+    done: bool,
+}
+
+impl<'a> Tracing<'a> {
+    /// Traces as `plan` says (None: an untraced run, nothing happens).
+    pub fn new(plan: Option<Plan<'a>>) -> Self {
+        Self {
+            plan,
+            tracer: None,
+            counts: Vec::new(),
+            done: plan.is_none(),
+        }
+    }
+
+    /// Attaches or detaches, the stream being `since` old; `targets` gives
+    /// the `(key, pid)` of each process to trace, when it is time.
+    pub fn step(
+        &mut self,
+        since: Duration,
+        targets: impl FnOnce() -> Vec<(usize, u32)>,
+        notes: &mut Vec<String>,
+    ) {
+        let Some(plan) = self.plan.filter(|_| !self.done) else {
+            return;
+        };
+        if self.tracer.is_none() && since >= plan.span.from {
+            match Tracer::attach(&targets(), plan.dir) {
+                Ok(t) => self.tracer = Some(t),
+                Err(e) => {
+                    notes.push(e);
+                    self.done = true;
+                }
+            }
+        } else if self.tracer.is_some() && since >= plan.span.to {
+            self.detach();
+        }
+    }
+
+    fn detach(&mut self) {
+        if let (Some(tracer), Some(plan)) = (self.tracer.take(), self.plan) {
+            self.counts = tracer.detach(plan.rate_hz);
+        }
+        self.done = true;
+    }
+
+    /// System calls per IMU sample by key (empty when nothing was traced).
+    pub fn finish(mut self, notes: &mut Vec<String>) -> Vec<(usize, Option<f64>)> {
+        if self.plan.is_some() && !self.done {
+            notes.push("the stream ended before the trace span was over".to_owned());
+        }
+        self.detach();
+        self.counts
+    }
+}
+
 /// The `calls` column of the `total` line of an `strace -c` summary.
 fn total_calls(summary: &str) -> Option<u64> {
     let line = summary
