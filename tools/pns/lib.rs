@@ -161,6 +161,7 @@ fn run(args: &RunArgs) -> Result<i32, CliError> {
         .map_err(CliError::from)?
     } else {
         apply_rt("supervisor", &system.loaded.config)?;
+        pns_ipc::catch_termination();
         let outcome = launch::supervise(&system, args, &source, delivery, &out)?;
         if let Some(failure) = &outcome.failure {
             tracing::error!("{failure}");
@@ -294,6 +295,7 @@ fn apply_rt(process: &str, config: &pns_config::PnsConfig) -> Result<(), CliErro
 
 /// `pns service`: one pipeline process.
 pub(crate) fn service(args: &ServiceArgs) -> Result<i32, CliError> {
+    pns_ipc::catch_termination();
     // A pipeline process never outlives its supervisor.
     if args.supervised {
         let _ = nix::sys::prctl::set_pdeathsig(nix::sys::signal::Signal::SIGTERM);

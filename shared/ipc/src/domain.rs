@@ -4,13 +4,16 @@
 use crate::IpcError;
 use crate::ports::TopicService;
 use crate::topics::{Delivery, EVENT_PUBLISHER_DIED, service_settings, wakes_a_stage};
+use crate::trust;
 use crate::wakeup::{WakeupMode, semaphore_name};
 use iceoryx2::config::Config;
 use iceoryx2::node::{Node, NodeBuilder};
 use iceoryx2::prelude::{EventId, FileName, NodeName, SemanticString, ServiceName};
 use iceoryx2::service::Service;
 use pns_msgs::Message;
-use std::path::Path;
+use std::os::unix::ffi::OsStrExt;
+use std::os::unix::fs::OpenOptionsExt;
+use std::path::{Path, PathBuf};
 use std::time::Duration;
 
 /// The project's iceoryx2 configuration, compiled in; used when no file is given.
@@ -44,6 +47,40 @@ pub fn load_iceoryx2_config(path: Option<&Path>, domain: Option<&str>) -> Result
         })?;
     }
     Ok(config)
+}
+
+/// Makes `config` iceoryx2's process-wide configuration, once per process.
+///
+/// iceoryx2 falls back on its global configuration where it has no other:
+/// removing a dead node whose details are gone (a process killed while its
+/// node was being created) it looks in the default domain, so such a node
+/// of any other domain is never removed, and the lookup warns "No config
+/// file was loaded". iceoryx2 0.10 sets its global configuration only from
+/// a file: a private one, removed at once.
+fn adopt_as_global(config: &Config) {
+    static ONCE: std::sync::Once = std::sync::Once::new();
+    ONCE.call_once(|| {
+        let Ok(text) = toml::to_string(config) else {
+            return;
+        };
+        let path = std::env::temp_dir().join(format!(
+            "pns-iceoryx2-{}-{}.toml",
+            std::process::id(),
+            crate::clock::monotonic_ns()
+        ));
+        let written = std::fs::OpenOptions::new()
+            .write(true)
+            .create_new(true)
+            .mode(0o600)
+            .open(&path)
+            .and_then(|mut f| std::io::Write::write_all(&mut f, text.as_bytes()));
+        if written.is_ok()
+            && let Ok(file) = iceoryx2::prelude::FilePath::new(path.as_os_str().as_bytes())
+        {
+            let _ = Config::setup_global_config_from_file(&file);
+        }
+        let _ = std::fs::remove_file(&path);
+    });
 }
 
 /// What every process of one running system agrees on.
@@ -130,20 +167,54 @@ impl Domain {
         format!("{}{}", self.prefix, topic.name())
     }
 
-    /// Creates a node named `name` in this domain.
+    /// iceoryx2's root directory (node registry, service descriptions).
+    pub fn root(&self) -> PathBuf {
+        PathBuf::from(std::ffi::OsStr::from_bytes(
+            self.config.global.root_path().as_bytes(),
+        ))
+    }
+
+    /// Creates a node named `name` in this domain, once the files it
+    /// depends on are found trustworthy ([`crate::trust`]).
     pub fn node<S: Service>(&self, name: &str) -> Result<Node<S>, IpcError> {
         let node_name = NodeName::new(name).map_err(|e| IpcError::Node {
             name: name.to_owned(),
             reason: format!("invalid node name ({e:?})"),
         })?;
-        NodeBuilder::new()
+        trust::check_root(&self.root())?;
+        adopt_as_global(&self.config);
+        let file_prefix = self.file_prefix();
+        let suffix = self.config.global.node.global_mgmt_suffix.to_string();
+        let counter = trust::check_node_counter(&file_prefix, &suffix)?;
+        let node = NodeBuilder::new()
             .name(&node_name)
             .config(&self.config)
             .create::<S>()
             .map_err(|e| IpcError::Node {
                 name: name.to_owned(),
-                reason: format!("{e:?}"),
-            })
+                reason: match &counter {
+                    Some(path) => format!(
+                        "{e:?} (if no PNS system runs in the domain \"{file_prefix}\", \
+                         its node counter {} may have been changed: remove it)",
+                        path.display()
+                    ),
+                    None => format!("{e:?}"),
+                },
+            })?;
+        if let Some(path) = counter.or_else(|| {
+            trust::check_node_counter(&file_prefix, &suffix)
+                .ok()
+                .flatten()
+        }) {
+            trust::tighten_node_counter(&path);
+        }
+        Ok(node)
+    }
+
+    /// Claims this domain's service prefix for one system: `Ok(None)` when
+    /// another live process holds it ([`trust::claim`]).
+    pub fn claim_prefix(&self) -> Result<Option<trust::PrefixClaim>, IpcError> {
+        trust::claim(&self.root(), &self.file_prefix(), &self.prefix)
     }
 
     fn names<M: Message>(&self) -> Result<(String, ServiceName), IpcError> {

@@ -14,6 +14,7 @@ mod link;
 mod ports;
 pub mod telemetry;
 pub mod topics;
+pub mod trust;
 pub mod wakeup;
 
 pub use domain::{Domain, EMBEDDED_ICEORYX2_CONFIG, load_iceoryx2_config};
@@ -106,6 +107,15 @@ pub use iceoryx2::prelude::{
 };
 pub use iceoryx2::service::Service;
 pub use iceoryx2::waitset::WaitSetRunResult;
+
+/// From now on SIGINT and SIGTERM are recorded as termination requests
+/// (iceoryx2's handler) instead of ending the process at once. A pipeline
+/// process calls it first thing: a stop that comes while it is still
+/// creating its node then ends it cleanly at its next wait, instead of
+/// leaving a half-made node that nothing removes.
+pub fn catch_termination() {
+    let _ = iceoryx2_bb_posix::signal::SignalHandler::termination_requested();
+}
 
 /// Waits on `waitset` up to `timeout` (handling nothing: callers drain
 /// their ports afterwards); false when a termination request (SIGINT,
@@ -234,4 +244,12 @@ pub enum IpcError {
     /// A WaitSet operation failed.
     #[error("waitset: {0}")]
     WaitSet(String),
+    /// An iceoryx2 file or folder PNS will not trust ([`trust`]).
+    #[error("{}: {reason}", .path.display())]
+    Untrusted {
+        /// The file or folder.
+        path: std::path::PathBuf,
+        /// What is wrong with it, and what to do.
+        reason: String,
+    },
 }

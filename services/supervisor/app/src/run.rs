@@ -53,7 +53,7 @@ pub enum RunError {
     /// Another system runs under the same service prefix: its stages would
     /// read our samples and ours theirs.
     #[error(
-        "another PNS system is running under the service prefix \"{prefix}\" (its supervisor node is alive); stop it or choose another --prefix"
+        "another PNS system is running under the service prefix \"{prefix}\" (it holds the prefix lock); stop it or choose another --prefix"
     )]
     PrefixInUse {
         /// The prefix.
@@ -508,11 +508,13 @@ where
 {
     let wall = Instant::now();
     let node_name = format!("{}supervisor", domain.prefix());
-    if node_registered::<S>(domain, &node_name, true) {
+    // Taken before anything is created and held to the end: of two
+    // systems started at the same moment on one prefix, one is refused.
+    let Some(_claim) = domain.claim_prefix()? else {
         return Err(RunError::PrefixInUse {
             prefix: domain.prefix().to_owned(),
         });
-    }
+    };
     let node = domain.node::<S>(&node_name)?;
     let services = Services::open(domain, &node)?;
     // The stages' wake-up semaphores live as long as the run: a stage that
