@@ -362,7 +362,7 @@ impl Supervisor<'_> {
     /// not our child, or whose exit we have not seen yet).
     fn node_is_dead<S: Service>(&self, domain: &Domain, p: u32) -> bool {
         let name = format!("{}{}", self.node_prefix, process::name(p));
-        node_registered::<S>(domain, &name, false)
+        node_registered_dead::<S>(domain, &name)
     }
 
     fn thresholds(&self) -> Thresholds {
@@ -477,14 +477,12 @@ impl Supervisor<'_> {
     }
 }
 
-/// Whether a node of this name is registered alive (`alive`) or dead in
-/// the domain.
-fn node_registered<S: Service>(domain: &Domain, name: &str, alive: bool) -> bool {
+/// Whether a node of this name is registered dead in the domain.
+fn node_registered_dead<S: Service>(domain: &Domain, name: &str) -> bool {
     let mut found = false;
     let _ = Node::<S>::list(domain.config(), |state| {
         let view = match &state {
-            NodeState::Alive(view) if alive => view.details().as_ref(),
-            NodeState::Dead(view) if !alive => view.details().as_ref(),
+            NodeState::Dead(view) => view.details().as_ref(),
             _ => None,
         };
         if view.is_some_and(|d| d.name().as_str() == name) {
