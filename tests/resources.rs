@@ -232,7 +232,8 @@ fn node_counter(domain: &str) -> PathBuf {
 fn iceoryx2_files_another_user_could_have_changed_are_refused_at_once() {
     let p = Private::new("untrusted");
     let sim = p.sandbox.path("sim");
-    p.sandbox.sim(&["--scenario", "stadium", "--duration", "10"], &sim);
+    p.sandbox
+        .sim(&["--scenario", "stadium", "--duration", "10"], &sim);
     let input = sim.join("input.csv");
     let replay = |tag: &str| {
         p.run(

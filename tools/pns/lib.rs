@@ -177,11 +177,32 @@ fn run(args: &RunArgs) -> Result<i32, CliError> {
         outcome.summary
     };
     report(&summary, &out);
+    nothing_usable(&source, &summary)?;
     if args.plot {
         let written = tools::plot::plot_dir(&out, None)?;
         eprintln!("pns: plots {}", written.join(", "));
     }
     Ok(0)
+}
+
+/// A recording of which not one sample could be used is bad input: the
+/// run wrote its (empty) outputs, and says so with exit status 2.
+fn nothing_usable(source: &SourceSpec, summary: &pns_formats::Summary) -> Result<(), CliError> {
+    let (SourceSpec::Replay { path } | SourceSpec::Recording { path }) = source else {
+        return Ok(());
+    };
+    if summary.samples_in > 0 {
+        return Ok(());
+    }
+    let first = summary
+        .rejected_rows
+        .first()
+        .map_or_else(String::new, |row| format!(" (the first: {row})"));
+    Err(CliError(format!(
+        "{}: nothing usable: no sample read, {} rows rejected{first}",
+        path.display(),
+        summary.rows_rejected
+    )))
 }
 
 fn report(summary: &pns_formats::Summary, out: &Path) {
