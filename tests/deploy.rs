@@ -131,10 +131,29 @@ fn deploy_the_install_script_is_idempotent_and_keeps_edited_configuration() {
         unit.contains("ExecStart=/opt/pns/bin/pns run --source live"),
         "{unit}"
     );
+    // The project's iceoryx2 configuration, but the unit's own root
+    // directory and domain; the same for PNS and for `iox2`.
+    let shipped = std::fs::read_to_string(repo().join("config/iceoryx2.toml")).unwrap();
+    let iceoryx2 = std::fs::read_to_string(stage.join("etc/iceoryx2/iceoryx2.toml")).unwrap();
     assert_eq!(
-        std::fs::read(stage.join("etc/iceoryx2/iceoryx2.toml")).unwrap(),
-        std::fs::read(repo().join("config/iceoryx2.toml")).unwrap()
+        iceoryx2,
+        std::fs::read_to_string(stage.join("etc/pns/iceoryx2.toml")).unwrap()
     );
+    let config = pns_ipc::load_iceoryx2_config(Some(&stage.join("etc/pns/iceoryx2.toml")), None)
+        .unwrap();
+    assert_eq!(config.global.root_path().to_string(), "/run/pns/iceoryx2/");
+    assert_eq!(config.global.prefix.to_string(), "pns_");
+    let changed: Vec<&str> = iceoryx2
+        .lines()
+        .zip(shipped.lines())
+        .filter(|(a, b)| a != b)
+        .map(|(a, _)| a)
+        .collect();
+    assert_eq!(
+        changed,
+        ["root-path = \"/run/pns/iceoryx2/\"", "prefix = \"pns_\""]
+    );
+    assert!(unit.contains("RuntimeDirectoryMode=0700"), "{unit}");
     // The installed configuration loads, with its iceoryx2 file beside it.
     let out = Command::new(stage.join("opt/pns/bin/pns"))
         .args(["config", "--config"])

@@ -103,9 +103,13 @@ install_file "$binary" "$prefix/bin/pns" 0755
 install_file "$repo/README.md" "$prefix/share/doc/pns/README.md" 0644
 install_config "$repo/config/wearable.toml" /etc/pns/wearable.toml
 install_config "$repo/config/pns.toml" /etc/pns/pns.toml
-install_config "$repo/config/iceoryx2.toml" /etc/pns/iceoryx2.toml
+# On the unit iceoryx2's files are the pns user's alone: its own root
+# directory (under the unit's RuntimeDirectory, 0700) and its own domain.
+sed -e 's#^root-path = .*#root-path = "/run/pns/iceoryx2/"#' \
+    -e 's#^prefix = .*#prefix = "pns_"#' "$repo/config/iceoryx2.toml" > "$tmp/iceoryx2.toml"
+install_config "$tmp/iceoryx2.toml" /etc/pns/iceoryx2.toml
 # Where iox2 (and every iceoryx2 program without a config of its own) looks.
-install_config "$repo/config/iceoryx2.toml" /etc/iceoryx2/iceoryx2.toml
+install_config "$tmp/iceoryx2.toml" /etc/iceoryx2/iceoryx2.toml
 install_file "$tmp/pns.service" /etc/systemd/system/pns.service 0644
 install_file "$repo/config/udev/90-pns-iio.rules" /etc/udev/rules.d/90-pns-iio.rules 0644
 
