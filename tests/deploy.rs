@@ -139,8 +139,8 @@ fn deploy_the_install_script_is_idempotent_and_keeps_edited_configuration() {
         iceoryx2,
         std::fs::read_to_string(stage.join("etc/pns/iceoryx2.toml")).unwrap()
     );
-    let config = pns_ipc::load_iceoryx2_config(Some(&stage.join("etc/pns/iceoryx2.toml")), None)
-        .unwrap();
+    let config =
+        pns_ipc::load_iceoryx2_config(Some(&stage.join("etc/pns/iceoryx2.toml")), None).unwrap();
     assert_eq!(config.global.root_path().to_string(), "/run/pns/iceoryx2/");
     assert_eq!(config.global.prefix.to_string(), "pns_");
     let changed: Vec<&str> = iceoryx2
