@@ -13,26 +13,52 @@
 //!               name length u8, name, type-name length u8, type name
 //! record        topic id u16 | reserved u16 (0) | payload length u32 |
 //!               receive time u64 (recorder's CLOCK_MONOTONIC, ns) |
-//!               CRC-32 of the payload u32 | reserved u32 (0) | payload
+//!               CRC-32 u32 | reserved u32 (0) | payload
 //! ```
+//!
+//! Version 2 (written since) takes the CRC-32 over the record's first 16
+//! bytes (topic id, reserved, length, receive time) and then the payload;
+//! version 1 took it over the payload alone, so a damaged receive time went
+//! unseen. Both are read.
 //!
 //! The magic's high-bit first byte and trailing newline catch text-mode
 //! mangling; the per-record length (always the topic's declared size, at
-//! most [`MAX_PAYLOAD`]) and CRC catch corruption. Every error names the
-//! file, the record number and its byte offset.
+//! most [`MAX_PAYLOAD`]) and CRC catch corruption. One recorder writes
+//! every record in the order it received them, stamped with a monotonic
+//! clock, so receive times never go backwards: a record whose time does,
+//! and a second file header where a record should start (two recordings
+//! joined, `cat a.pnsrec b.pnsrec`), refuse the file like a corrupt
+//! record. Every error names the file, the record number and its byte
+//! offset.
 
 use pns_msgs::{Message, Topic};
 use std::io::{Read, Write};
 
 /// First bytes of every recording.
 pub const MAGIC: [u8; 8] = *b"\x89PNSREC\n";
-/// The format version this build writes and reads.
-pub const FORMAT_VERSION: u32 = 1;
+/// The format version this build writes.
+pub const FORMAT_VERSION: u32 = 2;
+/// The oldest format version this build still reads (its CRC leaves the
+/// record header out).
+pub const OLDEST_READ_VERSION: u32 = 1;
 /// Largest payload a record may carry, bytes (every PNS sample is far smaller).
 pub const MAX_PAYLOAD: usize = 64 * 1024;
 /// File extension of recordings.
 pub const EXTENSION: &str = "pnsrec";
 const RECORD_HEADER: usize = 24;
+/// The record-header bytes that version 2's CRC covers (all but the CRC
+/// and the reserved word after it).
+const CRC_COVERED_HEADER: usize = 16;
+
+/// The CRC of one record as `version` computes it.
+fn record_crc(version: u32, head: &[u8], payload: &[u8]) -> u32 {
+    let mut hasher = crc32fast::Hasher::new();
+    if version >= 2 {
+        hasher.update(head.get(..CRC_COVERED_HEADER).unwrap_or(head));
+    }
+    hasher.update(payload);
+    hasher.finalize()
+}
 
 /// True when `bytes` (the start of a file) begin with the recording magic.
 pub fn has_magic(bytes: &[u8]) -> bool {
@@ -163,7 +189,7 @@ pub enum PnsrecError {
     },
     /// Written by a newer format.
     #[error(
-        "{origin}: .pnsrec format version {version}; this build reads version {FORMAT_VERSION}"
+        "{origin}: .pnsrec format version {version}; this build reads versions {OLDEST_READ_VERSION} to {FORMAT_VERSION}"
     )]
     UnsupportedVersion {
         /// The file.
@@ -209,6 +235,37 @@ pub enum PnsrecError {
         /// What is wrong.
         reason: String,
     },
+    /// A record's receive time is before the previous record's: one
+    /// recorder stamps them in order with a monotonic clock, so the file
+    /// was put together from pieces or damaged.
+    #[error(
+        "{origin}: record {record} at byte {offset}: receive time {recv_ns} ns goes backwards (the record before it has {previous_ns} ns): not one recording in order (two joined?), refusing it"
+    )]
+    TimeBackwards {
+        /// The file.
+        origin: String,
+        /// Record number, from 0.
+        record: u64,
+        /// Byte offset of the record.
+        offset: u64,
+        /// Its receive time, ns.
+        recv_ns: u64,
+        /// The previous record's, ns.
+        previous_ns: u64,
+    },
+    /// A file header where a record should start: two recordings joined
+    /// into one file.
+    #[error(
+        "{origin}: a second .pnsrec file header at byte {offset}, where record {record} should start: two recordings joined into one file (cat a.pnsrec b.pnsrec?); replay each on its own"
+    )]
+    SecondHeader {
+        /// The file.
+        origin: String,
+        /// Record number, from 0, the header stands in for.
+        record: u64,
+        /// Byte offset of the second header.
+        offset: u64,
+    },
     /// Reading or writing failed.
     #[error("{origin}: {source}")]
     Io {
@@ -224,6 +281,7 @@ pub struct Writer<W: Write> {
     out: W,
     sizes: Vec<(u16, u32)>,
     records: u64,
+    last_recv_ns: u64,
 }
 
 impl<W: Write> Writer<W> {
@@ -257,11 +315,13 @@ impl<W: Write> Writer<W> {
             out,
             sizes: entries.iter().map(|e| (e.id, e.size)).collect(),
             records: 0,
+            last_recv_ns: 0,
         })
     }
 
     /// Appends one record with raw payload bytes (their length must be
-    /// the topic's declared size).
+    /// the topic's declared size; `recv_ns` never before the previous
+    /// record's, or the readers would refuse the file).
     pub fn write_raw(
         &mut self,
         topic_id: u16,
@@ -278,15 +338,26 @@ impl<W: Write> Writer<W> {
                 ),
             ));
         }
+        if recv_ns < self.last_recv_ns {
+            return Err(std::io::Error::new(
+                std::io::ErrorKind::InvalidInput,
+                format!(
+                    "record {}: receive time {recv_ns} ns is before the previous record's {} ns",
+                    self.records, self.last_recv_ns
+                ),
+            ));
+        }
         let len = u32::try_from(payload.len()).unwrap_or(u32::MAX);
         let mut head = [0u8; RECORD_HEADER];
         head[0..2].copy_from_slice(&topic_id.to_le_bytes());
         head[4..8].copy_from_slice(&len.to_le_bytes());
         head[8..16].copy_from_slice(&recv_ns.to_le_bytes());
-        head[16..20].copy_from_slice(&crc32fast::hash(payload).to_le_bytes());
+        let crc = record_crc(FORMAT_VERSION, &head, payload);
+        head[16..20].copy_from_slice(&crc.to_le_bytes());
         self.out.write_all(&head)?;
         self.out.write_all(payload)?;
         self.records += 1;
+        self.last_recv_ns = recv_ns;
         Ok(())
     }
 
@@ -342,6 +413,7 @@ pub struct Reader<R: Read> {
     header: RecordingHeader,
     offset: u64,
     record: u64,
+    last_recv_ns: u64,
     buffer: Vec<u8>,
 }
 
@@ -435,7 +507,7 @@ impl<R: Read> Reader<R> {
         }
         c.offset = MAGIC.len() as u64;
         let version = u32::from_le_bytes(c.bytes::<4>("format version")?);
-        if version != FORMAT_VERSION {
+        if !(OLDEST_READ_VERSION..=FORMAT_VERSION).contains(&version) {
             return Err(PnsrecError::UnsupportedVersion {
                 origin: origin.to_owned(),
                 version,
@@ -491,6 +563,7 @@ impl<R: Read> Reader<R> {
             },
             offset,
             record: 0,
+            last_recv_ns: 0,
             buffer: Vec::with_capacity(512),
         })
     }
@@ -516,6 +589,13 @@ impl<R: Read> Reader<R> {
         let got = read_full(&mut self.input, &mut head).map_err(io)?;
         if got == 0 {
             return Ok(None);
+        }
+        if got >= MAGIC.len() && has_magic(&head) {
+            return Err(PnsrecError::SecondHeader {
+                origin: self.origin.clone(),
+                record,
+                offset,
+            });
         }
         let truncated = |needed: usize, got: usize| PnsrecError::Truncated {
             origin: self.origin.clone(),
@@ -560,12 +640,27 @@ impl<R: Read> Reader<R> {
         if got < len {
             return Err(truncated(RECORD_HEADER + len, RECORD_HEADER + got));
         }
-        if crc32fast::hash(&self.buffer) != crc {
+        if record_crc(self.header.version, &head, &self.buffer) != crc {
+            let what = if self.header.version >= 2 {
+                "record"
+            } else {
+                "payload"
+            };
             return Err(corrupt(format!(
-                "topic {} payload fails its CRC",
+                "topic {} {what} fails its CRC",
                 entry.name
             )));
         }
+        if recv_ns < self.last_recv_ns {
+            return Err(PnsrecError::TimeBackwards {
+                origin: self.origin.clone(),
+                record,
+                offset,
+                recv_ns,
+                previous_ns: self.last_recv_ns,
+            });
+        }
+        self.last_recv_ns = recv_ns;
         self.offset += (RECORD_HEADER + len) as u64;
         self.record += 1;
         Ok(Some(RecordRef {
@@ -603,9 +698,9 @@ mod tests {
     fn recording(samples: u64) -> Vec<u8> {
         let mut w = Writer::new(Vec::new()).unwrap();
         for i in 0..samples {
-            w.write(100 + i, &imu(i)).unwrap();
+            w.write(100 + 2 * i, &imu(i)).unwrap();
             w.write(
-                200 + i,
+                101 + 2 * i,
                 &Nav {
                     east_m: i as f64,
                     ..Nav::default()
@@ -641,7 +736,7 @@ mod tests {
                 let want = imu(seen);
                 // NaN != NaN: compare the bytes.
                 assert_eq!(bytemuck::bytes_of(&got), bytemuck::bytes_of(&want));
-                assert_eq!(rec.recv_ns, 100 + seen);
+                assert_eq!(rec.recv_ns, 100 + 2 * seen);
                 seen += 1;
             }
         }
@@ -661,9 +756,13 @@ mod tests {
     #[test]
     fn a_newer_format_version_is_refused() {
         let mut bytes = recording(1);
-        bytes[8] = 2;
+        bytes[8] = 3;
         let err = Reader::new(bytes.as_slice(), "t.pnsrec").err().unwrap();
-        assert!(err.to_string().contains("version 2"), "{err}");
+        assert!(
+            err.to_string()
+                .contains("format version 3; this build reads versions 1 to 2"),
+            "{err}"
+        );
     }
 
     #[test]
@@ -739,7 +838,7 @@ mod tests {
         let err = read_all(&flipped).unwrap_err();
         assert_eq!(
             err.to_string(),
-            format!("t.pnsrec: corrupt record 1 at byte {second}: topic nav payload fails its CRC")
+            format!("t.pnsrec: corrupt record 1 at byte {second}: topic nav record fails its CRC")
         );
         // An unknown topic id.
         let mut unknown = bytes.clone();
@@ -752,6 +851,125 @@ mod tests {
         let err = read_all(&long).unwrap_err();
         let declared = format!("the header declares {}", size_of::<Nav>());
         assert!(err.to_string().contains(&declared), "{err}");
+    }
+
+    /// Byte offsets of the records of `recording(n)`.
+    fn record_starts(bytes: &[u8]) -> Vec<usize> {
+        let mut r = Reader::new(bytes, "t").unwrap();
+        let mut starts = Vec::new();
+        while let Some(rec) = r.next_record().unwrap() {
+            starts.push(rec.offset as usize);
+        }
+        starts
+    }
+
+    /// Rewrites the receive time of the record at `at` and its version-2 CRC.
+    fn restamp(bytes: &mut [u8], at: usize, recv_ns: u64) {
+        bytes[at + 8..at + 16].copy_from_slice(&recv_ns.to_le_bytes());
+        let len = u32::from_le_bytes(bytes[at + 4..at + 8].try_into().unwrap()) as usize;
+        let payload = bytes[at + 24..at + 24 + len].to_vec();
+        let crc = record_crc(2, &bytes[at..at + 24], &payload);
+        bytes[at + 16..at + 20].copy_from_slice(&crc.to_le_bytes());
+    }
+
+    /// The same recording as version 1 wrote it (CRC of the payload alone).
+    fn as_version_1(bytes: &[u8]) -> Vec<u8> {
+        let starts = record_starts(bytes);
+        let mut v1 = bytes.to_vec();
+        v1[8..12].copy_from_slice(&1u32.to_le_bytes());
+        for at in starts {
+            let len = u32::from_le_bytes(v1[at + 4..at + 8].try_into().unwrap()) as usize;
+            let crc = crc32fast::hash(&v1[at + 24..at + 24 + len]);
+            v1[at + 16..at + 20].copy_from_slice(&crc.to_le_bytes());
+        }
+        v1
+    }
+
+    #[test]
+    fn a_damaged_receive_time_fails_the_crc() {
+        let mut bytes = recording(2);
+        let second = record_starts(&bytes)[1];
+        bytes[second + 10] ^= 0x01;
+        let err = read_all(&bytes).unwrap_err();
+        assert_eq!(
+            err.to_string(),
+            format!("t.pnsrec: corrupt record 1 at byte {second}: topic nav record fails its CRC")
+        );
+    }
+
+    #[test]
+    fn a_receive_time_going_backwards_is_refused_with_record_and_offset() {
+        let mut bytes = recording(2);
+        let third = record_starts(&bytes)[2];
+        // Record 1 was received at 101 ns; record 2 now says 50.
+        restamp(&mut bytes, third, 50);
+        let err = read_all(&bytes).unwrap_err();
+        assert!(matches!(err, PnsrecError::TimeBackwards { .. }), "{err}");
+        let text = err.to_string();
+        assert!(
+            text.starts_with(&format!(
+                "t.pnsrec: record 2 at byte {third}: receive time 50 ns goes backwards (the record before it has 101 ns)"
+            )),
+            "{text}"
+        );
+        // The same time twice is in order (two topics drained at one instant).
+        let mut same = recording(2);
+        restamp(&mut same, third, 101);
+        assert_eq!(read_all(&same).unwrap().len(), 4);
+    }
+
+    #[test]
+    fn a_doubled_file_is_refused_at_its_second_header() {
+        let one = recording(2);
+        let doubled = [one.clone(), one.clone()].concat();
+        let err = read_all(&doubled).unwrap_err();
+        assert!(matches!(err, PnsrecError::SecondHeader { .. }), "{err}");
+        assert_eq!(
+            err.to_string(),
+            format!(
+                "t.pnsrec: a second .pnsrec file header at byte {}, where record 4 should start: two recordings joined into one file (cat a.pnsrec b.pnsrec?); replay each on its own",
+                one.len()
+            )
+        );
+        // A version 1 file doubled is refused the same way.
+        let v1 = as_version_1(&one);
+        let err = read_all(&[v1.clone(), v1].concat()).unwrap_err();
+        assert!(matches!(err, PnsrecError::SecondHeader { .. }), "{err}");
+    }
+
+    #[test]
+    fn version_1_files_still_read_and_their_times_are_checked() {
+        let v2 = recording(2);
+        let v1 = as_version_1(&v2);
+        assert_eq!(Reader::new(v1.as_slice(), "t").unwrap().header().version, 1);
+        assert_eq!(read_all(&v1).unwrap(), read_all(&v2).unwrap());
+        // Version 1's CRC leaves the time out, so the time check catches it.
+        let mut back = v1.clone();
+        let third = record_starts(&v1)[2];
+        back[third + 8..third + 16].copy_from_slice(&50u64.to_le_bytes());
+        let err = read_all(&back).unwrap_err();
+        assert!(matches!(err, PnsrecError::TimeBackwards { .. }), "{err}");
+        // A version 2 CRC on a version 1 file is a corrupt record.
+        let mut mixed = v2.clone();
+        mixed[8..12].copy_from_slice(&1u32.to_le_bytes());
+        let err = read_all(&mixed).unwrap_err();
+        assert!(
+            err.to_string().contains("topic imu payload fails its CRC"),
+            "{err}"
+        );
+    }
+
+    #[test]
+    fn the_writer_refuses_a_receive_time_going_backwards() {
+        let mut w = Writer::new(Vec::new()).unwrap();
+        w.write(10, &imu(0)).unwrap();
+        w.write(10, &imu(1)).unwrap();
+        let err = w.write(9, &imu(2)).unwrap_err();
+        assert!(
+            err.to_string()
+                .contains("before the previous record's 10 ns")
+        );
+        assert_eq!(w.records(), 2);
     }
 
     #[test]

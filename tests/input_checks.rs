@@ -1,0 +1,106 @@
+//! Bad input gets a clear refusal or a flag, never a silent wrong answer
+//! (issue 18), through the real `pns` binary: `pns eval` fails a track
+//! that covers too little of the truth; a doubled or time-reversed
+//! `.pnsrec` is refused naming the record and offset; a directory or FIFO
+//! where a recording is expected says what it is; and a run's outputs
+//! (a person's location history) get the modes of `[output]`.
+
+#![allow(
+    clippy::unwrap_used,
+    clippy::expect_used,
+    clippy::panic,
+    clippy::indexing_slicing
+)]
+
+mod common;
+
+use common::*;
+use std::path::Path;
+use std::process::Output;
+use std::time::Duration;
+
+const MINUTE: Duration = Duration::from_secs(60);
+
+fn stderr(out: &Output) -> String {
+    String::from_utf8_lossy(&out.stderr).into_owned()
+}
+
+/// Asserts exit status 2 (bad input) and that stderr says `says`.
+fn assert_refused(out: &Output, says: &str) {
+    assert_eq!(out.status.code(), Some(2), "{out:?}");
+    assert!(
+        stderr(out).contains(says),
+        "stderr lacks {says:?}:\n{}",
+        stderr(out)
+    );
+}
+
+// ---- case 14: .pnsrec receive times and doubled files ----
+
+/// A recording of this build: a session and `n` IMU samples, received
+/// from `recv_from` ns on.
+fn recording(n: u64, recv_from: u64) -> Vec<u8> {
+    let mut w = pns_formats::pnsrec::Writer::new(Vec::new()).unwrap();
+    w.write(
+        recv_from,
+        &pns_msgs::Session {
+            imu_rate_hz: 100.0,
+            ..pns_msgs::Session::default()
+        },
+    )
+    .unwrap();
+    for i in 0..n {
+        let imu = pns_msgs::Imu {
+            header: pns_msgs::Header {
+                seq: i,
+                sensor_time_ns: i * 10_000_000,
+                ..pns_msgs::Header::default()
+            },
+            acc_mps2: [0.0, 0.0, -9.81],
+            mag_ut: [20.0, 0.0, 40.0],
+            ..pns_msgs::Imu::default()
+        };
+        w.write(recv_from + 1 + i, &imu).unwrap();
+    }
+    w.finish().unwrap()
+}
+
+#[test]
+fn a_doubled_or_time_reversed_recording_is_refused_naming_the_record() {
+    let sb = Sandbox::new("pnsrecjoin");
+    let one = recording(50, 1_000);
+    // `cat a.pnsrec a.pnsrec`.
+    let doubled = sb.path("doubled.pnsrec");
+    std::fs::write(&doubled, [one.clone(), one.clone()].concat()).unwrap();
+    // A second recording's records (received earlier) after the first's,
+    // without its header: every CRC is right, the times go backwards.
+    let header_len = recording(0, 0).len() - (24 + size_of::<pns_msgs::Session>());
+    let earlier = recording(50, 10);
+    let spliced = sb.path("spliced.pnsrec");
+    std::fs::write(&spliced, [&one[..], &earlier[header_len..]].concat()).unwrap();
+    for (file, expect) in [
+        (
+            &doubled,
+            format!(
+                "doubled.pnsrec: a second .pnsrec file header at byte {}, where record 51 should start",
+                one.len()
+            ),
+        ),
+        (
+            &spliced,
+            format!(
+                "spliced.pnsrec: record 51 at byte {}: receive time 10 ns goes backwards (the record before it has 1050 ns)",
+                one.len()
+            ),
+        ),
+    ] {
+        let out = sb.replay(file, &sb.path("o"), &["--in-process"], MINUTE);
+        assert_refused(&out, &expect);
+        let export = sb.run_out(&["export", arg(file)], &sb.path("x.csv"), MINUTE);
+        assert_refused(&export, &expect);
+    }
+    // The recording alone replays.
+    let alone = sb.path("alone.pnsrec");
+    std::fs::write(&alone, &one).unwrap();
+    assert_success(&sb.replay(&alone, &sb.path("ok"), &["--in-process"], MINUTE));
+}
