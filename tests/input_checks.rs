@@ -35,6 +35,85 @@ fn assert_refused(out: &Output, says: &str) {
     );
 }
 
+// ---- case 10: pns eval and coverage ----
+
+/// `pns eval --truth DIR --track FILE --json`: exit status and JSON.
+fn eval(sb: &Sandbox, truth: &Path, track: &Path) -> (Output, serde_json::Value) {
+    let out = sb.run(
+        &[
+            "eval",
+            "--truth",
+            arg(truth),
+            "--track",
+            arg(track),
+            "--json",
+        ],
+        MINUTE,
+    );
+    let json = serde_json::from_slice(&out.stdout).unwrap_or(serde_json::Value::Null);
+    (out, json)
+}
+
+#[test]
+fn eval_fails_a_truncated_or_one_row_track_and_passes_the_whole_one() {
+    let sb = Sandbox::new("evalcover");
+    let dir = sb.path("walk");
+    sb.sim(&["--scenario", "stadium", "--duration", "120"], &dir);
+    let run = run_args("sim:stadium", "120", "max");
+    assert_success(&sb.run_out(&[&run[..], &["--in-process"]].concat(), &dir, MINUTE));
+    let track = dir.join("track.csv");
+    let lines: Vec<String> = std::fs::read_to_string(&track)
+        .unwrap()
+        .lines()
+        .map(str::to_owned)
+        .collect();
+    assert!(lines.len() > 100, "{} rows", lines.len());
+
+    let (out, whole) = eval(&sb, &dir, &track);
+    assert_success(&out);
+    assert_eq!(whole["failed"], false, "{whole}");
+    assert!(
+        whole["coverage"]["time_span"].as_f64().unwrap() > 0.97,
+        "{whole}"
+    );
+    assert!(
+        whole["coverage"]["steps_covered"].as_f64().unwrap() > 0.97,
+        "{whole}"
+    );
+
+    for (name, rows) in [("cut", 17), ("one", 2)] {
+        let part = sb.path(&format!("{name}.csv"));
+        std::fs::write(&part, lines[..rows].join("\n") + "\n").unwrap();
+        let (out, e) = eval(&sb, &dir, &part);
+        assert_eq!(out.status.code(), Some(1), "{name}: {out:?}");
+        assert_eq!(e["failed"], true, "{name}: {e}");
+        assert!(
+            e["coverage"]["time_span"].as_f64().unwrap() < 0.2,
+            "{name}: {e}"
+        );
+        // The broken track scores better: that is why it must fail.
+        assert!(
+            e["horizontal_p75_m"].as_f64().unwrap() < whole["horizontal_p75_m"].as_f64().unwrap(),
+            "{name}: {e}"
+        );
+        let err = stderr(&out);
+        assert!(
+            err.contains(&format!(
+                "pns eval: FAILED: {}: the track covers",
+                part.display()
+            )) && err.contains("at least 90% is needed"),
+            "{name}: {err}"
+        );
+        // The text report says it too.
+        let text = sb.run(
+            &["eval", "--truth", arg(&dir), "--track", arg(&part)],
+            MINUTE,
+        );
+        assert_eq!(text.status.code(), Some(1));
+        assert!(String::from_utf8_lossy(&text.stdout).contains("FAILED: the track covers"));
+    }
+}
+
 // ---- case 14: .pnsrec receive times and doubled files ----
 
 /// A recording of this build: a session and `n` IMU samples, received

@@ -2,7 +2,9 @@
 //!
 //! - `pns eval --truth DIR --track track.csv [--json]` scores a track
 //!   against the truth in DIR (the formats of `../shared/data` and of
-//!   `pns sim`; see [`pns_datasets::truth_eval`]).
+//!   `pns sim`; see [`pns_datasets::truth_eval`]); a track that covers too
+//!   little of the truth (a truncated run) fails: exit 1, the reasons on
+//!   stderr and in the JSON (`failed`, `failures`, `coverage`).
 //! - `pns eval heading` runs the simulator scenarios through every way of
 //!   making the azimuth — compass only, gyro only and each fused bias
 //!   method — side by side, over many seeds (each its own unit and
@@ -114,8 +116,20 @@ fn against_truth(truth: &Path, track: &Path, json: bool) -> Result<i32, CliError
     } else {
         print!("{}", evaluation.to_text());
     }
+    if evaluation.failed {
+        // The scores are printed, but they are not the walk's: say so where
+        // a script looks (the exit status) and a person reads (stderr).
+        for failure in &evaluation.failures {
+            eprintln!("pns eval: FAILED: {}: {failure}", track.display());
+        }
+        return Ok(EXIT_EVAL_FAILED);
+    }
     Ok(0)
 }
+
+/// Exit status of `pns eval --truth` when the track covers too little of
+/// the truth to be scored (2 stays the usage and input errors').
+pub const EXIT_EVAL_FAILED: i32 = 1;
 
 /// What [`GridArgs`] ask for, resolved.
 pub struct Grid {

@@ -11,7 +11,10 @@ the heading RMS of the unit against motion capture, IPOL the loop closure
 (the walk ends at its start; distance and steps, over the protocol's walk
 and over the whole recording, are shown beside it; the baseline uses the
 same step detector). `--json FILE` also writes every
-evaluation.
+evaluation. The coverage column is the share of the truth's walk the
+track spans (and of its steps, where the truth has them): `pns eval`
+fails a track that covers too little (exit 1, `failed` in its JSON), and
+the row says FAILED instead of comparing its scores.
 """
 
 import argparse
@@ -23,9 +26,9 @@ import sys
 ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
 
-def run(cmd):
+def run(cmd, ok=(0,)):
     done = subprocess.run(cmd, capture_output=True, text=True)
-    if done.returncode != 0:
+    if done.returncode not in ok:
         sys.stderr.write(f"{' '.join(cmd)}: exit {done.returncode}\n{done.stderr}\n")
         raise SystemExit(1)
     return done.stdout
@@ -46,11 +49,22 @@ def evaluate(pns, truth, input_csv, out, config):
     if config:
         cmd += ["--config", config]
     run(cmd)
-    return json.loads(run([pns, "eval", "--truth", truth, "--track", os.path.join(out, "track.csv"), "--json"]))
+    # Exit 1: the track covers too little of the truth; the JSON says why.
+    return json.loads(run([pns, "eval", "--truth", truth, "--track", os.path.join(out, "track.csv"), "--json"],
+                          ok=(0, 1)))
 
 
 def fmt(v, digits=2):
     return "–" if v is None else f"{v:.{digits}f}"
+
+
+def coverage(e):
+    """How much of the truth the track covers, FAILED when too little."""
+    c = e.get("coverage") or {}
+    text = f"{100 * c.get('time_span', 0):.0f} %"
+    if c.get("steps_covered") is not None:
+        text += f", steps {100 * c['steps_covered']:.0f} %"
+    return ("**FAILED** " if e.get("failed") else "") + text
 
 
 def detail(e):
@@ -101,16 +115,20 @@ def main():
                             args.baseline)
             everything.append({"recording": f"{collection}/{name}", "pns": pns, "baseline": base})
             m, b = pns["main_metric"], base["main_metric"]
-            better = m is not None and b is not None and m["value"] < b["value"]
+            # A failed evaluation's scores are not the walk's: no comparison.
+            scored = not pns.get("failed") and not base.get("failed")
+            better = scored and m is not None and b is not None and m["value"] < b["value"]
             total += 1
             wins += better
             unit = m["unit"] if m else ""
             rows.append(
                 f"| {collection}/{name} | {m['name'] if m else '–'} | "
                 f"{fmt(m and m['value'])} {unit} | {fmt(b and b['value'])} {unit} | "
-                f"{'yes' if better else '**no**'} | {detail(pns)} | {detail(base)} |")
-    print("| recording | main metric | PNS | baseline | PNS better | PNS, other | baseline, other |")
-    print("|---|---|---|---|---|---|---|")
+                f"{'yes' if better else '**no**'} | {detail(pns)} | {detail(base)} | "
+                f"{coverage(pns)} | {coverage(base)} |")
+    print("| recording | main metric | PNS | baseline | PNS better | PNS, other | baseline, other "
+          "| PNS coverage | baseline coverage |")
+    print("|---|---|---|---|---|---|---|---|---|")
     for r in rows:
         print(r)
     print()

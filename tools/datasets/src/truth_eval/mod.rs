@@ -13,6 +13,19 @@
 //! Position between two steps: the track is held at a step until the last
 //! second before the next one, then moved linearly, so a walker standing
 //! at a landmark is where the last step put them.
+//!
+//! Coverage. Every score above is of the track where it has rows, so a
+//! track that stops early (a run that broke off, a one-row track) would
+//! score as well as or better than the whole one: its error has had less
+//! time to grow. Each evaluation therefore says how much of the truth the
+//! track covers ([`Coverage`]) and fails — `failed`, and `pns eval` exits
+//! 1 — when the track's steps span less than [`MIN_TIME_COVERAGE`] of the
+//! truth's walk, or (where the truth has steps) fewer than
+//! [`MIN_STEPS_COVERED`] of the truth's steps have a track step within a
+//! second. A good track covers nearly all of both (the first and last
+//! step are at most a step away from the truth's); step-detector misses
+//! and extra steps hardly move either, as a neighbouring step covers a
+//! missed one.
 
 mod truths;
 
@@ -54,6 +67,18 @@ pub struct Track {
 /// Longest time a step takes: the track moves only in this last part of a
 /// gap between two steps, s.
 const STEP_MOVE_S: f64 = 1.0;
+
+/// Least share of the truth's walk that the track's steps (each widened
+/// by [`STEP_MOVE_S`]) must span for its scores to count. 90 %: a whole
+/// track misses at most a step at either end (real recordings: 97-100 %),
+/// while a track cut anywhere past its first tenth is refused.
+pub const MIN_TIME_COVERAGE: f64 = 0.9;
+
+/// Least share of the truth's steps that must have a track step within
+/// [`STEP_MOVE_S`] (truths with steps: the simulator's, IPOL's). Detector
+/// misses leave neighbours that cover the missed step; a gap in the track
+/// (rows lost in the middle, which the time span alone cannot see) does not.
+pub const MIN_STEPS_COVERED: f64 = 0.9;
 
 impl Track {
     /// Reads `track.csv` (columns by name).
@@ -161,6 +186,12 @@ impl Track {
         )
     }
 
+    /// Whether a row lies within `window_s` of `t_s`.
+    fn has_row_near(&self, t_s: f64, window_s: f64) -> bool {
+        let i = self.rows.partition_point(|r| r.t_s < t_s - window_s);
+        self.rows.get(i).is_some_and(|r| r.t_s <= t_s + window_s)
+    }
+
     /// Distance walked and steps taken between two times.
     fn walked(&self, from_s: f64, to_s: f64) -> (f64, u64) {
         let at = |t: f64| {
@@ -172,6 +203,96 @@ impl Track {
         let (d0, s0) = at(from_s);
         let (d1, s1) = at(to_s);
         (d1 - d0, s1.saturating_sub(s0))
+    }
+}
+
+/// How much of the truth a track covers.
+#[derive(Debug, Clone, PartialEq, Serialize, Default)]
+pub struct Coverage {
+    /// Start of the truth's walk the coverage is judged over, s (its first
+    /// step, the protocol's start, the first landmark or capture sample).
+    pub truth_from_s: f64,
+    /// Its end, s.
+    pub truth_to_s: f64,
+    /// First step of the track, s (None: no rows).
+    pub track_from_s: Option<f64>,
+    /// Last step of the track, s.
+    pub track_to_s: Option<f64>,
+    /// Share of the truth's walk spanned by the track's steps, each
+    /// widened by a second (0..1).
+    pub time_span: f64,
+    /// Steps of the truth over its walk (None: the truth has no steps).
+    pub truth_steps: Option<u64>,
+    /// Share of them with a track step within a second (0..1).
+    pub steps_covered: Option<f64>,
+    /// Steps the track counted over the truth's walk, over the truth's.
+    pub steps_counted: Option<f64>,
+}
+
+impl Coverage {
+    /// The coverage of `track` over the truth's walk `from_s..to_s` with
+    /// the truth's step times `steps` (None: the truth has none).
+    fn of(track: &Track, from_s: f64, to_s: f64, steps: Option<&[f64]>) -> Self {
+        let first = track.rows.first().map(|r| r.t_s);
+        let last = track.rows.last().map(|r| r.t_s);
+        let time_span = match (first, last) {
+            (Some(a), Some(b)) if to_s > from_s => {
+                let covered = (b + STEP_MOVE_S).min(to_s) - (a - STEP_MOVE_S).max(from_s);
+                (covered.max(0.0) / (to_s - from_s)).min(1.0)
+            }
+            // A truth of one instant: covered when a step is near it.
+            (Some(_), Some(_)) => f64::from(u8::from(track.has_row_near(from_s, STEP_MOVE_S))),
+            _ => 0.0,
+        };
+        let mut coverage = Self {
+            truth_from_s: from_s,
+            truth_to_s: to_s,
+            track_from_s: first,
+            track_to_s: last,
+            time_span,
+            ..Self::default()
+        };
+        if let Some(steps) = steps {
+            let n = steps.len();
+            coverage.truth_steps = Some(n as u64);
+            if n > 0 {
+                let near = steps
+                    .iter()
+                    .filter(|&&t| track.has_row_near(t, STEP_MOVE_S))
+                    .count();
+                coverage.steps_covered = Some(near as f64 / n as f64);
+                let (_, counted) = track.walked(from_s - STEP_MOVE_S, to_s + STEP_MOVE_S);
+                coverage.steps_counted = Some(counted as f64 / n as f64);
+            }
+        }
+        coverage
+    }
+
+    /// Why the track covers too little of the truth to be scored (empty: it covers enough).
+    pub fn failures(&self) -> Vec<String> {
+        let mut out = Vec::new();
+        let span = format!("{:.1}-{:.1} s", self.truth_from_s, self.truth_to_s);
+        if !(self.time_span >= MIN_TIME_COVERAGE) {
+            let track = match (self.track_from_s, self.track_to_s) {
+                (Some(a), Some(b)) => format!("its steps run {a:.1}-{b:.1} s"),
+                _ => "it has no steps".to_owned(),
+            };
+            out.push(format!(
+                "the track covers {:.0}% of the truth's walk ({span}; {track}), at least {:.0}% is needed",
+                100.0 * self.time_span,
+                100.0 * MIN_TIME_COVERAGE
+            ));
+        }
+        if let (Some(covered), Some(n)) = (self.steps_covered, self.truth_steps)
+            && !(covered >= MIN_STEPS_COVERED)
+        {
+            out.push(format!(
+                "only {:.0}% of the truth's {n} steps ({span}) have a track step within {STEP_MOVE_S:.0} s, at least {:.0}% is needed",
+                100.0 * covered,
+                100.0 * MIN_STEPS_COVERED
+            ));
+        }
+        out
     }
 }
 
@@ -265,6 +386,13 @@ pub struct Evaluation {
     pub main_metric: Option<MainMetric>,
     /// Caveats of this evaluation.
     pub notes: Vec<String>,
+    /// How much of the truth the track covers.
+    pub coverage: Coverage,
+    /// The track covers too little of the truth for its scores to count
+    /// (a truncated or broken run): `pns eval` exits 1.
+    pub failed: bool,
+    /// Why it failed (empty when it did not).
+    pub failures: Vec<String>,
 }
 
 /// Percentile (0..100) of `values`, linear between order statistics.
@@ -443,6 +571,8 @@ pub fn evaluate(dir: &Path, track_path: &Path) -> Result<Evaluation, String> {
     if track.rows.is_empty() {
         ev.notes.push("the track has no steps".to_owned());
     }
+    ev.failures = ev.coverage.failures();
+    ev.failed = !ev.failures.is_empty();
     Ok(ev)
 }
 
@@ -517,8 +647,28 @@ impl Evaluation {
         if let Some(m) = &self.main_metric {
             out += &format!("main metric: {} = {:.2} {}\n", m.name, m.value, m.unit);
         }
+        let c = &self.coverage;
+        out += &format!(
+            "coverage of the truth's walk {:.1}-{:.1} s: time {:.0}%",
+            c.truth_from_s,
+            c.truth_to_s,
+            100.0 * c.time_span
+        );
+        if let (Some(covered), Some(counted), Some(n)) =
+            (c.steps_covered, c.steps_counted, c.truth_steps)
+        {
+            out += &format!(
+                ", steps {:.0}% of {n} covered ({:.0}% counted)",
+                100.0 * covered,
+                100.0 * counted
+            );
+        }
+        out += "\n";
         for note in &self.notes {
             out += &format!("note: {note}\n");
+        }
+        for failure in &self.failures {
+            out += &format!("FAILED: {failure}\n");
         }
         out
     }
@@ -607,6 +757,132 @@ mod tests {
             ev.to_text()
                 .contains("distance over the walk 2.80 m, error +40.0%")
         );
+    }
+
+    /// A simulator truth in a fresh directory: standing 10 s, then 100
+    /// steps east, 0.7 m each, every 0.5 s, then standing until 70 s.
+    fn sim_truth(name: &str) -> std::path::PathBuf {
+        let dir = std::env::temp_dir().join(format!("pns-cover-{name}-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        std::fs::create_dir_all(&dir).unwrap();
+        let mut truth = String::from("t_s,east_m,north_m,heading_deg\n");
+        for k in 0..=700 {
+            let t = k as f64 * 0.1;
+            let east = (((t - 10.0) / 0.5).floor() + 1.0).clamp(0.0, 100.0) * 0.7;
+            truth += &format!("{t:.1},{east:.3},0,90\n");
+        }
+        std::fs::write(dir.join("truth.csv"), truth).unwrap();
+        let mut steps = String::from("t_s,length_m,in_place\n");
+        for i in 0..100 {
+            steps += &format!("{:.1},0.7,false\n", 10.0 + 0.5 * i as f64);
+        }
+        std::fs::write(dir.join("truth-steps.csv"), steps).unwrap();
+        dir
+    }
+
+    /// A track.csv of the truth's steps `keep`, each 0.2 m long (a drift
+    /// that grows with the walk, as dead reckoning's does).
+    fn write_track(dir: &Path, keep: impl Iterator<Item = u64>) -> std::path::PathBuf {
+        let mut text = String::from(
+            "t_s,east_m,north_m,azimuth_deg,sigma_azimuth_deg,sigma_east_m,sigma_north_m,steps,distance_m\n",
+        );
+        for i in keep {
+            let n = i + 1;
+            let east = 0.72 * n as f64;
+            text += &format!(
+                "{:.2},{east:.3},{:.3},90,5,1,1,{n},{east:.3}\n",
+                10.0 + 0.5 * i as f64,
+                0.02 * n as f64
+            );
+        }
+        let path = dir.join("track.csv");
+        std::fs::write(&path, text).unwrap();
+        path
+    }
+
+    #[test]
+    fn a_whole_track_covers_the_truth_and_passes() {
+        let dir = sim_truth("whole");
+        let ev = evaluate(&dir, &write_track(&dir, 0..100)).unwrap();
+        assert!(!ev.failed, "{:?}", ev.failures);
+        assert!(ev.failures.is_empty());
+        assert_eq!(ev.coverage.time_span, 1.0);
+        assert_eq!(ev.coverage.steps_covered, Some(1.0));
+        assert_eq!(ev.coverage.steps_counted, Some(1.0));
+        assert_eq!(ev.coverage.truth_steps, Some(100));
+        assert_eq!(
+            (ev.coverage.truth_from_s, ev.coverage.truth_to_s),
+            (10.0, 59.5)
+        );
+        // A step missed here and there is still covered by its neighbours.
+        let ev = evaluate(&dir, &write_track(&dir, (0..100).filter(|i| i % 10 != 3))).unwrap();
+        assert!(!ev.failed, "{:?}", ev.failures);
+        assert_eq!(ev.coverage.steps_covered, Some(1.0));
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
+    fn a_truncated_track_fails_however_well_it_scores() {
+        let dir = sim_truth("cut");
+        let whole = evaluate(&dir, &write_track(&dir, 0..100)).unwrap();
+        let cut = evaluate(&dir, &write_track(&dir, 0..16)).unwrap();
+        // What the coverage is for: the broken track scores better.
+        assert!(cut.horizontal_p75_m.unwrap() < whole.horizontal_p75_m.unwrap());
+        assert!(cut.failed);
+        assert_eq!(cut.failures.len(), 2, "{:?}", cut.failures);
+        assert!(
+            cut.failures[0].starts_with(
+                "the track covers 17% of the truth's walk (10.0-59.5 s; its steps run 10.0-17.5 s), at least 90% is needed"
+            ),
+            "{:?}",
+            cut.failures
+        );
+        assert!(
+            cut.failures[1].starts_with("only 18% of the truth's 100 steps"),
+            "{:?}",
+            cut.failures
+        );
+        assert!(cut.to_text().contains("FAILED: the track covers 17%"));
+        let json = serde_json::to_value(&cut).unwrap();
+        assert_eq!(json["failed"], true);
+        assert_eq!(json["coverage"]["truth_steps"], 100);
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
+    fn a_one_row_track_and_an_empty_one_fail() {
+        let dir = sim_truth("one");
+        let one = evaluate(&dir, &write_track(&dir, 50..51)).unwrap();
+        assert!(one.failed, "{one:?}");
+        assert!(one.coverage.time_span < 0.05, "{:?}", one.coverage);
+        let none = evaluate(&dir, &write_track(&dir, 0..0)).unwrap();
+        assert!(none.failed);
+        assert!(
+            none.failures[0].contains("it has no steps"),
+            "{:?}",
+            none.failures
+        );
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
+    fn a_track_with_its_middle_lost_fails_on_the_steps() {
+        let dir = sim_truth("gap");
+        // The first and last steps are there: the span is whole, the walk is not.
+        let ev = evaluate(
+            &dir,
+            &write_track(&dir, (0..100).filter(|i| !(20..60).contains(i))),
+        )
+        .unwrap();
+        assert_eq!(ev.coverage.time_span, 1.0);
+        assert!(ev.failed);
+        assert_eq!(ev.failures.len(), 1, "{:?}", ev.failures);
+        assert!(
+            ev.failures[0].starts_with("only 64% of the truth's 100 steps"),
+            "{:?}",
+            ev.failures
+        );
+        std::fs::remove_dir_all(&dir).unwrap();
     }
 
     #[test]

@@ -2,8 +2,8 @@
 //! capture, the IPOL gait protocol and `pns sim`'s truth files.
 
 use super::{
-    Evaluation, Heading, Horizontal, MainMetric, Track, distance, percentile, read_table, rms,
-    share, wrap_deg,
+    Coverage, Evaluation, Heading, Horizontal, MainMetric, Track, distance, percentile, read_table,
+    rms, share, wrap_deg,
 };
 use std::path::Path;
 
@@ -45,6 +45,7 @@ pub(super) fn ipin(dir: &Path, track: &Track, ev: &mut Evaluation) -> Result<(),
         .sum();
     distance(ev, walked, Some(polyline));
     ev.steps = steps;
+    ev.coverage = Coverage::of(track, t0, t1, None);
     let first_floor = landmarks.first().map_or(0.0, |l| l.3);
     if landmarks.iter().any(|l| l.3 != first_floor) {
         ev.notes.push(
@@ -137,6 +138,7 @@ pub(super) fn tyrex(dir: &Path, track: &Track, ev: &mut Evaluation) -> Result<()
     let (walked, steps) = track.walked(t0, t1);
     distance(ev, walked, Some(truth_distance));
     ev.steps = steps;
+    ev.coverage = Coverage::of(track, t0, t1, None);
     ev.notes.push(
         "truth distance is the captured path of the phone (hand and thigh motion lengthen it)"
             .to_owned(),
@@ -321,6 +323,20 @@ pub(super) fn ipol(dir: &Path, track: &Track, ev: &mut Evaluation) -> Result<(),
         .chain(&truth.right_foot_events_s)
         .filter(|[_, strike]| *strike <= walk_end_s)
         .count() as u64;
+    let mut strikes: Vec<f64> = truth
+        .left_foot_events_s
+        .iter()
+        .chain(&truth.right_foot_events_s)
+        .map(|[_, strike]| *strike)
+        .filter(|t| (truth.t_walk_start_s..=truth.t_walk_end_s).contains(t))
+        .collect();
+    strikes.sort_by(f64::total_cmp);
+    ev.coverage = Coverage::of(
+        track,
+        truth.t_walk_start_s,
+        truth.t_walk_end_s,
+        Some(&strikes),
+    );
     ev.walk_steps = Some(walk_steps);
     ev.walk_footsteps = Some(walk_footsteps);
     ev.walk_step_count_error = Some(walk_steps as i64 - walk_footsteps as i64);
@@ -460,6 +476,26 @@ pub(super) fn sim(dir: &Path, track: &Track, ev: &mut Evaluation) -> Result<(), 
         ev.truth_steps = Some(true_steps.len() as u64);
         ev.step_count_error = Some(ev.steps as i64 - true_steps.len() as i64);
     }
+    // The walk is from the truth's first step to its last (standing before
+    // and after is no walk to cover); without steps, the whole truth.
+    let mut step_times: Vec<f64> = true_steps
+        .iter()
+        .filter_map(|s| s.first().copied().flatten())
+        .collect();
+    step_times.sort_by(f64::total_cmp);
+    let (from, to) = match (step_times.first(), step_times.last()) {
+        (Some(a), Some(b)) => (*a, *b),
+        _ => (
+            truth.first().map_or(0.0, |s| s.0),
+            truth.last().map_or(0.0, |s| s.0),
+        ),
+    };
+    ev.coverage = Coverage::of(
+        track,
+        from,
+        to,
+        (!step_times.is_empty()).then_some(step_times.as_slice()),
+    );
     ev.main_metric = ev.horizontal_p75_m.map(|v| MainMetric {
         name: "horizontal_p75_m",
         value: v,
