@@ -16,7 +16,7 @@ mod common;
 
 use common::*;
 use std::path::Path;
-use std::process::Output;
+use std::process::{Output, Stdio};
 use std::time::Duration;
 
 const MINUTE: Duration = Duration::from_secs(60);
@@ -182,4 +182,107 @@ fn a_doubled_or_time_reversed_recording_is_refused_naming_the_record() {
     let alone = sb.path("alone.pnsrec");
     std::fs::write(&alone, &one).unwrap();
     assert_success(&sb.replay(&alone, &sb.path("ok"), &["--in-process"], MINUTE));
+}
+
+// ---- case 15: directories, FIFOs and missing files ----
+
+#[test]
+fn a_directory_or_a_missing_file_is_named_for_what_it_is() {
+    let sb = Sandbox::new("notafile");
+    let dir = sb.path("a-directory");
+    std::fs::create_dir_all(&dir).unwrap();
+    let missing = sb.path("missing.csv");
+    for in_process in [true, false] {
+        let extra: &[&str] = if in_process { &["--in-process"] } else { &[] };
+        let out = sb.replay(&dir, &sb.path("o"), extra, MINUTE);
+        assert_refused(
+            &out,
+            &format!(
+                "{}: is a directory, expected a CSV v1 or .pnsrec file",
+                dir.display()
+            ),
+        );
+        let out = sb.replay(&missing, &sb.path("o"), extra, MINUTE);
+        assert_refused(
+            &out,
+            &format!(
+                "{}: no such file, expected a CSV v1 or .pnsrec file",
+                missing.display()
+            ),
+        );
+    }
+    for (source, expected) in [("replay", "a CSV v1 file"), ("recording", "a .pnsrec file")] {
+        let spec = format!("{source}:{}", dir.display());
+        let out = sb.run_out(
+            &[&run_args(&spec, "5", "max")[..], &["--in-process"]].concat(),
+            &sb.path("o"),
+            MINUTE,
+        );
+        assert_refused(
+            &out,
+            &format!("{}: is a directory, expected {expected}", dir.display()),
+        );
+    }
+    let out = sb.run_out(&["export", arg(&dir)], &sb.path("x.csv"), MINUTE);
+    assert_refused(&out, "is a directory, expected a .pnsrec file");
+}
+
+#[test]
+fn a_fifo_is_refused_where_a_file_is_needed_and_streamed_by_a_csv_run() {
+    let sb = Sandbox::new("fifo");
+    let fifo = sb.path("walk.fifo");
+    nix::unistd::mkfifo(&fifo, nix::sys::stat::Mode::from_bits_truncate(0o600)).unwrap();
+    // A replay reads a file to its end, a .pnsrec several times over.
+    let out = sb.replay(&fifo, &sb.path("o"), &["--in-process"], MINUTE);
+    assert_refused(
+        &out,
+        &format!(
+            "{}: is a FIFO (named pipe), expected a CSV v1 or .pnsrec file; a stream of CSV v1 can be read with `pns run --source replay:FIFO`",
+            fifo.display()
+        ),
+    );
+    let spec = format!("recording:{}", fifo.display());
+    let out = sb.run_out(
+        &[&run_args(&spec, "5", "max")[..], &["--in-process"]].concat(),
+        &sb.path("o"),
+        MINUTE,
+    );
+    assert_refused(&out, "is a FIFO (named pipe), expected a .pnsrec file");
+
+    // `pns run --source replay:FIFO` reads CSV v1 as a stream, and says so.
+    let sim = sb.path("sim");
+    sb.sim(&["--scenario", "stadium", "--duration", "60"], &sim);
+    let out = sb.path("streamed");
+    let spec = format!("replay:{}", fifo.display());
+    let args = with_out(
+        &[&run_args(&spec, "100", "max")[..], &["--in-process"]].concat(),
+        &out,
+    );
+    let child = sb
+        .pns(&args)
+        .env("RUST_LOG", "info")
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    // Opening the FIFO for writing waits for the run to open it for
+    // reading: in a thread, so that a run that never does fails the test
+    // by its timeout instead of hanging it.
+    let input = std::fs::read(sim.join("input.csv")).unwrap();
+    let writer = {
+        let fifo = fifo.clone();
+        std::thread::spawn(move || std::fs::write(&fifo, input))
+    };
+    let done = wait_with_timeout(child, MINUTE);
+    writer.join().unwrap().unwrap();
+    assert_success(&done);
+    assert!(
+        stderr(&done).contains(&format!(
+            "{}: a FIFO: reading CSV v1 as a stream, waiting for its writer",
+            fifo.display()
+        )),
+        "{}",
+        stderr(&done)
+    );
+    assert!(track(&out).len() > 10);
 }

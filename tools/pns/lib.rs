@@ -145,6 +145,10 @@ fn default_out(source: &SourceSpec) -> PathBuf {
 
 fn run(args: &RunArgs) -> Result<i32, CliError> {
     let source = SourceSpec::parse(&args.source, args.seed).map_err(CliError::from)?;
+    // Before anything starts: a directory or a device is refused here, not
+    // in a child process (the acquisition stage checks again, and logs
+    // when it waits on a FIFO's writer).
+    source.check_input().map_err(CliError::from)?;
     let speed = Speed::parse(&args.speed).map_err(CliError)?;
     let delivery = delivery_for(args.delivery, &source, speed);
     let out = args.out.clone().unwrap_or_else(|| default_out(&source));
@@ -198,9 +202,10 @@ fn report(summary: &pns_formats::Summary, out: &Path) {
 }
 
 fn replay(args: &ReplayArgs) -> Result<i32, CliError> {
-    if !args.file.is_file() {
-        return Err(CliError(format!("{}: no such file", args.file.display())));
-    }
+    // A replay reads the recording to its end, a .pnsrec several times
+    // over, and tells the two apart by the first bytes: a regular file only.
+    pns_acquisition::check_input_file(&args.file, "a CSV v1 or .pnsrec file", false)
+        .map_err(CliError::from)?;
     // A .pnsrec goes through the recording source, anything else is CSV v1.
     let kind = if pns_acquisition::is_recording_file(&args.file) {
         "recording"

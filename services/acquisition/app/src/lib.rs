@@ -18,5 +18,5 @@ pub use drive::{AcquisitionDriver, AcquisitionPorts};
 pub use drive::{RunError, Speed};
 pub use recording::{RecordingError, is_recording_file};
 pub use run::{RunOptions, run};
-pub use source::{SourceSpec, SourceSpecError};
+pub use source::{InputFile, InputFileError, SourceSpec, SourceSpecError, check_input_file};
 pub use stage::{AcquisitionError, AcquisitionStage, Pull, SourceRow};

@@ -4,7 +4,7 @@
 //! `[live]` in the configuration).
 
 use pns_sim::Scenario;
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 /// A sensor source.
 #[derive(Debug, Clone, PartialEq)]
@@ -97,6 +97,89 @@ impl SourceSpec {
             self,
             SourceSpec::Replay { .. } | SourceSpec::Recording { .. }
         )
+    }
+}
+
+/// What a recording path names, once checked.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum InputFile {
+    /// A regular file.
+    Regular,
+    /// A FIFO (named pipe): a stream, read once to its end (when its
+    /// writer closes it).
+    Fifo,
+}
+
+/// A recording path that names no readable file of the right kind.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("{path}: {reason}")]
+pub struct InputFileError {
+    /// The path.
+    pub path: String,
+    /// What it is instead, and what was expected.
+    pub reason: String,
+}
+
+/// Checks what `path` is before it is opened (opening a FIFO blocks until
+/// a writer comes, silently): a regular file passes; a FIFO passes only
+/// where `fifo_ok` (a source read once, front to back); a directory, a
+/// device, a socket or nothing at all is refused, saying which and that
+/// `expected` (e.g. "a CSV v1 file") was.
+pub fn check_input_file(
+    path: &Path,
+    expected: &str,
+    fifo_ok: bool,
+) -> Result<InputFile, InputFileError> {
+    use std::os::unix::fs::FileTypeExt as _;
+    let refuse = |reason: String| InputFileError {
+        path: path.display().to_string(),
+        reason,
+    };
+    let meta = std::fs::metadata(path).map_err(|e| match e.kind() {
+        std::io::ErrorKind::NotFound => refuse(format!("no such file, expected {expected}")),
+        _ => refuse(e.to_string()),
+    })?;
+    let kind = meta.file_type();
+    if kind.is_file() {
+        return Ok(InputFile::Regular);
+    }
+    if kind.is_fifo() && fifo_ok {
+        return Ok(InputFile::Fifo);
+    }
+    let what = if kind.is_dir() {
+        "a directory"
+    } else if kind.is_fifo() {
+        "a FIFO (named pipe)"
+    } else if kind.is_socket() {
+        "a socket"
+    } else if kind.is_char_device() {
+        "a character device"
+    } else if kind.is_block_device() {
+        "a block device"
+    } else {
+        "not a regular file"
+    };
+    let hint = if kind.is_fifo() {
+        "; a stream of CSV v1 can be read with `pns run --source replay:FIFO`"
+    } else {
+        ""
+    };
+    Err(refuse(format!("is {what}, expected {expected}{hint}")))
+}
+
+impl SourceSpec {
+    /// Checks the file of a recording source before anything opens it:
+    /// `replay:` (CSV v1, read once front to back) takes a regular file or
+    /// a FIFO, `recording:` (a `.pnsrec`, read by one cursor per input
+    /// topic) a regular file only. None for the simulator and live sensors.
+    pub fn check_input(&self) -> Result<Option<InputFile>, InputFileError> {
+        match self {
+            SourceSpec::Replay { path } => check_input_file(path, "a CSV v1 file", true).map(Some),
+            SourceSpec::Recording { path } => {
+                check_input_file(path, "a .pnsrec file", false).map(Some)
+            }
+            SourceSpec::Sim { .. } | SourceSpec::Live => Ok(None),
+        }
     }
 }
 

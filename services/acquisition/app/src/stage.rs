@@ -3,7 +3,7 @@
 use crate::convert;
 use crate::live::{LiveError, LivePull, LiveSource};
 use crate::recording::{RecordingError, RecordingSource};
-use crate::source::SourceSpec;
+use crate::source::{InputFile, InputFileError, SourceSpec, check_input_file};
 use pns_acquisition_core::csv_v1::{self, CsvError};
 use pns_acquisition_core::geomag::{CalendarDate, earth_field};
 use pns_acquisition_core::{Metadata, RawSample};
@@ -25,6 +25,10 @@ pub enum AcquisitionError {
         /// The I/O error.
         source: std::io::Error,
     },
+    /// The recording's path names no file of the right kind (a
+    /// directory, a device, a FIFO where a file is needed).
+    #[error(transparent)]
+    Input(#[from] InputFileError),
     /// The recording is unusable (header, a rejected row, I/O).
     #[error(transparent)]
     Csv(#[from] CsvError),
@@ -142,6 +146,12 @@ impl Opened {
 
     fn replay(path: &std::path::Path, config: &PnsConfig) -> Result<Self, AcquisitionError> {
         let shown = path.display().to_string();
+        if check_input_file(path, "a CSV v1 file", true)? == InputFile::Fifo {
+            // Opening it blocks until a writer comes: say why nothing happens.
+            tracing::info!(
+                "{shown}: a FIFO: reading CSV v1 as a stream, waiting for its writer; the run ends when the writer closes it"
+            );
+        }
         let file = File::open(path).map_err(|source| AcquisitionError::Open {
             path: shown.clone(),
             source,
@@ -164,6 +174,8 @@ impl Opened {
     }
 
     fn recording(path: &std::path::Path) -> Result<Self, AcquisitionError> {
+        // Each input topic reads the file with a cursor of its own: a file, not a stream.
+        check_input_file(path, "a .pnsrec file", false)?;
         let recording = RecordingSource::open(path)?;
         let session = recording.session();
         Ok(Self {
