@@ -15,8 +15,9 @@
 mod common;
 
 use common::*;
+use std::os::unix::fs::PermissionsExt as _;
 use std::path::Path;
-use std::process::{Output, Stdio};
+use std::process::{Command, Output, Stdio};
 use std::time::Duration;
 
 const MINUTE: Duration = Duration::from_secs(60);
@@ -285,4 +286,130 @@ fn a_fifo_is_refused_where_a_file_is_needed_and_streamed_by_a_csv_run() {
         stderr(&done)
     );
     assert!(track(&out).len() > 10);
+}
+
+// ---- case 13: modes of the outputs ----
+
+/// `pns <args>` under `umask 027`, to completion.
+fn under_umask(args: &[&str], timeout: Duration) -> Output {
+    let sb_pns = env!("CARGO_BIN_EXE_pns");
+    let child = Command::new("sh")
+        .args(["-c", "umask 027; exec \"$0\" \"$@\"", sb_pns])
+        .args(args)
+        .env("RUST_LOG", "warn")
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    wait_with_timeout(child, timeout)
+}
+
+fn mode(path: &Path) -> u32 {
+    std::fs::metadata(path).unwrap().permissions().mode() & 0o777
+}
+
+/// Asserts the mode of every file in `dir`, and of `dir` itself.
+fn assert_modes(dir: &Path, files: &[&str], file_mode: u32, dir_mode: u32) {
+    assert_eq!(mode(dir), dir_mode, "{}", dir.display());
+    for name in files {
+        let path = dir.join(name);
+        assert_eq!(
+            mode(&path),
+            file_mode,
+            "{} is {:o}",
+            path.display(),
+            mode(&path)
+        );
+    }
+}
+
+const RUN_FILES: [&str; 13] = [
+    "track.csv",
+    "track.geojson",
+    "summary.json",
+    "heading.csv",
+    "gnss.csv",
+    "covariance.csv",
+    "plot-track.png",
+    "plot-track.svg",
+    "plot-time.png",
+    "plot-time.svg",
+    "input.csv",
+    "truth.csv",
+    "truth-steps.csv",
+];
+
+#[test]
+fn a_runs_outputs_get_the_configured_modes_under_the_umask() {
+    let sb = Sandbox::new("modes");
+    let prefix = ["--prefix", &sb.prefix, "--domain", TEST_DOMAIN];
+    let config = sb.path("private.toml");
+    std::fs::write(
+        &config,
+        "[output]\nfile_mode = \"0600\"\ndir_mode = \"0700\"\n",
+    )
+    .unwrap();
+    let wide = sb.path("wide.toml");
+    std::fs::write(
+        &wide,
+        "[output]\nfile_mode = \"0666\"\ndir_mode = \"0777\"\n",
+    )
+    .unwrap();
+    // Default modes, a configured private one, and a wide one the umask narrows.
+    for (name, cfg, file_mode, dir_mode, in_process) in [
+        ("default", None, 0o640, 0o750, true),
+        ("private", Some(&config), 0o600, 0o700, true),
+        ("private-processes", Some(&config), 0o600, 0o700, false),
+        ("wide", Some(&wide), 0o640, 0o750, true),
+    ] {
+        let dir = sb.path(name);
+        let config_args: Vec<&str> = cfg.map_or_else(Vec::new, |c| vec!["--config", arg(c)]);
+        let sim = [
+            &[
+                "sim",
+                "--scenario",
+                "urban",
+                "--duration",
+                "30",
+                "--out",
+                arg(&dir),
+            ][..],
+            &config_args,
+        ]
+        .concat();
+        assert_success(&under_umask(&sim, MINUTE));
+        let mut run = [
+            &run_args("sim:urban", "30", "max")[..],
+            &["--plot", "--out", arg(&dir)],
+            &prefix,
+            &config_args,
+        ]
+        .concat();
+        if in_process {
+            run.push("--in-process");
+        }
+        assert_success(&under_umask(&run, Duration::from_secs(120)));
+        assert_modes(&dir, &RUN_FILES, file_mode, dir_mode);
+        // A .pnsrec exported to CSV v1.
+        let rec = dir.join("walk.pnsrec");
+        std::fs::write(&rec, recording(20, 0)).unwrap();
+        let csv = dir.join("new/export.csv");
+        let export = [&["export", arg(&rec), "--out", arg(&csv)][..], &config_args].concat();
+        std::fs::create_dir_all(csv.parent().unwrap()).unwrap();
+        assert_success(&under_umask(&export, MINUTE));
+        assert_eq!(mode(&csv), file_mode, "{}", csv.display());
+    }
+    // An output file of an older run, readable by all, is narrowed.
+    let again = sb.path("default");
+    let old = again.join("track.csv");
+    std::fs::set_permissions(&old, std::fs::Permissions::from_mode(0o644)).unwrap();
+    let run = [
+        &run_args("sim:urban", "10", "max")[..],
+        &["--in-process", "--out", arg(&again)],
+        &prefix,
+    ]
+    .concat();
+    assert_success(&under_umask(&run, MINUTE));
+    assert_eq!(mode(&old), 0o640);
+    sb.assert_clean();
 }

@@ -186,10 +186,11 @@ fn policy(strict: bool) -> BadRows {
 
 fn write_out(imported: &Imported, out: &Path) -> Result<(), CliError> {
     if let Some(dir) = out.parent().filter(|d| !d.as_os_str().is_empty()) {
-        std::fs::create_dir_all(dir).map_err(|e| CliError(format!("{}: {e}", dir.display())))?;
+        pns_formats::output::create_dir_all(dir)
+            .map_err(|e| CliError(format!("{}: {e}", dir.display())))?;
     }
     let io = |e: std::io::Error| CliError(format!("{}: {e}", out.display()));
-    let file = std::fs::File::create(out).map_err(io)?;
+    let file = pns_formats::output::create_file(out).map_err(io)?;
     imported
         .write_csv_v1(std::io::BufWriter::new(file))
         .map_err(io)?;
@@ -258,7 +259,7 @@ fn import_ipin(args: &IpinArgs) -> Result<i32, CliError> {
     write_out(&out.imported, &args.out)?;
     if let Some(path) = &args.landmarks {
         let io = |e: std::io::Error| CliError(format!("{}: {e}", path.display()));
-        let file = std::fs::File::create(path).map_err(io)?;
+        let file = pns_formats::output::create_file(path).map_err(io)?;
         out.write_landmarks(std::io::BufWriter::new(file))
             .and_then(|mut w| std::io::Write::flush(&mut w))
             .map_err(io)?;

@@ -94,6 +94,7 @@ pub fn system(args: &SystemArgs, delivery: Delivery) -> Result<System, CliError>
     if let Some(domain) = &args.domain {
         loaded.config.ipc.domain = domain.clone();
     }
+    apply_output_modes(&loaded.config);
     let ipc_settings = &loaded.config.ipc;
     let iceoryx2 = load_iceoryx2_config(
         loaded.iceoryx2_config_path().as_deref(),
@@ -109,6 +110,15 @@ pub fn system(args: &SystemArgs, delivery: Delivery) -> Result<System, CliError>
     .map_err(CliError::from)?
     .with_wakeup(wakeup_mode(ipc_settings.wakeup));
     Ok(System { loaded, domain })
+}
+
+/// `[output]`: the modes of every output file and directory this process
+/// creates from now on (children load the same configuration and do the same).
+pub fn apply_output_modes(config: &pns_config::PnsConfig) {
+    pns_formats::output::set_modes(
+        config.output.file_mode_bits(),
+        config.output.dir_mode_bits(),
+    );
 }
 
 /// `[ipc] wakeup` as the IPC crate names it.
@@ -129,7 +139,8 @@ fn delivery_for(arg: DeliveryArg, source: &SourceSpec, speed: Speed) -> Delivery
 }
 
 fn prepare_out(dir: &Path) -> Result<(), CliError> {
-    std::fs::create_dir_all(dir).map_err(|e| CliError(format!("{}: {e}", dir.display())))
+    pns_formats::output::create_dir_all(dir)
+        .map_err(|e| CliError(format!("{}: {e}", dir.display())))
 }
 
 fn default_out(source: &SourceSpec) -> PathBuf {
@@ -152,8 +163,9 @@ fn run(args: &RunArgs) -> Result<i32, CliError> {
     let speed = Speed::parse(&args.speed).map_err(CliError)?;
     let delivery = delivery_for(args.delivery, &source, speed);
     let out = args.out.clone().unwrap_or_else(|| default_out(&source));
-    prepare_out(&out)?;
+    // The configuration first: it says the output directory's mode.
     let system = system(&args.system, delivery)?;
+    prepare_out(&out)?;
     let summary = if args.in_process {
         inprocess::run_with_extras(
             &system.loaded.config,
@@ -228,6 +240,7 @@ fn replay(args: &ReplayArgs) -> Result<i32, CliError> {
 
 fn sim(args: &SimArgs) -> Result<i32, CliError> {
     let loaded = LoadedConfig::load(args.config.as_deref()).map_err(CliError::from)?;
+    apply_output_modes(&loaded.config);
     let scenario: pns_sim::Scenario = args.scenario.parse().map_err(CliError::from)?;
     let rows = write_sim(
         scenario,
@@ -258,7 +271,7 @@ pub fn write_sim(
     prepare_out(out)?;
     let create = |name: &str| {
         let path = out.join(name);
-        std::fs::File::create(&path)
+        pns_formats::output::create_file(&path)
             .map(std::io::BufWriter::new)
             .map_err(|e| CliError(format!("{}: {e}", path.display())))
     };

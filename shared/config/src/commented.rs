@@ -8,7 +8,7 @@
 
 use crate::{
     AcquisitionSettings, IioDeviceSettings, IioSettings, IpcSettings, LiveGnssSettings,
-    LiveSettings, PnsConfig,
+    LiveSettings, OutputSettings, PnsConfig,
 };
 use documented::DocumentedFields;
 use pns_heading_core as heading;
@@ -88,6 +88,7 @@ fn fields(path: &str) -> Option<Fields> {
         "rt.supervisor" | "rt.acquisition" | "rt.heading" | "rt.navigation" => {
             Fields::of::<ProcessRt>()
         }
+        "output" => Fields::of::<OutputSettings>(),
         _ => return None,
     })
 }

@@ -317,6 +317,80 @@ pub struct PnsConfig {
     /// Real-time settings per process, applied at start (the defaults change
     /// nothing). With `required`, a refused setting stops the process.
     pub rt: RtSettings,
+    /// The files and directories a run writes (track.csv, summary.json,
+    /// plots, `.pnsrec` recordings...): a person's location history, so
+    /// not readable by everyone. The umask still applies on top.
+    pub output: OutputSettings,
+}
+
+/// Permissions of the output files and directories (`[output]`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+#[derive(documented::DocumentedFields)]
+pub struct OutputSettings {
+    /// Mode of every output file, an octal string (`"0640"`: the owner
+    /// reads and writes, its group reads, others nothing). A file that
+    /// exists already is narrowed to it, never widened.
+    pub file_mode: String,
+    /// Mode of the output directories a run creates, octal (`"0750"`);
+    /// existing directories are left as they are.
+    pub dir_mode: String,
+}
+
+impl Default for OutputSettings {
+    fn default() -> Self {
+        Self {
+            file_mode: "0640".to_owned(),
+            dir_mode: "0750".to_owned(),
+        }
+    }
+}
+
+/// An octal permission string (`"0640"`, `"640"`, `"0o640"`) as mode bits.
+fn octal_mode(key: &str, text: &str) -> Result<u32, String> {
+    let digits = text.strip_prefix("0o").unwrap_or(text);
+    let bad = || format!("output.{key} {text:?} is not an octal mode from \"0000\" to \"0777\"");
+    if digits.is_empty() || digits.len() > 4 {
+        return Err(bad());
+    }
+    let mode = u32::from_str_radix(digits, 8).map_err(|_| bad())?;
+    if mode > 0o777 {
+        return Err(bad());
+    }
+    Ok(mode)
+}
+
+impl OutputSettings {
+    /// The file mode as bits (the defaults' when unparsable: `validate` refuses those).
+    pub fn file_mode_bits(&self) -> u32 {
+        octal_mode("file_mode", &self.file_mode).unwrap_or(0o640)
+    }
+
+    /// The directory mode as bits.
+    pub fn dir_mode_bits(&self) -> u32 {
+        octal_mode("dir_mode", &self.dir_mode).unwrap_or(0o750)
+    }
+
+    /// Checks both modes: octal, permission bits only, and the owner can
+    /// write its files and enter and write its directories (or no run
+    /// could write its outputs).
+    pub fn validate(&self) -> Result<(), String> {
+        let file = octal_mode("file_mode", &self.file_mode)?;
+        let dir = octal_mode("dir_mode", &self.dir_mode)?;
+        if file & 0o600 != 0o600 {
+            return Err(format!(
+                "output.file_mode {:?} must let the owner read and write (0600 at least)",
+                self.file_mode
+            ));
+        }
+        if dir & 0o700 != 0o700 {
+            return Err(format!(
+                "output.dir_mode {:?} must let the owner list, enter and write (0700 at least)",
+                self.dir_mode
+            ));
+        }
+        Ok(())
+    }
 }
 
 /// Why a configuration cannot be used.
@@ -491,6 +565,7 @@ impl PnsConfig {
         self.supervisor.validate().map_err(|e| e.to_string())?;
         self.live.validate()?;
         self.rt.validate()?;
+        self.output.validate()?;
         Ok(())
     }
 
@@ -623,6 +698,43 @@ mod tests {
         let err = LoadedConfig::load_with_profile(None, Some(&profile)).unwrap_err();
         assert!(err.to_string().contains("me.toml"), "{err}");
         std::fs::remove_dir_all(dir).unwrap();
+    }
+
+    #[test]
+    fn output_modes_are_octal_strings_the_owner_can_use() {
+        let c =
+            PnsConfig::parse("[output]\nfile_mode = \"0600\"\ndir_mode = \"700\"\n", "x").unwrap();
+        assert_eq!(
+            (c.output.file_mode_bits(), c.output.dir_mode_bits()),
+            (0o600, 0o700)
+        );
+        let defaults = OutputSettings::default();
+        assert_eq!(
+            (defaults.file_mode_bits(), defaults.dir_mode_bits()),
+            (0o640, 0o750)
+        );
+        for (text, says) in [
+            ("file_mode = \"640x\"", "not an octal mode"),
+            ("file_mode = \"0644\"", ""),
+            ("file_mode = \"1777\"", "not an octal mode"),
+            ("file_mode = \"0888\"", "not an octal mode"),
+            ("file_mode = \"\"", "not an octal mode"),
+            ("file_mode = \"0440\"", "owner read and write"),
+            ("dir_mode = \"0640\"", "list, enter and write"),
+        ] {
+            let result = PnsConfig::parse(&format!("[output]\n{text}\n"), "my.toml");
+            match result {
+                Ok(_) => assert!(says.is_empty(), "{text} was accepted"),
+                Err(e) => {
+                    let message = e.to_string();
+                    assert!(
+                        !says.is_empty() && message.contains(says),
+                        "{text}: {message}"
+                    );
+                    assert!(message.starts_with("my.toml: output."), "{message}");
+                }
+            }
+        }
     }
 
     #[test]

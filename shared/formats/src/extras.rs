@@ -27,7 +27,7 @@ pub const COVARIANCE_HEADER: &str =
 /// Creates `dir/name` (its path in the error) and writes its header line.
 fn create(dir: &Path, name: &str, header: &str) -> std::io::Result<BufWriter<File>> {
     let path = dir.join(name);
-    let mut out = File::create(&path)
+    let mut out = crate::output::create_file(&path)
         .map(BufWriter::new)
         .map_err(|e| std::io::Error::new(e.kind(), format!("{}: {e}", path.display())))?;
     writeln!(out, "{header}")?;

@@ -2,10 +2,12 @@
 //! `track.csv` (one row per step, fixed header), `track.geojson` and
 //! `summary.json`; the optional `heading.csv`, `gnss.csv` and `covariance.csv` for plots;
 //! and the `.pnsrec` recording format. Writers stream: nothing grows with
-//! the length of a walk. Importers of other tools' logs live outside the
+//! the length of a walk; every file is created through [`output`], with
+//! the configured modes. Importers of other tools' logs live outside the
 //! runtime, in the `pns-datasets` tools crate.
 
 mod extras;
+pub mod output;
 pub mod pnsrec;
 mod resume;
 mod summary;

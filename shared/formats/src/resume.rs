@@ -66,7 +66,7 @@ impl Resume {
     /// Writes `path`.
     pub fn write(&self, path: &Path) -> std::io::Result<()> {
         let text = toml::to_string(self).map_err(std::io::Error::other)?;
-        std::fs::write(path, text).map_err(|e| annotate(path, e))
+        crate::output::write(path, text).map_err(|e| annotate(path, e))
     }
 
     /// Reads `path`.

@@ -206,7 +206,7 @@ impl Summary {
         let path = dir.join("summary.json");
         let text = serde_json::to_string_pretty(self)
             .map_err(|e| std::io::Error::other(format!("{}: {e}", path.display())))?;
-        std::fs::write(&path, text + "\n")
+        crate::output::write(&path, text + "\n")
             .map_err(|e| std::io::Error::new(e.kind(), format!("{}: {e}", path.display())))
     }
 }

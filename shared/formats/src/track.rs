@@ -35,7 +35,7 @@ pub struct TrackWriter {
 
 fn create(dir: &Path, name: &str) -> std::io::Result<BufWriter<File>> {
     let path = dir.join(name);
-    File::create(&path)
+    crate::output::create_file(&path)
         .map(BufWriter::new)
         .map_err(|e| std::io::Error::new(e.kind(), format!("{}: {e}", path.display())))
 }

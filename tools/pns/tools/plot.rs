@@ -186,11 +186,16 @@ pub fn plot_dir(dir: &Path, truth: Option<&Path>) -> Result<Vec<String>, CliErro
         ("plot-track", (1100, 1000), Figure::Track),
         ("plot-time", (1400, 1300), Figure::Time),
     ] {
+        let svg = dir.join(format!("{name}.svg"));
         let png = dir.join(format!("{name}.png"));
+        // The backends create their files themselves: create them first
+        // with the output mode, which a truncating rewrite keeps.
+        for path in [&png, &svg] {
+            pns_formats::output::create_file(path).map_err(|e| draw_err(path, e.to_string()))?;
+        }
         figure
             .draw(BitMapBackend::new(&png, size).into_drawing_area(), &data)
             .map_err(|e| draw_err(&png, e))?;
-        let svg = dir.join(format!("{name}.svg"));
         figure
             .draw(SVGBackend::new(&svg, size).into_drawing_area(), &data)
             .map_err(|e| draw_err(&svg, e))?;

@@ -194,7 +194,8 @@ pub fn run(args: &RecordArgs) -> Result<i32, CliError> {
     if all.imu.is_none() {
         tracing::warn!("no imu topic: the recording cannot be replayed");
     }
-    let file = File::create(&args.out).map_err(|e| CliError(format!("{path}: {e}")))?;
+    let file = pns_formats::output::create_file(&args.out)
+        .map_err(|e| CliError(format!("{path}: {e}")))?;
     let mut out =
         Writer::new(BufWriter::new(file)).map_err(|e| CliError(format!("{path}: {e}")))?;
     let waitset = WaitSetBuilder::new()
@@ -299,13 +300,14 @@ fn raw_sample(imu: &Imu, baro: Option<&Baro>, gnss: Option<&Gnss>) -> RawSample 
 /// from its session: rate, declination, reference point).
 pub fn export(args: &ExportArgs) -> Result<i32, CliError> {
     let loaded = pns_config::LoadedConfig::load(args.config.as_deref()).map_err(CliError::from)?;
+    crate::apply_output_modes(&loaded.config);
     let spec = SourceSpec::Recording {
         path: args.file.clone(),
     };
     let mut stage = AcquisitionStage::open(&spec, &loaded.config, None).map_err(CliError::from)?;
     let shown = args.out.display().to_string();
     let io = |e: std::io::Error| CliError(format!("{shown}: {e}"));
-    let file = File::create(&args.out).map_err(io)?;
+    let file = pns_formats::output::create_file(&args.out).map_err(io)?;
     let mut writer =
         pns_acquisition_core::csv_v1::Writer::new(BufWriter::new(file), stage.metadata())
             .map_err(io)?;

@@ -381,7 +381,7 @@ impl AcquisitionStage {
         }
         let path = dir.join(pns_formats::REJECTED_ROWS_FILE);
         let text = rows.join("\n") + "\n";
-        if let Err(e) = std::fs::write(&path, text) {
+        if let Err(e) = pns_formats::output::write(&path, text) {
             tracing::warn!("{}: {e}", path.display());
         }
     }
