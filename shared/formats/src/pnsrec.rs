@@ -10,14 +10,16 @@
 //! file header   magic "\x89PNSREC\n" (8 bytes) | format version u32 |
 //!               payload byte order u8 ('L' or 'B') | 3 reserved bytes |
 //!               topic count u32 | per topic: id u16, size u32, align u32,
-//!               name length u8, name, type-name length u8, type name
+//!               name length u8, name, type-name length u8, type name |
+//!               (version 2) CRC-32 u32 of the header after the magic
 //! record        topic id u16 | reserved u16 (0) | payload length u32 |
 //!               receive time u64 (recorder's CLOCK_MONOTONIC, ns) |
 //!               CRC-32 u32 | reserved u32 (0) | payload
 //! ```
 //!
-//! Version 2 (written since) takes the CRC-32 over the record's first 16
-//! bytes (topic id, reserved, length, receive time) and then the payload;
+//! Version 2 (written since) checks its header with a CRC-32 of its own and
+//! takes each record's CRC-32 over the record's first 16 bytes (topic id,
+//! reserved, length, receive time) and then the payload;
 //! version 1 took it over the payload alone, so a damaged receive time went
 //! unseen. Both are read.
 //!
@@ -295,22 +297,26 @@ impl<W: Write> Writer<W> {
     /// make a recording of another build).
     pub fn with_entries(mut out: W, entries: &[TopicEntry]) -> std::io::Result<Self> {
         let invalid = |m: String| std::io::Error::new(std::io::ErrorKind::InvalidInput, m);
-        out.write_all(&MAGIC)?;
-        out.write_all(&FORMAT_VERSION.to_le_bytes())?;
-        out.write_all(&[native_order(), 0, 0, 0])?;
+        let mut header = Vec::with_capacity(512);
+        header.extend(FORMAT_VERSION.to_le_bytes());
+        header.extend([native_order(), 0, 0, 0]);
         let count = u32::try_from(entries.len()).map_err(|_| invalid("too many topics".into()))?;
-        out.write_all(&count.to_le_bytes())?;
+        header.extend(count.to_le_bytes());
         for e in entries {
-            out.write_all(&e.id.to_le_bytes())?;
-            out.write_all(&e.size.to_le_bytes())?;
-            out.write_all(&e.align.to_le_bytes())?;
+            header.extend(e.id.to_le_bytes());
+            header.extend(e.size.to_le_bytes());
+            header.extend(e.align.to_le_bytes());
             for text in [&e.name, &e.type_name] {
                 let len = u8::try_from(text.len())
                     .map_err(|_| invalid(format!("name {text:?} is too long")))?;
-                out.write_all(&[len])?;
-                out.write_all(text.as_bytes())?;
+                header.push(len);
+                header.extend(text.as_bytes());
             }
         }
+        let crc = crc32fast::hash(&header);
+        out.write_all(&MAGIC)?;
+        out.write_all(&header)?;
+        out.write_all(&crc.to_le_bytes())?;
         Ok(Self {
             out,
             sizes: entries.iter().map(|e| (e.id, e.size)).collect(),
@@ -443,6 +449,8 @@ struct HeaderCursor<'a, R: Read> {
     input: &'a mut R,
     origin: &'a str,
     offset: u64,
+    /// The header bytes read after the magic.
+    crc: crc32fast::Hasher,
 }
 
 impl<R: Read> HeaderCursor<'_, R> {
@@ -460,6 +468,7 @@ impl<R: Read> HeaderCursor<'_, R> {
             });
         }
         self.offset += N as u64;
+        self.crc.update(&buf);
         Ok(buf)
     }
 
@@ -479,6 +488,7 @@ impl<R: Read> HeaderCursor<'_, R> {
             });
         }
         self.offset += buf.len() as u64;
+        self.crc.update(&buf);
         String::from_utf8(buf).map_err(|_| PnsrecError::BadHeader {
             origin: self.origin.to_owned(),
             offset: at,
@@ -494,6 +504,7 @@ impl<R: Read> Reader<R> {
             input: &mut input,
             origin,
             offset: 0,
+            crc: crc32fast::Hasher::new(),
         };
         let mut magic = [0u8; 8];
         let got = read_full(c.input, &mut magic).map_err(|source| PnsrecError::Io {
@@ -551,6 +562,18 @@ impl<R: Read> Reader<R> {
                 size,
                 align,
             });
+        }
+        if version >= 2 {
+            let at = c.offset;
+            let expected = c.crc.clone().finalize();
+            let crc = u32::from_le_bytes(c.bytes::<4>("header CRC")?);
+            if crc != expected {
+                return Err(PnsrecError::BadHeader {
+                    origin: origin.to_owned(),
+                    offset: at,
+                    reason: "the header fails its CRC".to_owned(),
+                });
+            }
         }
         let offset = c.offset;
         Ok(Self {
@@ -872,17 +895,39 @@ mod tests {
         bytes[at + 16..at + 20].copy_from_slice(&crc.to_le_bytes());
     }
 
-    /// The same recording as version 1 wrote it (CRC of the payload alone).
-    fn as_version_1(bytes: &[u8]) -> Vec<u8> {
-        let starts = record_starts(bytes);
-        let mut v1 = bytes.to_vec();
+    /// The same recording in version 1's layout (no header CRC), its
+    /// records' CRCs left as version 2 computed them.
+    fn without_header_crc(bytes: &[u8]) -> (Vec<u8>, Vec<usize>) {
+        let first = record_starts(bytes)[0];
+        let starts = record_starts(bytes).iter().map(|at| at - 4).collect();
+        let mut v1 = [&bytes[..first - 4], &bytes[first..]].concat();
         v1[8..12].copy_from_slice(&1u32.to_le_bytes());
+        (v1, starts)
+    }
+
+    /// The same recording as version 1 wrote it (no header CRC, the CRC of
+    /// the payload alone).
+    fn as_version_1(bytes: &[u8]) -> Vec<u8> {
+        let (mut v1, starts) = without_header_crc(bytes);
         for at in starts {
             let len = u32::from_le_bytes(v1[at + 4..at + 8].try_into().unwrap()) as usize;
             let crc = crc32fast::hash(&v1[at + 24..at + 24 + len]);
             v1[at + 16..at + 20].copy_from_slice(&crc.to_le_bytes());
         }
         v1
+    }
+
+    #[test]
+    fn a_damaged_header_fails_its_crc() {
+        let mut bytes = recording(1);
+        // A letter of a topic's type name.
+        let at = bytes.windows(4).position(|w| w == b"pns:").unwrap() + 1;
+        bytes[at] ^= 0x20;
+        let err = read_all(&bytes).unwrap_err().to_string();
+        assert!(
+            err.contains("damaged header") && err.contains("the header fails its CRC"),
+            "{err}"
+        );
     }
 
     #[test]
@@ -950,8 +995,7 @@ mod tests {
         let err = read_all(&back).unwrap_err();
         assert!(matches!(err, PnsrecError::TimeBackwards { .. }), "{err}");
         // A version 2 CRC on a version 1 file is a corrupt record.
-        let mut mixed = v2.clone();
-        mixed[8..12].copy_from_slice(&1u32.to_le_bytes());
+        let (mixed, _) = without_header_crc(&v2);
         let err = read_all(&mixed).unwrap_err();
         assert!(
             err.to_string().contains("topic imu payload fails its CRC"),
