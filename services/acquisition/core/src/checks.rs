@@ -18,29 +18,74 @@ pub mod status {
     pub const TIME_GAP: u32 = 1 << 4;
 }
 
-/// Largest specific force taken as a real reading, m/s² (16 g).
+/// Largest specific force taken as a real reading, m/s² (16 g): an
+/// accelerometer at or beyond it is clipped.
 pub const ACC_RANGE_MPS2: f64 = 16.0 * 9.80665;
 /// Largest angular rate taken as a real reading, rad/s (2000 °/s).
 pub const GYRO_RANGE_RADPS: f64 = 2000.0 * core::f64::consts::PI / 180.0;
 /// Largest field taken as a real reading, µT.
 pub const MAG_RANGE_UT: f64 = 4900.0;
 
-fn vector_status(v: &[f64; 3], range: f64, invalid: u32) -> u32 {
-    if v.iter().any(|x| !x.is_finite()) {
-        invalid
+/// How far beyond its range a calibrated reading can still come from a real
+/// sensor: calibration rescales and offsets a clipped raw value (scale
+/// factors of a few %, a magnetometer's hard-iron offset up to ~10 % of its
+/// range), so a real output stays below 1.25 × the range. Beyond that no
+/// sensor of the kind produced it (a corrupted file, a unit mix-up): the
+/// reading is invalid, not saturated.
+pub const RANGE_MARGIN: f64 = 1.25;
+
+/// What one sensor's reading is.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Reading {
+    /// Within the range.
+    Ok,
+    /// At or beyond the range, within [`RANGE_MARGIN`]: clipped.
+    Saturated,
+    /// Non-finite, or beyond what any real sensor outputs.
+    Invalid,
+}
+
+fn reading(v: &[f64; 3], range: f64) -> Reading {
+    if v.iter()
+        .any(|x| !x.is_finite() || x.abs() > range * RANGE_MARGIN)
+    {
+        Reading::Invalid
     } else if v.iter().any(|x| x.abs() >= range) {
-        status::SATURATED
+        Reading::Saturated
     } else {
-        0
+        Reading::Ok
     }
 }
 
 /// Status bits of an IMU sample; `gap` when it follows a time gap.
+///
+/// A reading beyond [`RANGE_MARGIN`] × its range is INVALID for its sensor
+/// (`az = 1e20` must not reach attitude or step detection). At its range:
+/// - accelerometer: SATURATED, still used: the clip bounds the error (a
+///   heel strike beyond 16 g reads 16 g, still the peak a step detector
+///   looks for), and dropping it would drop the strongest steps;
+/// - gyroscope: SATURATED (heading fusion does not integrate it: a clipped
+///   rate loses the part of the turn beyond the range);
+/// - magnetometer: MAG_INVALID, not SATURATED: a field at 4900 µT is ~100×
+///   the Earth's and carries no heading; averaged into a step's mean field
+///   it would pull the compass off, and the SATURATED bit would also cost
+///   the (good) gyroscope reading.
 pub fn imu_status(s: &RawSample, gap: bool) -> u32 {
-    vector_status(&s.acc_mps2, ACC_RANGE_MPS2, status::ACC_INVALID)
-        | vector_status(&s.gyro_radps, GYRO_RANGE_RADPS, status::GYRO_INVALID)
-        | vector_status(&s.mag_ut, MAG_RANGE_UT, status::MAG_INVALID)
-        | if gap { status::TIME_GAP } else { 0 }
+    let acc = match reading(&s.acc_mps2, ACC_RANGE_MPS2) {
+        Reading::Ok => 0,
+        Reading::Saturated => status::SATURATED,
+        Reading::Invalid => status::ACC_INVALID,
+    };
+    let gyro = match reading(&s.gyro_radps, GYRO_RANGE_RADPS) {
+        Reading::Ok => 0,
+        Reading::Saturated => status::SATURATED,
+        Reading::Invalid => status::GYRO_INVALID,
+    };
+    let mag = match reading(&s.mag_ut, MAG_RANGE_UT) {
+        Reading::Ok => 0,
+        Reading::Saturated | Reading::Invalid => status::MAG_INVALID,
+    };
+    acc | gyro | mag | if gap { status::TIME_GAP } else { 0 }
 }
 
 /// True when a pressure reading is physically possible at the surface (300..1100 hPa).
@@ -83,13 +128,46 @@ mod tests {
     fn each_fault_sets_its_bit() {
         let mut s = sample();
         s.gyro_radps[1] = f64::NAN;
-        s.acc_mps2[0] = 200.0;
+        s.acc_mps2[0] = 160.0;
         assert_eq!(
             imu_status(&s, true),
             status::GYRO_INVALID | status::SATURATED | status::TIME_GAP
         );
         s = sample();
         s.mag_ut[2] = f64::INFINITY;
+        assert_eq!(imu_status(&s, false), status::MAG_INVALID);
+    }
+
+    #[test]
+    fn a_reading_no_sensor_can_output_is_invalid_for_its_sensor() {
+        for (value, sensor) in [(1e20, 2), (1e308, 0), (-1e308, 2)] {
+            let mut s = sample();
+            if let Some(x) = s.acc_mps2.get_mut(sensor) {
+                *x = value;
+            }
+            assert_eq!(imu_status(&s, false), status::ACC_INVALID, "acc {value}");
+        }
+        let mut s = sample();
+        s.gyro_radps[2] = 1e20;
+        assert_eq!(imu_status(&s, false), status::GYRO_INVALID);
+        s = sample();
+        s.mag_ut[0] = 1e20;
+        assert_eq!(imu_status(&s, false), status::MAG_INVALID);
+    }
+
+    #[test]
+    fn a_reading_at_its_range_is_saturated_and_a_field_there_unusable() {
+        let mut s = sample();
+        s.acc_mps2[2] = -ACC_RANGE_MPS2;
+        assert_eq!(imu_status(&s, false), status::SATURATED);
+        // Just inside the margin: still a (clipped, calibrated) reading.
+        s.acc_mps2[2] = -ACC_RANGE_MPS2 * RANGE_MARGIN;
+        assert_eq!(imu_status(&s, false), status::SATURATED);
+        s = sample();
+        s.gyro_radps[0] = GYRO_RANGE_RADPS;
+        assert_eq!(imu_status(&s, false), status::SATURATED);
+        s = sample();
+        s.mag_ut[1] = MAG_RANGE_UT;
         assert_eq!(imu_status(&s, false), status::MAG_INVALID);
     }
 
