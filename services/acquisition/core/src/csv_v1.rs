@@ -168,7 +168,7 @@ pub fn metadata_value_problem(key: &str, value: f64) -> Option<String> {
         "reference_lat_deg" => (
             -MAX_REFERENCE_LAT_DEG,
             MAX_REFERENCE_LAT_DEG,
-            "-89.9..=89.9° (no east at a pole)",
+            "|lat| <= 89.9°: a pole has no east",
         ),
         "reference_lon_deg" => (-180.0, 180.0, "-180..=180°"),
         "reference_alt_m" => (
