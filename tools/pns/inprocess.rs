@@ -367,6 +367,7 @@ pub fn run_with_extras(
         delivery: "lossless".to_owned(),
         samples_in: acq_stats.samples_in,
         rows_rejected: stage.rows_rejected(),
+        fields_ignored: stage.fields_ignored(),
         rejected_rows: stage.rejected_rows(),
         duration_s: stage.span_ns() as f64 * 1e-9,
         wall_time_s: wall.elapsed().as_secs_f64(),

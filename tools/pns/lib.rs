@@ -185,7 +185,7 @@ fn run(args: &RunArgs) -> Result<i32, CliError> {
 
 fn report(summary: &pns_formats::Summary, out: &Path) {
     eprintln!(
-        "pns: {} steps, {:.1} m, end at E {:.1} m N {:.1} m; {} samples in, {} dropped, {} rows rejected; wrote {}",
+        "pns: {} steps, {:.1} m, end at E {:.1} m N {:.1} m; {} samples in, {} dropped, {} rows rejected, {} fields ignored; wrote {}",
         summary.steps,
         summary.distance_m,
         summary.end_east_m,
@@ -193,6 +193,7 @@ fn report(summary: &pns_formats::Summary, out: &Path) {
         summary.samples_in,
         summary.samples_dropped,
         summary.rows_rejected,
+        summary.fields_ignored,
         out.display()
     );
 }

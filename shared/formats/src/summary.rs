@@ -93,6 +93,9 @@ pub struct Summary {
     pub rows_rejected: u64,
     /// The first rejected rows, with file and line.
     pub rejected_rows: Vec<String>,
+    /// Bad optional fields (pressure, temperature, GNSS extras, a fix's
+    /// position) of good rows, read as missing instead of rejecting the row.
+    pub fields_ignored: u64,
     /// Per process.
     pub processes: BTreeMap<String, ProcessSummary>,
     /// What the aiding did with its inputs (none of them is lost silently).
@@ -284,6 +287,7 @@ mod tests {
             "samples_dropped",
             "rows_rejected",
             "rejected_rows",
+            "fields_ignored",
             "processes",
             "aiding",
             "latency",

@@ -188,6 +188,8 @@ pub struct ProcessStats {
     pub samples_dropped: u64,
     /// Input rows rejected (acquisition).
     pub rows_rejected: u64,
+    /// Bad optional fields of good input rows, read as missing (acquisition).
+    pub fields_ignored: u64,
     /// Sensor time of the last input.
     pub last_sensor_time_ns: u64,
     /// Input deadline misses (paced runs).
@@ -223,6 +225,7 @@ impl ProcessStats {
             samples_out: 0,
             samples_dropped: 0,
             rows_rejected: 0,
+            fields_ignored: 0,
             last_sensor_time_ns: 0,
             deadline_misses: 0,
             last_input_seq: 0,
@@ -302,7 +305,7 @@ impl ProcessStats {
             process: self.process,
             pid: self.pid,
             state,
-            reserved: 0,
+            fields_ignored: u32::try_from(self.fields_ignored).unwrap_or(u32::MAX),
             loop_count: self.loop_count,
             samples_in: self.samples_in,
             samples_out: self.samples_out,

@@ -711,8 +711,9 @@ pub struct Heartbeat {
     pub pid: u32,
     /// `run_state` value.
     pub state: u32,
-    /// Explicit padding.
-    pub reserved: u32,
+    /// Bad optional fields of good input rows read as missing (acquisition;
+    /// saturating). Was explicit padding, always 0: the layout is unchanged.
+    pub fields_ignored: u32,
     /// Main-loop iterations so far.
     pub loop_count: u64,
     /// Input samples taken (acquisition: samples read from its source).

@@ -196,6 +196,7 @@ where
                         return Ok(false);
                     }
                     stats.rows_rejected = self.stage.rows_rejected();
+                    stats.fields_ignored = self.stage.fields_ignored();
                     self.beat_if_due(link, stats);
                     continue;
                 }
@@ -220,6 +221,7 @@ where
             rows += 1;
             if rows.is_multiple_of(16) {
                 stats.rows_rejected = self.stage.rows_rejected();
+                stats.fields_ignored = self.stage.fields_ignored();
                 stats.samples_dropped = self.ports.undelivered();
                 self.beat_if_due(link, stats);
             }
@@ -246,6 +248,7 @@ where
             self.stage.write_rejected_rows(dir);
         }
         stats.rows_rejected = self.stage.rows_rejected();
+        stats.fields_ignored = self.stage.fields_ignored();
         stats.samples_dropped = self.ports.undelivered();
         Ok(if ended { Flow::EndOfStream } else { Flow::Stop })
     }

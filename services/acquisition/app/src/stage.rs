@@ -337,6 +337,33 @@ impl AcquisitionStage {
         }
     }
 
+    /// Bad optional fields of good rows of a recording, read as missing.
+    pub fn fields_ignored(&self) -> u64 {
+        match &self.source {
+            Source::Csv(r) => r.ignored_count(),
+            Source::Sim(_) | Source::Recording(_) | Source::Live(_) => 0,
+        }
+    }
+
+    /// The first ignored fields, as `file:line: reason`.
+    pub fn ignored_fields(&self) -> Vec<String> {
+        match &self.source {
+            Source::Csv(r) => r
+                .ignored()
+                .iter()
+                .map(|e| {
+                    format!(
+                        "{}:{}: {}",
+                        self.describe.trim_start_matches("replay:"),
+                        e.line,
+                        e.kind
+                    )
+                })
+                .collect(),
+            Source::Sim(_) | Source::Recording(_) | Source::Live(_) => Vec::new(),
+        }
+    }
+
     /// The first rejected rows, as `file:line: reason`.
     pub fn rejected_rows(&self) -> Vec<String> {
         match &self.source {
@@ -360,6 +387,16 @@ impl AcquisitionStage {
     /// Lists the rejected rows in `dir`/`rejected-rows.txt` (nothing when
     /// there are none); a failure is logged, not fatal.
     pub fn write_rejected_rows(&self, dir: &std::path::Path) {
+        let ignored = self.ignored_fields();
+        for field in ignored.iter().take(10) {
+            tracing::warn!("ignored {field} (read as missing)");
+        }
+        if self.fields_ignored() > 10 {
+            tracing::warn!(
+                "{} bad optional fields ignored in all",
+                self.fields_ignored()
+            );
+        }
         let rows = self.rejected_rows();
         if rows.is_empty() {
             return;

@@ -642,6 +642,7 @@ fn summarise(sup: &Supervisor<'_>, domain: &Domain, wall_s: f64) -> Result<Summa
     if let Some(hb) = sup.get(process::ACQUISITION).and_then(|w| w.heartbeat) {
         summary.samples_in = hb.samples_in;
         summary.rows_rejected = hb.rows_rejected;
+        summary.fields_ignored = u64::from(hb.fields_ignored);
         if let Some(first) = sup.first_sensor_ns {
             summary.duration_s = hb.header.sensor_time_ns.saturating_sub(first) as f64 * 1e-9;
         }
