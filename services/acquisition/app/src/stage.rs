@@ -207,7 +207,16 @@ pub struct AcquisitionStage {
     mean_dt_ns: f64,
     samples: u64,
     finished: bool,
+    /// The first intervals between rows, ns, for the measured rate.
+    first_dts_ns: [u64; RATE_INTERVALS],
+    /// Why the source's rate is unsupported, once known (logged once).
+    rate_warning: Option<String>,
+    rate_checked: bool,
 }
+
+/// Intervals whose median is the measured sample rate of a source
+/// without a nominal one.
+const RATE_INTERVALS: usize = 16;
 
 impl AcquisitionStage {
     /// Opens the source; with `duration_s`, stops after that much sensor time.
@@ -245,7 +254,64 @@ impl AcquisitionStage {
             },
             samples: 0,
             finished: false,
-        })
+            first_dts_ns: [0; RATE_INTERVALS],
+            rate_warning: None,
+            rate_checked: false,
+        }
+        .with_nominal_rate_checked())
+    }
+
+    /// A nominal rate (`# rate_hz`, a recording's session, a live
+    /// sensor's setting) is checked at once; otherwise the rate is
+    /// measured over the first rows.
+    fn with_nominal_rate_checked(mut self) -> Self {
+        if self.nominal_rate_hz.is_finite() {
+            self.check_rate(self.nominal_rate_hz, "nominal");
+        }
+        self
+    }
+
+    fn check_rate(&mut self, rate_hz: f64, how: &str) {
+        self.rate_checked = true;
+        if let Some(problem) = pns_acquisition_core::checks::rate_problem(rate_hz) {
+            let source = self.describe.trim_start_matches("replay:");
+            let warning = format!("{source}: sample rate {rate_hz:.3} Hz ({how}) {problem}");
+            tracing::warn!("{warning}");
+            self.rate_warning = Some(warning);
+        }
+    }
+
+    /// Records the interval before the `index`-th row (from 1); with
+    /// enough of them, checks their median rate.
+    fn measure_rate(&mut self, index: u64, dt_ns: u64) {
+        if self.rate_checked {
+            return;
+        }
+        let Some(slot) = index
+            .checked_sub(1)
+            .and_then(|i| usize::try_from(i).ok())
+            .and_then(|i| self.first_dts_ns.get_mut(i))
+        else {
+            return;
+        };
+        *slot = dt_ns;
+        if index == RATE_INTERVALS as u64 {
+            let mut dts = self.first_dts_ns;
+            dts.sort_unstable();
+            let median = dts.get(RATE_INTERVALS / 2).copied().unwrap_or(0);
+            let rate = if median > 0 {
+                1e9 / median as f64
+            } else {
+                f64::NAN
+            };
+            self.check_rate(rate, "measured over the first rows");
+        }
+    }
+
+    /// Why the source's sample rate is outside the supported range (logged
+    /// as a warning when found).
+    pub fn rate_warning(&self) -> Option<&str> {
+        self.rate_warning.as_deref()
     }
 
     /// The source, as in `summary.json`.
@@ -484,6 +550,7 @@ impl AcquisitionStage {
         }
         let gap = match self.last_t_ns {
             Some(last) => {
+                self.measure_rate(self.samples, t_ns.saturating_sub(last));
                 let dt = t_ns.saturating_sub(last) as f64;
                 let gap = self.mean_dt_ns > 0.0 && dt > self.gap_periods * self.mean_dt_ns;
                 if !gap {
@@ -527,5 +594,73 @@ impl AcquisitionStage {
             },
             Next::Idle | Next::End => return Ok(Pull::Idle),
         }))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    #![allow(clippy::unwrap_used, clippy::expect_used, clippy::indexing_slicing)]
+    use super::*;
+
+    /// A CSV v1 file of `n` rows every `dt_ms`, with extra `comments`.
+    fn csv_file(name: &str, comments: &str, n: u64, dt_ms: u64) -> std::path::PathBuf {
+        let path =
+            std::env::temp_dir().join(format!("pns-stage-{}-{name}.csv", std::process::id()));
+        let mut text = format!("{}\n{comments}", csv_v1::HEADER);
+        for k in 0..n {
+            let t = k * dt_ms;
+            text += &format!(
+                "{}.{:03},0,0,-9.8,0,0,0,20,0,40,,,,,,,,,\n",
+                t / 1000,
+                t % 1000
+            );
+        }
+        std::fs::write(&path, text).unwrap();
+        path
+    }
+
+    fn drain(path: &std::path::Path) -> AcquisitionStage {
+        let spec = SourceSpec::Replay {
+            path: path.to_owned(),
+        };
+        let mut stage = AcquisitionStage::open(&spec, &PnsConfig::default(), None).unwrap();
+        while stage.next_row().unwrap().is_some() {}
+        std::fs::remove_file(path).unwrap();
+        stage
+    }
+
+    #[test]
+    fn a_1_hz_file_is_warned_about_naming_the_file_and_its_rate() {
+        let path = csv_file("1hz", "", 40, 1000);
+        let stage = drain(&path);
+        let warning = stage.rate_warning().unwrap();
+        assert!(
+            warning.starts_with(&format!(
+                "{}: sample rate 1.000 Hz (measured over the first rows) is below the supported 20..10000 Hz",
+                path.display()
+            )),
+            "{warning}"
+        );
+    }
+
+    #[test]
+    fn a_nominal_rate_out_of_range_is_warned_about_at_open() {
+        let path = csv_file("nominal", "# rate_hz: 2\n", 3, 10);
+        let spec = SourceSpec::Replay { path: path.clone() };
+        let stage = AcquisitionStage::open(&spec, &PnsConfig::default(), None).unwrap();
+        std::fs::remove_file(&path).unwrap();
+        assert!(
+            stage
+                .rate_warning()
+                .is_some_and(|w| w.contains("sample rate 2.000 Hz (nominal) is below")),
+            "{:?}",
+            stage.rate_warning()
+        );
+    }
+
+    #[test]
+    fn a_100_hz_file_has_no_rate_warning() {
+        let stage = drain(&csv_file("100hz", "", 40, 10));
+        assert_eq!(stage.rate_warning(), None);
     }
 }

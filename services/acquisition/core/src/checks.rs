@@ -88,6 +88,32 @@ pub fn imu_status(s: &RawSample, gap: bool) -> u32 {
     acc | gyro | mag | if gap { status::TIME_GAP } else { 0 }
 }
 
+/// IMU sample rates the pipeline supports, Hz. Below 20 Hz a heel strike
+/// (a vertical peak ~0.1 s wide at 1.5-2.5 steps/s) falls between samples
+/// and step detection misses steps, below 5 Hz heading fusion takes every
+/// sample as following a gap (> 0.2 s) and detects none; 20 Hz is also the
+/// simulator's lowest rate, and 10 kHz its highest (the rates the pipeline
+/// is run at in its tests).
+pub const SUPPORTED_RATE_HZ: (f64, f64) = (20.0, 10_000.0);
+
+/// Why an IMU sample rate is outside [`SUPPORTED_RATE_HZ`]; None when inside.
+pub fn rate_problem(rate_hz: f64) -> Option<String> {
+    let (lo, hi) = SUPPORTED_RATE_HZ;
+    if !rate_hz.is_finite() || rate_hz <= 0.0 {
+        Some("is not a positive rate".to_owned())
+    } else if rate_hz < lo {
+        Some(format!(
+            "is below the supported {lo}..{hi} Hz: step detection needs at least {lo} Hz, expect few or no steps"
+        ))
+    } else if rate_hz > hi {
+        Some(format!(
+            "is above the supported {lo}..{hi} Hz: expect the pipeline to fall behind"
+        ))
+    } else {
+        None
+    }
+}
+
 /// True when a pressure reading is physically possible at the surface (300..1100 hPa).
 pub fn pressure_plausible(p_pa: f64) -> bool {
     p_pa.is_finite() && (30_000.0..=110_000.0).contains(&p_pa)
@@ -169,6 +195,15 @@ mod tests {
         s = sample();
         s.mag_ut[1] = MAG_RANGE_UT;
         assert_eq!(imu_status(&s, false), status::MAG_INVALID);
+    }
+
+    #[test]
+    fn rates_outside_the_supported_range_are_named() {
+        assert_eq!(rate_problem(100.0), None);
+        assert_eq!(rate_problem(20.0), None);
+        assert!(rate_problem(1.0).is_some_and(|p| p.contains("below the supported 20..10000 Hz")));
+        assert!(rate_problem(20_000.0).is_some_and(|p| p.contains("above")));
+        assert!(rate_problem(f64::NAN).is_some());
     }
 
     #[test]
