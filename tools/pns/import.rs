@@ -62,14 +62,15 @@ pub struct IpinArgs {
     pub landmarks: Option<PathBuf>,
     /// Magnetic declination, degrees east (default: World Magnetic Model
     /// at the start point on the logfile's date).
-    #[arg(long, value_name = "DEG", allow_hyphen_values = true)]
+    #[arg(long, value_name = "DEG", allow_hyphen_values = true, value_parser = declination_deg)]
     pub declination_deg: Option<f64>,
     /// Start point latitude (default: the first POSI landmark).
     #[arg(
         long,
         value_name = "DEG",
         requires = "reference_lon",
-        allow_hyphen_values = true
+        allow_hyphen_values = true,
+        value_parser = reference_lat_deg
     )]
     pub reference_lat: Option<f64>,
     /// Start point longitude.
@@ -77,7 +78,8 @@ pub struct IpinArgs {
         long,
         value_name = "DEG",
         requires = "reference_lat",
-        allow_hyphen_values = true
+        allow_hyphen_values = true,
+        value_parser = reference_lon_deg
     )]
     pub reference_lon: Option<f64>,
     /// Start point height, m.
@@ -85,7 +87,8 @@ pub struct IpinArgs {
         long,
         value_name = "M",
         requires = "reference_lat",
-        allow_hyphen_values = true
+        allow_hyphen_values = true,
+        value_parser = reference_alt_m
     )]
     pub reference_alt: Option<f64>,
     /// Write no start point (not even the first landmark).
@@ -97,6 +100,35 @@ pub struct IpinArgs {
     /// Refuse the file at the first bad line (default: skip, count, report).
     #[arg(long)]
     pub strict: bool,
+}
+
+/// A flag's value as the CSV v1 metadata `key` it becomes: a finite number
+/// in that key's range (what a replay would refuse is refused here).
+fn metadata_number(key: &str, text: &str) -> Result<f64, String> {
+    let value: f64 = text
+        .trim()
+        .parse()
+        .map_err(|_| format!("{text:?} is not a number"))?;
+    match pns_acquisition_core::csv_v1::metadata_value_problem(key, value) {
+        Some(problem) => Err(problem),
+        None => Ok(value),
+    }
+}
+
+fn declination_deg(text: &str) -> Result<f64, String> {
+    metadata_number("declination_deg", text)
+}
+
+fn reference_lat_deg(text: &str) -> Result<f64, String> {
+    metadata_number("reference_lat_deg", text)
+}
+
+fn reference_lon_deg(text: &str) -> Result<f64, String> {
+    metadata_number("reference_lon_deg", text)
+}
+
+fn reference_alt_m(text: &str) -> Result<f64, String> {
+    metadata_number("reference_alt_m", text)
 }
 
 /// `pns import csv`.
