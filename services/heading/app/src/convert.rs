@@ -12,7 +12,10 @@ use pns_msgs::{
 
 /// The core's input from an `imu` sample. A saturated sample makes the
 /// gyroscope unusable (rates beyond its range are the ones that matter for
-/// the azimuth) but not the accelerometer or magnetometer.
+/// the azimuth) but not the accelerometer (its clip bounds the error). A
+/// reading no real sensor can output, and a magnetometer at its range,
+/// arrive as that sensor's INVALID bit (acquisition's checks), so that one
+/// absurd sample reaches neither attitude nor step detection.
 pub fn imu_input(imu: &Imu) -> ImuInput {
     let s = imu.status;
     ImuInput {
