@@ -16,6 +16,12 @@ use std::path::{Path, PathBuf};
 
 mod commented;
 
+/// The shortest and the longest `[ipc] lossless_budget_ms`.
+pub const LOSSLESS_BUDGET_MS: (u64, u64) = (100, 60_000);
+
+/// The highest `sampling_frequency_hz` of a live IIO device.
+const MAX_SAMPLING_FREQUENCY_HZ: f64 = 100_000.0;
+
 /// The project's `config/pns.toml`, compiled in: the defaults when no file is given.
 pub const EMBEDDED_PNS_CONFIG: &str = include_str!("../../../config/pns.toml");
 
@@ -30,9 +36,10 @@ pub struct IpcSettings {
     pub iceoryx2_config: String,
     /// iceoryx2 domain (file prefix); empty: the one in the iceoryx2 configuration.
     pub domain: String,
-    /// How long a lossless publisher waits for a full reader before skipping it, ms.
+    /// How long a lossless publisher waits for a full reader before skipping it, ms
+    /// (100..60000: below, a reader merely descheduled for a moment loses samples).
     pub lossless_budget_ms: u64,
-    /// Period of every process's heartbeat, ms (one sensor period at 100 Hz: the supervisor judges stalls in sensor periods).
+    /// Period of every process's heartbeat, ms (1..10000; one sensor period at 100 Hz: the supervisor judges stalls in sensor periods).
     pub heartbeat_period_ms: u64,
     /// How heading and navigation sleep on their input: `futex` (a named semaphore the writer posts; the fast one) or `event` (iceoryx2's event through a WaitSet).
     pub wakeup: Wakeup,
@@ -68,7 +75,7 @@ impl Default for IpcSettings {
 pub struct AcquisitionSettings {
     /// Bad rows in a recording: `skip` (count and report them) or `reject` (refuse the file).
     pub bad_rows: BadRows,
-    /// A sample more than this many nominal periods after the previous one is flagged as following a gap.
+    /// A sample more than this many nominal periods after the previous one is flagged as following a gap (above 1, at most 1000).
     pub gap_periods: f64,
     /// Date for the World Magnetic Model when a recording gives none
     /// (`# date: YYYY-MM-DD`), so that a replay gives the same answer every day.
@@ -93,7 +100,7 @@ pub struct IioDeviceSettings {
     /// The device: its `name` attribute (e.g. `bmi160`) or its directory (`iio:device0`).
     pub name: String,
     /// Sampling frequency to set, Hz (drivers round it; the value read back
-    /// is the nominal rate); 0: leave it as it is.
+    /// is the nominal rate); 0: leave it as it is; at most 100000.
     pub sampling_frequency_hz: f64,
     /// Trigger to attach (`trigger/current_trigger`, e.g. `bmi160-dev0`); empty: leave it.
     pub trigger: String,
@@ -177,17 +184,17 @@ pub struct LiveGnssSettings {
     pub gpsd_host: String,
     /// gpsd's TCP port.
     pub gpsd_port: u16,
-    /// Giving up on a connection attempt after, ms.
+    /// Giving up on a connection attempt after, ms (1..60000).
     pub connect_timeout_ms: u64,
     /// First wait before reconnecting to gpsd or reopening the serial port, ms; doubles per failure.
     pub reconnect_min_ms: u64,
-    /// Longest wait between reconnection attempts, ms.
+    /// Longest wait between reconnection attempts, ms (at most 600000).
     pub reconnect_max_ms: u64,
     /// Serial port of an NMEA receiver.
     pub nmea_device: String,
     /// Its baud rate.
     pub nmea_baud: u32,
-    /// User equivalent range error (1-sigma, m): NMEA accuracy = HDOP × UERE when the receiver sends no GST.
+    /// User equivalent range error (1-sigma, m, 0..1000): NMEA accuracy = HDOP × UERE when the receiver sends no GST.
     pub uere_m: f64,
 }
 
@@ -260,9 +267,9 @@ impl LiveSettings {
             if d.name.trim().is_empty() {
                 return Err(format!("{here}.name is empty"));
             }
-            if !(d.sampling_frequency_hz >= 0.0) || !d.sampling_frequency_hz.is_finite() {
+            if !(0.0..=MAX_SAMPLING_FREQUENCY_HZ).contains(&d.sampling_frequency_hz) {
                 return Err(format!(
-                    "{here}.sampling_frequency_hz must be 0 (leave it) or positive"
+                    "{here}.sampling_frequency_hz must be 0 (leave it) or within 0..{MAX_SAMPLING_FREQUENCY_HZ} Hz"
                 ));
             }
             for (key, axes) in [
@@ -275,14 +282,17 @@ impl LiveSettings {
             }
         }
         let g = &self.gnss;
+        if g.reconnect_max_ms > 600_000 {
+            return Err("live.gnss.reconnect_max_ms must be within 1..600000 ms".to_owned());
+        }
         if g.reconnect_min_ms == 0 || g.reconnect_min_ms > g.reconnect_max_ms {
             return Err("live.gnss.reconnect_min_ms must be within 1..reconnect_max_ms".to_owned());
         }
-        if g.connect_timeout_ms == 0 {
-            return Err("live.gnss.connect_timeout_ms must be positive".to_owned());
+        if !(1..=60_000).contains(&g.connect_timeout_ms) {
+            return Err("live.gnss.connect_timeout_ms must be within 1..60000 ms".to_owned());
         }
-        if !(g.uere_m > 0.0) {
-            return Err("live.gnss.uere_m must be positive".to_owned());
+        if !(g.uere_m > 0.0 && g.uere_m <= 1000.0) {
+            return Err("live.gnss.uere_m must be within 0..1000 m (above 0)".to_owned());
         }
         if g.source == GnssSource::Gpsd && g.gpsd_host.trim().is_empty() {
             return Err("live.gnss.gpsd_host is empty".to_owned());
@@ -474,10 +484,18 @@ impl PnsConfig {
             return Err("ipc.service_prefix must not be empty".to_owned());
         }
         if self.ipc.heartbeat_period_ms == 0 || self.ipc.heartbeat_period_ms > 10_000 {
-            return Err("ipc.heartbeat_period_ms must be within 1..10000".to_owned());
+            return Err("ipc.heartbeat_period_ms must be within 1..10000 ms".to_owned());
         }
-        if !(self.acquisition.gap_periods > 1.0) {
-            return Err("acquisition.gap_periods must be above 1".to_owned());
+        if !(LOSSLESS_BUDGET_MS.0..=LOSSLESS_BUDGET_MS.1).contains(&self.ipc.lossless_budget_ms) {
+            return Err(format!(
+                "ipc.lossless_budget_ms must be within {}..{} ms",
+                LOSSLESS_BUDGET_MS.0, LOSSLESS_BUDGET_MS.1
+            ));
+        }
+        if !(self.acquisition.gap_periods > 1.0 && self.acquisition.gap_periods <= 1000.0) {
+            return Err(
+                "acquisition.gap_periods must be within 1..1000 periods (above 1)".to_owned(),
+            );
         }
         if pns_acquisition_core::geomag::CalendarDate::parse(&self.acquisition.wmm_date).is_none() {
             return Err(format!(

@@ -330,10 +330,14 @@ where
         let (Some(plan), Some(listener)) = (self.deadline_plan, self.input) else {
             return Ok(());
         };
-        if self.deadline.is_some() || rate_hz <= 0.0 {
+        if self.deadline.is_some() || !(rate_hz > 0.0) {
             return Ok(());
         }
-        let deadline = Duration::from_secs_f64((plan.periods + plan.extra) / rate_hz);
+        // A rate no sensor has (the session's, from the source) is no deadline.
+        let Ok(deadline) = Duration::try_from_secs_f64((plan.periods + plan.extra) / rate_hz)
+        else {
+            return Ok(());
+        };
         if let Some(sleep) = self.wakeup.as_mut() {
             sleep.watch(deadline);
             return Ok(());
@@ -503,10 +507,10 @@ impl<S: Service> StageBase<S> {
 
 /// How long a stage waits for its inputs: supervised, as long as it
 /// takes (the supervisor decides how long is too long).
-pub fn start_timeout(supervised: bool, start_timeout_s: f64) -> Duration {
+pub fn start_timeout(supervised: bool, start_timeout: Duration) -> Duration {
     if supervised {
         Duration::MAX
     } else {
-        Duration::from_secs_f64(start_timeout_s)
+        start_timeout
     }
 }

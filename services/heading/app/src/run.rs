@@ -53,7 +53,7 @@ where
     let handshake = Handshake::Inputs {
         services: vec![&imu_service, &gnss_service, &session_service],
         subscribers: vec![ports.session, ports.imu, ports.gnss],
-        timeout: start_timeout(options.supervised, config.supervisor.start_timeout_s),
+        timeout: start_timeout(options.supervised, config.supervisor.start_timeout()),
     };
     let mut link = base
         .link(Some(ports.imu.input()), handshake)?

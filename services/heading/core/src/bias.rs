@@ -131,8 +131,31 @@ impl BiasSettings {
     /// Checks every range.
     pub fn validate(&self) -> Result<(), crate::SettingsError> {
         use crate::SettingsError::OutOfRange;
+        for (value, name, max, expected) in [
+            (
+                self.update_interval_s,
+                "bias.update_interval_s",
+                3600.0,
+                "0..3600 s (above 0)",
+            ),
+            (
+                self.kalman_correlation_time_s,
+                "bias.kalman_correlation_time_s",
+                86_400.0,
+                "0..86400 s (above 0)",
+            ),
+            (
+                self.kalman_deviation_correlation_s,
+                "bias.kalman_deviation_correlation_s",
+                86_400.0,
+                "0..86400 s (above 0)",
+            ),
+        ] {
+            if !(value > 0.0 && value <= max) {
+                return Err(OutOfRange(name, expected));
+            }
+        }
         let positive = [
-            (self.update_interval_s, "bias.update_interval_s"),
             (
                 self.kalman_driving_noise_deg2ps,
                 "bias.kalman_driving_noise_deg2ps",

@@ -57,8 +57,11 @@ impl DisturbanceSettings {
     /// Checks every range.
     pub fn validate(&self) -> Result<(), crate::SettingsError> {
         use crate::SettingsError::OutOfRange;
-        if !(self.rms_threshold_ut > 0.0) {
-            return Err(OutOfRange("disturbance.rms_threshold_ut", "> 0"));
+        if !(self.rms_threshold_ut > 0.0 && self.rms_threshold_ut <= 200.0) {
+            return Err(OutOfRange(
+                "disturbance.rms_threshold_ut",
+                "0..200 µT (above 0)",
+            ));
         }
         if !(1..=WINDOW_CAPACITY).contains(&self.window_steps)
             || !(1..=WINDOW_CAPACITY).contains(&self.rate_window_steps)
@@ -68,11 +71,14 @@ impl DisturbanceSettings {
                 "1..=8",
             ));
         }
-        if !(self.rate_threshold_deg > 0.0) {
-            return Err(OutOfRange("disturbance.rate_threshold_deg", "> 0"));
+        if !(self.rate_threshold_deg > 0.0 && self.rate_threshold_deg <= 180.0) {
+            return Err(OutOfRange(
+                "disturbance.rate_threshold_deg",
+                "0..180 degrees (above 0)",
+            ));
         }
-        if !(self.norm_threshold_ut >= 0.0) {
-            return Err(OutOfRange("disturbance.norm_threshold_ut", ">= 0"));
+        if !(0.0..=200.0).contains(&self.norm_threshold_ut) {
+            return Err(OutOfRange("disturbance.norm_threshold_ut", "0..200 µT"));
         }
         if !(self.expected_field_ut >= 0.0 && self.expected_field_ut < 200.0) {
             return Err(OutOfRange("disturbance.expected_field_ut", "0..200 µT"));

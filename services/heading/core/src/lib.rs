@@ -250,11 +250,17 @@ impl HeadingSettings {
             (self.compass_residual_deg, "compass_residual_deg"),
             (self.turn_rate_dps, "turn_rate_dps"),
             (self.turn_on_spot_deg, "turn_on_spot_deg"),
-            (self.recent_update_s, "recent_update_s"),
-            (self.max_bridge_s, "max_bridge_s"),
         ] {
             if !(value > 0.0 && value.is_finite()) {
                 return Err(OutOfRange(name, "> 0"));
+            }
+        }
+        for (value, name) in [
+            (self.recent_update_s, "recent_update_s"),
+            (self.max_bridge_s, "max_bridge_s"),
+        ] {
+            if !(value > 0.0 && value <= 3600.0) {
+                return Err(OutOfRange(name, "0..3600 s (above 0)"));
             }
         }
         if !(self.compass_bias_deg >= 0.0 && self.compass_bias_deg < 90.0) {
@@ -264,20 +270,49 @@ impl HeadingSettings {
             return Err(OutOfRange("turn_on_spot_peak_ratio", "0 < ratio <= 1"));
         }
         if !self.calibration.is_valid() {
-            return Err(OutOfRange("calibration", "finite, positive scale factors"));
+            return Err(OutOfRange(
+                "calibration.x_sf/y_sf/x0_ut/y0_ut/xy",
+                "finite, positive scale factors",
+            ));
         }
         if !self.iron.is_valid() {
-            return Err(OutOfRange("iron", "finite values"));
+            return Err(OutOfRange("iron.offset_ut/matrix", "finite values"));
         }
         if !(self.calibration_max_residual > 0.0 && self.calibration_max_residual < 1.0) {
             return Err(OutOfRange("calibration_max_residual", "0 < r < 1"));
         }
-        if !(self.gnss.min_speed_mps > 0.0
-            && self.gnss.speed_sigma_mps > 0.0
-            && self.gnss.min_course_sigma_deg > 0.0
-            && self.gnss.recent_s > 0.0)
-        {
-            return Err(OutOfRange("gnss", "positive speeds, sigmas and times"));
+        for (value, name, max, expected) in [
+            (
+                self.gnss.min_speed_mps,
+                "gnss.min_speed_mps",
+                20.0,
+                "0..20 m/s (above 0)",
+            ),
+            (
+                self.gnss.speed_sigma_mps,
+                "gnss.speed_sigma_mps",
+                10.0,
+                "0..10 m/s (above 0)",
+            ),
+            (
+                self.gnss.min_course_sigma_deg,
+                "gnss.min_course_sigma_deg",
+                90.0,
+                "0..90 degrees (above 0)",
+            ),
+            (
+                self.gnss.recent_s,
+                "gnss.recent_s",
+                3600.0,
+                "0..3600 s (above 0)",
+            ),
+        ] {
+            if !(value > 0.0 && value <= max) {
+                return Err(OutOfRange(name, expected));
+            }
+        }
+        if !(0.0..=1000.0).contains(&self.gnss.chord_min_length_m) {
+            return Err(OutOfRange("gnss.chord_min_length_m", "0..1000 m"));
         }
         self.walking_calibration.validate()?;
         self.disturbance.validate()?;

@@ -35,22 +35,38 @@ impl Default for StandstillSettings {
 impl StandstillSettings {
     /// Checks every range.
     pub fn validate(&self) -> Result<(), crate::SettingsError> {
-        if [
-            self.gyro_threshold_dps,
-            self.accel_threshold_mps2,
-            self.min_duration_s,
-            self.refresh_s,
-        ]
-        .iter()
-        .all(|v| *v > 0.0 && v.is_finite())
-        {
-            Ok(())
-        } else {
-            Err(crate::SettingsError::OutOfRange(
-                "standstill",
-                "positive values",
-            ))
+        use crate::SettingsError::OutOfRange;
+        for (value, name, max, expected) in [
+            (
+                self.gyro_threshold_dps,
+                "standstill.gyro_threshold_dps",
+                100.0,
+                "0..100 deg/s (above 0)",
+            ),
+            (
+                self.accel_threshold_mps2,
+                "standstill.accel_threshold_mps2",
+                10.0,
+                "0..10 m/s² (above 0)",
+            ),
+            (
+                self.min_duration_s,
+                "standstill.min_duration_s",
+                600.0,
+                "0..600 s (above 0)",
+            ),
+            (
+                self.refresh_s,
+                "standstill.refresh_s",
+                3600.0,
+                "0..3600 s (above 0)",
+            ),
+        ] {
+            if !(value > 0.0 && value <= max) {
+                return Err(OutOfRange(name, expected));
+            }
         }
+        Ok(())
     }
 }
 

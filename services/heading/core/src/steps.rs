@@ -77,20 +77,23 @@ impl StepSettings {
         if !(self.smoothing_tau_s >= 0.0 && self.smoothing_tau_s < 0.5) {
             return Err(OutOfRange("steps.smoothing_tau_s", "0 <= tau < 0.5 s"));
         }
-        if !(self.min_peak_mps2 > 0.0) {
-            return Err(OutOfRange("steps.min_peak_mps2", "> 0"));
+        if !(self.min_peak_mps2 > 0.0 && self.min_peak_mps2 <= 50.0) {
+            return Err(OutOfRange("steps.min_peak_mps2", "0..50 m/s² (above 0)"));
         }
         if !(0.0..1.0).contains(&self.adaptive_fraction) {
             return Err(OutOfRange("steps.adaptive_fraction", "0 <= f < 1"));
         }
-        if !(self.min_interval_s > 0.05 && self.max_interval_s > self.min_interval_s) {
+        if !(self.min_interval_s > 0.05
+            && self.max_interval_s > self.min_interval_s
+            && self.max_interval_s <= 10.0)
+        {
             return Err(OutOfRange(
                 "steps.min_interval_s/max_interval_s",
-                "0.05 s < min < max",
+                "0.05 s < min < max <= 10 s",
             ));
         }
-        if !(self.pause_periods > 1.0) {
-            return Err(OutOfRange("steps.pause_periods", "> 1"));
+        if !(self.pause_periods > 1.0 && self.pause_periods <= 100.0) {
+            return Err(OutOfRange("steps.pause_periods", "1..100 (above 1)"));
         }
         if !(0.0..0.95).contains(&self.refractory_fraction) {
             return Err(OutOfRange("steps.refractory_fraction", "0 <= f < 0.95"));

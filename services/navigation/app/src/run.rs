@@ -74,7 +74,7 @@ where
             &baro_service,
         ],
         subscribers: vec![&session, &heading, &steps, &gnss, &baro],
-        timeout: start_timeout(options.supervised, config.supervisor.start_timeout_s),
+        timeout: start_timeout(options.supervised, config.supervisor.start_timeout()),
     };
     let mut link = link(
         &base,

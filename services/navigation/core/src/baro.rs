@@ -59,6 +59,16 @@ impl BaroSettings {
             positive,
             "> 0",
         )?;
+        check_each(
+            &named!(self, "baro.": restart_after_s),
+            |v| v <= 3600.0,
+            "0..3600 s (above 0)",
+        )?;
+        check_each(
+            &named!(self, "baro.": calibration_valid_s),
+            |v| v <= 86_400.0,
+            "0..86400 s (above 0)",
+        )?;
         if !(self.drift_m_per_h >= 0.0 && self.drift_m_per_h < 1000.0) {
             return Err(OutOfRange("baro.drift_m_per_h", "0..1000"));
         }

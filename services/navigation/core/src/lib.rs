@@ -162,6 +162,16 @@ impl GnssSettings {
             positive,
             "> 0",
         )?;
+        check_each(
+            &named!(self, "gnss.": correlation_s),
+            |v| v <= 86_400.0,
+            "0..86400 s (above 0)",
+        )?;
+        check_each(
+            &named!(self, "gnss.": recent_s, heading_check_window_s),
+            |v| v <= 3600.0,
+            "0..3600 s (above 0)",
+        )?;
         if self.reset_after_rejections < 2 {
             return Err(OutOfRange("gnss.reset_after_rejections", ">= 2"));
         }
@@ -210,11 +220,11 @@ impl NavSettings {
     /// Checks every range.
     pub fn validate(&self) -> Result<(), SettingsError> {
         use SettingsError::OutOfRange;
-        if !(self.azimuth_correlation_s > 0.0 && self.azimuth_correlation_s.is_finite()) {
-            return Err(OutOfRange("azimuth_correlation_s", "> 0 s"));
+        if !(self.azimuth_correlation_s > 0.0 && self.azimuth_correlation_s <= 86_400.0) {
+            return Err(OutOfRange("azimuth_correlation_s", "0..86400 s (above 0)"));
         }
-        if !(self.recent_bias_update_s > 0.0) {
-            return Err(OutOfRange("recent_bias_update_s", "> 0 s"));
+        if !(self.recent_bias_update_s > 0.0 && self.recent_bias_update_s <= 3600.0) {
+            return Err(OutOfRange("recent_bias_update_s", "0..3600 s (above 0)"));
         }
         if !(self.input_gap_hold_s >= 0.0 && self.input_gap_hold_s < 3600.0) {
             return Err(OutOfRange("input_gap_hold_s", "0..3600 s"));

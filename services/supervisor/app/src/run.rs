@@ -366,7 +366,11 @@ impl Supervisor<'_> {
     }
 
     fn thresholds(&self) -> Thresholds {
-        let heartbeat_ns = self.config.ipc.heartbeat_period_ms * 1_000_000;
+        let heartbeat_ns = self
+            .config
+            .ipc
+            .heartbeat_period_ms
+            .saturating_mul(1_000_000);
         self.config
             .supervisor
             .thresholds(self.sensor_period_ns, heartbeat_ns, self.options.paced)

@@ -27,22 +27,22 @@ pub enum SettingsError {
 #[cfg_attr(feature = "serde", serde(deny_unknown_fields, default))]
 #[derive(documented::DocumentedFields)]
 pub struct SupervisorSettings {
-    /// Period of the supervisor's checks and `health` samples, ms.
+    /// Period of the supervisor's checks and `health` samples, ms (1..1000).
     pub tick_ms: u64,
-    /// A process silent (no heartbeat) for this many sensor periods is stalled.
+    /// A process silent (no heartbeat) for this many sensor periods is stalled (1..1000).
     pub stall_periods: f64,
-    /// A process whose end-to-end latency exceeds this many sensor periods is late.
+    /// A process whose end-to-end latency exceeds this many sensor periods is late (1..1000).
     pub late_latency_periods: f64,
     /// A stage's input topic missing for this many sensor periods is a
     /// deadline miss (paced runs; counted by the stage, shown in the summary).
-    /// Navigation, woken every few heading samples, adds that cadence.
+    /// Navigation, woken every few heading samples, adds that cadence (1..1000).
     pub deadline_periods: f64,
     /// Without pacing (`--speed max`) sensor periods mean nothing: a process
-    /// silent this long is stalled, ms.
+    /// silent this long is stalled, ms (1..600000).
     pub unpaced_stall_ms: u64,
-    /// How long the pipeline may take to connect before the run is abandoned, s.
+    /// How long the pipeline may take to connect before the run is abandoned, s (0.1..600).
     pub start_timeout_s: f64,
-    /// How long processes get to exit after a termination request before SIGKILL, s.
+    /// How long processes get to exit after a termination request before SIGKILL, s (0.1..600).
     pub shutdown_timeout_s: f64,
     /// Restarting dead processes.
     pub restart: RestartSettings,
@@ -67,7 +67,18 @@ impl SupervisorSettings {
     /// How long a stage that finished its stream keeps its publishers for
     /// its consumer before it exits anyway.
     pub fn linger_limit(&self) -> std::time::Duration {
-        std::time::Duration::from_secs_f64(self.start_timeout_s.max(10.0) * 3.0)
+        seconds(self.start_timeout_s.max(10.0) * 3.0)
+    }
+
+    /// `start_timeout_s` as a duration (an invalid value, which
+    /// [`Self::validate`] refuses, is taken as the longest allowed).
+    pub fn start_timeout(&self) -> std::time::Duration {
+        seconds(self.start_timeout_s)
+    }
+
+    /// `shutdown_timeout_s` as a duration (as [`Self::start_timeout`]).
+    pub fn shutdown_timeout(&self) -> std::time::Duration {
+        seconds(self.shutdown_timeout_s)
     }
 
     /// The timing limits for a sensor period of `sensor_period_ns` and
@@ -80,7 +91,7 @@ impl SupervisorSettings {
         let stall_ns = if paced {
             periods(self.stall_periods).max(floor)
         } else {
-            (self.unpaced_stall_ms * 1_000_000).max(floor)
+            self.unpaced_stall_ms.saturating_mul(1_000_000).max(floor)
         };
         Thresholds {
             stall_ns,
@@ -89,8 +100,8 @@ impl SupervisorSettings {
             } else {
                 u64::MAX
             },
-            restarted_hold_ns: self.restart.hold_ms * 1_000_000,
-            exit_ns: (self.shutdown_timeout_s * 1e9) as u64,
+            restarted_hold_ns: self.restart.hold_ms.saturating_mul(1_000_000),
+            exit_ns: u64::try_from(self.shutdown_timeout().as_nanos()).unwrap_or(u64::MAX),
         }
     }
 
@@ -105,21 +116,37 @@ impl SupervisorSettings {
             (self.late_latency_periods, "supervisor.late_latency_periods"),
             (self.deadline_periods, "supervisor.deadline_periods"),
         ] {
-            if !(value >= 1.0 && value.is_finite()) {
-                return Err(OutOfRange(name, ">= 1"));
+            if !(1.0..=1000.0).contains(&value) {
+                return Err(OutOfRange(name, "1..1000 periods"));
             }
         }
-        if self.unpaced_stall_ms == 0 {
-            return Err(OutOfRange("supervisor.unpaced_stall_ms", "> 0"));
+        if !(1..=600_000).contains(&self.unpaced_stall_ms) {
+            return Err(OutOfRange("supervisor.unpaced_stall_ms", "1..600000 ms"));
         }
-        if !(self.start_timeout_s > 0.0 && self.shutdown_timeout_s > 0.0) {
-            return Err(OutOfRange(
-                "supervisor.start_timeout_s/shutdown_timeout_s",
-                "> 0",
-            ));
+        for (value, name) in [
+            (self.start_timeout_s, "supervisor.start_timeout_s"),
+            (self.shutdown_timeout_s, "supervisor.shutdown_timeout_s"),
+        ] {
+            if !(MIN_TIMEOUT_S..=MAX_TIMEOUT_S).contains(&value) {
+                return Err(OutOfRange(name, "0.1..600 s"));
+            }
         }
         self.restart.validate()
     }
+}
+
+/// The shortest start and shutdown timeouts, s.
+const MIN_TIMEOUT_S: f64 = 0.1;
+/// The longest start and shutdown timeouts, s.
+const MAX_TIMEOUT_S: f64 = 600.0;
+
+/// `s` seconds as a duration, never panicking: a value no validated
+/// setting has (NaN, infinite, negative, beyond the longest timeout's few
+/// multiples) is clamped into 0..an hour.
+fn seconds(s: f64) -> std::time::Duration {
+    let s = if s.is_nan() { MAX_TIMEOUT_S } else { s };
+    std::time::Duration::try_from_secs_f64(s.clamp(0.0, 3600.0))
+        .unwrap_or(std::time::Duration::from_secs(3600))
 }
 
 /// Timing limits in wall time.
@@ -596,8 +623,42 @@ mod tests {
             s.validate(),
             Err(SettingsError::OutOfRange(
                 "supervisor.stall_periods",
-                ">= 1"
+                "1..1000 periods"
             ))
         );
+    }
+
+    #[test]
+    fn no_timeout_is_infinite_and_none_can_panic() {
+        for bad in [f64::INFINITY, 1e20, f64::NAN, -1.0, 0.0] {
+            for s in [
+                SupervisorSettings {
+                    start_timeout_s: bad,
+                    ..SupervisorSettings::default()
+                },
+                SupervisorSettings {
+                    shutdown_timeout_s: bad,
+                    ..SupervisorSettings::default()
+                },
+            ] {
+                let e = s.validate().unwrap_err().to_string();
+                assert!(e.contains("_timeout_s") && e.contains("0.1..600 s"), "{e}");
+                // What the stages and the supervisor make of them anyway.
+                assert!(s.linger_limit() <= std::time::Duration::from_secs(3600));
+                assert!(s.start_timeout() <= std::time::Duration::from_secs(3600));
+                let _ = s.thresholds(10 * MS, 10 * MS, false);
+            }
+        }
+        let huge = SupervisorSettings {
+            unpaced_stall_ms: u64::MAX,
+            restart: RestartSettings {
+                hold_ms: u64::MAX,
+                ..RestartSettings::default()
+            },
+            ..SupervisorSettings::default()
+        };
+        assert!(huge.validate().is_err());
+        let t = huge.thresholds(10 * MS, 10 * MS, false);
+        assert_eq!((t.stall_ns, t.restarted_hold_ns), (u64::MAX, u64::MAX));
     }
 }

@@ -10,15 +10,15 @@
 pub struct RestartSettings {
     /// Restart dead processes at all.
     pub enabled: bool,
-    /// Delay before the first restart after a crash, ms.
+    /// Delay before the first restart after a crash, ms (0..max_delay_ms).
     pub initial_delay_ms: u64,
-    /// The delay doubles with each consecutive crash, up to this, ms.
+    /// The delay doubles with each consecutive crash, up to this, ms (at most 600000).
     pub max_delay_ms: u64,
     /// Consecutive crashes after which the process is given up on (failed).
     pub max_consecutive_crashes: u32,
-    /// An instance that ran this long resets the count of consecutive crashes, s.
+    /// An instance that ran this long resets the count of consecutive crashes, s (0.1..3600).
     pub stable_s: f64,
-    /// A restarted process is reported `restarted` until it has run this long, ms.
+    /// A restarted process is reported `restarted` until it has run this long, ms (0..600000).
     pub hold_ms: u64,
 }
 
@@ -51,8 +51,11 @@ impl RestartSettings {
                 ">= 1",
             ));
         }
-        if !(self.stable_s > 0.0 && self.stable_s.is_finite()) {
-            return Err(OutOfRange("supervisor.restart.stable_s", "> 0"));
+        if !(0.1..=3600.0).contains(&self.stable_s) {
+            return Err(OutOfRange("supervisor.restart.stable_s", "0.1..3600 s"));
+        }
+        if self.hold_ms > 600_000 {
+            return Err(OutOfRange("supervisor.restart.hold_ms", "0..600000 ms"));
         }
         Ok(())
     }

@@ -9,7 +9,7 @@ use pns_ipc::clock::monotonic_ns;
 use pns_ipc::{Domain, IpcError, Node, Publisher, Service, Subscriber};
 use pns_msgs::{Baro, Gnss, Heading, Health, Heartbeat, Imu, Nav, Session, Step, process};
 use pns_supervisor_core::{Beat, State};
-use std::time::{Duration, Instant};
+use std::time::Instant;
 
 impl<S: Service> Services<S> {
     pub(super) fn open(domain: &Domain, node: &Node<S>) -> Result<Self, IpcError> {
@@ -201,7 +201,7 @@ impl Supervisor<'_> {
     pub(super) fn decide_shutdown(&mut self, wall: Instant, terminated: bool) {
         if !self.ready
             && self.shutdown_since.is_none()
-            && wall.elapsed().as_secs_f64() > self.config.supervisor.start_timeout_s
+            && wall.elapsed() > self.config.supervisor.start_timeout()
         {
             self.failure
                 .get_or_insert_with(|| "the pipeline did not connect in time".to_owned());
@@ -231,9 +231,9 @@ impl Supervisor<'_> {
             return true;
         }
         if let Some(since) = self.shutdown_since {
-            let grace = Duration::from_secs_f64(self.config.supervisor.shutdown_timeout_s);
+            let grace = self.config.supervisor.shutdown_timeout();
             let elapsed = since.elapsed();
-            if elapsed > grace * 2 {
+            if elapsed > grace.saturating_mul(2) {
                 self.signal_all(Signal::SIGKILL);
             } else if elapsed > grace {
                 self.signal_all(Signal::SIGTERM);
