@@ -478,12 +478,21 @@ fn a_process_that_dies_at_every_start_is_backed_off_then_failed_and_the_rest_run
     let stderr = String::from_utf8_lossy(&output.stderr);
     assert_eq!(output.status.code(), Some(1), "{stderr}");
     assert!(stderr.contains("navigation failed"), "{stderr}");
+    assert!(
+        stderr.contains("navigation panicked (status 101)"),
+        "{stderr}"
+    );
 
     let s = summary(&out);
     let nav = &s["processes"]["navigation"];
     assert_eq!(nav["final_state"], "failed");
     assert_eq!(nav["restarts"], 5);
     assert_eq!(nav["pids"].as_array().unwrap().len(), 6);
+    assert_eq!(
+        nav["deaths"],
+        serde_json::json!(vec!["panicked (status 101)"; 6]),
+        "how each instance ended"
+    );
     // Back-off: the time from each death to the next start grows.
     let states = nav["states"].as_array().unwrap();
     let mut waits = Vec::new();
@@ -510,5 +519,41 @@ fn a_process_that_dies_at_every_start_is_backed_off_then_failed_and_the_rest_run
         s["processes"]["heading"]["samples_in"], s["samples_in"],
         "heading fusion saw every sample"
     );
+    sb.assert_clean();
+}
+
+#[test]
+fn a_stage_thread_that_panics_fails_an_in_process_run_naming_the_stage() {
+    let (_serial, sb, config) = walk_soon("panic");
+    let config_s = config.to_str().unwrap();
+    // In-process: the heading thread panics (the test-only fault point).
+    let out = sb.path("inprocess");
+    let mut command = sb.pns(&with_out(
+        &[
+            "run",
+            "--in-process",
+            "--source",
+            "sim:stadium",
+            "--duration",
+            "10",
+            "--speed",
+            "max",
+            "--config",
+            config_s,
+        ],
+        &out,
+    ));
+    command.env("FAILPOINTS", "heading-start=panic");
+    let output = wait_with_timeout(
+        command
+            .stdout(std::process::Stdio::piped())
+            .stderr(std::process::Stdio::piped())
+            .spawn()
+            .unwrap(),
+        Duration::from_secs(60),
+    );
+    let stderr = String::from_utf8_lossy(&output.stderr);
+    assert_eq!(output.status.code(), Some(1), "{stderr}");
+    assert!(stderr.contains("the heading stage panicked"), "{stderr}");
     sb.assert_clean();
 }

@@ -30,9 +30,34 @@ pub enum InProcessError {
     /// An output file failed.
     #[error("{0}")]
     Io(#[from] std::io::Error),
-    /// A stage thread panicked or a channel broke.
+    /// A channel broke.
     #[error("in-process pipeline: {0}")]
     Pipeline(&'static str),
+    /// A stage thread panicked: a bug; nothing it produced is trusted.
+    #[error("in-process pipeline: the {stage} stage panicked: {message}")]
+    Panicked {
+        /// Which stage.
+        stage: &'static str,
+        /// The panic's message.
+        message: String,
+    },
+}
+
+/// The message of a panic's payload.
+fn panic_message(payload: &(dyn std::any::Any + Send)) -> String {
+    payload
+        .downcast_ref::<&str>()
+        .map(|s| (*s).to_owned())
+        .or_else(|| payload.downcast_ref::<String>().cloned())
+        .unwrap_or_else(|| "(no message)".to_owned())
+}
+
+/// A stage thread's result, its panic made an error naming the stage.
+fn joined<T>(stage: &'static str, result: std::thread::Result<T>) -> Result<T, InProcessError> {
+    result.map_err(|payload| InProcessError::Panicked {
+        stage,
+        message: panic_message(payload.as_ref()),
+    })
 }
 
 /// Channel capacity between stages, in messages.
@@ -237,6 +262,13 @@ fn run_stage<St: Stage<Direct>>(
 where
     InProcessError: From<St::Error>,
 {
+    // Fault injection for the tests (FAILPOINTS=heading-start=panic), as
+    // at the start of a stage's process.
+    match name {
+        "acquisition" => fail::fail_point!("acquisition-start"),
+        "heading" => fail::fail_point!("heading-start"),
+        _ => fail::fail_point!("navigation-start"),
+    }
     let (process, broken) = match name {
         "acquisition" => (process::ACQUISITION, "acquisition: stopped"),
         "heading" => (
@@ -350,12 +382,26 @@ pub fn run_with_extras(
         });
         (acq.join(), head.join(), nav.join())
     });
-    // Upstream first: a source error is the cause of the downstream ones.
-    let panicked = |_| InProcessError::Pipeline("a stage thread panicked");
-    let (acq_stats, stage) = acq.map_err(panicked)?;
+    // A panic first, whichever stage it was in (the others' errors are its
+    // consequences); then upstream first: a source error is the cause of
+    // the downstream ones.
+    let (acq, head, nav) = (
+        joined("acquisition", acq),
+        joined("heading", head),
+        joined("navigation", nav),
+    );
+    for result in [acq.as_ref().err(), head.as_ref().err(), nav.as_ref().err()] {
+        if let Some(InProcessError::Panicked { stage, message }) = result {
+            return Err(InProcessError::Panicked {
+                stage,
+                message: message.clone(),
+            });
+        }
+    }
+    let (acq_stats, stage) = acq?;
     let acq_stats = acq_stats?;
-    let head_stats = head.map_err(panicked)??;
-    let (nav_stats, last) = nav.map_err(panicked)?;
+    let head_stats = head??;
+    let (nav_stats, last) = nav?;
     let nav_stats = nav_stats?;
     let stage = &stage;
     stage.write_rejected_rows(out);

@@ -151,14 +151,22 @@ fn run(args: &RunArgs) -> Result<i32, CliError> {
     prepare_out(&out)?;
     let system = system(&args.system, delivery)?;
     let summary = if args.in_process {
-        inprocess::run_with_extras(
+        match inprocess::run_with_extras(
             &system.loaded.config,
             &source,
             args.duration,
             &out,
             args.plot,
-        )
-        .map_err(CliError::from)?
+        ) {
+            Ok(summary) => summary,
+            // A bug, not the user's input: the run failed (as a panicking
+            // process fails a multi-process run), not a usage error.
+            Err(e @ inprocess::InProcessError::Panicked { .. }) => {
+                eprintln!("pns: {e}");
+                return Ok(1);
+            }
+            Err(e) => return Err(CliError::from(e)),
+        }
     } else {
         apply_rt("supervisor", &system.loaded.config)?;
         let outcome = launch::supervise(&system, args, &source, delivery, &out)?;

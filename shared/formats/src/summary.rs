@@ -39,6 +39,9 @@ pub struct ProcessSummary {
     pub restarts: u32,
     /// Exit status of the last instance (None: still running when the run ended, or killed).
     pub exit_code: Option<i32>,
+    /// How each instance that did not finish its stream ended, in order
+    /// (`panicked (status 101)`, `killed by SIGKILL`, `crashed (SIGSEGV)`).
+    pub deaths: Vec<String>,
     /// Final health state.
     pub final_state: String,
     /// State changes over the run.

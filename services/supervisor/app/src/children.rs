@@ -22,6 +22,8 @@ pub struct Running {
     pub pid: u32,
     /// Exit status once reaped (None: killed by a signal or not exited).
     pub exit_code: Option<i32>,
+    /// The signal that killed it, once reaped.
+    pub signal: Option<i32>,
     /// True once reaped.
     pub exited: bool,
 }
@@ -39,6 +41,7 @@ impl Running {
             pid: child.id(),
             child: Some(child),
             exit_code: None,
+            signal: None,
             exited: false,
         })
     }
@@ -51,6 +54,7 @@ impl Running {
         match child.try_wait() {
             Ok(Some(status)) => {
                 self.exit_code = status.code();
+                self.signal = std::os::unix::process::ExitStatusExt::signal(&status);
                 self.exited = true;
                 self.child = None;
                 true
@@ -64,6 +68,10 @@ impl Running {
         self.exited && self.exit_code == Some(0)
     }
 
+    /// How it ended, once reaped.
+    pub fn exit(&self) -> Option<Exit> {
+        self.exited.then(|| Exit::of(self.exit_code, self.signal))
+    }
     /// Sends `signal` unless it already exited.
     pub fn signal(&self, signal: Signal) {
         if !self.exited
@@ -71,5 +79,104 @@ impl Running {
         {
             let _ = kill(Pid::from_raw(pid), signal);
         }
+    }
+}
+
+/// Exit status of a Rust program that panicked.
+pub const EXIT_PANIC: i32 = 101;
+
+/// Exit status of a process that refused its input (a bad file, bad
+/// settings): restarting it cannot help.
+pub const EXIT_BAD_INPUT: i32 = 2;
+
+/// How a child ended.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Exit {
+    /// Status 0.
+    Clean,
+    /// Status 2: it refused its input or settings.
+    BadInput,
+    /// Status 101: it panicked, a bug (its output up to then is suspect).
+    Panicked,
+    /// Another status.
+    Failed(i32),
+    /// Killed from outside (SIGKILL, SIGTERM, SIGINT, SIGHUP...).
+    Killed(i32),
+    /// A signal of its own doing (SIGSEGV, SIGABRT, SIGBUS, SIGILL,
+    /// SIGFPE, SIGSYS, SIGTRAP): a crash, a bug as a panic is.
+    Crashed(i32),
+}
+
+impl Exit {
+    /// The verdict on a status (`code`) or a terminating signal.
+    pub fn of(code: Option<i32>, signal: Option<i32>) -> Self {
+        match (code, signal) {
+            (Some(0), _) => Exit::Clean,
+            (Some(EXIT_BAD_INPUT), _) => Exit::BadInput,
+            (Some(EXIT_PANIC), _) => Exit::Panicked,
+            (Some(code), _) => Exit::Failed(code),
+            (None, Some(sig)) if is_crash_signal(sig) => Exit::Crashed(sig),
+            (None, Some(sig)) => Exit::Killed(sig),
+            // Neither a status nor a signal (not on Unix): a failure.
+            (None, None) => Exit::Failed(-1),
+        }
+    }
+
+    /// The process died of a bug of its own: the run cannot be trusted,
+    /// whether a restart recovers or not.
+    pub fn is_bug(self) -> bool {
+        matches!(self, Exit::Panicked | Exit::Crashed(_))
+    }
+
+    /// How, in words (`panicked (status 101)`, `killed by SIGKILL`).
+    pub fn describe(self) -> String {
+        match self {
+            Exit::Clean => "exited normally".to_owned(),
+            Exit::BadInput => format!("refused its input (status {EXIT_BAD_INPUT})"),
+            Exit::Panicked => format!("panicked (status {EXIT_PANIC})"),
+            Exit::Failed(code) => format!("exited with status {code}"),
+            Exit::Killed(sig) => format!("killed by {}", signal_name(sig)),
+            Exit::Crashed(sig) => format!("crashed ({})", signal_name(sig)),
+        }
+    }
+}
+
+/// Signals a process raises on itself by a bug.
+fn is_crash_signal(sig: i32) -> bool {
+    use nix::sys::signal::Signal::{SIGABRT, SIGBUS, SIGFPE, SIGILL, SIGSEGV, SIGSYS, SIGTRAP};
+    [SIGABRT, SIGBUS, SIGFPE, SIGILL, SIGSEGV, SIGSYS, SIGTRAP]
+        .iter()
+        .any(|s| *s as i32 == sig)
+}
+
+fn signal_name(sig: i32) -> String {
+    Signal::try_from(sig).map_or_else(|_| format!("signal {sig}"), |s| s.as_str().to_owned())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_panic_or_a_crash_is_a_bug_a_kill_from_outside_is_not() {
+        assert_eq!(Exit::of(Some(0), None), Exit::Clean);
+        assert_eq!(Exit::of(Some(2), None), Exit::BadInput);
+        assert_eq!(Exit::of(Some(101), None), Exit::Panicked);
+        assert_eq!(Exit::of(Some(3), None), Exit::Failed(3));
+        assert_eq!(Exit::of(None, Some(9)), Exit::Killed(9));
+        assert_eq!(Exit::of(None, Some(6)), Exit::Crashed(6));
+        assert_eq!(Exit::of(None, Some(11)), Exit::Crashed(11));
+        assert!(Exit::Panicked.is_bug() && Exit::Crashed(11).is_bug());
+        for not_a_bug in [
+            Exit::Clean,
+            Exit::BadInput,
+            Exit::Failed(3),
+            Exit::Killed(9),
+        ] {
+            assert!(!not_a_bug.is_bug(), "{not_a_bug:?}");
+        }
+        assert_eq!(Exit::Panicked.describe(), "panicked (status 101)");
+        assert_eq!(Exit::Killed(9).describe(), "killed by SIGKILL");
+        assert_eq!(Exit::Crashed(11).describe(), "crashed (SIGSEGV)");
     }
 }

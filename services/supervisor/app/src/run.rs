@@ -1,7 +1,7 @@
 //! The supervisor process: starts the pipeline, watches its timing every
 //! tick, restarts what dies, publishes `health`, and writes `summary.json`.
 
-use crate::children::{ChildSpec, Running};
+use crate::children::{ChildSpec, EXIT_BAD_INPUT, Exit, Running};
 use crate::summary::{ProcessRecord, new_summary, process_summary};
 use nix::sys::signal::Signal;
 use pns_config::PnsConfig;
@@ -77,10 +77,6 @@ mod lifecycle;
 
 use lifecycle::{HealthOut, Inputs};
 
-/// Exit status of a process that refused its input (a bad file, bad
-/// settings): restarting it cannot help.
-const EXIT_BAD_INPUT: i32 = 2;
-
 /// The services, held open for the whole run so that they outlive any
 /// process restart and every process opens them with identical settings.
 #[allow(dead_code)]
@@ -106,6 +102,8 @@ struct Watched {
     pids: Vec<u32>,
     restart_at_ns: Option<u64>,
     last_exit_code: Option<i32>,
+    /// How each instance that did not finish ended, in order.
+    deaths: Vec<String>,
     max_lag_samples: u64,
     counts: [(State, u64); 8],
 }
@@ -121,6 +119,7 @@ impl Watched {
             pids: Vec::new(),
             restart_at_ns: None,
             last_exit_code: None,
+            deaths: Vec::new(),
             max_lag_samples: 0,
             counts: State::ALL.map(|s| (s, 0)),
         }
@@ -169,6 +168,9 @@ struct Supervisor<'a> {
     ready: bool,
     shutdown_since: Option<Instant>,
     failure: Option<String>,
+    /// The first panic or crash of a process: the run failed, though it
+    /// goes on (restarts, the rest of the pipeline) as after any death.
+    bug: Option<String>,
 }
 
 impl Supervisor<'_> {
@@ -247,18 +249,27 @@ impl Supervisor<'_> {
                 continue;
             }
             let clean = child.exited_cleanly();
+            let exit = child.exit().unwrap_or(Exit::Failed(-1));
             w.last_exit_code = child.exit_code;
             w.health.on_exit(clean, now);
             if w.health.state() == State::Finished {
                 continue;
             }
             died = true;
+            let name = process::name(p);
+            w.deaths.push(exit.describe());
+            if exit.is_bug() {
+                // A panic or a crash is a bug: whatever it published may be
+                // wrong, and a restart that recovers does not make it right.
+                tracing::error!("{name} {}", exit.describe());
+                self.bug
+                    .get_or_insert_with(|| format!("{name} {}", exit.describe()));
+            }
             if shutting_down {
                 continue;
             }
-            let name = process::name(p);
-            tracing::warn!(process = name, code = ?child.exit_code, "died");
-            if child.exit_code == Some(EXIT_BAD_INPUT) {
+            tracing::warn!(process = name, "died: {}", exit.describe());
+            if exit == Exit::BadInput {
                 // It refused its input or settings: the same again next time.
                 w.health.on_give_up(now);
                 self.failure.get_or_insert_with(|| {
@@ -277,9 +288,9 @@ impl Supervisor<'_> {
                     );
                     self.failure.get_or_insert_with(|| {
                         format!(
-                            "{name} failed: died {} times in a row (last status {:?})",
+                            "{name} failed: died {} times in a row (last: {})",
                             w.policy.consecutive_crashes(),
-                            w.last_exit_code
+                            exit.describe()
                         )
                     });
                 }
@@ -576,7 +587,7 @@ where
     // Anything that died left its iceoryx2 node behind: clean it up.
     let _ = node.try_cleanup_dead_nodes();
     sup.close();
-    let failure = sup.failure.clone();
+    let failure = sup.failure.clone().or_else(|| sup.bug.clone());
     let summary = summarise(&sup, domain, wall.elapsed().as_secs_f64())?;
     Ok(Outcome {
         summary,
@@ -627,6 +638,7 @@ fn summarise(sup: &Supervisor<'_>, domain: &Domain, wall_s: f64) -> Result<Summa
             restarts: w.policy.restarts(),
             max_lag_samples: w.max_lag_samples,
             exit_code: w.last_exit_code,
+            deaths: &w.deaths,
             state_counts: &w.counts,
             start_ns: sup.start_ns,
         };

@@ -35,6 +35,8 @@ pub struct ProcessRecord<'a> {
     pub max_lag_samples: u64,
     /// Exit status of its last instance.
     pub exit_code: Option<i32>,
+    /// How each instance that did not finish ended.
+    pub deaths: &'a [String],
     /// Health samples published while in each state.
     pub state_counts: &'a [(State, u64)],
     /// Supervisor start, ns.
@@ -49,6 +51,7 @@ pub fn process_summary(r: &ProcessRecord<'_>) -> ProcessSummary {
         pids: r.pids.to_vec(),
         restarts: r.restarts,
         exit_code: r.exit_code,
+        deaths: r.deaths.to_vec(),
         final_state: state_name(r.health.state()).to_owned(),
         states: r
             .health

@@ -119,6 +119,7 @@ impl<'a> Supervisor<'a> {
             ready: false,
             shutdown_since: None,
             failure: None,
+            bug: None,
         }
     }
 }
@@ -252,6 +253,7 @@ impl Supervisor<'_> {
     pub(super) fn close(&mut self) {
         let end_ns = monotonic_ns();
         if self.failure.is_none()
+            && self.bug.is_none()
             && let Some(me) = self.get_mut(process::SUPERVISOR)
         {
             me.health.on_beat(
