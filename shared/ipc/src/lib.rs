@@ -18,7 +18,9 @@ pub mod wakeup;
 
 pub use domain::{Domain, EMBEDDED_ICEORYX2_CONFIG, load_iceoryx2_config};
 pub use link::{Connects, DeadlinePlan, Handshake, IoxLink, Linger, StageBase, start_timeout};
-pub use ports::{Input, PublishError, Publisher, Subscriber, TOOL_PORT_NAME, TopicService};
+pub use ports::{
+    END_OF_STREAM_BUDGET, Input, PublishError, Publisher, Subscriber, TOOL_PORT_NAME, TopicService,
+};
 pub use topics::{Delivery, ServiceSettings, service_settings, steps_wake_every, wakes_a_stage};
 
 /// Waits at most `timeout` until every service in `services` has a

@@ -40,6 +40,13 @@ use std::time::Duration;
 /// How often a writer without its reader's semaphore looks for it again.
 const WAKEUP_LOOK_EVERY: u32 = 64;
 
+/// The least a lossless publisher waits for a full pipeline reader to take
+/// an end-of-stream marker, whatever the budget: a reader that misses its
+/// end of stream waits for it for ever, so the one sample whose loss hangs
+/// the pipeline is worth a longer wait than a data sample (a running reader
+/// drains within a scheduling quantum; one full for this long is stalled).
+pub const END_OF_STREAM_BUDGET: Duration = Duration::from_secs(2);
+
 /// The input a stage sleeps on: its listener (woken through the WaitSet)
 /// and the name of its wake-up semaphore, if it has one.
 pub struct Input<'a, S: Service> {
@@ -185,6 +192,9 @@ impl<S: Service, M: Message> TopicService<S, M> {
         }));
         let known_tools = Arc::clone(&tools);
         let budget = self.lossless_budget;
+        let eos_budget = budget.max(END_OF_STREAM_BUDGET);
+        let sending_end = Arc::new(std::sync::atomic::AtomicBool::new(false));
+        let end_flag = Arc::clone(&sending_end);
         let publisher = self
             .pubsub
             .publisher_builder()
@@ -195,7 +205,9 @@ impl<S: Service, M: Message> TopicService<S, M> {
                 if tool {
                     tool_counter.fetch_add(1, Ordering::Relaxed);
                     BackpressureAction::DiscardData
-                } else if info.elapsed_time < budget {
+                } else if info.elapsed_time < budget
+                    || (end_flag.load(Ordering::Relaxed) && info.elapsed_time < eos_budget)
+                {
                     BackpressureAction::Retry
                 } else {
                     counter.fetch_add(1, Ordering::Relaxed);
@@ -223,6 +235,7 @@ impl<S: Service, M: Message> TopicService<S, M> {
             notifies_since_look: Cell::new(0),
             seq: 0,
             undelivered,
+            sending_end,
             tool_skips,
             send_failures: 0,
             factory: Arc::clone(&self.pubsub),
@@ -332,6 +345,9 @@ pub struct Publisher<S: Service, M: Message> {
     notifies_since_look: Cell<u32>,
     seq: u64,
     undelivered: Arc<AtomicU64>,
+    /// The sample being sent is an end-of-stream marker (its budget is
+    /// [`END_OF_STREAM_BUDGET`] at least).
+    sending_end: Arc<std::sync::atomic::AtomicBool>,
     tool_skips: Arc<AtomicU64>,
     send_failures: u64,
     factory: Arc<PubSubFactory<S, M>>,
@@ -399,6 +415,7 @@ impl<S: Service, M: Message> Publisher<S, M> {
         let header = sample.header_mut();
         header.seq = self.seq;
         header.publish_ns = monotonic_ns();
+        let end = header.is_end_of_stream();
         let loaned = match self.publisher.loan_uninit() {
             Ok(loaned) => loaned,
             Err(_) => {
@@ -406,7 +423,10 @@ impl<S: Service, M: Message> Publisher<S, M> {
                 return Err(PublishError::Loan);
             }
         };
-        if loaned.write_payload(sample).send().is_err() {
+        self.sending_end.store(end, Ordering::Relaxed);
+        let sent = loaned.write_payload(sample).send();
+        self.sending_end.store(false, Ordering::Relaxed);
+        if sent.is_err() {
             self.send_failures += 1;
             return Err(PublishError::Send);
         }

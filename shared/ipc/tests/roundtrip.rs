@@ -220,6 +220,40 @@ fn lossless_publisher_skips_a_stuck_reader_after_the_budget_and_counts_it() {
 }
 
 #[test]
+fn an_end_of_stream_waits_for_a_full_reader_longer_than_a_tiny_budget() {
+    // A budget of 0 skips a full reader at once; were the end-of-stream
+    // marker skipped too, its reader would wait for it for ever.
+    let config = load_iceoryx2_config(None, Some("pnstest_")).unwrap();
+    let prefix = format!("test{}/eos/", std::process::id());
+    let domain = Domain::new(config, &prefix, Delivery::Lossless, Duration::ZERO).unwrap();
+    let node = domain.node::<ipc::Service>("eos").unwrap();
+    let service = domain.open::<ipc::Service, Step>(&node).unwrap();
+    let subscriber = service.subscriber_with_buffer(2).unwrap();
+    let mut publisher = service.publisher().unwrap();
+    subscriber.connect().unwrap();
+    for _ in 0..3 {
+        publisher.publish(Step::default()).unwrap();
+    }
+    assert_eq!(
+        publisher.undelivered(),
+        1,
+        "a data sample is skipped at once"
+    );
+    let start = std::time::Instant::now();
+    let mut end = Step::default();
+    end.header.flags |= FLAG_END_OF_STREAM;
+    assert!(end.header.is_end_of_stream());
+    publisher.publish(end).unwrap();
+    let waited = start.elapsed();
+    assert!(
+        waited >= pns_ipc::END_OF_STREAM_BUDGET,
+        "the end of stream waited {waited:?}"
+    );
+    assert!(waited < pns_ipc::END_OF_STREAM_BUDGET * 3, "{waited:?}");
+    assert_eq!(publisher.undelivered(), 2);
+}
+
+#[test]
 fn a_lossless_reader_that_never_connected_loses_samples_silently() {
     // The pitfall the pipeline's start-up handshake exists for: without
     // `connect()` the publisher neither waits nor can count the loss.
