@@ -523,6 +523,70 @@ fn a_process_that_dies_at_every_start_is_backed_off_then_failed_and_the_rest_run
 }
 
 #[test]
+fn a_killed_acquisition_is_restarted_and_every_sample_is_counted_once() {
+    let (_serial, sb, config) = walk_soon("acqkill");
+    let recording = sb.path("walk");
+    sb.sim(
+        &[
+            "--scenario",
+            "stadium",
+            "--duration",
+            "30",
+            "--config",
+            config.to_str().unwrap(),
+        ],
+        &recording,
+    );
+    let input = recording.join("input.csv");
+    // What the source produces: every data row of the recording.
+    let produced = input_lines(&recording)
+        .iter()
+        .filter(|l| !l.starts_with('#') && !l.starts_with("t_s"))
+        .count() as u64;
+    assert!(produced > 2900, "{produced} rows");
+    let source = format!("replay:{}", input.display());
+    let out = sb.path("killed");
+    let run = sb.spawn_out(
+        &[
+            "run",
+            "--source",
+            &source,
+            "--speed",
+            "4x",
+            "--delivery",
+            "lossless",
+        ],
+        &out,
+    );
+    let acquisition = service_pid(&sb.prefix, "acquisition", Duration::from_secs(10));
+    // 3 s of wall time at 4x: 12 s into the 30 s recording.
+    std::thread::sleep(Duration::from_secs(3));
+    signal(acquisition, Signal::SIGKILL);
+    let (status, stderr) = run.wait(Duration::from_secs(60));
+    assert!(status.success(), "{status:?}\n{stderr}");
+
+    let s = summary(&out);
+    let acq = &s["processes"]["acquisition"];
+    assert_eq!(acq["restarts"], 1, "{acq}");
+    assert_eq!(acq["deaths"], serde_json::json!(["killed by SIGKILL"]));
+    assert_eq!(acq["final_state"], "finished");
+    // The restarted acquisition carries on after the sensor time of its
+    // predecessor's last heartbeat, whose count carries over: every row
+    // produced is in, once; none was lost in a lossless replay.
+    let n = |v: &serde_json::Value| v.as_u64().unwrap();
+    assert_eq!(n(&s["samples_in"]), produced, "summary samples_in");
+    assert_eq!(n(&acq["samples_in"]), produced, "acquisition samples_in");
+    assert_eq!(n(&s["samples_dropped"]), 0, "summary samples_dropped");
+    assert_eq!(n(&acq["samples_dropped"]), 0, "acquisition samples_dropped");
+    // What the predecessor published after its last heartbeat comes again:
+    // heading fusion takes each sample once.
+    let heading = &s["processes"]["heading"];
+    assert_eq!(n(&heading["samples_in"]), produced, "heading samples_in");
+    assert_eq!(n(&heading["samples_dropped"]), 0, "heading samples_dropped");
+    sb.assert_clean();
+}
+
+#[test]
 fn a_stage_thread_that_panics_fails_an_in_process_run_naming_the_stage() {
     let (_serial, sb, config) = walk_soon("panic");
     let config_s = config.to_str().unwrap();

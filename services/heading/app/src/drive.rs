@@ -45,6 +45,10 @@ pub struct HeadingDriver<Se, Im, Gn, He, St> {
     wake_every: u32,
     quiet: u32,
     end: Header,
+    /// Samples not after the last one taken: a restarted acquisition
+    /// carries on after its predecessor's last heartbeat and so sends again
+    /// what that one published after it. Taken once, counted once.
+    resent: u64,
 }
 
 impl<Se, Im, Gn, He, St> HeadingDriver<Se, Im, Gn, He, St>
@@ -68,6 +72,7 @@ where
             wake_every,
             quiet: 0,
             end: Header::default(),
+            resent: 0,
         }
     }
 
@@ -156,6 +161,11 @@ where
                 flow = Flow::EndOfStream;
                 break;
             }
+            // A source's times only increase (acquisition refuses the rest).
+            if stats.samples_in > 0 && imu.header.sensor_time_ns <= stats.last_sensor_time_ns {
+                self.resent += 1;
+                continue;
+            }
             self.on_imu(&imu, stats);
             link.beat_if_due(stats, run_state::RUNNING);
         }
@@ -178,7 +188,11 @@ where
             end_of_stream::<Heading>(self.end),
         );
         self.ports.steps.wake();
-        tracing::info!(samples = stats.samples_in, "heading: end of stream");
+        tracing::info!(
+            samples = stats.samples_in,
+            resent = self.resent,
+            "heading: end of stream"
+        );
         Ok(())
     }
 }

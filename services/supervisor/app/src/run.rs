@@ -104,6 +104,10 @@ struct Watched {
     last_exit_code: Option<i32>,
     /// How each instance that did not finish ended, in order.
     deaths: Vec<String>,
+    /// The counts of the instances before the current one (their last
+    /// heartbeats), and the pid of the last one of them counted.
+    carried: Carried,
+    carried_pid: Option<u32>,
     max_lag_samples: u64,
     counts: [(State, u64); 8],
 }
@@ -120,6 +124,8 @@ impl Watched {
             restart_at_ns: None,
             last_exit_code: None,
             deaths: Vec::new(),
+            carried: Carried::default(),
+            carried_pid: None,
             max_lag_samples: 0,
             counts: State::ALL.map(|s| (s, 0)),
         }
@@ -134,6 +140,52 @@ impl Watched {
 
     fn alive(&self) -> bool {
         self.child.as_ref().is_some_and(|c| !c.exited)
+    }
+
+    /// Before a restart: the dead instance's last heartbeat joins the
+    /// counts carried over (once, however often it crashed since).
+    fn carry(&mut self) {
+        if let Some(hb) = self.heartbeat
+            && self.carried_pid != Some(hb.pid)
+        {
+            self.carried.add(&hb);
+            self.carried_pid = Some(hb.pid);
+        }
+    }
+
+    /// The last heartbeat with the counts of the whole run: every
+    /// instance's, not only the last one's (a restarted process counts
+    /// from 0).
+    fn run_heartbeat(&self) -> Option<Heartbeat> {
+        let current = self.heartbeat.filter(|hb| self.carried_pid != Some(hb.pid));
+        let mut hb = self.heartbeat?;
+        let mut total = self.carried;
+        if let Some(current) = &current {
+            total.add(current);
+        }
+        hb.samples_in = total.samples_in;
+        hb.samples_out = total.samples_out;
+        hb.samples_dropped = total.samples_dropped;
+        hb.deadline_misses = total.deadline_misses;
+        Some(hb)
+    }
+}
+
+/// Counts of a process's instances that are gone.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+struct Carried {
+    samples_in: u64,
+    samples_out: u64,
+    samples_dropped: u64,
+    deadline_misses: u64,
+}
+
+impl Carried {
+    fn add(&mut self, hb: &Heartbeat) {
+        self.samples_in = self.samples_in.saturating_add(hb.samples_in);
+        self.samples_out = self.samples_out.saturating_add(hb.samples_out);
+        self.samples_dropped = self.samples_dropped.saturating_add(hb.samples_dropped);
+        self.deadline_misses = self.deadline_misses.saturating_add(hb.deadline_misses);
     }
 }
 
@@ -359,6 +411,9 @@ impl Supervisor<'_> {
                 }
                 None => None,
             };
+            if let Some(w) = self.get_mut(p) {
+                w.carry();
+            }
             self.spawn(p, path.as_deref())?;
             if let Some(w) = self.get_mut(p) {
                 w.restart_at_ns = None;
@@ -631,9 +686,10 @@ fn summarise(sup: &Supervisor<'_>, domain: &Domain, wall_s: f64) -> Result<Summa
     }
     for (k, w) in sup.watched.iter().enumerate() {
         let Ok(p) = u32::try_from(k) else { continue };
+        let heartbeat = w.run_heartbeat();
         let record = ProcessRecord {
             health: &w.health,
-            heartbeat: w.heartbeat.as_ref(),
+            heartbeat: heartbeat.as_ref(),
             pids: &w.pids,
             restarts: w.policy.restarts(),
             max_lag_samples: w.max_lag_samples,
@@ -655,7 +711,13 @@ fn summarise(sup: &Supervisor<'_>, domain: &Domain, wall_s: f64) -> Result<Summa
     if let Some(hb) = sup.get(process::HEADING).and_then(|w| w.heartbeat) {
         summary.take_calibration(&hb.calibration);
     }
-    if let Some(hb) = sup.get(process::ACQUISITION).and_then(|w| w.heartbeat) {
+    // A restarted acquisition carries on after the sensor time of its
+    // predecessor's last heartbeat (`resume_of`), whose count is carried
+    // over: every source sample is counted once.
+    if let Some(hb) = sup
+        .get(process::ACQUISITION)
+        .and_then(Watched::run_heartbeat)
+    {
         summary.samples_in = hb.samples_in;
         summary.rows_rejected = hb.rows_rejected;
         if let Some(first) = sup.first_sensor_ns {
