@@ -1,7 +1,7 @@
 //! The supervisor process: starts the pipeline, watches its timing every
 //! tick, restarts what dies, publishes `health`, and writes `summary.json`.
 
-use crate::children::{ChildSpec, Running};
+use crate::children::{ChildSpec, EXIT_BAD_INPUT, Exit, Running};
 use crate::summary::{ProcessRecord, new_summary, process_summary};
 use nix::sys::signal::Signal;
 use pns_config::PnsConfig;
@@ -77,10 +77,6 @@ mod lifecycle;
 
 use lifecycle::{HealthOut, Inputs};
 
-/// Exit status of a process that refused its input (a bad file, bad
-/// settings): restarting it cannot help.
-const EXIT_BAD_INPUT: i32 = 2;
-
 /// The services, held open for the whole run so that they outlive any
 /// process restart and every process opens them with identical settings.
 #[allow(dead_code)]
@@ -106,6 +102,12 @@ struct Watched {
     pids: Vec<u32>,
     restart_at_ns: Option<u64>,
     last_exit_code: Option<i32>,
+    /// How each instance that did not finish ended, in order.
+    deaths: Vec<String>,
+    /// The counts of the instances before the current one (their last
+    /// heartbeats), and the pid of the last one of them counted.
+    carried: Carried,
+    carried_pid: Option<u32>,
     max_lag_samples: u64,
     counts: [(State, u64); 8],
 }
@@ -121,6 +123,9 @@ impl Watched {
             pids: Vec::new(),
             restart_at_ns: None,
             last_exit_code: None,
+            deaths: Vec::new(),
+            carried: Carried::default(),
+            carried_pid: None,
             max_lag_samples: 0,
             counts: State::ALL.map(|s| (s, 0)),
         }
@@ -135,6 +140,52 @@ impl Watched {
 
     fn alive(&self) -> bool {
         self.child.as_ref().is_some_and(|c| !c.exited)
+    }
+
+    /// Before a restart: the dead instance's last heartbeat joins the
+    /// counts carried over (once, however often it crashed since).
+    fn carry(&mut self) {
+        if let Some(hb) = self.heartbeat
+            && self.carried_pid != Some(hb.pid)
+        {
+            self.carried.add(&hb);
+            self.carried_pid = Some(hb.pid);
+        }
+    }
+
+    /// The last heartbeat with the counts of the whole run: every
+    /// instance's, not only the last one's (a restarted process counts
+    /// from 0).
+    fn run_heartbeat(&self) -> Option<Heartbeat> {
+        let current = self.heartbeat.filter(|hb| self.carried_pid != Some(hb.pid));
+        let mut hb = self.heartbeat?;
+        let mut total = self.carried;
+        if let Some(current) = &current {
+            total.add(current);
+        }
+        hb.samples_in = total.samples_in;
+        hb.samples_out = total.samples_out;
+        hb.samples_dropped = total.samples_dropped;
+        hb.deadline_misses = total.deadline_misses;
+        Some(hb)
+    }
+}
+
+/// Counts of a process's instances that are gone.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+struct Carried {
+    samples_in: u64,
+    samples_out: u64,
+    samples_dropped: u64,
+    deadline_misses: u64,
+}
+
+impl Carried {
+    fn add(&mut self, hb: &Heartbeat) {
+        self.samples_in = self.samples_in.saturating_add(hb.samples_in);
+        self.samples_out = self.samples_out.saturating_add(hb.samples_out);
+        self.samples_dropped = self.samples_dropped.saturating_add(hb.samples_dropped);
+        self.deadline_misses = self.deadline_misses.saturating_add(hb.deadline_misses);
     }
 }
 
@@ -169,6 +220,9 @@ struct Supervisor<'a> {
     ready: bool,
     shutdown_since: Option<Instant>,
     failure: Option<String>,
+    /// The first panic or crash of a process: the run failed, though it
+    /// goes on (restarts, the rest of the pipeline) as after any death.
+    bug: Option<String>,
 }
 
 impl Supervisor<'_> {
@@ -247,18 +301,27 @@ impl Supervisor<'_> {
                 continue;
             }
             let clean = child.exited_cleanly();
+            let exit = child.exit().unwrap_or(Exit::Failed(-1));
             w.last_exit_code = child.exit_code;
             w.health.on_exit(clean, now);
             if w.health.state() == State::Finished {
                 continue;
             }
             died = true;
+            let name = process::name(p);
+            w.deaths.push(exit.describe());
+            if exit.is_bug() {
+                // A panic or a crash is a bug: whatever it published may be
+                // wrong, and a restart that recovers does not make it right.
+                tracing::error!("{name} {}", exit.describe());
+                self.bug
+                    .get_or_insert_with(|| format!("{name} {}", exit.describe()));
+            }
             if shutting_down {
                 continue;
             }
-            let name = process::name(p);
-            tracing::warn!(process = name, code = ?child.exit_code, "died");
-            if child.exit_code == Some(EXIT_BAD_INPUT) {
+            tracing::warn!(process = name, "died: {}", exit.describe());
+            if exit == Exit::BadInput {
                 // It refused its input or settings: the same again next time.
                 w.health.on_give_up(now);
                 self.failure.get_or_insert_with(|| {
@@ -277,9 +340,9 @@ impl Supervisor<'_> {
                     );
                     self.failure.get_or_insert_with(|| {
                         format!(
-                            "{name} failed: died {} times in a row (last status {:?})",
+                            "{name} failed: died {} times in a row (last: {})",
                             w.policy.consecutive_crashes(),
-                            w.last_exit_code
+                            exit.describe()
                         )
                     });
                 }
@@ -348,6 +411,9 @@ impl Supervisor<'_> {
                 }
                 None => None,
             };
+            if let Some(w) = self.get_mut(p) {
+                w.carry();
+            }
             self.spawn(p, path.as_deref())?;
             if let Some(w) = self.get_mut(p) {
                 w.restart_at_ns = None;
@@ -366,7 +432,11 @@ impl Supervisor<'_> {
     }
 
     fn thresholds(&self) -> Thresholds {
-        let heartbeat_ns = self.config.ipc.heartbeat_period_ms * 1_000_000;
+        let heartbeat_ns = self
+            .config
+            .ipc
+            .heartbeat_period_ms
+            .saturating_mul(1_000_000);
         self.config
             .supervisor
             .thresholds(self.sensor_period_ns, heartbeat_ns, self.options.paced)
@@ -572,7 +642,7 @@ where
     // Anything that died left its iceoryx2 node behind: clean it up.
     let _ = node.try_cleanup_dead_nodes();
     sup.close();
-    let failure = sup.failure.clone();
+    let failure = sup.failure.clone().or_else(|| sup.bug.clone());
     let summary = summarise(&sup, domain, wall.elapsed().as_secs_f64())?;
     Ok(Outcome {
         summary,
@@ -616,13 +686,15 @@ fn summarise(sup: &Supervisor<'_>, domain: &Domain, wall_s: f64) -> Result<Summa
     }
     for (k, w) in sup.watched.iter().enumerate() {
         let Ok(p) = u32::try_from(k) else { continue };
+        let heartbeat = w.run_heartbeat();
         let record = ProcessRecord {
             health: &w.health,
-            heartbeat: w.heartbeat.as_ref(),
+            heartbeat: heartbeat.as_ref(),
             pids: &w.pids,
             restarts: w.policy.restarts(),
             max_lag_samples: w.max_lag_samples,
             exit_code: w.last_exit_code,
+            deaths: &w.deaths,
             state_counts: &w.counts,
             start_ns: sup.start_ns,
         };
@@ -639,7 +711,13 @@ fn summarise(sup: &Supervisor<'_>, domain: &Domain, wall_s: f64) -> Result<Summa
     if let Some(hb) = sup.get(process::HEADING).and_then(|w| w.heartbeat) {
         summary.take_calibration(&hb.calibration);
     }
-    if let Some(hb) = sup.get(process::ACQUISITION).and_then(|w| w.heartbeat) {
+    // A restarted acquisition carries on after the sensor time of its
+    // predecessor's last heartbeat (`resume_of`), whose count is carried
+    // over: every source sample is counted once.
+    if let Some(hb) = sup
+        .get(process::ACQUISITION)
+        .and_then(Watched::run_heartbeat)
+    {
         summary.samples_in = hb.samples_in;
         summary.rows_rejected = hb.rows_rejected;
         summary.fields_ignored = u64::from(hb.fields_ignored);
