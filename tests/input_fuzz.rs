@@ -84,7 +84,8 @@ impl Spoil {
             Spoil::Bytes(..) | Spoil::Doubled => true,
             Spoil::Cut(n) => *n < row.len(),
             Spoil::Gone => false,
-            Spoil::Time(dt) => *dt != 0.0,
+            // Within a sample period it is a jittered, still good time.
+            Spoil::Time(dt) => dt.abs() >= 0.01,
         }
     }
 

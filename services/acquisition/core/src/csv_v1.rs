@@ -283,7 +283,19 @@ impl Fields<'_> {
         let lon = self.try_optional(c.lon, "gnss_lon");
         let hacc = self.try_optional(c.hacc, "gnss_hacc");
         let (lat_deg, lon_deg, hacc_m) = match (lat, lon, hacc) {
-            (Ok(None), Ok(None), Ok(None)) => return None,
+            (Ok(None), Ok(None), Ok(None)) => {
+                // No fix: a bad value in its other columns is still a bad
+                // field, counted like any other.
+                for (index, name) in [
+                    (c.alt, "gnss_alt"),
+                    (c.vacc, "gnss_vacc"),
+                    (c.speed, "gnss_speed"),
+                    (c.course, "gnss_course"),
+                ] {
+                    let _ = self.optional(index, name);
+                }
+                return None;
+            }
             (Ok(Some(lat)), Ok(Some(lon)), Ok(Some(hacc))) => (lat, lon, hacc),
             (lat, lon, hacc) => {
                 let first_problem = [
