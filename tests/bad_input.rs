@@ -257,3 +257,31 @@ fn a_1_hz_file_is_warned_about() {
         "{text}"
     );
 }
+
+#[test]
+fn a_duration_flag_that_is_no_duration_is_refused() {
+    let sb = Sandbox::new("badflags");
+    for args in [
+        &["echo", "imu", "--timeout", "inf"][..],
+        &["echo", "imu", "--wait", "1e20"],
+        &["top", "--interval", "nan"],
+        &["record", "--duration=-1", "--out", "x.pnsrec"],
+        &[
+            "sim",
+            "--scenario",
+            "urban",
+            "--duration",
+            "inf",
+            "--out",
+            "x",
+        ],
+    ] {
+        let out = sb.run(args, Duration::from_secs(30));
+        assert_eq!(out.status.code(), Some(2), "{args:?}: {}", stderr(&out));
+        let e = stderr(&out);
+        assert!(
+            e.contains("out of range (0..1e7 s)") || e.contains("is not a number of seconds"),
+            "{args:?}: {e}"
+        );
+    }
+}

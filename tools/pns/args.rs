@@ -4,6 +4,22 @@
 use clap::{Args, ValueEnum};
 use std::path::PathBuf;
 
+/// Longest duration a flag takes, s (about 115 days).
+pub const MAX_SECONDS: f64 = 1e7;
+
+/// A duration flag in seconds: a finite number within 0..[`MAX_SECONDS`]
+/// (`Duration::from_secs_f64` panics on anything else).
+pub fn seconds(text: &str) -> Result<f64, String> {
+    let value: f64 = text
+        .parse()
+        .map_err(|_| format!("{text:?} is not a number of seconds"))?;
+    if (0.0..=MAX_SECONDS).contains(&value) {
+        Ok(value)
+    } else {
+        Err(format!("{text} s is out of range (0..{MAX_SECONDS:e} s)"))
+    }
+}
+
 /// Options every process of a system shares.
 #[derive(Debug, Clone, Args)]
 pub struct SystemArgs {

@@ -76,7 +76,7 @@ pub struct RunArgs {
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
     /// Stop after this much sensor time, s.
-    #[arg(long, value_name = "S")]
+    #[arg(long, value_name = "S", value_parser = crate::args::seconds)]
     pub duration: Option<f64>,
     /// Pacing: realtime, Nx (e.g. 4x) or max (live sensors pace themselves;
     /// max still makes delivery lossless).
@@ -132,7 +132,7 @@ pub struct SimArgs {
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
     /// Stop after this much sensor time, s.
-    #[arg(long, value_name = "S")]
+    #[arg(long, value_name = "S", value_parser = crate::args::seconds)]
     pub duration: Option<f64>,
     /// Configuration file ([sim] section).
     #[arg(long, value_name = "FILE")]
@@ -166,7 +166,7 @@ pub struct ServiceArgs {
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
     /// Acquisition: stop after this much sensor time, s.
-    #[arg(long, value_name = "S")]
+    #[arg(long, value_name = "S", value_parser = crate::args::seconds)]
     pub duration: Option<f64>,
     /// Acquisition: pacing.
     #[arg(long, default_value = "realtime")]

@@ -10,7 +10,7 @@ use std::time::{Duration, Instant};
 #[derive(Debug, Clone, Args)]
 pub struct LoadArgs {
     /// Stop after this many seconds whatever happens.
-    #[arg(long, default_value_t = 600.0)]
+    #[arg(long, default_value_t = 600.0, value_parser = crate::args::seconds)]
     pub seconds: f64,
 }
 

@@ -107,7 +107,7 @@ pub struct BenchArgs {
     #[arg(long, value_delimiter = ',', value_parser = parse_rate, default_value = "100,1000,max")]
     pub rates: Vec<Rate>,
     /// Wall seconds of each paced run (default 20, --quick 4).
-    #[arg(long, value_name = "S")]
+    #[arg(long, value_name = "S", value_parser = crate::args::seconds)]
     pub duration: Option<f64>,
     /// Samples of each as-fast-as-possible run (default 30000, --quick 10000).
     #[arg(long, value_name = "N")]

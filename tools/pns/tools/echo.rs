@@ -24,10 +24,10 @@ pub struct EchoArgs {
     #[arg(long)]
     pub json: bool,
     /// Give up after this many seconds (waiting for the system included).
-    #[arg(long, value_name = "S")]
+    #[arg(long, value_name = "S", value_parser = crate::args::seconds)]
     pub timeout: Option<f64>,
     /// How long to wait for the system to appear, s.
-    #[arg(long, value_name = "S", default_value_t = 5.0)]
+    #[arg(long, value_name = "S", default_value_t = 5.0, value_parser = crate::args::seconds)]
     pub wait: f64,
     /// The system to attach to.
     #[command(flatten)]

@@ -34,10 +34,10 @@ pub struct RecordArgs {
     #[arg(long, value_name = "FILE")]
     pub out: PathBuf,
     /// Stop after this many seconds.
-    #[arg(long, value_name = "S")]
+    #[arg(long, value_name = "S", value_parser = crate::args::seconds)]
     pub duration: Option<f64>,
     /// How long to wait for the system to appear, s.
-    #[arg(long, value_name = "S", default_value_t = 30.0)]
+    #[arg(long, value_name = "S", default_value_t = 30.0, value_parser = crate::args::seconds)]
     pub wait: f64,
     /// Make lossless publishers wait for the recorder (complete recordings
     /// of `--speed max` runs; a slow disk then slows the system).

@@ -25,7 +25,7 @@ use std::time::{Duration, Instant};
 #[derive(Debug, Clone, Args)]
 pub struct TopArgs {
     /// Refresh period, s.
-    #[arg(long, value_name = "S", default_value_t = 1.0)]
+    #[arg(long, value_name = "S", default_value_t = 1.0, value_parser = crate::args::seconds)]
     pub interval: f64,
     /// Print one frame after one interval and exit (plain text: for scripts and tests).
     #[arg(long)]
@@ -34,7 +34,7 @@ pub struct TopArgs {
     #[arg(long, value_name = "N")]
     pub iterations: Option<u64>,
     /// How long to wait for the system to appear, s.
-    #[arg(long, value_name = "S", default_value_t = 5.0)]
+    #[arg(long, value_name = "S", default_value_t = 5.0, value_parser = crate::args::seconds)]
     pub wait: f64,
     /// The system to attach to.
     #[command(flatten)]
