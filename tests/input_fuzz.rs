@@ -242,7 +242,7 @@ fn one_spoiled_row_changes_the_track_by_at_most_its_own_step() {
             prop_assert!(counted >= 1, "nothing counted: {why}");
         }
         // Every eighth case also through the processes: the same answer.
-        if case.get() % 8 == 0 {
+        if case.get().is_multiple_of(8) {
             let multi = s.path("multi");
             let _ = std::fs::remove_dir_all(&multi);
             let m = replay(&s, &input, &multi, false);
