@@ -423,21 +423,19 @@ impl AcquisitionStage {
         }
     }
 
+    /// Row errors of the file as `file:line: reason`.
+    fn located(&self, errors: &[pns_acquisition_core::csv_v1::RowError]) -> Vec<String> {
+        let file = self.describe.trim_start_matches("replay:");
+        errors
+            .iter()
+            .map(|e| format!("{file}:{}: {}", e.line, e.kind))
+            .collect()
+    }
+
     /// The first ignored fields, as `file:line: reason`.
     pub fn ignored_fields(&self) -> Vec<String> {
         match &self.source {
-            Source::Csv(r) => r
-                .ignored()
-                .iter()
-                .map(|e| {
-                    format!(
-                        "{}:{}: {}",
-                        self.describe.trim_start_matches("replay:"),
-                        e.line,
-                        e.kind
-                    )
-                })
-                .collect(),
+            Source::Csv(r) => self.located(r.ignored()),
             Source::Sim(_) | Source::Recording(_) | Source::Live(_) => Vec::new(),
         }
     }
@@ -445,18 +443,7 @@ impl AcquisitionStage {
     /// The first rejected rows, as `file:line: reason`.
     pub fn rejected_rows(&self) -> Vec<String> {
         match &self.source {
-            Source::Csv(r) => r
-                .rejected()
-                .iter()
-                .map(|e| {
-                    format!(
-                        "{}:{}: {}",
-                        self.describe.trim_start_matches("replay:"),
-                        e.line,
-                        e.kind
-                    )
-                })
-                .collect(),
+            Source::Csv(r) => self.located(r.rejected()),
             Source::Live(l) => l.rejected_messages().to_vec(),
             Source::Sim(_) | Source::Recording(_) => Vec::new(),
         }
