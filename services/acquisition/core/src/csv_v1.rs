@@ -411,6 +411,17 @@ impl<R: Read> Reader<R> {
             origin: origin.to_owned(),
         })?;
         reader.columns = reader.columns_of(line, &header)?;
+        // The file's nominal rate, when it gives one, is the period the
+        // first rows are judged by (without it, the first two rows alone
+        // cannot say which of them is out of step).
+        reader.period_ns = reader
+            .metadata
+            .entries
+            .iter()
+            .find(|(k, _)| k == "rate_hz")
+            .and_then(|(_, v)| v.parse::<f64>().ok())
+            .filter(|hz| hz.is_finite() && *hz > 0.0)
+            .map(|hz| (1e9 / hz).round() as u64);
         Ok(reader)
     }
 
@@ -571,8 +582,10 @@ impl<R: Read> Reader<R> {
 
     /// Whether a row at `t_ns`, whose next row at `next_ns` lies between
     /// the last good row and it, is the outlier: the one of the two further
-    /// from where the next sample was due (last good row + period). Without
-    /// a period yet (the first two rows), the row ahead of its successor is.
+    /// from where the next sample was due (last good row + period: the
+    /// file's `# rate_hz`, else measured). Without a period yet (the first
+    /// two rows of a file without `# rate_hz`), the row ahead of its
+    /// successor is.
     fn is_outlier(&self, t_ns: u64, next_ns: u64) -> bool {
         match (self.last_t_ns, self.period_ns) {
             (Some(last), Some(period)) => {
@@ -1062,6 +1075,23 @@ mod tests {
             reader.rejected()[0].to_string(),
             "line 3: column \"t_s\": \"30.0.5\" is not a number"
         );
+    }
+
+    #[test]
+    fn the_nominal_rate_judges_the_first_rows() {
+        // 0, 0.02 (out of step), 0.01, 0.03 … at a declared 50 Hz: 0.02 is
+        // the row due, 0.01 the odd one; at 100 Hz it is the other way.
+        let rows = |rate: &str| {
+            let mut text = format!("{HEAD}# rate_hz: {rate}\n");
+            for t in ["0.0", "0.02", "0.01", "0.03", "0.04", "0.05"] {
+                text.push_str(&format!("{t},0,0,-9.8,0,0,0,20,0,40,,,,,,\n"));
+            }
+            let (rows, reader) = read_all(&text, BadRows::Skip);
+            assert_eq!(reader.rejected_count(), 1, "{rate} Hz");
+            rows.iter().map(|r| r.t_ns / 10_000_000).collect::<Vec<_>>()
+        };
+        assert_eq!(rows("50"), [0, 2, 3, 4, 5]);
+        assert_eq!(rows("100"), [0, 1, 3, 4, 5]);
     }
 
     #[test]
