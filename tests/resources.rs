@@ -89,8 +89,12 @@ impl Private {
 
 impl Drop for Private {
     fn drop(&mut self) {
+        // The domain is the test's own: its node counter goes too.
         for name in shm_files(&self.domain) {
             let _ = std::fs::remove_file(Path::new("/dev/shm").join(name));
+        }
+        if let Some(counter) = find_node_counter(&self.domain) {
+            let _ = std::fs::remove_file(counter);
         }
     }
 }
@@ -140,16 +144,17 @@ fn a_refused_run_leaves_no_node_behind() {
     assert_eq!(p.left(), Vec::<String>::new());
 }
 
-/// A short lossless replay of the simulator's stadium walk.
+/// Eight seconds of a simulated walk at four times real time: two seconds
+/// of wall time, so two of them started together overlap.
 fn run_args(out: &Path, scenario: &str) -> Vec<String> {
     [
         "run",
         "--source",
         scenario,
         "--duration",
-        "20",
+        "8",
         "--speed",
-        "max",
+        "4x",
         "--prefix",
         "race/",
         "--out",
@@ -169,55 +174,42 @@ fn two_systems_started_at_the_same_moment_on_one_prefix_are_never_both_accepted(
         );
         let args_a = run_args(&a, "sim:stadium");
         let args_b = run_args(&b, "sim:indoor");
-        let first = p.pns(&args_a.iter().map(String::as_str).collect::<Vec<_>>());
-        let second = p.pns(&args_b.iter().map(String::as_str).collect::<Vec<_>>());
-        let (mut first, mut second) = (first, second);
+        let mut first = p.pns(&args_a.iter().map(String::as_str).collect::<Vec<_>>());
+        let mut second = p.pns(&args_b.iter().map(String::as_str).collect::<Vec<_>>());
         let (ca, cb) = (first.spawn().unwrap(), second.spawn().unwrap());
         let (oa, ob) = (
             wait_with_timeout(ca, Duration::from_secs(120)),
             wait_with_timeout(cb, Duration::from_secs(120)),
         );
         let codes = [oa.status.code(), ob.status.code()];
-        let accepted = codes.iter().filter(|c| **c == Some(0)).count();
         let refused: Vec<&Output> = [&oa, &ob]
             .into_iter()
             .filter(|o| o.status.code() == Some(2))
             .collect();
-        // Both may also run one after the other, when the first ends before
-        // the second starts: never both at once.
         assert!(
-            accepted == 2 && refused.is_empty() || accepted == 1 && refused.len() == 1,
+            codes.contains(&Some(0)) && refused.len() == 1,
             "round {round}: exit codes {codes:?}\n{}\n{}",
             stderr(&oa),
             stderr(&ob)
         );
-        for o in refused {
-            assert!(
-                stderr(o)
-                    .contains("another PNS system is running under the service prefix \"race/\""),
-                "{}",
-                stderr(o)
-            );
-        }
-        if accepted == 2 {
-            // Then they ran apart: each saw only its own walk.
-            let steps = |dir: &Path| {
-                let s: serde_json::Value = serde_json::from_str(
-                    &std::fs::read_to_string(dir.join("summary.json")).unwrap(),
-                )
-                .unwrap();
-                s["steps"].as_u64().unwrap()
-            };
-            assert_ne!(steps(&a), steps(&b), "round {round}: both read one walk");
-        }
+        assert!(
+            stderr(refused[0])
+                .contains("another PNS system is running under the service prefix \"race/\""),
+            "{}",
+            stderr(refused[0])
+        );
     }
     assert_eq!(p.left(), Vec::<String>::new());
 }
 
 /// The domain's iceoryx2 node counter in `/dev/shm`, once a run made it.
 fn node_counter(domain: &str) -> PathBuf {
+    find_node_counter(domain).expect("no node counter")
+}
+
+fn find_node_counter(domain: &str) -> Option<PathBuf> {
     std::fs::read_dir("/dev/shm")
-        .unwrap()
+        .ok()?
         .flatten()
         .map(|e| e.path())
         .find(|p| {
@@ -225,7 +217,6 @@ fn node_counter(domain: &str) -> PathBuf {
                 .and_then(|n| n.to_str())
                 .is_some_and(|n| n.starts_with(domain) && n.ends_with(".global_mgmt"))
         })
-        .expect("no node counter")
 }
 
 #[test]
@@ -326,7 +317,11 @@ fn a_killed_supervisor_leaves_nothing_the_next_run_does_not_take_over() {
     while stages_alive(&p.domain) && std::time::Instant::now() < deadline {
         std::thread::sleep(Duration::from_millis(50));
     }
-    assert!(!stages_alive(&p.domain), "stages outlived their supervisor");
+    let outlived = stages_alive(&p.domain);
+    if outlived {
+        kill_stages(&p.domain);
+    }
+    assert!(!outlived, "stages outlived their supervisor");
     let next = p.run(
         &[
             "run",
@@ -345,12 +340,30 @@ fn a_killed_supervisor_leaves_nothing_the_next_run_does_not_take_over() {
     assert_eq!(p.left(), Vec::<String>::new());
 }
 
-/// A `pns service` process of this domain is alive.
-fn stages_alive(domain: &str) -> bool {
-    std::fs::read_dir("/proc").unwrap().flatten().any(|e| {
-        std::fs::read(e.path().join("cmdline")).is_ok_and(|c| {
-            let c = String::from_utf8_lossy(&c);
-            c.contains("service") && c.split('\0').any(|a| a == domain)
+/// The `pns service` processes of this domain.
+fn stages(domain: &str) -> Vec<i32> {
+    std::fs::read_dir("/proc")
+        .unwrap()
+        .flatten()
+        .filter(|e| {
+            std::fs::read(e.path().join("cmdline")).is_ok_and(|c| {
+                let c = String::from_utf8_lossy(&c);
+                c.contains("service") && c.split('\0').any(|a| a == domain)
+            })
         })
-    })
+        .filter_map(|e| e.file_name().to_str()?.parse().ok())
+        .collect()
+}
+
+fn stages_alive(domain: &str) -> bool {
+    !stages(domain).is_empty()
+}
+
+fn kill_stages(domain: &str) {
+    for pid in stages(domain) {
+        let _ = nix::sys::signal::kill(
+            nix::unistd::Pid::from_raw(pid),
+            nix::sys::signal::Signal::SIGKILL,
+        );
+    }
 }

@@ -185,14 +185,14 @@ impl Domain {
         adopt_as_global(&self.config);
         let file_prefix = self.file_prefix();
         let suffix = self.config.global.node.global_mgmt_suffix.to_string();
-        let counter = trust::check_node_counter(&file_prefix, &suffix)?;
+        let counters = trust::check_node_counters(&file_prefix, &suffix)?;
         let node = NodeBuilder::new()
             .name(&node_name)
             .config(&self.config)
             .create::<S>()
             .map_err(|e| IpcError::Node {
                 name: name.to_owned(),
-                reason: match &counter {
+                reason: match counters.first() {
                     Some(path) => format!(
                         "{e:?} (if no PNS system runs in the domain \"{file_prefix}\", \
                          its node counter {} may have been changed: remove it)",
@@ -201,12 +201,9 @@ impl Domain {
                     None => format!("{e:?}"),
                 },
             })?;
-        if let Some(path) = counter.or_else(|| {
-            trust::check_node_counter(&file_prefix, &suffix)
-                .ok()
-                .flatten()
-        }) {
-            trust::tighten_node_counter(&path);
+        // The counter this node's creation made, private at once.
+        if counters.is_empty() {
+            trust::check_node_counters(&file_prefix, &suffix)?;
         }
         Ok(node)
     }

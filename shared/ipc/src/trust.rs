@@ -59,10 +59,28 @@ fn owner_and_mode(meta: &Metadata) -> String {
     )
 }
 
-/// Checks iceoryx2's root directory and its two folders: each, when it
-/// exists, a directory of this user that nobody else can write.
-pub fn check_root(root: &Path) -> Result<(), IpcError> {
+/// "belongs to another user (…)" when `meta` is not this process's.
+fn foreign_owner(meta: &Metadata) -> Option<String> {
     let me = effective_uid();
+    (meta.uid() != me).then(|| {
+        format!(
+            "belongs to another user ({}; this process runs as uid {me})",
+            owner_and_mode(meta)
+        )
+    })
+}
+
+/// Checks iceoryx2's root directory and its two folders: each, when it
+/// exists, a directory of this user that nobody else can write. A missing
+/// root is created private (0700; iceoryx2 would let the group read it).
+pub fn check_root(root: &Path) -> Result<(), IpcError> {
+    if !root.exists() {
+        std::fs::DirBuilder::new()
+            .recursive(true)
+            .mode(0o700)
+            .create(root)
+            .map_err(|e| untrusted(root, format!("cannot create it: {e}")))?;
+    }
     for dir in [
         root.to_path_buf(),
         root.join("nodes"),
@@ -76,13 +94,11 @@ pub fn check_root(root: &Path) -> Result<(), IpcError> {
         if !meta.is_dir() {
             return Err(untrusted(&dir, "is not a directory".to_owned()));
         }
-        if meta.uid() != me {
+        if let Some(foreign) = foreign_owner(&meta) {
             return Err(untrusted(
                 &dir,
                 format!(
-                    "belongs to another user ({}; this process runs as uid {me}): \
-                     give PNS a root directory of its own ([ipc] iceoryx2_config, root-path)",
-                    owner_and_mode(&meta)
+                    "{foreign}: give PNS a root directory of its own ([ipc] iceoryx2_config, root-path)"
                 ),
             ));
         }
@@ -99,8 +115,9 @@ pub fn check_root(root: &Path) -> Result<(), IpcError> {
     Ok(())
 }
 
-/// The domain's node counter in `/dev/shm`, when it exists.
-fn node_counter(file_prefix: &str, suffix: &str) -> Option<PathBuf> {
+/// The domain's node counters in `/dev/shm` (one per iceoryx2 version and
+/// root directory that used the domain).
+fn node_counters(file_prefix: &str, suffix: &str) -> Vec<PathBuf> {
     let is_counter = |name: &str| {
         name.strip_prefix(file_prefix)
             .and_then(|rest| rest.strip_suffix(suffix))
@@ -112,49 +129,52 @@ fn node_counter(file_prefix: &str, suffix: &str) -> Option<PathBuf> {
             })
     };
     std::fs::read_dir(SHM_DIR)
-        .ok()?
+        .into_iter()
         .flatten()
-        .find(|e| e.file_name().to_str().is_some_and(is_counter))
+        .flatten()
+        .filter(|e| e.file_name().to_str().is_some_and(is_counter))
         .map(|e| e.path())
+        .collect()
 }
 
-/// Checks the domain's node counter before a node is created: a regular
-/// file of this user, of the size iceoryx2 gives it. Returns its path.
-pub fn check_node_counter(file_prefix: &str, suffix: &str) -> Result<Option<PathBuf>, IpcError> {
-    let Some(path) = node_counter(file_prefix, suffix) else {
-        return Ok(None);
-    };
-    let meta = std::fs::symlink_metadata(&path).map_err(|e| untrusted(&path, e.to_string()))?;
-    let me = effective_uid();
+/// Checks the domain's node counters: regular files of this user, of the
+/// size iceoryx2 gives them; then takes the other users' access to them
+/// away ([`tighten_node_counter`]). Returns their paths.
+pub fn check_node_counters(file_prefix: &str, suffix: &str) -> Result<Vec<PathBuf>, IpcError> {
+    let counters = node_counters(file_prefix, suffix);
     let remove = format!(
         "remove it when no PNS system runs in the domain \"{file_prefix}\", or use another --domain"
     );
-    if !meta.file_type().is_file() {
-        return Err(untrusted(&path, format!("is not a regular file: {remove}")));
+    for path in &counters {
+        let meta = std::fs::symlink_metadata(path).map_err(|e| untrusted(path, e.to_string()))?;
+        if !meta.file_type().is_file() {
+            return Err(untrusted(path, format!("is not a regular file: {remove}")));
+        }
+        if let Some(foreign) = foreign_owner(&meta) {
+            return Err(untrusted(
+                path,
+                format!("iceoryx2's node counter {foreign}: {remove}"),
+            ));
+        }
+        if meta.len() != NODE_COUNTER_BYTES {
+            return Err(untrusted(
+                path,
+                format!(
+                    "iceoryx2's node counter has {} bytes, not {NODE_COUNTER_BYTES}: it was changed; {remove}",
+                    meta.len()
+                ),
+            ));
+        }
+        tighten_node_counter(path);
     }
-    if meta.uid() != me {
-        return Err(untrusted(
-            &path,
-            format!(
-                "iceoryx2's node counter belongs to another user ({}; this process runs as uid {me}): {remove}",
-                owner_and_mode(&meta)
-            ),
-        ));
-    }
-    if meta.len() != NODE_COUNTER_BYTES {
-        return Err(untrusted(
-            &path,
-            format!(
-                "iceoryx2's node counter has {} bytes, not {NODE_COUNTER_BYTES}: it was changed; {remove}",
-                meta.len()
-            ),
-        ));
-    }
-    Ok(Some(path))
+    Ok(counters)
 }
 
-/// Takes other users' access to the node counter away (iceoryx2 creates
-/// it 0666). Only the owner can; a failure is left to the next check.
+/// Takes other users' access to a node counter away (iceoryx2 creates it
+/// 0666). This does not revoke a handle another user opened before: it
+/// narrows the window to the moment between iceoryx2 creating the file and
+/// the first PNS process of the domain checking it. Only the owner can; a
+/// failure is left to the next check.
 pub fn tighten_node_counter(path: &Path) {
     if let Ok(meta) = std::fs::symlink_metadata(path)
         && meta.file_type().is_file()
@@ -183,7 +203,7 @@ impl PrefixClaim {
 impl Drop for PrefixClaim {
     fn drop(&mut self) {
         // Removed while still locked: a claimant that opened it meanwhile
-        // sees that the file it locked is no longer the one at the path.
+        // sees that the file it tried is no longer the one at the path.
         let _ = std::fs::remove_file(&self.path);
         let _ = self.file.unlock();
     }
@@ -201,25 +221,26 @@ pub fn claim_path(root: &Path, file_prefix: &str, service_prefix: &str) -> PathB
     root.join(name)
 }
 
-/// Claims `service_prefix` in the domain `file_prefix`: creates `root`
-/// (0700) when it does not exist, checks it, and takes the lock without
-/// waiting. `Ok(None)`: another live process holds it.
+/// Whether `file` is still the file at `path` (not one removed since).
+fn still_at(file: &File, path: &Path) -> bool {
+    match (file.metadata(), std::fs::symlink_metadata(path)) {
+        (Ok(open), Ok(now)) => open.dev() == now.dev() && open.ino() == now.ino(),
+        _ => false,
+    }
+}
+
+/// Claims `service_prefix` in the domain `file_prefix`: checks `root`
+/// ([`check_root`]) and takes the lock without waiting. `Ok(None)`:
+/// another live process holds it.
 pub fn claim(
     root: &Path,
     file_prefix: &str,
     service_prefix: &str,
 ) -> Result<Option<PrefixClaim>, IpcError> {
-    if !root.exists() {
-        std::fs::DirBuilder::new()
-            .recursive(true)
-            .mode(0o700)
-            .create(root)
-            .map_err(|e| untrusted(root, format!("cannot create it: {e}")))?;
-    }
     check_root(root)?;
     let path = claim_path(root, file_prefix, service_prefix);
-    // A holder that ends removes the file: the lock taken must be on the
-    // file still at the path, else try again on the new one.
+    // A holder that ends removes the file: the lock that counts, taken or
+    // refused, is the one on the file still at the path.
     for _ in 0..8 {
         let file = OpenOptions::new()
             .read(true)
@@ -231,27 +252,20 @@ pub fn claim(
             .open(&path)
             .map_err(|e| untrusted(&path, format!("cannot open the prefix lock: {e}")))?;
         match file.try_lock() {
-            Ok(()) => {}
-            Err(std::fs::TryLockError::WouldBlock) => return Ok(None),
+            Ok(()) if still_at(&file, &path) => {
+                let meta = file
+                    .metadata()
+                    .map_err(|e| untrusted(&path, e.to_string()))?;
+                if let Some(foreign) = foreign_owner(&meta) {
+                    return Err(untrusted(&path, format!("the prefix lock {foreign}")));
+                }
+                return Ok(Some(PrefixClaim { file, path }));
+            }
+            Err(std::fs::TryLockError::WouldBlock) if still_at(&file, &path) => return Ok(None),
+            Ok(()) | Err(std::fs::TryLockError::WouldBlock) => {}
             Err(std::fs::TryLockError::Error(e)) => {
                 return Err(untrusted(&path, format!("cannot lock it: {e}")));
             }
-        }
-        let locked = file
-            .metadata()
-            .map_err(|e| untrusted(&path, e.to_string()))?;
-        let current = std::fs::symlink_metadata(&path);
-        if current.is_ok_and(|c| c.dev() == locked.dev() && c.ino() == locked.ino()) {
-            if locked.uid() != effective_uid() {
-                return Err(untrusted(
-                    &path,
-                    format!(
-                        "the prefix lock belongs to another user ({})",
-                        owner_and_mode(&locked)
-                    ),
-                ));
-            }
-            return Ok(Some(PrefixClaim { file, path }));
         }
     }
     Err(untrusted(
@@ -326,23 +340,36 @@ mod tests {
         let hash = "9204dd183d1c4d8e1ff592a30766ffa6765aa8b5";
         let counter = Path::new(SHM_DIR).join(format!("{domain}{hash}_node.0_10_0{suffix}"));
         let longer = Path::new(SHM_DIR).join(format!("{domain}9{hash}_node.0_10_0{suffix}"));
+        // Removed however the test ends.
+        struct Remove(Vec<PathBuf>);
+        impl Drop for Remove {
+            fn drop(&mut self) {
+                for p in &self.0 {
+                    let _ = std::fs::remove_file(p);
+                }
+            }
+        }
+        let _remove = Remove(vec![counter.clone(), longer.clone()]);
         std::fs::write(&longer, [0u8; 16]).unwrap();
-        assert_eq!(check_node_counter(&domain, suffix).unwrap(), None);
+        assert_eq!(
+            check_node_counters(&domain, suffix).unwrap(),
+            Vec::<PathBuf>::new()
+        );
         std::fs::write(&counter, [0u8; 3]).unwrap();
-        let e = check_node_counter(&domain, suffix).unwrap_err().to_string();
+        let e = check_node_counters(&domain, suffix)
+            .unwrap_err()
+            .to_string();
         assert!(e.contains("has 3 bytes, not 16"), "{e}");
         std::fs::write(&counter, [0u8; 16]).unwrap();
         std::fs::set_permissions(&counter, std::fs::Permissions::from_mode(0o666)).unwrap();
+        // The check itself takes the others' access away.
         assert_eq!(
-            check_node_counter(&domain, suffix).unwrap().as_deref(),
-            Some(counter.as_path())
+            check_node_counters(&domain, suffix).unwrap(),
+            [counter.clone()]
         );
-        tighten_node_counter(&counter);
         assert_eq!(
             std::fs::metadata(&counter).unwrap().permissions().mode() & 0o777,
             0o600
         );
-        std::fs::remove_file(&counter).unwrap();
-        std::fs::remove_file(&longer).unwrap();
     }
 }
