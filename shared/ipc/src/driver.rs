@@ -126,6 +126,28 @@ pub fn send_quiet_counted<M: Message>(
     }
 }
 
+/// Takes each sample of one input once: a source's sensor times only
+/// increase, and a restarted acquisition resumes from its predecessor's
+/// last heartbeat, so the few samples published after it come again.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct Fresh {
+    last_ns: Option<u64>,
+    /// Samples not later than the one before them, skipped.
+    pub resent: u64,
+}
+
+impl Fresh {
+    /// True for a sample later than every one before it.
+    pub fn admit(&mut self, sensor_time_ns: u64) -> bool {
+        if self.last_ns.is_some_and(|last| sensor_time_ns <= last) {
+            self.resent += 1;
+            return false;
+        }
+        self.last_ns = Some(sensor_time_ns);
+        true
+    }
+}
+
 /// An empty sample of `M` flagged as the end of the stream, at `header`'s times.
 pub fn end_of_stream<M: Message>(header: Header) -> M {
     let mut sample = M::default();
@@ -319,5 +341,21 @@ impl Link for Direct {
             std::thread::sleep(Duration::from_nanos(due_ns - now));
         }
         true
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::Fresh;
+
+    #[test]
+    fn a_sample_not_later_than_the_last_is_taken_once() {
+        let mut fresh = Fresh::default();
+        let taken: Vec<u64> = [10, 20, 30, 20, 30, 40]
+            .into_iter()
+            .filter(|t| fresh.admit(*t))
+            .collect();
+        assert_eq!(taken, [10, 20, 30, 40]);
+        assert_eq!(fresh.resent, 2);
     }
 }

@@ -209,7 +209,8 @@ where
                 }
             };
             if let Speed::Factor(factor) = pacing {
-                let due = start_ns + ((row.t_ns - t0) as f64 / factor) as u64;
+                let due =
+                    start_ns.saturating_add((row.t_ns.saturating_sub(t0) as f64 / factor) as u64);
                 if !link.sleep_until(due, stats) {
                     return Ok(false);
                 }

@@ -4,7 +4,7 @@
 use crate::stage::HeadingStage;
 use pns_ipc::Wake;
 use pns_ipc::driver::{
-    Flow, Inbox, Link, Outbox, Stage, end_of_stream, send_counted, send_quiet_counted,
+    Flow, Fresh, Inbox, Link, Outbox, Stage, end_of_stream, send_counted, send_quiet_counted,
 };
 use pns_ipc::telemetry::ProcessStats;
 use pns_msgs::{Gnss, Header, Heading, Imu, Session, Step, run_state};
@@ -49,6 +49,8 @@ pub struct HeadingDriver<Se, Im, Gn, He, St> {
     /// carries on after its predecessor's last heartbeat and so sends again
     /// what that one published after it. Taken once, counted once.
     resent: u64,
+    /// Fixes re-sent by a restarted acquisition, taken once.
+    fresh_gnss: Fresh,
 }
 
 impl<Se, Im, Gn, He, St> HeadingDriver<Se, Im, Gn, He, St>
@@ -73,6 +75,7 @@ where
             quiet: 0,
             end: Header::default(),
             resent: 0,
+            fresh_gnss: Fresh::default(),
         }
     }
 
@@ -110,7 +113,8 @@ where
         // Fixes of a row are published before its imu sample: once the imu
         // sample is here, so are they.
         while let Some(gnss) = self.ports.gnss.receive() {
-            if !gnss.header.is_end_of_stream() {
+            if !gnss.header.is_end_of_stream() && self.fresh_gnss.admit(gnss.header.sensor_time_ns)
+            {
                 self.stage.on_gnss(&gnss);
             }
         }

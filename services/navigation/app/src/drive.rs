@@ -5,7 +5,7 @@
 use crate::stage::NavigationStage;
 use pns_formats::TrackWriter;
 use pns_ipc::Wake;
-use pns_ipc::driver::{Flow, HealthNews, Inbox, Link, Outbox, Stage, end_of_stream};
+use pns_ipc::driver::{Flow, Fresh, HealthNews, Inbox, Link, Outbox, Stage, end_of_stream};
 use pns_ipc::telemetry::ProcessStats;
 use pns_msgs::{Baro, Gnss, Header, Heading, Nav, Session, Step};
 use std::path::PathBuf;
@@ -133,6 +133,9 @@ pub struct NavigationDriver<'a, O> {
     inputs: NavigationInputs<'a>,
     output: Output<O>,
     watermark: u64,
+    /// Fixes and pressures re-sent by a restarted acquisition, taken once.
+    fresh_gnss: Fresh,
+    fresh_baro: Fresh,
 }
 
 impl<'a, O: Outbox<Nav>> NavigationDriver<'a, O> {
@@ -143,6 +146,8 @@ impl<'a, O: Outbox<Nav>> NavigationDriver<'a, O> {
             inputs,
             output,
             watermark: 0,
+            fresh_gnss: Fresh::default(),
+            fresh_baro: Fresh::default(),
         }
     }
 
@@ -184,7 +189,8 @@ impl<'a, O: Outbox<Nav>> NavigationDriver<'a, O> {
             }
         }
         while let Some(gnss) = self.inputs.gnss.receive() {
-            if !gnss.header.is_end_of_stream() {
+            if !gnss.header.is_end_of_stream() && self.fresh_gnss.admit(gnss.header.sensor_time_ns)
+            {
                 self.stage.on_gnss(&gnss);
                 if let Some(x) = output.extras.as_mut() {
                     x.on_gnss(&gnss, self.stage.navigator().reference());
@@ -192,7 +198,8 @@ impl<'a, O: Outbox<Nav>> NavigationDriver<'a, O> {
             }
         }
         while let Some(baro) = self.inputs.baro.receive() {
-            if !baro.header.is_end_of_stream() {
+            if !baro.header.is_end_of_stream() && self.fresh_baro.admit(baro.header.sensor_time_ns)
+            {
                 self.stage.on_baro(&baro);
             }
         }
