@@ -275,6 +275,11 @@ fn a_fifo_is_refused_where_a_file_is_needed_and_streamed_by_a_csv_run() {
         std::thread::spawn(move || std::fs::write(&fifo, input))
     };
     let done = wait_with_timeout(child, MINUTE);
+    if !writer.is_finished() {
+        // The run never read it: drain the writer, so that the test fails
+        // on the run's status below instead of hanging here.
+        let _ = std::fs::read(&fifo);
+    }
     writer.join().unwrap().unwrap();
     assert_success(&done);
     assert!(

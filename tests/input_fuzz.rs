@@ -202,7 +202,7 @@ fn one_spoiled_row_changes_the_track_by_at_most_its_own_step() {
     let mut runner =
         TestRunner::new_with_rng(config, TestRng::from_seed(RngAlgorithm::ChaCha, &[18; 32]));
     let case = std::cell::Cell::new(0u32);
-    let result = runner.run(&(0..data_rows, spoil()), |(index, spoil)| {
+    let check = |(index, spoil): (usize, Spoil)| {
         case.set(case.get() + 1);
         let input = s.path("spoiled.csv");
         let (bytes, row) = spoiled(&lines, index, &spoil);
@@ -251,8 +251,24 @@ fn one_spoiled_row_changes_the_track_by_at_most_its_own_step() {
             prop_assert_eq!(&m, &w, "multi-process and in-process differ: {}", why);
         }
         Ok::<(), TestCaseError>(())
-    });
-    if let Err(e) = result {
+    };
+    // The rows a uniform draw all but never picks: the first ones (no
+    // sample period yet) and the last (nothing to read ahead).
+    let last = data_rows - 1;
+    for fixed in [
+        (0, Spoil::Time(3600.0)),
+        (0, Spoil::Field(3, "1e20".to_owned())),
+        (1, Spoil::Time(-0.005)),
+        (1, Spoil::Gone),
+        (last, Spoil::Time(-5.0)),
+        (last, Spoil::Bytes(0, vec![0xff])),
+        (last, Spoil::Doubled),
+    ] {
+        if let Err(e) = check(fixed.clone()) {
+            panic!("{fixed:?}: {e}");
+        }
+    }
+    if let Err(e) = runner.run(&(0..data_rows, spoil()), check) {
         panic!("{e}");
     }
     s.assert_clean();

@@ -64,6 +64,7 @@ proptest! {
         cases: 2000,
         failure_persistence: None,
         rng_algorithm: proptest::test_runner::RngAlgorithm::ChaCha,
+        rng_seed: proptest::test_runner::RngSeed::Fixed(18),
         ..ProptestConfig::default()
     })]
 

@@ -123,7 +123,12 @@ fn one_spoiled_logfile_line_costs_at_most_that_line() {
 }
 
 proptest! {
-    #![proptest_config(Config { cases: 512, failure_persistence: None, ..Config::default() })]
+    #![proptest_config(Config {
+        cases: 512,
+        failure_persistence: None,
+        rng_seed: proptest::test_runner::RngSeed::Fixed(18),
+        ..Config::default()
+    })]
 
     #[test]
     fn any_bytes_give_an_import_or_an_error(text in proptest::collection::vec(any::<u8>(), 0..400)) {
