@@ -365,7 +365,7 @@ mod tests {
         // The check itself takes the others' access away.
         assert_eq!(
             check_node_counters(&domain, suffix).unwrap(),
-            [counter.clone()]
+            std::slice::from_ref(&counter)
         );
         assert_eq!(
             std::fs::metadata(&counter).unwrap().permissions().mode() & 0o777,
