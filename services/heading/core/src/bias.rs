@@ -131,7 +131,7 @@ impl BiasSettings {
     /// Checks every range.
     pub fn validate(&self) -> Result<(), crate::SettingsError> {
         use crate::SettingsError::OutOfRange;
-        for (value, name, max, expected) in [
+        crate::check_positive_at_most(&[
             (
                 self.update_interval_s,
                 "bias.update_interval_s",
@@ -150,11 +150,7 @@ impl BiasSettings {
                 86_400.0,
                 "0..86400 s (above 0)",
             ),
-        ] {
-            if !(value > 0.0 && value <= max) {
-                return Err(OutOfRange(name, expected));
-            }
-        }
+        ])?;
         let positive = [
             (
                 self.kalman_driving_noise_deg2ps,

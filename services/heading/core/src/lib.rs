@@ -281,7 +281,7 @@ impl HeadingSettings {
         if !(self.calibration_max_residual > 0.0 && self.calibration_max_residual < 1.0) {
             return Err(OutOfRange("calibration_max_residual", "0 < r < 1"));
         }
-        for (value, name, max, expected) in [
+        crate::check_positive_at_most(&[
             (
                 self.gnss.min_speed_mps,
                 "gnss.min_speed_mps",
@@ -306,11 +306,7 @@ impl HeadingSettings {
                 3600.0,
                 "0..3600 s (above 0)",
             ),
-        ] {
-            if !(value > 0.0 && value <= max) {
-                return Err(OutOfRange(name, expected));
-            }
-        }
+        ])?;
         if !(0.0..=1000.0).contains(&self.gnss.chord_min_length_m) {
             return Err(OutOfRange("gnss.chord_min_length_m", "0..1000 m"));
         }
@@ -319,6 +315,20 @@ impl HeadingSettings {
         self.bias.validate()?;
         self.standstill.validate()?;
         self.steps.validate()
+    }
+}
+
+/// Each `(value, key, max, expected)` within `0 < value <= max` (NaN and
+/// infinity are not); else the error naming the first key that is not.
+pub(crate) fn check_positive_at_most(
+    checks: &[(f64, &'static str, f64, &'static str)],
+) -> Result<(), SettingsError> {
+    match checks
+        .iter()
+        .find(|(value, _, max, _)| !(*value > 0.0 && *value <= *max))
+    {
+        Some(&(_, name, _, expected)) => Err(SettingsError::OutOfRange(name, expected)),
+        None => Ok(()),
     }
 }
 

@@ -35,8 +35,7 @@ impl Default for StandstillSettings {
 impl StandstillSettings {
     /// Checks every range.
     pub fn validate(&self) -> Result<(), crate::SettingsError> {
-        use crate::SettingsError::OutOfRange;
-        for (value, name, max, expected) in [
+        crate::check_positive_at_most(&[
             (
                 self.gyro_threshold_dps,
                 "standstill.gyro_threshold_dps",
@@ -61,12 +60,7 @@ impl StandstillSettings {
                 3600.0,
                 "0..3600 s (above 0)",
             ),
-        ] {
-            if !(value > 0.0 && value <= max) {
-                return Err(OutOfRange(name, expected));
-            }
-        }
-        Ok(())
+        ])
     }
 }
 
