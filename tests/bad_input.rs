@@ -112,10 +112,6 @@ fn one_absurd_sample_costs_at_most_its_own_step() {
     }
 }
 
-fn stderr(out: &std::process::Output) -> String {
-    String::from_utf8_lossy(&out.stderr).into_owned()
-}
-
 /// Metadata a replay would use, out of range: refused with file:line and
 /// the key, exit 2, in both pipelines.
 #[test]

@@ -22,10 +22,6 @@ use std::time::Duration;
 
 const MINUTE: Duration = Duration::from_secs(60);
 
-fn stderr(out: &Output) -> String {
-    String::from_utf8_lossy(&out.stderr).into_owned()
-}
-
 /// Asserts exit status 2 (bad input) and that stderr says `says`.
 fn assert_refused(out: &Output, says: &str) {
     assert_eq!(out.status.code(), Some(2), "{out:?}");

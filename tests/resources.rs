@@ -10,7 +10,7 @@
 
 mod common;
 
-use common::{Sandbox, arg, wait_with_timeout};
+use common::{Sandbox, arg, stderr, wait_with_timeout};
 use std::os::unix::fs::PermissionsExt;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output, Stdio};
@@ -122,10 +122,6 @@ fn shm_files(domain: &str) -> Vec<String> {
         .filter(|n| n.starts_with(domain) || n.contains(&format!(".{domain}.")))
         .filter(|n| !n.ends_with(".global_mgmt"))
         .collect()
-}
-
-fn stderr(o: &Output) -> String {
-    String::from_utf8_lossy(&o.stderr).into_owned()
 }
 
 #[test]

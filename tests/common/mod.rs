@@ -269,6 +269,11 @@ pub fn test_config() -> iceoryx2::config::Config {
     pns_ipc::load_iceoryx2_config(None, Some(TEST_DOMAIN)).unwrap()
 }
 
+/// A run's standard error, as text.
+pub fn stderr(out: &Output) -> String {
+    String::from_utf8_lossy(&out.stderr).into_owned()
+}
+
 /// Waits for `child`, killing it (by PID) after `timeout`.
 pub fn wait_with_timeout(mut child: Child, timeout: Duration) -> Output {
     let start = Instant::now();
