@@ -1,7 +1,7 @@
 //! The importers under spoiled input (issue 18): one bad line of an IPIN
-//! logfile, whatever is wrong with it, is at most one skipped and counted
-//! line and one row fewer; any bytes at all give an import or an error,
-//! never a panic. Fixed seed.
+//! logfile or of a mapped CSV, whatever is wrong with it, costs at most
+//! that line's samples, skipped and counted, and a row or two; any bytes
+//! at all give an import or an error, never a panic. Fixed seeds.
 
 #![allow(
     clippy::unwrap_used,
@@ -148,4 +148,97 @@ proptest! {
             .collect();
         let _ = import(text.as_bytes(), "lines.txt", &IpinOptions::default());
     }
+}
+
+/// A mapping of one CSV with every stream in its columns.
+const MAPPING: &str = r#"
+time = "time_ms"
+time_unit = "ms"
+axes = "x,y,z"
+[acc]
+columns = ["ax", "ay", "az"]
+unit = "m/s^2"
+[gyro]
+columns = ["gx", "gy", "gz"]
+unit = "rad/s"
+[mag]
+columns = ["mx", "my", "mz"]
+unit = "uT"
+"#;
+
+fn mapped_csv() -> Vec<String> {
+    let mut lines = vec!["time_ms,ax,ay,az,gx,gy,gz,mx,my,mz".to_owned()];
+    for k in 0..300u32 {
+        lines.push(format!(
+            "{},0.1,0.2,-9.8,0.01,0.02,0.03,20.5,-3.1,40.2",
+            10 * k
+        ));
+    }
+    lines
+}
+
+fn import_mapped(text: String) -> Result<pns_datasets::import::Imported, String> {
+    use pns_datasets::import::mapped_csv::{InMemory, Mapping, import};
+    let mapping = Mapping::parse(MAPPING, "map.toml").map_err(|e| e.to_string())?;
+    let files = InMemory {
+        main: ("walk.csv".to_owned(), text),
+        ..InMemory::default()
+    };
+    import(
+        &files,
+        &mapping,
+        "map.toml",
+        None,
+        pns_datasets::import::BadRows::Skip,
+    )
+    .map_err(|e| e.to_string())
+}
+
+#[test]
+fn one_spoiled_mapped_csv_line_costs_at_most_that_line() {
+    let lines = mapped_csv();
+    let base = import_mapped(lines.join("\n")).unwrap().rows.len();
+    assert!(base > 250, "{base}");
+    let mut runner = TestRunner::new_with_rng(
+        Config {
+            cases: 256,
+            failure_persistence: None,
+            ..Config::default()
+        },
+        TestRng::from_seed(RngAlgorithm::ChaCha, &[18; 32]),
+    );
+    let value = prop_oneof![
+        Just("NaN".to_owned()),
+        Just("inf".to_owned()),
+        Just("1e309".to_owned()),
+        Just(String::new()),
+        Just("1.2.3".to_owned()),
+        "[ -~]{1,8}",
+    ];
+    let spoiled = (1..lines.len(), 0usize..10, value);
+    runner
+        .run(&spoiled, |(i, column, v)| {
+            let mut all = lines.clone();
+            let mut fields: Vec<String> = all[i].split(',').map(String::from).collect();
+            fields[column] = v.clone();
+            all[i] = fields.join(",");
+            let why = format!("line {} as {:?}", i + 1, all[i]);
+            let out = import_mapped(all.join("\n"));
+            prop_assert!(out.is_ok(), "{why}: {:?}", out.err());
+            let out = out.unwrap();
+            // The line carries three streams: each rejects its sample.
+            let bad = &out.report.bad;
+            prop_assert!(bad.count <= 3, "{why}: {bad:?}");
+            prop_assert!(
+                bad.kept.iter().all(|b| b.line == i as u64 + 1),
+                "{why}: {bad:?}"
+            );
+            let rows = out.rows.len();
+            prop_assert!(
+                rows + 2 >= base && rows <= base + 1,
+                "{why}: {rows} rows, not {base}"
+            );
+            Ok(())
+        })
+        .unwrap_or_else(|e| panic!("{e}"));
 }

@@ -89,15 +89,26 @@ fn open<'a>(files: &'a dyn Files, first: &Plan) -> Result<(String, Records<'a>),
             file: files.name(first.file.as_deref()),
             source,
         })?;
+    // Quotes are not interpreted (a stray one would swallow the rest of the
+    // file): a field in one pair of them is read by [`unquoted`].
     let records = csv::ReaderBuilder::new()
         .has_headers(false)
         .flexible(true)
+        .quoting(false)
         .trim(csv::Trim::All)
         .delimiter(first.delimiter)
         .comment(first.comment)
         .from_reader(reader)
         .into_records();
     Ok((name, records))
+}
+
+/// A field without one pair of enclosing double quotes.
+fn unquoted(field: &str) -> &str {
+    field
+        .strip_prefix('"')
+        .and_then(|f| f.strip_suffix('"'))
+        .map_or(field, str::trim)
 }
 
 /// The header row, when the layout has one.
@@ -144,7 +155,7 @@ fn resolve(
     match column {
         Column::Index(i) => Ok(*i),
         Column::Name(name) => header
-            .and_then(|h| h.iter().position(|c| c == name))
+            .and_then(|h| h.iter().position(|c| unquoted(c) == name))
             .ok_or_else(|| ImportError::Mapping {
                 origin: file.to_owned(),
                 reason: format!(
@@ -206,7 +217,7 @@ impl Columns {
         let cells: Vec<Option<&str>> = self
             .values
             .iter()
-            .map(|i| i.and_then(|i| record.get(i)))
+            .map(|i| i.and_then(|i| record.get(i)).map(unquoted))
             .collect();
         let filled = cells
             .iter()
@@ -223,7 +234,7 @@ impl Columns {
                 filled
             )));
         }
-        Some(self.parse(record.get(self.time), &cells, required))
+        Some(self.parse(record.get(self.time).map(unquoted), &cells, required))
     }
 
     fn parse(
