@@ -183,6 +183,22 @@ pub fn metadata_value_problem(key: &str, value: f64) -> Option<String> {
     (!(lo..=hi).contains(&value)).then(|| format!("{value} is out of range ({what})"))
 }
 
+/// The number of a `key: text` metadata entry a replay uses: `Ok(None)`
+/// for a key it does not use, the reason when the text is unusable.
+/// Shared with the importers, whose metadata ends up in such a line.
+pub fn used_metadata_number(key: &str, text: &str) -> Result<Option<f64>, String> {
+    if !USED_METADATA.contains(&key) {
+        return Ok(None);
+    }
+    let number = text
+        .parse::<f64>()
+        .map_err(|_| format!("{text:?} is not a number"))?;
+    match metadata_value_problem(key, number) {
+        Some(reason) => Err(reason),
+        None => Ok(Some(number)),
+    }
+}
+
 /// The metadata keys a replay uses: a bad value of one of these refuses the file.
 const USED_METADATA: [&str; 5] = [
     "declination_deg",
@@ -535,13 +551,7 @@ impl<R: Read> Reader<R> {
             Err(_) if used => return Err(bad("the value is not UTF-8 text".to_owned())),
             Err(_) => String::from_utf8_lossy(value).trim().to_owned(),
         };
-        if used {
-            let number = text
-                .parse::<f64>()
-                .map_err(|_| bad(format!("{text:?} is not a number")))?;
-            if let Some(reason) = metadata_value_problem(key, number) {
-                return Err(bad(reason));
-            }
+        if let Some(number) = used_metadata_number(key, &text).map_err(bad)? {
             let m = &mut self.metadata;
             match key {
                 "declination_deg" => m.declination_deg = Some(number),

@@ -648,6 +648,13 @@ fn metadata(
                 reason: format!("metadata key {key:?} must be one word"),
             });
         }
+        // What a replay of the output would refuse, refused here.
+        if let Err(reason) = pns_acquisition_core::csv_v1::used_metadata_number(key, text.trim()) {
+            return Err(ImportError::Mapping {
+                origin: origin.to_owned(),
+                reason: format!("metadata {key:?}: {reason}"),
+            });
+        }
         set_metadata(&mut metadata, key, text);
     }
     Ok(metadata)
@@ -720,6 +727,33 @@ unit = "hPa"
         assert!((r.mag_ut[1] - 20.0).abs() < 1e-9 && (r.mag_ut[2] + 40.0).abs() < 1e-9);
         assert_eq!(r.pressure_pa, Some(101_325.0));
         assert_eq!(out.metadata.declination_deg, Some(2.5));
+    }
+
+    #[test]
+    fn metadata_a_replay_would_refuse_is_refused_naming_the_mapping() {
+        for (line, says) in [
+            (
+                "declination_deg = inf",
+                "metadata \"declination_deg\": inf is not finite",
+            ),
+            (
+                "reference_lat_deg = 95.0",
+                "metadata \"reference_lat_deg\": 95 is out of range",
+            ),
+            (
+                "reference_lon_deg = \"east\"",
+                "metadata \"reference_lon_deg\": \"east\" is not a number",
+            ),
+        ] {
+            let text = MAPPING.replace("declination_deg = 2.5", line);
+            let mapping = Mapping::parse(&text, "map.toml").unwrap();
+            let main = "time_ms,ax,ay,az,gx,gy,gz,p\n1000,0,0,1,,,,\n1005,,,,90,0,0,\n\
+                        1010,0.1,0,1,,,,\n1015,,,,0,0,0,\n1020,0,0,1,,,,\n";
+            let e = import(&files(main, MAG), &mapping, "map.toml", None, BadRows::Skip)
+                .unwrap_err()
+                .to_string();
+            assert!(e.starts_with("map.toml") && e.contains(says), "{line}: {e}");
+        }
     }
 
     #[test]
