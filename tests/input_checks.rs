@@ -116,29 +116,11 @@ fn eval_fails_a_truncated_or_one_row_track_and_passes_the_whole_one() {
 /// A recording of this build: a session and `n` IMU samples, received
 /// from `recv_from` ns on.
 fn recording(n: u64, recv_from: u64) -> Vec<u8> {
-    let mut w = pns_formats::pnsrec::Writer::new(Vec::new()).unwrap();
-    w.write(
+    still_recording(
+        pns_formats::pnsrec::Writer::new(Vec::new()).unwrap(),
+        n,
         recv_from,
-        &pns_msgs::Session {
-            imu_rate_hz: 100.0,
-            ..pns_msgs::Session::default()
-        },
     )
-    .unwrap();
-    for i in 0..n {
-        let imu = pns_msgs::Imu {
-            header: pns_msgs::Header {
-                seq: i,
-                sensor_time_ns: i * 10_000_000,
-                ..pns_msgs::Header::default()
-            },
-            acc_mps2: [0.0, 0.0, -9.81],
-            mag_ut: [20.0, 0.0, 40.0],
-            ..pns_msgs::Imu::default()
-        };
-        w.write(recv_from + 1 + i, &imu).unwrap();
-    }
-    w.finish().unwrap()
 }
 
 #[test]

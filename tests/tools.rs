@@ -440,33 +440,11 @@ fn record_then_replay_reproduces_the_run_byte_for_byte() {
 fn small_recording(path: &Path, entries: Option<Vec<pns_formats::pnsrec::TopicEntry>>, n: u64) {
     use pns_formats::pnsrec::Writer;
     let file = std::io::BufWriter::new(std::fs::File::create(path).unwrap());
-    let mut w = match entries {
+    let w = match entries {
         Some(e) => Writer::with_entries(file, &e).unwrap(),
         None => Writer::new(file).unwrap(),
     };
-    w.write(
-        0,
-        &pns_msgs::Session {
-            imu_rate_hz: 100.0,
-            declination_deg: 1.0,
-            ..pns_msgs::Session::default()
-        },
-    )
-    .unwrap();
-    for i in 0..n {
-        let imu = pns_msgs::Imu {
-            header: pns_msgs::Header {
-                seq: i,
-                sensor_time_ns: i * 10_000_000,
-                ..pns_msgs::Header::default()
-            },
-            acc_mps2: [0.0, 0.0, -9.81],
-            mag_ut: [20.0, 0.0, 40.0],
-            ..pns_msgs::Imu::default()
-        };
-        w.write(i, &imu).unwrap();
-    }
-    w.finish().unwrap();
+    still_recording(w, n, 0);
 }
 
 #[test]

@@ -269,6 +269,39 @@ pub fn test_config() -> iceoryx2::config::Config {
     pns_ipc::load_iceoryx2_config(None, Some(TEST_DOMAIN)).unwrap()
 }
 
+/// Writes a session and `n` IMU samples of a unit at rest into `w`,
+/// received from `recv_from` ns on (the session first), and returns the
+/// stream: the small `.pnsrec` recordings of the tests.
+pub fn still_recording<W: std::io::Write>(
+    mut w: pns_formats::pnsrec::Writer<W>,
+    n: u64,
+    recv_from: u64,
+) -> W {
+    w.write(
+        recv_from,
+        &pns_msgs::Session {
+            imu_rate_hz: 100.0,
+            declination_deg: 1.0,
+            ..pns_msgs::Session::default()
+        },
+    )
+    .unwrap();
+    for i in 0..n {
+        let imu = pns_msgs::Imu {
+            header: pns_msgs::Header {
+                seq: i,
+                sensor_time_ns: i * 10_000_000,
+                ..pns_msgs::Header::default()
+            },
+            acc_mps2: [0.0, 0.0, -9.81],
+            mag_ut: [20.0, 0.0, 40.0],
+            ..pns_msgs::Imu::default()
+        };
+        w.write(recv_from + 1 + i, &imu).unwrap();
+    }
+    w.finish().unwrap()
+}
+
 /// A run's standard error, as text.
 pub fn stderr(out: &Output) -> String {
     String::from_utf8_lossy(&out.stderr).into_owned()
