@@ -467,14 +467,7 @@ fn a_process_that_dies_at_every_start_is_backed_off_then_failed_and_the_rest_run
     let out = sb.path("crashing");
     let mut command = sb.pns(&with_out(&run_args("sim:stadium", "60", "max"), &out));
     command.env("FAILPOINTS", "navigation-start=panic");
-    let output = wait_with_timeout(
-        command
-            .stdout(std::process::Stdio::piped())
-            .stderr(std::process::Stdio::piped())
-            .spawn()
-            .unwrap(),
-        Duration::from_secs(120),
-    );
+    let output = run_to_end(command, Duration::from_secs(120));
     let stderr = String::from_utf8_lossy(&output.stderr);
     assert_eq!(output.status.code(), Some(1), "{stderr}");
     assert!(stderr.contains("navigation failed"), "{stderr}");
@@ -608,14 +601,7 @@ fn a_stage_thread_that_panics_fails_an_in_process_run_naming_the_stage() {
         &out,
     ));
     command.env("FAILPOINTS", "heading-start=panic");
-    let output = wait_with_timeout(
-        command
-            .stdout(std::process::Stdio::piped())
-            .stderr(std::process::Stdio::piped())
-            .spawn()
-            .unwrap(),
-        Duration::from_secs(60),
-    );
+    let output = run_to_end(command, Duration::from_secs(60));
     let stderr = String::from_utf8_lossy(&output.stderr);
     assert_eq!(output.status.code(), Some(1), "{stderr}");
     assert!(stderr.contains("the heading stage panicked"), "{stderr}");

@@ -75,13 +75,7 @@ impl Sandbox {
 
     /// Runs `pns` to completion (killed after `timeout`).
     pub fn run(&self, args: &[&str], timeout: Duration) -> Output {
-        let child = self
-            .pns(args)
-            .stdout(Stdio::piped())
-            .stderr(Stdio::piped())
-            .spawn()
-            .expect("spawn pns");
-        wait_with_timeout(child, timeout)
+        run_to_end(self.pns(args), timeout)
     }
 
     /// `pns <args> --out <out>` to completion (killed after `timeout`).
@@ -300,6 +294,17 @@ pub fn still_recording<W: std::io::Write>(
         w.write(recv_from + 1 + i, &imu).unwrap();
     }
     w.finish().unwrap()
+}
+
+/// Runs `command` to completion with its output captured (killed after
+/// `timeout`).
+pub fn run_to_end(mut command: Command, timeout: Duration) -> Output {
+    let child = command
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("spawn");
+    wait_with_timeout(child, timeout)
 }
 
 /// A run's standard error, as text.
