@@ -81,6 +81,18 @@ fn spoil(line: &str) -> BoxedStrategy<Vec<u8>> {
     .boxed()
 }
 
+/// A runner of `cases` cases with the harness's fixed seed.
+fn runner(cases: u32) -> TestRunner {
+    TestRunner::new_with_rng(
+        Config {
+            cases,
+            failure_persistence: None,
+            ..Config::default()
+        },
+        TestRng::from_seed(RngAlgorithm::ChaCha, &[18; 32]),
+    )
+}
+
 #[test]
 fn one_spoiled_logfile_line_costs_at_most_that_line() {
     let lines = logfile();
@@ -88,14 +100,7 @@ fn one_spoiled_logfile_line_costs_at_most_that_line() {
     let base = import(&bytes(&lines, None)[..], "walk.txt", &options).unwrap();
     let base_rows = base.imported.rows.len();
     assert!(base_rows > 150, "{base_rows}");
-    let mut runner = TestRunner::new_with_rng(
-        Config {
-            cases: 256,
-            failure_persistence: None,
-            ..Config::default()
-        },
-        TestRng::from_seed(RngAlgorithm::ChaCha, &[18; 32]),
-    );
+    let mut runner = runner(256);
     let first = HEAD.lines().count();
     let spoiled = (first..lines.len()).prop_flat_map(|i| (Just(i), spoil(&lines[i])));
     runner
@@ -199,14 +204,7 @@ fn one_spoiled_mapped_csv_line_costs_at_most_that_line() {
     let lines = mapped_csv();
     let base = import_mapped(lines.join("\n")).unwrap().rows.len();
     assert!(base > 250, "{base}");
-    let mut runner = TestRunner::new_with_rng(
-        Config {
-            cases: 256,
-            failure_persistence: None,
-            ..Config::default()
-        },
-        TestRng::from_seed(RngAlgorithm::ChaCha, &[18; 32]),
-    );
+    let mut runner = runner(256);
     let value = prop_oneof![
         Just("NaN".to_owned()),
         Just("inf".to_owned()),
