@@ -159,12 +159,7 @@ impl Opened {
         let reader =
             csv_v1::Reader::new(BufReader::new(file), &shown, config.acquisition.bad_rows)?;
         let metadata = reader.metadata().clone();
-        let rate = metadata
-            .entries
-            .iter()
-            .find(|(k, _)| k == "rate_hz")
-            .and_then(|(_, v)| v.parse::<f64>().ok())
-            .unwrap_or(f64::NAN);
+        let rate = reader.nominal_rate_hz().unwrap_or(f64::NAN);
         Ok(Self {
             source: Source::Csv(Box::new(reader)),
             metadata,

@@ -430,15 +430,19 @@ impl<R: Read> Reader<R> {
         // The file's nominal rate, when it gives one, is the period the
         // first rows are judged by (without it, the first two rows alone
         // cannot say which of them is out of step).
-        reader.period_ns = reader
-            .metadata
+        reader.period_ns = reader.nominal_rate_hz().map(|hz| (1e9 / hz).round() as u64);
+        Ok(reader)
+    }
+
+    /// The file's declared sample rate (`# rate_hz`), when it gives one
+    /// (checked positive when read).
+    pub fn nominal_rate_hz(&self) -> Option<f64> {
+        self.metadata
             .entries
             .iter()
             .find(|(k, _)| k == "rate_hz")
             .and_then(|(_, v)| v.parse::<f64>().ok())
             .filter(|hz| hz.is_finite() && *hz > 0.0)
-            .map(|hz| (1e9 / hz).round() as u64);
-        Ok(reader)
     }
 
     /// The metadata found before the first data row.

@@ -566,7 +566,8 @@ impl SimSettings {
     /// Rejects values no walk or sensor could have (negative rates, zero
     /// cadence, NaN, a singular soft-iron matrix...), naming the field.
     pub fn validate(&self) -> Result<(), SimError> {
-        in_range("rate_hz", self.rate_hz, 20.0, 10_000.0)?;
+        let (lo, hi) = pns_acquisition_core::checks::SUPPORTED_RATE_HZ;
+        in_range("rate_hz", self.rate_hz, lo, hi)?;
         above("truth_rate_hz", self.truth_rate_hz, 0.0, self.rate_hz)?;
         in_range("reference_lat_deg", self.reference_lat_deg, -85.0, 85.0)?;
         in_range("reference_lon_deg", self.reference_lon_deg, -180.0, 180.0)?;
