@@ -9,9 +9,19 @@ use std::path::Path;
 /// The `track.csv` header (the contract).
 pub const TRACK_HEADER: &str = "t_s,east_m,north_m,up_m,lat_deg,lon_deg,alt_m,azimuth_deg,sigma_azimuth_deg,sigma_east_m,sigma_north_m,steps,distance_m,mode,disturbed,redundancy_pct,reliability_plan_pct,reliability_alt_pct,external_reliability_m,health_flags";
 
-/// −0.0 prints as "-0.000"; a track should not.
-fn no_negative_zero(v: f64) -> f64 {
-    v + 0.0
+/// Appends `v` with `decimals` decimals and a comma, without the sign of a
+/// zero: −0.0, and a value within half the last decimal of zero on the
+/// negative side, print as "0.000", not "-0.000" (a track's bytes would
+/// otherwise depend on a platform's last bit of rounding).
+fn push_fixed(line: &mut String, v: f64, decimals: usize) {
+    use std::fmt::Write as _;
+    let start = line.len();
+    let _ = write!(line, "{v:.decimals$}");
+    let printed = line.get(start..).unwrap_or_default();
+    if printed.starts_with('-') && printed.bytes().skip(1).all(|b| b == b'0' || b == b'.') {
+        line.remove(start);
+    }
+    line.push(',');
 }
 
 /// A GeoJSON position.
@@ -129,40 +139,43 @@ impl TrackWriter {
         let geodetic = nav.flags & nav_flags::LATLON_VALID != 0;
         let line = &mut self.line;
         line.clear();
-        let _ = write!(
-            line,
-            "{},{:.3},{:.3},{:.3},",
-            format_ns_as_seconds(nav.header.sensor_time_ns),
-            no_negative_zero(nav.east_m),
-            no_negative_zero(nav.north_m),
-            no_negative_zero(nav.up_m)
-        );
+        line.push_str(&format_ns_as_seconds(nav.header.sensor_time_ns));
+        line.push(',');
+        for v in [nav.east_m, nav.north_m, nav.up_m] {
+            push_fixed(line, v, 3);
+        }
         if geodetic {
-            let _ = write!(
-                line,
-                "{:.8},{:.8},{:.3},",
-                nav.lat_deg, nav.lon_deg, nav.alt_m
-            );
+            push_fixed(line, nav.lat_deg, 8);
+            push_fixed(line, nav.lon_deg, 8);
+            push_fixed(line, nav.alt_m, 3);
         } else {
             line.push_str(",,,");
         }
-        let _ = writeln!(
-            line,
-            "{:.3},{:.3},{:.3},{:.3},{},{:.3},{},{},{:.1},{:.1},{:.1},{:.3},{}",
+        for v in [
             nav.azimuth_rad.to_degrees(),
             nav.sigma_azimuth_rad.to_degrees(),
             nav.sigma_east_m,
             nav.sigma_north_m,
-            nav.steps,
-            nav.distance_m,
+        ] {
+            push_fixed(line, v, 3);
+        }
+        let _ = write!(line, "{},", nav.steps);
+        push_fixed(line, nav.distance_m, 3);
+        let _ = write!(
+            line,
+            "{},{},",
             heading_mode::name(nav.mode),
-            u8::from(nav.flags & nav_flags::DISTURBED != 0),
+            u8::from(nav.flags & nav_flags::DISTURBED != 0)
+        );
+        for v in [
             nav.redundancy_pct,
             nav.reliability_plan_pct,
             nav.reliability_alt_pct,
-            nav.external_reliability_m,
-            nav.health_flags
-        );
+        ] {
+            push_fixed(line, v, 1);
+        }
+        push_fixed(line, nav.external_reliability_m, 3);
+        let _ = writeln!(line, "{}", nav.health_flags);
         self.csv.write_all(line.as_bytes())?;
         self.csv.flush()?;
         if geodetic {
@@ -314,5 +327,18 @@ mod tests {
         let geojson = geojson(&dir);
         assert!(geojson["features"][0]["geometry"].is_null());
         std::fs::remove_dir_all(dir).unwrap();
+    }
+
+    #[test]
+    fn a_value_that_rounds_to_zero_prints_unsigned_and_a_negative_one_keeps_its_sign() {
+        let mut line = String::new();
+        for v in [-1e-9, -0.0, -0.0004, -0.0006, 0.0004, -12.5] {
+            push_fixed(&mut line, v, 3);
+        }
+        assert_eq!(line, "0.000,0.000,0.000,-0.001,0.000,-12.500,");
+        line.clear();
+        push_fixed(&mut line, -3e-10, 8);
+        push_fixed(&mut line, -0.04, 1);
+        assert_eq!(line, "0.00000000,0.0,");
     }
 }
