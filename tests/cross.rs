@@ -2,14 +2,10 @@
 //! `tools/cross.sh aarch64` builds, run by `qemu-aarch64 -L
 //! /usr/aarch64-linux-gnu`, computes the same bytes as the x86 binary
 //! (`CARGO_BIN_EXE_pns`): a short simulator walk through the in-process
-//! pipeline, and the golden walks of `tests/golden.rs`, whose tracks must
-//! also equal the blessed `tests/golden/NAME/track.csv`.
-//!
-//! One difference is allowed and printed: a field that is `-0.000` on one
-//! side and `0.000` on the other (a value within a rounding error of zero,
-//! on the other side of it). The indoor walk has 22 such lines of
-//! `north_m` (rows whose position is still the origin); every other byte, and
-//! every count, is the same.
+//! pipeline and through the four processes (the supervisor starting its
+//! children through `[supervisor] launcher`, as no binfmt_misc handler is
+//! needed then), and the golden walks of `tests/golden.rs`, whose tracks
+//! must also equal the blessed `tests/golden/NAME/track.csv`.
 //!
 //! The test never cross-compiles: it looks for the binary at
 //! `PNS_AARCH64_BIN`, else at `aarch64-unknown-linux-gnu/release/pns` in the
@@ -89,8 +85,14 @@ fn pns(sb: &Sandbox, aarch64: Option<&Path>, args: &[&str]) -> Command {
     c
 }
 
-/// Runs `args --out DIR` by one binary; returns the track and counts.
-fn run(sb: &Sandbox, aarch64: Option<&Path>, name: &str, args: &[&str]) -> (String, String) {
+/// Runs `args --out DIR` by one binary; returns the track, the counts and
+/// the output directory.
+fn run(
+    sb: &Sandbox,
+    aarch64: Option<&Path>,
+    name: &str,
+    args: &[&str],
+) -> (String, String, PathBuf) {
     let arch = if aarch64.is_some() { "aarch64" } else { "x86" };
     let out = sb.path(&format!("{name}-{arch}"));
     let start = Instant::now();
@@ -99,53 +101,16 @@ fn run(sb: &Sandbox, aarch64: Option<&Path>, name: &str, args: &[&str]) -> (Stri
     assert_success(&run_to_end(command, Duration::from_secs(900)));
     eprintln!("{name} on {arch}: {:.1} s", start.elapsed().as_secs_f64());
     let track = std::fs::read_to_string(out.join("track.csv")).unwrap();
-    (track, golden_counts(&summary(&out)))
+    (track, golden_counts(&summary(&out)), out)
 }
 
-/// A printed zero, signed or not (`-0.000`, `0.000`).
-fn is_zero(field: &str) -> bool {
-    field.parse::<f64>().is_ok_and(|v| v == 0.0)
-}
-
-/// How two tracks compare: `Ok(n)` when they are the same but for `n`
-/// lines where a field is `-0.000` in one and `0.000` in the other (a value
-/// within a rounding error of zero, on the other side of it: the aarch64
-/// libm's last bit), `Err(line)` (1-based) at the first real difference.
-fn compare(a: &str, b: &str) -> Result<usize, usize> {
-    if a == b {
-        return Ok(0);
-    }
-    if a.lines().count() != b.lines().count() {
-        return Err(first_difference(a, b));
-    }
-    let mut signed_zeros = 0;
-    for (i, (x, y)) in a.lines().zip(b.lines()).enumerate() {
-        if x == y {
-            continue;
-        }
-        let fx: Vec<&str> = x.split(',').collect();
-        let fy: Vec<&str> = y.split(',').collect();
-        let only_zero_sign = fx.len() == fy.len()
-            && fx
-                .iter()
-                .zip(&fy)
-                .all(|(p, q)| p == q || (is_zero(p) && is_zero(q)));
-        if !only_zero_sign {
-            return Err(i + 1);
-        }
-        signed_zeros += 1;
-    }
-    Ok(signed_zeros)
-}
-
-/// Pushes onto `differs` what `compare` finds, and prints the signed zeros.
+/// Pushes onto `differs` where two tracks first differ, if they do.
 fn judge(differs: &mut Vec<String>, what: &str, a: &str, b: &str) {
-    match compare(a, b) {
-        Ok(0) => {}
-        Ok(n) => {
-            eprintln!("{what}: byte-identical but for the sign of a printed zero on {n} lines")
-        }
-        Err(line) => differs.push(format!("{what}: differ from line {line}")),
+    if a != b {
+        differs.push(format!(
+            "{what}: differ from line {}",
+            first_difference(a, b)
+        ));
     }
 }
 
@@ -191,13 +156,72 @@ fn aarch64_in_process_walk_matches_x86() {
         "max",
         "--in-process",
     ];
-    let (x86_track, x86_counts) = run(&sb, None, "stadium", &args);
-    let (arm_track, arm_counts) = run(&sb, Some(&bin), "stadium", &args);
+    let (x86_track, x86_counts, _) = run(&sb, None, "stadium", &args);
+    let (arm_track, arm_counts, _) = run(&sb, Some(&bin), "stadium", &args);
     assert!(x86_track.lines().count() > 20, "a short track: {x86_track}");
     let mut differs = Vec::new();
     judge(
         &mut differs,
         "x86 and aarch64 tracks",
+        &x86_track,
+        &arm_track,
+    );
+    assert!(differs.is_empty(), "{differs:#?}");
+    assert_eq!(x86_counts, arm_counts, "the counts differ");
+    sb.assert_clean();
+}
+
+/// The four processes under emulation: the emulated supervisor starts its
+/// children through `[supervisor] launcher` (qemu again; without it each
+/// would exit with status 127), and the track and counts are those of the
+/// x86 binary's four processes.
+#[test]
+fn aarch64_processes_match_x86() {
+    let bin = match aarch64_pns() {
+        Ok(bin) => bin,
+        Err(why) => {
+            eprintln!("skipped: {why}");
+            return;
+        }
+    };
+    let sb = Sandbox::new("crossprocs");
+    let config = sb.path("launcher.toml");
+    std::fs::write(
+        &config,
+        format!("[supervisor]\nlauncher = [\"qemu-aarch64\", \"-L\", \"{SYSROOT}\"]\n"),
+    )
+    .unwrap();
+    let args = [
+        "run",
+        "--source",
+        "sim:stadium",
+        "--seed",
+        "3",
+        "--duration",
+        "40",
+        "--speed",
+        "max",
+    ];
+    let (x86_track, x86_counts, _) = run(&sb, None, "processes", &args);
+    let mut emulated = args.to_vec();
+    emulated.extend(["--config", arg(&config)]);
+    let (arm_track, arm_counts, out) = run(&sb, Some(&bin), "processes", &emulated);
+    let summary = summary(&out);
+    assert_eq!(summary["pipeline"], "multi-process");
+    for name in ["acquisition", "heading", "navigation"] {
+        let p = &summary["processes"][name];
+        assert_eq!(p["final_state"], "finished", "{name}: {p}");
+        assert_eq!(p["restarts"], 0, "{name}: {p}");
+        eprintln!(
+            "{name}, emulated: {} s CPU, {} KiB peak RSS (qemu's included)",
+            p["cpu_s"], p["peak_rss_kib"]
+        );
+    }
+    assert!(x86_track.lines().count() > 20, "a short track: {x86_track}");
+    let mut differs = Vec::new();
+    judge(
+        &mut differs,
+        "x86 and aarch64 tracks of the four processes",
         &x86_track,
         &arm_track,
     );
@@ -238,8 +262,8 @@ fn aarch64_golden_walks_match_x86_and_golden() {
     let mut differs = Vec::new();
     for Walk { name, args } in &walks {
         let args: Vec<&str> = args.iter().map(String::as_str).collect();
-        let (x86_track, x86_counts) = run(&sb, None, name, &args);
-        let (arm_track, arm_counts) = run(&sb, Some(&bin), name, &args);
+        let (x86_track, x86_counts, _) = run(&sb, None, name, &args);
+        let (arm_track, arm_counts, _) = run(&sb, Some(&bin), name, &args);
         judge(
             &mut differs,
             &format!("{name}: x86 and aarch64 tracks"),

@@ -411,3 +411,66 @@ fn deploy_a_refused_rt_setting_stops_pns_run_when_required_and_warns_otherwise()
     assert!(stderr.contains("going on without it"), "{stderr}");
     sb.assert_clean();
 }
+
+#[test]
+fn deploy_the_supervisor_starts_its_processes_through_the_configured_program_and_launcher() {
+    let sb = Sandbox::new("launcher");
+    // The program, under another name (as an installed copy would be), and
+    // a launcher that notes each start before it execs what it is given
+    // (as `qemu-aarch64 -L SYSROOT` does for an ARM build).
+    let program = sb.path("pns-installed");
+    std::os::unix::fs::symlink(env!("CARGO_BIN_EXE_pns"), &program).unwrap();
+    let starts = sb.path("starts.txt");
+    let launcher = sb.path("launch.sh");
+    std::fs::write(
+        &launcher,
+        format!("echo \"$@\" >> '{}'\nexec \"$@\"\n", starts.display()),
+    )
+    .unwrap();
+    let config = sb.path("launcher.toml");
+    std::fs::write(
+        &config,
+        format!(
+            "[supervisor]\nprogram = \"{}\"\nlauncher = [\"/bin/sh\", \"{}\"]\n",
+            program.display(),
+            launcher.display()
+        ),
+    )
+    .unwrap();
+    let out = sb.path("out");
+    let mut args = run_args("sim:stadium", "20", "max");
+    args.extend(["--config", arg(&config)]);
+    assert_success(&sb.run_out(&args, &out, Duration::from_secs(60)));
+    let starts = std::fs::read_to_string(&starts).unwrap();
+    let mut started: Vec<&str> = starts
+        .lines()
+        .map(|l| {
+            let words: Vec<&str> = l.split_whitespace().collect();
+            assert_eq!(words[0], arg(&program), "{l}");
+            assert_eq!(words[1], "service", "{l}");
+            words[2]
+        })
+        .collect();
+    started.sort_unstable();
+    assert_eq!(
+        started,
+        ["acquisition", "heading", "navigation"],
+        "{starts}"
+    );
+    assert_eq!(summary(&out)["steps"].as_u64().map(|s| s > 5), Some(true));
+
+    // A launcher word that is empty is refused, naming the setting.
+    std::fs::write(
+        &config,
+        "[supervisor]\nlauncher = [\"qemu-aarch64\", \"\"]\n",
+    )
+    .unwrap();
+    let refused = sb.run_out(&args, &sb.path("refused"), Duration::from_secs(30));
+    assert_eq!(refused.status.code(), Some(2), "{}", stderr(&refused));
+    assert!(
+        stderr(&refused).contains("supervisor.launcher"),
+        "{}",
+        stderr(&refused)
+    );
+    sb.assert_clean();
+}

@@ -13,6 +13,7 @@
 
 pub mod fake_iio;
 pub mod golden;
+pub mod notify;
 pub mod private;
 pub mod watch;
 

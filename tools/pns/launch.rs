@@ -6,7 +6,7 @@ use pns_acquisition::{SourceSpec, Speed};
 use pns_ipc::{Delivery, ipc};
 use pns_msgs::process;
 use pns_supervisor::{ChildSpec, Outcome, RunOptions};
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
 /// Starts the three pipeline processes and supervises them to the end
 /// (storing how far the source has got into `progress` at every tick).
@@ -18,8 +18,12 @@ pub fn supervise(
     out: &Path,
     progress: Option<pns_ipc::Progress>,
 ) -> Result<Outcome, CliError> {
-    let program = std::env::current_exe()
-        .map_err(|e| CliError(format!("cannot find the pns binary: {e}")))?;
+    let settings = &system.loaded.config.supervisor;
+    let program = if settings.program.is_empty() {
+        std::env::current_exe().map_err(|e| CliError(format!("cannot find the pns binary: {e}")))?
+    } else {
+        PathBuf::from(&settings.program)
+    };
     let mut common = vec![
         "--supervised".to_owned(),
         "--delivery".to_owned(),
@@ -37,13 +41,24 @@ pub fn supervise(
     if let Some(path) = &system.loaded.profile {
         common.extend(["--profile".to_owned(), path.display().to_string()]);
     }
+    // Through a launcher, the launcher is the program and `pns` its first
+    // argument.
+    let (executable, before) = match settings.launcher.split_first() {
+        Some((launcher, launcher_args)) => {
+            let mut before = launcher_args.to_vec();
+            before.push(program.display().to_string());
+            (PathBuf::from(launcher), before)
+        }
+        None => (program, Vec::new()),
+    };
     let child = |process: u32, name: &str, extra: &[String]| {
-        let mut a = vec!["service".to_owned(), name.to_owned()];
+        let mut a = before.clone();
+        a.extend(["service".to_owned(), name.to_owned()]);
         a.extend(common.iter().cloned());
         a.extend(extra.iter().cloned());
         ChildSpec {
             process,
-            program: program.clone(),
+            program: executable.clone(),
             args: a,
         }
     };

@@ -63,6 +63,15 @@ pub struct ProcessSummary {
     pub samples_dropped: u64,
     /// End-to-end latency of what it publishes.
     pub latency: LatencySummary,
+    /// CPU time (user + system) of all its instances, s: the kernel's
+    /// count, taken as each instance is reaped (the supervisor's own: its
+    /// process's at the end). Absent when not measured (in-process runs).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub cpu_s: Option<f64>,
+    /// Peak resident memory of its largest instance, KiB (`VmHWM`, read
+    /// once a second while it runs; the supervisor's own `ru_maxrss`).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub peak_rss_kib: Option<u64>,
 }
 
 /// `summary.json`.

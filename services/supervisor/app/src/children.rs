@@ -1,5 +1,6 @@
 //! Child processes: spawn, reap, signal.
 
+use nix::sys::resource::{UsageWho, getrusage};
 use nix::sys::signal::{Signal, kill};
 use nix::unistd::Pid;
 use std::process::{Child, Command};
@@ -85,6 +86,63 @@ impl Running {
             let _ = kill(Pid::from_raw(pid), signal);
         }
     }
+}
+
+/// The CPU time of each child, told apart as it is reaped: the kernel adds
+/// a child's user and system time to `RUSAGE_CHILDREN` when it is reaped,
+/// and only the supervisor reaps its children, one at a time.
+pub struct ReapedCpu {
+    counted_s: f64,
+}
+
+impl ReapedCpu {
+    /// Counts from now (whatever this process reaped before is not ours).
+    pub fn new() -> Self {
+        Self {
+            counted_s: children_cpu_s(),
+        }
+    }
+
+    /// The CPU time of the child reaped since the last call, s.
+    pub fn of_the_reaped(&mut self) -> f64 {
+        let total = children_cpu_s();
+        let child = (total - self.counted_s).max(0.0);
+        self.counted_s = total;
+        child
+    }
+}
+
+impl Default for ReapedCpu {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+fn seconds(t: nix::sys::time::TimeVal) -> f64 {
+    t.tv_sec() as f64 + t.tv_usec() as f64 * 1e-6
+}
+
+fn children_cpu_s() -> f64 {
+    getrusage(UsageWho::RUSAGE_CHILDREN)
+        .map(|u| seconds(u.user_time()) + seconds(u.system_time()))
+        .unwrap_or(0.0)
+}
+
+/// This process's CPU time so far, s, and its peak resident memory, KiB.
+pub fn own_usage() -> Option<(f64, u64)> {
+    let u = getrusage(UsageWho::RUSAGE_SELF).ok()?;
+    let cpu_s = seconds(u.user_time()) + seconds(u.system_time());
+    Some((cpu_s, u64::try_from(u.max_rss()).unwrap_or(0)))
+}
+
+/// Peak resident memory of a running process, KiB (`VmHWM` of
+/// `/proc/PID/status`); None once it has exited.
+pub fn peak_rss_kib(pid: u32) -> Option<u64> {
+    let status = std::fs::read_to_string(format!("/proc/{pid}/status")).ok()?;
+    status
+        .lines()
+        .find_map(|line| line.strip_prefix("VmHWM:"))
+        .and_then(|v| v.trim().trim_end_matches("kB").trim().parse().ok())
 }
 
 /// Exit status of a Rust program that panicked.

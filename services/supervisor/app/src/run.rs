@@ -1,7 +1,9 @@
 //! The supervisor process: starts the pipeline, watches its timing every
 //! tick, restarts what dies, publishes `health`, and writes `summary.json`.
 
-use crate::children::{ChildSpec, EXIT_BAD_INPUT, Exit, Running};
+use crate::children::{
+    ChildSpec, EXIT_BAD_INPUT, Exit, ReapedCpu, Running, own_usage, peak_rss_kib,
+};
 use crate::summary::{ProcessRecord, new_summary, process_summary};
 use nix::sys::signal::Signal;
 use pns_config::PnsConfig;
@@ -114,6 +116,10 @@ struct Watched {
     carried_pid: Option<u32>,
     max_lag_samples: u64,
     counts: [(State, u64); 8],
+    /// CPU time of its reaped instances, s.
+    cpu_s: f64,
+    /// Peak resident memory of its largest instance, KiB (as last read).
+    peak_rss_kib: Option<u64>,
 }
 
 impl Watched {
@@ -132,6 +138,8 @@ impl Watched {
             carried_pid: None,
             max_lag_samples: 0,
             counts: State::ALL.map(|s| (s, 0)),
+            cpu_s: 0.0,
+            peak_rss_kib: None,
         }
     }
 
@@ -227,6 +235,10 @@ struct Supervisor<'a> {
     /// The first panic or crash of a process: the run failed, though it
     /// goes on (restarts, the rest of the pipeline) as after any death.
     bug: Option<String>,
+    /// Tells each reaped child's CPU time apart.
+    reaped_cpu: ReapedCpu,
+    /// When the children's peak memory was last read.
+    memory_read_ns: u64,
 }
 
 impl Supervisor<'_> {
@@ -304,6 +316,7 @@ impl Supervisor<'_> {
             if !child.poll_exit() {
                 continue;
             }
+            w.cpu_s += self.reaped_cpu.of_the_reaped();
             let clean = child.exited_cleanly();
             let exit = child.exit().unwrap_or(Exit::Failed(-1));
             w.last_exit_code = child.exit_code;
@@ -643,6 +656,7 @@ where
         let now = monotonic_ns();
         inputs.read(&mut sup, now, nav_notified);
         sup.watch::<S>(domain, &node, now)?;
+        sup.read_memory(now);
         sup.decide_shutdown(wall, terminated);
         health.publish(&sup, now);
         if let Some(notifier) = notifier.as_mut() {
@@ -677,7 +691,23 @@ fn stage_wakeups(domain: &Domain) -> Result<Vec<pns_ipc::wakeup::Wakeup>, IpcErr
         .collect()
 }
 
+/// How often the children's peak memory is read (a file read per child).
+const MEMORY_READ_NS: u64 = 1_000_000_000;
+
 impl Supervisor<'_> {
+    /// Reads each running child's peak resident memory, once a second.
+    fn read_memory(&mut self, now: u64) {
+        if now.saturating_sub(self.memory_read_ns) < MEMORY_READ_NS {
+            return;
+        }
+        self.memory_read_ns = now;
+        for w in &mut self.watched {
+            if let Some(kib) = w.child.as_ref().and_then(|c| peak_rss_kib(c.pid)) {
+                w.peak_rss_kib = Some(w.peak_rss_kib.map_or(kib, |peak| peak.max(kib)));
+            }
+        }
+    }
+
     /// Stores how many samples acquisition has read (restarts included).
     fn report_progress(&self, progress: &pns_ipc::Progress) {
         if let Some(hb) = self
@@ -713,6 +743,15 @@ fn summarise(sup: &Supervisor<'_>, domain: &Domain, wall_s: f64) -> Result<Summa
     for (k, w) in sup.watched.iter().enumerate() {
         let Ok(p) = u32::try_from(k) else { continue };
         let heartbeat = w.run_heartbeat();
+        // The supervisor's own usage is this process's; a child's, the
+        // kernel's count of its reaped instances.
+        let (cpu_s, peak_rss_kib) = if p == process::SUPERVISOR {
+            own_usage().map_or((None, None), |(cpu, rss)| (Some(cpu), Some(rss)))
+        } else if w.pids.is_empty() {
+            (None, None)
+        } else {
+            (Some(w.cpu_s), w.peak_rss_kib)
+        };
         let record = ProcessRecord {
             health: &w.health,
             heartbeat: heartbeat.as_ref(),
@@ -723,6 +762,8 @@ fn summarise(sup: &Supervisor<'_>, domain: &Domain, wall_s: f64) -> Result<Summa
             deaths: &w.deaths,
             state_counts: &w.counts,
             start_ns: sup.start_ns,
+            cpu_s,
+            peak_rss_kib,
         };
         let entry = process_summary(&record);
         if p != process::SUPERVISOR {

@@ -41,6 +41,10 @@ pub struct ProcessRecord<'a> {
     pub state_counts: &'a [(State, u64)],
     /// Supervisor start, ns.
     pub start_ns: u64,
+    /// CPU time of all its instances, s (None: never started).
+    pub cpu_s: Option<f64>,
+    /// Peak resident memory of its largest instance, KiB.
+    pub peak_rss_kib: Option<u64>,
 }
 
 /// The summary entry of one process.
@@ -84,6 +88,8 @@ pub fn process_summary(r: &ProcessRecord<'_>) -> ProcessSummary {
         samples_out: hb.samples_out,
         samples_dropped: hb.samples_dropped,
         latency: latency(&hb, hb.samples_out),
+        cpu_s: r.cpu_s,
+        peak_rss_kib: r.peak_rss_kib,
     }
 }
 

@@ -22,7 +22,7 @@ pub enum SettingsError {
 }
 
 /// Supervisor settings.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, PartialEq)]
 #[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 #[cfg_attr(feature = "serde", serde(deny_unknown_fields, default))]
 #[derive(documented::DocumentedFields)]
@@ -44,6 +44,14 @@ pub struct SupervisorSettings {
     pub start_timeout_s: f64,
     /// How long processes get to exit after a termination request before SIGKILL, s (0.1..600).
     pub shutdown_timeout_s: f64,
+    /// The `pns` executable the processes are started from; empty: the
+    /// supervisor's own (the installed or built binary that runs `pns run`).
+    pub program: String,
+    /// A command the processes are started through, `program` and its
+    /// arguments after it: e.g. `["qemu-aarch64", "-L",
+    /// "/usr/aarch64-linux-gnu"]` runs an aarch64 build on another machine
+    /// without a binfmt_misc handler; empty: started directly.
+    pub launcher: Vec<String>,
     /// Restarting dead processes.
     pub restart: RestartSettings,
 }
@@ -58,6 +66,8 @@ impl Default for SupervisorSettings {
             unpaced_stall_ms: 500,
             start_timeout_s: 20.0,
             shutdown_timeout_s: 3.0,
+            program: String::new(),
+            launcher: Vec::new(),
             restart: RestartSettings::default(),
         }
     }
@@ -130,6 +140,12 @@ impl SupervisorSettings {
             if !(MIN_TIMEOUT_S..=MAX_TIMEOUT_S).contains(&value) {
                 return Err(OutOfRange(name, "0.1..600 s"));
             }
+        }
+        if self.launcher.iter().any(|word| word.trim().is_empty()) {
+            return Err(OutOfRange(
+                "supervisor.launcher",
+                "a command and its arguments, none of them empty",
+            ));
         }
         self.restart.validate()
     }

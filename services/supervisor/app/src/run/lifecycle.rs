@@ -3,6 +3,7 @@
 //! shutdown and the close.
 
 use super::{PIPELINE, RunError, RunOptions, Services, Supervisor, Watched};
+use crate::children::ReapedCpu;
 use nix::sys::signal::Signal;
 use pns_config::PnsConfig;
 use pns_ipc::clock::monotonic_ns;
@@ -120,6 +121,9 @@ impl<'a> Supervisor<'a> {
             shutdown_since: None,
             failure: None,
             bug: None,
+            reaped_cpu: ReapedCpu::new(),
+            // The first read comes at the first tick: a short run has one too.
+            memory_read_ns: 0,
         }
     }
 }
