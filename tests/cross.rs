@@ -1,18 +1,22 @@
-//! The wearable's architecture under emulation: the aarch64 `pns` that
+//! The wearable's architectures under emulation: the aarch64 `pns` that
 //! `tools/cross.sh aarch64` builds, run by `qemu-aarch64 -L
 //! /usr/aarch64-linux-gnu`, computes the same bytes as the x86 binary
 //! (`CARGO_BIN_EXE_pns`): a short simulator walk through the in-process
 //! pipeline and through the four processes (the supervisor starting its
-//! children through `[supervisor] launcher`, as no binfmt_misc handler is
-//! needed then), and the golden walks of `tests/golden.rs`, whose tracks
-//! must also equal the blessed `tests/golden/NAME/track.csv`.
+//! children through `[supervisor] launcher`, so that no binfmt_misc handler
+//! is needed), and the golden walks of `tests/golden.rs`, whose tracks must
+//! also equal the blessed `tests/golden/NAME/track.csv`. The armv7 build
+//! (`tools/cross.sh armv7`, `qemu-arm`) runs the in-process walk and the
+//! golden walks too, where a printed value may be one unit of its last
+//! digit apart (32-bit ARM's floating point puts a value on a rounding
+//! boundary on the other side of it); such lines are counted and printed.
 //!
-//! The test never cross-compiles: it looks for the binary at
-//! `PNS_AARCH64_BIN`, else at `aarch64-unknown-linux-gnu/release/pns` in the
-//! target directory this test was built into (where `tools/cross.sh aarch64`
-//! puts it with the same `CARGO_TARGET_DIR`), and skips, saying why, when
-//! that binary, `qemu-aarch64` or the aarch64 libc are absent (as on a CI
-//! machine without the cross toolchain).
+//! The test never cross-compiles: it looks for each binary at
+//! `PNS_AARCH64_BIN` (`PNS_ARMV7_BIN`), else at
+//! `<triple>/release/pns` in the target directory this test was built into
+//! (where `tools/cross.sh` puts it with the same `CARGO_TARGET_DIR`), and
+//! skips, saying why, when that binary, its qemu or its libc are absent (as
+//! on a CI machine without the cross toolchain).
 //!
 //! Emulation is slow, so by default the golden simulator walks run only
 //! their first 60 s (compared with the x86 binary, and with the golden track
@@ -35,46 +39,100 @@ use std::path::{Path, PathBuf};
 use std::process::Command;
 use std::time::{Duration, Instant};
 
-const TRIPLE: &str = "aarch64-unknown-linux-gnu";
-const SYSROOT: &str = "/usr/aarch64-linux-gnu";
-
-/// The aarch64 binary, or why the test is skipped.
-fn aarch64_pns() -> Result<PathBuf, String> {
-    let bin = match std::env::var_os("PNS_AARCH64_BIN") {
-        Some(path) => PathBuf::from(path),
-        None => {
-            // CARGO_BIN_EXE_pns is <target dir>/<profile>/pns.
-            let target_dir = Path::new(env!("CARGO_BIN_EXE_pns"))
-                .parent()
-                .and_then(Path::parent)
-                .unwrap();
-            target_dir.join(TRIPLE).join("release/pns")
-        }
-    };
-    if !bin.is_file() {
-        return Err(format!(
-            "no aarch64 pns at {} (build it with tools/cross.sh aarch64, or set PNS_AARCH64_BIN)",
-            bin.display()
-        ));
-    }
-    if !on_path("qemu-aarch64") {
-        return Err("no qemu-aarch64 on PATH (Debian: apt-get install qemu-user)".to_owned());
-    }
-    if !Path::new(SYSROOT).join("lib").is_dir() {
-        return Err(format!(
-            "no aarch64 libc at {SYSROOT} (Debian: apt-get install libc6-dev-arm64-cross)"
-        ));
-    }
-    Ok(bin)
+/// A target architecture, run under qemu's user-mode emulation.
+struct Target {
+    name: &'static str,
+    triple: &'static str,
+    qemu: &'static str,
+    sysroot: &'static str,
+    /// Debian's package of its libc.
+    libc: &'static str,
+    /// The variable that names its binary elsewhere.
+    variable: &'static str,
+    /// Byte for byte the x86 tracks; else a printed value may be one unit
+    /// of its last digit apart (a value on a rounding boundary), counted
+    /// and printed.
+    exact: bool,
 }
 
-/// `pns ARGS` by the x86 binary or, given `aarch64`, under qemu; with the
-/// sandbox's prefix and test domain like [`Sandbox::pns`].
-fn pns(sb: &Sandbox, aarch64: Option<&Path>, args: &[&str]) -> Command {
-    let mut c = match aarch64 {
-        Some(bin) => {
-            let mut c = Command::new("qemu-aarch64");
-            c.arg("-L").arg(SYSROOT).arg(bin);
+const AARCH64: Target = Target {
+    name: "aarch64",
+    triple: "aarch64-unknown-linux-gnu",
+    qemu: "qemu-aarch64",
+    sysroot: "/usr/aarch64-linux-gnu",
+    libc: "libc6-dev-arm64-cross",
+    variable: "PNS_AARCH64_BIN",
+    exact: true,
+};
+
+const ARMV7: Target = Target {
+    name: "armv7",
+    triple: "armv7-unknown-linux-gnueabihf",
+    qemu: "qemu-arm",
+    sysroot: "/usr/arm-linux-gnueabihf",
+    libc: "libc6-dev-armhf-cross",
+    variable: "PNS_ARMV7_BIN",
+    exact: false,
+};
+
+/// A target's binary.
+struct Emulated {
+    target: &'static Target,
+    bin: PathBuf,
+}
+
+impl Emulated {
+    /// The target's binary, or why its tests are skipped.
+    fn find(target: &'static Target) -> Result<Self, String> {
+        let bin = match std::env::var_os(target.variable) {
+            Some(path) => PathBuf::from(path),
+            None => {
+                // CARGO_BIN_EXE_pns is <target dir>/<profile>/pns.
+                let target_dir = Path::new(env!("CARGO_BIN_EXE_pns"))
+                    .parent()
+                    .and_then(Path::parent)
+                    .unwrap();
+                target_dir.join(target.triple).join("release/pns")
+            }
+        };
+        let name = target.name;
+        if !bin.is_file() {
+            return Err(format!(
+                "no {name} pns at {} (build it with tools/cross.sh {name}, or set {})",
+                bin.display(),
+                target.variable
+            ));
+        }
+        if !on_path(target.qemu) {
+            return Err(format!(
+                "no {} on PATH (Debian: apt-get install qemu-user)",
+                target.qemu
+            ));
+        }
+        if !Path::new(target.sysroot).join("lib").is_dir() {
+            return Err(format!(
+                "no {name} libc at {} (Debian: apt-get install {})",
+                target.sysroot, target.libc
+            ));
+        }
+        Ok(Self { target, bin })
+    }
+
+    /// Found, or the skip said.
+    fn or_skip(target: &'static Target) -> Option<Self> {
+        Self::find(target)
+            .map_err(|why| eprintln!("skipped: {why}"))
+            .ok()
+    }
+}
+
+/// `pns ARGS` by the x86 binary or, given an emulated one, under qemu;
+/// with the sandbox's prefix and test domain like [`Sandbox::pns`].
+fn pns(sb: &Sandbox, on: Option<&Emulated>, args: &[&str]) -> Command {
+    let mut c = match on {
+        Some(e) => {
+            let mut c = Command::new(e.target.qemu);
+            c.arg("-L").arg(e.target.sysroot).arg(&e.bin);
             c
         }
         None => Command::new(env!("CARGO_BIN_EXE_pns")),
@@ -89,14 +147,14 @@ fn pns(sb: &Sandbox, aarch64: Option<&Path>, args: &[&str]) -> Command {
 /// the output directory.
 fn run(
     sb: &Sandbox,
-    aarch64: Option<&Path>,
+    on: Option<&Emulated>,
     name: &str,
     args: &[&str],
 ) -> (String, String, PathBuf) {
-    let arch = if aarch64.is_some() { "aarch64" } else { "x86" };
+    let arch = on.map_or("x86", |e| e.target.name);
     let out = sb.path(&format!("{name}-{arch}"));
     let start = Instant::now();
-    let mut command = pns(sb, aarch64, args);
+    let mut command = pns(sb, on, args);
     command.arg("--out").arg(&out);
     assert_success(&run_to_end(command, Duration::from_secs(900)));
     eprintln!("{name} on {arch}: {:.1} s", start.elapsed().as_secs_f64());
@@ -104,14 +162,52 @@ fn run(
     (track, golden_counts(&summary(&out)), out)
 }
 
-/// Pushes onto `differs` where two tracks first differ, if they do.
-fn judge(differs: &mut Vec<String>, what: &str, a: &str, b: &str) {
-    if a != b {
+/// Two printed numbers one unit of their last digit apart (`113.973`,
+/// `113.974`).
+fn last_digit_apart(a: &str, b: &str) -> bool {
+    let decimals = |v: &str| v.split_once('.').map_or(0, |(_, d)| d.len());
+    match (a.parse::<f64>(), b.parse::<f64>()) {
+        (Ok(x), Ok(y)) if decimals(a) == decimals(b) => {
+            let unit = 10f64.powi(-i32::try_from(decimals(a)).unwrap());
+            (x - y).abs() < 1.5 * unit
+        }
+        _ => false,
+    }
+}
+
+/// Pushes onto `differs` where two tracks first differ, if they do: any
+/// byte for an exact target; else beyond a last digit, whose lines are
+/// counted and printed.
+fn judge(differs: &mut Vec<String>, what: &str, exact: bool, a: &str, b: &str) {
+    if a == b {
+        return;
+    }
+    let same_shape = a.lines().count() == b.lines().count();
+    if exact || !same_shape {
         differs.push(format!(
             "{what}: differ from line {}",
             first_difference(a, b)
         ));
+        return;
     }
+    let mut apart = 0;
+    for (i, (x, y)) in a.lines().zip(b.lines()).enumerate() {
+        if x == y {
+            continue;
+        }
+        let (fx, fy): (Vec<&str>, Vec<&str>) = (x.split(',').collect(), y.split(',').collect());
+        let close = fx.len() == fy.len()
+            && fx
+                .iter()
+                .zip(&fy)
+                .all(|(p, q)| p == q || last_digit_apart(p, q));
+        if !close {
+            differs.push(format!("{what}: differ from line {}", i + 1));
+            return;
+        }
+        apart += 1;
+    }
+    eprintln!("{what}: the same but for a last printed digit on {apart} lines");
 }
 
 /// The lines of a track whose time (first column, seconds) is at most
@@ -133,17 +229,12 @@ fn track_until(track: &str, until_s: f64) -> String {
     out
 }
 
-/// A 40 s simulator walk: the aarch64 track and counts are the x86 ones.
-#[test]
-fn aarch64_in_process_walk_matches_x86() {
-    let bin = match aarch64_pns() {
-        Ok(bin) => bin,
-        Err(why) => {
-            eprintln!("skipped: {why}");
-            return;
-        }
+/// A 40 s simulator walk: the emulated track and counts are the x86 ones.
+fn in_process_walk_matches_x86(target: &'static Target) {
+    let Some(emulated) = Emulated::or_skip(target) else {
+        return;
     };
-    let sb = Sandbox::new("crosswalk");
+    let sb = Sandbox::new(&format!("crosswalk{}", target.name));
     let args = [
         "run",
         "--source",
@@ -157,38 +248,45 @@ fn aarch64_in_process_walk_matches_x86() {
         "--in-process",
     ];
     let (x86_track, x86_counts, _) = run(&sb, None, "stadium", &args);
-    let (arm_track, arm_counts, _) = run(&sb, Some(&bin), "stadium", &args);
+    let (arm_track, arm_counts, _) = run(&sb, Some(&emulated), "stadium", &args);
     assert!(x86_track.lines().count() > 20, "a short track: {x86_track}");
     let mut differs = Vec::new();
-    judge(
-        &mut differs,
-        "x86 and aarch64 tracks",
-        &x86_track,
-        &arm_track,
-    );
+    let what = format!("x86 and {} tracks", target.name);
+    judge(&mut differs, &what, target.exact, &x86_track, &arm_track);
     assert!(differs.is_empty(), "{differs:#?}");
     assert_eq!(x86_counts, arm_counts, "the counts differ");
     sb.assert_clean();
 }
 
+#[test]
+fn aarch64_in_process_walk_matches_x86() {
+    in_process_walk_matches_x86(&AARCH64);
+}
+
+#[test]
+fn armv7_in_process_walk_matches_x86() {
+    in_process_walk_matches_x86(&ARMV7);
+}
+
 /// The four processes under emulation: the emulated supervisor starts its
 /// children through `[supervisor] launcher` (qemu again; without it each
 /// would exit with status 127), and the track and counts are those of the
-/// x86 binary's four processes.
+/// x86 binary's four processes. aarch64 only: under qemu-arm the armv7
+/// processes run and match too, but iceoryx2 fails to remove their node
+/// files at exit ("Unable to remove node resources"; docs/deployment.md).
 #[test]
 fn aarch64_processes_match_x86() {
-    let bin = match aarch64_pns() {
-        Ok(bin) => bin,
-        Err(why) => {
-            eprintln!("skipped: {why}");
-            return;
-        }
+    let Some(emulated) = Emulated::or_skip(&AARCH64) else {
+        return;
     };
     let sb = Sandbox::new("crossprocs");
     let config = sb.path("launcher.toml");
     std::fs::write(
         &config,
-        format!("[supervisor]\nlauncher = [\"qemu-aarch64\", \"-L\", \"{SYSROOT}\"]\n"),
+        format!(
+            "[supervisor]\nlauncher = [\"{}\", \"-L\", \"{}\"]\n",
+            AARCH64.qemu, AARCH64.sysroot
+        ),
     )
     .unwrap();
     let args = [
@@ -203,9 +301,9 @@ fn aarch64_processes_match_x86() {
         "max",
     ];
     let (x86_track, x86_counts, _) = run(&sb, None, "processes", &args);
-    let mut emulated = args.to_vec();
-    emulated.extend(["--config", arg(&config)]);
-    let (arm_track, arm_counts, out) = run(&sb, Some(&bin), "processes", &emulated);
+    let mut with_launcher = args.to_vec();
+    with_launcher.extend(["--config", arg(&config)]);
+    let (arm_track, arm_counts, out) = run(&sb, Some(&emulated), "processes", &with_launcher);
     let summary = summary(&out);
     assert_eq!(summary["pipeline"], "multi-process");
     for name in ["acquisition", "heading", "navigation"] {
@@ -219,29 +317,21 @@ fn aarch64_processes_match_x86() {
     }
     assert!(x86_track.lines().count() > 20, "a short track: {x86_track}");
     let mut differs = Vec::new();
-    judge(
-        &mut differs,
-        "x86 and aarch64 tracks of the four processes",
-        &x86_track,
-        &arm_track,
-    );
+    let what = "x86 and aarch64 tracks of the four processes";
+    judge(&mut differs, what, true, &x86_track, &arm_track);
     assert!(differs.is_empty(), "{differs:#?}");
     assert_eq!(x86_counts, arm_counts, "the counts differ");
     sb.assert_clean();
 }
 
-/// The golden walks of tests/golden.rs: aarch64 = x86 = blessed golden.
-#[test]
-fn aarch64_golden_walks_match_x86_and_golden() {
-    let bin = match aarch64_pns() {
-        Ok(bin) => bin,
-        Err(why) => {
-            eprintln!("skipped: {why}");
-            return;
-        }
+/// The golden walks of tests/golden.rs: emulated = x86 = blessed golden.
+fn golden_walks_match_x86_and_golden(target: &'static Target) {
+    let Some(emulated) = Emulated::or_skip(target) else {
+        return;
     };
+    let arch = target.name;
     let full = std::env::var_os("PNS_CROSS_FULL").is_some_and(|v| v == "1");
-    let sb = Sandbox::new("crossgolden");
+    let sb = Sandbox::new(&format!("crossgolden{arch}"));
     // The walks, and the seconds of the golden track to compare (None: all).
     let (duration, until) = if full {
         ("300", None)
@@ -263,16 +353,12 @@ fn aarch64_golden_walks_match_x86_and_golden() {
     for Walk { name, args } in &walks {
         let args: Vec<&str> = args.iter().map(String::as_str).collect();
         let (x86_track, x86_counts, _) = run(&sb, None, name, &args);
-        let (arm_track, arm_counts, _) = run(&sb, Some(&bin), name, &args);
-        judge(
-            &mut differs,
-            &format!("{name}: x86 and aarch64 tracks"),
-            &x86_track,
-            &arm_track,
-        );
+        let (arm_track, arm_counts, _) = run(&sb, Some(&emulated), name, &args);
+        let what = format!("{name}: x86 and {arch} tracks");
+        judge(&mut differs, &what, target.exact, &x86_track, &arm_track);
         if x86_counts != arm_counts {
             differs.push(format!(
-                "{name}: counts differ: x86\n{x86_counts}aarch64\n{arm_counts}"
+                "{name}: counts differ: x86\n{x86_counts}{arch}\n{arm_counts}"
             ));
         }
         let golden = std::fs::read_to_string(golden_dir().join(name).join("track.csv")).unwrap();
@@ -287,12 +373,8 @@ fn aarch64_golden_walks_match_x86_and_golden() {
             None => (golden, arm_track.clone()),
         };
         assert!(arm.lines().count() > 10, "{name}: a short track");
-        judge(
-            &mut differs,
-            &format!("{name}: golden and aarch64 tracks"),
-            &golden,
-            &arm,
-        );
+        let what = format!("{name}: golden and {arch} tracks");
+        judge(&mut differs, &what, target.exact, &golden, &arm);
         if until.is_none() {
             let golden =
                 std::fs::read_to_string(golden_dir().join(name).join("counts.txt")).unwrap();
@@ -303,4 +385,14 @@ fn aarch64_golden_walks_match_x86_and_golden() {
     }
     sb.assert_clean();
     assert!(differs.is_empty(), "{differs:#?}");
+}
+
+#[test]
+fn aarch64_golden_walks_match_x86_and_golden() {
+    golden_walks_match_x86_and_golden(&AARCH64);
+}
+
+#[test]
+fn armv7_golden_walks_match_x86_and_golden() {
+    golden_walks_match_x86_and_golden(&ARMV7);
 }

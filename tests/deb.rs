@@ -320,7 +320,10 @@ fn the_package_installs_everything_a_wearable_needs() {
     // sysusers.d: the user, and the groups the unit names; tmpfiles.d: its
     // directories, its own.
     let (uid, gid) = root.ids("pns");
-    for group in list(&service_settings(&[unit.clone()]), "SupplementaryGroups") {
+    for group in list(
+        &service_settings(std::slice::from_ref(&unit)),
+        "SupplementaryGroups",
+    ) {
         root.run(&["getent", "group", group]);
     }
     for (dir, mode) in [
@@ -370,7 +373,7 @@ fn pns_service_starts_from_the_package_as_systemd_would_start_it() {
     let unit = root.read("/usr/lib/systemd/system/pns.service");
     let live = "--source live";
     assert!(unit.contains(live), "{unit}");
-    let exec = setting(&service_settings(&[unit.clone()]), "ExecStart")
+    let exec = setting(&service_settings(std::slice::from_ref(&unit)), "ExecStart")
         .unwrap()
         .replace(live, "--source sim:stadium --seed 2");
     std::fs::write(

@@ -3,7 +3,7 @@
 # machine:
 #
 #   tools/cross.sh aarch64    # aarch64-unknown-linux-gnu (tested under qemu)
-#   tools/cross.sh armv7      # armv7-unknown-linux-gnueabihf (built, not tested)
+#   tools/cross.sh armv7      # armv7-unknown-linux-gnueabihf (tested under qemu-arm)
 #
 # Installs what is missing where it can: the Rust target (`rustup target add`)
 # and, when run as root with apt-get, Debian's cross linker and libc
