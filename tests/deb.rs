@@ -4,7 +4,8 @@
 //! systemd) at `target/deb/root`; each case installs the package into a
 //! fresh copy of that system with `dpkg -i`, in a chroot:
 //!
-//! - what the package puts there: the binary, `/etc/pns` as conffiles, the
+//! - what the package puts there: the binary, `/etc/pns` as conffiles (the
+//!   shipped `pns.toml` the packaged binary's `pns config`), the
 //!   unit enabled, the user and groups of its sysusers.d file, the
 //!   directories of its tmpfiles.d file, the udev rule, completions and the
 //!   manual, and `systemd-analyze verify` of the installed unit;
@@ -295,11 +296,11 @@ fn the_package_installs_everything_a_wearable_needs() {
         );
         assert!(root.path(file).is_file(), "{file} missing");
     }
-    // The installed configuration is the one this build writes.
+    // The installed configuration is the one the installed binary writes
+    // (its defaults, every key documented).
     assert!(
-        root.read("/etc/pns/pns.toml")
-            == output_text(Command::new(env!("CARGO_BIN_EXE_pns")).arg("config")),
-        "/etc/pns/pns.toml is not this build's: a package older than the code? (tools/deb.sh)"
+        root.read("/etc/pns/pns.toml") == root.run(&["pns", "config"]),
+        "/etc/pns/pns.toml is not the packaged binary's `pns config`"
     );
     let unit = root.read("/usr/lib/systemd/system/pns.service");
     assert!(unit.contains("\nExecStart=/usr/bin/pns run "), "{unit}");

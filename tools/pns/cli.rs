@@ -53,6 +53,10 @@ pub enum Command {
     Schema(crate::tools::schema::SchemaArgs),
     /// Plot a run's output directory (track with sigma ellipses, heading, bias, reliability) to PNG and SVG.
     Plot(crate::tools::plot::PlotArgs),
+    /// Put a running system's nav, health and heading on the team's Zenoh link (pns/<unit-id>/...).
+    Bridge(crate::fleet::bridge::BridgeArgs),
+    /// The command post: every unit on the Zenoh link, live (position, sigma, health; lost, offline).
+    Fleet(crate::fleet::command_post::FleetArgs),
     /// Latency benchmark: iceoryx2 against Unix sockets and in-process channels.
     Bench(crate::bench::BenchArgs),
     /// Print a shell completion script (bash, zsh, fish) on stdout.
@@ -114,6 +118,16 @@ pub struct RunArgs {
     /// Print the run's summary (summary.json's content) on stdout instead of the result line.
     #[arg(long)]
     pub json: bool,
+    /// Start `pns bridge` too (as [bridge] enabled does): nav, health and
+    /// heading on the team's Zenoh link, supervised as the other processes.
+    #[arg(long, conflicts_with = "in_process")]
+    pub bridge: bool,
+    /// The unit's name on the link (default: [bridge] unit_id, else the host name).
+    #[arg(long, value_name = "ID")]
+    pub unit_id: Option<String>,
+    /// The bridge's Zenoh endpoints (default: [bridge.link]).
+    #[command(flatten)]
+    pub endpoints: crate::fleet::EndpointArgs,
 }
 
 /// `pns replay`.

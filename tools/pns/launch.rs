@@ -83,12 +83,16 @@ pub fn supervise(
     if args.plot {
         navigation.push("--extras".to_owned());
     }
+    let mut children = vec![
+        child(process::NAVIGATION, "navigation", &navigation),
+        child(process::HEADING, "heading", &stage_flags),
+        child(process::ACQUISITION, "acquisition", &acquisition),
+    ];
+    if args.bridge || system.loaded.config.bridge.enabled {
+        children.push(bridge(system, args, &executable, &before));
+    }
     let options = RunOptions {
-        children: vec![
-            child(process::NAVIGATION, "navigation", &navigation),
-            child(process::HEADING, "heading", &stage_flags),
-            child(process::ACQUISITION, "acquisition", &acquisition),
-        ],
+        children,
         out_dir: Some(out.to_path_buf()),
         source: source.describe(),
         paced,
@@ -96,4 +100,35 @@ pub fn supervise(
     };
     pns_supervisor::run::<ipc::Service>(&system.domain, &system.loaded.config, &options)
         .map_err(CliError::from)
+}
+
+/// `pns bridge --supervised` for this system, with the run's unit id and
+/// endpoints (the rest comes from the configuration file it is given).
+fn bridge(system: &System, args: &RunArgs, executable: &Path, before: &[String]) -> ChildSpec {
+    let mut a = before.to_vec();
+    a.extend([
+        "bridge".to_owned(),
+        "--supervised".to_owned(),
+        "--prefix".to_owned(),
+        system.domain.prefix().to_owned(),
+        "--domain".to_owned(),
+        system.loaded.config.ipc.domain.clone(),
+    ]);
+    if let Some(path) = &system.loaded.path {
+        a.extend(["--config".to_owned(), path.display().to_string()]);
+    }
+    if let Some(id) = &args.unit_id {
+        a.extend(["--unit-id".to_owned(), id.clone()]);
+    }
+    for endpoint in &args.endpoints.listen {
+        a.extend(["--listen".to_owned(), endpoint.clone()]);
+    }
+    for endpoint in &args.endpoints.connect {
+        a.extend(["--connect".to_owned(), endpoint.clone()]);
+    }
+    ChildSpec {
+        process: process::BRIDGE,
+        program: executable.to_path_buf(),
+        args: a,
+    }
 }

@@ -10,6 +10,7 @@ pub mod calibrate;
 pub mod calibrate_heading;
 pub mod cli;
 pub mod eval;
+pub mod fleet;
 pub mod heading_eval;
 pub mod heading_stats;
 pub mod import;
@@ -97,6 +98,8 @@ pub fn execute(cli: Cli) -> Result<i32, CliError> {
         Command::Bench(args) => bench::run(&args),
         Command::Completions(args) => manual::completions(&args),
         Command::Man(args) => manual::man(&args),
+        Command::Bridge(args) => fleet::bridge::run(&args),
+        Command::Fleet(args) => fleet::command_post::run(&args),
         Command::BenchWorker(args) => bench::worker(&args),
     }
 }
@@ -206,6 +209,11 @@ fn run(args: &RunArgs) -> Result<i32, CliError> {
         &progress,
     );
     let watched = bar.as_ref().map(|_| progress.clone());
+    if args.in_process && system.loaded.config.bridge.enabled {
+        tracing::warn!(
+            "[bridge] enabled, but an in-process run has no topics to bridge: no bridge"
+        );
+    }
     let summary = if args.in_process {
         let result = inprocess::run_watched(
             &system.loaded.config,
@@ -345,6 +353,9 @@ fn replay(args: &ReplayArgs) -> Result<i32, CliError> {
         delivery: DeliveryArg::Lossless,
         plot: args.plot,
         json: args.json,
+        bridge: false,
+        unit_id: None,
+        endpoints: fleet::EndpointArgs::default(),
     };
     run(&run_args)
 }

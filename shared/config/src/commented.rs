@@ -89,6 +89,9 @@ fn fields(path: &str) -> Option<Fields> {
             Fields::of::<ProcessRt>()
         }
         "output" => Fields::of::<OutputSettings>(),
+        "bridge" => Fields::of::<pns_fleet::BridgeSettings>(),
+        "fleet" => Fields::of::<pns_fleet::FleetSettings>(),
+        "bridge.link" | "fleet.link" => Fields::of::<pns_fleet::LinkSettings>(),
         _ => return None,
     })
 }

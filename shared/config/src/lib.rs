@@ -6,6 +6,7 @@
 //! gathers them with the process-level ones.
 
 pub use pns_acquisition_core::csv_v1::BadRows;
+pub use pns_fleet::{BridgeSettings, FleetSettings, LinkSettings};
 pub use pns_heading_core::HeadingSettings;
 pub use pns_navigation_core::NavSettings;
 pub use pns_rt::{ProcessRt, RtSettings};
@@ -331,6 +332,12 @@ pub struct PnsConfig {
     /// plots, `.pnsrec` recordings...): a person's location history, so
     /// not readable by everyone. The umask still applies on top.
     pub output: OutputSettings,
+    /// The unit on the team's link (`pns bridge`): its Zenoh keys
+    /// `pns/<unit_id>/nav|health|heading`, encoding, rate limits and session.
+    pub bridge: BridgeSettings,
+    /// The command post (`pns fleet`): when a silent unit is lost, and its
+    /// Zenoh session.
+    pub fleet: FleetSettings,
 }
 
 /// Permissions of the output files and directories (`[output]`).
@@ -598,6 +605,8 @@ impl PnsConfig {
         self.live.validate()?;
         self.rt.validate()?;
         self.output.validate()?;
+        self.bridge.validate()?;
+        self.fleet.validate()?;
         Ok(())
     }
 

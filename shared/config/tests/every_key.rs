@@ -20,6 +20,10 @@ const ZERO_ALLOWED: &[&str] = &[
     "sim.gnss.reacquisition_s",
     "navigation.input_gap_hold_s",
     "live.iio.devices.sampling_frequency_hz",
+    // 0: no rate limit, every sample on the team's link.
+    "bridge.nav_rate_hz",
+    "bridge.health_rate_hz",
+    "bridge.heading_rate_hz",
 ];
 
 /// Integer keys of a duration, period, rate, timeout or budget that may be 0.

@@ -122,6 +122,13 @@ pub fn catch_termination() {
     let _ = iceoryx2_bb_posix::signal::SignalHandler::termination_requested();
 }
 
+/// True once a termination request (SIGINT, SIGTERM) arrived, after
+/// [`catch_termination`]: for a loop that waits on something else than a
+/// WaitSet (`pns fleet` on the network).
+pub fn termination_requested() -> bool {
+    iceoryx2_bb_posix::signal::SignalHandler::termination_requested()
+}
+
 /// Waits on `waitset` up to `timeout` (handling nothing: callers drain
 /// their ports afterwards); false when a termination request (SIGINT,
 /// SIGTERM) arrived or the WaitSet failed.

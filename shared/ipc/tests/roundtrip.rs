@@ -161,8 +161,9 @@ fn every_topic<S: Service>(domain: &Domain) {
                 health_state::DEAD,
                 health_state::OK,
                 health_state::OK,
+                health_state::ABSENT,
             ],
-            restarts: [0, 1, 0, 0],
+            restarts: [0, 1, 0, 0, 0],
             ..Health::default()
         },
     );

@@ -577,11 +577,14 @@ pub mod process {
         NAVIGATION = 2 => "navigation";
         /// Supervisor.
         SUPERVISOR = 3 => "supervisor";
+        /// The bridge to the team's link (`pns bridge`; absent unless
+        /// `[bridge] enabled` or `pns run --bridge`).
+        BRIDGE = 4 => "bridge";
     }
     /// Number of processes.
-    pub const COUNT: usize = 4;
+    pub const COUNT: usize = 5;
     /// All processes, in index order.
-    pub const ALL: [u32; COUNT] = [ACQUISITION, HEADING, NAVIGATION, SUPERVISOR];
+    pub const ALL: [u32; COUNT] = [ACQUISITION, HEADING, NAVIGATION, SUPERVISOR, BRIDGE];
 }
 
 /// `Heartbeat::state` values: what a process says of itself.
@@ -756,9 +759,11 @@ pub mod health_state {
         FAILED = 6 => "failed";
         /// Finished its stream and exited normally.
         FINISHED = 7 => "finished";
+        /// Not part of this run (the bridge, unless it is enabled).
+        ABSENT = 8 => "absent";
     }
     /// Number of states.
-    pub const COUNT: usize = 8;
+    pub const COUNT: usize = 9;
 }
 
 /// `Health::flags` bits.
@@ -775,7 +780,7 @@ pub mod system_flags {
 #[repr(C)]
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Pod, Zeroable, ZeroCopySend)]
 #[cfg_attr(feature = "serde", derive(serde::Serialize))]
-#[type_name("pns::Health/v1")]
+#[type_name("pns::Health/v2")]
 pub struct Health {
     /// Common header.
     pub header: Header,
@@ -848,7 +853,7 @@ const _: () = {
     assert!(size_of::<CalibrationReport>() == 32);
     assert!(size_of::<HopBreakdown>() == 32);
     assert!(size_of::<Heartbeat>() == 280);
-    assert!(size_of::<Health>() == 80);
+    assert!(size_of::<Health>() == 88);
     assert!(align_of::<Imu>() == 8 && align_of::<Nav>() == 8 && align_of::<Health>() == 8);
 };
 

@@ -137,4 +137,4 @@ message!(Heading, Topic::Heading, "pns::Heading/v2");
 message!(Step, Topic::Steps, "pns::Step/v2");
 message!(Nav, Topic::Nav, "pns::Nav/v3");
 message!(Heartbeat, Topic::Heartbeat, "pns::Heartbeat/v4");
-message!(Health, Topic::Health, "pns::Health/v1");
+message!(Health, Topic::Health, "pns::Health/v2");

@@ -799,10 +799,12 @@ pub struct ProcessesView {
     pub navigation: ProcessHealthView,
     /// The supervisor.
     pub supervisor: ProcessHealthView,
+    /// The bridge to the team's link (`absent` unless enabled).
+    pub bridge: ProcessHealthView,
 }
 
 // `ProcessesView` has one field per process.
-const _: () = assert!(pns_msgs::process::COUNT == 4);
+const _: () = assert!(pns_msgs::process::COUNT == 5);
 
 /// Per-process health as the supervisor sees it.
 #[derive(Debug, Serialize, JsonSchema)]
@@ -836,6 +838,7 @@ impl Decode for Health {
                 heading: of(process::HEADING),
                 navigation: of(process::NAVIGATION),
                 supervisor: of(process::SUPERVISOR),
+                bridge: of(process::BRIDGE),
             },
             flags: flags!(system_flags, self.flags),
         }
@@ -909,14 +912,15 @@ mod tests {
     #[test]
     fn health_names_every_process() {
         let health = Health {
-            states: [1, 1, 3, 1],
-            restarts: [0, 2, 0, 0],
+            states: [1, 1, 3, 1, 8],
+            restarts: [0, 2, 0, 0, 0],
             flags: pns_msgs::system_flags::PIPELINE_READY,
             ..Health::default()
         };
         let json: Value = serde_json::from_slice(&to_json(&health).unwrap()).unwrap();
         assert_eq!(json["processes"]["navigation"]["state"], "stalled");
         assert_eq!(json["processes"]["heading"]["restarts"], 2);
+        assert_eq!(json["processes"]["bridge"]["state"], "absent");
         assert_eq!(json["flags"], serde_json::json!(["PIPELINE_READY"]));
     }
 

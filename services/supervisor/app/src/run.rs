@@ -217,6 +217,16 @@ fn wire_state(state: State) -> u32 {
 /// Processes in pipeline order: each consumes what the previous ones publish.
 const PIPELINE: [u32; 3] = [process::ACQUISITION, process::HEADING, process::NAVIGATION];
 
+/// Every process the supervisor may start: the pipeline, and the bridge to
+/// the team's link (which reads the pipeline as a tool does: nothing waits
+/// for it, and nothing of the pipeline's judgement depends on it).
+const CHILDREN: [u32; 4] = [
+    process::ACQUISITION,
+    process::HEADING,
+    process::NAVIGATION,
+    process::BRIDGE,
+];
+
 /// The supervisor's view of the run.
 struct Supervisor<'a> {
     config: &'a PnsConfig,
@@ -306,7 +316,7 @@ impl Supervisor<'_> {
     fn reap(&mut self, now: u64) -> bool {
         let shutting_down = self.shutdown_since.is_some();
         let mut died = false;
-        for p in PIPELINE {
+        for p in CHILDREN {
             let Some(w) = self.watched.get_mut(p as usize) else {
                 continue;
             };
@@ -406,7 +416,7 @@ impl Supervisor<'_> {
         if self.shutdown_since.is_some() {
             return Ok(());
         }
-        for p in PIPELINE {
+        for p in CHILDREN {
             let due = self
                 .get(p)
                 .and_then(|w| w.restart_at_ns)
@@ -415,10 +425,12 @@ impl Supervisor<'_> {
                 continue;
             }
             let resume = self.resume_of(p);
+            // The bridge carries nothing over: it sends the newest state.
             let path = self
                 .options
                 .out_dir
                 .as_ref()
+                .filter(|_| PIPELINE.contains(&p))
                 .map(|dir| dir.join(format!("resume-{}.toml", process::name(p))));
             let path = match path.map(|path| resume.write(&path).map(|()| path)) {
                 Some(Ok(path)) => Some(path),
@@ -499,6 +511,12 @@ impl Supervisor<'_> {
             let state = w.health.tick(now, limits, held_up);
             stalled_downstream |= state == State::Stalled;
         }
+        // Nothing waits for the bridge, and it waits for nothing.
+        if let Some(w) = self.watched.get_mut(process::BRIDGE as usize)
+            && w.spec.is_some()
+        {
+            w.health.tick(now, limits, false);
+        }
         for w in &mut self.watched {
             w.count();
         }
@@ -545,8 +563,13 @@ impl Supervisor<'_> {
             ..Health::default()
         };
         for (k, w) in self.watched.iter().enumerate() {
+            let absent = w.spec.is_none() && k != process::SUPERVISOR as usize;
             if let Some(s) = health.states.get_mut(k) {
-                *s = wire_state(w.health.state());
+                *s = if absent {
+                    health_state::ABSENT
+                } else {
+                    wire_state(w.health.state())
+                };
             }
             if let Some(r) = health.restarts.get_mut(k) {
                 *r = w.policy.restarts();
@@ -742,6 +765,10 @@ fn summarise(sup: &Supervisor<'_>, domain: &Domain, wall_s: f64) -> Result<Summa
     }
     for (k, w) in sup.watched.iter().enumerate() {
         let Ok(p) = u32::try_from(k) else { continue };
+        // A process not part of this run (the bridge unless enabled).
+        if w.spec.is_none() && p != process::SUPERVISOR {
+            continue;
+        }
         let heartbeat = w.run_heartbeat();
         // The supervisor's own usage is this process's; a child's, the
         // kernel's count of its reaped instances.

@@ -2,7 +2,7 @@
 //! publishes, the start of the children, one tick of watching, the
 //! shutdown and the close.
 
-use super::{PIPELINE, RunError, RunOptions, Services, Supervisor, Watched};
+use super::{CHILDREN, RunError, RunOptions, Services, Supervisor, Watched};
 use crate::children::ReapedCpu;
 use nix::sys::signal::Signal;
 use pns_config::PnsConfig;
@@ -184,7 +184,7 @@ impl Supervisor<'_> {
     pub(super) fn kill_dead_nodes<S: Service>(&mut self, domain: &Domain, now: u64) -> bool {
         let stall_ns = self.thresholds().stall_ns;
         let mut died = false;
-        for p in PIPELINE {
+        for p in CHILDREN {
             let silent_and_alive = self.get(p).is_some_and(|w| {
                 w.alive() && w.health.is_running() && w.health.is_silent(now, stall_ns)
             });

@@ -1,0 +1,234 @@
+//! `[bridge]` and `[fleet]`: what a unit sends over the team's link, and
+//! how the command post judges it; each with the Zenoh session it opens
+//! (`[bridge.link]`, `[fleet.link]`).
+
+use crate::encoding::WireEncoding;
+use crate::keys::UnitId;
+use serde::{Deserialize, Serialize};
+
+/// A Zenoh session: its mode, endpoints and TLS.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+#[derive(documented::DocumentedFields)]
+pub struct LinkSettings {
+    /// "peer": units and command post reach each other directly (through
+    /// `connect`/`listen`, or multicast scouting on a LAN); "client": through
+    /// the `zenohd` router named in `connect`.
+    pub mode: String,
+    /// Endpoints to listen on, in Zenoh's syntax (`tcp/0.0.0.0:7447`,
+    /// `tls/0.0.0.0:7448`); empty: none (peer mode then listens on a port of
+    /// Zenoh's choosing).
+    pub listen: Vec<String>,
+    /// Endpoints to connect to (`tcp/192.168.1.10:7447`; the router in
+    /// client mode), tried again and again while they do not answer.
+    pub connect: Vec<String>,
+    /// Find other peers by UDP multicast scouting (224.0.0.224:7446).
+    pub multicast_scouting: bool,
+    /// TLS (`tls/` endpoints): the CA certificate, PEM, that signed the
+    /// other side's certificate; empty: no TLS settings.
+    pub tls_root_ca_certificate: String,
+    /// This side's certificate chain, PEM: a listener's, and with
+    /// `tls_mutual` a connector's too.
+    pub tls_certificate: String,
+    /// The private key of `tls_certificate`, PEM.
+    pub tls_private_key: String,
+    /// Mutual TLS: a listener accepts only a peer whose certificate the CA
+    /// signed, and a connector shows its own.
+    pub tls_mutual: bool,
+}
+
+impl Default for LinkSettings {
+    fn default() -> Self {
+        Self {
+            mode: "peer".to_owned(),
+            listen: Vec::new(),
+            connect: Vec::new(),
+            multicast_scouting: true,
+            tls_root_ca_certificate: String::new(),
+            tls_certificate: String::new(),
+            tls_private_key: String::new(),
+            tls_mutual: false,
+        }
+    }
+}
+
+impl LinkSettings {
+    /// Checks the mode, the endpoints' shape and the TLS files' presence.
+    pub fn validate(&self, table: &str) -> Result<(), String> {
+        if !matches!(self.mode.as_str(), "peer" | "client") {
+            return Err(format!(
+                "{table}.mode {:?} is neither \"peer\" nor \"client\"",
+                self.mode
+            ));
+        }
+        if self.mode == "client" && self.connect.is_empty() {
+            return Err(format!(
+                "{table}.mode = \"client\" needs the router in {table}.connect"
+            ));
+        }
+        for endpoint in self.listen.iter().chain(&self.connect) {
+            let shaped = endpoint
+                .split_once('/')
+                .is_some_and(|(proto, addr)| !proto.is_empty() && !addr.is_empty());
+            if !shaped {
+                return Err(format!(
+                    "{table}: endpoint {endpoint:?} is not PROTOCOL/ADDRESS (tcp/127.0.0.1:7447)"
+                ));
+            }
+        }
+        let tls = self
+            .listen
+            .iter()
+            .chain(&self.connect)
+            .any(|e| e.starts_with("tls/"));
+        if tls && self.tls_root_ca_certificate.trim().is_empty() {
+            return Err(format!(
+                "{table}: a tls/ endpoint needs {table}.tls_root_ca_certificate"
+            ));
+        }
+        let listens_tls = self.listen.iter().any(|e| e.starts_with("tls/"));
+        let needs_own = listens_tls || (self.tls_mutual && tls);
+        if needs_own && (self.tls_certificate.is_empty() || self.tls_private_key.is_empty()) {
+            return Err(format!(
+                "{table}: TLS here needs {table}.tls_certificate and {table}.tls_private_key"
+            ));
+        }
+        Ok(())
+    }
+}
+
+/// `[bridge]`: a unit on the team's link.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+#[derive(documented::DocumentedFields)]
+pub struct BridgeSettings {
+    /// `pns run` starts `pns bridge` beside the pipeline (as `--bridge`
+    /// does), supervised as the other processes.
+    pub enabled: bool,
+    /// The unit's name on the link (its keys are `pns/<unit_id>/...`); empty:
+    /// the host name.
+    pub unit_id: String,
+    /// "json" (the decoded view, as `pns echo --json` prints it) or "raw"
+    /// (the message's repr(C) bytes; the type name travels in the Zenoh
+    /// encoding either way).
+    pub encoding: WireEncoding,
+    /// At most this many `nav` samples a second, Hz (the newest goes; 0:
+    /// every step).
+    pub nav_rate_hz: f64,
+    /// At most this many `health` samples a second, Hz (0: every one, 100 Hz).
+    pub health_rate_hz: f64,
+    /// At most this many `heading` samples a second, Hz (0: every one).
+    pub heading_rate_hz: f64,
+    /// The Zenoh session.
+    pub link: LinkSettings,
+}
+
+impl Default for BridgeSettings {
+    fn default() -> Self {
+        Self {
+            enabled: false,
+            unit_id: String::new(),
+            encoding: WireEncoding::Json,
+            nav_rate_hz: 1.0,
+            health_rate_hz: 1.0,
+            heading_rate_hz: 0.2,
+            link: LinkSettings::default(),
+        }
+    }
+}
+
+impl BridgeSettings {
+    /// Checks the unit id, the rates and the link.
+    pub fn validate(&self) -> Result<(), String> {
+        if !self.unit_id.is_empty() {
+            UnitId::new(&self.unit_id).map_err(|e| format!("bridge.unit_id: {e}"))?;
+        }
+        for (key, rate) in [
+            ("nav_rate_hz", self.nav_rate_hz),
+            ("health_rate_hz", self.health_rate_hz),
+            ("heading_rate_hz", self.heading_rate_hz),
+        ] {
+            if !(0.0..=1000.0).contains(&rate) {
+                return Err(format!("bridge.{key} must be within 0..1000 Hz"));
+            }
+        }
+        self.link.validate("bridge.link")
+    }
+}
+
+/// `[fleet]`: the command post.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+#[derive(documented::DocumentedFields)]
+pub struct FleetSettings {
+    /// A unit that sent nothing for this long is shown lost, s (0.1..3600).
+    pub lost_after_s: f64,
+    /// How long to wait for the units' answers to the start-up query of
+    /// their latest state, s (0.1..60).
+    pub query_timeout_s: f64,
+    /// The Zenoh session.
+    pub link: LinkSettings,
+}
+
+impl Default for FleetSettings {
+    fn default() -> Self {
+        Self {
+            lost_after_s: 5.0,
+            query_timeout_s: 2.0,
+            link: LinkSettings::default(),
+        }
+    }
+}
+
+impl FleetSettings {
+    /// Checks the times and the link.
+    pub fn validate(&self) -> Result<(), String> {
+        if !(0.1..=3600.0).contains(&self.lost_after_s) {
+            return Err("fleet.lost_after_s must be within 0.1..3600 s".to_owned());
+        }
+        if !(0.1..=60.0).contains(&self.query_timeout_s) {
+            return Err("fleet.query_timeout_s must be within 0.1..60 s".to_owned());
+        }
+        self.link.validate("fleet.link")
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    #![allow(clippy::unwrap_used)]
+    use super::*;
+
+    #[test]
+    fn the_defaults_hold_and_a_bad_link_is_refused_naming_the_key() {
+        assert_eq!(BridgeSettings::default().validate(), Ok(()));
+        assert_eq!(FleetSettings::default().validate(), Ok(()));
+        let mut link = LinkSettings {
+            mode: "router".to_owned(),
+            ..LinkSettings::default()
+        };
+        assert!(
+            link.validate("bridge.link")
+                .unwrap_err()
+                .contains("bridge.link.mode")
+        );
+        link.mode = "client".to_owned();
+        assert!(link.validate("x").unwrap_err().contains("x.connect"));
+        link.connect = vec!["127.0.0.1:7447".to_owned()];
+        assert!(link.validate("x").unwrap_err().contains("PROTOCOL/ADDRESS"));
+        link.connect = vec!["tls/127.0.0.1:7447".to_owned()];
+        assert!(
+            link.validate("x")
+                .unwrap_err()
+                .contains("tls_root_ca_certificate")
+        );
+        link.tls_root_ca_certificate = "ca.pem".to_owned();
+        assert_eq!(link.validate("x"), Ok(()));
+        link.tls_mutual = true;
+        assert!(link.validate("x").unwrap_err().contains("tls_certificate"));
+        let bridge = BridgeSettings {
+            unit_id: "a/b".to_owned(),
+            ..BridgeSettings::default()
+        };
+        assert!(bridge.validate().unwrap_err().contains("bridge.unit_id"));
+    }
+}
