@@ -229,24 +229,27 @@ fn track_until(track: &str, until_s: f64) -> String {
     out
 }
 
+/// The short simulator walk of the in-process and the four-process checks.
+const WALK_40_S: [&str; 9] = [
+    "run",
+    "--source",
+    "sim:stadium",
+    "--seed",
+    "3",
+    "--duration",
+    "40",
+    "--speed",
+    "max",
+];
+
 /// A 40 s simulator walk: the emulated track and counts are the x86 ones.
 fn in_process_walk_matches_x86(target: &'static Target) {
     let Some(emulated) = Emulated::or_skip(target) else {
         return;
     };
     let sb = Sandbox::new(&format!("crosswalk{}", target.name));
-    let args = [
-        "run",
-        "--source",
-        "sim:stadium",
-        "--seed",
-        "3",
-        "--duration",
-        "40",
-        "--speed",
-        "max",
-        "--in-process",
-    ];
+    let mut args = WALK_40_S.to_vec();
+    args.push("--in-process");
     let (x86_track, x86_counts, _) = run(&sb, None, "stadium", &args);
     let (arm_track, arm_counts, _) = run(&sb, Some(&emulated), "stadium", &args);
     assert!(x86_track.lines().count() > 20, "a short track: {x86_track}");
@@ -289,17 +292,7 @@ fn aarch64_processes_match_x86() {
         ),
     )
     .unwrap();
-    let args = [
-        "run",
-        "--source",
-        "sim:stadium",
-        "--seed",
-        "3",
-        "--duration",
-        "40",
-        "--speed",
-        "max",
-    ];
+    let args = WALK_40_S;
     let (x86_track, x86_counts, _) = run(&sb, None, "processes", &args);
     let mut with_launcher = args.to_vec();
     with_launcher.extend(["--config", arg(&config)]);

@@ -214,6 +214,17 @@ impl Drop for Chroot {
     }
 }
 
+/// The package, a sandbox named after the test and a fresh copy of the
+/// clean system in it; None, the reason said, when the test is skipped.
+fn fresh_system(test: &str) -> Option<(PathBuf, Sandbox, Chroot)> {
+    let (package, system) = package_and_system()
+        .map_err(|why| eprintln!("skipped: {why}"))
+        .ok()?;
+    let sb = Sandbox::new(test);
+    let root = Chroot::copy_of(&system, &sb);
+    Some((package, sb, root))
+}
+
 fn combined(out: &Output) -> String {
     format!(
         "{}{}",
@@ -268,15 +279,9 @@ fn list<'a>(settings: &'a [(String, String)], key: &str) -> Vec<&'a str> {
 
 #[test]
 fn the_package_installs_everything_a_wearable_needs() {
-    let (package, system) = match package_and_system() {
-        Ok(found) => found,
-        Err(why) => {
-            eprintln!("skipped: {why}");
-            return;
-        }
+    let Some((package, _sb, root)) = fresh_system("debinstall") else {
+        return;
     };
-    let sb = Sandbox::new("debinstall");
-    let root = Chroot::copy_of(&system, &sb);
     let log = root.install_and_boot(&package);
     eprintln!("dpkg -i {}:\n{log}", package.display());
     assert!(!log.contains("warning"), "dpkg warned:\n{log}");
@@ -358,15 +363,9 @@ fn the_package_installs_everything_a_wearable_needs() {
 
 #[test]
 fn pns_service_starts_from_the_package_as_systemd_would_start_it() {
-    let (package, system) = match package_and_system() {
-        Ok(found) => found,
-        Err(why) => {
-            eprintln!("skipped: {why}");
-            return;
-        }
+    let Some((package, sb, root)) = fresh_system("debstart") else {
+        return;
     };
-    let sb = Sandbox::new("debstart");
-    let root = Chroot::copy_of(&system, &sb);
     root.install_and_boot(&package);
     // What `systemctl edit pns` would write on a bench without sensors.
     let dropin = "/etc/systemd/system/pns.service.d/simulator.conf";
@@ -583,15 +582,9 @@ fn next_release(sb: &Sandbox, package: &Path, suffix: &str, wearable: Option<&st
 
 #[test]
 fn an_upgrade_keeps_an_edited_configuration() {
-    let (package, system) = match package_and_system() {
-        Ok(found) => found,
-        Err(why) => {
-            eprintln!("skipped: {why}");
-            return;
-        }
+    let Some((package, sb, root)) = fresh_system("debupgrade") else {
+        return;
     };
-    let sb = Sandbox::new("debupgrade");
-    let root = Chroot::copy_of(&system, &sb);
     root.install(&package, &[]);
     let wearable = "/etc/pns/wearable.toml";
     let shipped = root.read(wearable);

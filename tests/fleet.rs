@@ -425,25 +425,30 @@ fn fleet_a_link_that_is_down_leaves_the_units_track_and_counts_untouched() {
         finish(run, Duration::from_secs(60));
     }
     post.stop(Duration::from_secs(10));
+    assert_untouched_by_the_link(&sb, &["never", "dropped"]);
+    sb.assert_clean();
+}
+
+/// The walks `bridged` of [`walk`] have the track of the walk `reference`
+/// byte for byte, dropped nothing, and their bridges finished without a
+/// restart.
+fn assert_untouched_by_the_link(sb: &Sandbox, bridged: &[&str]) {
     let track = |name: &str| std::fs::read_to_string(sb.path(name).join("track.csv")).unwrap();
-    let reference_track = track("reference");
-    assert!(reference_track.lines().count() > 100, "a short walk");
-    for name in ["never", "dropped"] {
+    let reference = track("reference");
+    assert!(reference.lines().count() > 100, "a short walk");
+    for name in bridged {
         let summary = summary(&sb.path(name));
         assert_eq!(summary["samples_dropped"], 0, "{name}: {summary}");
-        assert_eq!(
-            summary["processes"]["bridge"]["final_state"], "finished",
-            "{name}"
-        );
-        assert_eq!(summary["processes"]["bridge"]["restarts"], 0, "{name}");
+        let bridge = &summary["processes"]["bridge"];
+        assert_eq!(bridge["final_state"], "finished", "{name}: {bridge}");
+        assert_eq!(bridge["restarts"], 0, "{name}: {bridge}");
         let t = track(name);
         assert!(
-            t == reference_track,
+            t == reference,
             "{name}: the track differs from the walk without a bridge from line {}",
-            common::golden::first_difference(&t, &reference_track)
+            common::golden::first_difference(&t, &reference)
         );
     }
-    sb.assert_clean();
 }
 
 /// A certificate and its key, as PEM files in the sandbox.
@@ -667,11 +672,6 @@ fn fleet_through_a_zenohd_router_that_stops_for_10_s() {
     }
     post.stop(Duration::from_secs(10));
     hub.stop(Duration::from_secs(10));
-    let track = |name: &str| std::fs::read_to_string(sb.path(name).join("track.csv")).unwrap();
-    assert_eq!(summary(&sb.path("through"))["samples_dropped"], 0);
-    assert!(
-        track("through") == track("reference"),
-        "the router's fault changed the track"
-    );
+    assert_untouched_by_the_link(&sb, &["through"]);
     sb.assert_clean();
 }
