@@ -127,11 +127,12 @@ fn endpoint(port: u16) -> String {
     format!("tcp/127.0.0.1:{port}")
 }
 
-/// `pns fleet` with `link` (its endpoints), its GeoJSON at `geojson`.
-fn command_post(sb: &Sandbox, config: &Path, link: &[&str], geojson: &Path, name: &str) -> Group {
+/// `pns fleet` with `extra` (its endpoints, `--json`), its GeoJSON at
+/// `geojson`, its stdout in `<name>.out`.
+fn command_post(sb: &Sandbox, config: &Path, extra: &[&str], geojson: &Path, name: &str) -> Group {
     let mut c = Command::new(env!("CARGO_BIN_EXE_pns"));
     c.args(["fleet", "--config", arg(config)])
-        .args(link)
+        .args(extra)
         .args([
             "--lost-after",
             "2",
@@ -214,6 +215,17 @@ fn wait_until(
     }
 }
 
+/// The pid of the supervised bridge of the system under `prefix`.
+fn bridge_pid(prefix: &str) -> Option<u32> {
+    std::fs::read_dir("/proc").ok()?.flatten().find_map(|e| {
+        let pid: u32 = e.file_name().to_str()?.parse().ok()?;
+        let cmdline = std::fs::read(e.path().join("cmdline")).ok()?;
+        let args: Vec<&[u8]> = cmdline.split(|b| *b == 0).collect();
+        let has = |word: &str| args.iter().any(|a| *a == word.as_bytes());
+        (has("bridge") && has("--supervised") && has(prefix)).then_some(pid)
+    })
+}
+
 fn is(presences: &BTreeMap<String, String>, unit: &str, presence: &str) -> bool {
     presences.get(unit).is_some_and(|p| p == presence)
 }
@@ -229,14 +241,29 @@ fn fleet_three_units_reach_the_command_post_lost_offline_and_back() {
     let post = command_post(
         &sb,
         &config,
-        &["--listen", &endpoint(port)],
+        &["--listen", &endpoint(port), "--json"],
         &geojson,
         "post1",
     );
+    // charlie sends the messages' own bytes, the others JSON.
+    let raw = sb.path("team-raw.toml");
+    let text = std::fs::read_to_string(&config).unwrap();
+    std::fs::write(
+        &raw,
+        text.replace("[bridge]\n", "[bridge]\nencoding = \"raw\"\n"),
+    )
+    .unwrap();
+    let config_of = |id: &str| {
+        if id == "charlie" {
+            raw.clone()
+        } else {
+            config.clone()
+        }
+    };
     let mut units: BTreeMap<&str, Group> = UNITS
         .iter()
         .zip(["1", "2", "3"])
-        .map(|(id, seed)| (*id, unit(&sb, &config, id, seed, port)))
+        .map(|(id, seed)| (*id, unit(&sb, &config_of(id), id, seed, port)))
         .collect();
     let all_live = |p: &BTreeMap<String, String>| UNITS.iter().all(|u| is(p, u, "live"));
     let took = wait_until(
@@ -246,6 +273,42 @@ fn fleet_three_units_reach_the_command_post_lost_offline_and_back() {
         all_live,
     );
     eprintln!("three units live after {took:?}");
+    // --json: a line per report, with its unit, whatever the encoding.
+    let lines = std::fs::read_to_string(sb.path("post1.out")).unwrap();
+    for id in UNITS {
+        let reports: Vec<serde_json::Value> = lines
+            .lines()
+            .filter_map(|l| serde_json::from_str::<serde_json::Value>(l).ok())
+            .filter(|v| v["unit"] == id)
+            .collect();
+        assert!(
+            reports
+                .iter()
+                .any(|r| r["topic"] == "nav" && r["report"]["lat_deg"].is_f64()),
+            "no nav report of {id} with a position:\n{lines}"
+        );
+        assert!(
+            reports.iter().any(|r| r["topic"] == "health"),
+            "no health of {id}"
+        );
+    }
+
+    // The bridge killed: the supervisor restarts it, the unit comes back.
+    let bridge = bridge_pid(&format!("{}alpha/", sb.prefix)).expect("alpha's bridge");
+    nix::sys::signal::kill(
+        Pid::from_raw(i32::try_from(bridge).unwrap()),
+        Signal::SIGKILL,
+    )
+    .unwrap();
+    wait_until(
+        &geojson,
+        "alpha's bridge back",
+        Duration::from_secs(15),
+        |_| bridge_pid(&format!("{}alpha/", sb.prefix)).is_some_and(|pid| pid != bridge),
+    );
+    wait_until(&geojson, "alpha back", Duration::from_secs(10), |p| {
+        is(p, "alpha", "live")
+    });
 
     // Stopped: silent, its link up; lost within lost_after (2 s).
     units["bravo"].signal(Signal::SIGSTOP);
@@ -264,7 +327,10 @@ fn fleet_three_units_reach_the_command_post_lost_offline_and_back() {
         is(p, "charlie", "offline")
     });
     eprintln!("charlie offline {took:?} after SIGKILL");
-    units.insert("charlie", unit(&sb, &config, "charlie", "3", port));
+    units.insert(
+        "charlie",
+        unit(&sb, &config_of("charlie"), "charlie", "3", port),
+    );
     wait_until(&geojson, "charlie back", Duration::from_secs(30), |p| {
         is(p, "charlie", "live")
     });
@@ -295,6 +361,8 @@ fn fleet_three_units_reach_the_command_post_lost_offline_and_back() {
         // A run stopped by a termination request exits 1 (the contract).
         assert_eq!(status.code(), Some(1), "{id}: {stderr}");
         let summary = summary(&sb.path(id));
+        let restarts = if id == "alpha" { 1 } else { 0 };
+        assert_eq!(summary["processes"]["bridge"]["restarts"], restarts, "{id}");
         assert_eq!(
             summary["processes"]["bridge"]["final_state"], "finished",
             "{id}: {summary}"
