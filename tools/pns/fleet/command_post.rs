@@ -220,6 +220,11 @@ pub fn run(args: &FleetArgs) -> Result<i32, CliError> {
     let settings = &loaded.config.fleet;
     let link_settings = args.endpoints.apply(&settings.link, "fleet.link")?;
     let lost_after = args.lost_after.unwrap_or(settings.lost_after_s);
+    if !(0.1..=3600.0).contains(&lost_after) {
+        return Err(CliError(format!(
+            "--lost-after {lost_after} s is outside 0.1..3600 s"
+        )));
+    }
     let session = link::open(&link_settings)?;
     let (tx, rx): (Sender<Event>, Receiver<Event>) = crossbeam_channel::unbounded();
     let query_timeout = Duration::from_secs_f64(settings.query_timeout_s);
