@@ -5,7 +5,9 @@
 //! nothing else on the machine joins). The command post's live GeoJSON is
 //! what the test reads.
 //!
-//! - every unit arrives, with a position;
+//! - every unit arrives, with a position (one unit's bridge sends raw
+//!   bytes, the others JSON), and `--json` has its reports;
+//! - a bridge killed is restarted by its supervisor and the unit comes back;
 //! - a unit stopped (SIGSTOP: silent, its link still up) is lost within
 //!   `lost_after`, and live again when it goes on;
 //! - a unit killed is offline (its liveliness token gone), and live again
@@ -16,7 +18,11 @@
 //! - a link that is down for the whole of a walk (nothing listens where the
 //!   bridge connects), and one that goes away for 10 s in the middle, leave
 //!   the unit's track byte for byte that of the same walk without a bridge,
-//!   and nothing dropped.
+//!   and nothing dropped;
+//! - mutual TLS with certificates the test makes: the team's unit in, a
+//!   stranger out (and in, without mutual TLS: the control).
+//!
+//! The router (client mode through `zenohd`) is `tests/fleet_router.rs`.
 
 #![allow(
     clippy::unwrap_used,
@@ -27,124 +33,14 @@
 
 mod common;
 
+use common::team::*;
 use common::*;
-use nix::sys::signal::{Signal, killpg};
+use nix::sys::signal::Signal;
 use nix::unistd::Pid;
 use std::collections::BTreeMap;
-use std::os::unix::process::CommandExt as _;
 use std::path::{Path, PathBuf};
-use std::process::{Child, Command, Stdio};
-use std::time::{Duration, Instant};
-
-/// A free TCP port on localhost (bound, then let go).
-fn free_port() -> u16 {
-    std::net::TcpListener::bind("127.0.0.1:0")
-        .unwrap()
-        .local_addr()
-        .unwrap()
-        .port()
-}
-
-/// A process group the test started (a unit: its supervisor and children;
-/// or a command post), killed when dropped.
-struct Group {
-    child: Child,
-    name: String,
-    stderr: PathBuf,
-}
-
-impl Group {
-    fn spawn(mut command: Command, name: &str, sb: &Sandbox) -> Self {
-        let stderr = sb.path(&format!("{name}-{}.err", std::process::id()));
-        command
-            .process_group(0)
-            .stdin(Stdio::null())
-            .stderr(std::fs::File::create(&stderr).unwrap());
-        Self {
-            child: command.spawn().unwrap(),
-            name: name.to_owned(),
-            stderr,
-        }
-    }
-
-    fn signal(&self, signal: Signal) {
-        let pgid = Pid::from_raw(i32::try_from(self.child.id()).unwrap());
-        let _ = killpg(pgid, signal);
-    }
-
-    fn stderr(&self) -> String {
-        std::fs::read_to_string(&self.stderr).unwrap_or_default()
-    }
-
-    /// SIGTERM to its leader (a unit's supervisor stops its children), and
-    /// its exit within `timeout`.
-    fn stop(mut self, timeout: Duration) -> std::process::ExitStatus {
-        let pid = Pid::from_raw(i32::try_from(self.child.id()).unwrap());
-        let _ = nix::sys::signal::kill(pid, Signal::SIGTERM);
-        let start = Instant::now();
-        loop {
-            if let Some(status) = self.child.try_wait().unwrap() {
-                // Its group too (the children end with their supervisor).
-                std::thread::sleep(Duration::from_millis(200));
-                self.signal(Signal::SIGKILL);
-                return status;
-            }
-            assert!(
-                start.elapsed() < timeout,
-                "{} did not stop within {timeout:?}:\n{}",
-                self.name,
-                self.stderr()
-            );
-            std::thread::sleep(Duration::from_millis(20));
-        }
-    }
-}
-
-impl Drop for Group {
-    fn drop(&mut self) {
-        self.signal(Signal::SIGCONT);
-        self.signal(Signal::SIGKILL);
-        let _ = self.child.wait();
-    }
-}
-
-/// A configuration for the team's processes: no multicast scouting, and
-/// `nav` once a minute (a restarted command post then has positions only
-/// through the queryables).
-fn team_config(sb: &Sandbox) -> PathBuf {
-    let path = sb.path("team.toml");
-    std::fs::write(
-        &path,
-        "[bridge]\nnav_rate_hz = 0.0166\nhealth_rate_hz = 2.0\n\n\
-         [bridge.link]\nmulticast_scouting = false\n\n\
-         [fleet.link]\nmulticast_scouting = false\n",
-    )
-    .unwrap();
-    path
-}
-
-fn endpoint(port: u16) -> String {
-    format!("tcp/127.0.0.1:{port}")
-}
-
-/// `pns fleet` with `extra` (its endpoints, `--json`), its GeoJSON at
-/// `geojson`, its stdout in `<name>.out`.
-fn command_post(sb: &Sandbox, config: &Path, extra: &[&str], geojson: &Path, name: &str) -> Group {
-    let mut c = Command::new(env!("CARGO_BIN_EXE_pns"));
-    c.args(["fleet", "--config", arg(config)])
-        .args(extra)
-        .args([
-            "--lost-after",
-            "2",
-            "--duration",
-            "300",
-            "--geojson",
-            arg(geojson),
-        ])
-        .env("RUST_LOG", "warn")
-        .stdout(std::fs::File::create(sb.path(&format!("{name}.out"))).unwrap());
-    Group::spawn(c, name, sb)
-}
+use std::process::{Command, Stdio};
+use std::time::Duration;
 
 /// Unit `id`: `pns run --bridge` at 4x real time, under its own prefix.
 fn unit(sb: &Sandbox, config: &Path, id: &str, seed: &str, port: u16) -> Group {
@@ -172,62 +68,15 @@ fn unit(sb: &Sandbox, config: &Path, id: &str, seed: &str, port: u16) -> Group {
     Group::spawn(c, id, sb)
 }
 
-/// Each unit of the GeoJSON with its presence.
-fn presences(geojson: &Path) -> BTreeMap<String, String> {
-    let Ok(text) = std::fs::read_to_string(geojson) else {
-        return BTreeMap::new();
-    };
-    let Ok(value) = serde_json::from_str::<serde_json::Value>(&text) else {
-        return BTreeMap::new();
-    };
-    value["features"]
-        .as_array()
-        .into_iter()
-        .flatten()
-        .filter_map(|f| {
-            let p = &f["properties"];
-            Some((
-                p["unit"].as_str()?.to_owned(),
-                p["presence"].as_str()?.to_owned(),
-            ))
-        })
-        .collect()
-}
-
-/// Waits until `check` holds for the presences, at most `timeout`.
-fn wait_until(
-    geojson: &Path,
-    what: &str,
-    timeout: Duration,
-    check: impl Fn(&BTreeMap<String, String>) -> bool,
-) -> Duration {
-    let start = Instant::now();
-    loop {
-        let now = presences(geojson);
-        if check(&now) {
-            return start.elapsed();
-        }
-        assert!(
-            start.elapsed() < timeout,
-            "{what}: not within {timeout:?}; the command post shows {now:?}"
-        );
-        std::thread::sleep(Duration::from_millis(100));
-    }
-}
-
 /// The pid of the supervised bridge of the system under `prefix`.
 fn bridge_pid(prefix: &str) -> Option<u32> {
     std::fs::read_dir("/proc").ok()?.flatten().find_map(|e| {
         let pid: u32 = e.file_name().to_str()?.parse().ok()?;
         let cmdline = std::fs::read(e.path().join("cmdline")).ok()?;
         let args: Vec<&[u8]> = cmdline.split(|b| *b == 0).collect();
-        let has = |word: &str| args.iter().any(|a| *a == word.as_bytes());
+        let has = |word: &str| args.contains(&word.as_bytes());
         (has("bridge") && has("--supervised") && has(prefix)).then_some(pid)
     })
-}
-
-fn is(presences: &BTreeMap<String, String>, unit: &str, presence: &str) -> bool {
-    presences.get(unit).is_some_and(|p| p == presence)
 }
 
 const UNITS: [&str; 3] = ["alpha", "bravo", "charlie"];
@@ -378,77 +227,6 @@ fn fleet_three_units_reach_the_command_post_lost_offline_and_back() {
     sb.assert_clean();
 }
 
-/// Whether a walk has a bridge, and where it connects.
-#[derive(Clone, Copy)]
-enum Bridge {
-    No,
-    /// To the command post's port.
-    To(u16),
-    /// As the configuration's `[bridge.link]` says.
-    AsConfigured,
-}
-
-/// The same walk each time, `pns run --speed 8x --delivery lossless`.
-fn walk(sb: &Sandbox, config: &Path, name: &str, bridge: Bridge) -> Group {
-    let mut c = Command::new(env!("CARGO_BIN_EXE_pns"));
-    c.args([
-        "run",
-        "--source",
-        "sim:urban",
-        "--seed",
-        "5",
-        "--duration",
-        "200",
-    ])
-    .args([
-        "--speed",
-        "8x",
-        "--delivery",
-        "lossless",
-        "--config",
-        arg(config),
-    ])
-    .args([
-        "--prefix",
-        &format!("{}{name}/", sb.prefix),
-        "--domain",
-        TEST_DOMAIN,
-    ])
-    .arg("--out")
-    .arg(sb.path(name))
-    .env("RUST_LOG", "warn")
-    .stdout(Stdio::null());
-    match bridge {
-        Bridge::No => {}
-        Bridge::To(port) => {
-            c.args(["--unit-id", name, "--bridge", "--connect", &endpoint(port)]);
-        }
-        Bridge::AsConfigured => {
-            c.args(["--unit-id", name, "--bridge"]);
-        }
-    }
-    Group::spawn(c, name, sb)
-}
-
-fn finish(group: Group, timeout: Duration) {
-    let name = group.name.clone();
-    let stderr = group.stderr.clone();
-    let mut group = group;
-    let start = Instant::now();
-    loop {
-        if let Some(status) = group.child.try_wait().unwrap() {
-            let stderr = std::fs::read_to_string(&stderr).unwrap_or_default();
-            assert!(status.success(), "{name}: {status}\n{stderr}");
-            return;
-        }
-        assert!(
-            start.elapsed() < timeout,
-            "{name} did not finish within {timeout:?}"
-        );
-        std::thread::sleep(Duration::from_millis(50));
-    }
-}
-
 #[test]
 fn fleet_a_link_that_is_down_leaves_the_units_track_and_counts_untouched() {
     let sb = Sandbox::new("fleetlink");
@@ -495,28 +273,6 @@ fn fleet_a_link_that_is_down_leaves_the_units_track_and_counts_untouched() {
     post.stop(Duration::from_secs(10));
     assert_untouched_by_the_link(&sb, &["never", "dropped"]);
     sb.assert_clean();
-}
-
-/// The walks `bridged` of [`walk`] have the track of the walk `reference`
-/// byte for byte, dropped nothing, and their bridges finished without a
-/// restart.
-fn assert_untouched_by_the_link(sb: &Sandbox, bridged: &[&str]) {
-    let track = |name: &str| std::fs::read_to_string(sb.path(name).join("track.csv")).unwrap();
-    let reference = track("reference");
-    assert!(reference.lines().count() > 100, "a short walk");
-    for name in bridged {
-        let summary = summary(&sb.path(name));
-        assert_eq!(summary["samples_dropped"], 0, "{name}: {summary}");
-        let bridge = &summary["processes"]["bridge"];
-        assert_eq!(bridge["final_state"], "finished", "{name}: {bridge}");
-        assert_eq!(bridge["restarts"], 0, "{name}: {bridge}");
-        let t = track(name);
-        assert!(
-            t == reference,
-            "{name}: the track differs from the walk without a bridge from line {}",
-            common::golden::first_difference(&t, &reference)
-        );
-    }
 }
 
 /// A certificate and its key, as PEM files in the sandbox.
@@ -670,76 +426,5 @@ fn fleet_mutual_tls_lets_the_teams_units_in_and_keeps_a_stranger_out() {
         u.stop(Duration::from_secs(20));
     }
     post.stop(Duration::from_secs(10));
-    sb.assert_clean();
-}
-
-/// `zenohd` on the PATH, or why the router test is skipped.
-fn zenohd() -> Result<(), String> {
-    if on_path("zenohd") {
-        Ok(())
-    } else {
-        Err(
-            "no zenohd on PATH (cargo install zenohd --locked, the router of Zenoh 1.10)"
-                .to_owned(),
-        )
-    }
-}
-
-/// `zenohd` listening on `port` alone (no scouting, no plugins).
-fn router(sb: &Sandbox, port: u16, name: &str) -> Group {
-    let mut c = Command::new("zenohd");
-    c.args(["--listen", &endpoint(port), "--no-multicast-scouting"])
-        .env("RUST_LOG", "warn")
-        .stdout(Stdio::null());
-    Group::spawn(c, name, sb)
-}
-
-#[test]
-fn fleet_through_a_zenohd_router_that_stops_for_10_s() {
-    if let Err(why) = zenohd() {
-        eprintln!("skipped: {why}");
-        return;
-    }
-    let sb = Sandbox::new("fleetrouter");
-    let port = free_port();
-    let config = sb.path("client.toml");
-    let client = format!(
-        "mode = \"client\"\nconnect = [\"{}\"]\nmulticast_scouting = false\n",
-        endpoint(port)
-    );
-    std::fs::write(
-        &config,
-        format!(
-            "[bridge]\nhealth_rate_hz = 2.0\n\n[bridge.link]\n{client}\n[fleet.link]\n{client}"
-        ),
-    )
-    .unwrap();
-    let hub = router(&sb, port, "zenohd");
-    std::thread::sleep(Duration::from_millis(500));
-    let geojson = sb.path("units.geojson");
-    let post = command_post(&sb, &config, &[], &geojson, "post");
-    let reference = walk(&sb, &config, "reference", Bridge::No);
-    let bridged = walk(&sb, &config, "through", Bridge::AsConfigured);
-    wait_until(
-        &geojson,
-        "the unit through the router",
-        Duration::from_secs(20),
-        |p| is(p, "through", "live"),
-    );
-    hub.stop(Duration::from_secs(10));
-    std::thread::sleep(Duration::from_secs(10));
-    let hub = router(&sb, port, "zenohd-again");
-    wait_until(
-        &geojson,
-        "the unit back through the router",
-        Duration::from_secs(20),
-        |p| is(p, "through", "live"),
-    );
-    for run in [reference, bridged] {
-        finish(run, Duration::from_secs(60));
-    }
-    post.stop(Duration::from_secs(10));
-    hub.stop(Duration::from_secs(10));
-    assert_untouched_by_the_link(&sb, &["through"]);
     sb.assert_clean();
 }

@@ -15,6 +15,7 @@ pub mod fake_iio;
 pub mod golden;
 pub mod notify;
 pub mod private;
+pub mod team;
 pub mod watch;
 
 use iceoryx2::node::NodeView;
