@@ -249,14 +249,28 @@ pub fn finish(group: Group, timeout: Duration) {
 }
 
 /// The walks `bridged` of [`walk`] have the track of the walk `reference`
-/// byte for byte, dropped nothing, and their bridges finished without a
-/// restart.
+/// (run at the same time) byte for byte, dropped nothing, had its
+/// latencies (a link that held the pipeline up would add seconds: at most
+/// twice the reference's p99 and 5 ms), and their bridges finished without
+/// a restart.
 pub fn assert_untouched_by_the_link(sb: &Sandbox, bridged: &[&str]) {
     let track = |name: &str| std::fs::read_to_string(sb.path(name).join("track.csv")).unwrap();
     let reference = track("reference");
     assert!(reference.lines().count() > 100, "a short walk");
+    let p99 = |summary: &serde_json::Value, stage: &str| {
+        summary["latency"][stage]["p99_us"].as_f64().unwrap()
+    };
+    let unbridged = summary(&sb.path("reference"));
     for name in bridged {
         let summary = summary(&sb.path(name));
+        for stage in ["heading", "navigation"] {
+            let (ours, theirs) = (p99(&summary, stage), p99(&unbridged, stage));
+            eprintln!("{name}: {stage} p99 {ours:.0} µs, without a bridge {theirs:.0} µs");
+            assert!(
+                ours <= 2.0 * theirs + 5000.0,
+                "{name}: {stage} p99 {ours} µs against {theirs} µs without a bridge"
+            );
+        }
         assert_eq!(summary["samples_dropped"], 0, "{name}: {summary}");
         let bridge = &summary["processes"]["bridge"];
         assert_eq!(bridge["final_state"], "finished", "{name}: {bridge}");
