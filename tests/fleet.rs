@@ -428,3 +428,34 @@ fn fleet_mutual_tls_lets_the_teams_units_in_and_keeps_a_stranger_out() {
     post.stop(Duration::from_secs(10));
     sb.assert_clean();
 }
+
+#[test]
+fn fleet_a_bridge_stuck_on_an_unreachable_router_holds_up_neither_the_start_nor_the_end() {
+    let sb = Sandbox::new("fleetstuck");
+    // Client mode: Zenoh's open waits for the router, which never answers.
+    let config = sb.path("stuck.toml");
+    std::fs::write(
+        &config,
+        format!(
+            "[bridge.link]\nmode = \"client\"\nconnect = [\"{}\"]\nmulticast_scouting = false\n",
+            endpoint(free_port())
+        ),
+    )
+    .unwrap();
+    let out = sb.path("out");
+    let mut args = run_args("sim:stadium", "30", "max");
+    args.extend(["--config", arg(&config), "--bridge", "--unit-id", "stuck"]);
+    let run = sb.run_out(&args, &out, Duration::from_secs(60));
+    assert_success(&run);
+    let summary = summary(&out);
+    for stage in ["acquisition", "heading", "navigation"] {
+        assert_eq!(
+            summary["processes"][stage]["final_state"], "finished",
+            "{stage}"
+        );
+    }
+    // Stopped with the rest at the end, after the shutdown's grace.
+    assert_ne!(summary["processes"]["bridge"]["final_state"], "finished");
+    assert!(summary["steps"].as_u64().unwrap() > 5);
+    sb.assert_clean();
+}

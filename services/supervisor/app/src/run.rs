@@ -348,6 +348,18 @@ impl Supervisor<'_> {
                 continue;
             }
             tracing::warn!(process = name, "died: {}", exit.describe());
+            // The team's link is not the navigation: a bridge that refuses
+            // its settings or keeps crashing is given up on, and the
+            // pipeline runs on without it.
+            let auxiliary = !PIPELINE.contains(&p);
+            if exit == Exit::BadInput && auxiliary {
+                w.health.on_give_up(now);
+                tracing::warn!(
+                    process = name,
+                    "refused its settings: given up, the pipeline runs on"
+                );
+                continue;
+            }
             if exit == Exit::BadInput {
                 // It refused its input or settings: the same again next time.
                 w.health.on_give_up(now);
@@ -365,6 +377,9 @@ impl Supervisor<'_> {
                         crashes = w.policy.consecutive_crashes(),
                         "keeps crashing: given up"
                     );
+                    if auxiliary {
+                        continue;
+                    }
                     self.failure.get_or_insert_with(|| {
                         format!(
                             "{name} failed: died {} times in a row (last: {})",
@@ -533,8 +548,10 @@ impl Supervisor<'_> {
                 .all(|q| matches!(state(*q), State::Failed | State::Finished))
     }
 
+    /// Every stage is done (the bridge follows the stages: it ends when
+    /// navigation's stream does, or when the shutdown stops it).
     fn all_done(&self) -> bool {
-        self.children().all(|p| {
+        self.children().filter(|p| PIPELINE.contains(p)).all(|p| {
             self.get(p).is_some_and(|w| {
                 matches!(w.health.state(), State::Finished | State::Failed)
                     || w.health.reported_finished()
@@ -748,10 +765,10 @@ impl Supervisor<'_> {
         if !self.ready {
             return true;
         }
-        let refused = self
-            .watched
-            .iter()
-            .any(|w| w.last_exit_code == Some(EXIT_BAD_INPUT));
+        let refused = PIPELINE.iter().any(|p| {
+            self.get(*p)
+                .is_some_and(|w| w.last_exit_code == Some(EXIT_BAD_INPUT))
+        });
         refused || self.all_done()
     }
 }

@@ -2,7 +2,7 @@
 //! publishes, the start of the children, one tick of watching, the
 //! shutdown and the close.
 
-use super::{CHILDREN, RunError, RunOptions, Services, Supervisor, Watched};
+use super::{CHILDREN, PIPELINE, RunError, RunOptions, Services, Supervisor, Watched};
 use crate::children::ReapedCpu;
 use nix::sys::signal::Signal;
 use pns_config::PnsConfig;
@@ -166,9 +166,10 @@ impl Supervisor<'_> {
         if let Some(me) = self.get_mut(process::SUPERVISOR) {
             me.health.on_beat(SELF_BEAT, now);
         }
-        // Ready once every process runs, or has been given up on: the rest
-        // keeps running without it.
-        let children: Vec<u32> = self.children().collect();
+        // Ready once every stage runs, or has been given up on: the rest
+        // keeps running without it. The bridge is not waited for (a team
+        // link still connecting must not hold up the navigation).
+        let children: Vec<u32> = self.children().filter(|p| PIPELINE.contains(p)).collect();
         self.ready |= children.iter().all(|p| {
             self.get(*p).is_some_and(|w| {
                 matches!(w.health.state(), State::Ok | State::Late | State::Failed)
