@@ -86,14 +86,7 @@ impl Emulated {
     fn find(target: &'static Target) -> Result<Self, String> {
         let bin = match std::env::var_os(target.variable) {
             Some(path) => PathBuf::from(path),
-            None => {
-                // CARGO_BIN_EXE_pns is <target dir>/<profile>/pns.
-                let target_dir = Path::new(env!("CARGO_BIN_EXE_pns"))
-                    .parent()
-                    .and_then(Path::parent)
-                    .unwrap();
-                target_dir.join(target.triple).join("release/pns")
-            }
+            None => target_dir().join(target.triple).join("release/pns"),
         };
         let name = target.name;
         if !bin.is_file() {

@@ -45,15 +45,6 @@ use std::path::{Path, PathBuf};
 use std::process::{Command, Output, Stdio};
 use std::time::Duration;
 
-fn target_dir() -> PathBuf {
-    // CARGO_BIN_EXE_pns is <target dir>/<profile>/pns.
-    Path::new(env!("CARGO_BIN_EXE_pns"))
-        .parent()
-        .and_then(Path::parent)
-        .unwrap()
-        .to_path_buf()
-}
-
 /// The package and the clean system, or why the test is skipped.
 fn package_and_system() -> Result<(PathBuf, PathBuf), String> {
     if !nix::unistd::geteuid().is_root() {

@@ -29,19 +29,10 @@ const ZENOHD_VERSION: &str = "1.10.2";
 
 /// `zenohd`, found or installed, or why the test is skipped.
 fn zenohd() -> Result<PathBuf, String> {
-    if let Some(found) = std::env::var_os("PATH").and_then(|paths| {
-        std::env::split_paths(&paths)
-            .map(|dir| dir.join("zenohd"))
-            .find(|p| p.is_file())
-    }) {
+    if let Some(found) = find_on_path("zenohd") {
         return Ok(found);
     }
-    // CARGO_BIN_EXE_pns is <target dir>/<profile>/pns.
-    let target = Path::new(env!("CARGO_BIN_EXE_pns"))
-        .parent()
-        .and_then(Path::parent)
-        .unwrap()
-        .to_path_buf();
+    let target = target_dir();
     let root = target.join("zenohd");
     let bin = root.join("bin/zenohd");
     if bin.is_file() {

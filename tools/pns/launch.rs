@@ -28,19 +28,10 @@ pub fn supervise(
         "--supervised".to_owned(),
         "--delivery".to_owned(),
         delivery.name().to_owned(),
-        "--prefix".to_owned(),
-        system.domain.prefix().to_owned(),
-        "--domain".to_owned(),
-        system.loaded.config.ipc.domain.clone(),
         "--out".to_owned(),
         out.display().to_string(),
     ];
-    if let Some(path) = &system.loaded.path {
-        common.extend(["--config".to_owned(), path.display().to_string()]);
-    }
-    if let Some(path) = &system.loaded.profile {
-        common.extend(["--profile".to_owned(), path.display().to_string()]);
-    }
+    common.extend(system_args(system));
     // Through a launcher, the launcher is the program and `pns` its first
     // argument.
     let (executable, before) = match settings.launcher.split_first() {
@@ -106,17 +97,8 @@ pub fn supervise(
 /// endpoints (the rest comes from the configuration file it is given).
 fn bridge(system: &System, args: &RunArgs, executable: &Path, before: &[String]) -> ChildSpec {
     let mut a = before.to_vec();
-    a.extend([
-        "bridge".to_owned(),
-        "--supervised".to_owned(),
-        "--prefix".to_owned(),
-        system.domain.prefix().to_owned(),
-        "--domain".to_owned(),
-        system.loaded.config.ipc.domain.clone(),
-    ]);
-    if let Some(path) = &system.loaded.path {
-        a.extend(["--config".to_owned(), path.display().to_string()]);
-    }
+    a.extend(["bridge".to_owned(), "--supervised".to_owned()]);
+    a.extend(system_args(system));
     if let Some(id) = &args.unit_id {
         a.extend(["--unit-id".to_owned(), id.clone()]);
     }
@@ -131,4 +113,22 @@ fn bridge(system: &System, args: &RunArgs, executable: &Path, before: &[String])
         program: executable.to_path_buf(),
         args: a,
     }
+}
+
+/// The system a child belongs to: `--prefix`, `--domain`, and the
+/// configuration and profile files the run was given.
+fn system_args(system: &System) -> Vec<String> {
+    let mut a = vec![
+        "--prefix".to_owned(),
+        system.domain.prefix().to_owned(),
+        "--domain".to_owned(),
+        system.loaded.config.ipc.domain.clone(),
+    ];
+    if let Some(path) = &system.loaded.path {
+        a.extend(["--config".to_owned(), path.display().to_string()]);
+    }
+    if let Some(path) = &system.loaded.profile {
+        a.extend(["--profile".to_owned(), path.display().to_string()]);
+    }
+    a
 }

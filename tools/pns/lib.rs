@@ -433,12 +433,18 @@ fn apply_rt(process: &str, config: &pns_config::PnsConfig) -> Result<(), CliErro
 }
 
 /// `pns service`: one pipeline process.
-pub(crate) fn service(args: &ServiceArgs) -> Result<i32, CliError> {
+/// First thing in a process the supervisor may start: termination
+/// requests become a flag the loops see (iceoryx2's handler), and a
+/// supervised one never outlives its supervisor.
+pub(crate) fn start_process(supervised: bool) {
     pns_ipc::catch_termination();
-    // A pipeline process never outlives its supervisor.
-    if args.supervised {
+    if supervised {
         let _ = nix::sys::prctl::set_pdeathsig(nix::sys::signal::Signal::SIGTERM);
     }
+}
+
+pub(crate) fn service(args: &ServiceArgs) -> Result<i32, CliError> {
+    start_process(args.supervised);
     let delivery = match args.delivery {
         DeliveryArg::Lossless => Delivery::Lossless,
         _ => Delivery::Live,

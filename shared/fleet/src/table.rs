@@ -91,7 +91,9 @@ fn health_summary(view: &Value) -> String {
     if let Some(processes) = view.get("processes").and_then(Value::as_object) {
         for (name, p) in processes {
             let state = p.get("state").and_then(Value::as_str).unwrap_or("unknown");
-            if !matches!(state, "ok" | "finished" | "starting") {
+            // `absent`: not part of that run (a bridge the unit's
+            // supervisor did not start: a standalone one).
+            if !matches!(state, "ok" | "finished" | "starting" | "absent") {
                 wrong.push(format!("{name} {state}"));
             }
             restarts += p.get("restarts").and_then(Value::as_u64).unwrap_or(0);
@@ -288,6 +290,7 @@ mod tests {
     fn health_says_ok_or_what_is_wrong_and_the_restarts() {
         assert_eq!(health_summary(&health("ok", 0)), "ok");
         assert_eq!(health_summary(&health("finished", 0)), "ok");
+        assert_eq!(health_summary(&health("absent", 0)), "ok");
         assert_eq!(
             health_summary(&health("stalled", 1)),
             "heading stalled, 1 restart"

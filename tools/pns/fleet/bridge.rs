@@ -16,7 +16,7 @@ use super::link::{self, EndpointArgs};
 use crate::CliError;
 use crate::args::SystemArgs;
 use crate::tools::decode::{Decode, to_json};
-use crate::tools::{attach_waiting, tool_domain, tool_node};
+use crate::tools::{attach_waiting, tool_node};
 use pns_fleet::{FleetTopic, Throttle, UnitId, WireEncoding};
 use pns_ipc::{Domain, Node, Subscriber, TopicService, WaitSetBuilder, idle, ipc};
 use pns_msgs::{Heading, Health, Nav, process};
@@ -234,10 +234,76 @@ impl Beats {
         })
     }
 
-    fn beat(&mut self, state: u32, sent: u64) {
+    /// A beat if one is due, running.
+    fn beat(&mut self, sent: u64) {
         self.stats.samples_out = sent;
         self.stats.loop_count += 1;
-        self.heartbeats.beat_if_due(&mut self.stats, state);
+        self.heartbeats
+            .beat_if_due(&mut self.stats, pns_msgs::run_state::RUNNING);
+    }
+
+    /// The last beat: finished.
+    fn finish(&mut self, sent: u64) {
+        self.stats.samples_out = sent;
+        self.heartbeats
+            .beat(&mut self.stats, pns_msgs::run_state::FINISHED);
+    }
+}
+
+/// The three topics the bridge carries.
+struct Feeds {
+    nav: Feed<Nav>,
+    health: Feed<Health>,
+    heading: Feed<Heading>,
+}
+
+impl Feeds {
+    fn open(ends: &Ends<'_>, settings: &pns_fleet::BridgeSettings) -> Result<Self, CliError> {
+        Ok(Self {
+            nav: Feed::open(ends, FleetTopic::Nav, settings.nav_rate_hz)?,
+            health: Feed::open(ends, FleetTopic::Health, settings.health_rate_hz)?,
+            heading: Feed::open(ends, FleetTopic::Heading, settings.heading_rate_hz)?,
+        })
+    }
+
+    /// Takes what arrived and sends what is due at `now_ns` (`u64::MAX`:
+    /// whatever waits).
+    fn pump(&mut self, now_ns: u64) {
+        self.nav.take();
+        self.health.take();
+        self.heading.take();
+        self.nav.send_due(now_ns);
+        self.health.send_due(now_ns);
+        self.heading.send_due(now_ns);
+    }
+
+    /// When the next waiting sample may go, ns.
+    fn next_due(&self) -> Option<u64> {
+        [
+            self.nav.due_at(),
+            self.health.due_at(),
+            self.heading.due_at(),
+        ]
+        .into_iter()
+        .flatten()
+        .min()
+    }
+
+    fn sent(&self) -> u64 {
+        self.nav.sent + self.health.sent + self.heading.sent
+    }
+
+    /// The system's end: navigation's stream is over, or the supervisor
+    /// shuts down.
+    fn system_ended(&self) -> bool {
+        let stopping = self
+            .health
+            .newest
+            .lock()
+            .ok()
+            .and_then(|h| *h)
+            .is_some_and(|h| shutting_down(&h));
+        self.nav.ended || stopping
     }
 }
 
@@ -248,26 +314,22 @@ fn shutting_down(health: &Health) -> bool {
 
 /// Runs the bridge until the system ends or a termination request.
 pub fn run(args: &BridgeArgs) -> Result<i32, CliError> {
-    pns_ipc::catch_termination();
-    // A supervised process never outlives its supervisor.
-    if args.supervised {
-        let _ = nix::sys::prctl::set_pdeathsig(nix::sys::signal::Signal::SIGTERM);
-    }
+    crate::start_process(args.supervised);
     let system = crate::system(&args.system, pns_ipc::Delivery::Live)?;
     let config = &system.loaded.config;
     let settings = &config.bridge;
     let unit = unit_id(args.unit_id.as_deref(), &settings.unit_id)?;
     let link = args.endpoints.apply(&settings.link, "bridge.link")?;
     let wire = args.encoding.map_or(settings.encoding, WireEncoding::from);
-    let domain = tool_domain(&args.system)?;
+    let domain = &system.domain;
     let heartbeat_period = Duration::from_millis(config.ipc.heartbeat_period_ms);
     let (node, mut beats, poll) = if args.supervised {
         let name = format!("{}{}", domain.prefix(), process::name(process::BRIDGE));
         let node = domain.node::<ipc::Service>(&name).map_err(CliError::from)?;
-        let beats = Beats::open(&domain, &node, heartbeat_period)?;
+        let beats = Beats::open(domain, &node, heartbeat_period)?;
         (node, Some(beats), POLL.min(heartbeat_period))
     } else {
-        (tool_node(&domain, "bridge")?, None, POLL)
+        (tool_node(domain, "bridge")?, None, POLL)
     };
     let session = link::open(&link)?;
     let alive = session
@@ -276,70 +338,51 @@ pub fn run(args: &BridgeArgs) -> Result<i32, CliError> {
         .wait()
         .map_err(|e| CliError(format!("zenoh {}: {e}", unit.alive_key())))?;
     let ends = Ends {
-        domain: &domain,
+        domain,
         node: &node,
         session: &session,
         unit: &unit,
         wire,
         wait: Duration::from_secs_f64(args.wait),
     };
-    let mut nav = Feed::<Nav>::open(&ends, FleetTopic::Nav, settings.nav_rate_hz)?;
-    let mut health = Feed::<Health>::open(&ends, FleetTopic::Health, settings.health_rate_hz)?;
-    let mut heading = Feed::<Heading>::open(&ends, FleetTopic::Heading, settings.heading_rate_hz)?;
+    let mut feeds = Feeds::open(&ends, settings)?;
     tracing::info!(unit = unit.as_str(), "bridge: on the link as pns/{unit}/*");
     let waitset = WaitSetBuilder::new()
         .create::<ipc::Service>()
         .map_err(|e| CliError(format!("waitset: {e:?}")))?;
     let start = Instant::now();
     let mut had_system = false;
-    let sent = |nav: &Feed<Nav>, health: &Feed<Health>, heading: &Feed<Heading>| {
-        nav.sent + health.sent + heading.sent
-    };
     // Polled: a tool subscriber keeps the newest samples, and the link
     // wants only the newest; the bridge need not wake at every 100 Hz
     // sample of health and heading.
     loop {
-        nav.take();
-        health.take();
-        heading.take();
         let now = u64::try_from(start.elapsed().as_nanos()).unwrap_or(u64::MAX);
-        nav.send_due(now);
-        health.send_due(now);
-        heading.send_due(now);
+        feeds.pump(now);
         if let Some(beats) = beats.as_mut() {
-            beats.beat(pns_msgs::run_state::RUNNING, sent(&nav, &health, &heading));
+            beats.beat(feeds.sent());
         }
-        // The system's end: navigation's stream is over, the supervisor
-        // shuts down, or it (the health publisher) is gone.
-        let publishers = health.service.publisher_count();
+        // The supervisor (the health publisher) gone is the end too.
+        let publishers = feeds.health.service.publisher_count();
         had_system |= publishers > 0;
-        let stopping = health
-            .newest
-            .lock()
-            .ok()
-            .and_then(|h| *h)
-            .is_some_and(|h| shutting_down(&h));
-        if nav.ended || stopping || (had_system && publishers == 0) {
+        if feeds.system_ended() || (had_system && publishers == 0) {
             break;
         }
-        let next = [nav.due_at(), health.due_at(), heading.due_at()]
-            .into_iter()
-            .flatten()
-            .min()
+        let next = feeds
+            .next_due()
             .map_or(poll, |at| Duration::from_nanos(at.saturating_sub(now)));
         if !idle(&waitset, next.clamp(Duration::from_millis(1), poll)) {
             break;
         }
     }
     // The newest state goes out before the unit leaves the link.
-    nav.take();
-    health.take();
-    heading.take();
-    nav.send_due(u64::MAX);
-    health.send_due(u64::MAX);
-    heading.send_due(u64::MAX);
+    feeds.pump(u64::MAX);
     // Gone from the command post's view at once, not after the lease.
     let _ = alive.undeclare().wait();
+    let Feeds {
+        nav,
+        health,
+        heading,
+    } = &feeds;
     tracing::info!(
         unit = unit.as_str(),
         "bridge: sent nav {} of {} read, health {} of {}, heading {} of {}",
@@ -351,13 +394,9 @@ pub fn run(args: &BridgeArgs) -> Result<i32, CliError> {
         heading.read
     );
     if let Some(beats) = beats.as_mut() {
-        let total = sent(&nav, &health, &heading);
-        beats.stats.samples_out = total;
-        beats
-            .heartbeats
-            .beat(&mut beats.stats, pns_msgs::run_state::FINISHED);
+        beats.finish(feeds.sent());
     }
-    drop((nav, health, heading));
+    drop(feeds);
     let _ = session.close().wait();
     Ok(0)
 }

@@ -205,26 +205,35 @@ fn table(rows: &[Row]) -> String {
 }
 
 /// Writes `value` to `path` through a temporary file beside it, so a
-/// reader never sees half a file.
+/// reader never sees half a file; with the output files' mode (`[output]
+/// file_mode`: the units' positions are location history).
 fn write_atomically(path: &std::path::Path, value: &Value) -> Result<(), CliError> {
     let tmp = path.with_extension("geojson.tmp");
     let io = |e: std::io::Error| CliError(format!("{}: {e}", path.display()));
-    std::fs::write(&tmp, serde_json::to_vec(value).unwrap_or_default()).map_err(io)?;
+    let bytes = serde_json::to_vec(value).unwrap_or_default();
+    pns_formats::output::write(&tmp, bytes).map_err(io)?;
     std::fs::rename(&tmp, path).map_err(io)
 }
 
 /// Runs the command post until `--duration` or a termination request.
 pub fn run(args: &FleetArgs) -> Result<i32, CliError> {
     pns_ipc::catch_termination();
-    let loaded = crate::system(&args.system, pns_ipc::Delivery::Live)?.loaded;
-    let settings = &loaded.config.fleet;
-    let link_settings = args.endpoints.apply(&settings.link, "fleet.link")?;
-    let lost_after = args.lost_after.unwrap_or(settings.lost_after_s);
-    if !(0.1..=3600.0).contains(&lost_after) {
-        return Err(CliError(format!(
-            "--lost-after {lost_after} s is outside 0.1..3600 s"
-        )));
+    // The command post has no iceoryx2 system: the configuration only.
+    let loaded = pns_config::LoadedConfig::load_with_profile(
+        args.system.config.as_deref(),
+        args.system.profile.as_deref(),
+    )
+    .map_err(CliError::from)?;
+    crate::apply_output_modes(&loaded.config);
+    let mut settings = loaded.config.fleet.clone();
+    if let Some(s) = args.lost_after {
+        settings.lost_after_s = s;
+        settings
+            .validate()
+            .map_err(|e| CliError(format!("--lost-after: {e}")))?;
     }
+    let link_settings = args.endpoints.apply(&settings.link, "fleet.link")?;
+    let lost_after = settings.lost_after_s;
     let session = link::open(&link_settings)?;
     let (tx, rx): (Sender<Event>, Receiver<Event>) = crossbeam_channel::unbounded();
     let query_timeout = Duration::from_secs_f64(settings.query_timeout_s);
