@@ -391,6 +391,62 @@ fn record_then_replay_reproduces_the_run_byte_for_byte() {
     sb.assert_clean();
 }
 
+#[test]
+fn a_lossless_recorder_is_connected_before_a_publishers_first_sample() {
+    // A system creates its publishers, gets ready (the other processes
+    // start and connect), then sends. A recorder that brought its side of
+    // the connection up only when a sample woke it would be late whenever
+    // the system filled its buffer first, and iceoryx2 drops the rest
+    // unseen. Here nothing wakes the recorder: twice its buffer of quiet
+    // samples, 50 ms after the publisher appeared.
+    use pns_ipc::ipc;
+    use pns_msgs::*;
+    let sb = Sandbox::new("connect");
+    let domain = pns_ipc::Domain::new(
+        test_config(),
+        &sb.prefix,
+        pns_ipc::Delivery::Lossless,
+        Duration::from_secs(10),
+    )
+    .unwrap();
+    let node = domain
+        .node::<ipc::Service>(&format!("{}system", sb.prefix))
+        .unwrap();
+    macro_rules! open {
+        ($($t:ty),*) => { ($(domain.open::<ipc::Service, $t>(&node).unwrap()),*) };
+    }
+    let (_session, imu, _baro, _gnss, _heading, _steps, _nav, _heartbeat, _health) = open!(
+        Session, Imu, Baro, Gnss, Heading, Step, Nav, Heartbeat, Health
+    );
+    let rec = sb.path("imu.pnsrec");
+    let recorder = sb
+        .tool(&["record", "--out", arg(&rec), "--lossless", "--wait", "30"])
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let deadline = Instant::now() + Duration::from_secs(20);
+    while imu.subscriber_count() == 0 {
+        assert!(Instant::now() < deadline, "the recorder never subscribed");
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    let mut publisher = imu.publisher().unwrap();
+    std::thread::sleep(Duration::from_millis(50));
+    let n = 2 * imu.settings().subscriber_max_buffer;
+    for _ in 0..n {
+        publisher.publish_quiet(Imu::default()).unwrap();
+    }
+    assert_eq!(publisher.undelivered(), 0);
+    std::thread::sleep(Duration::from_millis(300));
+    drop(publisher);
+    let recorded = wait_with_timeout(recorder, Duration::from_secs(30));
+    assert_success(&recorded);
+    let report = stderr(&recorded);
+    assert!(report.contains("the system has ended"), "{report}");
+    assert!(report.contains(&format!(", {n} imu,")), "{report}");
+    assert!(report.contains("missed: none"), "{report}");
+}
+
 /// A small recording of this build: a session and `n` IMU samples.
 fn small_recording(path: &Path, entries: Option<Vec<pns_formats::pnsrec::TopicEntry>>, n: u64) {
     use pns_formats::pnsrec::Writer;

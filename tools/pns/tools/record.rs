@@ -11,6 +11,15 @@
 //! `--speed max` run is complete. Start it before the system (it waits for
 //! the services, `--wait`) to get the run from its first sample; it stops
 //! when the system has gone, after `--duration`, or on Ctrl-C.
+//!
+//! A lossless publisher waits only for a reader whose side of the
+//! connection is up, and iceoryx2 brings a reader's side up only when the
+//! reader looks (receives or connects): one that looks on the first
+//! sample's wake-up is too late when the system fills its buffer before
+//! the recorder is scheduled, and the rest is dropped unseen. Until every
+//! topic has a publisher the recorder therefore looks every
+//! [`CONNECT_POLL`], so it is connected while the pipeline is still
+//! getting ready, before the first sample.
 
 use super::{no_system, tool_domain, tool_node};
 use crate::CliError;
@@ -27,6 +36,13 @@ use std::fs::File;
 use std::io::BufWriter;
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
+
+/// How often the recorder looks for publishers while some topic has none.
+const CONNECT_POLL: Duration = Duration::from_millis(2);
+
+/// How long the recorder sleeps once every topic has its publisher (it
+/// wakes on every sample anyway).
+const TICK: Duration = Duration::from_millis(100);
 
 /// `pns record`.
 #[derive(Debug, Clone, Args)]
@@ -151,6 +167,13 @@ impl All {
         n
     }
 
+    /// Whether every attached topic has a publisher.
+    fn all_published(&self) -> bool {
+        let mut all = true;
+        each_topic!(self, |r, _t| all &= r.service.publisher_count() > 0);
+        all
+    }
+
     fn attach_to<'w>(
         &'w self,
         waitset: &'w WaitSet<ipc::Service>,
@@ -203,17 +226,22 @@ pub fn run(args: &RecordArgs) -> Result<i32, CliError> {
         .create::<ipc::Service>()
         .map_err(|e| CliError(format!("waitset: {e:?}")))?;
     let _tick = waitset
-        .attach_interval(Duration::from_millis(100))
+        .attach_interval(TICK)
         .map_err(|e| CliError(format!("waitset: {e:?}")))?;
     let guards = all.attach_to(&waitset)?;
     let recording_start = Instant::now();
     let duration = args.duration.map(|d| Duration::from_secs_f64(d.max(0.0)));
     let mut had_publishers = false;
     let mut gone_since: Option<Instant> = None;
+    let mut connecting = true;
     let stop_reason = loop {
-        let stopped = !idle(&waitset, Duration::from_millis(100));
+        let stopped = !idle(&waitset, if connecting { CONNECT_POLL } else { TICK });
+        // Looked at before draining: draining connects to every publisher
+        // seen here.
+        let published = connecting && all.all_published();
         // Inputs first, in the order acquisition publishes a row.
         each_topic!(all, |r, _t| r.drain(&mut out, &path)?);
+        connecting &= !published && recording_start.elapsed() < wait;
         if stopped {
             break "stopped by a termination request";
         }
