@@ -22,7 +22,8 @@
 //! - mutual TLS with certificates the test makes: the team's unit in, a
 //!   stranger out (and in, without mutual TLS: the control).
 //!
-//! The router (client mode through `zenohd`) is `tests/fleet_router.rs`.
+//! The router (client mode through `pns router` and `zenohd`) is
+//! `tests/fleet_router.rs`.
 
 #![allow(
     clippy::unwrap_used,

@@ -1,13 +1,9 @@
-//! The team through a `zenohd` router in client mode (units and command
-//! post each a client of the router), the router stopped for 10 s in the
-//! middle of a walk: the unit comes back on the command post, and its
-//! track is byte for byte the same walk's without a bridge.
-//!
-//! `zenohd` comes from the PATH, else from `cargo install zenohd --locked`
-//! into the target directory (`zenohd/`, once: about 8 minutes on two
-//! cores, which is why this test has a binary of its own: nothing else runs
-//! beside the build). Without a registry to install from, it skips, saying
-//! why.
+//! The team through a router in client mode (units and command post each
+//! a client of it), the router stopped for 10 s in the middle of a walk:
+//! the unit comes back on the command post, and its track is byte for
+//! byte the same walk's without a bridge. The router is `pns router`, and
+//! a `zenohd` as well when one is on the PATH (the same walk through it;
+//! skipped, saying so, when none is).
 
 #![allow(
     clippy::unwrap_used,
@@ -20,69 +16,35 @@ mod common;
 
 use common::team::*;
 use common::*;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::process::{Command, Stdio};
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
-/// The Zenoh release the `zenoh` crate of this build is.
-const ZENOHD_VERSION: &str = "1.10.2";
-
-/// `zenohd`, found or installed, or why the test is skipped.
-fn zenohd() -> Result<PathBuf, String> {
-    if let Some(found) = find_on_path("zenohd") {
-        return Ok(found);
-    }
-    let target = target_dir();
-    let root = target.join("zenohd");
-    let bin = root.join("bin/zenohd");
-    if bin.is_file() {
-        return Ok(bin);
-    }
-    let cargo = std::env::var_os("CARGO").unwrap_or_else(|| "cargo".into());
-    let start = Instant::now();
-    let out = Command::new(cargo)
-        .args(["install", "zenohd", "--locked", "--version", ZENOHD_VERSION])
-        .arg("--root")
-        .arg(&root)
-        // cargo's own temporary build directory, removed after (900 MB).
-        .env_remove("CARGO_TARGET_DIR")
-        .stdin(Stdio::null())
-        .output()
-        .map_err(|e| format!("cannot run cargo install zenohd: {e}"))?;
-    if !out.status.success() || !bin.is_file() {
-        let stderr = String::from_utf8_lossy(&out.stderr);
-        let last = stderr.lines().rev().take(3).collect::<Vec<_>>().join(" / ");
-        return Err(format!(
-            "cargo install zenohd {ZENOHD_VERSION} failed: {last}"
-        ));
-    }
-    eprintln!(
-        "installed zenohd {ZENOHD_VERSION} into {} in {:.0} s",
-        root.display(),
-        start.elapsed().as_secs_f64()
-    );
-    Ok(bin)
-}
-
-/// `zenohd` listening on `port` alone (no scouting, no plugins).
-fn router(sb: &Sandbox, zenohd: &Path, port: u16, name: &str) -> Group {
-    let mut c = Command::new(zenohd);
-    c.args(["--listen", &endpoint(port), "--no-multicast-scouting"])
-        .env("RUST_LOG", "warn")
-        .stdout(Stdio::null());
+/// A router listening on `port` alone (no scouting, no plugins): `pns
+/// router`, or the `zenohd` at `zenohd`.
+fn router(sb: &Sandbox, zenohd: Option<&Path>, port: u16, name: &str) -> Group {
+    let listen = endpoint(port);
+    let c = match zenohd {
+        Some(zenohd) => {
+            let mut c = Command::new(zenohd);
+            c.args(["--listen", &listen, "--no-multicast-scouting"])
+                .env("RUST_LOG", "warn");
+            c
+        }
+        None => {
+            let config = sb.path(&format!("{name}.toml"));
+            std::fs::write(&config, "[router.link]\nmulticast_scouting = false\n").unwrap();
+            sb.pns(&["router", "--config", arg(&config), "--listen", &listen])
+        }
+    };
+    let mut c = c;
+    c.stdout(Stdio::null());
     Group::spawn(c, name, sb)
 }
 
-#[test]
-fn fleet_through_a_zenohd_router_that_stops_for_10_s() {
-    let zenohd = match zenohd() {
-        Ok(path) => path,
-        Err(why) => {
-            eprintln!("skipped: {why}");
-            return;
-        }
-    };
-    let sb = Sandbox::new("fleetrouter");
+/// A unit and the command post through the router, which stops for 10 s.
+fn through_a_router_that_stops_for_10_s(zenohd: Option<&Path>, test: &str) {
+    let sb = Sandbox::new(test);
     let port = free_port();
     let config = sb.path("client.toml");
     let client = format!(
@@ -96,7 +58,7 @@ fn fleet_through_a_zenohd_router_that_stops_for_10_s() {
         ),
     )
     .unwrap();
-    let hub = router(&sb, &zenohd, port, "zenohd");
+    let hub = router(&sb, zenohd, port, "router");
     std::thread::sleep(Duration::from_millis(500));
     let geojson = sb.path("units.geojson");
     let post = command_post(&sb, &config, &[], &geojson, "post");
@@ -110,7 +72,7 @@ fn fleet_through_a_zenohd_router_that_stops_for_10_s() {
     );
     hub.stop(Duration::from_secs(10));
     std::thread::sleep(Duration::from_secs(10));
-    let hub = router(&sb, &zenohd, port, "zenohd-again");
+    let hub = router(&sb, zenohd, port, "router-again");
     wait_until(
         &geojson,
         "the unit back through the router",
@@ -124,4 +86,13 @@ fn fleet_through_a_zenohd_router_that_stops_for_10_s() {
     hub.stop(Duration::from_secs(10));
     assert_untouched_by_the_link(&sb, &["through"]);
     sb.assert_clean();
+}
+
+#[test]
+fn fleet_through_pns_router_and_zenohd_that_stop_for_10_s() {
+    through_a_router_that_stops_for_10_s(None, "pnsrouter");
+    match find_on_path("zenohd") {
+        Some(zenohd) => through_a_router_that_stops_for_10_s(Some(&zenohd), "zenohd"),
+        None => eprintln!("zenohd skipped: no zenohd on the PATH (pns router was tested)"),
+    }
 }

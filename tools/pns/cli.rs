@@ -57,6 +57,8 @@ pub enum Command {
     Bridge(crate::fleet::bridge::BridgeArgs),
     /// The command post: every unit on the Zenoh link, live (position, sigma, health; lost, offline).
     Fleet(crate::fleet::command_post::FleetArgs),
+    /// The team's Zenoh router, for units and command post in client mode (in place of a zenohd).
+    Router(crate::fleet::router::RouterArgs),
     /// Latency benchmark: iceoryx2 against Unix sockets and in-process channels.
     Bench(crate::bench::BenchArgs),
     /// Print a shell completion script (bash, zsh, fish) on stdout.

@@ -100,6 +100,7 @@ pub fn execute(cli: Cli) -> Result<i32, CliError> {
         Command::Man(args) => manual::man(&args),
         Command::Bridge(args) => fleet::bridge::run(&args),
         Command::Fleet(args) => fleet::command_post::run(&args),
+        Command::Router(args) => fleet::router::run(&args),
         Command::BenchWorker(args) => bench::worker(&args),
     }
 }

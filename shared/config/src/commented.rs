@@ -91,7 +91,8 @@ fn fields(path: &str) -> Option<Fields> {
         "output" => Fields::of::<OutputSettings>(),
         "bridge" => Fields::of::<pns_fleet::BridgeSettings>(),
         "fleet" => Fields::of::<pns_fleet::FleetSettings>(),
-        "bridge.link" | "fleet.link" => Fields::of::<pns_fleet::LinkSettings>(),
+        "router" => Fields::of::<pns_fleet::RouterSettings>(),
+        "bridge.link" | "fleet.link" | "router.link" => Fields::of::<pns_fleet::LinkSettings>(),
         _ => return None,
     })
 }

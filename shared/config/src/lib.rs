@@ -6,7 +6,7 @@
 //! gathers them with the process-level ones.
 
 pub use pns_acquisition_core::csv_v1::BadRows;
-pub use pns_fleet::{BridgeSettings, FleetSettings, LinkSettings};
+pub use pns_fleet::{BridgeSettings, FleetSettings, LinkSettings, RouterSettings};
 pub use pns_heading_core::HeadingSettings;
 pub use pns_navigation_core::NavSettings;
 pub use pns_rt::{ProcessRt, RtSettings};
@@ -338,6 +338,9 @@ pub struct PnsConfig {
     /// The command post (`pns fleet`): when a silent unit is lost, and its
     /// Zenoh session.
     pub fleet: FleetSettings,
+    /// The team's router (`pns router`; units and command post in client
+    /// mode connect to it): its Zenoh session.
+    pub router: RouterSettings,
 }
 
 /// Permissions of the output files and directories (`[output]`).
@@ -607,6 +610,7 @@ impl PnsConfig {
         self.output.validate()?;
         self.bridge.validate()?;
         self.fleet.validate()?;
+        self.router.validate()?;
         Ok(())
     }
 

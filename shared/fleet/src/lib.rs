@@ -12,6 +12,6 @@ pub mod throttle;
 
 pub use encoding::WireEncoding;
 pub use keys::{FleetTopic, UnitId};
-pub use settings::{BridgeSettings, FleetSettings, LinkSettings};
+pub use settings::{BridgeSettings, FleetSettings, LinkSettings, RouterSettings};
 pub use table::{Fleet, Presence, Row};
 pub use throttle::Throttle;

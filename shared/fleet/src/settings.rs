@@ -1,6 +1,7 @@
 //! `[bridge]` and `[fleet]`: what a unit sends over the team's link, and
 //! how the command post judges it; each with the Zenoh session it opens
-//! (`[bridge.link]`, `[fleet.link]`).
+//! (`[bridge.link]`, `[fleet.link]`). `[router]`: the team's router
+//! (`pns router`, `[router.link]`).
 
 use crate::encoding::WireEncoding;
 use crate::keys::UnitId;
@@ -13,7 +14,8 @@ use serde::{Deserialize, Serialize};
 pub struct LinkSettings {
     /// "peer": units and command post reach each other directly (through
     /// `connect`/`listen`, or multicast scouting on a LAN); "client": through
-    /// the `zenohd` router named in `connect`.
+    /// the router (`pns router` or a `zenohd`) named in `connect`; "router":
+    /// `[router.link]`'s only.
     pub mode: String,
     /// Endpoints to listen on, in Zenoh's syntax (`tcp/0.0.0.0:7447`,
     /// `tls/0.0.0.0:7448`); empty: none (peer mode then listens on a port of
@@ -53,7 +55,9 @@ impl Default for LinkSettings {
 }
 
 impl LinkSettings {
-    /// Checks the mode, the endpoints' shape and the TLS files' presence.
+    /// A member's link (a unit's bridge, the command post): checks the
+    /// mode (peer or client), the endpoints' shape and the TLS files'
+    /// presence.
     pub fn validate(&self, table: &str) -> Result<(), String> {
         if !matches!(self.mode.as_str(), "peer" | "client") {
             return Err(format!(
@@ -66,6 +70,24 @@ impl LinkSettings {
                 "{table}.mode = \"client\" needs the router in {table}.connect"
             ));
         }
+        self.validate_endpoints(table)
+    }
+
+    /// A router's link (`pns router`): mode router, listening somewhere;
+    /// the endpoints and TLS as a member's.
+    pub fn validate_router(&self, table: &str) -> Result<(), String> {
+        if self.mode != "router" {
+            return Err(format!("{table}.mode {:?} is not \"router\"", self.mode));
+        }
+        if self.listen.is_empty() {
+            return Err(format!(
+                "{table}.listen is empty: a router that listens nowhere is reached by nobody"
+            ));
+        }
+        self.validate_endpoints(table)
+    }
+
+    fn validate_endpoints(&self, table: &str) -> Result<(), String> {
         for endpoint in self.listen.iter().chain(&self.connect) {
             let shaped = endpoint
                 .split_once('/')
@@ -193,6 +215,53 @@ impl FleetSettings {
     }
 }
 
+/// `[router]`: `pns router`, the team's Zenoh router (what a `zenohd`
+/// does for a team in client mode, without installing one).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+#[derive(documented::DocumentedFields)]
+pub struct RouterSettings {
+    /// The router's Zenoh session (mode "router"; a key left out of this
+    /// table keeps the router's default, not a member's).
+    #[serde(deserialize_with = "over_router_defaults")]
+    pub link: LinkSettings,
+}
+
+/// `[router.link]` as given, over the router's own defaults: a table that
+/// sets only its TLS files still listens on 7447 as a router, where serde
+/// would fill the rest from a member's link (a peer listening nowhere).
+fn over_router_defaults<'de, D: serde::Deserializer<'de>>(
+    deserializer: D,
+) -> Result<LinkSettings, D::Error> {
+    use serde::de::Error as _;
+    let given = serde_json::Map::<String, serde_json::Value>::deserialize(deserializer)?;
+    let mut link =
+        serde_json::to_value(RouterSettings::default().link).map_err(D::Error::custom)?;
+    if let Some(defaults) = link.as_object_mut() {
+        defaults.extend(given);
+    }
+    serde_json::from_value(link).map_err(D::Error::custom)
+}
+
+impl Default for RouterSettings {
+    fn default() -> Self {
+        Self {
+            link: LinkSettings {
+                mode: "router".to_owned(),
+                listen: vec!["tcp/0.0.0.0:7447".to_owned()],
+                ..LinkSettings::default()
+            },
+        }
+    }
+}
+
+impl RouterSettings {
+    /// Checks the link.
+    pub fn validate(&self) -> Result<(), String> {
+        self.link.validate_router("router.link")
+    }
+}
+
 #[cfg(test)]
 mod tests {
     #![allow(clippy::unwrap_used)]
@@ -202,6 +271,7 @@ mod tests {
     fn the_defaults_hold_and_a_bad_link_is_refused_naming_the_key() {
         assert_eq!(BridgeSettings::default().validate(), Ok(()));
         assert_eq!(FleetSettings::default().validate(), Ok(()));
+        assert_eq!(RouterSettings::default().validate(), Ok(()));
         let mut link = LinkSettings {
             mode: "router".to_owned(),
             ..LinkSettings::default()
@@ -230,5 +300,35 @@ mod tests {
             ..BridgeSettings::default()
         };
         assert!(bridge.validate().unwrap_err().contains("bridge.unit_id"));
+    }
+
+    #[test]
+    fn a_router_link_is_a_listening_router_and_nothing_else() {
+        let mut router = RouterSettings::default();
+        router.link.listen.clear();
+        let e = router.validate().unwrap_err();
+        assert!(e.contains("router.link.listen"), "{e}");
+        router.link.listen = vec!["tls/0.0.0.0:7448".to_owned()];
+        let e = router.validate().unwrap_err();
+        assert!(e.contains("router.link.tls_root_ca_certificate"), "{e}");
+        router.link.mode = "peer".to_owned();
+        let e = router.validate().unwrap_err();
+        assert!(e.contains("router.link.mode"), "{e}");
+        // Keys left out keep the router's defaults.
+        let partial: RouterSettings =
+            serde_json::from_str(r#"{"link": {"multicast_scouting": false}}"#).unwrap();
+        assert_eq!(partial.link.mode, "router");
+        assert_eq!(partial.link.listen, ["tcp/0.0.0.0:7447"]);
+        assert!(!partial.link.multicast_scouting);
+        let e = serde_json::from_str::<RouterSettings>(r#"{"link": {"mod": "router"}}"#)
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("mod"), "{e}");
+        // A member's link is never a router.
+        let e = RouterSettings::default()
+            .link
+            .validate("fleet.link")
+            .unwrap_err();
+        assert!(e.contains("fleet.link.mode"), "{e}");
     }
 }

@@ -17,7 +17,7 @@ use crate::CliError;
 use crate::args::SystemArgs;
 use crate::tools::decode::{Decode, to_json};
 use crate::tools::{attach_waiting, tool_node};
-use pns_fleet::{FleetTopic, Throttle, UnitId, WireEncoding};
+use pns_fleet::{FleetTopic, LinkSettings, Throttle, UnitId, WireEncoding};
 use pns_ipc::{Domain, Node, Subscriber, TopicService, WaitSetBuilder, idle, ipc};
 use pns_msgs::{Heading, Health, Nav, process};
 use std::sync::{Arc, Mutex};
@@ -319,7 +319,9 @@ pub fn run(args: &BridgeArgs) -> Result<i32, CliError> {
     let config = &system.loaded.config;
     let settings = &config.bridge;
     let unit = unit_id(args.unit_id.as_deref(), &settings.unit_id)?;
-    let link = args.endpoints.apply(&settings.link, "bridge.link")?;
+    let link = args
+        .endpoints
+        .apply(&settings.link, "bridge.link", LinkSettings::validate)?;
     let wire = args.encoding.map_or(settings.encoding, WireEncoding::from);
     let domain = &system.domain;
     let heartbeat_period = Duration::from_millis(config.ipc.heartbeat_period_ms);

@@ -13,7 +13,7 @@ use crate::CliError;
 use crate::args::SystemArgs;
 use crate::tools::decode::Decode;
 use crossbeam_channel::{Receiver, Sender};
-use pns_fleet::{Fleet, FleetTopic, Row, UnitId, WireEncoding, keys};
+use pns_fleet::{Fleet, FleetTopic, LinkSettings, Row, UnitId, WireEncoding, keys};
 use pns_msgs::{Health, Message, Nav};
 use serde_json::Value;
 use std::io::{IsTerminal as _, Write as _};
@@ -232,7 +232,9 @@ pub fn run(args: &FleetArgs) -> Result<i32, CliError> {
             .validate()
             .map_err(|e| CliError(format!("--lost-after: {e}")))?;
     }
-    let link_settings = args.endpoints.apply(&settings.link, "fleet.link")?;
+    let link_settings =
+        args.endpoints
+            .apply(&settings.link, "fleet.link", LinkSettings::validate)?;
     let lost_after = settings.lost_after_s;
     let session = link::open(&link_settings)?;
     let (tx, rx): (Sender<Event>, Receiver<Event>) = crossbeam_channel::unbounded();

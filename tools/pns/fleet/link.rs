@@ -19,8 +19,15 @@ pub struct EndpointArgs {
 }
 
 impl EndpointArgs {
-    /// `link` with the command line's endpoints in place of its own.
-    pub fn apply(&self, link: &LinkSettings, table: &str) -> Result<LinkSettings, CliError> {
+    /// `link` with the command line's endpoints in place of its own,
+    /// checked by `validate` (a member's [`LinkSettings::validate`], a
+    /// router's [`LinkSettings::validate_router`]) as `table`.
+    pub fn apply(
+        &self,
+        link: &LinkSettings,
+        table: &str,
+        validate: fn(&LinkSettings, &str) -> Result<(), String>,
+    ) -> Result<LinkSettings, CliError> {
         let mut link = link.clone();
         if !self.listen.is_empty() {
             link.listen = self.listen.clone();
@@ -28,7 +35,7 @@ impl EndpointArgs {
         if !self.connect.is_empty() {
             link.connect = self.connect.clone();
         }
-        link.validate(table).map_err(CliError)?;
+        validate(&link, table).map_err(CliError)?;
         Ok(link)
     }
 }
@@ -54,7 +61,7 @@ pub fn config(link: &LinkSettings) -> Result<zenoh::Config, CliError> {
     set("connect/exit_on_failure", "false".to_owned())?;
     set("listen/exit_on_failure", "true".to_owned())?;
     set("scouting/multicast/enabled", json(&link.multicast_scouting))?;
-    // Not a router: no storage, no admin space of others' interest.
+    // No storage and no admin space (a router's neither: it only routes).
     set("adminspace/enabled", "false".to_owned())?;
     if !link.tls_root_ca_certificate.is_empty() {
         let tls = "transport/link/tls";
@@ -101,14 +108,19 @@ mod tests {
             listen: vec!["tcp/127.0.0.1:7447".to_owned()],
             connect: Vec::new(),
         };
-        let applied = args.apply(&link, "bridge.link").unwrap();
+        let applied = args
+            .apply(&link, "bridge.link", LinkSettings::validate)
+            .unwrap();
         assert_eq!(applied.listen, ["tcp/127.0.0.1:7447"]);
         assert_eq!(applied.connect, ["tcp/10.0.0.1:7447"]);
         let bad = EndpointArgs {
             listen: vec!["127.0.0.1".to_owned()],
             connect: Vec::new(),
         };
-        assert!(bad.apply(&link, "bridge.link").is_err());
+        assert!(
+            bad.apply(&link, "bridge.link", LinkSettings::validate)
+                .is_err()
+        );
         assert!(config(&applied).is_ok());
     }
 }
