@@ -671,9 +671,6 @@ where
         ),
         pns_ipc::Delivery::Live => None,
     };
-    let _tick = waitset
-        .attach_interval(tick)
-        .map_err(|e| IpcError::WaitSet(format!("{e:?}")))?;
 
     let mut sup = Supervisor::new(config, options, domain);
     // systemd's READY/STATUS/WATCHDOG/STOPPING; None outside a notify unit.
@@ -685,7 +682,8 @@ where
         if terminated {
             std::thread::sleep(tick);
         } else {
-            let wake = pns_ipc::wait(&waitset, tick, nav_guard.as_ref());
+            let now = monotonic_ns();
+            let wake = pns_ipc::wait(&waitset, sup.sleep(now, tick), nav_guard.as_ref());
             nav_notified = wake.input_notified;
             if wake.stop {
                 terminated = true;
@@ -734,7 +732,37 @@ fn stage_wakeups(domain: &Domain) -> Result<Vec<pns_ipc::wakeup::Wakeup>, IpcErr
 /// How often the children's peak memory is read (a file read per child).
 const MEMORY_READ_NS: u64 = 1_000_000_000;
 
+/// The longest the loop sleeps in a steady run (health at least this
+/// often; navigation takes half a second without it for a supervisor gone).
+const STEADY_SLEEP_MAX: Duration = Duration::from_millis(100);
+
 impl Supervisor<'_> {
+    /// How long the loop may sleep from `now`: a tick, or in a steady paced
+    /// run (every process of the run ok, none starting, restarting or
+    /// stopping, nothing failed) until the first moment one of them could
+    /// be judged silent, at most [`STEADY_SLEEP_MAX`]. The verdicts are the
+    /// ones a tick would give (a stall is seen when it begins, a death by
+    /// the silence it leaves at the latest), taken only when they can
+    /// change: a third of the wake-ups of a 100 Hz run.
+    fn sleep(&self, now: u64, tick: Duration) -> Duration {
+        let run = self.watched.iter().filter(|w| w.spec.is_some());
+        let steady = self.options.paced
+            && self.ready
+            && self.shutdown_since.is_none()
+            && self.failure.is_none()
+            && self.bug.is_none()
+            && run.clone().all(|w| w.health.state() == State::Ok);
+        if !steady {
+            return tick;
+        }
+        let stall_ns = self.thresholds().stall_ns;
+        run.map(|w| w.health.silent_from_ns(stall_ns))
+            .min()
+            .map_or(tick, |first| {
+                Duration::from_nanos(first.saturating_sub(now)).clamp(tick, STEADY_SLEEP_MAX)
+            })
+    }
+
     /// Reads each running child's peak resident memory, once a second.
     fn read_memory(&mut self, now: u64) {
         if now.saturating_sub(self.memory_read_ns) < MEMORY_READ_NS {

@@ -398,10 +398,16 @@ impl ProcessHealth {
 
     /// The process has been silent for longer than `stall_ns`.
     pub fn is_silent(&self, now_ns: u64, stall_ns: u64) -> bool {
-        match self.last_beat_ns {
-            Some(t) => now_ns.saturating_sub(t) > stall_ns,
-            None => now_ns.saturating_sub(self.since_ns) > stall_ns,
-        }
+        now_ns >= self.silent_from_ns(stall_ns)
+    }
+
+    /// The first moment at which, without another beat, the process is
+    /// silent for longer than `stall_ns` (ns, supervisor clock).
+    pub fn silent_from_ns(&self, stall_ns: u64) -> u64 {
+        self.last_beat_ns
+            .unwrap_or(self.since_ns)
+            .saturating_add(stall_ns)
+            .saturating_add(1)
     }
 
     /// Re-evaluates timing at `now_ns`. `held_up`: in lossless delivery a
@@ -513,7 +519,16 @@ mod tests {
         h.on_beat(beat(true), 20 * MS);
         assert!(!h.is_silent(400 * MS, LIMITS.stall_ns));
         assert!(h.is_silent(401 * MS, LIMITS.stall_ns));
+        // The first moment a verdict could say so, to the nanosecond.
+        let from = h.silent_from_ns(LIMITS.stall_ns);
+        assert!(!h.is_silent(from - 1, LIMITS.stall_ns));
+        assert!(h.is_silent(from, LIMITS.stall_ns));
         assert_eq!(h.tick(401 * MS, LIMITS, false), State::Stalled);
+        // Before any beat, silence counts from the start.
+        assert_eq!(
+            ProcessHealth::new(5 * MS).silent_from_ns(LIMITS.stall_ns),
+            5 * MS + LIMITS.stall_ns + 1
+        );
     }
 
     #[test]
