@@ -743,7 +743,7 @@ impl Supervisor<'_> {
     /// be judged silent, at most [`STEADY_SLEEP_MAX`]. The verdicts are the
     /// ones a tick would give (a stall is seen when it begins, a death by
     /// the silence it leaves at the latest), taken only when they can
-    /// change: a third of the wake-ups of a 100 Hz run.
+    /// change: about 40 % of the wake-ups of a 100 Hz run.
     fn sleep(&self, now: u64, tick: Duration) -> Duration {
         let run = self.watched.iter().filter(|w| w.spec.is_some());
         let steady = self.options.paced
