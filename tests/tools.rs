@@ -398,7 +398,8 @@ fn a_lossless_recorder_is_connected_before_a_publishers_first_sample() {
     // the connection up only when a sample woke it would be late whenever
     // the system filled its buffer first, and iceoryx2 drops the rest
     // unseen. Here nothing wakes the recorder: twice its buffer of quiet
-    // samples, 50 ms after the publisher appeared.
+    // samples, 50 ms after the system's publishers appeared (after that
+    // the recorder is on its 100 ms tick, and the publisher waits for it).
     use pns_ipc::ipc;
     use pns_msgs::*;
     let sb = Sandbox::new("connect");
@@ -415,7 +416,7 @@ fn a_lossless_recorder_is_connected_before_a_publishers_first_sample() {
     macro_rules! open {
         ($($t:ty),*) => { ($(domain.open::<ipc::Service, $t>(&node).unwrap()),*) };
     }
-    let (_session, imu, _baro, _gnss, _heading, _steps, _nav, _heartbeat, _health) = open!(
+    let (session, imu, baro, gnss, heading, steps, nav, heartbeat, health) = open!(
         Session, Imu, Baro, Gnss, Heading, Step, Nav, Heartbeat, Health
     );
     let rec = sb.path("imu.pnsrec");
@@ -426,10 +427,20 @@ fn a_lossless_recorder_is_connected_before_a_publishers_first_sample() {
         .spawn()
         .unwrap();
     let deadline = Instant::now() + Duration::from_secs(20);
-    while imu.subscriber_count() == 0 {
+    while imu.subscriber_count() == 0 || health.subscriber_count() == 0 {
         assert!(Instant::now() < deadline, "the recorder never subscribed");
         std::thread::sleep(Duration::from_millis(5));
     }
+    let others = (
+        session.publisher().unwrap(),
+        baro.publisher().unwrap(),
+        gnss.publisher().unwrap(),
+        heading.publisher().unwrap(),
+        steps.publisher().unwrap(),
+        nav.publisher().unwrap(),
+        heartbeat.publisher().unwrap(),
+        health.publisher().unwrap(),
+    );
     let mut publisher = imu.publisher().unwrap();
     std::thread::sleep(Duration::from_millis(50));
     let n = 2 * imu.settings().subscriber_max_buffer;
@@ -438,7 +449,7 @@ fn a_lossless_recorder_is_connected_before_a_publishers_first_sample() {
     }
     assert_eq!(publisher.undelivered(), 0);
     std::thread::sleep(Duration::from_millis(300));
-    drop(publisher);
+    drop((publisher, others));
     let recorded = wait_with_timeout(recorder, Duration::from_secs(30));
     assert_success(&recorded);
     let report = stderr(&recorded);

@@ -676,6 +676,25 @@ mod tests {
     use super::*;
 
     #[test]
+    fn a_partial_router_link_keeps_the_router_defaults_and_names_a_bad_key() {
+        let partial =
+            PnsConfig::parse("[router.link]\nmulticast_scouting = false\n", "team.toml").unwrap();
+        assert_eq!(partial.router.link.mode, "router");
+        assert_eq!(partial.router.link.listen, ["tcp/0.0.0.0:7447"]);
+        assert!(!partial.router.link.multicast_scouting);
+        let e = PnsConfig::parse(
+            "[router.link]\nlisten = \"tcp/0.0.0.0:7447\"\n",
+            "team.toml",
+        )
+        .unwrap_err()
+        .to_string();
+        assert!(
+            e.contains("team.toml") && e.contains("router.link.listen"),
+            "{e}"
+        );
+    }
+
+    #[test]
     fn the_shipped_file_is_exactly_the_defaults() {
         // config/pns.toml documents every knob; it must not drift from the
         // code, neither in a value nor in a key nor in a comment.

@@ -137,7 +137,8 @@ pub struct BridgeSettings {
     /// At most this many `nav` samples a second, Hz (the newest goes; 0:
     /// every step).
     pub nav_rate_hz: f64,
-    /// At most this many `health` samples a second, Hz (0: every one, 100 Hz).
+    /// At most this many `health` samples a second, Hz (0: every one the
+    /// supervisor publishes, up to 100 Hz).
     pub health_rate_hz: f64,
     /// At most this many `heading` samples a second, Hz (0: every one).
     pub heading_rate_hz: f64,
@@ -235,12 +236,20 @@ fn over_router_defaults<'de, D: serde::Deserializer<'de>>(
 ) -> Result<LinkSettings, D::Error> {
     use serde::de::Error as _;
     let given = serde_json::Map::<String, serde_json::Value>::deserialize(deserializer)?;
-    let mut link =
-        serde_json::to_value(RouterSettings::default().link).map_err(D::Error::custom)?;
-    if let Some(defaults) = link.as_object_mut() {
-        defaults.extend(given);
+    let serde_json::Value::Object(mut link) =
+        serde_json::to_value(RouterSettings::default().link).map_err(D::Error::custom)?
+    else {
+        return Err(D::Error::custom(
+            "router.link: the defaults are not a table",
+        ));
+    };
+    // One key at a time, so that a refused value is named by its key.
+    for (key, value) in given {
+        link.insert(key.clone(), value);
+        serde_json::from_value::<LinkSettings>(serde_json::Value::Object(link.clone()))
+            .map_err(|e| D::Error::custom(format!("router.link.{key}: {e}")))?;
     }
-    serde_json::from_value(link).map_err(D::Error::custom)
+    serde_json::from_value(serde_json::Value::Object(link)).map_err(D::Error::custom)
 }
 
 impl Default for RouterSettings {
@@ -320,10 +329,18 @@ mod tests {
         assert_eq!(partial.link.mode, "router");
         assert_eq!(partial.link.listen, ["tcp/0.0.0.0:7447"]);
         assert!(!partial.link.multicast_scouting);
-        let e = serde_json::from_str::<RouterSettings>(r#"{"link": {"mod": "router"}}"#)
-            .unwrap_err()
-            .to_string();
-        assert!(e.contains("mod"), "{e}");
+        for (bad, key) in [
+            (r#"{"link": {"mod": "router"}}"#, "router.link.mod"),
+            (
+                r#"{"link": {"listen": "tcp/0.0.0.0:7447"}}"#,
+                "router.link.listen",
+            ),
+        ] {
+            let e = serde_json::from_str::<RouterSettings>(bad)
+                .unwrap_err()
+                .to_string();
+            assert!(e.contains(key), "{e}");
+        }
         // A member's link is never a router.
         let e = RouterSettings::default()
             .link

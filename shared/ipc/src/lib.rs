@@ -159,11 +159,11 @@ pub fn wait<S: Service>(
 ) -> Wake {
     if waitset.is_empty() {
         // iceoryx2 refuses to wait on an empty WaitSet (a stage asleep on
-        // its semaphore has nothing attached between start-up and linger):
-        // a plain sleep that sees termination requests.
-        if !timeout.is_zero() {
-            std::thread::sleep(timeout);
-        }
+        // its semaphore has nothing attached between start-up and linger,
+        // a supervisor of a live run nothing at all): a sleep that a
+        // termination request cuts short (`clock_nanosleep` returns on a
+        // signal, where `std::thread::sleep` would sleep on).
+        let _ = iceoryx2_bb_posix::clock::nanosleep(timeout);
         return Wake {
             stop: iceoryx2_bb_posix::signal::SignalHandler::termination_requested(),
             ..Wake::default()

@@ -17,9 +17,13 @@
 //! reader looks (receives or connects): one that looks on the first
 //! sample's wake-up is too late when the system fills its buffer before
 //! the recorder is scheduled, and the rest is dropped unseen. Until every
-//! topic has a publisher the recorder therefore looks every
-//! [`CONNECT_POLL`], so it is connected while the pipeline is still
-//! getting ready, before the first sample.
+//! topic has a publisher (for at most `--wait`) the recorder therefore
+//! looks every [`CONNECT_POLL`], so it is connected while the pipeline is
+//! still getting ready, before the first sample. A process restarted
+//! later publishes under a new publisher, which the recorder connects to
+//! on its next wake-up (the first sample, or its tick): a restart that
+//! fills the buffer before that loses the rest, counted as a gap once
+//! the next sample arrives.
 
 use super::{no_system, tool_domain, tool_node};
 use crate::CliError;

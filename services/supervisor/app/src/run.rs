@@ -732,18 +732,20 @@ fn stage_wakeups(domain: &Domain) -> Result<Vec<pns_ipc::wakeup::Wakeup>, IpcErr
 /// How often the children's peak memory is read (a file read per child).
 const MEMORY_READ_NS: u64 = 1_000_000_000;
 
-/// The longest the loop sleeps in a steady run (health at least this
-/// often; navigation takes half a second without it for a supervisor gone).
-const STEADY_SLEEP_MAX: Duration = Duration::from_millis(100);
+/// The longest the loop sleeps in a steady run: what a late verdict, a
+/// reaped death (and so its restart) may wait beyond a tick at sensor
+/// rates below 100 Hz (health at least this often; navigation takes half
+/// a second without it for a supervisor gone).
+const STEADY_SLEEP_MAX: Duration = Duration::from_millis(50);
 
 impl Supervisor<'_> {
     /// How long the loop may sleep from `now`: a tick, or in a steady paced
     /// run (every process of the run ok, none starting, restarting or
     /// stopping, nothing failed) until the first moment one of them could
-    /// be judged silent, at most [`STEADY_SLEEP_MAX`]. The verdicts are the
-    /// ones a tick would give (a stall is seen when it begins, a death by
-    /// the silence it leaves at the latest), taken only when they can
-    /// change: about 40 % of the wake-ups of a 100 Hz run.
+    /// be judged stalled, at most [`STEADY_SLEEP_MAX`]: about 40 % of the
+    /// wake-ups of a 100 Hz run. A stall is seen when it begins; what only
+    /// a look finds (a heartbeat that says late, an exit to reap) is seen
+    /// up to that sleep later than on a tick (30 ms at 100 Hz).
     fn sleep(&self, now: u64, tick: Duration) -> Duration {
         let run = self.watched.iter().filter(|w| w.spec.is_some());
         let steady = self.options.paced
@@ -759,7 +761,7 @@ impl Supervisor<'_> {
         run.map(|w| w.health.silent_from_ns(stall_ns))
             .min()
             .map_or(tick, |first| {
-                Duration::from_nanos(first.saturating_sub(now)).clamp(tick, STEADY_SLEEP_MAX)
+                pns_supervisor_core::steady_sleep(first, now, tick, STEADY_SLEEP_MAX)
             })
     }
 

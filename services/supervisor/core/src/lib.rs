@@ -457,6 +457,22 @@ impl ProcessHealth {
     }
 }
 
+/// How long a supervisor in a steady run may sleep from `now_ns`: until
+/// `first_silent_ns`, the first moment a process could be judged silent
+/// ([`ProcessHealth::silent_from_ns`]), but at least a `tick` (what a
+/// look costs is the wake-up) and at most `longest` (or a tick, when the
+/// tick is longer).
+pub fn steady_sleep(
+    first_silent_ns: u64,
+    now_ns: u64,
+    tick: std::time::Duration,
+    longest: std::time::Duration,
+) -> std::time::Duration {
+    std::time::Duration::from_nanos(first_silent_ns.saturating_sub(now_ns))
+        .min(longest)
+        .max(tick)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -529,6 +545,25 @@ mod tests {
             ProcessHealth::new(5 * MS).silent_from_ns(LIMITS.stall_ns),
             5 * MS + LIMITS.stall_ns + 1
         );
+    }
+
+    #[test]
+    fn a_steady_sleep_ends_when_a_stall_could_begin_within_a_tick_and_the_longest() {
+        use std::time::Duration;
+        let tick = Duration::from_millis(10);
+        let longest = Duration::from_millis(50);
+        assert_eq!(
+            steady_sleep(130 * MS, 100 * MS, tick, longest),
+            Duration::from_millis(30)
+        );
+        // Due within a tick, or already: a tick, as without the steady sleep.
+        assert_eq!(steady_sleep(103 * MS, 100 * MS, tick, longest), tick);
+        assert_eq!(steady_sleep(90 * MS, 100 * MS, tick, longest), tick);
+        assert_eq!(steady_sleep(900 * MS, 100 * MS, tick, longest), longest);
+        // A tick longer than the longest sleep is still the tick (no panic).
+        let slow = Duration::from_millis(200);
+        assert_eq!(steady_sleep(900 * MS, 100 * MS, slow, longest), slow);
+        assert_eq!(steady_sleep(130 * MS, 100 * MS, slow, longest), slow);
     }
 
     #[test]
