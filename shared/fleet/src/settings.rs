@@ -243,13 +243,15 @@ fn over_router_defaults<'de, D: serde::Deserializer<'de>>(
             "router.link: the defaults are not a table",
         ));
     };
-    // One key at a time, so that a refused value is named by its key.
+    // One key at a time, so that a refused value is named by its key; the
+    // last one read is the table.
+    let mut settings = RouterSettings::default().link;
     for (key, value) in given {
         link.insert(key.clone(), value);
-        serde_json::from_value::<LinkSettings>(serde_json::Value::Object(link.clone()))
+        settings = serde_json::from_value(serde_json::Value::Object(link.clone()))
             .map_err(|e| D::Error::custom(format!("router.link.{key}: {e}")))?;
     }
-    serde_json::from_value(serde_json::Value::Object(link)).map_err(D::Error::custom)
+    Ok(settings)
 }
 
 impl Default for RouterSettings {

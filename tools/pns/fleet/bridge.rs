@@ -12,7 +12,7 @@
 //! restarts, has the state at once. When the system ends, the newest of
 //! each topic goes out at once and the bridge exits.
 
-use super::link::{self, EndpointArgs};
+use super::link::{self, EndpointArgs, zenoh_error};
 use crate::CliError;
 use crate::args::SystemArgs;
 use crate::tools::decode::{Decode, to_json};
@@ -126,7 +126,6 @@ impl<M: Decode> Feed<M> {
         let service = attach_waiting::<M>(ends.domain, ends.node, ends.wait)?;
         let subscriber = service.tool_subscriber().map_err(CliError::from)?;
         let key = ends.unit.key(topic);
-        let zenoh_error = |e: zenoh::Error| CliError(format!("zenoh {key}: {e}"));
         let wire = ends.wire;
         let encoding = wire.with_type(M::TYPE_NAME);
         let publisher = ends
@@ -135,7 +134,7 @@ impl<M: Decode> Feed<M> {
             .encoding(zenoh::bytes::Encoding::from(encoding.clone()))
             .congestion_control(CongestionControl::Drop)
             .wait()
-            .map_err(zenoh_error)?;
+            .map_err(zenoh_error(&key))?;
         let newest = Arc::new(Mutex::new(None::<M>));
         let queryable = {
             let newest = newest.clone();
@@ -151,7 +150,7 @@ impl<M: Decode> Feed<M> {
                     }
                 })
                 .wait()
-                .map_err(zenoh_error)?
+                .map_err(zenoh_error(&key))?
         };
         Ok(Self {
             service,
@@ -338,7 +337,7 @@ pub fn run(args: &BridgeArgs) -> Result<i32, CliError> {
         .liveliness()
         .declare_token(unit.alive_key())
         .wait()
-        .map_err(|e| CliError(format!("zenoh {}: {e}", unit.alive_key())))?;
+        .map_err(zenoh_error(&unit.alive_key()))?;
     let ends = Ends {
         domain,
         node: &node,

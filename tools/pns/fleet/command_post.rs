@@ -8,7 +8,7 @@
 //! (`pns_fleet::Fleet`). `--json` prints one line per report instead,
 //! `--geojson FILE` keeps a live GeoJSON of the units.
 
-use super::link::{self, EndpointArgs};
+use super::link::{self, EndpointArgs, zenoh_error};
 use crate::CliError;
 use crate::args::SystemArgs;
 use crate::tools::decode::Decode;
@@ -100,10 +100,6 @@ fn event(sample: &Sample) -> Event {
         Ok(view) => Event::Report(unit, topic, view),
         Err(why) => Event::Refused(format!("{key}: {why}")),
     }
-}
-
-fn zenoh_error(what: &str) -> impl Fn(zenoh::Error) -> CliError + '_ {
-    move |e| CliError(format!("zenoh {what}: {e}"))
 }
 
 /// The subscriptions, the liveliness subscriber and the start-up queries,

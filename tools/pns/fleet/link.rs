@@ -86,6 +86,11 @@ pub fn config(link: &LinkSettings) -> Result<zenoh::Config, CliError> {
     Ok(config)
 }
 
+/// A Zenoh error on `what` (a key, a declaration) as a command's error.
+pub fn zenoh_error(what: &str) -> impl Fn(zenoh::Error) -> CliError + '_ {
+    move |e| CliError(format!("zenoh {what}: {e}"))
+}
+
 /// Opens the session.
 pub fn open(link: &LinkSettings) -> Result<zenoh::Session, CliError> {
     zenoh::open(config(link)?)
