@@ -66,6 +66,33 @@ fn fused_heading_is_no_worse_than_the_compass_where_the_field_is_clean() {
     assert!(fused < 2.5, "stadium: fused {fused:.2}°");
 }
 
+/// Indoors, a walk that starts with its calibration turn in a building's
+/// field: the turn spot's field is 10 µT off the Earth's and deflects the
+/// compass by about 9°, steadily, so it looks clean from that one spot,
+/// and the walk from there is mostly disturbed. The gyro carries the turn
+/// spot's azimuth, so its sigma must say that the spot may have been
+/// deflected: the windows of a turn on the spot are not evidence of a
+/// clean place (before, 72 % of this seed's steps were inside 2σ).
+#[test]
+fn a_calibration_turn_in_a_buildings_field_leaves_the_heading_honest() {
+    let mut sim = SimSettings::default();
+    sim.route.calibration_turn = true;
+    let (score, _) = evaluate(
+        Scenario::Indoor,
+        45,
+        &sim,
+        &HeadingSettings::default(),
+        Method::Kalman,
+    )
+    .unwrap();
+    assert!(
+        score.inside_two_sigma >= 0.9,
+        "indoor seed 45: {:.0} % inside 2σ, RMS {:.1}°",
+        100.0 * score.inside_two_sigma,
+        score.heading_rms_deg
+    );
+}
+
 /// `pns eval heading --seeds N` runs its walks on several threads: what it
 /// reports must be what one thread computes, and one simulation shared by
 /// every method must score each as a run of its own does.

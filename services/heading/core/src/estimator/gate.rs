@@ -95,14 +95,48 @@ impl Refused {
     }
 }
 
+/// The share of the places walked through whose field was judged
+/// disturbed, which weighs what a disturbance below the detection's
+/// thresholds could do to the compass. The evidence is the windows of the
+/// last few dozen steps (exponentially forgotten), and only those walked:
+/// a turn on the spot or a standstill shows one place however long it
+/// lasts, and a world-fixed field looks clean from any single spot. Before
+/// any evidence it is not "clean": Laplace's rule (a uniform prior, one
+/// disturbed and one clean window imagined) starts it at one half, and
+/// even a long clean walk leaves a little of it.
+#[derive(Debug, Clone, Copy, Default)]
+pub(super) struct DisturbedShare {
+    /// Σ of the forgotten weights of the windows seen.
+    windows: f64,
+    /// Σ of those of the disturbed ones.
+    disturbed: f64,
+}
+
+impl DisturbedShare {
+    /// Weight a window keeps per window that follows (a memory of about
+    /// 20 windows).
+    const KEEP: f64 = 0.95;
+
+    /// One walked window and its verdict.
+    pub(super) fn observe(&mut self, disturbed: bool) {
+        self.windows = Self::KEEP * self.windows + 1.0;
+        self.disturbed = Self::KEEP * self.disturbed + if disturbed { 1.0 } else { 0.0 };
+    }
+
+    /// The share, (disturbed + 1) / (windows + 2).
+    pub(super) fn share(&self) -> f64 {
+        (self.disturbed + 1.0) / (self.windows + 2.0)
+    }
+}
+
 /// The disturbance test and what the compass may do.
 #[derive(Debug, Clone)]
 pub(super) struct CompassGate {
     pub(super) disturbance: DisturbanceDetector,
     /// The last window was judged disturbed (or had no compass).
     pub(super) disturbed: bool,
-    /// Share of recent windows judged disturbed (exponential, ~20 windows).
-    pub(super) disturbed_share: f64,
+    /// How disturbed the places walked through were.
+    pub(super) disturbed_share: DisturbedShare,
     /// Largest deflection of a steady field whose magnitude is off, rad (0: on).
     pub(super) field_deflection_rad: f64,
     /// Horizontal intensity of the Earth's field here, µT, when known.
@@ -119,7 +153,7 @@ impl CompassGate {
         Self {
             disturbance: DisturbanceDetector::new(settings.disturbance),
             disturbed: false,
-            disturbed_share: 0.0,
+            disturbed_share: DisturbedShare::default(),
             field_deflection_rad: 0.0,
             expected_horizontal_ut: None,
             quarantine: None,
@@ -165,8 +199,9 @@ impl HeadingEstimator {
             _ => (0.0, 0.0),
         };
         let verdict = self.gate.disturbance.on_step(dc, dg);
-        self.gate.disturbed_share =
-            0.95 * self.gate.disturbed_share + if verdict.disturbed { 0.05 } else { 0.0 };
+        if !self.on_the_spot() {
+            self.gate.disturbed_share.observe(verdict.disturbed);
+        }
         let was_disturbed = self.gate.disturbed;
         let magnitude_only = verdict.by_norm && !verdict.by_rms && !verdict.by_rate;
         self.gate.field_deflection_rad = match compass {
@@ -182,6 +217,12 @@ impl HeadingEstimator {
             verdict,
             was_disturbed,
         }
+    }
+
+    /// The window now closing was taken on the spot: standing, or
+    /// turning in place (a long turn).
+    fn on_the_spot(&self) -> bool {
+        self.standstill.still() || self.on_spot(None, self.turn.angle_rad())
     }
 
     /// A disturbance that changes the horizontal intensity H by d is at
@@ -212,7 +253,7 @@ impl HeadingEstimator {
         let missed = compass.map_or(0.0, |c| self.missed_disturbance_rad(c.raw));
         self.fusion.filter.set_systematic_sigma(
             residual
-                .hypot(self.gate.disturbed_share * missed)
+                .hypot(self.gate.disturbed_share.share() * missed)
                 .hypot(self.gate.field_deflection_rad / 3f64.sqrt()),
         );
     }
@@ -335,5 +376,36 @@ impl HeadingEstimator {
             return true;
         }
         false
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::DisturbedShare;
+    use approx::assert_relative_eq;
+
+    #[test]
+    fn nothing_walked_is_not_a_clean_place() {
+        assert_relative_eq!(DisturbedShare::default().share(), 0.5);
+    }
+
+    #[test]
+    fn the_share_follows_the_places_walked_and_never_reaches_zero() {
+        let mut share = DisturbedShare::default();
+        for _ in 0..200 {
+            share.observe(false);
+        }
+        // 20 windows remembered, 1 imagined disturbed of 22.
+        assert_relative_eq!(share.share(), 1.0 / 22.0, max_relative = 1e-3);
+        for _ in 0..200 {
+            share.observe(true);
+        }
+        assert_relative_eq!(share.share(), 21.0 / 22.0, max_relative = 1e-3);
+        // Half of the windows disturbed: a half.
+        let mut mixed = DisturbedShare::default();
+        for k in 0..400 {
+            mixed.observe(k % 2 == 0);
+        }
+        assert_relative_eq!(mixed.share(), 0.5, max_relative = 0.05);
     }
 }

@@ -155,7 +155,7 @@ impl HeadingEstimator {
     /// Turning on the spot, `turned_rad` into the current turn: a long turn
     /// (beyond `turn_on_spot_deg`) and, for a step, a step as on the spot
     /// would be.
-    fn on_spot(&self, step_peak_mps2: Option<f64>, turned_rad: f64) -> bool {
+    pub(super) fn on_spot(&self, step_peak_mps2: Option<f64>, turned_rad: f64) -> bool {
         let long_turn = turned_rad.abs() > self.settings.turn_on_spot_deg.to_radians();
         long_turn && step_peak_mps2.is_none_or(|peak| self.pivot_step(peak, turned_rad))
     }
