@@ -16,7 +16,9 @@
 //! `<triple>/release/pns` in the target directory this test was built into
 //! (where `tools/cross.sh` puts it with the same `CARGO_TARGET_DIR`), and
 //! skips, saying why, when that binary, its qemu or its libc are absent (as
-//! on a CI machine without the cross toolchain).
+//! on a CI machine without the cross toolchain). A binary there that is
+//! older than a source of `pns` fails, naming the source: it would be an
+//! older version's.
 //!
 //! Emulation is slow, so by default the golden simulator walks run only
 //! their first 60 s (compared with the x86 binary, and with the golden track
@@ -82,11 +84,14 @@ struct Emulated {
 }
 
 impl Emulated {
-    /// The target's binary, or why its tests are skipped.
+    /// The target's binary, or why its tests are skipped. A binary at the
+    /// default place that is older than a source it is built from fails
+    /// the test, naming that source: its tracks would be an older
+    /// version's, and differ for no fault of the target's.
     fn find(target: &'static Target) -> Result<Self, String> {
-        let bin = match std::env::var_os(target.variable) {
-            Some(path) => PathBuf::from(path),
-            None => target_dir().join(target.triple).join("release/pns"),
+        let (bin, chosen) = match std::env::var_os(target.variable) {
+            Some(path) => (PathBuf::from(path), true),
+            None => (target_dir().join(target.triple).join("release/pns"), false),
         };
         let name = target.name;
         if !bin.is_file() {
@@ -95,6 +100,14 @@ impl Emulated {
                 bin.display(),
                 target.variable
             ));
+        }
+        if !chosen && let Some(newer) = source_newer_than(&bin) {
+            panic!(
+                "the {name} pns at {} is older than {} (rebuild it with tools/cross.sh {name}, or set {})",
+                bin.display(),
+                newer.display(),
+                target.variable
+            );
         }
         if !on_path(target.qemu) {
             return Err(format!(
@@ -117,6 +130,46 @@ impl Emulated {
             .map_err(|why| eprintln!("skipped: {why}"))
             .ok()
     }
+}
+
+/// A source compiled into the `pns` binary that was modified after `bin`
+/// was, if any: the lock file, the configurations it embeds, and the Rust
+/// sources of `services/`, `shared/` and `tools/` (not their tests,
+/// benches or examples). Only those: a file a rebuild does not link in
+/// would leave the binary as old as it was.
+fn source_newer_than(bin: &Path) -> Option<PathBuf> {
+    let built = std::fs::metadata(bin).and_then(|m| m.modified()).ok()?;
+    let newer = |path: &Path| {
+        std::fs::metadata(path)
+            .and_then(|m| m.modified())
+            .is_ok_and(|m| m > built)
+    };
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let files = ["Cargo.lock", "config/pns.toml", "config/iceoryx2.toml"].map(|f| root.join(f));
+    if let Some(file) = files.into_iter().find(|f| newer(f)) {
+        return Some(file);
+    }
+    let mut dirs: Vec<PathBuf> = ["services", "shared", "tools"]
+        .map(|d| root.join(d))
+        .to_vec();
+    while let Some(dir) = dirs.pop() {
+        for path in std::fs::read_dir(&dir)
+            .into_iter()
+            .flatten()
+            .flatten()
+            .map(|e| e.path())
+        {
+            let name = path.file_name().unwrap_or_default();
+            if path.is_dir() {
+                if !["tests", "benches", "examples"].iter().any(|n| name == *n) {
+                    dirs.push(path);
+                }
+            } else if path.extension().is_some_and(|e| e == "rs") && newer(&path) {
+                return Some(path);
+            }
+        }
+    }
+    None
 }
 
 /// `pns ARGS` by the x86 binary or, given an emulated one, under qemu;
