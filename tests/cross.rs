@@ -86,8 +86,9 @@ struct Emulated {
 impl Emulated {
     /// The target's binary, or why its tests are skipped. A binary at the
     /// default place that is older than a source it is built from fails
-    /// the test, naming that source: its tracks would be an older
-    /// version's, and differ for no fault of the target's.
+    /// the test (where it would otherwise run), naming that source: its
+    /// tracks would be an older version's, and differ for no fault of the
+    /// target's.
     fn find(target: &'static Target) -> Result<Self, String> {
         let (bin, chosen) = match std::env::var_os(target.variable) {
             Some(path) => (PathBuf::from(path), true),
@@ -101,14 +102,6 @@ impl Emulated {
                 target.variable
             ));
         }
-        if !chosen && let Some(newer) = source_newer_than(&bin) {
-            panic!(
-                "the {name} pns at {} is older than {} (rebuild it with tools/cross.sh {name}, or set {})",
-                bin.display(),
-                newer.display(),
-                target.variable
-            );
-        }
         if !on_path(target.qemu) {
             return Err(format!(
                 "no {} on PATH (Debian: apt-get install qemu-user)",
@@ -120,6 +113,14 @@ impl Emulated {
                 "no {name} libc at {} (Debian: apt-get install {})",
                 target.sysroot, target.libc
             ));
+        }
+        if !chosen && let Some(newer) = source_newer_than(&bin) {
+            panic!(
+                "the {name} pns at {} is older than {} (rebuild it with tools/cross.sh {name}, or set {})",
+                bin.display(),
+                newer.display(),
+                target.variable
+            );
         }
         Ok(Self { target, bin })
     }
@@ -133,10 +134,11 @@ impl Emulated {
 }
 
 /// A source compiled into the `pns` binary that was modified after `bin`
-/// was, if any: the lock file, the configurations it embeds, and the Rust
-/// sources of `services/`, `shared/` and `tools/` (not their tests,
-/// benches or examples). Only those: a file a rebuild does not link in
-/// would leave the binary as old as it was.
+/// was, if any: the configurations it embeds and the Rust sources of
+/// `services/`, `shared/` and `tools/`, but not their tests, benches or
+/// examples (directories so named, and `tests.rs` files). Only those: a
+/// file a release build does not read would leave the binary as old as
+/// it was, and the test failing. Symbolic links are not followed.
 fn source_newer_than(bin: &Path) -> Option<PathBuf> {
     let built = std::fs::metadata(bin).and_then(|m| m.modified()).ok()?;
     let newer = |path: &Path| {
@@ -145,26 +147,31 @@ fn source_newer_than(bin: &Path) -> Option<PathBuf> {
             .is_ok_and(|m| m > built)
     };
     let root = Path::new(env!("CARGO_MANIFEST_DIR"));
-    let files = ["Cargo.lock", "config/pns.toml", "config/iceoryx2.toml"].map(|f| root.join(f));
-    if let Some(file) = files.into_iter().find(|f| newer(f)) {
+    let embedded = ["config/pns.toml", "config/iceoryx2.toml"].map(|f| root.join(f));
+    if let Some(file) = embedded.into_iter().find(|f| newer(f)) {
         return Some(file);
     }
+    let not_linked = |name: &std::ffi::OsStr| {
+        ["tests", "benches", "examples", "tests.rs"]
+            .iter()
+            .any(|n| name == *n)
+    };
     let mut dirs: Vec<PathBuf> = ["services", "shared", "tools"]
         .map(|d| root.join(d))
         .to_vec();
     while let Some(dir) = dirs.pop() {
-        for path in std::fs::read_dir(&dir)
-            .into_iter()
-            .flatten()
-            .flatten()
-            .map(|e| e.path())
-        {
-            let name = path.file_name().unwrap_or_default();
-            if path.is_dir() {
-                if !["tests", "benches", "examples"].iter().any(|n| name == *n) {
-                    dirs.push(path);
-                }
-            } else if path.extension().is_some_and(|e| e == "rs") && newer(&path) {
+        for entry in std::fs::read_dir(&dir).into_iter().flatten().flatten() {
+            let (path, name) = (entry.path(), entry.file_name());
+            let Ok(kind) = entry.file_type() else {
+                continue;
+            };
+            if not_linked(&name) {
+                continue;
+            }
+            if kind.is_dir() {
+                dirs.push(path);
+            } else if kind.is_file() && path.extension().is_some_and(|e| e == "rs") && newer(&path)
+            {
                 return Some(path);
             }
         }

@@ -97,8 +97,8 @@ impl Refused {
 
 /// The share of the places walked through whose field was judged
 /// disturbed, which weighs what a disturbance below the detection's
-/// thresholds could do to the compass. The evidence is the windows of the
-/// last few dozen steps (exponentially forgotten), and only those walked:
+/// thresholds could do to the compass. The evidence is about the last 20
+/// windows (exponentially forgotten), and only those walked:
 /// a turn on the spot or a standstill shows one place however long it
 /// lasts, and a world-fixed field looks clean from any single spot. Before
 /// any evidence it is not "clean": Laplace's rule (a uniform prior, one
@@ -107,9 +107,9 @@ impl Refused {
 #[derive(Debug, Clone, Copy, Default)]
 pub(super) struct DisturbedShare {
     /// Σ of the forgotten weights of the windows seen.
-    windows: f64,
+    window_weight: f64,
     /// Σ of those of the disturbed ones.
-    disturbed: f64,
+    disturbed_weight: f64,
 }
 
 impl DisturbedShare {
@@ -119,13 +119,14 @@ impl DisturbedShare {
 
     /// One walked window and its verdict.
     pub(super) fn observe(&mut self, disturbed: bool) {
-        self.windows = Self::KEEP * self.windows + 1.0;
-        self.disturbed = Self::KEEP * self.disturbed + if disturbed { 1.0 } else { 0.0 };
+        self.window_weight = Self::KEEP * self.window_weight + 1.0;
+        self.disturbed_weight =
+            Self::KEEP * self.disturbed_weight + if disturbed { 1.0 } else { 0.0 };
     }
 
     /// The share, (disturbed + 1) / (windows + 2).
     pub(super) fn share(&self) -> f64 {
-        (self.disturbed + 1.0) / (self.windows + 2.0)
+        (self.disturbed_weight + 1.0) / (self.window_weight + 2.0)
     }
 }
 
@@ -185,11 +186,13 @@ impl HeadingEstimator {
     /// deflection, not no compass: it stays in use with the deflection in
     /// its sigma; held out for good, the gyro would have to bridge a whole
     /// walk.
+    /// `on_the_spot`: the window was taken standing or turning in place.
     pub(super) fn judge_window(
         &mut self,
         compass: Option<CompassReading>,
         pure_mean: f64,
         previous: Option<StepRecord>,
+        on_the_spot: bool,
     ) -> Judged {
         let (dc, dg) = match (previous, compass) {
             (Some(p), Some(c)) => (
@@ -199,7 +202,7 @@ impl HeadingEstimator {
             _ => (0.0, 0.0),
         };
         let verdict = self.gate.disturbance.on_step(dc, dg);
-        if !self.on_the_spot() {
+        if !on_the_spot {
             self.gate.disturbed_share.observe(verdict.disturbed);
         }
         let was_disturbed = self.gate.disturbed;
@@ -217,12 +220,6 @@ impl HeadingEstimator {
             verdict,
             was_disturbed,
         }
-    }
-
-    /// The window now closing was taken on the spot: standing, or
-    /// turning in place (a long turn).
-    fn on_the_spot(&self) -> bool {
-        self.standstill.still() || self.on_spot(None, self.turn.angle_rad())
     }
 
     /// A disturbance that changes the horizontal intensity H by d is at

@@ -295,7 +295,11 @@ impl HeadingEstimator {
             .unwrap_or_else(|| self.fusion.filter.azimuth());
         let pure_mean = w.pure.mean().unwrap_or(self.motion.pure_gyro_rad);
         let previous = self.windows.history.back(0);
-        let judged = self.judge_window(compass, pure_mean, previous);
+        // The window's own step and turn: a step handed out late was
+        // taken before the turn went on.
+        let on_the_spot =
+            self.standstill.still() || self.on_spot(step.map(|s| s.peak_mps2), turned_rad);
+        let judged = self.judge_window(compass, pure_mean, previous, on_the_spot);
         let stride = self.stride(
             compass.map(|c| c.azimuth_rad),
             gyro_mean,
