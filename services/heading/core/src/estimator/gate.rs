@@ -186,6 +186,7 @@ impl HeadingEstimator {
     /// deflection, not no compass: it stays in use with the deflection in
     /// its sigma; held out for good, the gyro would have to bridge a whole
     /// walk.
+    ///
     /// `on_the_spot`: the window was taken standing or turning in place.
     pub(super) fn judge_window(
         &mut self,
