@@ -3,7 +3,9 @@
 
 use crate::IpcError;
 use crate::ports::TopicService;
-use crate::topics::{Delivery, EVENT_PUBLISHER_DIED, service_settings, wakes_a_stage};
+use crate::topics::{
+    Delivery, EVENT_PUBLISHER_DIED, EXPIRED_CONNECTIONS, service_settings, wakes_a_stage,
+};
 use crate::trust;
 use crate::wakeup::{WakeupMode, semaphore_name};
 use iceoryx2::config::Config;
@@ -120,8 +122,10 @@ impl Domain {
     /// A domain with service names `prefix` + topic (e.g. `pns/` + `imu`).
     /// `lossless_budget` bounds how long a lossless publisher waits for one
     /// slow reader before it skips it (and counts the skipped sample).
+    /// Its subscribers keep [`EXPIRED_CONNECTIONS`] gone publishers,
+    /// whatever `config` says.
     pub fn new(
-        config: Config,
+        mut config: Config,
         prefix: &str,
         delivery: Delivery,
         lossless_budget: Duration,
@@ -131,6 +135,10 @@ impl Domain {
             origin: "service prefix".to_owned(),
             reason: format!("{prefix:?} does not make valid service names ({e:?})"),
         })?;
+        config
+            .defaults
+            .publish_subscribe
+            .subscriber_expired_connection_buffer = EXPIRED_CONNECTIONS;
         Ok(Self {
             config,
             prefix: prefix.to_owned(),
@@ -328,5 +336,26 @@ impl Domain {
             TopicService::new(name, pubsub, event, settings, self.lossless_budget)
                 .with_wakeup(self.wakeup_name(M::TOPIC)),
         )
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn every_domain_keeps_few_gone_publishers_whatever_its_file_says() {
+        let mut config = load_iceoryx2_config(None, None).unwrap();
+        config
+            .defaults
+            .publish_subscribe
+            .subscriber_expired_connection_buffer = 128;
+        let domain = Domain::new(config, "pns/", Delivery::Live, Duration::from_secs(1)).unwrap();
+        let kept = domain
+            .config()
+            .defaults
+            .publish_subscribe
+            .subscriber_expired_connection_buffer;
+        assert_eq!(kept, EXPIRED_CONNECTIONS);
     }
 }

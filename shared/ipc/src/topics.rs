@@ -59,6 +59,16 @@ pub struct ServiceSettings {
 /// [`crate::TOOL_PORT_NAME`]. Each tool is one node, within `max_nodes`.
 pub const TOOL_SUBSCRIBERS: usize = 6;
 
+/// Connections a subscriber keeps to publishers that went away with
+/// samples still unread, until it has read them: a restarted process's dead
+/// predecessor, at most every publisher of a service at once (twice the
+/// largest publisher budget, for a publisher slot freed and taken again
+/// before the reader caught up). iceoryx2 scans all of them, used or not,
+/// on every receive: at its default of 128 an empty look at a topic cost
+/// navigation about 900 instructions, ten looks per IMU sample. Set on
+/// every domain's configuration ([`crate::Domain::new`]).
+pub const EXPIRED_CONNECTIONS: usize = 16;
+
 /// The settings of `topic` under `delivery`.
 pub fn service_settings(topic: Topic, delivery: Delivery) -> ServiceSettings {
     // (buffer, history, publishers, pipeline subscribers)
@@ -135,6 +145,14 @@ mod tests {
             let every = steps_wake_every(delivery) as usize;
             let buffer = service_settings(Topic::Heading, delivery).subscriber_max_buffer;
             assert!(every >= 1 && every * 8 <= buffer, "{every} of {buffer}");
+        }
+    }
+
+    #[test]
+    fn a_reader_keeps_every_gone_publisher_of_a_topic() {
+        for topic in Topic::ALL {
+            let s = service_settings(topic, Delivery::Live);
+            assert!(EXPIRED_CONNECTIONS >= 2 * s.max_publishers, "{topic}");
         }
     }
 
