@@ -93,6 +93,32 @@ fn a_calibration_turn_in_a_buildings_field_leaves_the_heading_honest() {
     );
 }
 
+/// The first street corner of a commute, after three minutes on one
+/// street: the compass fix taken in the corner (its field averaged around
+/// the arc, inside the ellipse, where a small change of the hard iron
+/// turns the azimuth a lot) was the filter's only anchor, so each window
+/// the walking fit learnt on the new street moved the whole filter by
+/// what it moved that one field: 12° in ten seconds, against a compass
+/// that said otherwise, with a 2.8° sigma (89 % of this seed's steps
+/// inside 2σ before). The filter moves by each fix's share of it.
+#[test]
+fn a_fix_taken_in_a_corner_does_not_carry_the_whole_heading() {
+    let (score, _) = evaluate(
+        Scenario::Commute,
+        46,
+        &SimSettings::default(),
+        &HeadingSettings::default(),
+        Method::Kalman,
+    )
+    .unwrap();
+    assert!(
+        score.inside_two_sigma >= 0.95,
+        "commute seed 46: {:.0} % inside 2σ, RMS {:.1}°",
+        100.0 * score.inside_two_sigma,
+        score.heading_rms_deg
+    );
+}
+
 /// `pns eval heading --seeds N` runs its walks on several threads: what it
 /// reports must be what one thread computes, and one simulation shared by
 /// every method must score each as a run of its own does.

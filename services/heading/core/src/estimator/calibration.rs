@@ -303,17 +303,16 @@ impl HeadingEstimator {
 
     /// The calibration learnt moved: the compass's frame with it. The
     /// bias filter follows the compass, so its azimuth moves by what the
-    /// compass moved at the field its azimuth last came from (disturbed
-    /// now or not: the filter's error is that compass's); nothing else it
-    /// learnt changes.
+    /// compass moved at the fields its azimuth came from, by their shares
+    /// (disturbed now or not: the filter's error is those compasses');
+    /// nothing else it learnt changes.
     fn follow_new_calibration(&mut self) {
         let new = self.calibration.walking.calibration();
-        if let Some(raw) = self.fusion.anchor_raw
-            && self.fusion.filter.aligned()
-        {
-            let before = self.calibration.current.apply(raw).azimuth();
-            let delta =
-                self.fusion.frame_share * crate::angles::wrap_pi(new.apply(raw).azimuth() - before);
+        if self.fusion.filter.aligned() {
+            let current = self.calibration.current;
+            let delta = self.fusion.anchors.weighed(|raw| {
+                crate::angles::wrap_pi(new.apply(raw).azimuth() - current.apply(raw).azimuth())
+            });
             self.fusion.filter.shift_azimuth(delta);
             self.windows.history.shift_azimuths(delta);
             self.windows.held.shift_azimuths(delta);

@@ -28,23 +28,102 @@ pub(super) struct BiasFusion {
     pub(super) restart_offset_rad: f64,
     pub(super) last_bias_update_ns: Option<u64>,
     pub(super) last_rest: Option<RestBias>,
-    /// The raw horizontal field of the compass the filter's azimuth last
-    /// came from (its alignment, an update, a realignment): a calibration
-    /// learnt later moves the filter by what it moves that compass. The
-    /// filter stays in the compass's frame: a GNSS course comes into it
-    /// with what the calibration does not know of the frame in its sigma.
-    pub(super) anchor_raw: Option<Horizontal>,
+    /// The compasses the filter's azimuth came from (its alignment, its
+    /// updates, a realignment), each with its share of it: a calibration
+    /// learnt later moves the filter by what it moves them. The filter
+    /// stays in the compass's frame: a GNSS course comes into it with what
+    /// the calibration does not know of the frame in its sigma.
+    pub(super) anchors: Anchors,
     /// How well that compass frame is known, rad: what the calibration
-    /// still leaves open at the anchor's field (as of the last window),
-    /// times `frame_share`.
+    /// still leaves open at the anchors' fields (as of the last window),
+    /// by their shares.
     pub(super) frame_sigma_rad: f64,
-    /// The share of the filter's azimuth that rests on that compass frame,
-    /// in [0, 1]: a compass alignment makes it whole, an update with gain
-    /// K adds K of it, and a GNSS course, which knows true north and not
-    /// the compass's frame, takes K of it away. A new calibration moves
-    /// the filter by this share of what it moves the anchor's compass: a
-    /// filter that GNSS courses have already put right is not moved again.
-    pub(super) frame_share: f64,
+}
+
+/// Most compass fields a filter's azimuth is remembered to rest on: more
+/// are merged into the nearest (the fields of one straight are alike).
+const ANCHORS: usize = 4;
+
+/// The raw horizontal fields of the compass fixes the filter's azimuth
+/// rests on, each with its share of it, together in [0, 1]: an alignment
+/// on a compass makes one whole, an update with gain K takes K of every
+/// older one's share and gives it to its own field, and a GNSS course,
+/// which knows true north and not the compass's frame, takes K of every
+/// share away. A new calibration moves the filter by each share of what
+/// it moves that field's azimuth: a filter that courses have already put
+/// right is not moved again, and one fix taken while turning (its field
+/// averaged around the arc, inside the ellipse, where a small change of
+/// the hard iron turns the azimuth a lot) moves it by its own gain's
+/// worth, not as if the whole azimuth rested on it.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub(super) struct Anchors {
+    fields: [Option<(Horizontal, f64)>; ANCHORS],
+}
+
+impl Anchors {
+    /// The whole azimuth rests on the compass whose raw field is `raw`.
+    fn only(raw: Horizontal) -> Self {
+        let mut anchors = Self::default();
+        anchors.fields[0] = Some((raw, 1.0));
+        anchors
+    }
+
+    /// Every share scaled by `factor`.
+    fn scale(&mut self, factor: f64) {
+        for (_, share) in self.fields.iter_mut().flatten() {
+            *share *= factor;
+        }
+    }
+
+    /// An update with gain `k` on the compass whose raw field is `raw`.
+    fn add(&mut self, raw: Horizontal, k: f64) {
+        self.scale(1.0 - k);
+        if k <= 0.0 {
+            return;
+        }
+        if let Some(free) = self.fields.iter_mut().find(|f| f.is_none()) {
+            *free = Some((raw, k));
+            return;
+        }
+        // Full: the newest takes the slot of the smallest share, which
+        // joins the field nearest to it.
+        let share = |f: &Option<(Horizontal, f64)>| f.map_or(0.0, |(_, s)| s);
+        let Some((smallest, _)) = self
+            .fields
+            .iter()
+            .enumerate()
+            .min_by(|(_, a), (_, b)| share(a).total_cmp(&share(b)))
+        else {
+            return;
+        };
+        let Some((freed, freed_share)) = self
+            .fields
+            .get_mut(smallest)
+            .and_then(|slot| slot.replace((raw, k)))
+        else {
+            return;
+        };
+        let distance = |h: &Horizontal| (h.hx_ut - freed.hx_ut).hypot(h.hy_ut - freed.hy_ut);
+        let nearest = self
+            .fields
+            .iter_mut()
+            .enumerate()
+            .filter(|(i, _)| *i != smallest)
+            .filter_map(|(_, f)| f.as_mut())
+            .min_by(|a, b| distance(&a.0).total_cmp(&distance(&b.0)));
+        if let Some((_, share)) = nearest {
+            *share += freed_share;
+        }
+    }
+
+    /// Σ share · `f(field)`.
+    pub(super) fn weighed(&self, f: impl Fn(Horizontal) -> f64) -> f64 {
+        self.fields
+            .iter()
+            .flatten()
+            .map(|&(raw, s)| s * f(raw))
+            .sum()
+    }
 }
 
 impl BiasFusion {
@@ -65,21 +144,19 @@ impl BiasFusion {
             restart_offset_rad: 0.0,
             last_bias_update_ns: None,
             last_rest: None,
-            anchor_raw: None,
+            anchors: Anchors::default(),
             frame_sigma_rad: 0.0,
-            frame_share: 1.0,
         }
     }
 
     /// The filter's azimuth was set on the compass whose raw field is `raw`.
     pub(super) fn anchor_on_compass(&mut self, raw: Horizontal) {
-        self.anchor_raw = Some(raw);
-        self.frame_share = 1.0;
+        self.anchors = Anchors::only(raw);
     }
 
     /// A compass update moved the azimuth from `before_rad` for an
-    /// innovation `innovation_rad`: that compass is the anchor now, and the
-    /// update's gain K of the azimuth rests on its frame.
+    /// innovation `innovation_rad`: the update's gain K of the azimuth
+    /// rests on that compass now.
     pub(super) fn updated_on_compass(
         &mut self,
         raw: Horizontal,
@@ -87,15 +164,15 @@ impl BiasFusion {
         innovation_rad: f64,
     ) {
         let k = self.gain(before_rad, innovation_rad);
-        self.anchor_raw = Some(raw);
-        self.frame_share = self.frame_share * (1.0 - k) + k;
+        self.anchors.add(raw, k);
     }
 
     /// A GNSS course update moved the azimuth from `before_rad` for an
     /// innovation `innovation_rad`: its gain K of what rested on the
     /// compass frame rests on true north now.
     pub(super) fn updated_on_course(&mut self, before_rad: f64, innovation_rad: f64) {
-        self.frame_share *= 1.0 - self.gain(before_rad, innovation_rad);
+        let k = self.gain(before_rad, innovation_rad);
+        self.anchors.scale(1.0 - k);
     }
 
     /// An update moved the azimuth from `before_rad` to the filter's now
@@ -119,13 +196,13 @@ fn white_sigma(sigma_rad: f64, residual_rad: f64) -> f64 {
 }
 
 impl HeadingEstimator {
-    /// The frame's sigma, after the anchor or the calibration changed.
+    /// The frame's sigma, after the anchors or the calibration changed.
     pub(super) fn refresh_frame_sigma(&mut self) {
-        self.fusion.frame_sigma_rad = self.fusion.frame_share
-            * self
-                .fusion
-                .anchor_raw
-                .map_or(0.0, |raw| self.calibration.sigma_rad(raw));
+        let calibration = &self.calibration;
+        self.fusion.frame_sigma_rad = self
+            .fusion
+            .anchors
+            .weighed(|raw| calibration.sigma_rad(raw));
     }
 
     /// True when the bias filter fuses the compass (the fused source).
@@ -343,5 +420,80 @@ impl HeadingEstimator {
             }
         }
         Some((oldest?, spread))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use approx::assert_relative_eq;
+
+    fn field(hx_ut: f64, hy_ut: f64) -> Horizontal {
+        Horizontal { hx_ut, hy_ut }
+    }
+
+    /// What a calibration moves each field's azimuth by: only the field
+    /// `moved` turns, by 10°.
+    fn turns_only(moved: Horizontal) -> impl Fn(Horizontal) -> f64 {
+        move |raw| {
+            if raw == moved {
+                10f64.to_radians()
+            } else {
+                0.0
+            }
+        }
+    }
+
+    #[test]
+    fn a_fix_moves_the_filter_by_its_gain_not_as_if_all_rested_on_it() {
+        let straight = field(20.0, 0.0);
+        let turning = field(8.0, 6.0);
+        let mut anchors = Anchors::only(straight);
+        anchors.add(turning, 0.1);
+        // A new calibration turning the turning window's azimuth by 10°
+        // moves the filter by its tenth of the azimuth.
+        assert_relative_eq!(
+            anchors.weighed(turns_only(turning)),
+            1f64.to_radians(),
+            epsilon = 1e-12
+        );
+        assert_relative_eq!(
+            anchors.weighed(turns_only(straight)),
+            9f64.to_radians(),
+            epsilon = 1e-12
+        );
+    }
+
+    #[test]
+    fn a_course_takes_its_gain_off_every_compass() {
+        let mut anchors = Anchors::only(field(20.0, 0.0));
+        anchors.add(field(0.0, 20.0), 0.5);
+        anchors.scale(1.0 - 0.4);
+        assert_relative_eq!(anchors.weighed(|_| 1.0), 0.6, epsilon = 1e-12);
+    }
+
+    #[test]
+    fn fixes_beyond_the_slots_join_the_nearest_field_and_keep_their_share() {
+        let first = field(20.0, 0.0);
+        let mut anchors = Anchors::only(first);
+        let mut rest_on_first = 1.0;
+        for k in 0..3 {
+            anchors.add(field(-20.0, f64::from(k)), 0.2);
+            rest_on_first *= 0.8;
+        }
+        // Full: the next fix frees the smallest share, which joins the
+        // field nearest to it; nothing is lost.
+        let before = anchors.weighed(|_| 1.0);
+        anchors.add(field(-20.0, 3.0), 0.2);
+        assert_relative_eq!(
+            anchors.weighed(|_| 1.0),
+            before * 0.8 + 0.2,
+            epsilon = 1e-12
+        );
+        assert_relative_eq!(
+            anchors.weighed(turns_only(first)),
+            rest_on_first * 0.8 * 10f64.to_radians(),
+            epsilon = 1e-12
+        );
     }
 }
