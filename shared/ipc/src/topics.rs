@@ -61,11 +61,14 @@ pub const TOOL_SUBSCRIBERS: usize = 6;
 
 /// Connections a subscriber keeps to publishers that went away with
 /// samples still unread, until it has read them: a restarted process's dead
-/// predecessor, at most every publisher of a service at once (twice the
-/// largest publisher budget, for a publisher slot freed and taken again
-/// before the reader caught up). iceoryx2 scans all of them, used or not,
-/// on every receive: at its default of 128 an empty look at a topic cost
-/// navigation about 900 instructions, ten looks per IMU sample. Set on
+/// predecessor. What bounds them is how many publishers die while the
+/// reader reads nothing: twice the largest publisher budget (a slot freed
+/// and taken again before the reader caught up). Beyond it iceoryx2 drops
+/// a gone connection without data first, else that dead publisher's
+/// unread samples, with a warning: a paused `pns echo` while a stage
+/// crash-loops. iceoryx2 scans all of them, used or not, on every
+/// receive: at its default of 128 an empty look at a topic cost
+/// navigation about 900 instructions, about ten looks per wake-up. Set on
 /// every domain's configuration ([`crate::Domain::new`]).
 pub const EXPIRED_CONNECTIONS: usize = 16;
 

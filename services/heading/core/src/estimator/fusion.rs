@@ -40,8 +40,9 @@ pub(super) struct BiasFusion {
     pub(super) frame_sigma_rad: f64,
 }
 
-/// Most compass fields a filter's azimuth is remembered to rest on: more
-/// are merged into the nearest (the fields of one straight are alike).
+/// Most compass fields a filter's azimuth is remembered to rest on: the
+/// smallest share of one more joins the field nearest to it (the fields
+/// of one straight are alike).
 const ANCHORS: usize = 4;
 
 /// The raw horizontal fields of the compass fixes the filter's azimuth
@@ -77,42 +78,46 @@ impl Anchors {
 
     /// An update with gain `k` on the compass whose raw field is `raw`.
     fn add(&mut self, raw: Horizontal, k: f64) {
-        self.scale(1.0 - k);
-        if k <= 0.0 {
+        if !(k > 0.0 && k <= 1.0) {
             return;
         }
+        self.scale(1.0 - k);
         if let Some(free) = self.fields.iter_mut().find(|f| f.is_none()) {
             *free = Some((raw, k));
             return;
         }
-        // Full: the newest takes the slot of the smallest share, which
-        // joins the field nearest to it.
+        // Full: of the remembered fields and the new one, the smallest
+        // share joins the field nearest to it.
         let share = |f: &Option<(Horizontal, f64)>| f.map_or(0.0, |(_, s)| s);
-        let Some((smallest, _)) = self
+        let Some((smallest, least)) = self
             .fields
             .iter()
             .enumerate()
-            .min_by(|(_, a), (_, b)| share(a).total_cmp(&share(b)))
+            .map(|(i, f)| (i, share(f)))
+            .min_by(|a, b| a.1.total_cmp(&b.1))
         else {
             return;
         };
-        let Some((freed, freed_share)) = self
-            .fields
-            .get_mut(smallest)
-            .and_then(|slot| slot.replace((raw, k)))
-        else {
-            return;
+        let (joining, joining_share) = if k <= least {
+            (raw, k)
+        } else {
+            match self
+                .fields
+                .get_mut(smallest)
+                .and_then(|slot| slot.replace((raw, k)))
+            {
+                Some(freed) => freed,
+                None => return,
+            }
         };
-        let distance = |h: &Horizontal| (h.hx_ut - freed.hx_ut).hypot(h.hy_ut - freed.hy_ut);
+        let distance = |h: &Horizontal| (h.hx_ut - joining.hx_ut).hypot(h.hy_ut - joining.hy_ut);
         let nearest = self
             .fields
             .iter_mut()
-            .enumerate()
-            .filter(|(i, _)| *i != smallest)
-            .filter_map(|(_, f)| f.as_mut())
+            .flatten()
             .min_by(|a, b| distance(&a.0).total_cmp(&distance(&b.0)));
         if let Some((_, share)) = nearest {
-            *share += freed_share;
+            *share += joining_share;
         }
     }
 
@@ -178,11 +183,16 @@ impl BiasFusion {
     /// An update moved the azimuth from `before_rad` to the filter's now
     /// for an innovation `innovation_rad`: its gain, in [0, 1].
     fn gain(&self, before_rad: f64, innovation_rad: f64) -> f64 {
-        if innovation_rad.abs() < 1e-9 {
+        if !(innovation_rad.abs() >= 1e-9) {
             return 0.0;
         }
         let moved = crate::angles::wrap_pi(self.filter.azimuth() - before_rad);
-        (moved / innovation_rad).clamp(0.0, 1.0)
+        let k = moved / innovation_rad;
+        if k.is_finite() {
+            k.clamp(0.0, 1.0)
+        } else {
+            0.0
+        }
     }
 }
 
@@ -352,6 +362,8 @@ impl HeadingEstimator {
         filter.predict_step(m.seconds_s - good.seconds_s);
         self.fusion.restart_offset_rad = wrap_pi(filter.azimuth() - self.fusion.filter.azimuth());
         self.fusion.filter = filter;
+        // What the fixes since then gave the compass frame goes with them.
+        self.fusion.anchors = good.anchors;
     }
 
     /// The window's mean gyro azimuth, moved by a bridge restart (when the
@@ -470,6 +482,27 @@ mod tests {
         anchors.add(field(0.0, 20.0), 0.5);
         anchors.scale(1.0 - 0.4);
         assert_relative_eq!(anchors.weighed(|_| 1.0), 0.6, epsilon = 1e-12);
+    }
+
+    #[test]
+    fn a_fix_smaller_than_every_share_joins_its_nearest_field() {
+        let near = field(0.0, 20.0);
+        let mut anchors = Anchors::only(field(20.0, 0.0));
+        for raw in [near, field(-20.0, 0.0), field(0.0, -20.0)] {
+            anchors.add(raw, 0.25);
+        }
+        let before = anchors.weighed(turns_only(near));
+        anchors.add(field(1.0, 19.0), 0.01);
+        assert_relative_eq!(
+            anchors.weighed(turns_only(near)),
+            before * 0.99 + 0.01 * 10f64.to_radians(),
+            epsilon = 1e-12
+        );
+        // Neither a NaN nor a negative gain changes anything.
+        let kept = anchors;
+        anchors.add(near, f64::NAN);
+        anchors.add(near, -0.5);
+        assert_eq!(anchors, kept);
     }
 
     #[test]

@@ -351,6 +351,7 @@ impl HeadingEstimator {
             compass_rad,
             pure_rad: pure_mean,
             filter: self.fusion.filter,
+            anchors: self.fusion.anchors,
             raw_integral_rad: self.motion.raw_integral_rad,
             seconds_s: self.motion.seconds_s,
             samples: self.motion.samples,

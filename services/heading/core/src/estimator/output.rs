@@ -82,7 +82,7 @@ impl HeadingEstimator {
 
     /// The gyro azimuth's sigma: the bias filter's, which is relative to
     /// the compass it follows, what the calibration of that compass does
-    /// not know yet (at the field the filter last followed), and the
+    /// not know yet (at the fixes' fields it rests on, by their shares), and the
     /// compass's error no fix averages away. The last stays whole when
     /// GNSS courses have learnt the misalignment: what the courses see
     /// of the compass's error as a constant is also the calibration's

@@ -3,6 +3,7 @@
 //! peaks were steps, and the history of closed windows.
 
 use super::HeadingEstimator;
+use super::fusion::Anchors;
 use super::propagation::{Motion, Sample};
 use crate::StepOutput;
 use crate::angles::CircularMean;
@@ -19,10 +20,11 @@ pub(super) struct StepRecord {
     /// Mean of the gyro integrated without updates (ψ): differences of it
     /// are rotations, free of the filter's update jumps.
     pub(super) pure_rad: f64,
-    /// The bias filter at the end of the window, and the raw yaw integral,
-    /// time and samples so far: a disturbance found later restarts the
-    /// bridge from here.
+    /// The bias filter at the end of the window, the compass fixes it
+    /// rests on, and the raw yaw integral, time and samples so far: a
+    /// disturbance found later restarts the bridge from here.
     pub(super) filter: BiasFilter,
+    pub(super) anchors: Anchors,
     pub(super) raw_integral_rad: f64,
     pub(super) seconds_s: f64,
     pub(super) samples: u64,
