@@ -26,7 +26,7 @@ use pns_ipc::ipc;
 use pns_msgs::{Gnss, fix_type};
 use std::io::Write as _;
 use std::os::unix::process::CommandExt as _;
-use std::path::Path;
+use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -85,10 +85,12 @@ fn ensure_gpsd() -> Result<(), String> {
     Ok(())
 }
 
-/// A process (and, for a group leader, its whole group) killed by PID on drop.
+/// A process (and, for a group leader, its whole group) killed by PID on
+/// drop, and the file it leaves behind removed.
 struct Killed {
     child: Child,
     group: bool,
+    leaves: Option<PathBuf>,
 }
 
 impl Killed {
@@ -123,6 +125,9 @@ impl Killed {
 impl Drop for Killed {
     fn drop(&mut self) {
         self.stop();
+        if let Some(path) = &self.leaves {
+            let _ = std::fs::remove_file(path);
+        }
     }
 }
 
@@ -138,7 +143,14 @@ fn gpsfake(port: u16) -> Killed {
         .process_group(0)
         .spawn()
         .expect("spawn gpsfake");
-    Killed { child, group: true }
+    // Its gpsd's control socket, which a terminated gpsd does not remove
+    // (gpsfake names it after its own PID, in $TMPDIR or /tmp).
+    let socket = std::env::temp_dir().join(format!("gpsfake-{}.sock", child.id()));
+    Killed {
+        child,
+        group: true,
+        leaves: Some(socket),
+    }
 }
 
 fn free_port() -> u16 {
@@ -266,6 +278,7 @@ fn gpsd_fixes_from_gpsfake_reach_the_gnss_topic_and_survive_a_gpsd_restart() {
             .spawn()
             .unwrap(),
         group: false,
+        leaves: None,
     };
 
     // Attach to `gnss` once the supervisor created it.
