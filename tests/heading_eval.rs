@@ -8,7 +8,7 @@
 )]
 
 use pns::eval::{TurnArg, cells, run_grid};
-use pns::heading_eval::{Method, evaluate};
+use pns::heading_eval::{Method, Score, evaluate};
 use pns_heading_core::HeadingSettings;
 use pns_sim::{Scenario, SimSettings};
 
@@ -66,6 +66,22 @@ fn fused_heading_is_no_worse_than_the_compass_where_the_field_is_clean() {
     assert!(fused < 2.5, "stadium: fused {fused:.2}°");
 }
 
+/// The default (Kalman) heading's score on one seed of `scenario`, with
+/// or without the calibration turn.
+fn kalman(scenario: Scenario, seed: u64, calibration_turn: bool) -> Score {
+    let mut sim = SimSettings::default();
+    sim.route.calibration_turn = calibration_turn;
+    evaluate(
+        scenario,
+        seed,
+        &sim,
+        &HeadingSettings::default(),
+        Method::Kalman,
+    )
+    .unwrap()
+    .0
+}
+
 /// Indoors, a walk that starts with its calibration turn in a building's
 /// field: the turn spot's field is 10 µT off the Earth's and deflects the
 /// compass by about 9°, steadily, so it looks clean from that one spot,
@@ -75,16 +91,7 @@ fn fused_heading_is_no_worse_than_the_compass_where_the_field_is_clean() {
 /// clean place (before, 72 % of this seed's steps were inside 2σ).
 #[test]
 fn a_calibration_turn_in_a_buildings_field_leaves_the_heading_honest() {
-    let mut sim = SimSettings::default();
-    sim.route.calibration_turn = true;
-    let (score, _) = evaluate(
-        Scenario::Indoor,
-        45,
-        &sim,
-        &HeadingSettings::default(),
-        Method::Kalman,
-    )
-    .unwrap();
+    let score = kalman(Scenario::Indoor, 45, true);
     assert!(
         score.inside_two_sigma >= 0.9,
         "indoor seed 45: {:.0} % inside 2σ, RMS {:.1}°",
@@ -103,14 +110,7 @@ fn a_calibration_turn_in_a_buildings_field_leaves_the_heading_honest() {
 /// inside 2σ before). The filter moves by each fix's share of it.
 #[test]
 fn a_fix_taken_in_a_corner_does_not_carry_the_whole_heading() {
-    let (score, _) = evaluate(
-        Scenario::Commute,
-        46,
-        &SimSettings::default(),
-        &HeadingSettings::default(),
-        Method::Kalman,
-    )
-    .unwrap();
+    let score = kalman(Scenario::Commute, 46, false);
     assert!(
         score.inside_two_sigma >= 0.95,
         "commute seed 46: {:.0} % inside 2σ, RMS {:.1}°",
